@@ -1,0 +1,89 @@
+"""Batched inputs and outputs of the control law.
+
+A batch holds B ego vehicles, each with its own view of K neighbour slots. The daemon
+calls the law with B = 1; the offline simulator with B = N, each ego seeing the swarm as
+its own (delayed, lossy) messages show it. Both run the same code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+Int8Array = NDArray[np.int8]
+
+
+@dataclass(frozen=True)
+class Egos:
+    """The vehicles the law computes for: positions and velocities (B, 2), ids (B,)."""
+
+    pos: FloatArray
+    vel: FloatArray
+    ids: IntArray
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """What each ego has heard: (B, K, 2) positions and velocities, (B, K) ids and mask.
+
+    ``valid`` marks slots holding a fresh state; the law also drops any slot that is out of
+    communication range or holds a non-finite number.
+    """
+
+    pos: FloatArray
+    vel: FloatArray
+    ids: IntArray
+    valid: BoolArray
+
+
+@dataclass(frozen=True)
+class RingTarget:
+    """The circle each ego forms on: centre and its velocity (B, 2), live count (B,)."""
+
+    centre: FloatArray
+    centre_vel: FloatArray
+    n_live: IntArray
+
+
+@dataclass(frozen=True)
+class LawState:
+    """What the law carries between ticks: the α/β modes and the formed flag (B,)."""
+
+    alpha: Int8Array
+    beta: Int8Array
+    formed: BoolArray
+
+    @classmethod
+    def initial(cls, batch: int) -> LawState:
+        """Balanced α, guidance-dominant β, not formed."""
+        return cls(
+            alpha=np.zeros(batch, dtype=np.int8),
+            beta=np.ones(batch, dtype=np.int8),
+            formed=np.zeros(batch, dtype=bool),
+        )
+
+    def select(self, index: IntArray | BoolArray) -> LawState:
+        """The state of a subset of egos."""
+        return replace(
+            self, alpha=self.alpha[index], beta=self.beta[index], formed=self.formed[index]
+        )
+
+
+@dataclass(frozen=True)
+class LawOutput:
+    """Velocity command (B, 2) and what went into it, for logs and metrics."""
+
+    velocity: FloatArray
+    state: LawState
+    slot: FloatArray  # (B, 2) the ego's target slot on the ring
+    radial_error: FloatArray  # (B,) |distance to centre − R| in metres
+    gap_error: FloatArray  # (B,) worst relative angular-gap error in the view (NaN if none)
+    n_used: IntArray  # (B,) neighbours used (heard, fresh, in range)
+    pred_id: IntArray  # (B,) angular predecessor's id, −1 if none
+    succ_id: IntArray  # (B,) angular successor's id, −1 if none
+    guard_active: BoolArray  # (B,) the separation guard changed the command

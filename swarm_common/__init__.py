@@ -1,0 +1,1 @@
+"""Helpers shared by companion, sim_bridge and tools, with no dependency on any of them."""

@@ -1,0 +1,1 @@
+"""Tools: the `swarm` command, the offline formation simulator, analysis and benchmarks."""

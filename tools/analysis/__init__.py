@@ -1,0 +1,1 @@
+"""Formation metrics and the bottleneck assignment time T*: pure functions on arrays."""

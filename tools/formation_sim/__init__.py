@@ -1,0 +1,1 @@
+"""Offline swarm simulator: the real law, vectorised over N, in simulated time."""

@@ -1,0 +1,105 @@
+"""Simulated neighbour messaging: publish, delay, loss, newest-kept per sender.
+
+Each vehicle publishes its state when it updates. Every (receiver, sender) pair delivers a
+message with probability 1 − loss after the delay (plus jitter); the receiver keeps the
+newest message per sender, as the daemon's neighbour table does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass
+class Published:
+    """Swarm state as published at one step (per sender)."""
+
+    pos: FloatArray
+    vel: FloatArray
+    phase: IntArray
+    s: FloatArray
+    formed: BoolArray
+
+
+class Network:
+    """Message history and per-pair reception for N vehicles, in whole steps."""
+
+    def __init__(
+        self,
+        n: int,
+        dt: float,
+        delay: float,
+        delay_jitter: float,
+        loss: float,
+        horizon: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.n = n
+        # Zero delay: heard in the step it is published (the paper's synchronous update).
+        self.delay_steps = round(delay / dt)
+        self.jitter_steps = math.ceil(delay_jitter / dt)
+        self.loss = loss
+        self.rng = rng
+        self.size = self.delay_steps + self.jitter_steps + math.ceil(horizon / dt) + 2
+        self.history_pos = np.zeros((self.size, n, 2))
+        self.history_vel = np.zeros((self.size, n, 2))
+        self.history_phase = np.zeros((self.size, n), dtype=np.int64)
+        self.history_s = np.zeros((self.size, n))
+        self.history_formed = np.zeros((self.size, n), dtype=bool)
+        self.pending = np.full((self.size, n, n), -1, dtype=np.int64)  # [arrival, rx, tx] = step
+        self.last_rx = np.full((n, n), -1, dtype=np.int64)  # [rx, tx] step of newest received
+
+    def publish(self, step: int, senders: BoolArray, state: Published) -> None:
+        """Record the state of ``senders`` published at ``step`` and schedule deliveries."""
+        slot = step % self.size
+        self.history_pos[slot] = state.pos
+        self.history_vel[slot] = state.vel
+        self.history_phase[slot] = state.phase
+        self.history_s[slot] = state.s
+        self.history_formed[slot] = state.formed
+        tx = np.flatnonzero(senders)
+        if tx.size == 0:
+            return
+        delivered = self.rng.random((self.n, tx.size)) >= self.loss
+        extra = (
+            self.rng.integers(0, self.jitter_steps + 1, size=(self.n, tx.size))
+            if self.jitter_steps
+            else np.zeros((self.n, tx.size), dtype=np.int64)
+        )
+        arrival = (step + self.delay_steps + extra) % self.size
+        rx_idx, tx_col = np.nonzero(delivered)
+        cells = (arrival[rx_idx, tx_col], rx_idx, tx[tx_col])
+        np.maximum.at(self.pending, cells, step)
+
+    def receive(self, step: int) -> None:
+        """Deliver everything arriving at ``step``: keep the newest per (receiver, sender)."""
+        slot = step % self.size
+        np.maximum(self.last_rx, self.pending[slot], out=self.last_rx)
+        self.pending[slot] = -1
+
+    def view(
+        self, step: int, dt: float, stale_after: float
+    ) -> tuple[Published, FloatArray, BoolArray]:
+        """Per (receiver, sender): the newest state received, its age (s) and freshness."""
+        have = self.last_rx >= 0
+        age = np.where(have, (step - self.last_rx) * dt, np.inf)
+        fresh = have & (age <= stale_after)
+        np.fill_diagonal(fresh, False)
+        slot = np.where(have, self.last_rx, 0) % self.size
+        cols = np.broadcast_to(np.arange(self.n), slot.shape)
+        state = Published(
+            pos=self.history_pos[slot, cols],
+            vel=self.history_vel[slot, cols],
+            phase=self.history_phase[slot, cols],
+            s=self.history_s[slot, cols],
+            formed=self.history_formed[slot, cols],
+        )
+        return state, age, fresh

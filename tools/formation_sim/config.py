@@ -1,0 +1,105 @@
+"""Config of the offline formation simulator (``swarm formation --config FILE``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from companion.law.params import DistributedParams, LawParams, PaperParams
+from companion.mission.spec import MissionSpec, SinePathSpec
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class StartBox(_Section):
+    """Seeded random starts in a square next to the first path point, like the paper's.
+
+    The paper draws ``round(rand(N,2)*100)`` with the path starting at (0, 0): the box's
+    corner sits on the first point. Vehicles are drawn at least ``min_spacing`` apart (the
+    law's safety distance by default), as any real take-off layout is.
+    """
+
+    size: float = Field(100.0, gt=0, description="side of the box, metres")
+    offset: tuple[float, float] = Field((0.0, 0.0), description="box corner − first path point")
+    min_spacing: float | None = Field(None, ge=0, description="metres; default safety distance")
+
+
+class Comms(_Section):
+    """Neighbour messages: update rate, delay, loss and jitter."""
+
+    update_rate: float | None = Field(None, gt=0, description="Hz; default every step")
+    update_jitter: float = Field(0.0, ge=0, lt=1, description="± fraction of the update period")
+    delay: float = Field(0.0, ge=0, description="seconds from publish to receipt")
+    delay_jitter: float = Field(0.0, ge=0, description="extra uniform delay up to this, seconds")
+    loss: float = Field(0.0, ge=0, lt=1, description="probability each message is lost")
+    stale_after: float = Field(3.0, gt=0, description="seconds until a silent neighbour is dropped")
+    extrapolate: bool = Field(True, description="advance neighbour positions by velocity × age")
+
+
+class Removal(_Section):
+    """A vehicle that leaves the swarm (stops and falls silent) at a given time."""
+
+    vehicle: int = Field(ge=0)
+    at: float = Field(ge=0, description="seconds")
+
+
+class Thresholds(_Section):
+    """What counts as formed, and as keeping the shape in transit (issue 2 §5)."""
+
+    formed_gap_cv: float = 0.02
+    formed_radius_rms: float = Field(0.01, description="× R")
+    dwell: float = Field(10.0, gt=0, description="seconds the formed shape must hold")
+    transit_gap_cv: float = 0.05
+    transit_centroid: float = Field(0.05, description="× R, centroid to path")
+    formed_min_separation: float = Field(0.9, description="× ideal chord, once formed")
+
+
+class FormationSimConfig(_Section):
+    """One offline experiment: law, missions, swarm size, time step, comms, seeds."""
+
+    mode: Literal["paper", "distributed"] = "distributed"
+    distributed: DistributedParams = Field(default_factory=DistributedParams)
+    paper: PaperParams = Field(default_factory=PaperParams)
+    missions: dict[str, MissionSpec] = Field(
+        default_factory=lambda: {"line": MissionSpec(), "sine": MissionSpec(path=SinePathSpec())},
+        min_length=1,
+    )
+    n: int = Field(25, ge=2, le=2000, description="number of vehicles")
+    dt: float = Field(1.0, gt=0, le=5, description="simulation step, seconds")
+    vehicle_a_max: float | None = Field(None, gt=0, description="vehicle accel limit, m/s²")
+    comms: Comms = Field(default_factory=Comms)
+    start: StartBox = Field(default_factory=StartBox)
+    removals: list[Removal] = Field(default_factory=list)
+    thresholds: Thresholds = Field(default_factory=Thresholds)
+    seed: int = Field(0, ge=0, description="first seed")
+    seeds: int = Field(1, ge=1, le=100000, description="number of seeded starts")
+    max_time: float = Field(3000.0, gt=0, description="seconds of simulated time per run")
+    form_only: bool = Field(False, description="stop each run once formed (no transit)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> FormationSimConfig:
+        law = self.distributed
+        if law.guidance_rate * self.dt > 1.0:
+            raise ValueError(
+                f"distributed.guidance_rate × dt must be ≤ 1 for a stable step "
+                f"(got {law.guidance_rate} × {self.dt})"
+            )
+        for r in self.removals:
+            if r.vehicle >= self.n:
+                raise ValueError(f"removals: vehicle {r.vehicle} does not exist (n = {self.n})")
+        return self
+
+    def law(self) -> LawParams:
+        """Parameters of the selected mode."""
+        return self.paper if self.mode == "paper" else self.distributed
+
+    @property
+    def radius(self) -> float:
+        return self.law().radius
+
+    @property
+    def v_max(self) -> float:
+        return self.law().v_max

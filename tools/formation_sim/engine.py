@@ -1,0 +1,293 @@
+"""Run one seeded start of one mission, in either law mode, in simulated time.
+
+The vehicles are point masses tracking their commanded velocity (optionally with an
+acceleration limit). In ``distributed`` mode every vehicle runs :func:`distributed_step`
+on the messages it has received (see :mod:`tools.formation_sim.comms`); in ``paper`` mode
+the swarm runs the appendix algorithm, which needs the global state by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.law import Egos, LawState, Neighbours, RingTarget, distributed_step
+from companion.law.paper import paper_converged, paper_step
+from companion.law.speed import limit_acceleration
+from companion.mission.path import Path
+from companion.mission.progress import Phase, ProgressInputs, advance_progress
+from companion.mission.spec import MissionSpec
+from tools.formation_sim.comms import Network, Published
+from tools.formation_sim.config import FormationSimConfig
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Trajectory:
+    """Everything recorded of one run, one row per simulation step."""
+
+    mode: str
+    mission: str
+    seed: int
+    dt: float
+    radius: float
+    v_max: float
+    safety_distance: float
+    comm_range: float
+    path: Path
+    time: FloatArray  # (T,)
+    pos: FloatArray  # (T, N, 2)
+    vel: FloatArray  # (T, N, 2)
+    alive: NDArray[np.bool_]  # (T, N)
+    phase: NDArray[np.int64]  # (T, N)
+    s: FloatArray  # (T, N) arc length of each vehicle's centre
+    ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
+    guard_steps: int  # vehicle-ticks on which the separation guard acted
+
+
+def random_start(
+    rng: np.random.Generator, n: int, size: float, corner: FloatArray, min_spacing: float
+) -> FloatArray:
+    """``n`` points uniform in the square [corner, corner + size]², at least ``min_spacing``
+    apart (sequential rejection sampling; raises if the box cannot hold them)."""
+    pts = np.empty((n, 2))
+    count = 0
+    for _ in range(200 * n + 1000):
+        p = corner + rng.random(2) * size
+        if count == 0 or np.hypot(*(pts[:count] - p).T).min() >= min_spacing:
+            pts[count] = p
+            count += 1
+            if count == n:
+                return pts
+    raise ValueError(f"cannot place {n} vehicles {min_spacing} m apart in a {size} m box")
+
+
+def _start(cfg: FormationSimConfig, path: Path, rng: np.random.Generator) -> FloatArray:
+    spacing = cfg.start.min_spacing
+    if spacing is None:
+        spacing = cfg.distributed.safety_distance
+    corner = path.waypoints[0] + np.asarray(cfg.start.offset)
+    return random_start(rng, cfg.n, cfg.start.size, corner, spacing)
+
+
+def run(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int) -> Trajectory:
+    """One run of the configured mode."""
+    if cfg.mode == "paper":
+        return _run_paper(cfg, name, mission, seed)
+    return _run_distributed(cfg, name, mission, seed)
+
+
+class _Recorder:
+    def __init__(self, steps: int, n: int) -> None:
+        self.pos = np.zeros((steps, n, 2))
+        self.vel = np.zeros((steps, n, 2))
+        self.alive = np.zeros((steps, n), dtype=bool)
+        self.phase = np.zeros((steps, n), dtype=np.int64)
+        self.s = np.zeros((steps, n))
+        self.centre = np.zeros((steps, 2))
+        self.count = 0
+
+    def add(
+        self,
+        pos: FloatArray,
+        vel: FloatArray,
+        alive: NDArray[np.bool_],
+        phase: NDArray[np.int64],
+        s: FloatArray,
+        centre: FloatArray,
+    ) -> None:
+        k = self.count
+        self.pos[k], self.vel[k], self.alive[k] = pos, vel, alive
+        self.phase[k], self.s[k], self.centre[k] = phase, s, centre
+        self.count += 1
+
+    def trajectory(
+        self, cfg: FormationSimConfig, name: str, seed: int, path: Path, guard_steps: int
+    ) -> Trajectory:
+        k = self.count
+        law = cfg.law()
+        return Trajectory(
+            mode=cfg.mode,
+            mission=name,
+            seed=seed,
+            dt=cfg.dt,
+            radius=law.radius,
+            v_max=law.v_max,
+            safety_distance=cfg.distributed.safety_distance,
+            comm_range=law.comm_range,
+            path=path,
+            time=np.arange(k) * cfg.dt,
+            pos=self.pos[:k],
+            vel=self.vel[:k],
+            alive=self.alive[:k],
+            phase=self.phase[:k],
+            s=self.s[:k],
+            ref_centre=self.centre[:k],
+            guard_steps=guard_steps,
+        )
+
+
+def _shape_ok(pos: FloatArray, centre: FloatArray, radius: float, cfg: FormationSimConfig) -> bool:
+    rel = pos - centre
+    phi = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+    gaps = np.diff(np.concatenate([phi, [phi[0] + 2 * np.pi]]))
+    cv = gaps.std() / (2 * np.pi / len(pos))
+    rms = np.sqrt(np.mean((np.hypot(rel[:, 0], rel[:, 1]) - radius) ** 2)) / radius
+    th = cfg.thresholds
+    return bool(cv <= th.formed_gap_cv and rms <= th.formed_radius_rms)
+
+
+def _run_distributed(
+    cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int
+) -> Trajectory:
+    law = cfg.distributed
+    path = mission.path.build()
+    rng = np.random.default_rng(seed)
+    n, dt = cfg.n, cfg.dt
+    pos = _start(cfg, path, rng)
+    vel = np.zeros((n, 2))
+    cmd = np.zeros((n, 2))
+    ids = np.arange(n, dtype=np.int64)
+    nbr_ids = np.broadcast_to(ids, (n, n))
+    state = LawState.initial(n)
+    phase = np.zeros(n, dtype=np.int64)
+    s = np.zeros(n)
+    advancing = np.zeros(n, dtype=bool)
+    alive = np.ones(n, dtype=bool)
+    removal_at = np.full(n, np.inf)
+    for r in cfg.removals:
+        removal_at[r.vehicle] = min(removal_at[r.vehicle], r.at)
+
+    comms = cfg.comms
+    period = 1.0 / comms.update_rate if comms.update_rate else dt
+    control_dt = max(period, dt)
+    next_update = rng.uniform(0.0, period, n) if comms.update_rate else np.zeros(n)
+    net = Network(n, dt, comms.delay, comms.delay_jitter, comms.loss, comms.stale_after, rng)
+
+    steps = int(round(cfg.max_time / dt))
+    rec = _Recorder(steps, n)
+    dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
+    held = 0
+    guard_steps = 0
+    done_at: int | None = None
+    for k in range(steps):
+        t = k * dt
+        alive &= removal_at > t + 1e-9
+        live_s = s[alive] if alive.any() else s
+        ref_centre = path.point(np.median(live_s))
+        rec.add(pos, vel, alive, phase, s, ref_centre)
+        if cfg.form_only and alive.sum() >= 2:
+            held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
+            if held >= dwell_steps:
+                break
+        if done_at is not None and k >= done_at:
+            break
+
+        due = alive & (t + 1e-9 >= next_update)
+        # Each tick: publish own state, hear what has arrived, then decide.
+        net.publish(
+            k, due, Published(pos.copy(), vel.copy(), phase.copy(), s.copy(), state.formed.copy())
+        )
+        net.receive(k)
+        if due.any():
+            idx = np.flatnonzero(due)
+            heard, age, fresh = net.view(k, dt, comms.stale_after)
+            h_pos = heard.pos[idx]
+            if comms.extrapolate:
+                h_pos = (
+                    h_pos
+                    + heard.vel[idx] * np.where(np.isfinite(age[idx]), age[idx], 0.0)[..., None]
+                )
+            valid = fresh[idx]
+            centre_vel = path.tangent(s[idx]) * (mission.transit_speed * advancing[idx])[:, None]
+            out = distributed_step(
+                Egos(pos[idx], vel[idx], ids[idx]),
+                Neighbours(h_pos, heard.vel[idx], nbr_ids[idx], valid),
+                RingTarget(path.point(s[idx]), centre_vel, valid.sum(axis=1) + 1),
+                state.select(idx),
+                law,
+                control_dt,
+            )
+            cmd[idx] = out.velocity
+            guard_steps += int(out.guard_active.sum())
+            state = LawState(
+                alpha=_put(state.alpha, idx, out.state.alpha),
+                beta=_put(state.beta, idx, out.state.beta),
+                formed=_put(state.formed, idx, out.state.formed),
+            )
+            new_phase, new_s, adv = advance_progress(
+                ProgressInputs(
+                    phase=phase[idx],
+                    s=s[idx],
+                    formed=out.state.formed,
+                    nbr_phase=heard.phase[idx],
+                    nbr_s=heard.s[idx],
+                    nbr_formed=heard.formed[idx],
+                    nbr_valid=valid,
+                    pred=out.pred_id,
+                    succ=out.succ_id,
+                ),
+                mission.transit_speed,
+                control_dt,
+                path.length,
+            )
+            phase[idx], s[idx], advancing[idx] = new_phase, new_s, adv
+            jitter = rng.uniform(-comms.update_jitter, comms.update_jitter, idx.size)
+            next_update[idx] += period * (1.0 + jitter)
+            if done_at is None and (phase[alive] == Phase.ARRIVED).all():
+                done_at = k + dwell_steps
+
+        vel = np.where(alive[:, None], limit_acceleration(cmd, vel, cfg.vehicle_a_max, dt), 0.0)
+        pos = pos + vel * dt
+    return rec.trajectory(cfg, name, seed, path, guard_steps)
+
+
+def _put(a: NDArray, idx: NDArray[np.int64], values: NDArray) -> NDArray:
+    out = a.copy()
+    out[idx] = values
+    return out
+
+
+def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int) -> Trajectory:
+    params = cfg.paper
+    path = mission.path.build()
+    rng = np.random.default_rng(seed)
+    n, dt = cfg.n, cfg.dt
+    pos = _start(cfg, path, rng)
+    vel = np.zeros((n, 2))
+    alive = np.ones(n, dtype=bool)
+    points = path.waypoints
+    kk = 0
+    steps = int(round(cfg.max_time / dt))
+    rec = _Recorder(steps, n)
+    dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
+    held = 0
+    for k in range(steps):
+        phase_now = Phase.FORM if kk == 0 else Phase.TRANSIT
+        if kk >= len(points):
+            phase_now = Phase.ARRIVED
+        centre = points[min(kk, len(points) - 1)]
+        rec.add(
+            pos,
+            vel,
+            alive,
+            np.full(n, phase_now, dtype=np.int64),
+            np.full(n, path.cumulative[min(kk, len(points) - 1)]),
+            centre,
+        )
+        if cfg.form_only:
+            held = held + 1 if _shape_ok(pos, centre, params.radius, cfg) else 0
+            if held >= dwell_steps:
+                break
+        if kk >= len(points):
+            break
+        step = paper_step(pos, centre, params)
+        vel = limit_acceleration(step.velocity, vel, cfg.vehicle_a_max, dt)
+        new_pos = pos + vel * dt
+        if paper_converged(step, new_pos, params):
+            kk += 1
+        pos = new_pos
+    return rec.trajectory(cfg, name, seed, path, 0)
