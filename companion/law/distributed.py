@@ -27,7 +27,7 @@ import numpy as np
 
 from companion.law import adaptive
 from companion.law.params import DistributedParams
-from companion.law.ring import TWO_PI, ring_rotation, ring_view
+from companion.law.ring import TWO_PI, RingView, ring_rotation, ring_view
 from companion.law.separation import repulsion_force, separation_guard
 from companion.law.speed import FloatArray, force_for_speed, limit_acceleration, saturate
 from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarget
@@ -35,6 +35,34 @@ from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarge
 
 def _finite_rows(a: FloatArray) -> np.ndarray:
     return np.asarray(np.isfinite(a).all(axis=-1))
+
+
+def neighbour_springs(
+    offsets: FloatArray, dist: FloatArray, view: RingView, chord: FloatArray, gain: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Spring forces toward the angular predecessor and successor, zero at ``chord``.
+
+    Returns the attraction part (neighbours farther than the chord), the repulsion part
+    (nearer), each summed over the two, and the two distances (B, 2), NaN where absent.
+    With a single neighbour it is both predecessor and successor and counts once.
+    """
+    B = offsets.shape[0]
+    rows = np.arange(B)
+    attract = np.zeros((B, 2))
+    repel = np.zeros((B, 2))
+    dists = np.full((B, 2), np.nan)
+    for col, (idx, has) in enumerate(((view.pred, view.has_pred), (view.succ, view.has_succ))):
+        d = dist[rows, idx]
+        u = offsets[rows, idx] / np.maximum(d, 1e-9)[:, None]
+        stretch = gain * (d - chord)
+        spring = np.where(has[:, None], u * stretch[:, None], 0.0)
+        attract += np.where((stretch > 0)[:, None], spring, 0.0)
+        repel += np.where((stretch < 0)[:, None], spring, 0.0)
+        dists[:, col] = np.where(has, d, np.nan)
+    same = view.has_pred & view.has_succ & (view.pred == view.succ)
+    attract = np.where(same[:, None], attract / 2.0, attract)
+    repel = np.where(same[:, None], repel / 2.0, repel)
+    return attract, repel, dists
 
 
 def distributed_step(
@@ -76,21 +104,7 @@ def distributed_step(
 
     # Topology: springs to the angular predecessor and successor, zero at the target chord.
     chord = 2.0 * R * np.sin(np.pi / np.maximum(n, 2))
-    attract = np.zeros((B, 2))
-    repel = np.zeros((B, 2))
-    dists = np.full((B, 2), np.nan)
-    for col, (idx, has) in enumerate(((view.pred, view.has_pred), (view.succ, view.has_succ))):
-        d = dist[rows, idx]
-        u = offsets[rows, idx] / np.maximum(d, 1e-9)[:, None]
-        stretch = params.topology_gain * (d - chord)
-        spring = np.where(has[:, None], u * stretch[:, None], 0.0)
-        attract += np.where((stretch > 0)[:, None], spring, 0.0)
-        repel += np.where((stretch < 0)[:, None], spring, 0.0)
-        dists[:, col] = np.where(has, d, np.nan)
-    # With a single neighbour, predecessor and successor are one vehicle: count it once.
-    same = view.has_pred & view.has_succ & (view.pred == view.succ)
-    attract = np.where(same[:, None], attract / 2.0, attract)
-    repel = np.where(same[:, None], repel / 2.0, repel)
+    attract, repel, dists = neighbour_springs(offsets, dist, view, chord, params.topology_gain)
 
     # Self-adaptive weights on the mean and spread of the neighbour distances.
     have = np.isfinite(dists).any(axis=1)

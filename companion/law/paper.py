@@ -14,7 +14,7 @@ Faithful to the printed code, including where it disagrees with the paper's text
 * **Global quantities.** Avr and SD are the mean and population std of all N ring
   distances, so every robot uses the same α and β (the MATLAB loops compute them once).
 * **Guards added** (MATLAB would produce NaN): coincident neighbours give zero topology
-  force, and a zero resultant force gives zero velocity.
+  force, and a zero or non-finite resultant force gives zero velocity.
 
 One call is one iteration of the MATLAB ``while`` loop: positions move by the velocity
 times ``dt`` (``dt = 1`` is the paper's iteration).
@@ -72,7 +72,10 @@ def paper_step(positions: FloatArray, path_point: FloatArray, params: PaperParam
     near = (d < sep) & (d > 0.0)
     f_attr = np.where(far[:, None], diff, 0.0)
     safe_d = np.where(near, d, 1.0)
-    f_repu = np.where(near[:, None], -((M / safe_d**2 - M / sep**2) / safe_d)[:, None] * diff, 0.0)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        # Nearly coincident robots overflow here; saturate() turns that into zero velocity.
+        scale = -(M / safe_d**2 - M / sep**2) / safe_d
+        f_repu = np.where(near[:, None], scale[:, None] * diff, 0.0)
 
     avr = float(np.mean(d))
     sd = float(np.std(d))  # std(Distance_M, 1, 2): population

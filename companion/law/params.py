@@ -42,7 +42,7 @@ class DistributedParams(_Frozen):
     )
     formed_radius_tol: float = Field(0.01, gt=0, description="formed: |r − R| ≤ this × R")
     formed_gap_tol: float = Field(0.02, gt=0, description="formed: |gap − 2π/N| ≤ this × 2π/N")
-    formed_release: float = Field(3.0, ge=1, description="unformed again past this × tolerance")
+    formed_release: float = Field(5.0, ge=1, description="unformed again past this × tolerance")
     range_tolerance: float = Field(1e-6, ge=0, description="neighbours count up to Rc·(1+this)")
 
     @model_validator(mode="after")

@@ -1,11 +1,12 @@
 """Progress along the path, agreed from neighbour messages only.
 
-Each vehicle carries its own phase and arc length ``s`` along the path, and publishes both.
-Per tick it adopts the largest ``s`` it hears from vehicles in the same or a later phase
-(so the swarm moves as one), and advances ``s`` at the transit speed while its
-neighbourhood is formed: itself and both angular neighbours report formed. The first
-formation around the first path point is reached the same way: a vehicle starts transit
-when its neighbourhood is formed, or when it hears that a neighbour already has.
+Each vehicle carries its own phase, arc length ``s`` along the path and centre speed, and
+publishes phase and ``s``. Per tick it adopts the largest ``s`` it hears from vehicles in
+transit (so the swarm moves as one), and moves ``s`` on at a speed that ramps toward the
+transit speed, at a bounded acceleration, while its neighbourhood is formed (itself and
+both angular neighbours report formed) and back toward zero while it is not, so the
+centre never jumps. A vehicle starts transit when its neighbourhood is formed around the
+first path point, or when it hears that a neighbour already has.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class ProgressInputs:
 
     phase: IntArray
     s: FloatArray
+    speed: FloatArray  # the centre's speed along the path, m/s
     formed: BoolArray
     nbr_phase: IntArray
     nbr_s: FloatArray
@@ -45,10 +47,10 @@ class ProgressInputs:
 
 
 def advance_progress(
-    inp: ProgressInputs, transit_speed: float, dt: float, path_length: float
-) -> tuple[IntArray, FloatArray, BoolArray]:
-    """Next (phase, s, advancing) per ego; ``advancing`` is whether the centre moves."""
-    B, K = inp.nbr_valid.shape
+    inp: ProgressInputs, transit_speed: float, transit_accel: float, dt: float, path_length: float
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Next (phase, s, centre speed) per ego."""
+    B = inp.nbr_valid.shape[0]
     rows = np.arange(B)
 
     def nbr_formed(idx: IntArray) -> BoolArray:
@@ -57,15 +59,19 @@ def advance_progress(
 
     have_nbr = (inp.pred >= 0) | (inp.succ >= 0)
     hood_formed = inp.formed & have_nbr & nbr_formed(inp.pred) & nbr_formed(inp.succ)
-    heard_transit = (inp.nbr_valid & (inp.nbr_phase >= Phase.TRANSIT)).any(axis=1)
+    in_transit = inp.nbr_valid & (inp.nbr_phase >= Phase.TRANSIT)
     phase = inp.phase.copy()
-    phase = np.where((phase == Phase.FORM) & (hood_formed | heard_transit), Phase.TRANSIT, phase)
-
+    phase = np.where(
+        (phase == Phase.FORM) & (hood_formed | in_transit.any(axis=1)), Phase.TRANSIT, phase
+    )
     moving = phase >= Phase.TRANSIT
-    heard_s = np.where(inp.nbr_valid & (inp.nbr_phase >= Phase.TRANSIT), inp.nbr_s, -np.inf)
-    s = np.where(moving, np.maximum(inp.s, heard_s.max(axis=1, initial=-np.inf)), inp.s)
-    advancing = moving & hood_formed & (s < path_length)
-    s = np.minimum(np.where(advancing, s + transit_speed * dt, s), path_length)
-    phase = np.where(moving & (s >= path_length), Phase.ARRIVED, phase)
-    advancing &= phase != Phase.ARRIVED
-    return phase.astype(np.int64), s, advancing
+    heard_s = np.where(in_transit, inp.nbr_s, -np.inf).max(axis=1, initial=-np.inf)
+    s = np.where(moving, np.maximum(inp.s, heard_s), inp.s)
+    want = np.where(moving & hood_formed & (s < path_length), transit_speed, 0.0)
+    step = np.clip(want - inp.speed, -transit_accel * dt, transit_accel * dt)
+    speed = np.where(moving, np.maximum(inp.speed + step, 0.0), 0.0)
+    s = np.minimum(s + speed * dt, path_length)
+    arrived = moving & (s >= path_length)
+    phase = np.where(arrived, Phase.ARRIVED, phase)
+    speed = np.where(arrived, 0.0, speed)
+    return phase.astype(np.int64), s, speed

@@ -60,3 +60,4 @@ class MissionSpec(_Spec):
 
     path: PathSpec = Field(default_factory=LinePathSpec)
     transit_speed: float = Field(2.0, gt=0, description="speed of the circle's centre, m/s")
+    transit_accel: float = Field(0.5, gt=0, description="its acceleration limit, m/s²")

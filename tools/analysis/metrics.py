@@ -110,15 +110,21 @@ def first_held(ok: BoolArray, dwell_steps: int) -> int | None:
     return None
 
 
-def percentile_summary(values: list[float]) -> dict[str, float | None]:
-    """Median, p95 and worst (max) of finite values; NaN entries count as failures."""
+def percentile_summary(
+    values: list[float], higher_is_better: bool = False
+) -> dict[str, float | None]:
+    """Median, p95 and worst of the finite values, and the fraction that is finite.
+
+    For a metric where higher is better (a separation, a connectivity) "p95" is the value
+    95 % of runs reach (the 5th percentile) and "worst" the smallest.
+    """
     arr = np.asarray(values, dtype=float)
     finite = arr[np.isfinite(arr)]
     if finite.size == 0:
         return {"median": None, "p95": None, "worst": None, "finite_fraction": 0.0}
     return {
         "median": float(np.median(finite)),
-        "p95": float(np.percentile(finite, 95)),
-        "worst": float(finite.max()),
+        "p95": float(np.percentile(finite, 5 if higher_is_better else 95)),
+        "worst": float(finite.min() if higher_is_better else finite.max()),
         "finite_fraction": float(finite.size / arr.size),
     }

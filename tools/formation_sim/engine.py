@@ -119,7 +119,7 @@ class _Recorder:
             safety_distance=cfg.distributed.safety_distance,
             comm_range=law.comm_range,
             path=path,
-            time=np.arange(k) * cfg.dt,
+            time=np.arange(k, dtype=np.float64) * cfg.dt,
             pos=self.pos[:k],
             vel=self.vel[:k],
             alive=self.alive[:k],
@@ -155,7 +155,7 @@ def _run_distributed(
     state = LawState.initial(n)
     phase = np.zeros(n, dtype=np.int64)
     s = np.zeros(n)
-    advancing = np.zeros(n, dtype=bool)
+    centre_speed = np.zeros(n)
     alive = np.ones(n, dtype=bool)
     removal_at = np.full(n, np.inf)
     for r in cfg.removals:
@@ -167,7 +167,7 @@ def _run_distributed(
     next_update = rng.uniform(0.0, period, n) if comms.update_rate else np.zeros(n)
     net = Network(n, dt, comms.delay, comms.delay_jitter, comms.loss, comms.stale_after, rng)
 
-    steps = int(round(cfg.max_time / dt))
+    steps = round(cfg.max_time / dt)
     rec = _Recorder(steps, n)
     dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
     held = 0
@@ -177,7 +177,7 @@ def _run_distributed(
         t = k * dt
         alive &= removal_at > t + 1e-9
         live_s = s[alive] if alive.any() else s
-        ref_centre = path.point(np.median(live_s))
+        ref_centre = path.point(np.asarray(np.median(live_s)))
         rec.add(pos, vel, alive, phase, s, ref_centre)
         if cfg.form_only and alive.sum() >= 2:
             held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
@@ -202,7 +202,7 @@ def _run_distributed(
                     + heard.vel[idx] * np.where(np.isfinite(age[idx]), age[idx], 0.0)[..., None]
                 )
             valid = fresh[idx]
-            centre_vel = path.tangent(s[idx]) * (mission.transit_speed * advancing[idx])[:, None]
+            centre_vel = path.tangent(s[idx]) * centre_speed[idx, None]
             out = distributed_step(
                 Egos(pos[idx], vel[idx], ids[idx]),
                 Neighbours(h_pos, heard.vel[idx], nbr_ids[idx], valid),
@@ -218,10 +218,11 @@ def _run_distributed(
                 beta=_put(state.beta, idx, out.state.beta),
                 formed=_put(state.formed, idx, out.state.formed),
             )
-            new_phase, new_s, adv = advance_progress(
+            new_phase, new_s, new_speed = advance_progress(
                 ProgressInputs(
                     phase=phase[idx],
                     s=s[idx],
+                    speed=centre_speed[idx],
                     formed=out.state.formed,
                     nbr_phase=heard.phase[idx],
                     nbr_s=heard.s[idx],
@@ -231,10 +232,11 @@ def _run_distributed(
                     succ=out.succ_id,
                 ),
                 mission.transit_speed,
+                mission.transit_accel,
                 control_dt,
                 path.length,
             )
-            phase[idx], s[idx], advancing[idx] = new_phase, new_s, adv
+            phase[idx], s[idx], centre_speed[idx] = new_phase, new_s, new_speed
             jitter = rng.uniform(-comms.update_jitter, comms.update_jitter, idx.size)
             next_update[idx] += period * (1.0 + jitter)
             if done_at is None and (phase[alive] == Phase.ARRIVED).all():
@@ -261,11 +263,11 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
     alive = np.ones(n, dtype=bool)
     points = path.waypoints
     kk = 0
-    steps = int(round(cfg.max_time / dt))
+    steps = round(cfg.max_time / dt)
     rec = _Recorder(steps, n)
     dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
     held = 0
-    for k in range(steps):
+    for _ in range(steps):
         phase_now = Phase.FORM if kk == 0 else Phase.TRANSIT
         if kk >= len(points):
             phase_now = Phase.ARRIVED

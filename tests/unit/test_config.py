@@ -1,0 +1,59 @@
+"""Config errors name the file, the key and what was expected."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from swarm_common.config import ConfigError, load_model
+from tools.formation_sim.config import FormationSimConfig
+
+
+def _load(tmp_path: Path, text: str) -> FormationSimConfig:
+    f = tmp_path / "exp.yaml"
+    f.write_text(text)
+    return load_model(f, FormationSimConfig)
+
+
+def test_valid_file_loads(tmp_path: Path) -> None:
+    cfg = _load(tmp_path, "n: 7\ndistributed: {radius: 20}\n")
+    assert cfg.n == 7 and cfg.distributed.radius == 20
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "need"),
+    [
+        ("n: 1\n", "n", "greater than or equal to 2"),
+        ("distributed: {radius: -3}\n", "distributed.radius", "greater than 0"),
+        ("distributed: {radius: .nan}\n", "distributed.radius", "greater than 0"),
+        ("distributed: {raduis: 3}\n", "distributed.raduis", "unknown key"),
+        ("comms: {loss: 1.5}\n", "comms.loss", "less than 1"),
+        ("missions: {a: {path: {kind: spiral}}}\n", "missions.a.path", "'line', 'sine'"),
+        ("mode: fast\n", "mode", "'paper' or 'distributed'"),
+    ],
+)
+def test_errors_name_file_key_and_expectation(
+    tmp_path: Path, text: str, key: str, need: str
+) -> None:
+    with pytest.raises(ConfigError) as err:
+        _load(tmp_path, text)
+    message = str(err.value)
+    assert str(tmp_path / "exp.yaml") in message
+    assert f": {key}: " in message
+    assert need in message
+
+
+def test_yaml_syntax_error_gives_the_line(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"exp.yaml: line 3, column 1: valid YAML"):
+        _load(tmp_path, "n: 3\nmissions: [a\n")
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="a readable file"):
+        load_model(tmp_path / "nope.yaml", FormationSimConfig)
+
+
+def test_cross_field_check(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="guidance_rate"):
+        _load(tmp_path, "dt: 2.0\n")

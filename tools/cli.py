@@ -1,0 +1,63 @@
+"""The ``swarm`` command: one entry point, one subcommand per job."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from swarm_common.config import ConfigError
+
+
+def _formation(args: argparse.Namespace) -> int:
+    from swarm_common.config import load_model
+    from tools.formation_sim.config import FormationSimConfig
+    from tools.formation_sim.runner import run_experiment
+
+    cfg = load_model(args.config, FormationSimConfig)
+    overrides: dict[str, object] = {}
+    if args.mode:
+        overrides["mode"] = args.mode
+    if args.seeds:
+        overrides["seeds"] = args.seeds
+    if args.n:
+        overrides["n"] = args.n
+    if overrides:
+        cfg = FormationSimConfig.model_validate({**cfg.model_dump(), **overrides})
+    out = Path(args.out)
+    result = run_experiment(cfg, out, plot=not args.no_plots)
+    formed = [m["aggregate"]["formed_fraction"] for m in result["missions"].values()]
+    print(f"wrote {out / 'metrics.json'}; formed fraction per mission: {formed}")
+    return 0 if all(f == 1.0 for f in formed) else 1
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
+    sub = p.add_subparsers(dest="command", required=True)
+    f = sub.add_parser("formation", help="offline swarm simulator of the control law")
+    f.add_argument("--config", required=True, help="YAML experiment file")
+    f.add_argument("--mode", choices=["paper", "distributed"], help="override the law mode")
+    f.add_argument("--seeds", type=int, help="number of seeded starts")
+    f.add_argument("--n", type=int, help="number of vehicles")
+    f.add_argument("--out", required=True, help="output folder (metrics.json, PNG plots)")
+    f.add_argument("--no-plots", action="store_true", help="metrics only")
+    f.set_defaults(func=_formation)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``swarm``; a config error prints its file, key and expectation, exit status 2."""
+    args = _parser().parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except ConfigError as err:
+        print(f"swarm {args.command}: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""Metrics of one recorded run, and their aggregate over seeds.
+
+Every key carries its unit: ``_s`` seconds, ``_m`` metres, ``_rel`` a fraction of R,
+``_ratio`` dimensionless, ``_steps`` a count of simulation steps.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from companion.mission.progress import Phase
+from tools.analysis.metrics import (
+    algebraic_connectivity,
+    first_held,
+    ideal_chord,
+    order_parameter,
+    percentile_summary,
+    snapshot,
+)
+from tools.formation_sim.config import Thresholds
+from tools.formation_sim.engine import Trajectory
+
+
+def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float) -> dict[str, Any]:
+    """All metrics of one run (see the module docstring for units)."""
+    T = len(tr.time)
+    R = tr.radius
+    gap_cv = np.full(T, np.nan)
+    radius_rel = np.full(T, np.nan)
+    min_sep = np.full(T, np.nan)
+    path_err = np.full(T, np.nan)
+    chord = np.full(T, np.nan)
+    for k in range(T):
+        alive = tr.alive[k]
+        if alive.sum() < 2:
+            continue
+        snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], R)
+        gap_cv[k], radius_rel[k], min_sep[k] = (
+            snap.gap_cv,
+            snap.radius_rms_rel,
+            snap.min_separation_m,
+        )
+        path_err[k] = float(tr.path.distance_to(tr.pos[k][alive].mean(axis=0)))
+        chord[k] = ideal_chord(R, int(alive.sum()))
+
+    dwell = max(1, round(th.dwell / tr.dt))
+    ok = (gap_cv <= th.formed_gap_cv) & (radius_rel <= th.formed_radius_rms)
+    formed_idx = first_held(ok, dwell)
+    out: dict[str, Any] = {
+        "formed": formed_idx is not None,
+        "tstar_s": tstar_s,
+        "time_to_form_s": formed_idx * tr.dt if formed_idx is not None else math.nan,
+        "steps_simulated": T,
+        "min_separation_m": float(np.nanmin(min_sep)),
+        "safety_violation_steps": int(np.nansum(min_sep < tr.safety_distance - 1e-9)),
+        "guard_vehicle_ticks": tr.guard_steps,
+    }
+    out["form_ratio"] = out["time_to_form_s"] / tstar_s if tstar_s > 0 else math.nan
+
+    alive_phase = np.where(tr.alive, tr.phase, Phase.ARRIVED)
+    in_transit = (tr.phase == Phase.TRANSIT).any(axis=1)
+    arrived = (alive_phase == Phase.ARRIVED).all(axis=1)
+    arrival = int(np.argmax(arrived)) if arrived.any() else None
+    out["arrived"] = arrival is not None
+    out["arrival_time_s"] = arrival * tr.dt if arrival is not None else math.nan
+    if formed_idx is not None:
+        after = slice(formed_idx, None)
+        out["min_separation_formed_ratio"] = float(np.nanmin(min_sep[after] / chord[after]))
+        out["lambda2_formed"] = algebraic_connectivity(
+            tr.pos[formed_idx][tr.alive[formed_idx]], tr.comm_range
+        )
+    else:
+        out["min_separation_formed_ratio"] = math.nan
+        out["lambda2_formed"] = math.nan
+    sample = range(0, T, max(1, round(1.0 / tr.dt)))
+    out["lambda2_min"] = min(
+        algebraic_connectivity(tr.pos[k][tr.alive[k]], tr.comm_range) for k in sample
+    )
+
+    transit = in_transit & ~arrived
+    if formed_idx is not None:
+        transit &= np.arange(T) >= formed_idx
+    if transit.any():
+        out["transit_gap_cv_max"] = float(np.nanmax(gap_cv[transit]))
+        out["transit_gap_cv_p95"] = float(np.nanpercentile(gap_cv[transit], 95))
+        out["transit_radius_rms_max_rel"] = float(np.nanmax(radius_rel[transit]))
+        out["transit_centroid_path_error_max_m"] = float(np.nanmax(path_err[transit]))
+        out["transit_centroid_path_error_rms_m"] = float(
+            np.sqrt(np.nanmean(path_err[transit] ** 2))
+        )
+        out["transit_order_mean"] = float(
+            np.mean([order_parameter(tr.vel[k][tr.alive[k]]) for k in np.flatnonzero(transit)])
+        )
+    else:
+        for key in (
+            "transit_gap_cv_max",
+            "transit_gap_cv_p95",
+            "transit_radius_rms_max_rel",
+            "transit_centroid_path_error_max_m",
+            "transit_centroid_path_error_rms_m",
+            "transit_order_mean",
+        ):
+            out[key] = math.nan
+    out["transit_centroid_path_error_max_rel"] = out["transit_centroid_path_error_max_m"] / R
+    out["transit_ok"] = bool(
+        transit.any()
+        and out["transit_gap_cv_max"] <= th.transit_gap_cv
+        and out["transit_centroid_path_error_max_rel"] <= th.transit_centroid
+    )
+    out["final_gap_cv"] = float(gap_cv[-1])
+    out["final_radius_rms_rel"] = float(radius_rel[-1])
+    waypoint = waypoint_times(tr)
+    out["waypoint_times_s"] = waypoint
+    steps = np.diff([0.0, *[w for w in waypoint if math.isfinite(w)]])
+    out["time_per_waypoint_median_s"] = float(np.median(steps[1:])) if steps.size > 1 else math.nan
+    out["time_per_waypoint_max_s"] = float(np.max(steps[1:])) if steps.size > 1 else math.nan
+    out["meets_targets"] = bool(
+        out["formed"]
+        and out["form_ratio"] <= 3.0
+        and out["safety_violation_steps"] == 0
+        and out["min_separation_formed_ratio"] >= th.formed_min_separation
+    )
+    return out
+
+
+def waypoint_times(tr: Trajectory) -> list[float]:
+    """Seconds at which the swarm (median progress of live vehicles) reached each waypoint."""
+    s = np.where(tr.alive, tr.s, np.nan)
+    any_alive = np.asarray(tr.alive.any(axis=1))
+    progress = np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1)
+    times = []
+    for length in tr.path.cumulative:
+        hit = np.flatnonzero(progress >= length - 1e-6)
+        times.append(float(hit[0] * tr.dt) if hit.size else math.nan)
+    return times
+
+
+_SKIP = {"waypoint_times_s"}
+_HIGHER_IS_BETTER = {
+    "min_separation_m",
+    "min_separation_formed_ratio",
+    "lambda2_min",
+    "lambda2_formed",
+    "transit_order_mean",
+}
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Median, p95 and worst of every numeric metric; the fraction true of every flag."""
+    out: dict[str, Any] = {"runs": len(runs)}
+    for key in runs[0]:
+        if key in _SKIP:
+            continue
+        values = [r[key] for r in runs]
+        if all(isinstance(v, bool) for v in values):
+            out[f"{key}_fraction"] = float(np.mean(values))
+        else:
+            out[key] = percentile_summary([float(v) for v in values], key in _HIGHER_IS_BETTER)
+    return out
