@@ -6,63 +6,350 @@ Per ego, one tick:
 2. Ring order by bearing around the circle centre (:mod:`companion.law.ring`); target
    spacing from the number of live vehicles N: angle 2π/N, chord 2R·sin(π/N).
 3. Guidance F_G toward the ego's own slot on the evenly spaced ring, the slot being where
-   every heard vehicle's bearing and rank put it (the order-preserving assignment), plus a
-   feed-forward of the centre's motion along the path.
+   the heard vehicles' bearings and ranks put it (an order-preserving assignment), plus a
+   feed-forward F_ff of the centre's motion along the path (the inverse speed law at the
+   centre's speed, so a vehicle on its slot flies exactly with the centre).
 4. Topology F_T: a spring to the angular predecessor and successor with its zero at the
    target chord (one action function, so the equilibrium is the intended spacing), its
    attraction and repulsion sides weighted by α_A/α_R.
 5. Self-adaptive weights: α on the mean neighbour distance, β on their spread, each a
-   Schmitt trigger (:mod:`companion.law.adaptive`) so they cannot chatter.
+   Schmitt trigger (:mod:`companion.law.adaptive`) so it cannot chatter.
 6. F = F_ff + β_G·F_G + β_T·F_T + F_S (barrier repulsion inside the influence distance),
-   speed ``atan(|F|)·2/π·Vmax``, acceleration limited, then the separation guard.
+   speed ``atan(|F|)·2/π·Vmax``, acceleration limited, then the separation guard
+   (:mod:`companion.law.separation`).
 7. Formed test from local information: the radius error of every vehicle in the ego's
    one-hop view and every angular gap between them, with hysteresis.
 
-Pure: no I/O, no clock. Vectorised over a batch of egos (see :mod:`companion.law.types`).
+Pure: no I/O, no clock. The per-ego tick is compiled (:mod:`companion.law.jit`); the
+daemon calls it for one vehicle, the offline simulator for the whole swarm.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numpy.typing import NDArray
 
 from companion.law import adaptive
+from companion.law.jit import kernel
 from companion.law.params import DistributedParams
-from companion.law.ring import TWO_PI, RingView, ring_rotation, ring_view
+from companion.law.ring import TWO_PI, counter_clockwise_order, ring_rotation, signed_ranks
 from companion.law.separation import repulsion_force, separation_guard
-from companion.law.speed import FloatArray, force_for_speed, limit_acceleration, saturate
+from companion.law.speed import force_for_speed, limit_acceleration, saturate
 from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarget
 
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
-def _finite_rows(a: FloatArray) -> np.ndarray:
-    return np.asarray(np.isfinite(a).all(axis=-1))
 
+@kernel
+def spring_force(dx: float, dy: float, chord: float, gain: float) -> tuple[float, float, float]:
+    """Spring toward a neighbour at offset (dx, dy): ``gain·(D − chord)`` along the offset.
 
-def neighbour_springs(
-    offsets: FloatArray, dist: FloatArray, view: RingView, chord: FloatArray, gain: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Spring forces toward the angular predecessor and successor, zero at ``chord``.
-
-    Returns the attraction part (neighbours farther than the chord), the repulsion part
-    (nearer), each summed over the two, and the two distances (B, 2), NaN where absent.
-    With a single neighbour it is both predecessor and successor and counts once.
+    Positive stretch (farther than the chord) attracts, negative repels. Returns
+    (fx, fy, stretch).
     """
-    B = offsets.shape[0]
-    rows = np.arange(B)
-    attract = np.zeros((B, 2))
-    repel = np.zeros((B, 2))
-    dists = np.full((B, 2), np.nan)
-    for col, (idx, has) in enumerate(((view.pred, view.has_pred), (view.succ, view.has_succ))):
-        d = dist[rows, idx]
-        u = offsets[rows, idx] / np.maximum(d, 1e-9)[:, None]
-        stretch = gain * (d - chord)
-        spring = np.where(has[:, None], u * stretch[:, None], 0.0)
-        attract += np.where((stretch > 0)[:, None], spring, 0.0)
-        repel += np.where((stretch < 0)[:, None], spring, 0.0)
-        dists[:, col] = np.where(has, d, np.nan)
-    same = view.has_pred & view.has_succ & (view.pred == view.succ)
-    attract = np.where(same[:, None], attract / 2.0, attract)
-    repel = np.where(same[:, None], repel / 2.0, repel)
-    return attract, repel, dists
+    d = math.hypot(dx, dy)
+    stretch = gain * (d - chord)
+    if d <= 1e-9:
+        return 0.0, 0.0, stretch
+    return dx / d * stretch, dy / d * stretch, stretch
+
+
+@kernel
+def _finite2(a: float, b: float) -> bool:
+    return math.isfinite(a) and math.isfinite(b)
+
+
+@kernel
+def _ego_tick(
+    b: int,
+    ego_pos: FloatArray,
+    ego_vel: FloatArray,
+    ego_id: IntArray,
+    nbr_pos: FloatArray,
+    nbr_vel: FloatArray,
+    nbr_id: IntArray,
+    nbr_valid: NDArray[np.bool_],
+    centre: FloatArray,
+    centre_vel: FloatArray,
+    n_live: IntArray,
+    alpha_in: NDArray[np.int8],
+    beta_in: NDArray[np.int8],
+    formed_in: NDArray[np.bool_],
+    p: FloatArray,
+    dt: float,
+    vel_out: FloatArray,
+    alpha_out: NDArray[np.int8],
+    beta_out: NDArray[np.int8],
+    formed_out: NDArray[np.bool_],
+    slot_out: FloatArray,
+    radial_out: FloatArray,
+    gap_out: FloatArray,
+    used_out: IntArray,
+    pred_out: IntArray,
+    succ_out: IntArray,
+    guard_out: NDArray[np.bool_],
+) -> None:
+    (
+        R,
+        Rc,
+        v_max,
+        a_max,
+        d_safe,
+        k_g,
+        k_t,
+        rep_gain,
+        rep_infl,
+        th_frac,
+        release,
+        tol_r,
+        tol_g,
+        formed_release,
+        range_tol,
+    ) = (
+        p[0],
+        p[1],
+        p[2],
+        p[3],
+        p[4],
+        p[5],
+        p[6],
+        p[7],
+        p[8],
+        p[9],
+        p[10],
+        p[11],
+        p[12],
+        p[13],
+        p[14],
+    )
+    ex, ey = ego_pos[b, 0], ego_pos[b, 1]
+    cx, cy = centre[b, 0], centre[b, 1]
+    alpha_out[b], beta_out[b] = alpha_in[b], beta_in[b]
+    vel_out[b, 0] = vel_out[b, 1] = 0.0
+    slot_out[b, 0], slot_out[b, 1] = cx, cy
+    radial_out[b] = gap_out[b] = math.nan
+    used_out[b], pred_out[b], succ_out[b] = 0, -1, -1
+    guard_out[b], formed_out[b] = False, False
+    if not (_finite2(ex, ey) and _finite2(cx, cy)):
+        return  # no trustworthy own state: command nothing
+    evx, evy = ego_vel[b, 0], ego_vel[b, 1]
+    if not _finite2(evx, evy):
+        evx = evy = 0.0
+    cvx, cvy = centre_vel[b, 0], centre_vel[b, 1]
+    if not _finite2(cvx, cvy):
+        cvx = cvy = 0.0
+
+    # 1. Usable neighbours.
+    K = nbr_pos.shape[1]
+    idx = np.empty(K, dtype=np.int64)
+    m = 0
+    for k in range(K):
+        if not nbr_valid[b, k]:
+            continue
+        nx, ny = nbr_pos[b, k, 0], nbr_pos[b, k, 1]
+        if not (_finite2(nx, ny) and _finite2(nbr_vel[b, k, 0], nbr_vel[b, k, 1])):
+            continue
+        if math.hypot(nx - ex, ny - ey) <= Rc * (1.0 + range_tol):
+            idx[m] = k
+            m += 1
+    idx = idx[:m]
+    offsets = np.empty((m, 2))
+    bearings = np.empty(m)
+    radii = np.empty(m)
+    ids = np.empty(m, dtype=np.int64)
+    for j in range(m):
+        k = idx[j]
+        offsets[j, 0] = nbr_pos[b, k, 0] - ex
+        offsets[j, 1] = nbr_pos[b, k, 1] - ey
+        rx, ry = nbr_pos[b, k, 0] - cx, nbr_pos[b, k, 1] - cy
+        bearings[j] = math.atan2(ry, rx)
+        radii[j] = math.hypot(rx, ry)
+        ids[j] = nbr_id[b, k]
+
+    # 2. Ring order and target spacing.
+    ego_bearing = math.atan2(ey - cy, ex - cx)
+    ego_radius = math.hypot(ex - cx, ey - cy)
+    order, ccw = counter_clockwise_order(ego_bearing, ego_id[b], bearings, ids)
+    n = max(n_live[b], m + 1)
+    rank, gaps, largest, partial = signed_ranks(order, ccw, n)
+    chord = 2.0 * R * math.sin(math.pi / max(n, 2))
+
+    # 3. Guidance to the slot, and feed-forward of the centre's motion.
+    slot_bearing = ring_rotation(ego_bearing, ego_radius, bearings, radii, rank, n, R)
+    sx = cx + R * math.cos(slot_bearing)
+    sy = cy + R * math.sin(slot_bearing)
+    fgx, fgy = k_g * (sx - ex), k_g * (sy - ey)
+    c_speed = math.hypot(cvx, cvy)
+    ffx = ffy = 0.0
+    if c_speed > 1e-12:
+        f_ff = force_for_speed(c_speed, v_max)
+        ffx, ffy = cvx / c_speed * f_ff, cvy / c_speed * f_ff
+
+    # 4. Springs to the angular predecessor and successor.
+    has_succ = m > 0 and not (partial and largest == 0)
+    has_pred = m > 0 and not (partial and largest == m)
+    succ = order[0] if m > 0 else -1
+    pred = order[m - 1] if m > 0 else -1
+    ax = ay = rx_ = ry_ = 0.0
+    d_sum = d_sq = 0.0
+    d_count = 0
+    for which in range(2):
+        j = pred if which == 0 else succ
+        if (which == 0 and not has_pred) or (which == 1 and not has_succ):
+            continue
+        share = 0.5 if (has_pred and has_succ and pred == succ) else 1.0
+        fx, fy, stretch = spring_force(offsets[j, 0], offsets[j, 1], chord, k_t)
+        if stretch > 0.0:
+            ax += share * fx
+            ay += share * fy
+        else:
+            rx_ += share * fx
+            ry_ += share * fy
+        d = math.hypot(offsets[j, 0], offsets[j, 1])
+        d_sum += d
+        d_sq += d * d
+        d_count += 1
+
+    # 5. Self-adaptive weights.
+    excess = math.nan
+    spread = math.nan
+    if d_count > 0:
+        mean = d_sum / d_count
+        excess = mean - chord
+        spread = math.sqrt(max(d_sq / d_count - mean * mean, 0.0))
+    th = th_frac * chord
+    alpha = adaptive.alpha_next(alpha_in[b], excess, th, th, release)
+    beta = adaptive.beta_next(beta_in[b], spread, excess, th, th, release)
+    w_a, w_r = adaptive.alpha_weights(alpha)
+    w_g, w_t = adaptive.beta_weights(beta)
+    ftx = w_a * ax + w_r * rx_
+    fty = w_a * ay + w_r * ry_
+
+    # 6. Resultant, speed law, acceleration limit, separation guard.
+    fsx, fsy = repulsion_force(offsets, idx, d_safe, d_safe * rep_infl, rep_gain)
+    vx, vy = saturate(ffx + w_g * fgx + w_t * ftx + fsx, ffy + w_g * fgy + w_t * fty + fsy, v_max)
+    vx, vy = limit_acceleration(vx, vy, evx, evy, a_max, dt)
+    vx, vy, guarded = separation_guard(vx, vy, offsets, d_safe, a_max, dt, v_max)
+
+    # 7. Formed test over the one-hop view, with hysteresis.
+    radial = abs(ego_radius - R)
+    view_radial = radial
+    for j in range(m):
+        view_radial = max(view_radial, abs(radii[j] - R))
+    gap_err = math.nan
+    if m > 0:
+        g = TWO_PI / n
+        worst = 0.0
+        for q in range(m + 1):
+            if not (partial and q == largest):
+                worst = max(worst, abs(gaps[q] - g))
+        gap_err = worst / g
+    scale = formed_release if formed_in[b] else 1.0
+    formed = (
+        math.isfinite(gap_err) and view_radial <= tol_r * R * scale and gap_err <= tol_g * scale
+    )
+
+    vel_out[b, 0], vel_out[b, 1] = vx, vy
+    alpha_out[b], beta_out[b] = alpha, beta
+    formed_out[b] = formed
+    slot_out[b, 0], slot_out[b, 1] = sx, sy
+    radial_out[b] = radial
+    gap_out[b] = gap_err
+    used_out[b] = m
+    pred_out[b] = nbr_id[b, idx[pred]] if has_pred else -1
+    succ_out[b] = nbr_id[b, idx[succ]] if has_succ else -1
+    guard_out[b] = guarded
+
+
+@kernel
+def _batch_tick(
+    ego_pos: FloatArray,
+    ego_vel: FloatArray,
+    ego_id: IntArray,
+    nbr_pos: FloatArray,
+    nbr_vel: FloatArray,
+    nbr_id: IntArray,
+    nbr_valid: NDArray[np.bool_],
+    centre: FloatArray,
+    centre_vel: FloatArray,
+    n_live: IntArray,
+    alpha_in: NDArray[np.int8],
+    beta_in: NDArray[np.int8],
+    formed_in: NDArray[np.bool_],
+    p: FloatArray,
+    dt: float,
+    vel_out: FloatArray,
+    alpha_out: NDArray[np.int8],
+    beta_out: NDArray[np.int8],
+    formed_out: NDArray[np.bool_],
+    slot_out: FloatArray,
+    radial_out: FloatArray,
+    gap_out: FloatArray,
+    used_out: IntArray,
+    pred_out: IntArray,
+    succ_out: IntArray,
+    guard_out: NDArray[np.bool_],
+) -> None:
+    for b in range(ego_pos.shape[0]):
+        _ego_tick(
+            b,
+            ego_pos,
+            ego_vel,
+            ego_id,
+            nbr_pos,
+            nbr_vel,
+            nbr_id,
+            nbr_valid,
+            centre,
+            centre_vel,
+            n_live,
+            alpha_in,
+            beta_in,
+            formed_in,
+            p,
+            dt,
+            vel_out,
+            alpha_out,
+            beta_out,
+            formed_out,
+            slot_out,
+            radial_out,
+            gap_out,
+            used_out,
+            pred_out,
+            succ_out,
+            guard_out,
+        )
+
+
+def _param_vector(params: DistributedParams) -> FloatArray:
+    return np.array([
+        params.radius, params.comm_range, params.v_max,
+        math.inf if params.a_max is None else params.a_max,
+        params.safety_distance, params.guidance_gain, params.topology_gain,
+        params.repulsion_gain, params.repulsion_influence, params.threshold_fraction,
+        params.hysteresis_release, params.formed_radius_tol, params.formed_gap_tol,
+        params.formed_release, params.range_tolerance,
+    ])  # fmt: skip
+
+
+_PARAM_CACHE: dict[int, tuple[DistributedParams, FloatArray]] = {}
+
+
+def _params(params: DistributedParams) -> FloatArray:
+    hit = _PARAM_CACHE.get(id(params))
+    if hit is None or hit[0] is not params:
+        hit = (params, _param_vector(params))
+        _PARAM_CACHE.clear()
+        _PARAM_CACHE[id(params)] = hit
+    return hit[1]
+
+
+def _f64(a: np.ndarray) -> FloatArray:
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def distributed_step(
@@ -75,90 +362,37 @@ def distributed_step(
 ) -> LawOutput:
     """One control tick for every ego in the batch; see the module docstring."""
     B = egos.pos.shape[0]
-    rows = np.arange(B)
-    ego_ok = _finite_rows(egos.pos) & _finite_rows(egos.vel) & _finite_rows(target.centre)
-    ego_pos = np.where(ego_ok[:, None], egos.pos, 0.0)
-    ego_vel = np.where(ego_ok[:, None] & _finite_rows(egos.vel)[:, None], egos.vel, 0.0)
-    centre = np.where(ego_ok[:, None], target.centre, 0.0)
-    centre_vel = np.where(_finite_rows(target.centre_vel)[:, None], target.centre_vel, 0.0)
-
-    nbr_ok = _finite_rows(nbrs.pos) & _finite_rows(nbrs.vel)
-    nbr_pos = np.where(nbr_ok[..., None], nbrs.pos, 0.0)
-    offsets = nbr_pos - ego_pos[:, None, :]
-    dist = np.hypot(offsets[..., 0], offsets[..., 1])
-    valid = nbrs.valid & nbr_ok & (dist <= params.comm_range * (1.0 + params.range_tolerance))
-
-    view = ring_view(
-        ego_pos - centre, egos.ids, nbr_pos - centre[:, None, :], nbrs.ids, valid, target.n_live
-    )
-    n = np.maximum(target.n_live, view.n_view)
-    R = params.radius
-
-    # Guidance: straight to the ego's slot on the evenly spaced ring, plus feed-forward.
-    slot_bearing = ring_rotation(view, valid, n, R)
-    slot = centre + R * np.stack([np.cos(slot_bearing), np.sin(slot_bearing)], axis=1)
-    force_g = params.guidance_gain * (slot - ego_pos)
-    c_speed = np.hypot(centre_vel[:, 0], centre_vel[:, 1])
-    ff_dir = centre_vel / np.maximum(c_speed, 1e-12)[:, None]
-    force_ff = ff_dir * force_for_speed(c_speed, params.v_max)[:, None]
-
-    # Topology: springs to the angular predecessor and successor, zero at the target chord.
-    chord = 2.0 * R * np.sin(np.pi / np.maximum(n, 2))
-    attract, repel, dists = neighbour_springs(offsets, dist, view, chord, params.topology_gain)
-
-    # Self-adaptive weights on the mean and spread of the neighbour distances.
-    have = np.isfinite(dists).any(axis=1)
-    safe_dists = np.where(have[:, None], dists, 0.0)
-    mean_excess = np.where(have, np.nanmean(safe_dists, axis=1) - chord, np.nan)
-    spread = np.where(have, np.nanstd(safe_dists, axis=1), np.nan)
-    th = params.threshold_fraction * chord
-    release = params.hysteresis_release
-    alpha = adaptive.alpha_mode(state.alpha, mean_excess, th, th, release)
-    beta = adaptive.beta_mode(state.beta, spread, mean_excess, th, th, release)
-    a_attr, a_rep = adaptive.weights(alpha, adaptive.ALPHA_WEIGHTS)
-    b_g, b_t = adaptive.weights(beta, adaptive.BETA_WEIGHTS)
-    force_t = a_attr[:, None] * attract + a_rep[:, None] * repel
-
-    force_s = repulsion_force(
-        offsets,
-        valid,
-        params.safety_distance,
-        params.safety_distance * params.repulsion_influence,
-        params.repulsion_gain,
-    )
-    force = force_ff + b_g[:, None] * force_g + b_t[:, None] * force_t + force_s
-    velocity = saturate(force, params.v_max)
-    velocity = limit_acceleration(velocity, ego_vel, params.a_max, dt)
-    velocity, guarded = separation_guard(
-        velocity, offsets, valid, params.safety_distance, params.a_max, dt, params.v_max
-    )
-    velocity = np.where(ego_ok[:, None], velocity, 0.0)
-
-    # Formed test over the ego's one-hop view: every heard vehicle on the circle and every
-    # gap between consecutive ones even, with hysteresis.
-    radial_error = np.abs(view.ego_radius - R)
-    view_radial = np.maximum(
-        radial_error, np.where(valid, np.abs(view.radius - R), 0.0).max(axis=1, initial=0.0)
-    )
-    gap = TWO_PI / n
-    gap_dev = np.where(view.gap_used, np.abs(view.gaps - gap[:, None]), 0.0)
-    gap_err = np.where(view.gap_used.any(axis=1), gap_dev.max(axis=1) / gap, np.nan)
-    tol_r = params.formed_radius_tol * R
-    tol_g = params.formed_gap_tol
-    rel = params.formed_release
-    g = np.where(np.isfinite(gap_err), gap_err, np.inf)
-    enter = ego_ok & (view_radial <= tol_r) & (g <= tol_g)
-    stay = ego_ok & (view_radial <= tol_r * rel) & (g <= tol_g * rel)
-    formed = np.where(state.formed, stay, enter)
-
+    vel = np.empty((B, 2))
+    alpha = np.empty(B, dtype=np.int8)
+    beta = np.empty(B, dtype=np.int8)
+    formed = np.empty(B, dtype=np.bool_)
+    slot = np.empty((B, 2))
+    radial = np.empty(B)
+    gap = np.empty(B)
+    used = np.empty(B, dtype=np.int64)
+    pred = np.empty(B, dtype=np.int64)
+    succ = np.empty(B, dtype=np.int64)
+    guard = np.empty(B, dtype=np.bool_)
+    _batch_tick(
+        _f64(egos.pos), _f64(egos.vel), np.ascontiguousarray(egos.ids, dtype=np.int64),
+        _f64(nbrs.pos), _f64(nbrs.vel), np.ascontiguousarray(nbrs.ids, dtype=np.int64),
+        np.ascontiguousarray(nbrs.valid, dtype=np.bool_),
+        _f64(target.centre), _f64(target.centre_vel),
+        np.ascontiguousarray(target.n_live, dtype=np.int64),
+        np.ascontiguousarray(state.alpha, dtype=np.int8),
+        np.ascontiguousarray(state.beta, dtype=np.int8),
+        np.ascontiguousarray(state.formed, dtype=np.bool_),
+        _params(params), float(dt),
+        vel, alpha, beta, formed, slot, radial, gap, used, pred, succ, guard,
+    )  # fmt: skip
     return LawOutput(
-        velocity=velocity,
+        velocity=vel,
         state=LawState(alpha=alpha, beta=beta, formed=formed),
         slot=slot,
-        radial_error=radial_error,
-        gap_error=gap_err,
-        n_used=valid.sum(axis=1).astype(np.int64),
-        pred_id=np.where(view.has_pred, nbrs.ids[rows, view.pred], -1).astype(np.int64),
-        succ_id=np.where(view.has_succ, nbrs.ids[rows, view.succ], -1).astype(np.int64),
-        guard_active=guarded,
+        radial_error=radial,
+        gap_error=gap,
+        n_used=used,
+        pred_id=pred,
+        succ_id=succ,
+        guard_active=guard,
     )

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.law.params import PaperParams
-from companion.law.speed import saturate
+from companion.law.speed import saturate_rows
 
 FloatArray = NDArray[np.float64]
 
@@ -73,7 +73,7 @@ def paper_step(positions: FloatArray, path_point: FloatArray, params: PaperParam
     f_attr = np.where(far[:, None], diff, 0.0)
     safe_d = np.where(near, d, 1.0)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        # Nearly coincident robots overflow here; saturate() turns that into zero velocity.
+        # Nearly coincident robots overflow here; saturate_rows() turns that into zero velocity.
         scale = -(M / safe_d**2 - M / sep**2) / safe_d
         f_repu = np.where(near[:, None], scale[:, None] * diff, 0.0)
 
@@ -97,7 +97,7 @@ def paper_step(positions: FloatArray, path_point: FloatArray, params: PaperParam
     b_g, b_t = _BETA[beta]
     force = b_g * force_g + b_t * force_t
     return PaperStep(
-        velocity=saturate(force, params.v_max),
+        velocity=saturate_rows(np.ascontiguousarray(force), params.v_max),
         ring_distance=d,
         centre_distance=centre_distance,
         avr=avr,

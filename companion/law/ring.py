@@ -1,145 +1,117 @@
 """Ring order by bearing around the circle centre, from one vehicle's own view.
 
-Each ego vehicle sorts the neighbours it has heard by bearing around the centre, counter-
-clockwise from itself. Ties in bearing are broken by vehicle id, so every vehicle derives
-the same cyclic order from the same data. From that order it takes its angular predecessor
-and successor, and a relative rank for every neighbour, which fixes where each one belongs
-on an evenly spaced ring (see :func:`ring_rotation`).
+The ego sorts the neighbours it has heard by bearing around the centre, counter-clockwise
+from itself. Equal bearings are ordered by vehicle id, so every vehicle derives the same
+cyclic order from the same data. From that order come its angular predecessor and
+successor and a signed rank for every neighbour, which fixes where each belongs on an
+evenly spaced ring (see :func:`ring_rotation`).
 
-Vectorised over a batch of egos: ego arrays have shape ``(B, …)``, neighbour arrays
-``(B, K, …)`` with a validity mask ``(B, K)``.
+When the ego hears fewer vehicles than are alive (only an arc of the ring), ranks count
+outward from the ego on both sides of the largest empty gap, and the vehicles at the ends
+of the arc have no neighbour across that gap. On a full ring both ways of counting give
+the same slot modulo 2π.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import NDArray
 
+from companion.law.jit import kernel
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
-TWO_PI = 2.0 * np.pi
+TWO_PI = 2.0 * math.pi
 
 
-@dataclass(frozen=True)
-class RingView:
-    """One ego's ring order.
+@kernel
+def counter_clockwise_order(
+    ego_bearing: float, ego_id: int, bearings: FloatArray, ids: IntArray
+) -> tuple[IntArray, FloatArray]:
+    """Neighbour indices sorted counter-clockwise from the ego, and each one's angle from it.
 
-    ``rank[b, k]`` is neighbour k's signed position relative to the ego (ego = 0, +1 its
-    successor counter-clockwise, −1 its predecessor); 0 where invalid. ``pred``/``succ`` are
-    neighbour indices, valid where ``has_pred``/``has_succ``.
+    Angles are in (0, 2π]: one at the ego's own bearing sorts just after it if its id is
+    higher, just before it (at 2π) if lower; remaining ties go by id.
     """
+    m = bearings.shape[0]
+    ccw = np.empty(m)
+    for j in range(m):
+        c = (bearings[j] - ego_bearing) % TWO_PI
+        if c == 0.0 and ids[j] < ego_id:
+            c = TWO_PI
+        ccw[j] = c
+    order = np.argsort(ccw, kind="mergesort")
+    # Order runs of equal angles by id (insertion sort: such runs are tiny).
+    for p in range(1, m):
+        q = p
+        while q > 0 and ccw[order[q]] == ccw[order[q - 1]] and ids[order[q]] < ids[order[q - 1]]:
+            order[q], order[q - 1] = order[q - 1], order[q]
+            q -= 1
+    return order, ccw
 
-    ego_bearing: FloatArray  # (B,)
-    ego_radius: FloatArray  # (B,)
-    bearing: FloatArray  # (B, K)
-    radius: FloatArray  # (B, K)
-    rank: IntArray  # (B, K)
-    n_view: IntArray  # (B,) ego plus valid neighbours
-    pred: IntArray  # (B,)
-    succ: IntArray  # (B,)
-    has_pred: BoolArray  # (B,)
-    has_succ: BoolArray  # (B,)
-    gaps: FloatArray  # (B, K+1) angular gaps between consecutive vehicles of the view
-    gap_used: BoolArray  # (B, K+1) gaps between two vehicles (not the open side of an arc)
 
+@kernel
+def signed_ranks(
+    order: IntArray, ccw: FloatArray, n_live: int
+) -> tuple[IntArray, FloatArray, int, bool]:
+    """Ranks (by neighbour index), the gaps of the view, the largest gap's index, partial.
 
-def ring_view(
-    ego_rel: FloatArray,
-    ego_id: IntArray,
-    nbr_rel: FloatArray,
-    nbr_id: IntArray,
-    valid: BoolArray,
-    n_live: IntArray,
-) -> RingView:
-    """Order the valid neighbours by bearing around the centre, relative to the ego.
-
-    ``ego_rel`` and ``nbr_rel`` are positions relative to the circle centre. ``n_live`` is
-    the number of live vehicles the ego knows of; when its view holds fewer (it hears only
-    an arc of the ring) the ranks are counted outward from the ego on both sides of the
-    largest empty gap, and the vehicles at the ends of the arc have no predecessor or
-    successor across that gap.
+    ``gaps[p]`` lies between sorted positions p and p+1 (position 0 is the ego), the last
+    one closing the circle back to the ego.
     """
-    B, K = valid.shape
-    ego_bearing = np.arctan2(ego_rel[:, 1], ego_rel[:, 0])
-    ego_radius = np.hypot(ego_rel[:, 0], ego_rel[:, 1])
-    bearing = np.arctan2(nbr_rel[..., 1], nbr_rel[..., 0])
-    radius = np.hypot(nbr_rel[..., 0], nbr_rel[..., 1])
-
-    # Counter-clockwise angle from the ego, in [0, 2π); an equal bearing with a lower id
-    # sorts just before the ego (at 2π), with a higher id just after it.
-    ccw = np.mod(bearing - ego_bearing[:, None], TWO_PI)
-    ccw = np.where((ccw == 0.0) & (nbr_id < ego_id[:, None]), TWO_PI, ccw)
-    key = np.where(valid, ccw, np.inf)
-    # Ids break remaining ties deterministically (lexsort: last key is primary).
-    order = np.lexsort((nbr_id, key), axis=-1)
-    sorted_key = np.take_along_axis(key, order, axis=1)
-    n_valid = valid.sum(axis=1)
-    n_view = n_valid + 1
-
-    # Gaps between consecutive vehicles, ego first: seq = [0, sorted valid..., 2π].
-    seq = np.concatenate(
-        [np.zeros((B, 1)), np.minimum(sorted_key, TWO_PI), np.full((B, 1), TWO_PI)], axis=1
-    )
-    gaps = np.diff(seq, axis=1)  # (B, K+1); gaps past the last valid one are 0
+    m = order.shape[0]
+    n_view = m + 1
     partial = n_view < n_live
-    largest = np.argmax(gaps, axis=1)  # gap j lies between sorted position j and j+1
-    # Sorted positions (1-based) past the largest gap count backward from the ego when the
-    # view is partial; on a full ring both counts give the same slot modulo 2π.
-    pos = np.broadcast_to(np.arange(1, K + 1), (B, K))
-    split = np.where(partial, largest, n_valid)[:, None]
-    sorted_rank = np.where(pos > split, pos - n_view[:, None], pos)
-    rank = np.zeros((B, K), dtype=np.int64)
-    np.put_along_axis(rank, order, sorted_rank, axis=1)
-    rank = np.where(valid, rank, 0)
-
-    rows = np.arange(B)
-    succ = order[:, 0]
-    pred = order[rows, np.maximum(n_valid - 1, 0)]
-    has_any = n_valid > 0
-    has_succ = has_any & ~(partial & (largest == 0))
-    has_pred = has_any & ~(partial & (largest == n_valid))
-    gap_index = np.arange(K + 1)
-    gap_used = (gap_index[None, :] <= n_valid[:, None]) & has_any[:, None]
-    gap_used &= ~(partial[:, None] & (gap_index[None, :] == largest[:, None]))
-    return RingView(
-        ego_bearing=ego_bearing,
-        ego_radius=ego_radius,
-        bearing=bearing,
-        radius=radius,
-        rank=rank,
-        n_view=n_view.astype(np.int64),
-        pred=pred.astype(np.int64),
-        succ=succ.astype(np.int64),
-        has_pred=has_pred,
-        has_succ=has_succ,
-        gaps=gaps,
-        gap_used=gap_used,
-    )
+    gaps = np.empty(m + 1)
+    prev = 0.0
+    for p in range(m):
+        a = ccw[order[p]]
+        gaps[p] = a - prev
+        prev = a
+    gaps[m] = TWO_PI - prev
+    largest = int(np.argmax(gaps))
+    rank = np.empty(m, dtype=np.int64)
+    for p in range(m):
+        pos = p + 1
+        rank[order[p]] = pos - n_view if (partial and pos > largest) else pos
+    return rank, gaps, largest, partial
 
 
-def ring_rotation(view: RingView, valid: BoolArray, n_slots: IntArray, radius: float) -> FloatArray:
-    """Bearing of the ego's own slot on an evenly spaced ring of ``n_slots`` slots.
+@kernel
+def ring_rotation(
+    ego_bearing: float,
+    ego_radius: float,
+    bearings: FloatArray,
+    radii: FloatArray,
+    rank: IntArray,
+    n_slots: int,
+    radius: float,
+) -> float:
+    """Bearing of the ego's own slot on an evenly spaced ring of ``n_slots``.
 
-    Every heard vehicle j implies a ring rotation ``bearing_j − 2π·rank_j/n``: where slot 0
-    (the ego's) would be if j sat exactly on its slot. The estimate is the circular mean of
-    these, each weighted by how well its bearing is defined (``min(1, r_j/R)``: a vehicle
-    at the centre has no bearing). Vehicles that hear the same ring compute mutually
-    consistent slots, so the order is kept and no two vehicles aim for one slot.
+    Every heard vehicle j implies a ring rotation ``bearing_j − 2π·rank_j/n``: where the
+    ego's slot is if j sits exactly on its own. The estimate is the circular mean of these,
+    each weighted by how well its bearing is defined (``min(1, r_j/R)``: a vehicle at the
+    centre has none). Vehicles hearing the same ring compute mutually consistent slots, so
+    the order is kept and no two vehicles aim for one slot.
     """
-    spacing = TWO_PI / n_slots.astype(np.float64)
-    w_ego = np.minimum(1.0, view.ego_radius / radius)
-    w_nbr = np.where(valid, np.minimum(1.0, view.radius / radius), 0.0)
-    implied = view.bearing - spacing[:, None] * view.rank
-    c = w_ego * np.cos(view.ego_bearing) + (w_nbr * np.cos(implied)).sum(axis=1)
-    s = w_ego * np.sin(view.ego_bearing) + (w_nbr * np.sin(implied)).sum(axis=1)
-    degenerate = np.hypot(c, s) < 1e-9
-    return np.asarray(np.where(degenerate, view.ego_bearing, np.arctan2(s, c)), dtype=np.float64)
+    spacing = TWO_PI / n_slots
+    w = min(1.0, ego_radius / radius)
+    c = w * math.cos(ego_bearing)
+    s = w * math.sin(ego_bearing)
+    for j in range(bearings.shape[0]):
+        w = min(1.0, radii[j] / radius)
+        implied = bearings[j] - spacing * rank[j]
+        c += w * math.cos(implied)
+        s += w * math.sin(implied)
+    if math.hypot(c, s) < 1e-9:
+        return ego_bearing
+    return math.atan2(s, c)
 
 
-def wrap_angle(angle: FloatArray) -> FloatArray:
+def wrap_angle(angle: FloatArray | float) -> FloatArray:
     """Angle wrapped into (−π, π]."""
-    return np.asarray(np.pi - np.mod(np.pi - angle, TWO_PI), dtype=np.float64)
+    return np.asarray(np.pi - np.mod(np.pi - np.asarray(angle), TWO_PI), dtype=np.float64)

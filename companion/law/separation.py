@@ -1,87 +1,101 @@
 """Separation: a barrier repulsion force, and a velocity guard that enforces the minimum.
 
-The guard is the part that guarantees separation. Each vehicle takes half of the
-responsibility for each pair: it limits its own speed toward a neighbour to
+The guard is what guarantees separation. Each vehicle takes half of the responsibility for
+each pair: it limits its own speed toward a neighbour to
 ``min((D − d_s)/(2·dt), sqrt(a_max·(D − d_s)))``. If both obey, the gap cannot close below
 ``d_s`` in one control period, and each can always brake in time at ``a_max``. Inside
-``d_s`` the bound turns negative and the vehicle must move away. The same guard is the
-separation override of the daemon's safety filter.
+``d_s`` the bound turns negative: the vehicle must move away. The daemon's safety filter
+uses the same guard as its separation override.
+
+Neighbours are given as offsets (M, 2) from the ego, already filtered to the valid ones.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
+from companion.law.jit import kernel
 from companion.law.speed import clamp_speed
 
 FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+
+_GOLDEN_ANGLE = 2.399963229728653
 
 
+@kernel
 def repulsion_force(
-    offsets: FloatArray, valid: BoolArray, safety_distance: float, influence: float, gain: float
-) -> FloatArray:
+    offsets: FloatArray,
+    slots: NDArray[np.int64],
+    safety_distance: float,
+    influence: float,
+    gain: float,
+) -> tuple[float, float]:
     """Sum over neighbours closer than ``influence`` of a force pushing the ego away.
 
-    ``offsets`` (B, K, 2) are neighbour minus ego positions. The magnitude is
-    ``gain·(influence/D − 1)``: zero at ``influence``, ``gain`` at ``influence/2`` and growing
-    without bound as D → 0 (capped for coincident vehicles, whose direction is taken from
-    the index so that the two push apart).
+    The magnitude is ``gain·(influence/D − 1)``: zero at ``influence``, ``gain`` at
+    ``influence/2``, growing without bound as D → 0 (capped at D = d_s/1000). Coincident
+    vehicles push along a direction fixed by the neighbour's slot index, so both move.
     """
-    dist = np.hypot(offsets[..., 0], offsets[..., 1])
-    near = valid & (dist < influence)
-    safe = np.maximum(dist, 1e-3 * safety_distance)
-    mag = np.where(near, gain * (influence / safe - 1.0), 0.0)
-    direction = np.where(
-        (dist > 1e-9)[..., None], -offsets / np.maximum(dist, 1e-12)[..., None], _tiebreak(offsets)
-    )
-    return np.asarray((direction * mag[..., None]).sum(axis=1), dtype=np.float64)
+    fx = 0.0
+    fy = 0.0
+    floor = 1e-3 * max(safety_distance, 1e-3)
+    for j in range(offsets.shape[0]):
+        dx, dy = offsets[j, 0], offsets[j, 1]
+        d = math.hypot(dx, dy)
+        if d >= influence:
+            continue
+        mag = gain * (influence / max(d, floor) - 1.0)
+        if d > 1e-9:
+            fx -= dx / d * mag
+            fy -= dy / d * mag
+        else:
+            angle = slots[j] * _GOLDEN_ANGLE
+            fx += math.cos(angle) * mag
+            fy += math.sin(angle) * mag
+    return fx, fy
 
 
-def _tiebreak(offsets: FloatArray) -> FloatArray:
-    """A fixed unit direction per neighbour slot for coincident vehicles."""
-    K = offsets.shape[1]
-    angle = np.arange(K) * 2.399963  # golden angle: distinct directions per slot
-    return np.broadcast_to(np.stack([np.cos(angle), np.sin(angle)], axis=-1), offsets.shape)
-
-
+@kernel
 def separation_guard(
-    velocity: FloatArray,
+    vx: float,
+    vy: float,
     offsets: FloatArray,
-    valid: BoolArray,
     safety_distance: float,
-    a_max: float | None,
+    a_max: float,
     dt: float,
     v_max: float,
-    passes: int = 4,
-) -> tuple[FloatArray, BoolArray]:
-    """Project each ego's velocity so that it respects its half of every pair's bound.
+) -> tuple[float, float, bool]:
+    """Project the velocity onto each pair's half bound; returns (vx, vy, changed).
 
-    Returns the guarded velocities and, per ego, whether the guard changed anything.
-    Each pass projects onto the most violated constraint; a few passes settle the
-    handful of neighbours that can be close at once.
+    Four passes, each onto the most violated bound, settle the handful of neighbours that
+    can be close at once. ``a_max = inf`` drops the braking bound.
     """
-    dist = np.hypot(offsets[..., 0], offsets[..., 1])
-    considered = valid & (dist > 1e-9)
-    unit = offsets / np.maximum(dist, 1e-12)[..., None]  # toward the neighbour
-    margin = dist - safety_distance
-    bound = margin / (2.0 * dt)
-    if a_max is not None:
-        brake = np.sqrt(a_max * np.maximum(margin, 0.0))
-        bound = np.where(margin > 0.0, np.minimum(bound, brake), bound)
-    bound = np.maximum(bound, -v_max)
-    v = velocity.copy()
-    changed = np.zeros(v.shape[0], dtype=bool)
-    rows = np.arange(v.shape[0])
-    for _ in range(passes):
-        closing = np.einsum("bkd,bd->bk", unit, v)
-        violation = np.where(considered, closing - bound, -np.inf)
-        worst = np.argmax(violation, axis=1)
-        amount = violation[rows, worst]
-        hit = amount > 1e-12
-        if not hit.any():
+    m = offsets.shape[0]
+    changed = False
+    for _ in range(4):
+        worst = -1
+        worst_amount = 1e-12
+        for j in range(m):
+            d = math.hypot(offsets[j, 0], offsets[j, 1])
+            if d <= 1e-9:
+                continue
+            margin = d - safety_distance
+            bound = margin / (2.0 * dt)
+            if margin > 0.0 and math.isfinite(a_max):
+                bound = min(bound, math.sqrt(a_max * margin))
+            bound = max(bound, -v_max)
+            closing = (vx * offsets[j, 0] + vy * offsets[j, 1]) / d
+            if closing - bound > worst_amount:
+                worst_amount = closing - bound
+                worst = j
+        if worst < 0:
             break
-        v = v - np.where(hit, amount, 0.0)[:, None] * unit[rows, worst]
-        changed |= hit
-    return clamp_speed(v, v_max), changed
+        d = math.hypot(offsets[worst, 0], offsets[worst, 1])
+        vx -= worst_amount * offsets[worst, 0] / d
+        vy -= worst_amount * offsets[worst, 1] / d
+        changed = True
+    vx, vy = clamp_speed(vx, vy, v_max)
+    return vx, vy, changed

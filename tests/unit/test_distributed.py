@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from companion.law import DistributedParams, LawState, Neighbours, distributed_step
-from companion.law.distributed import neighbour_springs
-from companion.law.ring import ring_view
+from companion.law.distributed import spring_force
 from companion.law.separation import repulsion_force, separation_guard
 from tests.unit.swarm_views import ring, swarm_views
 
@@ -39,48 +38,36 @@ def test_on_an_ideal_ring_the_command_is_the_centre_velocity() -> None:
 
 
 def test_springs_are_zero_at_the_chord_and_pull_or_push_otherwise() -> None:
-    chord = 10.0
-    ego = np.array([[0.0, 100.0]])
-    nbr = np.array([[[-20.0, 100.0], [10.0, 100.0]]])  # pred at 2·chord, succ at the chord
-    offsets = nbr - ego[:, None, :]
-    dist = np.hypot(offsets[..., 0], offsets[..., 1])
-    valid = np.ones((1, 2), dtype=bool)
-    view = ring_view(ego, np.array([0]), nbr, np.array([[1, 2]]), valid, np.array([3]))
-    attract, repel, dists = neighbour_springs(offsets, dist, view, np.array([chord]), 0.5)
-    np.testing.assert_allclose(attract, [[-5.0, 0.0]])  # toward the far one: 0.5·(20 − 10)
-    np.testing.assert_allclose(repel, 0.0)
-    np.testing.assert_allclose(np.sort(dists[0]), [10.0, 20.0])
-    nbr_close = np.array([[[-4.0, 100.0], [10.0, 100.0]]])
-    off = nbr_close - ego[:, None, :]
-    view = ring_view(ego, np.array([0]), nbr_close, np.array([[1, 2]]), valid, np.array([3]))
-    _, repel, _ = neighbour_springs(
-        off, np.hypot(off[..., 0], off[..., 1]), view, np.array([chord]), 0.5
-    )
-    np.testing.assert_allclose(repel, [[3.0, 0.0]])  # away from the near one: 0.5·(10 − 4)
+    assert spring_force(10.0, 0.0, 10.0, 0.5) == (0.0, 0.0, 0.0)
+    fx, fy, stretch = spring_force(-20.0, 0.0, 10.0, 0.5)  # twice the chord away: pull
+    assert (fx, fy, stretch) == pytest.approx((-5.0, 0.0, 5.0))
+    fx, fy, stretch = spring_force(4.0, 0.0, 10.0, 0.5)  # too close: push away
+    assert (fx, fy, stretch) == pytest.approx((-3.0, 0.0, -3.0))
 
 
 def test_repulsion_points_away_and_grows_as_the_gap_closes() -> None:
-    valid = np.ones((1, 1), dtype=bool)
-    near = repulsion_force(np.array([[[2.0, 0.0]]]), valid, 5.0, 10.0, 1.0)
-    nearer = repulsion_force(np.array([[[1.0, 0.0]]]), valid, 5.0, 10.0, 1.0)
-    far = repulsion_force(np.array([[[11.0, 0.0]]]), valid, 5.0, 10.0, 1.0)
-    assert near[0, 0] < 0 and nearer[0, 0] < near[0, 0]
-    np.testing.assert_allclose(far, 0.0)
-    coincident = repulsion_force(np.zeros((1, 1, 2)), valid, 5.0, 10.0, 1.0)
-    assert np.isfinite(coincident).all() and np.hypot(*coincident[0]) > 0
+    slot = np.array([0])
+    near = repulsion_force(np.array([[2.0, 0.0]]), slot, 5.0, 10.0, 1.0)
+    nearer = repulsion_force(np.array([[1.0, 0.0]]), slot, 5.0, 10.0, 1.0)
+    far = repulsion_force(np.array([[11.0, 0.0]]), slot, 5.0, 10.0, 1.0)
+    assert near[0] < 0 and nearer[0] < near[0]
+    assert near[0] == pytest.approx(-(10.0 / 2.0 - 1.0))
+    assert far == (0.0, 0.0)
+    coincident = repulsion_force(np.zeros((1, 2)), slot, 5.0, 10.0, 1.0)
+    assert np.isfinite(coincident).all() and np.hypot(*coincident) > 0
 
 
 def test_guard_limits_the_closing_speed_to_half_the_margin() -> None:
-    offsets = np.array([[[8.0, 0.0]]])  # neighbour 8 m ahead, safety 5 m
-    v, changed = separation_guard(
-        np.array([[5.0, 1.0]]), offsets, np.ones((1, 1), bool), 5.0, None, 1.0, 5.0
-    )
-    assert changed[0]
-    np.testing.assert_allclose(v[0], [3.0 / 2.0, 1.0])  # closing (8 − 5)/(2·dt); sideways kept
-    v, changed = separation_guard(
-        np.array([[5.0, 0.0]]), offsets, np.ones((1, 1), bool), 5.0, 2.0, 0.1, 5.0
-    )
-    assert v[0, 0] == pytest.approx(math.sqrt(2.0 * 3.0))  # braking bound with a_max
+    offsets = np.array([[8.0, 0.0]])  # neighbour 8 m ahead, safety 5 m
+    vx, vy, changed = separation_guard(5.0, 1.0, offsets, 5.0, math.inf, 1.0, 5.0)
+    assert changed
+    assert (vx, vy) == pytest.approx((3.0 / 2.0, 1.0))  # closing (8 − 5)/(2·dt); sideways kept
+    vx, _, _ = separation_guard(5.0, 0.0, offsets, 5.0, 2.0, 0.1, 5.0)
+    assert vx == pytest.approx(math.sqrt(2.0 * 3.0))  # the braking bound with a_max
+    vx, _, changed = separation_guard(-1.0, 0.0, offsets, 5.0, 2.0, 0.1, 5.0)
+    assert (vx, changed) == (-1.0, False)  # moving away is never limited
+    vx, _, _ = separation_guard(0.0, 0.0, np.array([[4.0, 0.0]]), 5.0, 2.0, 0.5, 5.0)
+    assert vx == pytest.approx(-1.0)  # inside the safety distance: must back off
 
 
 @pytest.mark.parametrize("a_max", [None, 3.0])

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from tests.unit.swarm_views import ring
 from tools.analysis.assignment import bottleneck_distance, bottleneck_time, ring_slots
 from tools.analysis.metrics import (
     algebraic_connectivity,
@@ -16,11 +17,10 @@ from tools.analysis.metrics import (
     percentile_summary,
     snapshot,
 )
-from tests.unit.swarm_views import ring
 
 
 def test_ideal_ring_scores_perfectly() -> None:
-    snap = snapshot(ring(12, 40.0, 0.1) + [5.0, -3.0], np.array([5.0, -3.0]), 40.0)
+    snap = snapshot(ring(12, 40.0, 0.1) + np.array([5.0, -3.0]), np.array([5.0, -3.0]), 40.0)
     assert snap.radius_rms_m == pytest.approx(0.0, abs=1e-9)
     assert snap.gap_cv == pytest.approx(0.0, abs=1e-9)
     assert snap.min_separation_ratio == pytest.approx(1.0)
@@ -62,7 +62,7 @@ def test_bottleneck_assignment_on_known_cases() -> None:
     assert bottleneck_distance(cost) == 3.0  # 0→0 (1), 1→1 (3) beats 0→1 (9)
     slots = ring_slots(np.zeros(2), 100.0, 6, 0.2)
     assert bottleneck_time(slots, np.zeros(2), 100.0, 5.0) == pytest.approx(0.0, abs=0.05)
-    shifted = slots + [0.0, 20.0]  # everyone 20 m off: no rotation helps more than that
+    shifted = slots + np.array([0.0, 20.0])  # everyone 20 m off: no rotation helps more than that
     # The rotation is searched on a grid, so T* is exact to within its resolution.
     assert bottleneck_time(shifted, np.zeros(2), 100.0, 5.0) <= 20.0 / 5.0 * 1.001
     centre_start = np.zeros((6, 2))  # all at the centre: everyone flies R

@@ -8,6 +8,7 @@ the swarm runs the appendix algorithm, which needs the global state by construct
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +16,7 @@ from numpy.typing import NDArray
 
 from companion.law import Egos, LawState, Neighbours, RingTarget, distributed_step
 from companion.law.paper import paper_converged, paper_step
-from companion.law.speed import limit_acceleration
+from companion.law.speed import limit_acceleration_rows
 from companion.mission.path import Path
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
 from companion.mission.spec import MissionSpec
@@ -242,9 +243,15 @@ def _run_distributed(
             if done_at is None and (phase[alive] == Phase.ARRIVED).all():
                 done_at = k + dwell_steps
 
-        vel = np.where(alive[:, None], limit_acceleration(cmd, vel, cfg.vehicle_a_max, dt), 0.0)
+        vel = np.where(
+            alive[:, None], limit_acceleration_rows(cmd, vel, _limit(cfg.vehicle_a_max), dt), 0.0
+        )
         pos = pos + vel * dt
     return rec.trajectory(cfg, name, seed, path, guard_steps)
+
+
+def _limit(a_max: float | None) -> float:
+    return math.inf if a_max is None else a_max
 
 
 def _put(a: NDArray, idx: NDArray[np.int64], values: NDArray) -> NDArray:
@@ -287,7 +294,7 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
         if kk >= len(points):
             break
         step = paper_step(pos, centre, params)
-        vel = limit_acceleration(step.velocity, vel, cfg.vehicle_a_max, dt)
+        vel = limit_acceleration_rows(step.velocity, vel, _limit(cfg.vehicle_a_max), dt)
         new_pos = pos + vel * dt
         if paper_converged(step, new_pos, params):
             kk += 1

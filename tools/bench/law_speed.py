@@ -1,0 +1,96 @@
+"""Speed of the law: one vehicle's tick against neighbour count, and simulator steps/s.
+
+    python -m tools.bench.law_speed [--json FILE]
+
+Reports percentiles of single-call wall time (µs) for the daemon's case (B = 1) and the
+offline simulator's steps per second for whole swarms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.law import (
+    DistributedParams,
+    Egos,
+    LawState,
+    Neighbours,
+    RingTarget,
+    distributed_step,
+)
+from companion.mission.spec import LinePathSpec, MissionSpec
+from tools.formation_sim.config import FormationSimConfig
+from tools.formation_sim.engine import run
+
+
+def tick_times(neighbours: int, calls: int, seed: int = 0) -> np.ndarray:
+    """Wall time (µs) of ``calls`` single-vehicle ticks with ``neighbours`` heard."""
+    rng = np.random.default_rng(seed)
+    params = DistributedParams(radius=150.0, comm_range=1e6, a_max=3.0, safety_distance=5.0)
+    angles = np.sort(rng.uniform(0, 2 * np.pi, neighbours + 1))
+    ring = 150.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1) + rng.normal(
+        0, 2, (neighbours + 1, 2)
+    )
+    egos = Egos(ring[:1], np.zeros((1, 2)), np.array([0]))
+    nbrs = Neighbours(
+        ring[None, 1:],
+        np.zeros((1, neighbours, 2)),
+        np.arange(1, neighbours + 1)[None],
+        np.ones((1, neighbours), dtype=bool),
+    )
+    target = RingTarget(np.zeros((1, 2)), np.array([[1.0, 0.0]]), np.array([neighbours + 1]))
+    state = LawState.initial(1)
+    for _ in range(50):  # warm-up
+        distributed_step(egos, nbrs, target, state, params, 0.05)
+    out = np.empty(calls)
+    for i in range(calls):
+        t0 = time.perf_counter_ns()
+        distributed_step(egos, nbrs, target, state, params, 0.05)
+        out[i] = (time.perf_counter_ns() - t0) / 1000.0
+    return out
+
+
+def sim_steps_per_second(n: int, steps: int) -> float:
+    """Offline simulator steps per second for a swarm of ``n`` (distributed mode, dt = 1 s)."""
+    cfg = FormationSimConfig(
+        n=n,
+        dt=1.0,
+        max_time=float(steps),
+        start={"size": max(100.0, 8.0 * n**0.5)},
+        missions={"line": MissionSpec(path=LinePathSpec())},
+    )
+    t0 = time.perf_counter()
+    tr = run(cfg, "line", cfg.missions["line"], seed=0)
+    return len(tr.time) / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, help="also write the figures here")
+    ap.add_argument("--calls", type=int, default=3000)
+    args = ap.parse_args()
+    result: dict[str, Any] = {"tick_us": {}, "sim_steps_per_s": {}}
+    print("law tick, one vehicle (µs):  neighbours   p50    p90    p99")
+    for k in (5, 25, 100, 250):
+        t = tick_times(k, args.calls)
+        p = {q: float(np.percentile(t, q)) for q in (50, 90, 99)}
+        result["tick_us"][k] = p
+        print(f"                             {k:>6}  {p[50]:6.1f} {p[90]:6.1f} {p[99]:6.1f}")
+    print("offline simulator:  N   steps/s  (vehicle-ticks/s)")
+    for n, steps in ((25, 400), (100, 150), (500, 20)):
+        sps = sim_steps_per_second(n, steps)
+        result["sim_steps_per_s"][n] = sps
+        print(f"                  {n:>4}  {sps:8.1f}  ({sps * n:,.0f})")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
