@@ -14,9 +14,11 @@ Per ego, one tick:
    attraction and repulsion sides weighted by α_A/α_R.
 5. Self-adaptive weights: α on the mean neighbour distance, β on their spread, each a
    Schmitt trigger (:mod:`companion.law.adaptive`) so it cannot chatter.
-6. F = F_ff + β_G·F_G + β_T·F_T + F_S (barrier repulsion inside the influence distance),
+6. F = F_ff + β_G·F_G + β_T·F_T + F_S (barrier repulsion inside the influence distance,
+   which stops short of the target chord),
    speed ``atan(|F|)·2/π·Vmax``, acceleration limited, then the separation guard
-   (:mod:`companion.law.separation`).
+   (:mod:`companion.law.separation`). Spring and barrier gains are capped by the control
+   period so the sampled loop stays stable even at the paper's 1 s iterations.
 7. Formed test from local information: the radius error of every vehicle in the ego's
    one-hop view and every angular gap between them, with hysteresis.
 
@@ -34,7 +36,7 @@ from numpy.typing import NDArray
 from companion.law import adaptive
 from companion.law.jit import kernel
 from companion.law.params import DistributedParams
-from companion.law.ring import TWO_PI, counter_clockwise_order, ring_rotation, signed_ranks
+from companion.law.ring import TWO_PI, counter_clockwise_order, ranks_with_unheard, ring_rotation
 from companion.law.separation import repulsion_force, separation_guard
 from companion.law.speed import force_for_speed, limit_acceleration, saturate
 from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarget
@@ -174,11 +176,11 @@ def _ego_tick(
     ego_radius = math.hypot(ex - cx, ey - cy)
     order, ccw = counter_clockwise_order(ego_bearing, ego_id[b], bearings, ids)
     n = max(n_live[b], m + 1)
-    rank, gaps, largest, partial = signed_ranks(order, ccw, n)
+    rank, gaps, unheard, certain = ranks_with_unheard(order, ccw, n)
     chord = 2.0 * R * math.sin(math.pi / max(n, 2))
 
     # 3. Guidance to the slot, and feed-forward of the centre's motion.
-    slot_bearing = ring_rotation(ego_bearing, ego_radius, bearings, radii, rank, n, R)
+    slot_bearing = ring_rotation(ego_bearing, ego_radius, bearings, radii, rank, certain, n, R)
     sx = cx + R * math.cos(slot_bearing)
     sy = cy + R * math.sin(slot_bearing)
     fgx, fgy = k_g * (sx - ex), k_g * (sy - ey)
@@ -188,9 +190,16 @@ def _ego_tick(
         f_ff = force_for_speed(c_speed, v_max)
         ffx, ffy = cvx / c_speed * f_ff, cvy / c_speed * f_ff
 
+    # Sampled-data stability: the spring (its zigzag mode sees four times its gain) and the
+    # barrier (steepest at the safety distance) are capped so each stays below half of the
+    # per-step limit. At a 20 Hz loop the caps lie far above the defaults; at the paper's
+    # 1 s iterations they bind.
+    speed_gain = (2.0 / math.pi) * v_max * dt  # velocity step per unit force, per tick
+    k_t = min(k_t, 0.5 / (4.0 * speed_gain))
+
     # 4. Springs to the angular predecessor and successor.
-    has_succ = m > 0 and not (partial and largest == 0)
-    has_pred = m > 0 and not (partial and largest == m)
+    has_succ = m > 0 and unheard[0] == 0
+    has_pred = m > 0 and unheard[m] == 0
     succ = order[0] if m > 0 else -1
     pred = order[m - 1] if m > 0 else -1
     ax = ay = rx_ = ry_ = 0.0
@@ -229,7 +238,12 @@ def _ego_tick(
     fty = w_a * ay + w_r * ry_
 
     # 6. Resultant, speed law, acceleration limit, separation guard.
-    fsx, fsy = repulsion_force(offsets, idx, d_safe, d_safe * rep_infl, rep_gain)
+    # The barrier guards close approaches; it never reaches the intended spacing, where it
+    # would shift the equilibrium and, being stiff, make the ring oscillate.
+    influence = max(d_safe, min(d_safe * rep_infl, 0.9 * chord))
+    if d_safe > 0.0:
+        rep_gain = min(rep_gain, 0.5 * d_safe * d_safe / (speed_gain * influence))
+    fsx, fsy = repulsion_force(offsets, idx, d_safe, influence, rep_gain)
     vx, vy = saturate(ffx + w_g * fgx + w_t * ftx + fsx, ffy + w_g * fgy + w_t * fty + fsy, v_max)
     vx, vy = limit_acceleration(vx, vy, evx, evy, a_max, dt)
     vx, vy, guarded = separation_guard(vx, vy, offsets, d_safe, a_max, dt, v_max)
@@ -244,8 +258,7 @@ def _ego_tick(
         g = TWO_PI / n
         worst = 0.0
         for q in range(m + 1):
-            if not (partial and q == largest):
-                worst = max(worst, abs(gaps[q] - g))
+            worst = max(worst, abs(gaps[q] / (1 + unheard[q]) - g))
         gap_err = worst / g
     scale = formed_release if formed_in[b] else 1.0
     formed = (

@@ -35,7 +35,9 @@ class DistributedParams(_Frozen):
     guidance_rate: float = Field(1.0, gt=0, description="1/s: convergence rate to the slot")
     topology_rate: float = Field(1.0, ge=0, description="1/s: spacing spring to pred/succ")
     repulsion_gain: float = Field(5.0, ge=0, description="barrier force at half the influence")
-    repulsion_influence: float = Field(2.0, ge=1, description="× safety distance")
+    repulsion_influence: float = Field(
+        2.0, ge=1, description="× safety distance (at most 0.9 × the target chord)"
+    )
     threshold_fraction: float = Field(0.15, gt=0, description="α/β thresholds × spacing")
     hysteresis_release: float = Field(
         0.5, gt=0, lt=1, description="leave a mode at this × threshold"

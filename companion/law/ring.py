@@ -3,13 +3,13 @@
 The ego sorts the neighbours it has heard by bearing around the centre, counter-clockwise
 from itself. Equal bearings are ordered by vehicle id, so every vehicle derives the same
 cyclic order from the same data. From that order come its angular predecessor and
-successor and a signed rank for every neighbour, which fixes where each belongs on an
-evenly spaced ring (see :func:`ring_rotation`).
+successor and a rank for every neighbour, which fixes where each belongs on an evenly
+spaced ring (see :func:`ring_rotation`).
 
-When the ego hears fewer vehicles than are alive (only an arc of the ring), ranks count
-outward from the ego on both sides of the largest empty gap, and the vehicles at the ends
-of the arc have no neighbour across that gap. On a full ring both ways of counting give
-the same slot modulo 2π.
+When the ego hears fewer vehicles than are alive (an arc of the ring, or a ring whose far
+side is out of range), the unheard ones are counted into the gaps they fit, so ranks stay
+right; a neighbour across a gap holding unheard vehicles is not the ego's predecessor or
+successor.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from companion.law.jit import kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 TWO_PI = 2.0 * math.pi
 
@@ -54,17 +55,19 @@ def counter_clockwise_order(
 
 
 @kernel
-def signed_ranks(
+def ranks_with_unheard(
     order: IntArray, ccw: FloatArray, n_live: int
-) -> tuple[IntArray, FloatArray, int, bool]:
-    """Ranks (by neighbour index), the gaps of the view, the largest gap's index, partial.
+) -> tuple[IntArray, FloatArray, IntArray, BoolArray]:
+    """Ranks and certainty (by neighbour index), the view's gaps and unheard count per gap.
 
     ``gaps[p]`` lies between sorted positions p and p+1 (position 0 is the ego), the last
-    one closing the circle back to the ego.
+    closing the circle back to the ego. Vehicles known to be alive but not heard (out of
+    range) are placed in the gaps they fit best, one at a time into the gap with the largest
+    share per vehicle, and ranks count them: a vehicle ``r`` slots after the ego has rank r.
+    A rank is certain when no gap holding unheard vehicles lies between the ego and that
+    vehicle on at least one side (on a ring not yet even, the placement can be wrong).
     """
     m = order.shape[0]
-    n_view = m + 1
-    partial = n_view < n_live
     gaps = np.empty(m + 1)
     prev = 0.0
     for p in range(m):
@@ -72,12 +75,27 @@ def signed_ranks(
         gaps[p] = a - prev
         prev = a
     gaps[m] = TWO_PI - prev
-    largest = int(np.argmax(gaps))
+    unheard = np.zeros(m + 1, dtype=np.int64)
+    for _ in range(max(n_live - (m + 1), 0)):
+        best = 0
+        best_share = -1.0
+        for q in range(m + 1):
+            share = gaps[q] / (1 + unheard[q])
+            if share > best_share:
+                best_share = share
+                best = q
+        unheard[best] += 1
     rank = np.empty(m, dtype=np.int64)
+    certain = np.empty(m, dtype=np.bool_)
+    r = 0
+    before = 0
+    total = unheard.sum()
     for p in range(m):
-        pos = p + 1
-        rank[order[p]] = pos - n_view if (partial and pos > largest) else pos
-    return rank, gaps, largest, partial
+        r += 1 + unheard[p]
+        before += unheard[p]
+        rank[order[p]] = r
+        certain[order[p]] = before == 0 or before == total
+    return rank, gaps, unheard, certain
 
 
 @kernel
@@ -87,6 +105,7 @@ def ring_rotation(
     bearings: FloatArray,
     radii: FloatArray,
     rank: IntArray,
+    certain: BoolArray,
     n_slots: int,
     radius: float,
 ) -> float:
@@ -95,14 +114,17 @@ def ring_rotation(
     Every heard vehicle j implies a ring rotation ``bearing_j − 2π·rank_j/n``: where the
     ego's slot is if j sits exactly on its own. The estimate is the circular mean of these,
     each weighted by how well its bearing is defined (``min(1, r_j/R)``: a vehicle at the
-    centre has none). Vehicles hearing the same ring compute mutually consistent slots, so
-    the order is kept and no two vehicles aim for one slot.
+    centre has none), over the vehicles whose rank is certain. Vehicles hearing the same
+    ring compute mutually consistent slots, so the order is kept and no two vehicles aim for
+    one slot.
     """
     spacing = TWO_PI / n_slots
     w = min(1.0, ego_radius / radius)
     c = w * math.cos(ego_bearing)
     s = w * math.sin(ego_bearing)
     for j in range(bearings.shape[0]):
+        if not certain[j]:
+            continue
         w = min(1.0, radii[j] / radius)
         implied = bearings[j] - spacing * rank[j]
         c += w * math.cos(implied)

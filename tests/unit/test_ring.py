@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from companion.law import DistributedParams, distributed_step
-from companion.law.ring import counter_clockwise_order, signed_ranks, wrap_angle
+from companion.law.ring import counter_clockwise_order, ranks_with_unheard, wrap_angle
 from tests.unit.swarm_views import ring, swarm_views
 
 P = DistributedParams(radius=100.0, comm_range=1e4, safety_distance=1.0)
@@ -31,15 +31,28 @@ def test_equal_bearings_are_ordered_by_id() -> None:
     assert list(out.pred_id) == [3, 0, 1, 2]
 
 
-def test_ranks_count_both_ways_on_a_partial_view() -> None:
+def test_unheard_vehicles_are_counted_into_the_gaps_they_fit() -> None:
     order, ccw = counter_clockwise_order(0.0, 0, np.array([0.5, 1.0, -0.5]), np.array([1, 2, 3]))
     assert list(order) == [0, 1, 2]  # 0.5, 1.0, then −0.5 ≡ 2π − 0.5
-    rank, gaps, largest, partial = signed_ranks(order, ccw, 12)
-    assert partial and largest == 2  # the gap from 1.0 round to −0.5
-    assert list(rank) == [1, 2, -1]
-    rank_full, _, _, partial_full = signed_ranks(order, ccw, 4)
-    assert not partial_full and list(rank_full) == [1, 2, 3]
+    rank, gaps, unheard, certain = ranks_with_unheard(order, ccw, 12)
+    assert certain.all()
+    assert list(unheard) == [0, 0, 8, 0]  # all 8 unheard in the gap from 1.0 round to −0.5
+    assert list(rank) == [1, 2, 11]  # rank 11 of 12 ≡ the ego's predecessor
+    rank_full, _, unheard_full, _ = ranks_with_unheard(order, ccw, 4)
+    assert unheard_full.sum() == 0 and list(rank_full) == [1, 2, 3]
     np.testing.assert_allclose(gaps.sum(), 2 * np.pi)
+
+
+def test_scattered_unheard_vehicles_keep_the_ranks_right() -> None:
+    # A ring of 12 seen from vehicle 0, with vehicles 5 and 7 (its far side) unheard.
+    bearings = 2 * np.pi * np.arange(12) / 12
+    heard = [j for j in range(1, 12) if j not in (5, 7)]
+    order, ccw = counter_clockwise_order(0.0, 0, bearings[heard], np.array(heard))
+    rank, _, unheard, certain = ranks_with_unheard(order, ccw, 12)
+    assert list(rank) == heard
+    assert unheard.sum() == 2
+    # Vehicle 6 lies between the two unheard ones: its rank rests on where they were put.
+    assert list(certain) == [j != 6 for j in heard]
 
 
 def test_vehicle_at_the_centre_gets_a_finite_slot() -> None:

@@ -1,0 +1,161 @@
+"""Formation quality over many seeded starts (issue 2 §5), both law modes side by side.
+
+    python -m tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
+
+Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
+modes on the line and the sine path; the distributed mode at N = 10, 50 and 100; and with
+200 ms delay plus 20 % loss at a 10 Hz update rate. Writes ``formation_quality.json`` and
+``formation_quality.md`` to ``--out`` (default docs/benchmarks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm_common.config import load_model
+from tools.formation_sim.config import FormationSimConfig
+from tools.formation_sim.evaluate import aggregate
+from tools.formation_sim.runner import _jsonable, run_experiment
+
+BASE = Path(__file__).resolve().parents[2] / "config" / "formation_paper.yaml"
+
+
+def suites(seeds: int) -> dict[str, dict[str, Any]]:
+    """Name → overrides of the paper config."""
+    line_only = {"missions": {"line": _paper_missions()["line"]}}
+    return {
+        "distributed N=25": {"mode": "distributed"},
+        "paper N=25": {"mode": "paper"},
+        "distributed N=10": {"n": 10, **line_only},
+        "distributed N=50": {"n": 50, **line_only},
+        "distributed N=100": {"n": 100, **line_only},
+        "distributed N=25, 10 Hz, 200 ms delay, 20 % loss": {
+            "dt": 0.1,
+            "comms": {"update_rate": 10.0, "delay": 0.2, "loss": 0.2, "stale_after": 1.0},
+            **line_only,
+        },
+    }
+
+
+def _paper_missions() -> dict[str, Any]:
+    return load_model(BASE, FormationSimConfig).model_dump()["missions"]
+
+
+def _chunk(args: tuple[dict[str, Any], int, int]) -> dict[str, list[dict[str, Any]]]:
+    data, first, count = args
+    cfg = FormationSimConfig.model_validate({**data, "seed": first, "seeds": count})
+    result = run_experiment(cfg, None, plot=False, log=False)
+    return {name: m["runs"] for name, m in result["missions"].items()}
+
+
+def run_suite(overrides: dict[str, Any], seeds: int, workers: int) -> dict[str, Any]:
+    base = load_model(BASE, FormationSimConfig).model_dump()
+    data = {**base, **overrides}
+    per = max(1, seeds // (workers * 4))
+    jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
+    started = time.perf_counter()
+    runs: dict[str, list[dict[str, Any]]] = {}
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers) as pool:
+        for part in pool.imap(_chunk, jobs):
+            for name, r in part.items():
+                runs.setdefault(name, []).extend(r)
+    return {
+        "config": {k: data[k] for k in ("mode", "n", "dt", "comms")},
+        "wall_time_s": time.perf_counter() - started,
+        "missions": {name: {"aggregate": aggregate(r), "runs": r} for name, r in runs.items()},
+    }
+
+
+ROWS = [
+    ("formed (fraction)", "formed_fraction", None),
+    ("within 3 × T* and safe (fraction)", "meets_targets_fraction", None),
+    ("T* (s), median", "tstar_s", "median"),
+    ("time to form ÷ T*, median", "form_ratio", "median"),
+    ("time to form ÷ T*, p95", "form_ratio", "p95"),
+    ("time to form ÷ T*, worst", "form_ratio", "worst"),
+    ("time to form (s), median", "time_to_form_s", "median"),
+    ("min separation (m), worst", "min_separation_m", "worst"),
+    ("min separation once formed ÷ chord, worst", "min_separation_formed_ratio", "worst"),
+    ("transit gap CV max, median", "transit_gap_cv_max", "median"),
+    ("transit gap CV max, worst", "transit_gap_cv_max", "worst"),
+    ("transit centroid to path ÷ R, worst", "transit_centroid_path_error_max_rel", "worst"),
+    ("transit within targets (fraction)", "transit_ok_fraction", None),
+    ("λ2 of the Rc graph once formed, median", "lambda2_formed", "median"),
+    ("final gap CV, median", "final_gap_cv", "median"),
+    ("final radius RMS ÷ R, median", "final_radius_rms_rel", "median"),
+    ("arrived (fraction)", "arrived_fraction", None),
+    ("time per waypoint (s), median", "time_per_waypoint_median_s", "median"),
+]
+
+
+def _cell(agg: dict[str, Any], key: str, stat: str | None) -> str:
+    v = agg.get(key)
+    if stat is not None:
+        v = None if v is None else v.get(stat)
+    if v is None:
+        return "—"
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+
+def markdown(results: dict[str, Any], seeds: int, command: str) -> str:
+    cols = [(s, m) for s, r in results.items() for m in r["missions"]]
+    head = "| metric | " + " | ".join(f"{s}, {m}" for s, m in cols) + " |"
+    lines = [
+        "# Formation quality",
+        "",
+        f"Produced by `{command}` ({seeds} seeded starts per column; the same seeds, hence",
+        "the same starts, in every column of the same N). Targets (issue 2 §5): form (gap CV",
+        "≤ 0.02 and radius RMS ≤ 1 % of R, held 10 s) within 3 × T*; separation never below the",
+        "safety distance (5 m) and ≥ 0.9 × the ideal chord once formed; in transit gap CV ≤ 0.05",
+        "and centroid within 5 % of R of the path.",
+        "",
+        head,
+        "|" + "---|" * (len(cols) + 1),
+    ]
+    for label, key, stat in ROWS:
+        cells = [_cell(results[s]["missions"][m]["aggregate"], key, stat) for s, m in cols]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Wall time per suite (s): "
+        + ", ".join(f"{s}: {r['wall_time_s']:.0f}" for s, r in results.items()),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only", help="run only suites whose name contains this")
+    ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
+    args = ap.parse_args()
+    results = {}
+    for name, overrides in suites(args.seeds).items():
+        if args.only and args.only not in name:
+            continue
+        print(f"running {name} …", flush=True)
+        results[name] = run_suite(overrides, args.seeds, args.workers)
+        for mission, m in results[name]["missions"].items():
+            agg = m["aggregate"]
+            print(
+                f"  {mission}: formed {agg['formed_fraction']:.3f}, "
+                f"ratio median {_cell(agg, 'form_ratio', 'median')} "
+                f"worst {_cell(agg, 'form_ratio', 'worst')}",
+                flush=True,
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "formation_quality.json").write_text(json.dumps(_jsonable(results), indent=1))
+    command = f"python -m tools.bench.formation_quality --seeds {args.seeds}"
+    (args.out / "formation_quality.md").write_text(markdown(results, args.seeds, command))
+    print(f"wrote {args.out / 'formation_quality.md'}")
+
+
+if __name__ == "__main__":
+    main()
