@@ -37,8 +37,8 @@ from companion.law import adaptive
 from companion.law.jit import kernel
 from companion.law.params import DistributedParams
 from companion.law.ring import TWO_PI, counter_clockwise_order, ranks_with_unheard, ring_rotation
-from companion.law.separation import repulsion_force, separation_guard
-from companion.law.speed import force_for_speed, limit_acceleration, saturate
+from companion.law.separation import repulsion_force, separation_guard, stale_margin
+from companion.law.speed import clamp_speed, force_for_speed, limit_acceleration, saturate
 from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarget
 
 FloatArray = NDArray[np.float64]
@@ -74,6 +74,7 @@ def _ego_tick(
     nbr_vel: FloatArray,
     nbr_id: IntArray,
     nbr_valid: NDArray[np.bool_],
+    nbr_age: FloatArray,
     centre: FloatArray,
     centre_vel: FloatArray,
     n_live: IntArray,
@@ -246,7 +247,11 @@ def _ego_tick(
     fsx, fsy = repulsion_force(offsets, idx, d_safe, influence, rep_gain)
     vx, vy = saturate(ffx + w_g * fgx + w_t * ftx + fsx, ffy + w_g * fgy + w_t * fty + fsy, v_max)
     vx, vy = limit_acceleration(vx, vy, evx, evy, a_max, dt)
-    vx, vy, guarded = separation_guard(vx, vy, offsets, d_safe, a_max, dt, v_max)
+    vx, vy = clamp_speed(vx, vy, v_max)  # from an over-speed state the limit alone is not enough
+    margins = np.empty(m)
+    for j in range(m):
+        margins[j] = d_safe + stale_margin(nbr_age[b, idx[j]], a_max, v_max)
+    vx, vy, guarded = separation_guard(vx, vy, offsets, margins, a_max, dt, v_max)
 
     # 7. Formed test over the one-hop view, with hysteresis.
     radial = abs(ego_radius - R)
@@ -286,6 +291,7 @@ def _batch_tick(
     nbr_vel: FloatArray,
     nbr_id: IntArray,
     nbr_valid: NDArray[np.bool_],
+    nbr_age: FloatArray,
     centre: FloatArray,
     centre_vel: FloatArray,
     n_live: IntArray,
@@ -316,6 +322,7 @@ def _batch_tick(
             nbr_vel,
             nbr_id,
             nbr_valid,
+            nbr_age,
             centre,
             centre_vel,
             n_live,
@@ -390,6 +397,7 @@ def distributed_step(
         _f64(egos.pos), _f64(egos.vel), np.ascontiguousarray(egos.ids, dtype=np.int64),
         _f64(nbrs.pos), _f64(nbrs.vel), np.ascontiguousarray(nbrs.ids, dtype=np.int64),
         np.ascontiguousarray(nbrs.valid, dtype=np.bool_),
+        np.zeros(nbrs.valid.shape) if nbrs.age is None else _f64(nbrs.age),
         _f64(target.centre), _f64(target.centre_vel),
         np.ascontiguousarray(target.n_live, dtype=np.int64),
         np.ascontiguousarray(state.alpha, dtype=np.int8),

@@ -1,13 +1,38 @@
-"""The one place that decides how the law's inner functions are compiled."""
+"""The one place that decides how the law's inner functions are compiled.
+
+Compiled code is cached on disk so that each process does not compile again. Numba checks
+only the timestamp of the file a function is defined in, not of the functions it calls, so
+a change in one law module could leave a stale copy inlined in another. The cache folder is
+therefore named after a digest of every law source file: any edit starts a fresh cache.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _cache_dir() -> Path:
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.name.encode())
+        digest.update(source.read_bytes())
+    root = os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
+    base = Path(root) if root else Path.home() / ".cache"
+    if not os.access(base if base.exists() else base.parent, os.W_OK):
+        base = Path(tempfile.gettempdir())
+    return base / "swarm-companion" / f"law-{digest.hexdigest()[:16]}"
+
+
+numba.config.CACHE_DIR = str(_cache_dir())
 
 
 def kernel(func: F) -> F:

@@ -59,43 +59,93 @@ def repulsion_force(
 
 
 @kernel
+def _bound(d: float, safety_distance: float, a_max: float, dt: float, v_max: float) -> float:
+    """Largest speed toward a neighbour at distance ``d`` that keeps this vehicle's half."""
+    margin = d - safety_distance
+    bound = margin / (2.0 * dt)
+    if margin > 0.0 and math.isfinite(a_max):
+        bound = min(bound, math.sqrt(a_max * margin))
+    return max(bound, -v_max)
+
+
+@kernel
+def stale_margin(age: float, a_max: float, v_max: float) -> float:
+    """How far a neighbour extrapolated from ``age`` seconds ago may be from where it is:
+    its velocity can have changed by at most ``min(2·v_max, a_max·age)`` meanwhile."""
+    if not (age > 0.0):
+        return 0.0
+    return min(2.0 * v_max, a_max * age) * age
+
+
+@kernel
+def _worst_violation(
+    vx: float, vy: float, nx: FloatArray, ny: FloatArray, bound: FloatArray
+) -> float:
+    worst = 0.0
+    for j in range(nx.shape[0]):
+        worst = max(worst, vx * nx[j] + vy * ny[j] - bound[j])
+    return worst
+
+
+@kernel
 def separation_guard(
     vx: float,
     vy: float,
     offsets: FloatArray,
-    safety_distance: float,
+    safety_distance: FloatArray,
     a_max: float,
     dt: float,
     v_max: float,
 ) -> tuple[float, float, bool]:
-    """Project the velocity onto each pair's half bound; returns (vx, vy, changed).
+    """The velocity closest to (vx, vy) that keeps every pair's half bound: (vx, vy, changed).
 
-    Four passes, each onto the most violated bound, settle the handful of neighbours that
-    can be close at once. ``a_max = inf`` drops the braking bound.
+    Each neighbour j, with its own safety distance (the minimum plus any margin for stale
+    data), gives a half-plane ``v·n_j ≤ b_j`` (n_j toward it). Only bounds below
+    ``v_max`` can bind. The closest feasible velocity is the wanted one, its projection onto
+    one boundary line, or the crossing of two, so all of those are tried and the nearest
+    feasible one kept; if none is (squeezed inside d_s from opposite sides), the one with
+    the smallest violation. ``a_max = inf`` drops the braking bound.
     """
     m = offsets.shape[0]
-    changed = False
-    for _ in range(4):
-        worst = -1
-        worst_amount = 1e-12
-        for j in range(m):
-            d = math.hypot(offsets[j, 0], offsets[j, 1])
-            if d <= 1e-9:
-                continue
-            margin = d - safety_distance
-            bound = margin / (2.0 * dt)
-            if margin > 0.0 and math.isfinite(a_max):
-                bound = min(bound, math.sqrt(a_max * margin))
-            bound = max(bound, -v_max)
-            closing = (vx * offsets[j, 0] + vy * offsets[j, 1]) / d
-            if closing - bound > worst_amount:
-                worst_amount = closing - bound
-                worst = j
-        if worst < 0:
-            break
-        d = math.hypot(offsets[worst, 0], offsets[worst, 1])
-        vx -= worst_amount * offsets[worst, 0] / d
-        vy -= worst_amount * offsets[worst, 1] / d
-        changed = True
-    vx, vy = clamp_speed(vx, vy, v_max)
-    return vx, vy, changed
+    nx = np.empty(m)
+    ny = np.empty(m)
+    bound = np.empty(m)
+    k = 0
+    for j in range(m):
+        d = math.hypot(offsets[j, 0], offsets[j, 1])
+        if d <= 1e-9:
+            continue
+        b = _bound(d, safety_distance[j], a_max, dt, v_max)
+        if b >= v_max:
+            continue  # cannot bind: no command is faster than v_max
+        nx[k], ny[k], bound[k] = offsets[j, 0] / d, offsets[j, 1] / d, b
+        k += 1
+    nx, ny, bound = nx[:k], ny[:k], bound[:k]
+    tol = 1e-9
+    if _worst_violation(vx, vy, nx, ny, bound) <= tol:
+        return vx, vy, False
+    best_x, best_y = 0.0, 0.0
+    best_cost = math.inf
+    least_x, least_y = 0.0, 0.0
+    least_violation = math.inf
+    for a in range(k):
+        for c in range(a, k):
+            if c == a:  # projection onto line a
+                excess = vx * nx[a] + vy * ny[a] - bound[a]
+                px, py = vx - excess * nx[a], vy - excess * ny[a]
+            else:  # crossing of lines a and c
+                det = nx[a] * ny[c] - ny[a] * nx[c]
+                if abs(det) < 1e-12:
+                    continue
+                px = (bound[a] * ny[c] - ny[a] * bound[c]) / det
+                py = (nx[a] * bound[c] - bound[a] * nx[c]) / det
+            violation = _worst_violation(px, py, nx, ny, bound)
+            cost = (px - vx) ** 2 + (py - vy) ** 2
+            if violation <= tol and cost < best_cost:
+                best_x, best_y, best_cost = px, py, cost
+            if violation < least_violation or (violation == least_violation and cost < best_cost):
+                least_x, least_y, least_violation = px, py, violation
+    if best_cost == math.inf:
+        best_x, best_y = least_x, least_y
+    best_x, best_y = clamp_speed(best_x, best_y, v_max)
+    return best_x, best_y, True

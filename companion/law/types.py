@@ -32,13 +32,16 @@ class Neighbours:
     """What each ego has heard: (B, K, 2) positions and velocities, (B, K) ids and mask.
 
     ``valid`` marks slots holding a fresh state; the law also drops any slot that is out of
-    communication range or holds a non-finite number.
+    communication range or holds a non-finite number. ``age`` (B, K) is how old each state
+    is, in seconds (positions already extrapolated by the caller); the separation guard
+    widens its margin by how far the neighbour may have strayed since. None means fresh.
     """
 
     pos: FloatArray
     vel: FloatArray
     ids: IntArray
     valid: BoolArray
+    age: FloatArray | None = None
 
 
 @dataclass(frozen=True)

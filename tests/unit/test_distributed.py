@@ -59,14 +59,14 @@ def test_repulsion_points_away_and_grows_as_the_gap_closes() -> None:
 
 def test_guard_limits_the_closing_speed_to_half_the_margin() -> None:
     offsets = np.array([[8.0, 0.0]])  # neighbour 8 m ahead, safety 5 m
-    vx, vy, changed = separation_guard(5.0, 1.0, offsets, 5.0, math.inf, 1.0, 5.0)
+    vx, vy, changed = separation_guard(5.0, 1.0, offsets, np.array([5.0]), math.inf, 1.0, 5.0)
     assert changed
     assert (vx, vy) == pytest.approx((3.0 / 2.0, 1.0))  # closing (8 − 5)/(2·dt); sideways kept
-    vx, _, _ = separation_guard(5.0, 0.0, offsets, 5.0, 2.0, 0.1, 5.0)
+    vx, _, _ = separation_guard(5.0, 0.0, offsets, np.array([5.0]), 2.0, 0.1, 5.0)
     assert vx == pytest.approx(math.sqrt(2.0 * 3.0))  # the braking bound with a_max
-    vx, _, changed = separation_guard(-1.0, 0.0, offsets, 5.0, 2.0, 0.1, 5.0)
+    vx, _, changed = separation_guard(-1.0, 0.0, offsets, np.array([5.0]), 2.0, 0.1, 5.0)
     assert (vx, changed) == (-1.0, False)  # moving away is never limited
-    vx, _, _ = separation_guard(0.0, 0.0, np.array([[4.0, 0.0]]), 5.0, 2.0, 0.5, 5.0)
+    vx, _, _ = separation_guard(0.0, 0.0, np.array([[4.0, 0.0]]), np.array([5.0]), 2.0, 0.5, 5.0)
     assert vx == pytest.approx(-1.0)  # inside the safety distance: must back off
 
 
@@ -148,3 +148,22 @@ def test_ring_respaces_when_a_vehicle_leaves() -> None:
     gaps = np.diff(np.concatenate([phi, [phi[0] + 2 * np.pi]]))
     assert gaps.std() / (2 * np.pi / 7) < 0.01
     np.testing.assert_allclose(np.hypot(final[:, 0], final[:, 1]), 100.0, atol=0.5)
+
+
+def test_guard_holds_every_bound_when_squeezed_from_several_sides() -> None:
+    # Five neighbours around the ego, all just outside the safety distance: whatever the
+    # wanted velocity, the guarded one closes on none of them faster than its bound.
+    angles = np.array([0.0, 1.2, 2.5, 3.7, 5.0])
+    offsets = 6.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    for heading in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+        vx, vy, _ = separation_guard(
+            5.0 * math.cos(heading),
+            5.0 * math.sin(heading),
+            offsets,
+            np.full(5, 5.0),
+            math.inf,
+            1.0,
+            5.0,
+        )
+        closing = offsets @ np.array([vx, vy]) / 6.0
+        assert (closing <= (6.0 - 5.0) / 2.0 + 1e-9).all()

@@ -206,7 +206,9 @@ def _run_distributed(
             centre_vel = path.tangent(s[idx]) * centre_speed[idx, None]
             out = distributed_step(
                 Egos(pos[idx], vel[idx], ids[idx]),
-                Neighbours(h_pos, heard.vel[idx], nbr_ids[idx], valid),
+                Neighbours(
+                    h_pos, heard.vel[idx], nbr_ids[idx], valid, np.where(valid, age[idx], 0.0)
+                ),
                 RingTarget(path.point(s[idx]), centre_vel, valid.sum(axis=1) + 1),
                 state.select(idx),
                 law,
