@@ -32,7 +32,7 @@ def _cache_dir() -> Path:
     return base / "swarm-companion" / f"law-{digest.hexdigest()[:16]}"
 
 
-numba.config.CACHE_DIR = str(_cache_dir())
+numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
 
 
 def kernel(func: F) -> F:
