@@ -46,7 +46,8 @@ def formation_figure(tr: Trajectory, formed_time_s: float, out: FsPath) -> FsPat
 
 def trajectories_figure(tr: Trajectory, out: FsPath) -> FsPath:
     """Figs. 4, 6 and 7: every vehicle's track along the path, with the start and end rings."""
-    fig, ax = plt.subplots(figsize=(7.5, 6.4))
+    span = np.ptp(tr.pos.reshape(-1, 2), axis=0) + 1e-9
+    fig, ax = plt.subplots(figsize=(9.0, float(np.clip(9.0 * span[1] / span[0], 3.0, 9.0)) + 0.8))
     ax.plot(*tr.path.waypoints.T, color="k", lw=1, ls=":", label="path")
     stride = max(1, len(tr.time) // 2000)
     for i in range(tr.pos.shape[1]):
