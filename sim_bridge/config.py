@@ -1,0 +1,108 @@
+"""Fleet files (``swarm sim --config FILE``): vehicles, homes, ports, faults."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PersonaName = Literal["px4", "ardupilot"]
+FaultKind = Literal[
+    "link_loss", "link_latency", "telemetry_freeze", "gps_loss", "battery_low", "motor_failure",
+    "reboot",
+]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Origin(_Section):
+    """The shared geodetic origin; each home is an offset from it (PX4 SITL's default)."""
+
+    lat: float = Field(47.397742, ge=-90, le=90)
+    lon: float = Field(8.545594, ge=-180, le=180)
+    alt: float = Field(488.0, ge=-500, le=9000, description="metres AMSL")
+
+
+class Homes(_Section):
+    """Where the vehicles stand at boot, as north/east offsets from the origin."""
+
+    layout: Literal["grid", "circle", "random_box"] = "grid"
+    spacing: float = Field(5.0, gt=0, description="grid: metres between neighbours")
+    radius: float = Field(20.0, gt=0, description="circle: metres")
+    size: float = Field(100.0, gt=0, description="random_box: side, metres")
+    min_spacing: float = Field(3.0, ge=0, description="random_box: metres")
+    seed: int = 0
+
+
+class Ports(_Section):
+    """PX4 SITL's convention by default: vehicle i binds 14580+i, sends to 14540+i."""
+
+    host: str = Field("127.0.0.1", description="where the API and GCS peers listen")
+    bind: str = Field("127.0.0.1", description="address the vehicles bind")
+    api_local: int = Field(14580, ge=1, le=65535)
+    api_remote: int = Field(14540, ge=1, le=65535)
+    gcs_local: int | None = Field(18570, ge=1, le=65535, description="None: no GCS link")
+    gcs_remote: int = Field(14550, ge=1, le=65535)
+    tcp: int | None = Field(None, ge=1, le=65535, description="ArduPilot-style TCP base: +10·i")
+
+
+class FaultSpec(_Section):
+    """A fault switched on at ``at`` seconds, and off after ``duration`` (None: stays)."""
+
+    vehicle: int = Field(ge=0)
+    kind: FaultKind
+    at: float = Field(0.0, ge=0)
+    duration: float | None = Field(None, gt=0)
+    value: float | None = Field(None, ge=0, description="link_loss: probability; link_latency: s")
+
+
+class Tap(_Section):
+    capacity: int = Field(200_000, ge=0, description="records kept in memory (0: none)")
+    file: str | None = Field(None, description="also write JSON lines here")
+
+
+class FleetConfig(_Section):
+    """A simulated fleet."""
+
+    vehicles: int = Field(1, ge=1, le=2000)
+    persona: PersonaName = "px4"
+    personas: dict[int, PersonaName] = Field(default_factory=dict, description="per-vehicle override")
+    origin: Origin = Field(default_factory=Origin)
+    homes: Homes = Field(default_factory=Homes)
+    ports: Ports = Field(default_factory=Ports)
+    physics_rate: float = Field(50.0, gt=0, le=1000, description="Hz of simulated time")
+    speed: float = Field(1.0, gt=0, le=100, description="simulated seconds per wall second")
+    ready_after: float | None = Field(None, ge=0, description="s to ready; default per persona")
+    reboot_time: float = Field(3.0, gt=0)
+    params: dict[str, float] = Field(default_factory=dict, description="parameter overrides")
+    faults: list[FaultSpec] = Field(default_factory=list)
+    tap: Tap = Field(default_factory=Tap)
+    control_port: int | None = Field(None, ge=1, le=65535, description="UDP JSON control, loopback")
+    max_speed_xy: float = Field(12.0, gt=0)
+    max_accel_xy: float = Field(5.0, gt=0)
+    max_climb: float = Field(3.0, gt=0)
+    max_descent: float = Field(1.5, gt=0)
+    noise_pos: float = Field(0.0, ge=0)
+    noise_vel: float = Field(0.0, ge=0)
+    seed: int = 0
+
+    @model_validator(mode="after")
+    def _consistent(self) -> FleetConfig:
+        for i in self.personas:
+            if i >= self.vehicles:
+                raise ValueError(f"personas: vehicle {i} does not exist (vehicles = {self.vehicles})")
+        for f in self.faults:
+            if f.vehicle >= self.vehicles:
+                raise ValueError(f"faults: vehicle {f.vehicle} does not exist")
+        return self
+
+    def persona_of(self, i: int) -> PersonaName:
+        return self.personas.get(i, self.persona)
+
+    def ready_after_of(self, i: int) -> float:
+        """Boot-to-ready time: PX4 SITL ≈ 5 s; a real ArduCopter SITL ≈ 40 s (default 30)."""
+        if self.ready_after is not None:
+            return self.ready_after
+        return 5.0 if self.persona_of(i) == "px4" else 30.0

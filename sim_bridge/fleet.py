@@ -1,0 +1,277 @@
+"""N simulated autopilots in one process, on one asyncio event loop.
+
+Why asyncio and not threads: every vehicle is a few sockets and a little arithmetic per
+physics step; one event loop multiplexes hundreds of sockets without locks, keeps the
+order of events deterministic for a given input, and never contends for the GIL. The
+physics runs at a fixed step of simulated time (``tick × dt``); with ``speed`` > 1 the loop
+simply sleeps less between steps.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import random
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from sim_bridge import telemetry
+from sim_bridge.autopilot import Autopilot, AutopilotConfig
+from sim_bridge.config import FleetConfig
+from sim_bridge.faults import apply_fault
+from sim_bridge.homes import home_offsets
+from sim_bridge.link import LinkFaults, MavlinkLink
+from sim_bridge.personas import PERSONAS
+from sim_bridge.vehicle import VehicleLimits
+from sim_bridge.wiretap import WireTap
+from swarm_common.geodesy import GeoPoint, ned_to_geodetic
+
+
+@dataclass
+class SimVehicle:
+    """One vehicle: its autopilot and its links."""
+
+    index: int
+    autopilot: Autopilot
+    link_faults: LinkFaults
+    links: dict[str, MavlinkLink] = field(default_factory=dict)
+
+    @property
+    def sysid(self) -> int:
+        return self.autopilot.sysid
+
+
+class Fleet:
+    """Build with a config, ``await start()``, then ``await run(stop_event)``."""
+
+    def __init__(self, cfg: FleetConfig, log: Callable[[str], None] = print) -> None:
+        self.cfg = cfg
+        self.log = log
+        self.dt = 1.0 / cfg.physics_rate
+        self.ticks = 0
+        self.overruns = 0
+        self.tap = WireTap(cfg.tap.capacity, cfg.tap.file)
+        self.vehicles: list[SimVehicle] = []
+        self._transports: list[asyncio.BaseTransport] = []
+        self._servers: list[asyncio.AbstractServer] = []
+        self._pending_faults = sorted(cfg.faults, key=lambda f: f.at)
+        self._clearing: list[tuple[float, int, str]] = []
+        self.all_ready_at: float | None = None
+
+    def sim_time(self) -> float:
+        return self.ticks * self.dt
+
+    async def start(self) -> None:
+        """Create the autopilots and bind every vehicle's sockets."""
+        cfg = self.cfg
+        origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
+        limits = VehicleLimits(
+            max_speed_xy=cfg.max_speed_xy, max_accel_xy=cfg.max_accel_xy, max_climb=cfg.max_climb,
+            max_descent=cfg.max_descent, noise_pos=cfg.noise_pos, noise_vel=cfg.noise_vel,
+        )  # fmt: skip
+        loop = asyncio.get_running_loop()
+        offsets = home_offsets(cfg.homes, cfg.vehicles)
+        for i, (north, east) in enumerate(offsets):
+            persona = PERSONAS[cfg.persona_of(i)]()
+            ap_cfg = AutopilotConfig(
+                ready_after=cfg.ready_after_of(i), reboot_time=cfg.reboot_time,
+                physics_hz=cfg.physics_rate, limits=limits, seed=cfg.seed,
+            )  # fmt: skip
+            home = ned_to_geodetic(north, east, 0.0, origin)
+            ap = Autopilot(i + 1, persona, home, ap_cfg, self.sim_time())
+            for name, value in cfg.params.items():
+                if name in ap.params:
+                    ap.params[name] = value
+            vehicle = SimVehicle(i, ap, LinkFaults())
+            ports = cfg.ports
+            api = await self._udp(loop, vehicle, "api", (ports.bind, ports.api_local + i),
+                                  (ports.host, ports.api_remote + i))
+            defaults = telemetry.PX4_ONBOARD_HZ if persona.streams_by_default else {}
+            ap.add_link("api", telemetry.Streams(defaults, cfg.physics_rate), api.send)
+            if ports.gcs_local is not None:
+                gcs = await self._udp(loop, vehicle, "gcs", (ports.bind, ports.gcs_local + i),
+                                      (ports.host, ports.gcs_remote))
+                defaults = telemetry.PX4_NORMAL_HZ if persona.streams_by_default else {}
+                ap.add_link("gcs", telemetry.Streams(defaults, cfg.physics_rate), gcs.send)
+            self.vehicles.append(vehicle)
+        if cfg.control_port is not None:
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _ControlProtocol(self), local_addr=("127.0.0.1", cfg.control_port))
+            self._transports.append(transport)
+        personas = sorted({cfg.persona_of(i) for i in range(cfg.vehicles)})
+        self.log(f"sim: {cfg.vehicles} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
+                 f"{cfg.ports.bind}:{cfg.ports.api_local}+i, sends to {cfg.ports.host}:"
+                 f"{cfg.ports.api_remote}+i" + (f" and {cfg.ports.host}:{cfg.ports.gcs_remote}"
+                                                if cfg.ports.gcs_local is not None else ""))
+
+    async def _udp(self, loop: asyncio.AbstractEventLoop, v: SimVehicle, name: str,
+                   local: tuple[str, int], remote: tuple[str, int]) -> MavlinkLink:
+        rng = random.Random(self.cfg.seed * 7919 + v.index * 31 + len(v.links))
+        link = MavlinkLink(v.index, name, v.autopilot, remote, self.tap, v.link_faults, self.sim_time, rng)
+        transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
+        self._transports.append(transport)
+        v.links[name] = link
+        return link
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Step physics until ``stop`` is set."""
+        wall_step = self.dt / self.cfg.speed
+        next_wall = time.monotonic()
+        while not stop.is_set():
+            self.step()
+            next_wall += wall_step
+            delay = next_wall - time.monotonic()
+            if delay > 0:
+                try:
+                    await asyncio.wait_for(stop.wait(), timeout=delay)
+                except TimeoutError:
+                    pass
+            else:
+                self.overruns += 1
+                if delay < -1.0:  # far behind: do not try to catch up a whole second
+                    next_wall = time.monotonic()
+                await asyncio.sleep(0)
+
+    def step(self) -> None:
+        """One physics step of every vehicle, plus scheduled faults."""
+        self.ticks += 1
+        now = self.sim_time()
+        self._scheduled_faults(now)
+        for v in self.vehicles:
+            v.autopilot.tick(now, self.dt)
+        if self.all_ready_at is None and all(v.autopilot.ready for v in self.vehicles):
+            self.all_ready_at = now
+            self.log(f"sim: all {len(self.vehicles)} vehicle(s) ready at t = {now:.1f} s")
+
+    def _scheduled_faults(self, now: float) -> None:
+        while self._pending_faults and self._pending_faults[0].at <= now:
+            f = self._pending_faults.pop(0)
+            self.inject(f.vehicle, f.kind, True, f.value)
+            if f.duration is not None:
+                self._clearing.append((now + f.duration, f.vehicle, f.kind))
+        for item in [c for c in self._clearing if c[0] <= now]:
+            self._clearing.remove(item)
+            self.inject(item[1], item[2], False, None)
+
+    def inject(self, vehicle: int, kind: str, on: bool, value: float | None = None) -> None:
+        """Switch a fault on or off (at run time, from tests or the control port)."""
+        apply_fault(self.vehicles[vehicle], kind, on, value, self.sim_time())
+        self.log(f"sim: vehicle {vehicle}: fault {kind} {'on' if on else 'off'}")
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "t": self.sim_time(), "ready": [v.autopilot.ready for v in self.vehicles],
+            "armed": [v.autopilot.armed for v in self.vehicles],
+            "mode": [v.autopilot.mode.value for v in self.vehicles],
+            "overruns": self.overruns,
+        }  # fmt: skip
+
+    async def close(self) -> None:
+        for t in self._transports:
+            t.close()
+        for s in self._servers:
+            s.close()
+        self._transports.clear()
+        await asyncio.sleep(0)
+        self.tap.close()
+
+
+class _ControlProtocol(asyncio.DatagramProtocol):
+    """``{"vehicle": 2, "fault": "gps_loss", "on": true}`` or ``{"status": true}`` as JSON."""
+
+    def __init__(self, fleet: Fleet) -> None:
+        self.fleet = fleet
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        try:
+            req = json.loads(data.decode())
+            if req.get("status"):
+                reply: dict[str, Any] = {"ok": True, **self.fleet.status()}
+            else:
+                targets = range(len(self.fleet.vehicles)) if req["vehicle"] == "all" else [int(req["vehicle"])]
+                for i in targets:
+                    self.fleet.inject(i, str(req["fault"]), bool(req.get("on", True)), req.get("value"))
+                reply = {"ok": True}
+        except Exception as exc:  # a bad request is answered, never fatal
+            reply = {"ok": False, "error": str(exc)}
+        if self.transport is not None:
+            self.transport.sendto(json.dumps(reply).encode(), addr)
+
+
+class FleetThread:
+    """Run a fleet on its own event loop in a background thread (for tests and tools)."""
+
+    def __init__(self, cfg: FleetConfig, log: Callable[[str], None] = lambda s: None) -> None:
+        self.fleet = Fleet(cfg, log)
+        self._loop = asyncio.new_event_loop()
+        self._stop: asyncio.Event | None = None
+        self._thread = threading.Thread(target=self._main, name="sim-fleet", daemon=True)
+        self._started = threading.Event()
+        self._error: BaseException | None = None
+
+    def _main(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        try:
+            self._loop.run_until_complete(self._body())
+        except BaseException as exc:  # surfaced to the caller of start()
+            self._error = exc
+            self._started.set()
+        finally:
+            self._loop.close()
+
+    async def _body(self) -> None:
+        self._stop = asyncio.Event()
+        await self.fleet.start()
+        self._started.set()
+        try:
+            await self.fleet.run(self._stop)
+        finally:
+            await self.fleet.close()
+
+    def __enter__(self) -> FleetThread:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self, timeout: float = 30.0) -> FleetThread:
+        self._thread.start()
+        if not self._started.wait(timeout):
+            raise TimeoutError("fleet did not start")
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def call(self, func: Callable[[], Any], timeout: float = 5.0) -> Any:
+        """Run ``func`` on the fleet's loop (thread-safe) and return its result."""
+        async def wrapper() -> Any:
+            return func()
+        return asyncio.run_coroutine_threadsafe(wrapper(), self._loop).result(timeout)
+
+    def wait_until(self, pred: Callable[[Fleet], bool], timeout: float) -> bool:
+        """Poll ``pred`` on the fleet's loop until it holds or ``timeout`` (wall s) passes."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.call(lambda: pred(self.fleet)):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def stop(self, timeout: float = 10.0) -> None:
+        if self._stop is not None and self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(timeout)
+
+
+def fleet_summary(fleet: Fleet) -> str:
+    ready = sum(v.autopilot.ready for v in fleet.vehicles)
+    return f"t = {fleet.sim_time():.1f} s, {ready}/{len(fleet.vehicles)} ready, overruns {fleet.overruns}"
+
+

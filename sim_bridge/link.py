@@ -1,0 +1,124 @@
+"""UDP (and TCP) MAVLink endpoints of one vehicle, with link faults and the wire tap.
+
+A link binds its local port and sends to its configured remote, like PX4 SITL's
+``mavlink start -u 14580+i -o 14540+i``; it also answers every address it hears from
+(dropped after 10 s of silence), so ``udpout:`` clients on ephemeral ports work too.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sim_bridge.autopilot import Autopilot
+from sim_bridge.wiretap import WireTap
+
+Address = tuple[str, int]
+PEER_TIMEOUT = 10.0
+
+
+@dataclass
+class LinkFaults:
+    """Loss probability and added one-way latency (s), applied both ways."""
+
+    loss: float = 0.0
+    latency: float = 0.0
+
+
+class MavlinkLink(asyncio.DatagramProtocol):
+    """One of a vehicle's MAVLink channels over UDP."""
+
+    def __init__(
+        self,
+        vehicle: int,
+        name: str,
+        autopilot: Autopilot,
+        remote: Address | None,
+        tap: WireTap,
+        faults: LinkFaults,
+        clock: Callable[[], float],
+        rng: random.Random,
+    ) -> None:
+        self.vehicle = vehicle
+        self.name = name
+        self.ap = autopilot
+        self.remote = remote
+        self.tap = tap
+        self.faults = faults
+        self.clock = clock
+        self.rng = rng
+        self.parser = mav.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.peers: dict[Address, float] = {}
+        self.transport: asyncio.DatagramTransport | None = None
+        self.loop = asyncio.get_event_loop()
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        self.peers[addr] = self.clock()
+        if self.faults.loss and self.rng.random() < self.faults.loss:
+            self.ap.counters["link_in_dropped"] += 1
+            return
+        if self.faults.latency > 0:
+            self.loop.call_later(self.faults.latency, self._deliver, data)
+        else:
+            self._deliver(data)
+
+    def _deliver(self, data: bytes) -> None:
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:  # a frame pymavlink cannot even classify
+            self.ap.counters["bad_data"] += 1
+            return
+        now = self.clock()
+        for msg in msgs:
+            if self.tap.enabled:
+                self.tap.record(now, self.vehicle, "in", self.name, msg)
+            if msg.get_type() == "BAD_DATA":
+                self.ap.counters["bad_data"] += 1
+                continue
+            self.ap.handle(msg, self.name, now)
+
+    def error_received(self, exc: Exception) -> None:
+        self.ap.counters["socket_error"] += 1
+
+    def send(self, msg: mav.MAVLink_message) -> None:
+        """Encode and send to the remote and every live peer (the autopilot's callback)."""
+        if self.transport is None:
+            return
+        buf = msg.pack(self.ap.mav)
+        now = self.clock()
+        if self.tap.enabled:
+            self.tap.record(now, self.vehicle, "out", self.name, msg)
+        if self.faults.loss and self.rng.random() < self.faults.loss:
+            self.ap.counters["link_out_dropped"] += 1
+            return
+        for addr in self._destinations(now):
+            if self.faults.latency > 0:
+                self.loop.call_later(self.faults.latency, self._sendto, buf, addr)
+            else:
+                self._sendto(buf, addr)
+
+    def _sendto(self, buf: bytes, addr: Address) -> None:
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(buf, addr)
+
+    def _destinations(self, now: float) -> list[Address]:
+        stale = [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT]
+        for a in stale:
+            del self.peers[a]
+        out = list(self.peers)
+        if self.remote is not None and self.remote not in self.peers:
+            out.append(self.remote)
+        return out
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None

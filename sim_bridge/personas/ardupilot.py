@@ -1,0 +1,143 @@
+"""ArduCopter persona (facts: ../shared/reference/mavlink.md §1.3, §3)."""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sim_bridge.modes import FlightMode
+from sim_bridge.personas.base import (
+    ACC_BITS,
+    FORCE_SET,
+    POS_BITS,
+    VEL_BITS,
+    YAW_IGNORE,
+    YAW_RATE_IGNORE,
+    Param,
+    Persona,
+    Setpoint,
+    finite,
+    rotate_yaw,
+)
+
+# ArduCopter mode numbers (GCS_Copter::custom_mode()).
+_MODES: dict[FlightMode, int] = {
+    FlightMode.STABILIZED: 0,
+    FlightMode.ALTITUDE: 2,
+    FlightMode.MISSION: 3,
+    FlightMode.OFFBOARD: 4,  # GUIDED
+    FlightMode.HOLD: 5,  # LOITER
+    FlightMode.RTL: 6,
+    FlightMode.LAND: 9,
+    FlightMode.POSITION: 16,  # POSHOLD
+    FlightMode.BRAKE: 17,
+}
+_POSITION_CONTROLLED = {
+    FlightMode.OFFBOARD, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND, FlightMode.POSITION,
+    FlightMode.BRAKE, FlightMode.MISSION, FlightMode.TAKEOFF,
+}  # fmt: skip
+_BODY_FRAMES = (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
+_OFFSET_FRAMES = (mav.MAV_FRAME_LOCAL_OFFSET_NED, *_BODY_FRAMES)
+
+INT = mav.MAV_PARAM_TYPE_INT32
+
+
+class ArduPilot(Persona):
+    name = "ardupilot"
+    autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
+    arm_refused = mav.MAV_RESULT_FAILED
+    boot_mode = FlightMode.STABILIZED
+    streams_by_default = False  # like a real ArduCopter on TCP/serial: streams when asked
+    params = {
+        "GUID_TIMEOUT": Param(3.0),
+        "DISARM_DELAY": Param(10, INT),
+        "RTL_ALT": Param(1500.0),  # centimetres
+        "LAND_SPEED": Param(50.0),  # cm/s
+        "WPNAV_SPEED": Param(1000.0),
+        "PILOT_SPEED_UP": Param(250.0),
+        "SYSID_THISMAV": Param(1, INT),
+        "FS_GCS_ENABLE": Param(0, INT),
+    }
+
+    def custom_mode(self, mode: FlightMode) -> int:
+        if mode == FlightMode.TAKEOFF:
+            return _MODES[FlightMode.OFFBOARD]  # a GUIDED takeoff is still GUIDED
+        return _MODES[mode]
+
+    def mode_from_command(self, p1: float, p2: float, p3: float) -> FlightMode | None:
+        if not finite(p1, p2) or not (int(p1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return None
+        for mode, number in _MODES.items():
+            if number == int(p2):
+                return mode
+        return None
+
+    def base_mode(self, mode: FlightMode, armed: bool) -> int:
+        flags = (
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )  # fmt: skip
+        if mode in _POSITION_CONTROLLED:
+            flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        return flags | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+
+    def system_status(self, ready: bool, armed: bool, in_air: bool, failsafe: bool) -> int:
+        if failsafe:
+            return mav.MAV_STATE_CRITICAL
+        if not ready:
+            return mav.MAV_STATE_BOOT
+        return mav.MAV_STATE_ACTIVE if in_air else mav.MAV_STATE_STANDBY
+
+    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+        # Any bit of a group ignores the whole group (GCS_MAVLink_Copter.cpp).
+        mask = int(msg.type_mask)
+        frame = int(msg.coordinate_frame)
+        if frame not in (mav.MAV_FRAME_LOCAL_NED, *_OFFSET_FRAMES) or mask & FORCE_SET:
+            return None
+        use_pos = not (mask & POS_BITS)
+        use_vel = not (mask & VEL_BITS)
+        if not (use_pos or use_vel):
+            return None  # acceleration-only targets are not simulated
+        pos = vel = None
+        if use_pos:
+            if not finite(msg.x, msg.y, msg.z):
+                return None
+            x, y, z = float(msg.x), float(msg.y), float(msg.z)
+            if frame in _BODY_FRAMES:
+                x, y = rotate_yaw(x, y, yaw_now)
+            pos = (x, y, z)
+        if use_vel:
+            if (
+                not finite(msg.vx, msg.vy, msg.vz)
+                or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > 1000
+            ):
+                return None
+            vx, vy = float(msg.vx), float(msg.vy)
+            if frame in _BODY_FRAMES:
+                vx, vy = rotate_yaw(vx, vy, yaw_now)
+            vel = (vx, vy, float(msg.vz))
+        yaw = None if mask & YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
+        if yaw is not None and frame in _BODY_FRAMES:
+            yaw += yaw_now  # yaw is relative in body frames
+        rate = (
+            None
+            if mask & YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate)
+            else float(msg.yaw_rate)
+        )
+        return Setpoint(pos, vel, yaw, rate, frame)
+
+    def capabilities(self) -> int:
+        return (
+            mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        )  # fmt: skip
+
+    def encode_param(self, value: float, kind: int) -> float:
+        return float(value)  # C cast
+
+    def decode_param(self, carried: float, kind: int) -> float:
+        return float(round(carried)) if kind == INT else float(carried)

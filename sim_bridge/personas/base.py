@@ -1,0 +1,102 @@
+"""What a persona decides: the protocol quirks of one autopilot family, and nothing else."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sim_bridge.modes import FlightMode
+
+# POSITION_TARGET_TYPEMASK groups (a set bit means "ignore").
+POS_BITS = 0b111
+VEL_BITS = 0b111 << 3
+ACC_BITS = 0b111 << 6
+FORCE_SET = 512
+YAW_IGNORE = 1024
+YAW_RATE_IGNORE = 2048
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """A decoded SET_POSITION_TARGET_*: what to fly, in the vehicle's local NED."""
+
+    position: tuple[float, float, float] | None
+    velocity: tuple[float, float, float] | None
+    yaw: float | None
+    yaw_rate: float | None
+    frame: int
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter's default and MAVLink type (REAL32 = 9, INT32 = 6)."""
+
+    default: float
+    kind: int = mav.MAV_PARAM_TYPE_REAL32
+
+
+class Persona(ABC):
+    """Protocol behaviour of one autopilot family."""
+
+    name: str
+    autopilot: int  # HEARTBEAT.autopilot
+    arm_refused: int  # MAV_RESULT when arming checks fail
+    boot_mode: FlightMode
+    params: dict[str, Param]
+    streams_by_default: bool  # does the API link stream telemetry before being asked?
+
+    @abstractmethod
+    def custom_mode(self, mode: FlightMode) -> int:
+        """HEARTBEAT.custom_mode for a mode."""
+
+    @abstractmethod
+    def mode_from_command(self, p1: float, p2: float, p3: float) -> FlightMode | None:
+        """The mode DO_SET_MODE (params 1–3) asks for, or None if not one of ours."""
+
+    def mode_from_custom(self, base_mode: int, custom_mode: int) -> FlightMode | None:
+        """The mode a SET_MODE message asks for."""
+        for mode in FlightMode:
+            try:
+                if self.custom_mode(mode) == custom_mode:
+                    return mode
+            except KeyError:
+                continue
+        return None
+
+    @abstractmethod
+    def base_mode(self, mode: FlightMode, armed: bool) -> int:
+        """HEARTBEAT.base_mode."""
+
+    @abstractmethod
+    def system_status(self, ready: bool, armed: bool, in_air: bool, failsafe: bool) -> int:
+        """HEARTBEAT.system_status."""
+
+    @abstractmethod
+    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+        """A SET_POSITION_TARGET_LOCAL_NED this autopilot would act on, else None."""
+
+    @abstractmethod
+    def capabilities(self) -> int:
+        """AUTOPILOT_VERSION.capabilities."""
+
+    @abstractmethod
+    def encode_param(self, value: float, kind: int) -> float:
+        """The float that carries ``value`` in PARAM_VALUE (bytewise or C cast)."""
+
+    @abstractmethod
+    def decode_param(self, carried: float, kind: int) -> float:
+        """The value a PARAM_SET float carries."""
+
+
+def finite(*values: float) -> bool:
+    """All values finite."""
+    return all(math.isfinite(v) for v in values)
+
+
+def rotate_yaw(x: float, y: float, yaw: float) -> tuple[float, float]:
+    """Body (forward, right) to NED (north, east) by yaw only."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y

@@ -1,0 +1,155 @@
+"""PX4 persona (facts: ../shared/reference/mavlink.md §1.3, §2)."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sim_bridge.modes import FlightMode
+from sim_bridge.personas.base import (
+    ACC_BITS,
+    FORCE_SET,
+    POS_BITS,
+    VEL_BITS,
+    YAW_IGNORE,
+    YAW_RATE_IGNORE,
+    Param,
+    Persona,
+    Setpoint,
+    finite,
+    rotate_yaw,
+)
+
+# (main, sub) of PX4's custom mode, from px4_custom_mode.h.
+_MODES: dict[FlightMode, tuple[int, int]] = {
+    FlightMode.MANUAL: (1, 0),
+    FlightMode.ALTITUDE: (2, 0),
+    FlightMode.POSITION: (3, 0),
+    FlightMode.TAKEOFF: (4, 2),
+    FlightMode.HOLD: (4, 3),
+    FlightMode.MISSION: (4, 4),
+    FlightMode.RTL: (4, 5),
+    FlightMode.LAND: (4, 6),
+    FlightMode.OFFBOARD: (6, 0),
+    FlightMode.STABILIZED: (7, 0),
+}
+_AUTO = {FlightMode.TAKEOFF, FlightMode.HOLD, FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND}
+
+INT = mav.MAV_PARAM_TYPE_INT32
+
+
+class PX4(Persona):
+    name = "px4"
+    autopilot = mav.MAV_AUTOPILOT_PX4
+    arm_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED  # Commander: TRANSITION_DENIED
+    boot_mode = FlightMode.HOLD
+    streams_by_default = True
+    params = {
+        "MIS_TAKEOFF_ALT": Param(2.5),
+        "COM_OF_LOSS_T": Param(1.0),
+        "COM_OBL_RC_ACT": Param(
+            0, INT
+        ),  # 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold
+        "COM_DISARM_LAND": Param(2.0),
+        "COM_DISARM_PRFLT": Param(10.0),
+        "RTL_RETURN_ALT": Param(30.0),
+        "MPC_XY_VEL_MAX": Param(12.0),
+        "MPC_Z_VEL_MAX_UP": Param(3.0),
+        "MPC_Z_VEL_MAX_DN": Param(1.5),
+        "MPC_LAND_SPEED": Param(0.7),
+        "MAV_SYS_ID": Param(1, INT),
+        "SYSID_THISMAV": Param(1, INT),  # asked for by generic clients; mirrors MAV_SYS_ID
+    }
+
+    def custom_mode(self, mode: FlightMode) -> int:
+        main, sub = _MODES[mode]
+        return (main << 16) | (sub << 24)
+
+    def mode_from_command(self, p1: float, p2: float, p3: float) -> FlightMode | None:
+        if not finite(p1, p2) or not (int(p1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return None
+        sub = int(p3) if finite(p3) else 0
+        main = int(p2)
+        for mode, (m, s) in _MODES.items():
+            if m == main and (s == sub or (main != 4 and s == 0)):
+                return mode
+        return None
+
+    def base_mode(self, mode: FlightMode, armed: bool) -> int:
+        flags = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if mode in _AUTO:
+            flags |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif mode in (FlightMode.OFFBOARD, FlightMode.POSITION):
+            flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        if mode in (
+            FlightMode.MANUAL,
+            FlightMode.STABILIZED,
+            FlightMode.ALTITUDE,
+            FlightMode.POSITION,
+        ):
+            flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        return flags | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+
+    def system_status(self, ready: bool, armed: bool, in_air: bool, failsafe: bool) -> int:
+        if failsafe:
+            return mav.MAV_STATE_CRITICAL
+        if not ready:
+            return mav.MAV_STATE_BOOT
+        return mav.MAV_STATE_ACTIVE if armed else mav.MAV_STATE_STANDBY
+
+    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+        # Only LOCAL_NED and BODY_NED; ignored axes; a group is active if not ignored.
+        mask = int(msg.type_mask)
+        frame = int(msg.coordinate_frame)
+        if frame not in (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_NED):
+            return None
+        if mask & FORCE_SET:
+            return None
+        use_pos = (mask & POS_BITS) != POS_BITS
+        use_vel = (mask & VEL_BITS) != VEL_BITS
+        use_acc = (mask & ACC_BITS) != ACC_BITS
+        if not (use_pos or use_vel or use_acc):
+            return None
+        pos = vel = None
+        if use_pos:
+            if frame == mav.MAV_FRAME_BODY_NED or not finite(msg.x, msg.y, msg.z):
+                return None  # PX4 drops BODY_NED positions; NaN in a used field is rejected
+            pos = (float(msg.x), float(msg.y), float(msg.z))
+        if use_vel:
+            if (
+                not finite(msg.vx, msg.vy, msg.vz)
+                or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > 100
+            ):
+                return None
+            vx, vy = float(msg.vx), float(msg.vy)
+            if frame == mav.MAV_FRAME_BODY_NED:  # velocity rotated by yaw only (current main)
+                vx, vy = rotate_yaw(vx, vy, yaw_now)
+            vel = (vx, vy, float(msg.vz))
+        yaw = None if mask & YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
+        rate = (
+            None
+            if mask & YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate)
+            else float(msg.yaw_rate)
+        )
+        return Setpoint(pos, vel, yaw, rate, frame)
+
+    def capabilities(self) -> int:
+        return (
+            mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        )  # fmt: skip
+
+    def encode_param(self, value: float, kind: int) -> float:
+        if kind == INT:  # PX4 sends integer parameters bytewise inside the float field
+            return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+        return float(value)
+
+    def decode_param(self, carried: float, kind: int) -> float:
+        if kind == INT:
+            return float(struct.unpack("<i", struct.pack("<f", carried))[0])
+        return float(carried)
