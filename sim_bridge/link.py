@@ -51,8 +51,6 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.faults = faults
         self.clock = clock
         self.rng = rng
-        self.parser = mav.MAVLink(None)
-        self.parser.robust_parsing = True
         self.peers: dict[Address, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.loop = asyncio.get_event_loop()
@@ -71,8 +69,11 @@ class MavlinkLink(asyncio.DatagramProtocol):
             self._deliver(data)
 
     def _deliver(self, data: bytes) -> None:
+        # A datagram is a unit: parse it alone, so a garbage one cannot eat the next.
+        parser = mav.MAVLink(None)
+        parser.robust_parsing = True
         try:
-            msgs = self.parser.parse_buffer(data) or []
+            msgs = parser.parse_buffer(data) or []
         except Exception:  # a frame pymavlink cannot even classify
             self.ap.counters["bad_data"] += 1
             return

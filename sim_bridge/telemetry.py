@@ -31,6 +31,7 @@ BATTERY_STATUS = mav.MAVLINK_MSG_ID_BATTERY_STATUS
 AUTOPILOT_VERSION = mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 HOME_POSITION = mav.MAVLINK_MSG_ID_HOME_POSITION
 EXTENDED_SYS_STATE = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+EKF_STATUS_REPORT = mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
 
 PX4_ONBOARD_HZ = {
     ATTITUDE: 100.0, GLOBAL_POSITION_INT: 50.0, LOCAL_POSITION_NED: 30.0, SYS_STATUS: 5.0,
@@ -46,7 +47,7 @@ DATA_STREAMS = {
     mav.MAV_DATA_STREAM_EXTENDED_STATUS: (SYS_STATUS, GPS_RAW_INT),
     mav.MAV_DATA_STREAM_POSITION: (GLOBAL_POSITION_INT, LOCAL_POSITION_NED),
     mav.MAV_DATA_STREAM_EXTRA1: (ATTITUDE,),
-    mav.MAV_DATA_STREAM_EXTRA3: (BATTERY_STATUS, EXTENDED_SYS_STATE),
+    mav.MAV_DATA_STREAM_EXTRA3: (BATTERY_STATUS, EXTENDED_SYS_STATE, EKF_STATUS_REPORT),
 }
 
 
@@ -176,6 +177,19 @@ def _battery(ap: Autopilot) -> Message:
     )  # fmt: skip
 
 
+_EKF_GOOD = (
+    mav.EKF_ATTITUDE | mav.EKF_VELOCITY_HORIZ | mav.EKF_VELOCITY_VERT | mav.EKF_POS_HORIZ_REL
+    | mav.EKF_POS_HORIZ_ABS | mav.EKF_POS_VERT_ABS | mav.EKF_PRED_POS_HORIZ_REL
+    | mav.EKF_PRED_POS_HORIZ_ABS
+)  # fmt: skip
+
+
+def _ekf_status(ap: Autopilot) -> Message:
+    """ArduPilot's estimator report (MAVSDK reads it for health on ArduPilot)."""
+    flags = _EKF_GOOD if ap.gps_ok else (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE)
+    return ap.mav.ekf_status_report_encode(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
+
+
 def _home(ap: Autopilot) -> Message:
     h = ap.home
     return ap.mav.home_position_encode(
@@ -202,5 +216,6 @@ BUILDERS: dict[int, Callable[[Autopilot], Message]] = {
     GPS_RAW_INT: _gps_raw,
     BATTERY_STATUS: _battery,
     HOME_POSITION: _home,
+    EKF_STATUS_REPORT: _ekf_status,
     AUTOPILOT_VERSION: _autopilot_version,
 }

@@ -32,6 +32,12 @@ def _formation(args: argparse.Namespace) -> int:
     return 0 if all(f == 1.0 for f in formed) else 1
 
 
+def _sim(args: argparse.Namespace) -> int:
+    from sim_bridge.cli import main
+
+    return main(args)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -43,6 +49,12 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True, help="output folder (metrics.json, PNG plots)")
     f.add_argument("--no-plots", action="store_true", help="metrics only")
     f.set_defaults(func=_formation)
+
+    from sim_bridge.cli import add_arguments
+
+    s = sub.add_parser("sim", help="simulated MAVLink autopilots (PX4 or ArduPilot), a fleet")
+    add_arguments(s)
+    s.set_defaults(func=_sim)
     return p
 
 
