@@ -15,15 +15,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sim_bridge import telemetry
+from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import HOLDING, FlightMode
 from sim_bridge.personas.base import Persona, Setpoint
 from sim_bridge.vehicle import Target, VehicleLimits, VehicleState, step
 from swarm_common.geodesy import GeoPoint, geodetic_to_ned
 
-Message = mav.MAVLink_message
 R = mav  # constants: MAV_RESULT_*, MAV_CMD_*, …
 
 COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
@@ -326,10 +325,10 @@ class Autopilot:
         )
         if needs_position and not (self.ready and self.gps_ok):
             return refused
-        if mode == FlightMode.OFFBOARD and self.persona.name == "px4":
-            # PX4 wants proof of life: a setpoint younger than COM_OF_LOSS_T.
-            if self._now - self.last_setpoint > self.params["COM_OF_LOSS_T"]:
-                return refused
+        # PX4 wants proof of life for OFFBOARD: a setpoint younger than COM_OF_LOSS_T.
+        stale = self._now - self.last_setpoint > self.params.get("COM_OF_LOSS_T", math.inf)
+        if mode == FlightMode.OFFBOARD and self.persona.name == "px4" and stale:
+            return refused
         if mode == FlightMode.TAKEOFF and self.takeoff_alt <= 0:
             self.takeoff_alt = self.params.get("MIS_TAKEOFF_ALT", 2.5)
         self._enter(mode)
@@ -386,7 +385,7 @@ class Autopilot:
                 sp.yaw,
                 sp.yaw_rate,
                 sp.frame,
-            )  # type: ignore[arg-type]
+            )
         self.last_setpoint = now  # PX4 counts these as proof of life in any mode
         self.setpoint = sp
         self.counters["setpoint_accepted"] += 1

@@ -8,7 +8,12 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 PersonaName = Literal["px4", "ardupilot"]
 FaultKind = Literal[
-    "link_loss", "link_latency", "telemetry_freeze", "gps_loss", "battery_low", "motor_failure",
+    "link_loss",
+    "link_latency",
+    "telemetry_freeze",
+    "gps_loss",
+    "battery_low",
+    "motor_failure",
     "reboot",
 ]
 
@@ -68,7 +73,9 @@ class FleetConfig(_Section):
 
     vehicles: int = Field(1, ge=1, le=2000)
     persona: PersonaName = "px4"
-    personas: dict[int, PersonaName] = Field(default_factory=dict, description="per-vehicle override")
+    personas: dict[int, PersonaName] = Field(
+        default_factory=dict, description="per-vehicle override"
+    )
     origin: Origin = Field(default_factory=Origin)
     homes: Homes = Field(default_factory=Homes)
     ports: Ports = Field(default_factory=Ports)
@@ -92,7 +99,9 @@ class FleetConfig(_Section):
     def _consistent(self) -> FleetConfig:
         for i in self.personas:
             if i >= self.vehicles:
-                raise ValueError(f"personas: vehicle {i} does not exist (vehicles = {self.vehicles})")
+                raise ValueError(
+                    f"personas: vehicle {i} does not exist (vehicles = {self.vehicles})"
+                )
         for f in self.faults:
             if f.vehicle >= self.vehicles:
                 raise ValueError(f"faults: vehicle {f.vehicle} does not exist")

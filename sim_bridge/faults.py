@@ -7,8 +7,15 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from sim_bridge.fleet import SimVehicle
 
-KINDS = ("link_loss", "link_latency", "telemetry_freeze", "gps_loss", "battery_low", "motor_failure",
-         "reboot")
+KINDS = (
+    "link_loss",
+    "link_latency",
+    "telemetry_freeze",
+    "gps_loss",
+    "battery_low",
+    "motor_failure",
+    "reboot",
+)
 
 
 def apply_fault(vehicle: SimVehicle, kind: str, on: bool, value: float | None, now: float) -> None:

@@ -10,6 +10,7 @@ simply sleeps less between steps.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import random
 import threading
@@ -87,30 +88,55 @@ class Fleet:
                     ap.params[name] = value
             vehicle = SimVehicle(i, ap, LinkFaults())
             ports = cfg.ports
-            api = await self._udp(loop, vehicle, "api", (ports.bind, ports.api_local + i),
-                                  (ports.host, ports.api_remote + i))
+            api = await self._udp(
+                loop,
+                vehicle,
+                "api",
+                (ports.bind, ports.api_local + i),
+                (ports.host, ports.api_remote + i),
+            )
             defaults = telemetry.PX4_ONBOARD_HZ if persona.streams_by_default else {}
             ap.add_link("api", telemetry.Streams(defaults, cfg.physics_rate), api.send)
             if ports.gcs_local is not None:
-                gcs = await self._udp(loop, vehicle, "gcs", (ports.bind, ports.gcs_local + i),
-                                      (ports.host, ports.gcs_remote))
+                gcs = await self._udp(
+                    loop,
+                    vehicle,
+                    "gcs",
+                    (ports.bind, ports.gcs_local + i),
+                    (ports.host, ports.gcs_remote),
+                )
                 defaults = telemetry.PX4_NORMAL_HZ if persona.streams_by_default else {}
                 ap.add_link("gcs", telemetry.Streams(defaults, cfg.physics_rate), gcs.send)
             self.vehicles.append(vehicle)
         if cfg.control_port is not None:
             transport, _ = await loop.create_datagram_endpoint(
-                lambda: _ControlProtocol(self), local_addr=("127.0.0.1", cfg.control_port))
+                lambda: _ControlProtocol(self), local_addr=("127.0.0.1", cfg.control_port)
+            )
             self._transports.append(transport)
         personas = sorted({cfg.persona_of(i) for i in range(cfg.vehicles)})
-        self.log(f"sim: {cfg.vehicles} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
-                 f"{cfg.ports.bind}:{cfg.ports.api_local}+i, sends to {cfg.ports.host}:"
-                 f"{cfg.ports.api_remote}+i" + (f" and {cfg.ports.host}:{cfg.ports.gcs_remote}"
-                                                if cfg.ports.gcs_local is not None else ""))
+        self.log(
+            f"sim: {cfg.vehicles} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
+            f"{cfg.ports.bind}:{cfg.ports.api_local}+i, sends to {cfg.ports.host}:"
+            f"{cfg.ports.api_remote}+i"
+            + (
+                f" and {cfg.ports.host}:{cfg.ports.gcs_remote}"
+                if cfg.ports.gcs_local is not None
+                else ""
+            )
+        )
 
-    async def _udp(self, loop: asyncio.AbstractEventLoop, v: SimVehicle, name: str,
-                   local: tuple[str, int], remote: tuple[str, int]) -> MavlinkLink:
+    async def _udp(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        v: SimVehicle,
+        name: str,
+        local: tuple[str, int],
+        remote: tuple[str, int],
+    ) -> MavlinkLink:
         rng = random.Random(self.cfg.seed * 7919 + v.index * 31 + len(v.links))
-        link = MavlinkLink(v.index, name, v.autopilot, remote, self.tap, v.link_faults, self.sim_time, rng)
+        link = MavlinkLink(
+            v.index, name, v.autopilot, remote, self.tap, v.link_faults, self.sim_time, rng
+        )
         transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
         self._transports.append(transport)
         v.links[name] = link
@@ -125,10 +151,8 @@ class Fleet:
             next_wall += wall_step
             delay = next_wall - time.monotonic()
             if delay > 0:
-                try:
+                with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(stop.wait(), timeout=delay)
-                except TimeoutError:
-                    pass
             else:
                 self.overruns += 1
                 if delay < -1.0:  # far behind: do not try to catch up a whole second
@@ -195,9 +219,15 @@ class _ControlProtocol(asyncio.DatagramProtocol):
             if req.get("status"):
                 reply: dict[str, Any] = {"ok": True, **self.fleet.status()}
             else:
-                targets = range(len(self.fleet.vehicles)) if req["vehicle"] == "all" else [int(req["vehicle"])]
+                targets = (
+                    range(len(self.fleet.vehicles))
+                    if req["vehicle"] == "all"
+                    else [int(req["vehicle"])]
+                )
                 for i in targets:
-                    self.fleet.inject(i, str(req["fault"]), bool(req.get("on", True)), req.get("value"))
+                    self.fleet.inject(
+                        i, str(req["fault"]), bool(req.get("on", True)), req.get("value")
+                    )
                 reply = {"ok": True}
         except Exception as exc:  # a bad request is answered, never fatal
             reply = {"ok": False, "error": str(exc)}
@@ -251,8 +281,10 @@ class FleetThread:
 
     def call(self, func: Callable[[], Any], timeout: float = 5.0) -> Any:
         """Run ``func`` on the fleet's loop (thread-safe) and return its result."""
+
         async def wrapper() -> Any:
             return func()
+
         return asyncio.run_coroutine_threadsafe(wrapper(), self._loop).result(timeout)
 
     def wait_until(self, pred: Callable[[Fleet], bool], timeout: float) -> bool:
@@ -268,10 +300,3 @@ class FleetThread:
         if self._stop is not None and self._thread.is_alive():
             self._loop.call_soon_threadsafe(self._stop.set)
         self._thread.join(timeout)
-
-
-def fleet_summary(fleet: Fleet) -> str:
-    ready = sum(v.autopilot.ready for v in fleet.vehicles)
-    return f"t = {fleet.sim_time():.1f} s, {ready}/{len(fleet.vehicles)} ready, overruns {fleet.overruns}"
-
-

@@ -16,7 +16,10 @@ def home_offsets(homes: Homes, n: int) -> list[tuple[float, float]]:
         return [((i // cols) * homes.spacing, (i % cols) * homes.spacing) for i in range(n)]
     if homes.layout == "circle":
         return [
-            (homes.radius * math.cos(2 * math.pi * i / n), homes.radius * math.sin(2 * math.pi * i / n))
+            (
+                homes.radius * math.cos(2 * math.pi * i / n),
+                homes.radius * math.sin(2 * math.pi * i / n),
+            )
             for i in range(n)
         ]
     rng = np.random.default_rng(homes.seed)

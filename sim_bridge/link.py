@@ -12,9 +12,8 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
 from sim_bridge.autopilot import Autopilot
+from sim_bridge.mavlink import Message, mav
 from sim_bridge.wiretap import WireTap
 
 Address = tuple[str, int]
@@ -89,7 +88,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
     def error_received(self, exc: Exception) -> None:
         self.ap.counters["socket_error"] += 1
 
-    def send(self, msg: mav.MAVLink_message) -> None:
+    def send(self, msg: Message) -> None:
         """Encode and send to the remote and every live peer (the autopilot's callback)."""
         if self.transport is None:
             return

@@ -12,14 +12,12 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
+from sim_bridge.mavlink import Message, mav
 from swarm_common.geodesy import ned_to_geodetic
 
 if TYPE_CHECKING:
     from sim_bridge.autopilot import Autopilot
 
-Message = mav.MAVLink_message
 
 HEARTBEAT = mav.MAVLINK_MSG_ID_HEARTBEAT
 SYS_STATUS = mav.MAVLINK_MSG_ID_SYS_STATUS
@@ -186,7 +184,11 @@ _EKF_GOOD = (
 
 def _ekf_status(ap: Autopilot) -> Message:
     """ArduPilot's estimator report (MAVSDK reads it for health on ArduPilot)."""
-    flags = _EKF_GOOD if ap.gps_ok else (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE)
+    flags = (
+        _EKF_GOOD
+        if ap.gps_ok
+        else (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE)
+    )
     return ap.mav.ekf_status_report_encode(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
+from sim_bridge.mavlink import Message
 
 
 @dataclass(frozen=True)
@@ -19,7 +19,7 @@ class TapRecord:
     vehicle: int
     direction: str
     link: str
-    msg: mav.MAVLink_message
+    msg: Message
 
     @property
     def msg_type(self) -> str:
@@ -38,26 +38,46 @@ class WireTap:
     def enabled(self) -> bool:
         return self.capacity > 0 or self._file is not None
 
-    def record(self, sim_time: float, vehicle: int, direction: str, link: str, msg: mav.MAVLink_message) -> None:
+    def record(
+        self, sim_time: float, vehicle: int, direction: str, link: str, msg: Message
+    ) -> None:
         rec = TapRecord(sim_time, vehicle, direction, link, msg)
         if self.capacity > 0:
             self._records.append(rec)
         if self._file is not None:
             self._file.write(json.dumps(_line(rec)) + "\n")
 
-    def records(self, vehicle: int | None = None, direction: str | None = None,
-                msg_type: str | None = None, link: str | None = None) -> list[TapRecord]:
+    def records(
+        self,
+        vehicle: int | None = None,
+        direction: str | None = None,
+        msg_type: str | None = None,
+        link: str | None = None,
+    ) -> list[TapRecord]:
         """Records matching every filter given (oldest first)."""
         return [
             r for r in list(self._records)
-            if (vehicle is None or r.vehicle == vehicle) and (direction is None or r.direction == direction)
-            and (msg_type is None or r.msg_type == msg_type) and (link is None or r.link == link)
+            if (vehicle is None or r.vehicle == vehicle)
+            and (direction is None or r.direction == direction)
+            and (msg_type is None or r.msg_type == msg_type)
+            and (link is None or r.link == link)
         ]  # fmt: skip
 
-    def rate(self, msg_type: str, vehicle: int, direction: str, since: float, until: float,
-             link: str | None = None) -> float:
+    def rate(
+        self,
+        msg_type: str,
+        vehicle: int,
+        direction: str,
+        since: float,
+        until: float,
+        link: str | None = None,
+    ) -> float:
         """Messages per second of simulated time over [since, until)."""
-        n = sum(1 for r in self.records(vehicle, direction, msg_type, link) if since <= r.sim_time < until)
+        n = sum(
+            1
+            for r in self.records(vehicle, direction, msg_type, link)
+            if since <= r.sim_time < until
+        )
         return n / max(until - since, 1e-9)
 
     def close(self) -> None:
@@ -71,5 +91,11 @@ def _line(rec: TapRecord) -> dict[str, Any]:
     for k, v in list(fields.items()):
         if isinstance(v, bytes | bytearray):
             fields[k] = v.hex()
-    return {"t": round(rec.sim_time, 4), "vehicle": rec.vehicle, "dir": rec.direction, "link": rec.link,
-            "src": [rec.msg.get_srcSystem(), rec.msg.get_srcComponent()], **fields}
+    return {
+        "t": round(rec.sim_time, 4),
+        "vehicle": rec.vehicle,
+        "dir": rec.direction,
+        "link": rec.link,
+        "src": [rec.msg.get_srcSystem(), rec.msg.get_srcComponent()],
+        **fields,
+    }

@@ -21,13 +21,19 @@ class GeoPoint:
     alt_m: float
 
 
-def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, origin: GeoPoint) -> tuple[float, float, float]:
+def geodetic_to_ned(
+    lat_deg: float, lon_deg: float, alt_m: float, origin: GeoPoint
+) -> tuple[float, float, float]:
     """North, east, down (m) of a geodetic point in the tangent plane at ``origin``."""
-    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    n, e, d = pymap3d.geodetic2ned(
+        lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
+    )
     return float(n), float(e), float(d)
 
 
 def ned_to_geodetic(north: float, east: float, down: float, origin: GeoPoint) -> GeoPoint:
     """The geodetic point at (north, east, down) metres from ``origin``."""
-    lat, lon, alt = pymap3d.ned2geodetic(north, east, down, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    lat, lon, alt = pymap3d.ned2geodetic(
+        north, east, down, origin.lat_deg, origin.lon_deg, origin.alt_m
+    )
     return GeoPoint(float(lat), float(lon), float(alt))

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
+from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import FlightMode
 from sim_bridge.personas.base import (
-    ACC_BITS,
     FORCE_SET,
     POS_BITS,
     VEL_BITS,
@@ -49,7 +48,7 @@ class ArduPilot(Persona):
     arm_refused = mav.MAV_RESULT_FAILED
     boot_mode = FlightMode.STABILIZED
     streams_by_default = False  # like a real ArduCopter on TCP/serial: streams when asked
-    params = {
+    params: ClassVar[dict[str, Param]] = {
         "GUID_TIMEOUT": Param(3.0),
         "DISARM_DELAY": Param(10, INT),
         "RTL_ALT": Param(1500.0),  # centimetres
@@ -89,7 +88,7 @@ class ArduPilot(Persona):
             return mav.MAV_STATE_BOOT
         return mav.MAV_STATE_ACTIVE if in_air else mav.MAV_STATE_STANDBY
 
-    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+    def decode_setpoint(self, msg: Message, yaw_now: float) -> Setpoint | None:
         # Any bit of a group ignores the whole group (GCS_MAVLink_Copter.cpp).
         mask = int(msg.type_mask)
         frame = int(msg.coordinate_frame)
@@ -130,7 +129,8 @@ class ArduPilot(Persona):
     def capabilities(self) -> int:
         return (
             mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
             | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2

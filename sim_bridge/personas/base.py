@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
+from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import FlightMode
 
 # POSITION_TARGET_TYPEMASK groups (a set bit means "ignore").
@@ -45,7 +45,7 @@ class Persona(ABC):
     autopilot: int  # HEARTBEAT.autopilot
     arm_refused: int  # MAV_RESULT when arming checks fail
     boot_mode: FlightMode
-    params: dict[str, Param]
+    params: ClassVar[dict[str, Param]]
     streams_by_default: bool  # does the API link stream telemetry before being asked?
 
     @abstractmethod
@@ -75,7 +75,7 @@ class Persona(ABC):
         """HEARTBEAT.system_status."""
 
     @abstractmethod
-    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+    def decode_setpoint(self, msg: Message, yaw_now: float) -> Setpoint | None:
         """A SET_POSITION_TARGET_LOCAL_NED this autopilot would act on, else None."""
 
     @abstractmethod

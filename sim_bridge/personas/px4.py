@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import ClassVar
 
-from pymavlink.dialects.v20 import ardupilotmega as mav
-
+from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import FlightMode
 from sim_bridge.personas.base import (
     ACC_BITS,
@@ -46,7 +46,7 @@ class PX4(Persona):
     arm_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED  # Commander: TRANSITION_DENIED
     boot_mode = FlightMode.HOLD
     streams_by_default = True
-    params = {
+    params: ClassVar[dict[str, Param]] = {
         "MIS_TAKEOFF_ALT": Param(2.5),
         "COM_OF_LOSS_T": Param(1.0),
         "COM_OBL_RC_ACT": Param(
@@ -99,7 +99,7 @@ class PX4(Persona):
             return mav.MAV_STATE_BOOT
         return mav.MAV_STATE_ACTIVE if armed else mav.MAV_STATE_STANDBY
 
-    def decode_setpoint(self, msg: mav.MAVLink_message, yaw_now: float) -> Setpoint | None:
+    def decode_setpoint(self, msg: Message, yaw_now: float) -> Setpoint | None:
         # Only LOCAL_NED and BODY_NED; ignored axes; a group is active if not ignored.
         mask = int(msg.type_mask)
         frame = int(msg.coordinate_frame)
@@ -138,7 +138,8 @@ class PX4(Persona):
     def capabilities(self) -> int:
         return (
             mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
             | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2

@@ -11,18 +11,22 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from sim_bridge.config import FleetConfig  # noqa: E402
-from sim_bridge.fleet import FleetThread  # noqa: E402
+from sim_bridge.config import FleetConfig
+from sim_bridge.fleet import FleetThread
 
 NAN = math.nan
 
 
 def fleet_config(base: int, **kw: Any) -> FleetConfig:
     """A fleet on ports base+0.. (API local), base+1000 (API remote), base+2000 (GCS)."""
-    ports = {"api_local": base, "api_remote": base + 1000, "gcs_local": base + 3000,
-             "gcs_remote": base + 2000}
+    ports = {
+        "api_local": base,
+        "api_remote": base + 1000,
+        "gcs_local": base + 3000,
+        "gcs_remote": base + 2000,
+    }
     ports.update(kw.pop("ports", {}))
     kw.setdefault("ready_after", 1.0)
     return FleetConfig(ports=ports, **kw)
@@ -50,8 +54,12 @@ def client(port: int) -> Iterator[Any]:
         conn.close()
 
 
-def recv(conn: Any, kind: str | list[str], timeout: float = 5.0,
-         where: Callable[[Any], bool] = lambda m: True) -> Any:
+def recv(
+    conn: Any,
+    kind: str | list[str],
+    timeout: float = 5.0,
+    where: Callable[[Any], bool] = lambda m: True,
+) -> Any:
     """The next message of ``kind`` that satisfies ``where``, or None after ``timeout``."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -65,7 +73,9 @@ def command(conn: Any, sysid: int, cmd: int, *params: float, timeout: float = 3.
     """Send COMMAND_LONG to (sysid, 1) and return the ACK's result (None if no ACK)."""
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(sysid, 1, cmd, 0, *p)
-    ack = recv(conn, "COMMAND_ACK", timeout, lambda m: m.command == cmd and m.get_srcSystem() == sysid)
+    ack = recv(
+        conn, "COMMAND_ACK", timeout, lambda m: m.command == cmd and m.get_srcSystem() == sysid
+    )
     return None if ack is None else int(ack.result)
 
 
@@ -83,12 +93,19 @@ VEL_ONLY = 0x0DC7  # 3527: ignore position, acceleration, yaw and yaw rate
 
 def send_velocity(conn: Any, sysid: int, vn: float, ve: float, vd: float, frame: int = 1) -> None:
     """One velocity-only SET_POSITION_TARGET_LOCAL_NED to (sysid, 1)."""
-    conn.mav.set_position_target_local_ned_send(0, sysid, 1, frame, VEL_ONLY, 0, 0, 0, vn, ve, vd,
-                                                0, 0, 0, 0, 0)
+    conn.mav.set_position_target_local_ned_send(
+        0, sysid, 1, frame, VEL_ONLY, 0, 0, 0, vn, ve, vd, 0, 0, 0, 0, 0
+    )
 
 
-def stream_velocity(conn: Any, sysid: int, v: tuple[float, float, float], seconds: float,
-                    rate: float = 20.0, until: Callable[[], bool] | None = None) -> list[Any]:
+def stream_velocity(
+    conn: Any,
+    sysid: int,
+    v: tuple[float, float, float],
+    seconds: float,
+    rate: float = 20.0,
+    until: Callable[[], bool] | None = None,
+) -> list[Any]:
     """Stream a velocity setpoint at ``rate`` Hz for ``seconds`` (or until ``until()``),
     collecting the vehicle's LOCAL_POSITION_NED meanwhile."""
     seen = []
@@ -100,7 +117,9 @@ def stream_velocity(conn: Any, sysid: int, v: tuple[float, float, float], second
         if now >= next_send:
             send_velocity(conn, sysid, *v)
             next_send += period
-        msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=max(0.0, next_send - now))
+        msg = conn.recv_match(
+            type="LOCAL_POSITION_NED", blocking=True, timeout=max(0.0, next_send - now)
+        )
         if msg is not None and msg.get_srcSystem() == sysid:
             seen.append(msg)
     return seen

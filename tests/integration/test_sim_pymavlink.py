@@ -22,6 +22,7 @@ from tests.integration.sim_helpers import (
 
 pytestmark = pytest.mark.integration
 
+
 def _local(conn, sysid: int):
     return recv(conn, "LOCAL_POSITION_NED", 3.0, lambda m: m.get_srcSystem() == sysid)
 
@@ -46,7 +47,13 @@ def test_pymavlink_flight_follows_velocity_setpoints(persona: str) -> None:
         # Climb (PX4 by velocity, ArduPilot by its takeoff), then fly north at 3 m/s.
         ap = ft.fleet.vehicles[0].autopilot
         climb = (0.0, 0.0, -2.0 if persona == "px4" else 0.0)
-        stream_velocity(gcs, 1, climb, 10.0, until=lambda: ap.state.pos[2] < -4.5 and ap.mode.value == "offboard")
+        stream_velocity(
+            gcs,
+            1,
+            climb,
+            10.0,
+            until=lambda: ap.state.pos[2] < -4.5 and ap.mode.value == "offboard",
+        )
         assert ap.state.pos[2] < -4.5
         hb = recv(gcs, "HEARTBEAT", 2.0, lambda m: m.get_srcSystem() == 1)
         assert hb.custom_mode == (393216 if persona == "px4" else 4)
@@ -71,7 +78,9 @@ def test_exact_results_of_refused_commands(persona: str, refused: int) -> None:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert command(gcs, 1, 400, 1) == refused  # not ready yet: arming refused
         mode = (1, 6, 0) if persona == "px4" else (1, 4, 0)
-        assert command(gcs, 1, 176, *mode) == (1 if persona == "px4" else 4)  # no OFFBOARD/GUIDED yet
+        assert command(gcs, 1, 176, *mode) == (
+            1 if persona == "px4" else 4
+        )  # no OFFBOARD/GUIDED yet
         assert command(gcs, 1, 400, NAN) == mav.MAV_RESULT_DENIED  # NaN where a value is needed
         assert command(gcs, 1, 31337) == mav.MAV_RESULT_UNSUPPORTED
         assert command(gcs, 1, 176, 1, 99, 0) == mav.MAV_RESULT_DENIED  # no such mode
@@ -190,9 +199,13 @@ def test_bad_input_is_counted_and_never_moves_a_vehicle() -> None:
         for values in ((NAN, 0, 0), (1e6, 0, 0), (0, math.inf, 0)):
             for _ in range(10):
                 send_velocity(gcs, 1, *values)
-        send_velocity(gcs, 1, 0, 0, 0, frame=mav.MAV_FRAME_LOCAL_OFFSET_NED)  # PX4 refuses this frame
+        send_velocity(
+            gcs, 1, 0, 0, 0, frame=mav.MAV_FRAME_LOCAL_OFFSET_NED
+        )  # PX4 refuses this frame
         assert command(gcs, 1, 176, NAN, NAN, NAN) == mav.MAV_RESULT_DENIED
-        assert wait_for(lambda: ap.counters["setpoint_rejected"] >= rejected_before + 31, 3.0), ap.counters
+        assert wait_for(lambda: ap.counters["setpoint_rejected"] >= rejected_before + 31, 3.0), (
+            ap.counters
+        )
         assert wait_for(lambda: ap.counters["bad_data"] >= 2, 3.0), ap.counters
         assert ap.counters["unknown_message"] >= 1, ap.counters
         assert ap.armed and ap.state.on_ground  # alive, armed, and has not moved

@@ -1,0 +1,14 @@
+"""The one import of the MAVLink dialect (MAVLink 2, ardupilotmega ⊃ common).
+
+pymavlink ships no type information, so its messages are typed as ``Any`` here.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeAlias
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+Message: TypeAlias = Any
+
+__all__ = ["Message", "mav"]

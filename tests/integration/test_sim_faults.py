@@ -1,0 +1,141 @@
+"""Fault injection (run time and scheduled) and the wire tap's timestamps and rates."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import socket
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from tests.integration.sim_helpers import (
+    client,
+    command,
+    fleet_config,
+    recv,
+    running,
+    send_velocity,
+    stream_velocity,
+    wait_for,
+)
+
+pytestmark = pytest.mark.integration
+
+
+def _control(port: int, request: dict) -> dict:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.settimeout(3.0)
+        s.sendto(json.dumps(request).encode(), ("127.0.0.1", port))
+        return json.loads(s.recv(65536))
+
+
+def _airborne(ft, gcs, height: float = 5.0) -> None:
+    ap = ft.fleet.vehicles[0].autopilot
+    assert recv(gcs, "HEARTBEAT", 5.0) is not None
+    assert wait_for(lambda: ap.ready, 5.0)
+    send_velocity(gcs, 1, 0, 0, 0)
+    assert command(gcs, 1, 176, 1, 6, 0) == mav.MAV_RESULT_ACCEPTED
+    assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
+    stream_velocity(gcs, 1, (0, 0, -3.0), 8.0, until=lambda: ap.state.pos[2] < -height)
+
+
+def test_runtime_faults_through_the_control_port() -> None:
+    base = 32100
+    cfg = fleet_config(base, vehicles=1, persona="px4", control_port=base + 500)
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        ap = ft.fleet.vehicles[0].autopilot
+        _airborne(ft, gcs)
+        # Telemetry freeze: heartbeats go on, position stops.
+        assert _control(base + 500, {"vehicle": 0, "fault": "telemetry_freeze", "on": True})["ok"]
+        recv(gcs, "HEARTBEAT", 2.0)  # drain what was in flight
+        assert recv(gcs, "LOCAL_POSITION_NED", 1.0) is None
+        assert recv(gcs, "HEARTBEAT", 2.0) is not None
+        assert _control(base + 500, {"vehicle": 0, "fault": "telemetry_freeze", "on": False})["ok"]
+        assert recv(gcs, "LOCAL_POSITION_NED", 2.0) is not None
+        # GPS loss in the air: failsafe to LAND, health bit cleared.
+        assert _control(base + 500, {"vehicle": 0, "fault": "gps_loss"})["ok"]
+        hb = recv(gcs, "HEARTBEAT", 3.0, lambda m: m.custom_mode == 100925440)
+        assert hb is not None and hb.system_status == mav.MAV_STATE_CRITICAL
+        st = recv(gcs, "SYS_STATUS", 2.0)
+        assert not st.onboard_control_sensors_health & mav.MAV_SYS_STATUS_SENSOR_GPS
+        assert wait_for(lambda: ap.state.on_ground, 15.0)
+        status = _control(base + 500, {"status": True})
+        assert status["ok"] and status["mode"] == ["land"]
+        assert _control(base + 500, {"vehicle": 0, "fault": "no_such_fault"})["ok"] is False
+
+
+def test_motor_failure_makes_it_fall_and_disarm() -> None:
+    base = 32200
+    cfg = fleet_config(base, vehicles=1, persona="ardupilot", ready_after=1.0)
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        ap = ft.fleet.vehicles[0].autopilot
+        assert recv(gcs, "HEARTBEAT", 5.0) is not None
+        assert wait_for(lambda: ap.ready, 5.0)
+        assert command(gcs, 1, 176, 1, 4, 0) == mav.MAV_RESULT_ACCEPTED
+        assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
+        assert command(gcs, 1, 22, 0, 0, 0, 0, 0, 0, 10.0) == mav.MAV_RESULT_ACCEPTED
+        assert wait_for(lambda: ap.state.pos[2] < -8.0, 10.0)
+        ft.call(lambda: ft.fleet.inject(0, "motor_failure", True))
+        assert wait_for(lambda: not ap.armed, 1.0)
+        fell = wait_for(lambda: ap.state.on_ground, 5.0)  # 10 m in free fall: about 1.4 s
+        assert fell
+        assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_FAILED  # cannot re-arm with a dead motor
+
+
+def test_scheduled_reboot_and_link_loss() -> None:
+    base = 32300
+    cfg = fleet_config(
+        base,
+        vehicles=1,
+        persona="px4",
+        reboot_time=2.0,
+        faults=[
+            {"vehicle": 0, "kind": "reboot", "at": 2.0},
+            {"vehicle": 0, "kind": "link_loss", "at": 6.0, "duration": 1.5, "value": 1.0},
+        ],
+    )
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        beats = []
+        while ft.call(ft.fleet.sim_time) < 9.0:
+            hb = recv(gcs, "HEARTBEAT", 0.5)
+            if hb is not None:
+                beats.append(ft.call(ft.fleet.sim_time))
+        gaps = [b - a for a, b in itertools.pairwise(beats)]
+        assert max(gaps) >= 1.8  # silent while rebooting …
+        reboot_gap = gaps.index(max(gaps))
+        assert beats[reboot_gap] < 3.0 and beats[reboot_gap + 1] >= 3.9
+        assert any(
+            g >= 1.4 for i, g in enumerate(gaps) if i != reboot_gap
+        )  # … and while the link was lost
+        ap = ft.fleet.vehicles[0].autopilot
+        assert ap.counters["link_out_dropped"] >= 1
+        assert wait_for(lambda: ap.ready, 5.0)  # ready again, after ready_after from the reboot
+
+
+def test_wire_tap_records_every_message_with_rates() -> None:
+    base = 32400
+    cfg = fleet_config(base, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        assert recv(gcs, "HEARTBEAT", 5.0) is not None
+        start = ft.call(ft.fleet.sim_time)
+        stream_velocity(gcs, 1, (0, 0, 0), 3.0)
+        end = ft.call(ft.fleet.sim_time)
+        tap = ft.fleet.tap
+        assert tap.rate(
+            "SET_POSITION_TARGET_LOCAL_NED", 0, "in", start + 0.5, end - 0.5
+        ) == pytest.approx(20, abs=3)
+        assert tap.rate("HEARTBEAT", 0, "out", start, end, link="api") == pytest.approx(
+            1.0, abs=0.5
+        )
+        assert tap.rate("GLOBAL_POSITION_INT", 0, "out", start, end, link="api") == pytest.approx(
+            50, abs=3
+        )
+        assert tap.rate("LOCAL_POSITION_NED", 0, "out", start, end, link="api") == pytest.approx(
+            30, abs=3
+        )
+        assert tap.rate("GLOBAL_POSITION_INT", 0, "out", start, end, link="gcs") == pytest.approx(
+            5, abs=1.5
+        )
+        first = tap.records(vehicle=0, direction="out", msg_type="HEARTBEAT")[0]
+        assert first.msg.autopilot == mav.MAV_AUTOPILOT_PX4 and first.msg.get_srcComponent() == 1

@@ -1,0 +1,65 @@
+"""Real MAVSDK (the `mavsdk` package, its bundled libcmavsdk) against both personas."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw
+from mavsdk.plugins.telemetry import Telemetry
+
+from tests.integration.sim_helpers import fleet_config, running, wait_for
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(persona: str) -> None:
+    base = 31100 if persona == "px4" else 31200
+    cfg = fleet_config(base, vehicles=1, persona=persona, ports={"gcs_local": None})
+    with running(cfg) as ft:
+        ap = ft.fleet.vehicles[0].autopilot
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            sdk.add_any_connection(f"udpin://127.0.0.1:{base + 1000}")
+            system = sdk.first_autopilot(10.0)
+            assert system is not None
+            tel, act, off = Telemetry(system), Action(system), Offboard(system)
+            if persona == "ardupilot":  # ArduPilot streams only what is asked for
+                tel.set_rate_position(10.0)
+                tel.set_rate_position_velocity_ned(10.0)
+                tel.set_rate_in_air(5.0)
+                tel.set_rate_health(5.0)
+            assert wait_for(tel.health_all_ok, 15.0), tel.health()
+            act.arm()
+            assert wait_for(tel.armed, 3.0)
+            act.takeoff()
+            assert wait_for(lambda: tel.position().relative_altitude_m > 1.8, 10.0)
+            assert wait_for(tel.in_air, 3.0)
+
+            off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+            off.start()
+            start = tel.position_velocity_ned().position
+            off.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0))
+            time.sleep(3.0)  # the stream itself is MAVSDK's, at 20 Hz
+            moved = tel.position_velocity_ned().position
+            assert moved.north_m - start.north_m == pytest.approx(2.0 * 3.0, abs=1.5)
+            assert abs(moved.east_m - start.east_m) < 0.5
+            assert off.is_active()
+
+            off.set_velocity_body(VelocityBodyYawspeed(0.0, 2.0, 0.0, 0.0))  # right = east at yaw 0
+            time.sleep(3.0)
+            side = tel.position_velocity_ned().position
+            assert side.east_m - moved.east_m == pytest.approx(2.0 * 3.0, abs=1.5)
+            assert ap.counters["setpoint_accepted"] > 100  # about 20 Hz for 6 s
+
+            off.stop()
+            assert not off.is_active()
+            act.land()
+            assert wait_for(lambda: not tel.armed(), 25.0)
+            assert not tel.in_air()
+            assert ap.state.on_ground
+        finally:
+            sdk.destroy()
