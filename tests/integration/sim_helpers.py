@@ -105,10 +105,15 @@ def stream_velocity(
     seconds: float,
     rate: float = 20.0,
     until: Callable[[], bool] | None = None,
-) -> list[Any]:
-    """Stream a velocity setpoint at ``rate`` Hz for ``seconds`` (or until ``until()``),
-    collecting the vehicle's LOCAL_POSITION_NED meanwhile."""
+    count: bool = False,
+) -> Any:
+    """Stream a velocity setpoint at ``rate`` Hz for ``seconds`` (or until ``until()``).
+
+    Returns the vehicle's LOCAL_POSITION_NED received meanwhile, or with ``count`` the
+    number of setpoints sent.
+    """
     seen = []
+    sent = 0
     period = 1.0 / rate
     next_send = time.monotonic()
     end = next_send + seconds
@@ -116,10 +121,11 @@ def stream_velocity(
         now = time.monotonic()
         if now >= next_send:
             send_velocity(conn, sysid, *v)
+            sent += 1
             next_send += period
         msg = conn.recv_match(
             type="LOCAL_POSITION_NED", blocking=True, timeout=max(0.0, next_send - now)
         )
         if msg is not None and msg.get_srcSystem() == sysid:
             seen.append(msg)
-    return seen
+    return sent if count else seen

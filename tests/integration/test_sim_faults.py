@@ -96,18 +96,17 @@ def test_scheduled_reboot_and_link_loss() -> None:
         ],
     )
     with running(cfg) as ft, client(base + 1000) as gcs:
-        beats = []
+        heard = []
         while ft.call(ft.fleet.sim_time) < 9.0:
-            hb = recv(gcs, "HEARTBEAT", 0.5)
-            if hb is not None:
-                beats.append(ft.call(ft.fleet.sim_time))
-        gaps = [b - a for a, b in itertools.pairwise(beats)]
-        assert max(gaps) >= 1.8  # silent while rebooting …
-        reboot_gap = gaps.index(max(gaps))
-        assert beats[reboot_gap] < 3.0 and beats[reboot_gap + 1] >= 3.9
-        assert any(
-            g >= 1.4 for i, g in enumerate(gaps) if i != reboot_gap
-        )  # … and while the link was lost
+            if recv(gcs, "HEARTBEAT", 0.5) is not None:
+                heard.append(ft.call(ft.fleet.sim_time))
+        # The autopilot itself is silent for the reboot (timed at the source, simulated time).
+        sent = [r.sim_time for r in ft.fleet.tap.records(0, "out", "HEARTBEAT", "api")]
+        longest, at = max((b - a, a) for a, b in itertools.pairwise(sent))
+        assert longest >= 2.0 and 1.0 <= at <= 2.0
+        # During the link loss it goes on sending, but nothing reaches the client.
+        assert not any(6.1 <= t <= 7.4 for t in heard)
+        assert any(t > 7.6 for t in heard)
         ap = ft.fleet.vehicles[0].autopilot
         assert ap.counters["link_out_dropped"] >= 1
         assert wait_for(lambda: ap.ready, 5.0)  # ready again, after ready_after from the reboot
@@ -119,12 +118,12 @@ def test_wire_tap_records_every_message_with_rates() -> None:
     with running(cfg) as ft, client(base + 1000) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         start = ft.call(ft.fleet.sim_time)
-        stream_velocity(gcs, 1, (0, 0, 0), 3.0)
-        end = ft.call(ft.fleet.sim_time)
+        sent = stream_velocity(gcs, 1, (0, 0, 0), 3.0, count=True)
         tap = ft.fleet.tap
-        assert tap.rate(
-            "SET_POSITION_TARGET_LOCAL_NED", 0, "in", start + 0.5, end - 0.5
-        ) == pytest.approx(20, abs=3)
+        assert wait_for(
+            lambda: len(tap.records(0, "in", "SET_POSITION_TARGET_LOCAL_NED")) == sent, 2.0
+        )
+        end = ft.call(ft.fleet.sim_time)
         assert tap.rate("HEARTBEAT", 0, "out", start, end, link="api") == pytest.approx(
             1.0, abs=0.5
         )

@@ -71,19 +71,27 @@ def test_pymavlink_flight_follows_velocity_setpoints(persona: str) -> None:
 
 
 @pytest.mark.parametrize(("persona", "refused"), [("px4", 1), ("ardupilot", 4)])
-def test_exact_results_of_refused_commands(persona: str, refused: int) -> None:
+def test_exact_results_of_refused_commands_while_booting(persona: str, refused: int) -> None:
     base = 30300 if persona == "px4" else 30400
-    cfg = fleet_config(base, vehicles=1, persona=persona, ready_after=3.0)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+    cfg = fleet_config(
+        base, vehicles=1, persona=persona, ready_after=60.0
+    )  # not ready in this test
+    with running(cfg), client(base + 1000) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
-        assert command(gcs, 1, 400, 1) == refused  # not ready yet: arming refused
+        assert command(gcs, 1, 400, 1) == refused  # arming checks fail: no GPS fix yet
         mode = (1, 6, 0) if persona == "px4" else (1, 4, 0)
-        assert command(gcs, 1, 176, *mode) == (
-            1 if persona == "px4" else 4
-        )  # no OFFBOARD/GUIDED yet
+        assert command(gcs, 1, 176, *mode) == refused  # no OFFBOARD / GUIDED without a position
         assert command(gcs, 1, 400, NAN) == mav.MAV_RESULT_DENIED  # NaN where a value is needed
         assert command(gcs, 1, 31337) == mav.MAV_RESULT_UNSUPPORTED
         assert command(gcs, 1, 176, 1, 99, 0) == mav.MAV_RESULT_DENIED  # no such mode
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_exact_results_of_refused_commands_once_ready(persona: str) -> None:
+    base = 30450 if persona == "px4" else 30470
+    cfg = fleet_config(base, vehicles=1, persona=persona, ready_after=0.5)
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ft.fleet.vehicles[0].autopilot.ready, 5.0)
         if persona == "px4":
             # Ready, but no setpoint streamed: PX4 refuses OFFBOARD for want of proof of life.
@@ -92,6 +100,7 @@ def test_exact_results_of_refused_commands(persona: str, refused: int) -> None:
             # ArduCopter takes off only armed, landed and in GUIDED.
             assert command(gcs, 1, 22, 0, 0, 0, 0, 0, 0, 5.0) == mav.MAV_RESULT_FAILED
         assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
+        assert command(gcs, 1, 400, 0) == mav.MAV_RESULT_ACCEPTED  # disarm on the ground
 
 
 def test_px4_offboard_loss_failsafe_after_com_of_loss_t() -> None:
@@ -105,11 +114,17 @@ def test_px4_offboard_loss_failsafe_after_com_of_loss_t() -> None:
         assert command(gcs, 1, 176, 1, 6, 0) == mav.MAV_RESULT_ACCEPTED
         assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
         stream_velocity(gcs, 1, (0, 0, -1.0), 2.0)  # then the stream stops
-        last = ft.call(lambda: ap.last_setpoint)
         hb = recv(gcs, "HEARTBEAT", 5.0, lambda m: m.custom_mode != 393216)
-        switched = ft.call(lambda: ft.fleet.sim_time())
         assert hb is not None and hb.custom_mode == 50593792  # AUTO.LOITER (COM_OBL_RC_ACT = 5)
-        assert 1.0 <= switched - last <= 1.0 + 0.2  # COM_OF_LOSS_T = 1 s, plus tick and latency
+        # Timed at the source, in simulated time: the switch comes COM_OF_LOSS_T (1 s) after
+        # the last setpoint, within one physics step.
+        last = ft.call(lambda: ap.last_setpoint)
+        switch = next(
+            r.sim_time
+            for r in ft.fleet.tap.records(0, "out", "HEARTBEAT", "api")
+            if r.msg.custom_mode == 50593792 and r.sim_time > last
+        )
+        assert 1.0 <= switch - last <= 1.0 + ft.fleet.dt + 1e-9
         assert ap.counters["offboard_loss_failsafe"] == 1
 
 
