@@ -21,7 +21,7 @@ from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import HOLDING, FlightMode
 from sim_bridge.personas.base import Persona, Setpoint
 from sim_bridge.vehicle import Target, VehicleLimits, VehicleState, step
-from swarm_common.geodesy import GeoPoint, geodetic_to_ned
+from swarm_common.geodesy import GeoPoint, geodetic_to_ned, ned_to_geodetic
 
 R = mav  # constants: MAV_RESULT_*, MAV_CMD_*, …
 
@@ -76,6 +76,9 @@ class Autopilot:
             if key in self.params:
                 self.params[key] = sysid
         self.counters: Counter[str] = Counter()
+        self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
+        self.geo_at = -math.inf
+        self.reported: tuple[np.ndarray, np.ndarray] | None = None
         self.faults = Faults()
         self.rng = np.random.default_rng(config.seed + sysid)
         self._boot(now)
@@ -134,13 +137,32 @@ class Autopilot:
     def time_boot_ms(self) -> int:
         return max(0, int((self._now - self.boot_time) * 1000)) & 0xFFFFFFFF
 
+    def _report(self) -> tuple[np.ndarray, np.ndarray]:
+        # One noisy sample per step, shared by every message of that step.
+        if self.reported is None:
+            lim = self.config.limits
+            pos = self.state.pos + (
+                self.rng.normal(0, lim.noise_pos, 3) if lim.noise_pos > 0 else 0.0
+            )
+            vel = self.state.vel + (
+                self.rng.normal(0, lim.noise_vel, 3) if lim.noise_vel > 0 else 0.0
+            )
+            self.reported = (pos, vel)
+        return self.reported
+
     def reported_pos(self) -> np.ndarray:
-        noise = self.config.limits.noise_pos
-        return self.state.pos + (self.rng.normal(0, noise, 3) if noise > 0 else 0.0)
+        return self._report()[0]
 
     def reported_vel(self) -> np.ndarray:
-        noise = self.config.limits.noise_vel
-        return self.state.vel + (self.rng.normal(0, noise, 3) if noise > 0 else 0.0)
+        return self._report()[1]
+
+    def geodetic(self) -> GeoPoint:
+        """Reported position as latitude, longitude, altitude (from the fleet's batch
+        conversion of this step when there is one)."""
+        if self.geo_at == self._now and self.geo is not None:
+            return self.geo
+        pos = self.reported_pos()
+        return ned_to_geodetic(pos[0], pos[1], pos[2], self.home)
 
     def battery_voltage_mv(self) -> int:
         return round(1000 * (14.0 + 2.8 * self.state.battery))
@@ -486,6 +508,11 @@ class Autopilot:
 
     def tick(self, now: float, dt: float) -> None:
         """Advance physics by ``dt`` to ``now``, run the failsafes, send what is due."""
+        self.advance(now, dt)
+        self.send_due(now)
+
+    def advance(self, now: float, dt: float) -> None:
+        """Physics, failsafes and mode logic for one step (nothing sent but events)."""
         self._now = now
         if not self.rebooting:
             self._failsafes(now)
@@ -493,6 +520,11 @@ class Autopilot:
         self.state.thrust = self.armed and self.motors_ok and not self.rebooting
         self.state = step(self.state, self.target, self.config.limits, dt)
         self._ground_checks(now)
+        self.reported = None
+
+    def send_due(self, now: float) -> None:
+        """Heartbeat and the telemetry due on each link at ``now``."""
+        self._now = now
         if self.rebooting:
             return
         if now + 1e-9 >= self.next_heartbeat:

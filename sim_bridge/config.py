@@ -71,7 +71,9 @@ class Tap(_Section):
 class FleetConfig(_Section):
     """A simulated fleet."""
 
-    vehicles: int = Field(1, ge=1, le=2000)
+    # System ids are one byte, and 245 (MAVSDK) and 255 (QGC, MAVProxy) are ground
+    # stations': vehicle i has id i+1, so one MAVLink network holds at most 244.
+    vehicles: int = Field(1, ge=1, le=244)
     persona: PersonaName = "px4"
     personas: dict[int, PersonaName] = Field(
         default_factory=dict, description="per-vehicle override"

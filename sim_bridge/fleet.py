@@ -19,6 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from sim_bridge import telemetry
 from sim_bridge.autopilot import Autopilot, AutopilotConfig
 from sim_bridge.config import FleetConfig
@@ -28,7 +30,7 @@ from sim_bridge.link import LinkFaults, MavlinkLink
 from sim_bridge.personas import PERSONAS
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
-from swarm_common.geodesy import GeoPoint, ned_to_geodetic
+from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
 
 
 @dataclass
@@ -61,6 +63,7 @@ class Fleet:
         self._pending_faults = sorted(cfg.faults, key=lambda f: f.at)
         self._clearing: list[tuple[float, int, str]] = []
         self.all_ready_at: float | None = None
+        self._origins: np.ndarray | None = None
 
     def sim_time(self) -> float:
         return self.ticks * self.dt
@@ -164,11 +167,25 @@ class Fleet:
         self.ticks += 1
         now = self.sim_time()
         self._scheduled_faults(now)
-        for v in self.vehicles:
-            v.autopilot.tick(now, self.dt)
+        aps = [v.autopilot for v in self.vehicles]
+        for ap in aps:
+            ap.advance(now, self.dt)
+        self._geodetic(aps, now)
+        for ap in aps:
+            ap.send_due(now)
         if self.all_ready_at is None and all(v.autopilot.ready for v in self.vehicles):
             self.all_ready_at = now
             self.log(f"sim: all {len(self.vehicles)} vehicle(s) ready at t = {now:.1f} s")
+
+    def _geodetic(self, aps: list[Autopilot], now: float) -> None:
+        """Every vehicle's reported position in WGS-84, in one vectorised conversion."""
+        ned = np.array([ap.reported_pos() for ap in aps])
+        if self._origins is None:
+            self._origins = np.array([[a.home.lat_deg, a.home.lon_deg, a.home.alt_m] for a in aps])
+        lat, lon, alt = ned_to_geodetic_many(ned, self._origins)
+        for i, ap in enumerate(aps):
+            ap.geo = GeoPoint(float(lat[i]), float(lon[i]), float(alt[i]))
+            ap.geo_at = now
 
     def _scheduled_faults(self, now: float) -> None:
         while self._pending_faults and self._pending_faults[0].at <= now:

@@ -13,7 +13,6 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from sim_bridge.mavlink import Message, mav
-from swarm_common.geodesy import ned_to_geodetic
 
 if TYPE_CHECKING:
     from sim_bridge.autopilot import Autopilot
@@ -131,7 +130,7 @@ def _sys_status(ap: Autopilot) -> Message:
 
 def _global_position(ap: Autopilot) -> Message:
     pos, vel = ap.reported_pos(), ap.reported_vel()
-    g = ned_to_geodetic(pos[0], pos[1], pos[2], ap.home)
+    g = ap.geodetic()
     hdg = round(math.degrees(ap.state.yaw) * 100) % 36000
     return ap.mav.global_position_int_encode(
         ap.time_boot_ms(), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1000),
@@ -156,8 +155,8 @@ def _extended_sys_state(ap: Autopilot) -> Message:
 
 
 def _gps_raw(ap: Autopilot) -> Message:
-    pos, vel = ap.reported_pos(), ap.reported_vel()
-    g = ned_to_geodetic(pos[0], pos[1], pos[2], ap.home)
+    vel = ap.reported_vel()
+    g = ap.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if ap.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
     return ap.mav.gps_raw_int_encode(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pymap3d
 
 
@@ -37,3 +38,14 @@ def ned_to_geodetic(north: float, east: float, down: float, origin: GeoPoint) ->
         north, east, down, origin.lat_deg, origin.lon_deg, origin.alt_m
     )
     return GeoPoint(float(lat), float(lon), float(alt))
+
+
+def ned_to_geodetic_many(
+    ned: np.ndarray, origins: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised :func:`ned_to_geodetic`: ``ned`` (N, 3) about ``origins`` (N, 3) of
+    (lat, lon, alt); returns latitude, longitude (degrees) and altitude (m) arrays."""
+    lat, lon, alt = pymap3d.ned2geodetic(
+        ned[:, 0], ned[:, 1], ned[:, 2], origins[:, 0], origins[:, 1], origins[:, 2]
+    )
+    return np.asarray(lat), np.asarray(lon), np.asarray(alt)

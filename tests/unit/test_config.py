@@ -57,3 +57,12 @@ def test_missing_file(tmp_path: Path) -> None:
 def test_cross_field_check(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="guidance_rate"):
         _load(tmp_path, "dt: 2.0\n")
+
+
+def test_fleet_size_is_bounded_by_mavlink_system_ids(tmp_path: Path) -> None:
+    from sim_bridge.config import FleetConfig
+
+    f = tmp_path / "fleet.yaml"
+    f.write_text("vehicles: 300\n")
+    with pytest.raises(ConfigError, match="vehicles: Input should be less than or equal to 244"):
+        load_model(f, FleetConfig)

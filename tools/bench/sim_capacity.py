@@ -1,0 +1,129 @@
+"""How many vehicles one simulator process keeps in real time (issue 3 §7).
+
+    python -m tools.bench.sim_capacity [--sizes 50,100,200,300] [--seconds 10]
+
+Each fleet runs the PX4 persona at 50 Hz physics with its default telemetry (the API link's
+onboard rates and the GCS link's normal rates), wire tap off, for ``--seconds`` of wall
+time. A separate sink process listens on every API port and on the GCS port and drains
+what arrives, so the simulator pays the real cost of sending. Reported per size: the ratio
+of simulated to wall time, the share of physics steps that started late, the simulator's
+CPU (fraction of one core) and CPU per vehicle, and messages sent per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import selectors
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+from sim_bridge.config import FleetConfig
+from sim_bridge.fleet import Fleet
+
+BASE = 40000
+
+
+def _sink(ports: list[int], stop: Any, counts: Any) -> None:
+    sel = selectors.DefaultSelector()
+    socks = []
+    for port in ports:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind(("127.0.0.1", port))
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ)
+        socks.append(s)
+    n = 0
+    while not stop.is_set():
+        for key, _ in sel.select(timeout=0.1):
+            sock: socket.socket = key.fileobj  # type: ignore[assignment]
+            try:
+                while True:
+                    sock.recv(4096)
+                    n += 1
+            except BlockingIOError:
+                pass
+    counts.value = n
+    for s in socks:
+        s.close()
+
+
+async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
+    fleet = Fleet(cfg, log=lambda s: None)
+    await fleet.start()
+    stop = asyncio.Event()
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    task = asyncio.create_task(fleet.run(stop))
+    await asyncio.sleep(seconds)
+    stop.set()
+    await task
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    await fleet.close()
+    return {
+        "sim_over_wall": fleet.sim_time() / wall,
+        "late_step_fraction": fleet.overruns / max(fleet.ticks, 1),
+        "cpu_cores": cpu / wall,
+        "cpu_per_vehicle_pct_core": 100 * cpu / wall / cfg.vehicles,
+    }
+
+
+def run_size(n: int, seconds: float) -> dict[str, float]:
+    api_remote = [BASE + 1000 + i for i in range(n)]
+    gcs_remote = BASE + 3999
+    stop = mp.get_context("spawn").Event()
+    counts = mp.get_context("spawn").Value("q", 0)
+    sink = mp.get_context("spawn").Process(
+        target=_sink, args=([*api_remote, gcs_remote], stop, counts)
+    )
+    sink.start()
+    time.sleep(1.0)
+    try:
+        cfg = FleetConfig(
+            vehicles=n, persona="px4", ready_after=0.0, tap={"capacity": 0},
+            ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": BASE + 5000,
+                   "gcs_remote": gcs_remote},
+        )  # fmt: skip
+        result = asyncio.run(_measure(cfg, seconds))
+    finally:
+        stop.set()
+        sink.join(10)
+        if sink.is_alive():
+            sink.kill()
+    result["messages_per_s"] = counts.value / seconds
+    result["vehicles"] = n
+    return result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="50,100,200,300")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    rows = []
+    print(
+        f"{'vehicles':>8} {'sim/wall':>9} {'late steps':>10} {'CPU (cores)':>11} "
+        f"{'CPU/vehicle':>12} {'msgs/s':>9}"
+    )
+    for n in (int(x) for x in args.sizes.split(",")):
+        r = run_size(n, args.seconds)
+        rows.append(r)
+        print(
+            f"{n:>8} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "
+            f"{r['cpu_cores']:>11.2f} {r['cpu_per_vehicle_pct_core']:>10.2f} % "
+            f"{r['messages_per_s']:>9.0f}",
+            flush=True,
+        )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"cpus": os.cpu_count(), "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
