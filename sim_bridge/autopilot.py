@@ -182,6 +182,9 @@ class Autopilot:
     ) -> None:
         self.links[name] = Link(name, streams, send)
 
+    def remove_link(self, name: str) -> None:
+        self.links.pop(name, None)
+
     def _send(self, msg: Message, link: str | None = None) -> None:
         if self.rebooting:
             return

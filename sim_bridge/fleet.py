@@ -26,7 +26,7 @@ from sim_bridge.autopilot import Autopilot, AutopilotConfig
 from sim_bridge.config import FleetConfig
 from sim_bridge.faults import apply_fault
 from sim_bridge.homes import home_offsets
-from sim_bridge.link import LinkFaults, MavlinkLink
+from sim_bridge.link import LinkFaults, MavlinkLink, TcpClientLink
 from sim_bridge.personas import PERSONAS
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
@@ -110,12 +110,16 @@ class Fleet:
                 )
                 defaults = telemetry.PX4_NORMAL_HZ if persona.streams_by_default else {}
                 ap.add_link("gcs", telemetry.Streams(defaults, cfg.physics_rate), gcs.send)
+            if ports.tcp is not None:
+                await self._tcp(loop, vehicle, (ports.bind, ports.tcp + 10 * i))
             self.vehicles.append(vehicle)
         if cfg.control_port is not None:
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _ControlProtocol(self), local_addr=("127.0.0.1", cfg.control_port)
             )
             self._transports.append(transport)
+        if cfg.ports.tcp is not None:
+            self.log(f"sim: vehicle i also serves tcp {cfg.ports.bind}:{cfg.ports.tcp}+10·i")
         personas = sorted({cfg.persona_of(i) for i in range(cfg.vehicles)})
         self.log(
             f"sim: {cfg.vehicles} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
@@ -144,6 +148,27 @@ class Fleet:
         self._transports.append(transport)
         v.links[name] = link
         return link
+
+    async def _tcp(
+        self, loop: asyncio.AbstractEventLoop, v: SimVehicle, local: tuple[str, int]
+    ) -> None:
+        ap = v.autopilot
+        count = [0]
+
+        def register(client: TcpClientLink) -> str:
+            count[0] += 1
+            name = f"tcp{count[0]}"
+            # A TCP port is a SERIAL port: ArduCopter streams only once asked; PX4 as on GCS.
+            defaults = telemetry.PX4_NORMAL_HZ if ap.persona.streams_by_default else {}
+            ap.add_link(name, telemetry.Streams(defaults, self.cfg.physics_rate), client.send)
+            return name
+
+        server = await loop.create_server(
+            lambda: TcpClientLink(v.index, ap, self.tap, self.sim_time, register, ap.remove_link),
+            host=local[0],
+            port=local[1],
+        )
+        self._servers.append(server)
 
     async def run(self, stop: asyncio.Event) -> None:
         """Step physics until ``stop`` is set."""
@@ -215,6 +240,7 @@ class Fleet:
             t.close()
         for s in self._servers:
             s.close()
+            await s.wait_closed()
         self._transports.clear()
         await asyncio.sleep(0)
         self.tap.close()

@@ -122,3 +122,64 @@ class MavlinkLink(asyncio.DatagramProtocol):
         if self.transport is not None:
             self.transport.close()
             self.transport = None
+
+
+class TcpClientLink(asyncio.Protocol):
+    """One TCP client of a vehicle (ArduPilot SITL style: SERIAL0 on 5760 + 10·i).
+
+    TCP is a byte stream, so one parser persists across reads. Each client is its own
+    link with its own stream schedule, registered with the autopilot on connect and
+    removed on disconnect.
+    """
+
+    def __init__(
+        self,
+        vehicle: int,
+        autopilot: Autopilot,
+        tap: WireTap,
+        clock: Callable[[], float],
+        register: Callable[[TcpClientLink], str],
+        unregister: Callable[[str], None],
+    ) -> None:
+        self.vehicle = vehicle
+        self.ap = autopilot
+        self.tap = tap
+        self.clock = clock
+        self.register = register
+        self.unregister = unregister
+        self.parser = mav.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.transport: asyncio.Transport | None = None
+        self.name = ""
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+        self.name = self.register(self)
+
+    def data_received(self, data: bytes) -> None:
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:
+            self.ap.counters["bad_data"] += 1
+            return
+        now = self.clock()
+        for msg in msgs:
+            if self.tap.enabled:
+                self.tap.record(now, self.vehicle, "in", self.name, msg)
+            if msg.get_type() == "BAD_DATA":
+                self.ap.counters["bad_data"] += 1
+                continue
+            self.ap.handle(msg, self.name, now)
+
+    def send(self, msg: Message) -> None:
+        if self.transport is None or self.transport.is_closing():
+            return
+        buf = msg.pack(self.ap.mav)
+        if self.tap.enabled:
+            self.tap.record(self.clock(), self.vehicle, "out", self.name, msg)
+        self.transport.write(buf)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.transport = None
+        if self.name:
+            self.unregister(self.name)

@@ -167,3 +167,12 @@ def test_guard_holds_every_bound_when_squeezed_from_several_sides() -> None:
         )
         closing = offsets @ np.array([vx, vy]) / 6.0
         assert (closing <= (6.0 - 5.0) / 2.0 + 1e-9).all()
+
+
+def test_ring_respaces_when_a_vehicle_joins() -> None:
+    pos = np.vstack([ring(7, 100.0), [[60.0, 10.0]]])  # a newcomer inside the ring
+    final = _simulate(pos, np.ones((8, 8), dtype=bool), 8, 60.0)
+    phi = np.sort(np.arctan2(final[:, 1], final[:, 0]))
+    gaps = np.diff(np.concatenate([phi, [phi[0] + 2 * np.pi]]))
+    assert gaps.std() / (2 * np.pi / 8) < 0.01
+    np.testing.assert_allclose(np.hypot(final[:, 0], final[:, 1]), 100.0, atol=0.5)

@@ -65,8 +65,9 @@ def run_suite(overrides: dict[str, Any], seeds: int, workers: int) -> dict[str, 
         for part in pool.imap(_chunk, jobs):
             for name, r in part.items():
                 runs.setdefault(name, []).extend(r)
-    for r in (r for rs in runs.values() for r in rs):
-        r.pop("waypoint_times_s", None)  # per-waypoint lists: in metrics.json of a single run
+    for mission_runs in runs.values():
+        for run in mission_runs:
+            run.pop("waypoint_times_s", None)  # per-waypoint lists: see a single run's metrics
     return {
         "config": {k: data[k] for k in ("mode", "n", "dt", "comms")},
         "wall_time_s": time.perf_counter() - started,

@@ -1,0 +1,97 @@
+"""`swarm sim` as a real process, and the ArduPilot-style TCP endpoint."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from tests.integration.sim_helpers import fleet_config, recv, running
+
+pytestmark = pytest.mark.integration
+
+
+def _port_free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_swarm_sim_prints_ready_and_shuts_down_cleanly(tmp_path: Path, sig: int) -> None:
+    base = 33100 if sig == signal.SIGTERM else 33200
+    cfg = tmp_path / "fleet.yaml"
+    cfg.write_text(
+        f"vehicles: 3\npersona: px4\nready_after: 0.5\n"
+        f"ports: {{api_local: {base}, api_remote: {base + 1000}, gcs_local: {base + 3000}, "
+        f"gcs_remote: {base + 2000}, tcp: {base + 4000}}}\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", "sim", "--config", str(cfg)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        lines = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()  # type: ignore[union-attr]
+            lines.append(line)
+            if "ready" in line or not line:
+                break
+        assert any("all 3 vehicle(s) ready" in ln for ln in lines), lines
+        assert not _port_free(base)  # bound while running
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=15)
+        assert proc.returncode == 0, out
+        assert "all sockets closed" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    for port in (base, base + 1, base + 2, base + 3000, base + 3002):
+        assert _port_free(port), port
+    for port in (base + 4000, base + 4020):
+        assert _port_free(port, socket.SOCK_STREAM), port
+
+
+def test_ardupilot_tcp_endpoint_streams_only_when_asked() -> None:
+    base = 33300
+    cfg = fleet_config(base, vehicles=2, persona="ardupilot", ports={"tcp": base + 4000})
+    with running(cfg) as ft:
+        conn = mavutil.mavlink_connection(
+            f"tcp:127.0.0.1:{base + 4010}",
+            source_system=245,
+            source_component=190,
+            dialect="ardupilotmega",
+        )
+        try:
+            hb = recv(conn, "HEARTBEAT", 5.0)
+            assert hb is not None and hb.get_srcSystem() == 2  # vehicle 1 serves 5760-style +10
+            assert recv(conn, "GLOBAL_POSITION_INT", 1.5) is None  # nothing until asked
+            conn.mav.request_data_stream_send(2, 1, mav.MAV_DATA_STREAM_POSITION, 10, 1)
+            assert recv(conn, "GLOBAL_POSITION_INT", 3.0) is not None
+            assert len(ft.fleet.vehicles[1].autopilot.links) == 3  # api, gcs and this client
+        finally:
+            conn.close()
+        assert wait_links(ft, 2)  # the client's link goes away with it
+
+
+def wait_links(ft, count: int) -> bool:
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        if ft.call(lambda: len(ft.fleet.vehicles[1].autopilot.links)) == count:
+            return True
+        time.sleep(0.05)
+    return False
