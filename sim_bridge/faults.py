@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, get_args
+
+from sim_bridge.config import FaultKind
 
 if TYPE_CHECKING:
     from sim_bridge.fleet import SimVehicle
 
-KINDS = (
-    "link_loss",
-    "link_latency",
-    "telemetry_freeze",
-    "gps_loss",
-    "battery_low",
-    "motor_failure",
-    "reboot",
-)
+KINDS: tuple[str, ...] = get_args(FaultKind)
 
 
 def apply_fault(vehicle: SimVehicle, kind: str, on: bool, value: float | None, now: float) -> None:

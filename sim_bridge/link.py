@@ -11,6 +11,7 @@ import asyncio
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.mavlink import Message, mav
@@ -26,6 +27,24 @@ class LinkFaults:
 
     loss: float = 0.0
     latency: float = 0.0
+
+
+def dispatch(
+    parser: Any, data: bytes, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
+) -> None:
+    """Parse ``data``, record each message in the tap, hand the good ones to the autopilot."""
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:  # a frame pymavlink cannot even classify
+        ap.counters["bad_data"] += 1
+        return
+    for msg in msgs:
+        if tap.enabled:
+            tap.record(now, vehicle, "in", link, msg)
+        if msg.get_type() == "BAD_DATA":
+            ap.counters["bad_data"] += 1
+            continue
+        ap.handle(msg, link, now)
 
 
 class MavlinkLink(asyncio.DatagramProtocol):
@@ -71,19 +90,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         # A datagram is a unit: parse it alone, so a garbage one cannot eat the next.
         parser = mav.MAVLink(None)
         parser.robust_parsing = True
-        try:
-            msgs = parser.parse_buffer(data) or []
-        except Exception:  # a frame pymavlink cannot even classify
-            self.ap.counters["bad_data"] += 1
-            return
-        now = self.clock()
-        for msg in msgs:
-            if self.tap.enabled:
-                self.tap.record(now, self.vehicle, "in", self.name, msg)
-            if msg.get_type() == "BAD_DATA":
-                self.ap.counters["bad_data"] += 1
-                continue
-            self.ap.handle(msg, self.name, now)
+        dispatch(parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock())
 
     def error_received(self, exc: Exception) -> None:
         self.ap.counters["socket_error"] += 1
@@ -157,19 +164,7 @@ class TcpClientLink(asyncio.Protocol):
         self.name = self.register(self)
 
     def data_received(self, data: bytes) -> None:
-        try:
-            msgs = self.parser.parse_buffer(data) or []
-        except Exception:
-            self.ap.counters["bad_data"] += 1
-            return
-        now = self.clock()
-        for msg in msgs:
-            if self.tap.enabled:
-                self.tap.record(now, self.vehicle, "in", self.name, msg)
-            if msg.get_type() == "BAD_DATA":
-                self.ap.counters["bad_data"] += 1
-                continue
-            self.ap.handle(msg, self.name, now)
+        dispatch(self.parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock())
 
     def send(self, msg: Message) -> None:
         if self.transport is None or self.transport.is_closing():

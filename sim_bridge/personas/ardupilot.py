@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 from sim_bridge.mavlink import Message, mav
@@ -11,13 +10,13 @@ from sim_bridge.personas.base import (
     FORCE_SET,
     POS_BITS,
     VEL_BITS,
-    YAW_IGNORE,
-    YAW_RATE_IGNORE,
     Param,
     Persona,
     Setpoint,
     finite,
     rotate_yaw,
+    velocity_of,
+    yaw_of,
 )
 
 # ArduCopter mode numbers (GCS_Copter::custom_mode()).
@@ -107,23 +106,12 @@ class ArduPilot(Persona):
                 x, y = rotate_yaw(x, y, yaw_now)
             pos = (x, y, z)
         if use_vel:
-            if (
-                not finite(msg.vx, msg.vy, msg.vz)
-                or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > 1000
-            ):
-                return None
-            vx, vy = float(msg.vx), float(msg.vy)
-            if frame in _BODY_FRAMES:
-                vx, vy = rotate_yaw(vx, vy, yaw_now)
-            vel = (vx, vy, float(msg.vz))
-        yaw = None if mask & YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
+            vel = velocity_of(msg, 1000.0, yaw_now if frame in _BODY_FRAMES else None)
+            if vel is None:
+                return None  # ArduCopter stops on NaN or |v| > 1000; here: not acted on
+        yaw, rate = yaw_of(msg, mask)
         if yaw is not None and frame in _BODY_FRAMES:
             yaw += yaw_now  # yaw is relative in body frames
-        rate = (
-            None
-            if mask & YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate)
-            else float(msg.yaw_rate)
-        )
         return Setpoint(pos, vel, yaw, rate, frame)
 
     def capabilities(self) -> int:

@@ -96,6 +96,26 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def velocity_of(msg: Message, limit: float, yaw: float | None) -> tuple[float, float, float] | None:
+    """A setpoint's velocity: None if not finite or faster than ``limit`` on any axis;
+    rotated from body (forward, right) by ``yaw`` when given."""
+    if not finite(msg.vx, msg.vy, msg.vz) or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > limit:
+        return None
+    vx, vy = float(msg.vx), float(msg.vy)
+    if yaw is not None:
+        vx, vy = rotate_yaw(vx, vy, yaw)
+    return vx, vy, float(msg.vz)
+
+
+def yaw_of(msg: Message, mask: int) -> tuple[float | None, float | None]:
+    """(yaw, yaw rate) of a setpoint, each None when ignored by the mask or not finite."""
+    yaw = None if mask & YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
+    rate = (
+        None if mask & YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate) else float(msg.yaw_rate)
+    )
+    return yaw, rate
+
+
 def rotate_yaw(x: float, y: float, yaw: float) -> tuple[float, float]:
     """Body (forward, right) to NED (north, east) by yaw only."""
     c, s = math.cos(yaw), math.sin(yaw)

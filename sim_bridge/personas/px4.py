@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import ClassVar
 
@@ -13,13 +12,12 @@ from sim_bridge.personas.base import (
     FORCE_SET,
     POS_BITS,
     VEL_BITS,
-    YAW_IGNORE,
-    YAW_RATE_IGNORE,
     Param,
     Persona,
     Setpoint,
     finite,
-    rotate_yaw,
+    velocity_of,
+    yaw_of,
 )
 
 # (main, sub) of PX4's custom mode, from px4_custom_mode.h.
@@ -118,21 +116,11 @@ class PX4(Persona):
                 return None  # PX4 drops BODY_NED positions; NaN in a used field is rejected
             pos = (float(msg.x), float(msg.y), float(msg.z))
         if use_vel:
-            if (
-                not finite(msg.vx, msg.vy, msg.vz)
-                or max(abs(msg.vx), abs(msg.vy), abs(msg.vz)) > 100
-            ):
+            # BODY_NED velocity is rotated by yaw only (PX4 main).
+            vel = velocity_of(msg, 100.0, yaw_now if frame == mav.MAV_FRAME_BODY_NED else None)
+            if vel is None:
                 return None
-            vx, vy = float(msg.vx), float(msg.vy)
-            if frame == mav.MAV_FRAME_BODY_NED:  # velocity rotated by yaw only (current main)
-                vx, vy = rotate_yaw(vx, vy, yaw_now)
-            vel = (vx, vy, float(msg.vz))
-        yaw = None if mask & YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
-        rate = (
-            None
-            if mask & YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate)
-            else float(msg.yaw_rate)
-        )
+        yaw, rate = yaw_of(msg, mask)
         return Setpoint(pos, vel, yaw, rate, frame)
 
     def capabilities(self) -> int:
