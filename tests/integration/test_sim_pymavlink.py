@@ -8,6 +8,7 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from swarm_common.geodesy import geodetic_to_ned
 from tests.integration.sim_helpers import (
     NAN,
     client,
@@ -225,3 +226,38 @@ def test_bad_input_is_counted_and_never_moves_a_vehicle() -> None:
         assert ap.counters["unknown_message"] >= 1, ap.counters
         assert ap.armed and ap.state.on_ground  # alive, armed, and has not moved
         assert abs(ap.state.pos).max() < 1e-9
+
+
+def test_global_int_position_target_and_command_int() -> None:
+    base = 31000
+    cfg = fleet_config(base, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(base + 1000) as gcs:
+        ap = ft.fleet.vehicles[0].autopilot
+        assert recv(gcs, "HEARTBEAT", 5.0) is not None
+        assert wait_for(lambda: ap.ready, 5.0)
+        home = recv(gcs, "GLOBAL_POSITION_INT", 3.0)
+        # 20 m north, 10 m east of home, 8 m up (relative altitude frame), position only.
+        lat = home.lat + round(20.0 / 111_200 * 1e7)
+        lon = home.lon + round(10.0 / (111_200 * math.cos(math.radians(home.lat / 1e7))) * 1e7)
+
+        def target() -> None:
+            gcs.mav.set_position_target_global_int_send(
+                0, 1, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0x0DF8, lat, lon, 8.0,
+                0, 0, 0, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+
+        target()
+        # DO_SET_MODE as COMMAND_INT this time (x, y integer fields unused).
+        gcs.mav.command_int_send(1, 1, 0, mav.MAV_CMD_DO_SET_MODE, 0, 0, 1, 6, 0, 0, 0, 0, 0)
+        ack = recv(gcs, "COMMAND_ACK", 3.0, lambda m: m.command == mav.MAV_CMD_DO_SET_MODE)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+        assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
+        expected = geodetic_to_ned(lat / 1e7, lon / 1e7, ap.home.alt_m + 8.0, ap.home)
+        deadline = ft.call(ft.fleet.sim_time) + 25.0
+        while ft.call(ft.fleet.sim_time) < deadline and abs(ap.state.pos - expected).max() > 0.1:
+            target()
+            recv(gcs, "LOCAL_POSITION_NED", 0.1)
+        assert ap.state.pos == pytest.approx(expected, abs=0.1)
+        assert expected[0] == pytest.approx(20.0, abs=0.3) and expected[1] == pytest.approx(
+            10.0, abs=0.3
+        )
