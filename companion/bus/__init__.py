@@ -1,0 +1,1 @@
+"""Neighbour sharing: the state message codec (pure) and, later, the Zenoh session."""

@@ -1,0 +1,90 @@
+"""The daemon's mission state machine, pure: (state, inputs) → (state, reason).
+
+connect → wait until ready → arm and climb to the formation altitude → form the circle
+around the first path point → transit along the path → arrived → hold or land, as
+configured. Operator commands (start, hold, land, return) work in every state; a lost
+autopilot link goes back to connect; untrustworthy data ends in hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+
+class State(Enum):
+    CONNECT = "connect"
+    WAIT_READY = "wait_ready"
+    READY = "ready"  # waiting for the operator's start (or starting at once if configured)
+    CLIMB = "climb"
+    FORM = "form"
+    TRANSIT = "transit"
+    ARRIVED = "arrived"
+    HOLD = "hold"
+    LAND = "land"
+    RETURN = "return"
+    LANDED = "landed"
+
+
+class Command(Enum):
+    START = "start"
+    HOLD = "hold"
+    LAND = "land"
+    RETURN = "return"
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What one tick knows."""
+
+    link_up: bool
+    autopilot_ready: bool
+    armed: bool
+    in_air: bool
+    altitude_reached: bool
+    formed: bool  # the law says the neighbourhood is formed (and transit began)
+    arrived: bool  # progress reached the path's end
+    safety_hold: bool  # the safety filter asks for the autopilot's hold
+    command: Command | None = None
+    auto_start: bool = False
+    land_on_arrival: bool = False
+
+
+_FLYING = {State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED}
+
+
+def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
+    """The next state and why it changed (None when it did not)."""
+    if not i.link_up and state is not State.CONNECT:
+        return State.CONNECT, "autopilot link lost"
+    if i.command is Command.LAND and state not in (State.LAND, State.LANDED, State.CONNECT):
+        return State.LAND, "operator: land"
+    if i.command is Command.RETURN and state not in (State.RETURN, State.LANDED, State.CONNECT):
+        return State.RETURN, "operator: return"
+    if i.command is Command.HOLD and state in _FLYING:
+        return State.HOLD, "operator: hold"
+    if i.safety_hold and state in _FLYING:
+        return State.HOLD, "safety: data not trustworthy"
+    if state is State.CONNECT:
+        return (State.WAIT_READY, "autopilot heartbeat") if i.link_up else (state, None)
+    if state is State.WAIT_READY:
+        if i.in_air:
+            return State.HOLD, "already in the air on connect"
+        return (State.READY, "autopilot ready to arm") if i.autopilot_ready else (state, None)
+    if state is State.READY:
+        if i.command is Command.START or i.auto_start:
+            return State.CLIMB, "operator: start" if i.command is Command.START else "auto start"
+        return state, None
+    if state is State.CLIMB:
+        return (State.FORM, "formation altitude reached") if i.altitude_reached else (state, None)
+    if state is State.FORM:
+        return (State.TRANSIT, "neighbourhood formed") if i.formed else (state, None)
+    if state is State.TRANSIT:
+        return (State.ARRIVED, "end of the path") if i.arrived else (state, None)
+    if state is State.ARRIVED and i.land_on_arrival:
+        return State.LAND, "arrived: landing as configured"
+    if state is State.HOLD and i.command is Command.START and i.in_air:
+        return State.FORM, "operator: start (resume)"
+    if state in (State.LAND, State.RETURN) and not i.in_air and not i.armed:
+        return State.LANDED, "on the ground, disarmed"
+    return state, None

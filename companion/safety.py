@@ -1,0 +1,210 @@
+"""The safety filter: the last word on every velocity setpoint before it leaves.
+
+In order: non-finite commands become zero; stale own telemetry or lost neighbours give
+zero velocity, and after ``hold_after`` seconds of that, the autopilot's own hold; the
+geofence (altitude band, plus a cylinder or polygon) turns the command back inside; the
+separation guard (the law's own, :func:`companion.law.separation.separation_guard`)
+overrides it near a neighbour; finally the speed and acceleration caps. Pure: the daemon
+passes the time in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from companion.law.separation import separation_guard, stale_margin
+from companion.law.speed import clamp_speed, limit_acceleration
+
+
+class Action(Enum):
+    """What the daemon must do with the autopilot this tick."""
+
+    FLY = "fly"  # send the filtered velocity
+    STOP = "stop"  # send zero velocity (data not trustworthy, yet briefly)
+    HOLD = "hold"  # command the autopilot's own hold mode and stop streaming
+
+
+class Geofence(BaseModel):
+    """Altitude band (m above the swarm origin) and a horizontal cylinder or polygon."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    min_alt: float = Field(2.0, description="m")
+    max_alt: float = Field(120.0, description="m")
+    centre: tuple[float, float] | None = Field(None, description="cylinder centre, north/east m")
+    radius: float | None = Field(None, gt=0, description="cylinder radius, m")
+    polygon: list[tuple[float, float]] | None = Field(None, description="north/east m, ≥ 3 points")
+    margin: float = Field(5.0, ge=0, description="start turning back this far from the edge, m")
+    return_speed: float = Field(2.0, gt=0, description="m/s back inside")
+
+    @model_validator(mode="after")
+    def _shape(self) -> Geofence:
+        if self.min_alt >= self.max_alt:
+            raise ValueError("min_alt must be below max_alt")
+        if (self.radius is None) != (self.centre is None):
+            raise ValueError("a cylinder needs both centre and radius")
+        if self.polygon is not None and len(self.polygon) < 3:
+            raise ValueError("a polygon needs at least 3 points")
+        return self
+
+
+class SafetyConfig(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    max_speed_xy: float = Field(5.0, gt=0)
+    max_climb: float = Field(2.0, gt=0)
+    max_descent: float = Field(1.0, gt=0)
+    max_accel: float = Field(3.0, gt=0, description="m/s², horizontal")
+    safety_distance: float = Field(3.0, ge=0)
+    own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
+    neighbours_stale_after: float = Field(1.0, gt=0, description="s with no neighbour → stop")
+    hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
+    geofence: Geofence = Field(default_factory=Geofence)
+
+
+@dataclass(frozen=True)
+class OwnState:
+    pos: np.ndarray  # north, east, down (m, swarm frame; down negative above the origin)
+    vel: np.ndarray
+    age: float  # s since the telemetry was received
+
+
+@dataclass
+class SafetyResult:
+    velocity: np.ndarray  # north, east, down m/s
+    action: Action
+    reasons: list[str] = field(default_factory=list)
+
+
+class SafetyFilter:
+    """Stateful only in how long the data has been untrustworthy."""
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self._untrusted_since: float | None = None
+
+    def filter(
+        self,
+        command: np.ndarray,
+        own: OwnState,
+        neighbour_offsets: np.ndarray,
+        neighbour_ages: np.ndarray,
+        expect_neighbours: bool,
+        now: float,
+        dt: float,
+    ) -> SafetyResult:
+        """The velocity to send (and the action) for this tick."""
+        cfg = self.cfg
+        reasons: list[str] = []
+        v = np.asarray(command, dtype=float).copy()
+        if not np.isfinite(v).all():
+            v[:] = 0.0
+            reasons.append("non-finite command")
+        untrusted = []
+        if own.age > cfg.own_stale_after or not np.isfinite(own.pos).all():
+            untrusted.append("own telemetry stale")
+        if expect_neighbours and len(neighbour_offsets) == 0:
+            untrusted.append("no fresh neighbour")
+        if untrusted:
+            since = self._untrusted_since if self._untrusted_since is not None else now
+            self._untrusted_since = since
+            if now - since >= cfg.hold_after:
+                return SafetyResult(np.zeros(3), Action.HOLD, [*untrusted, "holding"])
+            return SafetyResult(np.zeros(3), Action.STOP, untrusted)
+        self._untrusted_since = None
+
+        v = self._geofence(v, own, reasons)
+        if len(neighbour_offsets):
+            margins = np.array(
+                [
+                    cfg.safety_distance + stale_margin(float(a), cfg.max_accel, cfg.max_speed_xy)
+                    for a in neighbour_ages
+                ]
+            )
+            offsets = np.ascontiguousarray(neighbour_offsets[:, :2], dtype=float)
+            gx, gy, changed = separation_guard(
+                float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy
+            )
+            if changed:
+                v[0], v[1] = gx, gy
+                reasons.append("separation")
+        vx, vy = limit_acceleration(
+            float(v[0]), float(v[1]), float(own.vel[0]), float(own.vel[1]), cfg.max_accel, dt
+        )
+        vx, vy = clamp_speed(vx, vy, cfg.max_speed_xy)
+        vz = min(max(float(v[2]), -cfg.max_climb), cfg.max_descent)
+        if (vx, vy, vz) != (v[0], v[1], v[2]) and "caps" not in reasons:
+            reasons.append("caps")
+        return SafetyResult(np.array([vx, vy, vz]), Action.FLY, reasons)
+
+    def _geofence(self, v: np.ndarray, own: OwnState, reasons: list[str]) -> np.ndarray:
+        fence = self.cfg.geofence
+        alt = -float(own.pos[2])
+        if alt < fence.min_alt and v[2] > 0.0:
+            v[2] = -min(self.cfg.max_climb, fence.return_speed)
+            reasons.append("geofence: below minimum altitude")
+        elif alt > fence.max_alt and v[2] < fence.return_speed:
+            v[2] = min(self.cfg.max_descent, fence.return_speed)
+            reasons.append("geofence: above maximum altitude")
+        inside, inward, depth = self._horizontal(np.asarray(own.pos[:2], dtype=float))
+        if inward is not None and (not inside or depth < fence.margin):
+            outward_speed = -float(v[0] * inward[0] + v[1] * inward[1])
+            if not inside:
+                v[0], v[1] = inward * fence.return_speed
+                reasons.append("geofence: outside, returning")
+            elif outward_speed > 0.0:
+                # Near the edge: keep the along-edge part, scale what heads out to zero at it.
+                keep = max(depth / max(fence.margin, 1e-9), 0.0)
+                v[0] += inward[0] * outward_speed * (1.0 - keep)
+                v[1] += inward[1] * outward_speed * (1.0 - keep)
+                reasons.append("geofence: near edge")
+        return v
+
+    def _horizontal(self, p: np.ndarray) -> tuple[bool, np.ndarray | None, float]:
+        """(inside, unit vector pointing inward, distance to the edge) for the fence."""
+        fence = self.cfg.geofence
+        if fence.radius is not None and fence.centre is not None:
+            rel = p - np.asarray(fence.centre)
+            r = float(np.hypot(*rel))
+            inward = -rel / r if r > 1e-9 else np.array([1.0, 0.0])
+            return r <= fence.radius, inward, abs(fence.radius - r)
+        if fence.polygon is not None:
+            poly = np.asarray(fence.polygon, dtype=float)
+            inside = _point_in_polygon(p, poly)
+            foot, dist = _nearest_on_boundary(p, poly)
+            toward = (p - foot) if inside else (foot - p)  # from the edge inward
+            n = float(np.hypot(*toward))
+            if n < 1e-9:  # exactly on the edge: head for the polygon's centroid
+                toward, n = poly.mean(axis=0) - p, float(np.hypot(*(poly.mean(axis=0) - p)))
+            return inside, toward / max(n, 1e-9), dist
+        return True, None, math.inf
+
+
+def _point_in_polygon(p: np.ndarray, poly: np.ndarray) -> bool:
+    inside = False
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        if (a[1] > p[1]) != (b[1] > p[1]):
+            x = a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+            if p[0] < x:
+                inside = not inside
+    return inside
+
+
+def _nearest_on_boundary(p: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, float]:
+    best, best_d = poly[0], math.inf
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        ab = b - a
+        t = float(np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
+        foot = a + t * ab
+        d = float(np.hypot(*(p - foot)))
+        if d < best_d:
+            best, best_d = foot, d
+    return best, best_d

@@ -1,0 +1,229 @@
+"""The companion's pure core: state codec, neighbour table, safety filter, state machine."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.bus import codec
+from companion.bus.codec import PayloadError, StateMsg, decode, encode, vehicle_from_key
+from companion.mission.states import Command, Inputs, State, next_state
+from companion.neighbours import NeighbourTable
+from companion.safety import Action, Geofence, OwnState, SafetyConfig, SafetyFilter
+
+
+def _msg(vehicle: int = 3, seq: int = 1, boot: int = 7, pos=(10.0, -5.0, -20.0), **kw) -> StateMsg:
+    base = dict(
+        vehicle=vehicle,
+        boot=boot,
+        seq=seq,
+        stamp=12.5,
+        pos=pos,
+        vel=(1.0, 0.5, 0.0),
+        s=42.0,
+        waypoint=3,
+        phase=1,
+        flags=codec.FORMED | codec.ARMED,
+    )
+    base.update(kw)
+    return StateMsg(**base)
+
+
+def test_codec_round_trip_and_size() -> None:
+    m = _msg()
+    raw = encode(m)
+    assert len(raw) == codec.SIZE == 52
+    back = decode(raw, key_vehicle=3)
+    assert back.vehicle == 3 and back.seq == 1 and back.formed
+    assert back.pos == pytest.approx(m.pos) and back.vel == pytest.approx(m.vel)
+
+
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (b"\x00" * 10, "size"),
+        (b"x" * 4096, "oversize"),
+        (b"\x02" + encode(_msg())[1:], "version"),
+        (encode(_msg(pos=(math.nan, 0.0, 0.0))), "non_finite"),
+        (encode(_msg(vel=(500.0, 0.0, 0.0))), "out_of_range"),
+        (encode(_msg(pos=(1e6, 0.0, 0.0))), "out_of_range"),
+        (encode(_msg(phase=9)), "out_of_range"),
+    ],
+)
+def test_codec_rejects_with_a_reason(payload: bytes, reason: str) -> None:
+    with pytest.raises(PayloadError) as err:
+        decode(payload, key_vehicle=3)
+    assert err.value.reason == reason
+
+
+def test_codec_rejects_an_id_that_differs_from_the_key() -> None:
+    with pytest.raises(PayloadError, match="id_mismatch"):
+        decode(encode(_msg(vehicle=4)), key_vehicle=3)
+    assert vehicle_from_key("swarm/alpha/state/17") == 17
+    assert vehicle_from_key("swarm/alpha/state/x") is None
+    assert vehicle_from_key("swarm/alpha/cmd") is None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(min_size=0, max_size=80))
+def test_codec_never_raises_anything_but_rejected(payload: bytes) -> None:
+    with contextlib.suppress(PayloadError):
+        decode(payload)
+
+
+def test_neighbour_table_keeps_newest_refuses_replays_and_drops_stale() -> None:
+    now = [0.0]
+    table = NeighbourTable(own_id=1, stale_after=1.0, clock=lambda: now[0])
+    assert table.update(_msg(seq=5))
+    assert not table.update(_msg(seq=5))  # replayed
+    assert not table.update(_msg(seq=4))
+    assert table.update(_msg(seq=1, boot=8))  # the sender restarted: new boot, new sequence
+    assert not table.update(_msg(vehicle=1))  # our own echo
+    assert table.counters["replayed"] == 2
+    now[0] = 0.5
+    view, entries = table.law_view()
+    assert len(entries) == 1
+    # Extrapolated by velocity × age, and the age handed to the law.
+    assert view.pos[0, 0] == pytest.approx([10.0 + 0.5, -5.0 + 0.25])
+    assert view.age[0, 0] == pytest.approx(0.5)
+    now[0] = 1.6
+    assert table.fresh() == [] and table.counters["stale_dropped"] == 1
+
+
+def _own(alt: float = 20.0, north: float = 0.0, age: float = 0.0) -> OwnState:
+    return OwnState(np.array([north, 0.0, -alt]), np.zeros(3), age)
+
+
+def test_safety_caps_and_non_finite_commands() -> None:
+    f = SafetyFilter(SafetyConfig(max_speed_xy=5.0, max_accel=100.0))
+    out = f.filter(
+        np.array([30.0, 40.0, -9.0]), _own(), np.zeros((0, 3)), np.zeros(0), False, 0.0, 0.05
+    )
+    assert out.action is Action.FLY
+    assert np.hypot(*out.velocity[:2]) == pytest.approx(5.0) and out.velocity[2] == -2.0
+    out = f.filter(
+        np.array([math.nan, 0.0, 0.0]), _own(), np.zeros((0, 3)), np.zeros(0), False, 0.1, 0.05
+    )
+    assert not out.velocity.any() and "non-finite command" in out.reasons
+
+
+def test_safety_stops_then_holds_on_stale_data() -> None:
+    f = SafetyFilter(SafetyConfig(hold_after=2.0))
+    cmd = np.array([1.0, 0.0, 0.0])
+    assert (
+        f.filter(cmd, _own(age=1.0), np.zeros((0, 3)), np.zeros(0), False, 10.0, 0.05).action
+        is Action.STOP
+    )
+    assert (
+        f.filter(cmd, _own(age=2.0), np.zeros((0, 3)), np.zeros(0), False, 11.9, 0.05).action
+        is Action.STOP
+    )
+    assert (
+        f.filter(cmd, _own(age=3.0), np.zeros((0, 3)), np.zeros(0), False, 12.0, 0.05).action
+        is Action.HOLD
+    )
+    # Neighbours expected but none fresh: the same reaction.
+    g = SafetyFilter(SafetyConfig())
+    out = g.filter(cmd, _own(), np.zeros((0, 3)), np.zeros(0), True, 0.0, 0.05)
+    assert out.action is Action.STOP and "no fresh neighbour" in out.reasons
+    assert (
+        g.filter(cmd, _own(), np.array([[20.0, 0.0, 0.0]]), np.zeros(1), True, 0.1, 0.05).action
+        is Action.FLY
+    )
+
+
+def test_safety_separation_override() -> None:
+    f = SafetyFilter(SafetyConfig(safety_distance=3.0, max_accel=100.0))
+    out = f.filter(
+        np.array([5.0, 0.0, 0.0]), _own(), np.array([[3.2, 0.0, 0.0]]), np.zeros(1), True, 0.0, 0.05
+    )
+    assert (
+        out.velocity[0] == pytest.approx((3.2 - 3.0) / (2 * 0.05)) and "separation" in out.reasons
+    )
+
+
+def test_geofence_altitude_band_and_cylinder() -> None:
+    fence = Geofence(min_alt=5.0, max_alt=50.0, centre=(0.0, 0.0), radius=100.0, margin=10.0)
+    f = SafetyFilter(SafetyConfig(geofence=fence, max_accel=100.0))
+    none = (np.zeros((0, 3)), np.zeros(0), False)
+    low = f.filter(np.array([0.0, 0.0, 1.0]), _own(alt=3.0), *none, 0.0, 0.05)
+    assert low.velocity[2] < 0  # climbs back into the band
+    high = f.filter(np.array([0.0, 0.0, -1.0]), _own(alt=60.0), *none, 0.0, 0.05)
+    assert high.velocity[2] > 0
+    outside = f.filter(np.array([3.0, 0.0, 0.0]), _own(north=120.0), *none, 0.0, 0.05)
+    assert outside.velocity[0] < 0 and "geofence: outside, returning" in outside.reasons
+    edge = f.filter(np.array([4.0, 2.0, 0.0]), _own(north=99.0), *none, 0.0, 0.05)
+    assert edge.velocity[0] < 4.0 * 0.2 and edge.velocity[1] == pytest.approx(2.0)
+
+
+def test_geofence_polygon() -> None:
+    square = [(0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0)]
+    f = SafetyFilter(SafetyConfig(geofence=Geofence(polygon=square), max_accel=100.0))
+    own = OwnState(np.array([110.0, 50.0, -20.0]), np.zeros(3), 0.0)
+    out = f.filter(np.array([1.0, 0.0, 0.0]), own, np.zeros((0, 3)), np.zeros(0), False, 0.0, 0.05)
+    assert out.velocity[0] < 0 and abs(out.velocity[1]) < 1e-9
+
+
+def _inputs(**kw) -> Inputs:
+    base = dict(
+        link_up=True,
+        autopilot_ready=True,
+        armed=False,
+        in_air=False,
+        altitude_reached=False,
+        formed=False,
+        arrived=False,
+        safety_hold=False,
+    )
+    base.update(kw)
+    return Inputs(**base)
+
+
+def test_state_machine_happy_path_and_reasons() -> None:
+    s = State.CONNECT
+    path = []
+    for inp in (
+        _inputs(),
+        _inputs(),
+        _inputs(command=Command.START),
+        _inputs(armed=True, in_air=True),
+        _inputs(armed=True, in_air=True, altitude_reached=True),
+        _inputs(armed=True, in_air=True, formed=True),
+        _inputs(armed=True, in_air=True, arrived=True),
+    ):
+        s, why = next_state(s, inp)
+        path.append((s, why))
+    assert [p[0] for p in path] == [
+        State.WAIT_READY,
+        State.READY,
+        State.CLIMB,
+        State.CLIMB,
+        State.FORM,
+        State.TRANSIT,
+        State.ARRIVED,
+    ]
+    assert path[2][1] == "operator: start"
+
+
+def test_operator_commands_and_failures_work_in_every_state() -> None:
+    for state in State:
+        s, _ = next_state(state, _inputs(link_up=False))
+        assert s is State.CONNECT
+    for state in (State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED):
+        assert next_state(state, _inputs(command=Command.HOLD, in_air=True))[0] is State.HOLD
+        assert next_state(state, _inputs(safety_hold=True, in_air=True))[0] is State.HOLD
+        assert next_state(state, _inputs(command=Command.LAND, in_air=True))[0] is State.LAND
+        assert next_state(state, _inputs(command=Command.RETURN, in_air=True))[0] is State.RETURN
+    assert next_state(State.LAND, _inputs())[0] is State.LANDED
+    assert next_state(State.HOLD, _inputs(command=Command.START, in_air=True))[0] is State.FORM
+    assert next_state(State.WAIT_READY, _inputs(in_air=True))[0] is State.HOLD
+
+
+def test_struct_layout_is_documented_size() -> None:
+    assert struct.calcsize("<BBHIIdfffffffHBB") == 52
