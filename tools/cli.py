@@ -38,6 +38,12 @@ def _sim(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _companion(args: argparse.Namespace) -> int:
+    from companion.cli import main
+
+    return main(args)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -55,6 +61,12 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sim", help="simulated MAVLink autopilots (PX4 or ArduPilot), a fleet")
     add_arguments(s)
     s.set_defaults(func=_sim)
+
+    from companion.cli import add_arguments as companion_arguments
+
+    c = sub.add_parser("companion", help="one vehicle's companion daemon (MAVLink + Zenoh)")
+    companion_arguments(c)
+    c.set_defaults(func=_companion)
     return p
 
 

@@ -95,39 +95,11 @@ def _ego_tick(
     succ_out: IntArray,
     guard_out: NDArray[np.bool_],
 ) -> None:
-    (
-        R,
-        Rc,
-        v_max,
-        a_max,
-        d_safe,
-        k_g,
-        k_t,
-        rep_gain,
-        rep_infl,
-        th_frac,
-        release,
-        tol_r,
-        tol_g,
-        formed_release,
-        range_tol,
-    ) = (
-        p[0],
-        p[1],
-        p[2],
-        p[3],
-        p[4],
-        p[5],
-        p[6],
-        p[7],
-        p[8],
-        p[9],
-        p[10],
-        p[11],
-        p[12],
-        p[13],
-        p[14],
-    )
+    # The parameter vector, in _param_vector's order.
+    R, Rc, v_max, a_max = p[0], p[1], p[2], p[3]
+    d_safe, k_g, k_t, rep_gain, rep_infl = p[4], p[5], p[6], p[7], p[8]
+    th_frac, release, tol_r, tol_g = p[9], p[10], p[11], p[12]
+    r_floor, formed_release, range_tol = p[13], p[14], p[15]
     ex, ey = ego_pos[b, 0], ego_pos[b, 1]
     cx, cy = centre[b, 0], centre[b, 1]
     alpha_out[b], beta_out[b] = alpha_in[b], beta_in[b]
@@ -267,7 +239,9 @@ def _ego_tick(
         gap_err = worst / g
     scale = formed_release if formed_in[b] else 1.0
     formed = (
-        math.isfinite(gap_err) and view_radial <= tol_r * R * scale and gap_err <= tol_g * scale
+        math.isfinite(gap_err)
+        and view_radial <= max(tol_r * R, r_floor) * scale
+        and gap_err <= tol_g * scale
     )
 
     vel_out[b, 0], vel_out[b, 1] = vx, vy
@@ -352,7 +326,7 @@ def _param_vector(params: DistributedParams) -> FloatArray:
         params.safety_distance, params.guidance_gain, params.topology_gain,
         params.repulsion_gain, params.repulsion_influence, params.threshold_fraction,
         params.hysteresis_release, params.formed_radius_tol, params.formed_gap_tol,
-        params.formed_release, params.range_tolerance,
+        params.formed_radius_floor, params.formed_release, params.range_tolerance,
     ])  # fmt: skip
 
 

@@ -43,6 +43,9 @@ class DistributedParams(_Frozen):
         0.5, gt=0, lt=1, description="leave a mode at this × threshold"
     )
     formed_radius_tol: float = Field(0.01, gt=0, description="formed: |r − R| ≤ this × R")
+    formed_radius_floor: float = Field(
+        0.5, ge=0, description="m; the radius tolerance is never tighter (GPS noise, tracking lag)"
+    )
     formed_gap_tol: float = Field(0.02, gt=0, description="formed: |gap − 2π/N| ≤ this × 2π/N")
     formed_release: float = Field(5.0, ge=1, description="unformed again past this × tolerance")
     range_tolerance: float = Field(1e-6, ge=0, description="neighbours count up to Rc·(1+this)")

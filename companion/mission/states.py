@@ -45,6 +45,7 @@ class Inputs:
     formed: bool  # the law says the neighbourhood is formed (and transit began)
     arrived: bool  # progress reached the path's end
     safety_hold: bool  # the safety filter asks for the autopilot's hold
+    autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
     command: Command | None = None
     auto_start: bool = False
     land_on_arrival: bool = False
@@ -63,6 +64,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.RETURN, "operator: return"
     if i.command is Command.HOLD and state in _FLYING:
         return State.HOLD, "operator: hold"
+    if i.autopilot_took_over and state in _FLYING:
+        return State.HOLD, "autopilot left offboard (its own failsafe or a pilot)"
     if i.safety_hold and state in _FLYING:
         return State.HOLD, "safety: data not trustworthy"
     if state is State.CONNECT:

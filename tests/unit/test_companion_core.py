@@ -227,3 +227,8 @@ def test_operator_commands_and_failures_work_in_every_state() -> None:
 
 def test_struct_layout_is_documented_size() -> None:
     assert struct.calcsize("<BBHIIdfffffffHBB") == 52
+
+
+def test_autopilot_taking_over_is_its_own_reason() -> None:
+    s, why = next_state(State.FORM, _inputs(autopilot_took_over=True, in_air=True))
+    assert s is State.HOLD and why is not None and "autopilot left offboard" in why

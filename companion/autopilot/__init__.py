@@ -1,0 +1,1 @@
+"""Drivers that speak to the vehicle's autopilot (PX4 or ArduPilot)."""

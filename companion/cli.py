@@ -1,0 +1,55 @@
+"""``swarm companion --config FILE --vehicle-id N``: one vehicle's daemon."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+from typing import Any
+
+from companion.config import CompanionConfig
+from swarm_common.config import load_model, model_from_mapping
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", help="YAML companion file (defaults built in)")
+    p.add_argument("--vehicle-id", type=int, required=True, help="this vehicle's id in the swarm")
+    p.add_argument("--mavlink", help="autopilot URL, e.g. udpin:127.0.0.1:14540 (default 14540+id)")
+    p.add_argument(
+        "--zenoh-listen", action="append", help="Zenoh endpoint to listen on (repeatable)"
+    )
+    p.add_argument(
+        "--zenoh-connect", action="append", help="Zenoh endpoint to connect to (repeatable)"
+    )
+    p.add_argument("--auto-start", action="store_true", help="climb and form without a 'start'")
+    p.add_argument("--tick-log", help="JSON lines, one record per tick")
+
+
+def config_from_args(args: argparse.Namespace) -> CompanionConfig:
+    cfg = load_model(args.config, CompanionConfig) if args.config else CompanionConfig()
+    data: dict[str, Any] = cfg.model_dump()
+    data["autopilot"]["url"] = args.mavlink or (
+        cfg.autopilot.url if args.config else f"udpin:127.0.0.1:{14540 + args.vehicle_id}"
+    )
+    if args.zenoh_listen:
+        data["zenoh"]["listen"] = args.zenoh_listen
+    if args.zenoh_connect:
+        data["zenoh"]["connect"] = args.zenoh_connect
+    if args.auto_start:
+        data["auto_start"] = True
+    if args.tick_log:
+        data["tick_log"] = args.tick_log
+    return model_from_mapping(data, CompanionConfig, "command line")
+
+
+def main(args: argparse.Namespace) -> int:
+    from companion.daemon import Companion
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    cfg = config_from_args(args)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    Companion(cfg, args.vehicle_id).run(stop)
+    return 0

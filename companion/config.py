@@ -1,0 +1,64 @@
+"""The companion's config file (``swarm companion --config FILE --vehicle-id N``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from companion.law.params import DistributedParams
+from companion.mission.spec import MissionSpec
+from companion.safety import SafetyConfig
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Origin(_Section):
+    """The swarm frame's origin: every vehicle's position is shared relative to it."""
+
+    lat: float = Field(47.397742, ge=-90, le=90)
+    lon: float = Field(8.545594, ge=-180, le=180)
+    alt: float = Field(488.0, description="m AMSL")
+
+
+class ZenohConfig(_Section):
+    mode: Literal["peer", "client"] = "peer"
+    listen: list[str] = Field(default_factory=list, description='e.g. ["tcp/127.0.0.1:7447"]')
+    connect: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+    lease_ms: int = Field(2000, ge=500, le=60000, description="a silent peer is noticed after this")
+
+
+class AutopilotConfig(_Section):
+    url: str = Field("udpin:127.0.0.1:14540", description="pymavlink connection string")
+    system_id: int | None = Field(
+        None, ge=1, le=255, description="the autopilot's; default: first heard"
+    )
+    component_id: int = Field(191, ge=1, le=255, description="ours: MAV_COMP_ID_ONBOARD_COMPUTER")
+    command_timeout: float = Field(0.5, gt=0)
+    command_retries: int = Field(3, ge=0)
+    link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
+
+
+class CompanionConfig(_Section):
+    swarm: str = Field("alpha", pattern=r"^[A-Za-z0-9_-]+$")
+    rate_hz: float = Field(20.0, ge=5.0, le=100.0, description="control loop (never below 5 Hz)")
+    formation_altitude: float = Field(10.0, gt=0, description="m above the swarm origin")
+    climb_speed: float = Field(1.5, gt=0)
+    auto_start: bool = Field(False, description="climb and form without waiting for 'start'")
+    on_arrival: Literal["hold", "land"] = "hold"
+    stale_after: float = Field(1.0, gt=0, description="s until a silent neighbour is dropped")
+    extrapolate: bool = True
+    origin: Origin = Field(default_factory=Origin)
+    law: DistributedParams = Field(
+        default_factory=lambda: DistributedParams(
+            radius=20.0, comm_range=200.0, v_max=5.0, a_max=3.0, safety_distance=3.0
+        )
+    )
+    mission: MissionSpec = Field(default_factory=MissionSpec)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
+    zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
+    tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")

@@ -1,0 +1,358 @@
+"""The companion daemon: one timed loop per vehicle, gluing link, bus, law and safety.
+
+Each tick (default 20 Hz, monotonic clock): drain the autopilot link and the bus; update
+the neighbour table; step the mission state machine; in a flying state run the law, the
+progress rule and the safety filter and send the setpoint; publish our state; log the
+tick. No maths lives here: it is all in ``companion.law``, ``companion.mission``,
+``companion.safety``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import random
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import IO
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.autopilot.mavlink_driver import MavlinkDriver
+from companion.bus import codec
+from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.zenoh_bus import SwarmBus
+from companion.config import CompanionConfig
+from companion.law import Egos, LawState, RingTarget, distributed_step
+from companion.mission.progress import Phase, ProgressInputs, advance_progress
+from companion.mission.states import Command, Inputs, State, next_state
+from companion.neighbours import NeighbourTable
+from companion.safety import Action, OwnState, SafetyFilter
+from swarm_common.geodesy import GeoPoint, geodetic_to_ned
+
+log = logging.getLogger("companion")
+
+_FLYING = {State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED}
+_RETRY_AFTER = 1.0  # s before a refused command is tried again
+
+
+class Companion:
+    """One vehicle's daemon. ``run(stop)`` until the event is set, then leave it holding."""
+
+    def __init__(
+        self, cfg: CompanionConfig, vehicle: int, clock: Callable[[], float] = time.monotonic
+    ):
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.clock = clock
+        self.dt = 1.0 / cfg.rate_hz
+        self.driver = MavlinkDriver(cfg.autopilot, clock)
+        self.bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)
+        self.table = NeighbourTable(vehicle, cfg.stale_after, clock)
+        self.safety = SafetyFilter(cfg.safety)
+        self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
+        self.path = cfg.mission.path.build()
+        self.state = State.CONNECT
+        self.reason = "starting"
+        self.law_state = LawState.initial(1)
+        self.phase, self.s, self.centre_speed = int(Phase.FORM), 0.0, 0.0
+        self.boot = random.getrandbits(32)
+        self.seq = 0
+        self.counters: Counter[str] = Counter()
+        self.command: Command | None = None
+        self.last_command: str | None = None
+        self.alive: set[int] = set()
+        self._sent_at: dict[int, float] = {}
+        self._entered_at = clock()
+        self._safety_hold = False
+        self._formed = False
+        self._next_status = 0.0
+        self.overruns = 0
+        self._warm_up()
+        path = (cfg.tick_log or "").replace("{id}", str(vehicle))
+        self._tick_log: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
+
+    def _warm_up(self) -> None:
+        """Load (or compile) the law now, so the first flying tick is not a second late."""
+        nbrs, _ = self.table.law_view()
+        distributed_step(
+            Egos(np.zeros((1, 2)), np.zeros((1, 2)), np.array([self.vehicle])), nbrs,
+            RingTarget(np.zeros((1, 2)), np.zeros((1, 2)), np.array([1])), self.law_state,
+            self.cfg.law, self.dt,
+        )  # fmt: skip
+
+    # ----------------------------------------------------------------------- loop
+    def run(self, stop: threading.Event) -> None:
+        next_tick = self.clock()
+        try:
+            while not stop.is_set():
+                self.tick()
+                next_tick += self.dt
+                delay = next_tick - self.clock()
+                if delay > 0:
+                    stop.wait(delay)
+                else:
+                    self.overruns += 1
+                    if delay < -1.0:
+                        next_tick = self.clock()
+        finally:
+            self.shutdown()
+
+    def shutdown(self) -> None:
+        """Leave the vehicle holding, never flying on its last setpoint; close everything."""
+        try:
+            if self.state in _FLYING and self.driver.connected:
+                self.driver.hold()
+                deadline = self.clock() + 1.5
+                while self.driver.pending(mav.MAV_CMD_DO_SET_MODE) and self.clock() < deadline:
+                    self.driver.poll()
+                    time.sleep(0.02)
+                log.info(
+                    "vehicle %d: shutdown: hold %s",
+                    self.vehicle,
+                    self.driver.result(mav.MAV_CMD_DO_SET_MODE),
+                )
+        finally:
+            self.bus.close()
+            self.driver.close()
+            if self._tick_log is not None:
+                self._tick_log.close()
+
+    def tick(self) -> None:
+        now = self.clock()
+        self.driver.poll()
+        self._read_bus()
+        own = self._own_state(now)
+        self._step_state(own)
+        cmd_law: list[float] | None = None
+        out: list[float] | None = None
+        action = None
+        reasons: list[str] = []
+        used: list[int] = []
+        if self.state in _FLYING and own is not None and self.driver.connected:
+            cmd_law, out, action, reasons, used = self._fly(own, now)
+        self._publish(own, now)
+        if self._tick_log is not None:
+            self._tick_log.write(
+                json.dumps(
+                    {
+                        "t": round(now, 4),
+                        "state": self.state.value,
+                        "phase": self.phase,
+                        "s": round(self.s, 3),
+                        "neighbours": used,
+                        "cmd_law": cmd_law,
+                        "cmd_out": out,
+                        "action": action.value if action else None,
+                        "reasons": reasons,
+                    }
+                )
+                + "\n"
+            )
+
+    # --------------------------------------------------------------------- inputs
+    def _read_bus(self) -> None:
+        states, commands, alive, left = self.bus.take()
+        self.alive = alive
+        for vid in left:
+            self.table.remove(vid)
+        for key, payload in states.items():
+            key_vehicle = codec.vehicle_from_key(key)
+            if key_vehicle is None:
+                self.counters["reject_key"] += 1
+                continue
+            if key_vehicle == self.vehicle:
+                continue
+            try:
+                msg = codec.decode(payload, key_vehicle)
+            except PayloadError as err:
+                self.counters[f"reject_{err.reason}"] += 1
+                continue
+            if not self.table.update(msg):
+                self.counters["reject_replayed"] += 1
+        for raw in commands:
+            try:
+                name = json.loads(raw.decode())["cmd"]
+                self.command = Command(name)
+                self.last_command = name
+            except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+                self.counters["reject_command"] += 1
+
+    def _own_state(self, now: float) -> OwnState | None:
+        t = self.driver.telemetry
+        if not math.isfinite(t.lat):
+            return None
+        n, e, d = geodetic_to_ned(t.lat, t.lon, t.alt, self.origin)
+        return OwnState(np.array([n, e, d]), np.array(t.vel, dtype=float), now - t.received)
+
+    def _step_state(self, own: OwnState | None) -> None:
+        d = self.driver
+        t = d.telemetry
+        alt = -float(own.pos[2]) if own is not None else 0.0
+        in_air = (
+            t.landed_state
+            in (
+                mav.MAV_LANDED_STATE_IN_AIR,
+                mav.MAV_LANDED_STATE_TAKEOFF,
+                mav.MAV_LANDED_STATE_LANDING,
+            )
+            or alt > 1.0
+        )
+        left_offboard = (
+            self.state in (State.FORM, State.TRANSIT)
+            and not d.in_offboard()
+            and self.clock() - self._entered_at > 2.0
+        )
+        inputs = Inputs(
+            link_up=d.connected, autopilot_ready=d.ready(), armed=t.armed, in_air=in_air,
+            altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
+            formed=self.phase >= Phase.TRANSIT, arrived=self.phase >= Phase.ARRIVED,
+            safety_hold=self._safety_hold, autopilot_took_over=left_offboard, command=self.command,
+            auto_start=self.cfg.auto_start, land_on_arrival=self.cfg.on_arrival == "land",
+        )  # fmt: skip
+        self.command = None
+        new, why = next_state(self.state, inputs)
+        if new is not self.state:
+            log.info("vehicle %d: %s → %s (%s)", self.vehicle, self.state.value, new.value, why)
+            self.state, self.reason, self._entered_at = new, why or "", self.clock()
+            self._safety_hold = False
+            self._on_enter(new)
+
+    def _on_enter(self, state: State) -> None:
+        d = self.driver
+        if state is State.HOLD:
+            d.hold()
+        elif state is State.LAND:
+            d.land()
+        elif state is State.RETURN:
+            d.return_home()
+        elif state is State.CONNECT:
+            d.open()  # reconnect
+
+    def _try(self, command: int, send: Callable[[], None]) -> None:
+        """Send ``command`` unless it is waiting for its ACK or was refused just now."""
+        d = self.driver
+        if (
+            d.pending(command)
+            or self.clock() - self._sent_at.get(command, -math.inf) < _RETRY_AFTER
+        ):
+            return
+        result = d.result(command)
+        if result not in (None, mav.MAV_RESULT_ACCEPTED):
+            log.warning(
+                "vehicle %d: command %d refused (MAV_RESULT %d), retrying",
+                self.vehicle,
+                command,
+                result,
+            )
+            self.counters[f"refused_{command}_{result}"] += 1
+        self._sent_at[command] = self.clock()
+        send()
+
+    # -------------------------------------------------------------------- flying
+    def _fly(
+        self, own: OwnState, now: float
+    ) -> tuple[list[float], list[float], Action, list[str], list[int]]:
+        d = self.driver
+        alt_err = self.cfg.formation_altitude + float(own.pos[2])  # > 0: below the target
+        vd = float(np.clip(-0.8 * alt_err, -self.cfg.climb_speed, self.cfg.climb_speed))
+        if self.state is State.CLIMB:
+            cmd = np.array([0.0, 0.0, vd])
+            if d.flavour == "px4":
+                d.send_velocity(0.0, 0.0, vd)  # proof of life before OFFBOARD, and the climb
+                if not d.in_offboard():
+                    self._try(mav.MAV_CMD_DO_SET_MODE, d.set_offboard)
+                elif not d.telemetry.armed:
+                    self._try(mav.MAV_CMD_COMPONENT_ARM_DISARM, d.arm)
+                return cmd.tolist(), cmd.tolist(), Action.FLY, ["climb"], []
+            if not d.in_offboard():
+                self._try(mav.MAV_CMD_DO_SET_MODE, d.set_offboard)
+            elif not d.telemetry.armed:
+                self._try(mav.MAV_CMD_COMPONENT_ARM_DISARM, d.arm)
+            elif d.telemetry.landed_state == mav.MAV_LANDED_STATE_ON_GROUND:
+                self._try(mav.MAV_CMD_NAV_TAKEOFF, lambda: d.takeoff(self.cfg.formation_altitude))
+            return cmd.tolist(), [0.0, 0.0, 0.0], Action.FLY, ["takeoff"], []
+
+        nbrs, entries = self.table.law_view(self.cfg.extrapolate)
+        n_live = max(len(self.alive - {self.vehicle}) + 1, len(entries) + 1)
+        centre = self.path.point(np.array([self.s]))
+        centre_vel = self.path.tangent(np.array([self.s])) * self.centre_speed
+        out = distributed_step(
+            Egos(own.pos[None, :2], own.vel[None, :2], np.array([self.vehicle])),
+            nbrs, RingTarget(centre, centre_vel, np.array([n_live])), self.law_state, self.cfg.law,
+            self.dt,
+        )  # fmt: skip
+        self.law_state = out.state
+        ids = [e.msg.vehicle for e in entries]
+        index = {v: i for i, v in enumerate(ids)}
+        phase, s, speed = advance_progress(
+            ProgressInputs(
+                phase=np.array([self.phase]),
+                s=np.array([self.s]),
+                speed=np.array([self.centre_speed]),
+                formed=out.state.formed,
+                nbr_phase=np.array([[e.msg.phase for e in entries]], dtype=np.int64).reshape(1, -1),
+                nbr_s=np.array([[e.msg.s for e in entries]], dtype=float).reshape(1, -1),
+                nbr_formed=np.array([[e.msg.formed for e in entries]], dtype=bool).reshape(1, -1),
+                nbr_valid=np.ones((1, len(entries)), dtype=bool),
+                pred=np.array([index.get(int(out.pred_id[0]), -1)]),
+                succ=np.array([index.get(int(out.succ_id[0]), -1)]),
+            ),
+            self.cfg.mission.transit_speed,
+            self.cfg.mission.transit_accel,
+            self.dt,
+            self.path.length,
+        )
+        self.phase, self.s, self.centre_speed = int(phase[0]), float(s[0]), float(speed[0])
+        self._formed = bool(out.state.formed[0])
+        cmd = np.array([out.velocity[0, 0], out.velocity[0, 1], vd])
+        offsets = np.array(
+            [[e.msg.pos[0] - own.pos[0], e.msg.pos[1] - own.pos[1], 0.0] for e in entries]
+        ).reshape(-1, 3)
+        ages = np.asarray(nbrs.age).reshape(-1) if nbrs.age is not None else np.zeros(len(entries))
+        res = self.safety.filter(cmd, own, offsets, ages, n_live > 1, now, self.dt)
+        if res.action is Action.HOLD:
+            self._safety_hold = True
+        else:
+            d.send_velocity(*res.velocity.tolist())
+        return cmd.tolist(), res.velocity.tolist(), res.action, res.reasons, ids
+
+    # ---------------------------------------------------------------- publishing
+    def _publish(self, own: OwnState | None, now: float) -> None:
+        if own is not None and np.isfinite(own.pos).all() and np.isfinite(own.vel).all():
+            t = self.driver.telemetry
+            flags = (
+                (codec.FORMED if self._formed else 0)
+                | (codec.ARMED if t.armed else 0)
+                | (codec.OFFBOARD if self.driver.in_offboard() else 0)
+            )
+            self.seq = (self.seq + 1) & 0xFFFFFFFF
+            msg = StateMsg(
+                self.vehicle,
+                self.boot,
+                self.seq,
+                now,
+                tuple(own.pos.tolist()),
+                tuple(own.vel.tolist()),
+                max(self.s, 0.0),
+                int(self.path.waypoint_index(np.array(self.s))),
+                self.phase,
+                flags,
+            )
+            try:
+                self.bus.publish_state(codec.encode(msg))
+            except Exception:  # a value the wire format cannot carry: skip, never crash
+                self.counters["publish_error"] += 1
+        if now >= self._next_status:
+            self._next_status = now + 0.5
+            self.bus.publish_status({
+                "vehicle": self.vehicle, "state": self.state.value, "reason": self.reason,
+                "phase": self.phase, "s": round(self.s, 2), "formed": self._formed,
+                "neighbours": len(self.table.fresh()), "last_command": self.last_command,
+                "rejects": {k: v for k, v in self.counters.items() if k.startswith("reject")},
+                "overruns": self.overruns,
+            })  # fmt: skip
