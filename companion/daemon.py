@@ -277,8 +277,10 @@ class Companion:
                 self._try(mav.MAV_CMD_NAV_TAKEOFF, lambda: d.takeoff(self.cfg.formation_altitude))
             return cmd.tolist(), [0.0, 0.0, 0.0], Action.FLY, ["takeoff"], []
 
-        nbrs, entries = self.table.law_view(self.cfg.extrapolate)
-        n_live = max(len(self.alive - {self.vehicle}) + 1, len(entries) + 1)
+        # Presence (liveliness) is the authority on who is in the swarm: a well-formed state
+        # from a vehicle that holds no token is not used.
+        nbrs, entries = self.table.law_view(self.cfg.extrapolate, only=self.alive - {self.vehicle})
+        n_live = len(self.alive - {self.vehicle}) + 1
         centre = self.path.point(np.array([self.s]))
         centre_vel = self.path.tangent(np.array([self.s])) * self.centre_speed
         out = distributed_step(

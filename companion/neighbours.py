@@ -62,14 +62,18 @@ class NeighbourTable:
             self.counters["stale_dropped"] += 1
         return list(self._latest.values())
 
-    def law_view(self, extrapolate: bool = True) -> tuple[Neighbours, list[Entry]]:
-        """The fresh neighbours as the law's (1, K) batch, horizontal swarm frame.
+    def law_view(
+        self, extrapolate: bool = True, only: set[int] | None = None
+    ) -> tuple[Neighbours, list[Entry]]:
+        """The fresh neighbours (those in ``only``, if given) as the law's (1, K) batch.
+
+        Horizontal swarm frame.
 
         Positions are advanced by velocity × age when ``extrapolate``; ``age`` is passed on
         so that the separation guard can widen its margin. The range filter (Rc) is the
         law's own.
         """
-        entries = self.fresh()
+        entries = [e for e in self.fresh() if only is None or e.msg.vehicle in only]
         now = self.clock()
         k = len(entries)
         pos = np.zeros((1, k, 2))

@@ -87,6 +87,7 @@ def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> No
                     )
                 )
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
+            _check_offboard_entry(ft.fleet.tap)
             aps = [v.autopilot for v in ft.fleet.vehicles]
             pos = np.array([ap.state.pos.copy() for ap in aps])
             origin_offsets = np.array([[float(v) for v in _ned_of_home(ft, i)] for i in range(N)])
@@ -121,3 +122,25 @@ def _ned_of_home(ft, i: int) -> tuple[float, float]:
         GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt),
     )
     return n, e
+
+
+def _check_offboard_entry(tap) -> None:
+    """The exact messages of the PX4 entry, as vehicle 0's autopilot received them."""
+    got = tap.records(vehicle=0, direction="in")
+    hb = next(r.msg for r in got if r.msg_type == "HEARTBEAT")
+    assert (hb.type, hb.autopilot, hb.get_srcComponent()) == (18, 8, 191)  # onboard computer
+    assert hb.get_srcSystem() == 1  # the companion shares its vehicle's system id
+    setpoints = [r for r in got if r.msg_type == "SET_POSITION_TARGET_LOCAL_NED"]
+    modes = [r for r in got if r.msg_type == "COMMAND_LONG" and r.msg.command == 176]
+    arms = [r for r in got if r.msg_type == "COMMAND_LONG" and r.msg.command == 400]
+    assert modes and arms and setpoints
+    first_mode = modes[0]
+    assert (first_mode.msg.param1, first_mode.msg.param2, first_mode.msg.param3) == (1, 6, 0)
+    order = {id(r): k for k, r in enumerate(got)}  # arrival order
+    assert order[id(setpoints[0])] < order[id(first_mode)]  # setpoints stream before OFFBOARD …
+    assert order[id(first_mode)] < order[id(arms[0])]  # … then arm
+    assert {(r.msg.type_mask, r.msg.coordinate_frame) for r in setpoints} == {(0x0DC7, 1)}
+    # At least the configured 20 Hz over the last 5 s of simulated time.
+    end = setpoints[-1].sim_time
+    recent = [r for r in setpoints if r.sim_time >= end - 5.0]
+    assert len(recent) / 5.0 >= 19.0

@@ -1,0 +1,166 @@
+"""Companions under trouble: bad payloads, a vehicle lost in flight, a lost autopilot link."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from companion.bus import codec
+from companion.bus.codec import StateMsg
+from companion.bus.zenoh_bus import zenoh_config
+from companion.config import ZenohConfig
+from tests.integration.sim_helpers import fleet_config, running, wait_for
+from tests.integration.test_companion_fleet import COMPANION, _states
+from tools.analysis.metrics import snapshot
+
+pytestmark = pytest.mark.integration
+
+N = 4
+
+
+def _swarm_xy(ft) -> np.ndarray:
+    from swarm_common.geodesy import GeoPoint, geodetic_to_ned
+
+    cfg = ft.fleet.cfg
+    origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
+    out = []
+    for v in ft.fleet.vehicles:
+        h = v.autopilot.home
+        n, e, _ = geodetic_to_ned(h.lat_deg, h.lon_deg, h.alt_m, origin)
+        out.append(v.autopilot.state.pos[:2] + np.array([n, e]))
+    return np.array(out)
+
+
+def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
+    base, zbase = 34300, 47400
+    cfg_file = tmp_path / "companion.yaml"
+    cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: rtest"))
+    fleet = fleet_config(
+        base,
+        vehicles=N,
+        persona="px4",
+        homes={"layout": "grid", "spacing": 6},
+        ports={"gcs_local": None},
+        params={"COM_OBL_RC_ACT": 5},
+    )
+    logs = [tmp_path / f"tick{i}.jsonl" for i in range(N)]
+    procs: list[subprocess.Popen[bytes]] = []
+    with running(fleet) as ft, contextlib.ExitStack() as stack:
+        try:
+            for i in range(N):
+                args = [
+                    sys.executable,
+                    "-m",
+                    "tools.cli",
+                    "companion",
+                    "--config",
+                    str(cfg_file),
+                    "--vehicle-id",
+                    str(i),
+                    "--mavlink",
+                    f"udpin:127.0.0.1:{base + 1000 + i}",
+                    "--zenoh-listen",
+                    f"tcp/127.0.0.1:{zbase + i}",
+                    "--tick-log",
+                    str(logs[i]),
+                ]
+                args += [
+                    a
+                    for j in range(N)
+                    if j != i
+                    for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
+                ]
+                err = stack.enter_context(open(tmp_path / f"c{i}.log", "wb"))
+                procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err))
+            assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
+                _states(logs)
+            )
+
+            # 1. Bad payloads on the state keys: rejected, counted, and the flight goes on.
+            status: dict[int, dict] = {}
+            lock = threading.Lock()
+            session = zenoh.open(zenoh_config(ZenohConfig(connect=[f"tcp/127.0.0.1:{zbase}"])))
+            stack.callback(session.close)
+
+            def on_status(sample) -> None:
+                with lock:
+                    status[int(str(sample.key_expr).rsplit("/", 1)[1])] = json.loads(
+                        sample.payload.to_bytes()
+                    )
+
+            sub = session.declare_subscriber("swarm/rtest/status/*", on_status)
+            stack.callback(sub.undeclare)
+            # Keys of ids nobody flies, so no real state overwrites them before a tick reads.
+            far = (1000.0, 1000.0, -8.0)  # well-formed but out of range: not a neighbour
+            good = StateMsg(9, 99, 10, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0, 0, 0)
+            older = StateMsg(9, 99, 5, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0, 0, 0)
+            nan = codec.encode(good).replace(struct.pack("<f", -8.0), struct.pack("<f", math.nan))
+            sequence = [
+                ("swarm/rtest/state/7", b"\x00garbage"),
+                ("swarm/rtest/state/7", b"x" * 4096),
+                ("swarm/rtest/state/7", nan),
+                ("swarm/rtest/state/8", codec.encode(good)),  # says it is vehicle 9
+                ("swarm/rtest/state/x", codec.encode(good)),
+                ("swarm/rtest/state/9", codec.encode(good)),
+                ("swarm/rtest/state/9", codec.encode(older)),  # replayed sequence
+            ]
+            time.sleep(1.0)  # let the session meet the companions
+            for key, payload in sequence:
+                session.put(key, payload)
+                time.sleep(0.15)  # a few ticks apart: the bus keeps only the newest per key
+
+            def rejects() -> dict:
+                with lock:
+                    return dict(status.get(0, {}).get("rejects", {}))
+
+            wanted = {
+                "reject_size",
+                "reject_oversize",
+                "reject_non_finite",
+                "reject_id_mismatch",
+                "reject_key",
+                "reject_replayed",
+            }
+            assert wait_for(lambda: wanted <= set(rejects()), 10.0), rejects()
+            assert _states(logs)[0] in ("form", "transit")
+
+            # 2. Vehicle 3 is lost in flight (motors and companion): the others re-space.
+            procs[3].kill()
+            ft.call(lambda: ft.fleet.inject(3, "motor_failure", True))
+
+            def respaced() -> bool:
+                xy = ft.call(lambda: _swarm_xy(ft))[:3]
+                snap = snapshot(xy, xy.mean(axis=0), 15.0)
+                return snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5
+
+            assert wait_for(respaced, 30.0)
+
+            # 3. Vehicle 0's autopilot link is cut: its companion stops commanding and the
+            #    autopilot falls back to Hold (COM_OBL_RC_ACT = 5) after COM_OF_LOSS_T.
+            ft.call(lambda: ft.fleet.inject(0, "link_loss", True, 1.0))
+            ap0 = ft.fleet.vehicles[0].autopilot
+            assert wait_for(lambda: _states(logs)[0] == "connect", 10.0)
+            assert wait_for(lambda: ap0.mode.value == "hold", 5.0)
+            ft.call(lambda: ft.fleet.inject(0, "link_loss", False))
+            assert wait_for(lambda: _states(logs)[0] == "hold", 15.0)  # back, and holding
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.terminate()
+            for p in procs:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(5)
