@@ -44,6 +44,49 @@ def _states(logs: list[Path]) -> list[str]:
     return out
 
 
+def launch(
+    n: int, base: int, zbase: int, cfg_file: Path, tmp_path: Path, files: contextlib.ExitStack
+) -> tuple[list[subprocess.Popen[bytes]], list[Path]]:
+    """Start one companion process per vehicle, meshed over Zenoh on loopback."""
+    logs = [tmp_path / f"tick{i}.jsonl" for i in range(n)]
+    procs = []
+    for i in range(n):
+        args = [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "companion",
+            "--config",
+            str(cfg_file),
+            "--vehicle-id",
+            str(i),
+            "--mavlink",
+            f"udpin:127.0.0.1:{base + 1000 + i}",
+            "--zenoh-listen",
+            f"tcp/127.0.0.1:{zbase + i}",
+            "--tick-log",
+            str(logs[i]),
+        ]
+        args += [
+            a for j in range(n) if j != i for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
+        ]
+        err = files.enter_context(open(tmp_path / f"c{i}.log", "wb"))  # noqa: SIM115 (the stack closes it)
+        procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err))
+    return procs, logs
+
+
+def stop_all(procs: list[subprocess.Popen[bytes]]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5)
+
+
 def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> None:
     base, zbase = 34100, 47300
     cfg_file = tmp_path / "companion.yaml"
@@ -55,45 +98,15 @@ def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> No
         homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None},
     )
-    logs = [tmp_path / f"tick{i}.jsonl" for i in range(N)]
-    procs: list[subprocess.Popen[bytes]] = []
     with running(fleet) as ft, contextlib.ExitStack() as files:
+        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, files)
         try:
-            for i in range(N):
-                args = [
-                    sys.executable,
-                    "-m",
-                    "tools.cli",
-                    "companion",
-                    "--config",
-                    str(cfg_file),
-                    "--vehicle-id",
-                    str(i),
-                    "--mavlink",
-                    f"udpin:127.0.0.1:{base + 1000 + i}",
-                    "--zenoh-listen",
-                    f"tcp/127.0.0.1:{zbase + i}",
-                    "--tick-log",
-                    str(logs[i]),
-                ]
-                for j in range(N):
-                    if j != i:
-                        args += ["--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}"]
-                procs.append(
-                    subprocess.Popen(
-                        args,
-                        stdout=subprocess.DEVNULL,
-                        stderr=files.enter_context(open(tmp_path / f"c{i}.log", "wb")),
-                    )
-                )
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
             _check_offboard_entry(ft.fleet.tap)
             aps = [v.autopilot for v in ft.fleet.vehicles]
             pos = np.array([ap.state.pos.copy() for ap in aps])
-            origin_offsets = np.array([[float(v) for v in _ned_of_home(ft, i)] for i in range(N)])
-            swarm = pos[:, :2] + origin_offsets  # each vehicle's local NED → the swarm frame
-            centre = swarm.mean(axis=0)
-            snap = snapshot(swarm, centre, 15.0)
+            swarm = pos[:, :2] + np.array([_ned_of_home(ft, i) for i in range(N)])
+            snap = snapshot(swarm, swarm.mean(axis=0), 15.0)
             assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
             assert snap.min_separation_m > 3.0
             assert np.allclose(-pos[:, 2], 8.0, atol=1.0)  # at the formation altitude
@@ -104,10 +117,40 @@ def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> No
             # Left holding, never flying on: every vehicle switched to Hold on shutdown.
             assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
         finally:
-            for p in procs:
-                if p.poll() is None:
-                    p.kill()
-                    p.wait(5)
+            stop_all(procs)
+
+
+def test_three_companions_fly_arducopter(tmp_path: Path) -> None:
+    base, zbase = 34200, 47350
+    cfg_file = tmp_path / "companion.yaml"
+    cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: aptest"))
+    fleet = fleet_config(
+        base,
+        vehicles=3,
+        persona="ardupilot",
+        ready_after=2.0,
+        homes={"layout": "grid", "spacing": 6},
+        ports={"gcs_local": None},
+    )
+    with running(fleet) as ft, contextlib.ExitStack() as files:
+        procs, logs = launch(3, base, zbase, cfg_file, tmp_path, files)
+        try:
+            assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
+            got = ft.fleet.tap.records(vehicle=0, direction="in", msg_type="COMMAND_LONG")
+            sequence = [
+                (r.msg.command, r.msg.param2 if r.msg.command == 176 else r.msg.param7)
+                for r in got
+                if r.msg.command in (176, 400, 22)
+            ]
+            first = {
+                cmd: sequence.index(next(x for x in sequence if x[0] == cmd))
+                for cmd in (176, 400, 22)
+            }
+            assert first[176] < first[400] < first[22]  # GUIDED, arm, take off
+            assert (176, 4.0) in sequence and (22, 8.0) in sequence  # GUIDED = 4; height 8 m
+            assert ft.fleet.vehicles[0].autopilot.mode.value == "offboard"  # still GUIDED
+        finally:
+            stop_all(procs)
 
 
 def _ned_of_home(ft, i: int) -> tuple[float, float]:

@@ -6,8 +6,6 @@ import contextlib
 import json
 import math
 import struct
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -21,7 +19,7 @@ from companion.bus.codec import StateMsg
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
 from tests.integration.sim_helpers import fleet_config, running, wait_for
-from tests.integration.test_companion_fleet import COMPANION, _states
+from tests.integration.test_companion_fleet import COMPANION, _states, launch, stop_all
 from tools.analysis.metrics import snapshot
 
 pytestmark = pytest.mark.integration
@@ -54,35 +52,9 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
         ports={"gcs_local": None},
         params={"COM_OBL_RC_ACT": 5},
     )
-    logs = [tmp_path / f"tick{i}.jsonl" for i in range(N)]
-    procs: list[subprocess.Popen[bytes]] = []
     with running(fleet) as ft, contextlib.ExitStack() as stack:
+        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, stack)
         try:
-            for i in range(N):
-                args = [
-                    sys.executable,
-                    "-m",
-                    "tools.cli",
-                    "companion",
-                    "--config",
-                    str(cfg_file),
-                    "--vehicle-id",
-                    str(i),
-                    "--mavlink",
-                    f"udpin:127.0.0.1:{base + 1000 + i}",
-                    "--zenoh-listen",
-                    f"tcp/127.0.0.1:{zbase + i}",
-                    "--tick-log",
-                    str(logs[i]),
-                ]
-                args += [
-                    a
-                    for j in range(N)
-                    if j != i
-                    for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
-                ]
-                err = stack.enter_context(open(tmp_path / f"c{i}.log", "wb"))
-                procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err))
             assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
                 _states(logs)
             )
@@ -155,12 +127,4 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             ft.call(lambda: ft.fleet.inject(0, "link_loss", False))
             assert wait_for(lambda: _states(logs)[0] == "hold", 15.0)  # back, and holding
         finally:
-            for p in procs:
-                if p.poll() is None:
-                    p.terminate()
-            for p in procs:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait(5)
+            stop_all(procs)
