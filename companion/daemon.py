@@ -88,9 +88,17 @@ class Companion:
     # ----------------------------------------------------------------------- loop
     def run(self, stop: threading.Event) -> None:
         next_tick = self.clock()
+        errors = 0
         try:
             while not stop.is_set():
-                self.tick()
+                try:
+                    self.tick()
+                    errors = 0
+                except Exception:  # never die in flight: stop, and hold if it persists
+                    errors += 1
+                    self.counters["tick_error"] += 1
+                    log.exception("vehicle %d: tick failed (%d in a row)", self.vehicle, errors)
+                    self._contain(errors)
                 next_tick += self.dt
                 delay = next_tick - self.clock()
                 if delay > 0:
@@ -101,6 +109,18 @@ class Companion:
                         next_tick = self.clock()
         finally:
             self.shutdown()
+
+    def _contain(self, errors: int) -> None:
+        """After a failed tick: zero velocity; after three in a row, the autopilot's hold."""
+        try:
+            if self.state in _FLYING and self.driver.connected:
+                if errors >= 3:
+                    self.state, self.reason = State.HOLD, "internal error"
+                    self.driver.hold()
+                else:
+                    self.driver.send_velocity(0.0, 0.0, 0.0)
+        except Exception:
+            log.exception("vehicle %d: could not contain the error", self.vehicle)
 
     def shutdown(self) -> None:
         """Leave the vehicle holding, never flying on its last setpoint; close everything."""

@@ -54,6 +54,8 @@ def advance_progress(
     rows = np.arange(B)
 
     def nbr_formed(idx: IntArray) -> BoolArray:
+        if inp.nbr_formed.shape[1] == 0:  # nobody heard: nothing to ask
+            return np.ones(B, dtype=bool)
         ok = idx >= 0
         return np.where(ok, inp.nbr_formed[rows, np.maximum(idx, 0)], True)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import signal
 import struct
 import threading
 import time
@@ -127,4 +128,44 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             ft.call(lambda: ft.fleet.inject(0, "link_loss", False))
             assert wait_for(lambda: _states(logs)[0] == "hold", 15.0)  # back, and holding
         finally:
+            stop_all(procs)
+
+
+def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
+    base, zbase = 34500, 47500
+    cfg_file = tmp_path / "companion.yaml"
+    # A long lease: the others stay "alive" while silent, so only staleness can tell.
+    cfg_file.write_text(
+        COMPANION.replace("swarm: itest", "swarm: stest") + "zenoh: {lease_ms: 20000}\n"
+    )
+    fleet = fleet_config(
+        base,
+        vehicles=3,
+        persona="px4",
+        homes={"layout": "grid", "spacing": 6},
+        ports={"gcs_local": None},
+        params={"COM_OBL_RC_ACT": 5},
+    )
+    with running(fleet) as ft, contextlib.ExitStack() as stack:
+        procs, logs = launch(3, base, zbase, cfg_file, tmp_path, stack)
+        try:
+            assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
+                _states(logs)
+            )
+            for p in procs[1:]:
+                p.send_signal(signal.SIGSTOP)  # frozen: no state, but their presence lingers
+            stack.callback(
+                lambda: [p.send_signal(signal.SIGCONT) for p in procs[1:] if p.poll() is None]
+            )
+            assert wait_for(lambda: _states(logs)[0] == "hold", 10.0), _states(logs)
+            ap0 = ft.fleet.vehicles[0].autopilot
+            assert wait_for(lambda: ap0.mode.value == "hold", 3.0)  # the autopilot's own hold
+            last = [json.loads(x) for x in logs[0].read_text().splitlines() if x.strip()][-40:]
+            assert any("no fresh neighbour" in r["reasons"] for r in last if r["reasons"]) or any(
+                r["action"] == "stop" for r in last
+            )
+        finally:
+            for p in procs[1:]:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGCONT)
             stop_all(procs)

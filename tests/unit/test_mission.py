@@ -97,3 +97,22 @@ def test_centre_slows_down_when_the_neighbourhood_breaks() -> None:
         100.0,
     )
     assert speed[0] == pytest.approx(1.95)
+
+
+def test_progress_with_nobody_heard() -> None:
+    empty = np.zeros((1, 0))
+    phase, s, _ = advance_progress(
+        _inputs(
+            nbr_phase=empty.astype(np.int64),
+            nbr_s=empty,
+            nbr_formed=empty.astype(bool),
+            nbr_valid=empty.astype(bool),
+            pred=np.array([-1]),
+            succ=np.array([-1]),
+        ),
+        2.0,
+        0.5,
+        0.1,
+        100.0,
+    )
+    assert phase[0] == Phase.FORM and s[0] == 0.0  # alone: no neighbourhood, no transit
