@@ -24,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--auto-start", action="store_true", help="climb and form without a 'start'")
     p.add_argument("--tick-log", help="JSON lines, one record per tick")
+    p.add_argument("--tlog", help="MAVLink telemetry log of the autopilot link")
 
 
 def config_from_args(args: argparse.Namespace) -> CompanionConfig:
@@ -40,6 +41,8 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
         data["auto_start"] = True
     if args.tick_log:
         data["tick_log"] = args.tick_log
+    if args.tlog:
+        data["autopilot"]["tlog"] = args.tlog
     return model_from_mapping(data, CompanionConfig, "command line")
 
 

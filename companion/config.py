@@ -40,6 +40,7 @@ class AutopilotConfig(_Section):
     command_timeout: float = Field(0.5, gt=0)
     command_retries: int = Field(3, ge=0)
     link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
+    tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of what arrives")
 
 
 class CompanionConfig(_Section):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -75,6 +76,7 @@ class MavlinkDriver:
         self._results: dict[int, int] = {}
         self._next_heartbeat = -math.inf
         self._streams_requested = False
+        self._tlog: Any = None
 
     # ------------------------------------------------------------------ connection
     def open(self) -> None:
@@ -83,12 +85,25 @@ class MavlinkDriver:
             self.cfg.url, source_system=self.target or 1, source_component=self.cfg.component_id,
             dialect="ardupilotmega", autoreconnect=True,
         )  # fmt: skip
+        if self.cfg.tlog:
+            # pymavlink's UDP link does not write its logfile, so the tlog is kept here: each
+            # message in either direction as an 8-byte big-endian µs timestamp and its frame.
+            self._tlog = open(self.cfg.tlog, "ab")  # noqa: SIM115 (closed in close())
+            self.conn.mav.set_send_callback(self._log)
         self._streams_requested = False
 
     def close(self) -> None:
         if self.conn is not None:
             self.conn.close()
             self.conn = None
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
+
+    def _log(self, msg: Any) -> None:
+        if self._tlog is not None:
+            usec = int(time.time() * 1e6) & ~3
+            self._tlog.write(struct.pack(">Q", usec) + bytes(msg.get_msgbuf()))
 
     @property
     def connected(self) -> bool:
@@ -131,9 +146,13 @@ class MavlinkDriver:
                     self._send_command(p, now, confirmation=p.attempts)
         if self.connected and not self._streams_requested and self.flavour is not None:
             self.request_streams()
+        if self._tlog is not None:
+            self._tlog.flush()  # a tlog is for after a crash: keep it on disk
 
     def _on_message(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
+        if kind != "BAD_DATA":
+            self._log(msg)
         if kind == "BAD_DATA":
             self.counters["bad_data"] += 1
             return

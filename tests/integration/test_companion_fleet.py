@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tools.analysis.metrics import snapshot
@@ -66,6 +67,8 @@ def launch(
             f"tcp/127.0.0.1:{zbase + i}",
             "--tick-log",
             str(logs[i]),
+            "--tlog",
+            str(tmp_path / f"vehicle{i}.tlog"),
         ]
         args += [
             a for j in range(n) if j != i for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
@@ -149,6 +152,11 @@ def test_three_companions_fly_arducopter(tmp_path: Path) -> None:
             assert first[176] < first[400] < first[22]  # GUIDED, arm, take off
             assert (176, 4.0) in sequence and (22, 8.0) in sequence  # GUIDED = 4; height 8 m
             assert ft.fleet.vehicles[0].autopilot.mode.value == "offboard"  # still GUIDED
+            stop_all(procs)  # the tlog is complete once its companion has exited
+            tlog = mavutil.mavlink_connection(str(tmp_path / "vehicle0.tlog"))
+            kinds = {m.get_type() for m in iter(lambda: tlog.recv_match(blocking=False), None)}
+            tlog.close()
+            assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds
         finally:
             stop_all(procs)
 
