@@ -200,17 +200,26 @@ class MavlinkDriver:
 
     def request_streams(self) -> None:
         """Ask for the telemetry the daemon needs (a real ArduPilot streams little unasked)."""
+        if self.flavour == "ardupilot":  # the stream groups it needs, before exact rates
+            for stream, hz in (
+                (mav.MAV_DATA_STREAM_POSITION, 20),
+                (mav.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+                (mav.MAV_DATA_STREAM_EXTRA3, 5),
+            ):
+                self.conn.mav.request_data_stream_send(self.target, 1, stream, hz, 1)
+        # What the daemon reads, at the rates it needs; what it does not read, turned down so
+        # that parsing it costs nothing (PX4's onboard link streams ATTITUDE at 100 Hz).
         rates = {
             mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 20.0,
             mav.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
             mav.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+            mav.MAVLINK_MSG_ID_ATTITUDE: 2.0,
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 2.0,
         }
-        for msg_id, hz in rates.items():
-            self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, key=1000 + msg_id)
+        for msg_id, rate in rates.items():
+            self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate, key=1000 + msg_id)
         self.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION)
-        if self.flavour == "ardupilot":
-            self.conn.mav.request_data_stream_send(self.target, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
         self._streams_requested = True
 
     # --------------------------------------------------------------------- commands

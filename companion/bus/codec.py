@@ -96,8 +96,8 @@ def decode(payload: bytes, key_vehicle: int | None = None, phases: int = 3) -> S
         raise PayloadError("version")
     if kind != KIND_STATE:
         raise PayloadError("kind")
-    numbers = (stamp, n, e, d, vn, ve, vd, s)
-    if not all(math.isfinite(x) for x in numbers):
+    # NaN and ±inf propagate through a sum; float32 fields cannot overflow a float64 one.
+    if not math.isfinite(stamp + n + e + d + vn + ve + vd + s):
         raise PayloadError("non_finite")
     if (
         max(abs(n), abs(e), abs(d)) > MAX_POSITION_M

@@ -8,9 +8,10 @@ Key scheme (``<s>`` is the swarm name):
 * ``swarm/<s>/status/<id>``: JSON status: state, reason, last command received (vehicle id).
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
-callbacks only copy bytes into a dict under a lock and return (a slow callback stalls the
-whole session); the newest sample is kept per key by that dict, not by a per-subscriber
-ring; every handle is kept and undeclared before the session closes (no hang at exit);
+callbacks only copy bytes under a lock and return (a slow callback stalls the whole
+session); states go through a large ring drained each tick, and the newest per key is kept
+by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber, not per key);
+every handle is kept and undeclared before the session closes (no hang at exit);
 the session is opened after any fork (the daemon never forks); a short lease makes a
 silent peer disappear in seconds.
 """
@@ -47,7 +48,6 @@ class SwarmBus:
         self.vehicle = vehicle
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
-        self._states: dict[str, bytes] = {}
         self._alive: set[int] = set()
         self._left: set[int] = set()
         self._commands: list[bytes] = []
@@ -59,21 +59,21 @@ class SwarmBus:
         )  # fmt: skip
         self._status = s.declare_publisher(f"{self.prefix}/status/{vehicle}")
         self._subs = [
-            s.declare_subscriber(f"{self.prefix}/state/*", self._on_state),
             s.declare_subscriber(f"{self.prefix}/cmd", self._on_command),
             s.declare_subscriber(f"{self.prefix}/cmd/{vehicle}", self._on_command),
             s.liveliness().declare_subscriber(
                 f"{self.prefix}/alive/*", self._on_alive, history=True
             ),
         ]
+        # States arrive at 20 Hz from every vehicle: a ring buffered in Zenoh (Rust) and drained
+        # by the tick costs no Python thread wake-up per sample; a ring, unlike a FIFO, can
+        # never block Zenoh's receive path, and the newest per key is what take() keeps.
+        self._state_sub = s.declare_subscriber(
+            f"{self.prefix}/state/*", zenoh.handlers.RingChannel(4096)
+        )
         self._token = s.liveliness().declare_token(f"{self.prefix}/alive/{vehicle}")
 
     # Callbacks run on Zenoh's threads: copy and return.
-    def _on_state(self, sample: Any) -> None:
-        with self._lock:
-            self._states[str(sample.key_expr)] = sample.payload.to_bytes()
-            self.counters["state_received"] += 1
-
     def _on_command(self, sample: Any) -> None:
         with self._lock:
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
@@ -98,8 +98,14 @@ class SwarmBus:
 
     def take(self) -> tuple[dict[str, bytes], list[bytes], set[int], set[int]]:
         """Newest state per key since the last call, commands, who is alive, who left."""
+        states: dict[str, bytes] = {}
+        for _ in range(100_000):  # bounded drain
+            sample = self._state_sub.try_recv()
+            if sample is None:
+                break
+            states[str(sample.key_expr)] = sample.payload.to_bytes()
+        self.counters["state_received"] += len(states)
         with self._lock:
-            states, self._states = self._states, {}
             commands, self._commands = self._commands, []
             left, self._left = self._left, set()
             return states, commands, set(self._alive), left
@@ -107,6 +113,7 @@ class SwarmBus:
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
+        self._state_sub.undeclare()
         self._token.undeclare()
         self._pub.undeclare()
         self._status.undeclare()
