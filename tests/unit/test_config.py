@@ -66,3 +66,14 @@ def test_fleet_size_is_bounded_by_mavlink_system_ids(tmp_path: Path) -> None:
     f.write_text("vehicles: 300\n")
     with pytest.raises(ConfigError, match="vehicles: Input should be less than or equal to 244"):
         load_model(f, FleetConfig)
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[2] / "config").glob("*.yaml")))
+def test_every_shipped_config_loads(path: Path) -> None:
+    from companion.config import CompanionConfig
+    from sim_bridge.config import FleetConfig
+
+    model = {"formation": FormationSimConfig, "fleet": FleetConfig, "companion": CompanionConfig}
+    kind = path.stem.split("_")[0]
+    assert kind in model, f"{path.name}: name it formation_*, fleet_* or companion*"
+    load_model(path, model[kind])
