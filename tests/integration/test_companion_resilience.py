@@ -160,10 +160,12 @@ def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
             assert wait_for(lambda: _states(logs)[0] == "hold", 10.0), _states(logs)
             ap0 = ft.fleet.vehicles[0].autopilot
             assert wait_for(lambda: ap0.mode.value == "hold", 3.0)  # the autopilot's own hold
-            last = [json.loads(x) for x in logs[0].read_text().splitlines() if x.strip()][-40:]
-            assert any("no fresh neighbour" in r["reasons"] for r in last if r["reasons"]) or any(
-                r["action"] == "stop" for r in last
-            )
+            text = logs[0].read_text()
+            ticks = [json.loads(x) for x in text[: text.rfind("\n") + 1].splitlines()]
+            stops = [r for r in ticks if r["action"] == "stop"]
+            assert stops and all("no fresh neighbour" in r["reasons"] for r in stops)
+            assert stops[0]["cmd_out"] == [0.0, 0.0, 0.0]  # zero velocity first, then hold
+            assert "safety: data not trustworthy" in (tmp_path / "c0.log").read_text()
         finally:
             for p in procs[1:]:
                 if p.poll() is None:
