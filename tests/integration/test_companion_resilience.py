@@ -20,7 +20,13 @@ from companion.bus.codec import StateMsg
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
 from tests.integration.sim_helpers import fleet_config, running, wait_for
-from tests.integration.test_companion_fleet import COMPANION, _states, launch, stop_all
+from tests.integration.test_companion_fleet import (
+    COMPANION,
+    _ned_of_home,
+    _states,
+    launch,
+    stop_all,
+)
 from tools.analysis.metrics import snapshot
 
 pytestmark = pytest.mark.integration
@@ -29,16 +35,10 @@ N = 4
 
 
 def _swarm_xy(ft) -> np.ndarray:
-    from swarm_common.geodesy import GeoPoint, geodetic_to_ned
-
-    cfg = ft.fleet.cfg
-    origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
-    out = []
-    for v in ft.fleet.vehicles:
-        h = v.autopilot.home
-        n, e, _ = geodetic_to_ned(h.lat_deg, h.lon_deg, h.alt_m, origin)
-        out.append(v.autopilot.state.pos[:2] + np.array([n, e]))
-    return np.array(out)
+    """Every vehicle's horizontal position in the swarm frame."""
+    return np.array(
+        [v.autopilot.state.pos[:2] + np.array(_ned_of_home(ft, v.index)) for v in ft.fleet.vehicles]
+    )
 
 
 def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
