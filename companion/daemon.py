@@ -65,6 +65,7 @@ class Companion:
         self.counters: Counter[str] = Counter()
         self.command: Command | None = None
         self.last_command: str | None = None
+        self.last_command_id: str | None = None  # echoed in the status: the acknowledgement
         self.alive: set[int] = set()
         self._sent_at: dict[int, float] = {}
         self._entered_at = clock()
@@ -196,10 +197,11 @@ class Companion:
                 self.counters["reject_replayed"] += 1
         for raw in commands:
             try:
-                name = json.loads(raw.decode())["cmd"]
-                self.command = Command(name)
-                self.last_command = name
-            except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+                req = json.loads(raw.decode())
+                self.command = Command(req["cmd"])
+                self.last_command = req["cmd"]
+                self.last_command_id = str(req.get("id", ""))[:64]
+            except (ValueError, KeyError, TypeError, UnicodeDecodeError, AttributeError):
                 self.counters["reject_command"] += 1
 
     def _own_state(self, now: float) -> OwnState | None:
@@ -375,6 +377,7 @@ class Companion:
                 "vehicle": self.vehicle, "state": self.state.value, "reason": self.reason,
                 "phase": self.phase, "s": round(self.s, 2), "formed": self._formed,
                 "neighbours": len(self.table.fresh()), "last_command": self.last_command,
+                "last_command_id": self.last_command_id,
                 "rejects": {k: v for k, v in self.counters.items() if k.startswith("reject")},
                 "overruns": self.overruns,
             })  # fmt: skip

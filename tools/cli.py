@@ -44,6 +44,12 @@ def _companion(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _cmd(args: argparse.Namespace) -> int:
+    from tools.operator import main
+
+    return main(args)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -67,6 +73,12 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("companion", help="one vehicle's companion daemon (MAVLink + Zenoh)")
     companion_arguments(c)
     c.set_defaults(func=_companion)
+
+    from tools.operator import add_arguments as cmd_arguments
+
+    o = sub.add_parser("cmd", help="send an operator command to the swarm over Zenoh")
+    cmd_arguments(o)
+    o.set_defaults(func=_cmd)
     return p
 
 

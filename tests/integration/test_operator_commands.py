@@ -1,0 +1,59 @@
+"""`swarm cmd` as a real process: commands reach the companions, who acknowledge them."""
+
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.integration.sim_helpers import fleet_config, running, wait_for
+from tests.integration.test_companion_fleet import COMPANION, _states, launch, stop_all
+
+pytestmark = pytest.mark.integration
+
+
+def _cmd(*args: str, zport: int) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tools.cli", "cmd", *args, "--swarm", "optest",
+         "--connect", f"tcp/127.0.0.1:{zport}", "--timeout", "5"],
+        capture_output=True, text=True, timeout=30, check=False,
+    )  # fmt: skip
+
+
+def test_start_then_hold_one_vehicle(tmp_path: Path) -> None:
+    base, zbase = 34700, 47600
+    cfg_file = tmp_path / "companion.yaml"
+    cfg_file.write_text(
+        COMPANION.replace("swarm: itest", "swarm: optest").replace(
+            "auto_start: true", "auto_start: false"
+        )
+    )
+    fleet = fleet_config(
+        base,
+        vehicles=2,
+        persona="px4",
+        homes={"layout": "grid", "spacing": 6},
+        ports={"gcs_local": None},
+    )
+    with running(fleet) as ft, contextlib.ExitStack() as files:
+        procs, logs = launch(2, base, zbase, cfg_file, tmp_path, files)
+        try:
+            assert wait_for(lambda: _states(logs) == ["ready", "ready"], 30.0), _states(logs)
+            started = _cmd("start", zport=zbase)
+            assert started.returncode == 0, started.stdout + started.stderr
+            assert "vehicle 0: acknowledged" in started.stdout
+            assert "vehicle 1: acknowledged" in started.stdout
+            assert wait_for(
+                lambda: all(s in ("climb", "form", "transit") for s in _states(logs)), 20.0
+            )
+            held = _cmd("hold", "--vehicle", "1", zport=zbase)
+            assert held.returncode == 0, held.stdout + held.stderr
+            assert "vehicle 1: acknowledged" in held.stdout and "vehicle 0" not in held.stdout
+            assert wait_for(lambda: _states(logs)[1] == "hold", 5.0)
+            assert wait_for(lambda: ft.fleet.vehicles[1].autopilot.mode.value == "hold", 5.0)
+            assert _states(logs)[0] != "hold"
+        finally:
+            stop_all(procs)
