@@ -32,6 +32,8 @@ test: lint
 
 bench: $(STAMP)
 	$(BIN)/python -m tools.bench.law_speed
+	$(BIN)/python -m tools.bench.sim_capacity
+	$(BIN)/python -m tools.bench.companion_cpu
 	$(BIN)/python -m tools.bench.formation_quality --out $(OUT)/bench
 
 clean:
