@@ -61,7 +61,13 @@ def send(
         alive_sub = session.liveliness().declare_subscriber(
             f"swarm/{swarm}/alive/*", on_alive, history=True
         )
-        time.sleep(0.5)  # meet the swarm before speaking
+        # Speak once the addressed vehicles are seen present (bounded by half the timeout).
+        meet = time.monotonic() + timeout / 2
+        while time.monotonic() < meet:
+            with lock:
+                if (vehicle in alive) if vehicle is not None else bool(alive):
+                    break
+            time.sleep(0.02)
         key = f"swarm/{swarm}/cmd" + (f"/{vehicle}" if vehicle is not None else "")
         session.put(key, json.dumps({"cmd": command, "id": cmd_id}).encode())
         deadline = time.monotonic() + timeout

@@ -88,7 +88,8 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
                 ("swarm/rtest/state/9", codec.encode(good)),
                 ("swarm/rtest/state/9", codec.encode(older)),  # replayed sequence
             ]
-            time.sleep(1.0)  # let the session meet the companions
+            # Speak once we hear companion 0: then our session is part of the swarm.
+            assert wait_for(lambda: 0 in status, 10.0)
             for key, payload in sequence:
                 session.put(key, payload)
                 time.sleep(0.15)  # a few ticks apart: the bus keeps only the newest per key
