@@ -85,6 +85,7 @@ class Autopilot:
 
     # ----------------------------------------------------------------------------- state
     def _boot(self, now: float) -> None:
+        self._now = now  # simulated time of the call being handled
         self.boot_time = now
         self.state = VehicleState()
         self.target = Target()
@@ -124,8 +125,6 @@ class Autopilot:
     @property
     def in_air(self) -> bool:
         return not self.state.on_ground
-
-    _now: float = 0.0
 
     def can_arm(self) -> bool:
         """Pre-arm checks: ready, GPS, motors, battery, on the ground, no failsafe."""

@@ -47,6 +47,16 @@ def dispatch(
         ap.handle(msg, link, now)
 
 
+def outgoing(
+    msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
+) -> bytes:
+    """Encode ``msg`` with the autopilot's sequence numbers and record it in the tap."""
+    buf: bytes = msg.pack(ap.mav)
+    if tap.enabled:
+        tap.record(now, vehicle, "out", link, msg)
+    return buf
+
+
 class MavlinkLink(asyncio.DatagramProtocol):
     """One of a vehicle's MAVLink channels over UDP."""
 
@@ -99,10 +109,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
         """Encode and send to the remote and every live peer (the autopilot's callback)."""
         if self.transport is None:
             return
-        buf = msg.pack(self.ap.mav)
         now = self.clock()
-        if self.tap.enabled:
-            self.tap.record(now, self.vehicle, "out", self.name, msg)
+        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now)
         if self.faults.loss and self.rng.random() < self.faults.loss:
             self.ap.counters["link_out_dropped"] += 1
             return
@@ -169,10 +177,9 @@ class TcpClientLink(asyncio.Protocol):
     def send(self, msg: Message) -> None:
         if self.transport is None or self.transport.is_closing():
             return
-        buf = msg.pack(self.ap.mav)
-        if self.tap.enabled:
-            self.tap.record(self.clock(), self.vehicle, "out", self.name, msg)
-        self.transport.write(buf)
+        self.transport.write(
+            outgoing(msg, self.ap, self.tap, self.vehicle, self.name, self.clock())
+        )
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.transport = None
