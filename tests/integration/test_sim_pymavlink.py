@@ -165,8 +165,11 @@ def test_only_the_addressed_vehicle_acts_when_two_share_a_link() -> None:
         assert wait_for(lambda: all(v.autopilot.ready for v in ft.fleet.vehicles), 5.0)
         assert command(gcs, 2, 400, 1) == mav.MAV_RESULT_ACCEPTED
         v1, v2 = (v.autopilot for v in ft.fleet.vehicles)
-        assert v2.armed and not v1.armed
-        assert v1.counters["ignored_other_target"] >= 1  # it received the command, and ignored it
+        assert v2.armed
+        # Vehicle 1 heard the same datagram (the client sends to every vehicle it hears); it
+        # may be handled a moment after vehicle 2's ACK came back, so await it.
+        assert wait_for(lambda: v1.counters["ignored_other_target"] >= 1, 2.0)
+        assert not v1.armed  # received the command, and ignored it
 
 
 def test_gcs_port_sees_every_vehicle_heartbeat_and_position() -> None:
