@@ -28,6 +28,7 @@ from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.zenoh_bus import SwarmBus
 from companion.config import CompanionConfig
 from companion.law import Egos, LawState, RingTarget, distributed_step
+from companion.law.distributed import compile_law
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
 from companion.mission.states import Command, Inputs, State, next_state
 from companion.neighbours import NeighbourTable
@@ -73,18 +74,9 @@ class Companion:
         self._formed = False
         self._next_status = 0.0
         self.overruns = 0
-        self._warm_up()
+        compile_law(cfg.law, self.dt)  # the first flying tick must not wait for it
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
         self._tick_log: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
-
-    def _warm_up(self) -> None:
-        """Load (or compile) the law now, so the first flying tick is not a second late."""
-        nbrs, _ = self.table.law_view()
-        distributed_step(
-            Egos(np.zeros((1, 2)), np.zeros((1, 2)), np.array([self.vehicle])), nbrs,
-            RingTarget(np.zeros((1, 2)), np.zeros((1, 2)), np.array([1])), self.law_state,
-            self.cfg.law, self.dt,
-        )  # fmt: skip
 
     # ----------------------------------------------------------------------- loop
     def run(self, stop: threading.Event) -> None:
@@ -165,6 +157,10 @@ class Companion:
                         "state": self.state.value,
                         "phase": self.phase,
                         "s": round(self.s, 3),
+                        "centre_speed": round(self.centre_speed, 3),
+                        "own": None
+                        if own is None
+                        else [round(float(x), 3) for x in (*own.pos, *own.vel)],
                         "neighbours": used,
                         "cmd_law": cmd_law,
                         "cmd_out": out,
@@ -321,6 +317,8 @@ class Companion:
                 formed=out.state.formed,
                 nbr_phase=np.array([[e.msg.phase for e in entries]], dtype=np.int64).reshape(1, -1),
                 nbr_s=np.array([[e.msg.s for e in entries]], dtype=float).reshape(1, -1),
+                nbr_speed=np.array([[e.msg.speed for e in entries]], dtype=float).reshape(1, -1),
+                nbr_age=np.array([[now - e.received for e in entries]], dtype=float).reshape(1, -1),
                 nbr_formed=np.array([[e.msg.formed for e in entries]], dtype=bool).reshape(1, -1),
                 nbr_valid=np.ones((1, len(entries)), dtype=bool),
                 pred=np.array([index.get(int(out.pred_id[0]), -1)]),
@@ -363,6 +361,7 @@ class Companion:
                 tuple(own.pos.tolist()),
                 tuple(own.vel.tolist()),
                 max(self.s, 0.0),
+                self.centre_speed,
                 int(self.path.waypoint_index(np.array(self.s))),
                 self.phase,
                 flags,

@@ -50,6 +50,30 @@ def _cmd(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _fleet(args: argparse.Namespace) -> int:
+    from tools.fleet.cli import main
+
+    return main(args)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from tools.fleet.report import main
+
+    return main(args.recording, args.out, not args.no_animation)
+
+
+def _router(args: argparse.Namespace) -> int:
+    from tools.router import main
+
+    return main(args)
+
+
+def _monitor(args: argparse.Namespace) -> int:
+    from tools.monitor import main
+
+    return main(args)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -79,6 +103,30 @@ def _parser() -> argparse.ArgumentParser:
     o = sub.add_parser("cmd", help="send an operator command to the swarm over Zenoh")
     cmd_arguments(o)
     o.set_defaults(func=_cmd)
+
+    from tools.fleet.cli import add_arguments as fleet_arguments
+
+    fl = sub.add_parser("fleet", help="fly a simulated fleet: simulator + companions + report")
+    fleet_arguments(fl)
+    fl.set_defaults(func=_fleet)
+
+    r = sub.add_parser("report", help="metrics, plots and an animation of a recorded flight")
+    r.add_argument("recording", help="recording folder (states.csv, events.csv, meta.json)")
+    r.add_argument("--out", required=True, help="report folder")
+    r.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    r.set_defaults(func=_report)
+
+    from tools.monitor import add_arguments as monitor_arguments
+
+    m = sub.add_parser("monitor", help="live view of the swarm over Zenoh")
+    monitor_arguments(m)
+    m.set_defaults(func=_monitor)
+
+    from tools.router import add_arguments as router_arguments
+
+    z = sub.add_parser("router", help="a Zenoh router for companions in client mode")
+    router_arguments(z)
+    z.set_defaults(func=_router)
     return p
 
 

@@ -9,16 +9,10 @@ vehicle addressed did (with no ``--vehicle``: every vehicle that is alive).
 from __future__ import annotations
 
 import argparse
-import json
-import threading
 import time
-import uuid
-from typing import Any
+from typing import Literal
 
-import zenoh
-
-from companion.bus.zenoh_bus import zenoh_config
-from companion.config import ZenohConfig
+from tools.fleet.watcher import SwarmWatcher
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,67 +20,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", type=int, help="one vehicle (default: all)")
     p.add_argument("--swarm", default="alpha")
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
+    p.add_argument("--client", action="store_true", help="connect as a client of a router")
     p.add_argument(
         "--timeout", type=float, default=3.0, help="seconds to wait for acknowledgements"
     )
 
 
-def send(
-    command: str, swarm: str, connect: list[str], vehicle: int | None, timeout: float
+def send_and_wait(
+    watcher: SwarmWatcher, command: str, vehicle: int | None, timeout: float
 ) -> tuple[set[int], set[int]]:
-    """Send and wait; returns (addressed, acknowledged) vehicle ids."""
-    cmd_id = uuid.uuid4().hex
-    acked: set[int] = set()
-    alive: set[int] = set()
-    lock = threading.Lock()
-    session = zenoh.open(zenoh_config(ZenohConfig(connect=connect)))
-    try:
+    """Send once the addressed vehicles are present; returns (addressed, acknowledged)."""
 
-        def on_status(sample: Any) -> None:
-            try:
-                status = json.loads(sample.payload.to_bytes())
-            except ValueError:
-                return
-            if status.get("last_command_id") == cmd_id:
-                with lock:
-                    acked.add(int(status["vehicle"]))
+    def addressed() -> set[int]:
+        return {vehicle} if vehicle is not None else watcher.alive
 
-        def on_alive(sample: Any) -> None:
-            tail = str(sample.key_expr).rsplit("/", 1)[-1]
-            if tail.isdigit() and sample.kind == zenoh.SampleKind.PUT:
-                with lock:
-                    alive.add(int(tail))
-
-        status_sub = session.declare_subscriber(f"swarm/{swarm}/status/*", on_status)
-        alive_sub = session.liveliness().declare_subscriber(
-            f"swarm/{swarm}/alive/*", on_alive, history=True
-        )
-        # Speak once the addressed vehicles are seen present (bounded by half the timeout).
-        meet = time.monotonic() + timeout / 2
-        while time.monotonic() < meet:
-            with lock:
-                if (vehicle in alive) if vehicle is not None else bool(alive):
-                    break
-            time.sleep(0.02)
-        key = f"swarm/{swarm}/cmd" + (f"/{vehicle}" if vehicle is not None else "")
-        session.put(key, json.dumps({"cmd": command, "id": cmd_id}).encode())
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with lock:
-                wanted = {vehicle} if vehicle is not None else set(alive)
-                if wanted and wanted <= acked:
-                    break
-            time.sleep(0.05)
-        status_sub.undeclare()
-        alive_sub.undeclare()
-        with lock:
-            return ({vehicle} if vehicle is not None else set(alive)), set(acked)
-    finally:
-        session.close()
+    meet = time.monotonic() + timeout / 2
+    while time.monotonic() < meet and not (addressed() and addressed() <= watcher.alive):
+        time.sleep(0.02)
+    cmd_id = watcher.send(command, vehicle)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        wanted = addressed()
+        if wanted and wanted <= watcher.acknowledged(cmd_id):
+            break
+        time.sleep(0.05)
+    return addressed(), watcher.acknowledged(cmd_id)
 
 
 def main(args: argparse.Namespace) -> int:
-    addressed, acked = send(args.command, args.swarm, args.connect, args.vehicle, args.timeout)
+    mode: Literal["peer", "client"] = "client" if args.client else "peer"
+    with SwarmWatcher(args.swarm, args.connect, mode) as watcher:
+        addressed, acked = send_and_wait(watcher, args.command, args.vehicle, args.timeout)
     for vid in sorted(addressed | acked):
         print(f"vehicle {vid}: {'acknowledged' if vid in acked else 'no acknowledgement'}")
     if not addressed:

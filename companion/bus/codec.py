@@ -1,10 +1,10 @@
 """The state message every vehicle publishes each tick: compact, versioned, validated.
 
-Wire format (little-endian, 52 bytes), key ``swarm/<swarm>/state/<id>``:
+Wire format (little-endian, 56 bytes), key ``swarm/<swarm>/state/<id>``:
 
 | field | type | unit / meaning |
 |---|---|---|
-| version | u8 | 1 |
+| version | u8 | 2 (1 had no centre speed) |
 | kind | u8 | 1 = state |
 | vehicle | u16 | the sender's id; must equal the id in the key |
 | boot | u32 | random per daemon start, so a restarted sender's sequence can start again |
@@ -13,6 +13,7 @@ Wire format (little-endian, 52 bytes), key ``swarm/<swarm>/state/<id>``:
 | north, east, down | 3 × f32 | m, swarm frame |
 | v_north, v_east, v_down | 3 × f32 | m/s |
 | s | f32 | m along the path |
+| speed | f32 | m/s, the speed of the circle's centre along the path |
 | waypoint | u16 | index of the last waypoint reached |
 | phase | u8 | mission phase (``companion.mission.progress.Phase``) |
 | flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 safety override active |
@@ -27,9 +28,9 @@ import math
 import struct
 from dataclasses import dataclass
 
-VERSION = 1
+VERSION = 2
 KIND_STATE = 1
-_FORMAT = struct.Struct("<BBHIIdfffffffHBB")
+_FORMAT = struct.Struct("<BBHIIdffffffffHBB")
 SIZE = _FORMAT.size
 MAX_PAYLOAD = 512  # anything longer is refused before it is looked at
 
@@ -54,6 +55,7 @@ class StateMsg:
     pos: tuple[float, float, float]  # north, east, down (m, swarm frame)
     vel: tuple[float, float, float]
     s: float
+    speed: float  # centre speed along the path, m/s
     waypoint: int
     phase: int
     flags: int
@@ -75,7 +77,7 @@ def encode(msg: StateMsg) -> bytes:
     """Pack a state message (raises ValueError on a value outside the wire format)."""
     return _FORMAT.pack(
         VERSION, KIND_STATE, msg.vehicle, msg.boot, msg.seq, msg.stamp, *msg.pos, *msg.vel,
-        msg.s, msg.waypoint, msg.phase, msg.flags,
+        msg.s, msg.speed, msg.waypoint, msg.phase, msg.flags,
     )  # fmt: skip
 
 
@@ -90,25 +92,27 @@ def decode(payload: bytes, key_vehicle: int | None = None, phases: int = 3) -> S
         raise PayloadError("oversize")
     if len(payload) != SIZE:
         raise PayloadError("size")
-    (version, kind, vehicle, boot, seq, stamp, n, e, d, vn, ve, vd, s, waypoint, phase,
+    (version, kind, vehicle, boot, seq, stamp, n, e, d, vn, ve, vd, s, speed, waypoint, phase,
      flags) = _FORMAT.unpack(payload)  # fmt: skip
     if version != VERSION:
         raise PayloadError("version")
     if kind != KIND_STATE:
         raise PayloadError("kind")
     # NaN and ±inf propagate through a sum; float32 fields cannot overflow a float64 one.
-    if not math.isfinite(stamp + n + e + d + vn + ve + vd + s):
+    if not math.isfinite(stamp + n + e + d + vn + ve + vd + s + speed):
         raise PayloadError("non_finite")
     if (
         max(abs(n), abs(e), abs(d)) > MAX_POSITION_M
         or max(abs(vn), abs(ve), abs(vd)) > MAX_SPEED_MPS
     ):
         raise PayloadError("out_of_range")
-    if not 0.0 <= s <= MAX_ARC_M or phase >= phases:
+    if not 0.0 <= s <= MAX_ARC_M or not 0.0 <= speed <= MAX_SPEED_MPS or phase >= phases:
         raise PayloadError("out_of_range")
     if key_vehicle is not None and vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
-    return StateMsg(vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, waypoint, phase, flags)
+    return StateMsg(
+        vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags
+    )
 
 
 def vehicle_from_key(key: str) -> int | None:

@@ -391,3 +391,20 @@ def distributed_step(
         succ_id=succ,
         guard_active=guard,
     )
+
+
+def compile_law(params: DistributedParams, dt: float) -> None:
+    """Run one empty step: loads the compiled kernel from the disk cache, or compiles it.
+
+    A daemon calls it before its first flying tick; a launcher calls it once before it
+    starts many daemons, so that they load the cache instead of all compiling at once.
+    """
+    none = Neighbours(
+        np.zeros((1, 0, 2)), np.zeros((1, 0, 2)), np.zeros((1, 0), dtype=np.int64),
+        np.zeros((1, 0), dtype=bool),
+    )  # fmt: skip
+    distributed_step(
+        Egos(np.zeros((1, 2)), np.zeros((1, 2)), np.array([0])), none,
+        RingTarget(np.zeros((1, 2)), np.zeros((1, 2)), np.array([1])), LawState.initial(1),
+        params, dt,
+    )  # fmt: skip

@@ -1,11 +1,17 @@
 """Progress along the path, agreed from neighbour messages only.
 
 Each vehicle carries its own phase, arc length ``s`` along the path and centre speed, and
-publishes phase and ``s``. Per tick it adopts the largest ``s`` it hears from vehicles in
-transit (so the swarm moves as one), and moves ``s`` on at a speed that ramps toward the
+publishes phase, ``s`` and that speed. Per tick it moves its own ``s`` on at a speed that
+ramps toward the
 transit speed, at a bounded acceleration, while its neighbourhood is formed (itself and
 both angular neighbours report formed) and back toward zero while it is not, so the
-centre never jumps. A vehicle starts transit when its neighbourhood is formed around the
+centre never jumps; then it adopts the ``s`` of the vehicle furthest ahead, extrapolated
+by that vehicle's speed × the message's age, together with that speed (so the swarm
+moves as one, and every vehicle's feed-forward is the speed its centre really moves at).
+Extrapolating, instead of stepping on from what is heard, keeps vehicles that tick
+out of phase from relaying one another's steps: ten companions each adding a step to
+the last one heard would otherwise move the centre ten times too fast. A vehicle starts
+transit when its neighbourhood is formed around the
 first path point, or when it hears that a neighbour already has.
 """
 
@@ -40,6 +46,8 @@ class ProgressInputs:
     formed: BoolArray
     nbr_phase: IntArray
     nbr_s: FloatArray
+    nbr_speed: FloatArray
+    nbr_age: FloatArray  # s since each neighbour's message was received
     nbr_formed: BoolArray
     nbr_valid: BoolArray
     pred: IntArray  # index into K of the angular predecessor, −1 if none
@@ -67,13 +75,20 @@ def advance_progress(
         (phase == Phase.FORM) & (hood_formed | in_transit.any(axis=1)), Phase.TRANSIT, phase
     )
     moving = phase >= Phase.TRANSIT
-    heard_s = np.where(in_transit, inp.nbr_s, -np.inf).max(axis=1, initial=-np.inf)
-    s = np.where(moving, np.maximum(inp.s, heard_s), inp.s)
-    want = np.where(moving & hood_formed & (s < path_length), transit_speed, 0.0)
+    # Brake so as to stop at the end of the path, not overshoot it: v ≤ √(2·a·distance left).
+    braking = np.sqrt(2.0 * transit_accel * np.maximum(path_length - inp.s, 0.0))
+    want = np.where(moving & hood_formed, np.minimum(transit_speed, braking), 0.0)
     step = np.clip(want - inp.speed, -transit_accel * dt, transit_accel * dt)
     speed = np.where(moving, np.maximum(inp.speed + step, 0.0), 0.0)
-    s = np.minimum(s + speed * dt, path_length)
-    arrived = moving & (s >= path_length)
+    s = np.where(moving, inp.s + speed * dt, inp.s)
+    if inp.nbr_s.shape[1]:
+        heard = np.where(in_transit, inp.nbr_s + inp.nbr_speed * inp.nbr_age, -np.inf)
+        lead = np.argmax(heard, axis=1)
+        ahead = moving & (heard[rows, lead] > s)
+        s = np.where(ahead, heard[rows, lead], s)
+        speed = np.where(ahead, inp.nbr_speed[rows, lead], speed)
+    s = np.minimum(s, path_length)
+    arrived = moving & (s >= path_length - 1e-3)
     phase = np.where(arrived, Phase.ARRIVED, phase)
     speed = np.where(arrived, 0.0, speed)
     return phase.astype(np.int64), s, speed

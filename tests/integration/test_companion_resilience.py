@@ -76,8 +76,8 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             stack.callback(sub.undeclare)
             # Keys of ids nobody flies, so no real state overwrites them before a tick reads.
             far = (1000.0, 1000.0, -8.0)  # well-formed but out of range: not a neighbour
-            good = StateMsg(9, 99, 10, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0, 0, 0)
-            older = StateMsg(9, 99, 5, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0, 0, 0)
+            good = StateMsg(9, 99, 10, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+            older = StateMsg(9, 99, 5, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
             nan = codec.encode(good).replace(struct.pack("<f", -8.0), struct.pack("<f", math.nan))
             sequence = [
                 ("swarm/rtest/state/7", b"\x00garbage"),

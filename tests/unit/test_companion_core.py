@@ -27,6 +27,7 @@ def _msg(vehicle: int = 3, seq: int = 1, boot: int = 7, pos=(10.0, -5.0, -20.0),
         pos=pos,
         vel=(1.0, 0.5, 0.0),
         s=42.0,
+        speed=1.5,
         waypoint=3,
         phase=1,
         flags=codec.FORMED | codec.ARMED,
@@ -38,7 +39,7 @@ def _msg(vehicle: int = 3, seq: int = 1, boot: int = 7, pos=(10.0, -5.0, -20.0),
 def test_codec_round_trip_and_size() -> None:
     m = _msg()
     raw = encode(m)
-    assert len(raw) == codec.SIZE == 52
+    assert len(raw) == codec.SIZE == 56
     back = decode(raw, key_vehicle=3)
     assert back.vehicle == 3 and back.seq == 1 and back.formed
     assert back.pos == pytest.approx(m.pos) and back.vel == pytest.approx(m.vel)
@@ -49,11 +50,12 @@ def test_codec_round_trip_and_size() -> None:
     [
         (b"\x00" * 10, "size"),
         (b"x" * 4096, "oversize"),
-        (b"\x02" + encode(_msg())[1:], "version"),
+        (b"\x01" + encode(_msg())[1:], "version"),
         (encode(_msg(pos=(math.nan, 0.0, 0.0))), "non_finite"),
         (encode(_msg(vel=(500.0, 0.0, 0.0))), "out_of_range"),
         (encode(_msg(pos=(1e6, 0.0, 0.0))), "out_of_range"),
         (encode(_msg(phase=9)), "out_of_range"),
+        (encode(_msg(speed=-1.0)), "out_of_range"),
     ],
 )
 def test_codec_rejects_with_a_reason(payload: bytes, reason: str) -> None:
@@ -226,7 +228,7 @@ def test_operator_commands_and_failures_work_in_every_state() -> None:
 
 
 def test_struct_layout_is_documented_size() -> None:
-    assert struct.calcsize("<BBHIIdfffffffHBB") == 52
+    assert struct.calcsize("<BBHIIdffffffffHBB") == 56
 
 
 def test_autopilot_taking_over_is_its_own_reason() -> None:

@@ -72,8 +72,14 @@ def test_fleet_size_is_bounded_by_mavlink_system_ids(tmp_path: Path) -> None:
 def test_every_shipped_config_loads(path: Path) -> None:
     from companion.config import CompanionConfig
     from sim_bridge.config import FleetConfig
+    from tools.fleet.config import FleetRunConfig
 
-    model = {"formation": FormationSimConfig, "fleet": FleetConfig, "companion": CompanionConfig}
+    model = {
+        "formation": FormationSimConfig,
+        "sim": FleetConfig,
+        "fleet": FleetRunConfig,
+        "companion": CompanionConfig,
+    }
     kind = path.stem.split("_")[0]
-    assert kind in model, f"{path.name}: name it formation_*, fleet_* or companion*"
+    assert kind in model, f"{path.name}: name it formation_*, sim_*, fleet_* or companion*"
     load_model(path, model[kind])

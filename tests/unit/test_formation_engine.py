@@ -16,6 +16,7 @@ def _state(n: int, value: float) -> Published:
         np.zeros((n, 2)),
         np.zeros(n, np.int64),
         np.zeros(n),
+        np.zeros(n),
         np.zeros(n, bool),
     )
 

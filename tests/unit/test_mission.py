@@ -42,6 +42,8 @@ def _inputs(**kw) -> ProgressInputs:
         formed=np.array([True]),
         nbr_phase=np.array([[Phase.FORM, Phase.FORM]]),
         nbr_s=np.array([[0.0, 0.0]]),
+        nbr_speed=np.array([[0.0, 0.0]]),
+        nbr_age=np.array([[0.0, 0.0]]),
         nbr_formed=np.array([[True, True]]),
         nbr_valid=np.array([[True, True]]),
         pred=np.array([0]),
@@ -66,18 +68,22 @@ def test_no_transit_while_a_neighbour_is_not_formed() -> None:
 
 
 def test_largest_heard_progress_is_adopted_and_ends_in_arrival() -> None:
-    phase, s, _ = advance_progress(
+    phase, s, speed = advance_progress(
         _inputs(
             formed=np.array([False]),
             nbr_phase=np.array([[Phase.TRANSIT, Phase.FORM]]),
             nbr_s=np.array([[40.0, 90.0]]),  # the FORM one's s does not count
+            nbr_speed=np.array([[1.8, 3.0]]),
+            nbr_age=np.array([[0.2, 0.0]]),
         ),
         2.0,
         0.5,
         0.1,
         100.0,
     )
-    assert phase[0] == Phase.TRANSIT and s[0] == pytest.approx(40.0)
+    # ... extrapolated by its age, with the leader's speed
+    assert phase[0] == Phase.TRANSIT and s[0] == pytest.approx(40.0 + 1.8 * 0.2)
+    assert speed[0] == pytest.approx(1.8)
     phase, s, speed = advance_progress(
         _inputs(phase=np.array([Phase.TRANSIT]), s=np.array([99.9]), speed=np.array([2.0])),
         2.0,
@@ -86,6 +92,29 @@ def test_largest_heard_progress_is_adopted_and_ends_in_arrival() -> None:
         100.0,
     )
     assert phase[0] == Phase.ARRIVED and s[0] == 100.0 and speed[0] == 0.0
+
+
+def test_vehicles_ticking_out_of_phase_do_not_relay_one_another_forward() -> None:
+    """Ten vehicles tick one after another within each period, each hearing the one before
+    it at once: the centre must still move at the transit speed, not ten times faster."""
+    n, dt, speed = 10, 0.05, 2.0
+    s = np.zeros(n)
+    stamp = np.zeros(n)  # when each vehicle last updated
+    for tick in range(40):
+        for i in range(n):
+            now = tick * dt + i * dt / n
+            j = (i - 1) % n
+            _, s_i, _ = advance_progress(
+                _inputs(
+                    phase=np.array([Phase.TRANSIT]), s=np.array([s[i]]), speed=np.array([speed]),
+                    nbr_phase=np.array([[Phase.TRANSIT, Phase.TRANSIT]]),
+                    nbr_s=np.array([[s[j], s[j]]]), nbr_speed=np.array([[speed, speed]]),
+                    nbr_age=np.array([[now - stamp[j], now - stamp[j]]]),
+                ),
+                speed, 0.5, dt, 1000.0,
+            )  # fmt: skip
+            s[i], stamp[i] = s_i[0], now
+    assert s.max() == pytest.approx(40 * dt * speed, rel=0.03)
 
 
 def test_centre_slows_down_when_the_neighbourhood_breaks() -> None:
@@ -105,6 +134,8 @@ def test_progress_with_nobody_heard() -> None:
         _inputs(
             nbr_phase=empty.astype(np.int64),
             nbr_s=empty,
+            nbr_speed=empty,
+            nbr_age=empty,
             nbr_formed=empty.astype(bool),
             nbr_valid=empty.astype(bool),
             pred=np.array([-1]),
@@ -116,3 +147,17 @@ def test_progress_with_nobody_heard() -> None:
         100.0,
     )
     assert phase[0] == Phase.FORM and s[0] == 0.0  # alone: no neighbourhood, no transit
+
+
+def test_centre_brakes_to_stop_at_the_end_of_the_path() -> None:
+    inp = _inputs(phase=np.array([Phase.TRANSIT]), s=np.array([99.0]), speed=np.array([2.0]))
+    _, _, speed = advance_progress(inp, 2.0, 0.5, 0.1, 100.0)
+    assert speed[0] == pytest.approx(1.95)  # √(2 · 0.5 · 1) = 1 wanted: slowing at 0.5 m/s²
+    s, v, phase = np.array([90.0]), np.array([2.0]), np.array([Phase.TRANSIT])
+    for _ in range(400):
+        inp = _inputs(phase=phase, s=s, speed=v)
+        phase, s, v = advance_progress(inp, 2.0, 0.5, 0.1, 100.0)
+        if phase[0] == Phase.ARRIVED:
+            break
+        assert v[0] <= np.sqrt(2 * 0.5 * (100.0 - s[0])) + 0.1  # on the curve, a step late
+    assert phase[0] == Phase.ARRIVED and s[0] == pytest.approx(100.0, abs=1e-3)

@@ -47,8 +47,8 @@ def _feeder(endpoint: str, seconds: float) -> None:
         for k, pub in enumerate(pubs):
             a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
-            msg = codec.StateMsg(100 + k, 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0, 0, 0,
-                                 codec.FORMED)  # fmt: skip
+            msg = codec.StateMsg(100 + k, 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
+                                 0.0, 0, 0, codec.FORMED)  # fmt: skip
             pub.put(codec.encode(msg))
         time.sleep(0.05)
     for t in tokens:

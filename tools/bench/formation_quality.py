@@ -18,9 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm_common.config import load_model
+from tools.analysis.jsonio import jsonable
 from tools.formation_sim.config import FormationSimConfig
 from tools.formation_sim.evaluate import aggregate
-from tools.formation_sim.runner import _jsonable, run_experiment
+from tools.formation_sim.runner import run_experiment
 
 BASE = Path(__file__).resolve().parents[2] / "config" / "formation_paper.yaml"
 
@@ -154,7 +155,7 @@ def main() -> None:
                 flush=True,
             )
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "formation_quality.json").write_text(json.dumps(_jsonable(results), indent=1))
+    (args.out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m tools.bench.formation_quality --seeds {args.seeds}"
     (args.out / "formation_quality.md").write_text(markdown(results, args.seeds, command))
     print(f"wrote {args.out / 'formation_quality.md'}")

@@ -26,6 +26,7 @@ class Published:
     vel: FloatArray
     phase: IntArray
     s: FloatArray
+    speed: FloatArray
     formed: BoolArray
 
 
@@ -53,6 +54,7 @@ class Network:
         self.history_vel = np.zeros((self.size, n, 2))
         self.history_phase = np.zeros((self.size, n), dtype=np.int64)
         self.history_s = np.zeros((self.size, n))
+        self.history_speed = np.zeros((self.size, n))
         self.history_formed = np.zeros((self.size, n), dtype=bool)
         self.pending = np.full((self.size, n, n), -1, dtype=np.int64)  # [arrival, rx, tx] = step
         self.last_rx = np.full((n, n), -1, dtype=np.int64)  # [rx, tx] step of newest received
@@ -64,6 +66,7 @@ class Network:
         self.history_vel[slot] = state.vel
         self.history_phase[slot] = state.phase
         self.history_s[slot] = state.s
+        self.history_speed[slot] = state.speed
         self.history_formed[slot] = state.formed
         tx = np.flatnonzero(senders)
         if tx.size == 0:
@@ -100,6 +103,7 @@ class Network:
             vel=self.history_vel[slot, cols],
             phase=self.history_phase[slot, cols],
             s=self.history_s[slot, cols],
+            speed=self.history_speed[slot, cols],
             formed=self.history_formed[slot, cols],
         )
         return state, age, fresh

@@ -190,7 +190,16 @@ def _run_distributed(
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
         net.publish(
-            k, due, Published(pos.copy(), vel.copy(), phase.copy(), s.copy(), state.formed.copy())
+            k,
+            due,
+            Published(
+                pos.copy(),
+                vel.copy(),
+                phase.copy(),
+                s.copy(),
+                centre_speed.copy(),
+                state.formed.copy(),
+            ),
         )
         net.receive(k)
         if due.any():
@@ -229,6 +238,8 @@ def _run_distributed(
                     formed=out.state.formed,
                     nbr_phase=heard.phase[idx],
                     nbr_s=heard.s[idx],
+                    nbr_speed=heard.speed[idx],
+                    nbr_age=np.where(valid, age[idx], 0.0),
                     nbr_formed=heard.formed[idx],
                     nbr_valid=valid,
                     pred=out.pred_id,

@@ -126,6 +126,18 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float) -> dict[str, Any]:
     return out
 
 
+def shape_series(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Gap CV and radius RMS ÷ R at every step (NaN with fewer than two vehicles)."""
+    cv = np.full(len(tr.time), np.nan)
+    rr = np.full(len(tr.time), np.nan)
+    for k in range(len(tr.time)):
+        alive = tr.alive[k]
+        if alive.sum() >= 2:
+            snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], tr.radius)
+            cv[k], rr[k] = snap.gap_cv, snap.radius_rms_rel
+    return cv, rr
+
+
 def waypoint_times(tr: Trajectory) -> list[float]:
     """Seconds at which the swarm (median progress of live vehicles) reached each waypoint."""
     s = np.where(tr.alive, tr.s, np.nan)

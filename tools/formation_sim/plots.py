@@ -116,3 +116,44 @@ def _save(fig: plt.Figure, path: FsPath) -> FsPath:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def animation(tr: Trajectory, out: FsPath, seconds: float = 12.0, fps: int = 10) -> FsPath:
+    """The flight as a GIF: vehicles, their recent tracks, the path and the ideal circle."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    frames = np.unique(np.linspace(0, len(tr.time) - 1, int(seconds * fps)).round().astype(int))
+    finite = tr.pos[np.isfinite(tr.pos).all(axis=-1)]
+    lo = np.minimum(finite.min(axis=0), tr.path.waypoints.min(axis=0)) - tr.radius * 0.3
+    hi = np.maximum(finite.max(axis=0), tr.path.waypoints.max(axis=0)) + tr.radius * 0.3
+    span = hi - lo
+    fig, ax = plt.subplots(figsize=(8.0, float(np.clip(8.0 * span[1] / span[0], 3.0, 8.0)) + 0.6))
+    ax.plot(*tr.path.waypoints.T, color="k", lw=0.8, ls=":")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    a = np.linspace(0, 2 * np.pi, 181)
+    (ring,) = ax.plot([], [], color="0.6", ls="--", lw=0.8)
+    tails = [ax.plot([], [], lw=0.6, alpha=0.6)[0] for _ in range(tr.pos.shape[1])]
+    dots = ax.scatter(tr.pos[0][:, 0], tr.pos[0][:, 1], s=16, c="tab:blue", zorder=3)
+    title = ax.set_title("")
+    tail_steps = max(1, round(5.0 / tr.dt))
+
+    def draw(k: int) -> list[Any]:
+        c = tr.ref_centre[k]
+        ring.set_data(c[0] + tr.radius * np.cos(a), c[1] + tr.radius * np.sin(a))
+        for i, line in enumerate(tails):
+            seg = tr.pos[max(0, k - tail_steps) : k + 1, i]
+            line.set_data(seg[:, 0], seg[:, 1])
+        dots.set_offsets(np.where(tr.alive[k][:, None], tr.pos[k], np.nan))
+        title.set_text(f"{tr.mode} mode on the {tr.mission} path, t = {tr.time[k]:.0f} s")
+        return [ring, dots, title, *tails]
+
+    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    path = out / f"flight_{tr.mission}.gif"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=72)
+    plt.close(fig)
+    return path

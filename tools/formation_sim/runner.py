@@ -8,25 +8,12 @@ import time
 from pathlib import Path as FsPath
 from typing import Any
 
-import numpy as np
-
 from tools.analysis.assignment import bottleneck_time
-from tools.analysis.metrics import snapshot
+from tools.analysis.jsonio import jsonable
 from tools.formation_sim import plots
 from tools.formation_sim.config import FormationSimConfig
-from tools.formation_sim.engine import Trajectory, run
-from tools.formation_sim.evaluate import aggregate, evaluate
-
-
-def _shape_series(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    cv = np.full(len(tr.time), np.nan)
-    rr = np.full(len(tr.time), np.nan)
-    for k in range(len(tr.time)):
-        alive = tr.alive[k]
-        if alive.sum() >= 2:
-            snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], tr.radius)
-            cv[k], rr[k] = snap.gap_cv, snap.radius_rms_rel
-    return cv, rr
+from tools.formation_sim.engine import run
+from tools.formation_sim.evaluate import aggregate, evaluate, shape_series
 
 
 def run_experiment(
@@ -53,7 +40,7 @@ def run_experiment(
             metrics["seed"] = seed
             runs.append(metrics)
             if plot and out is not None and seed == cfg.seed:
-                cv, rr = _shape_series(tr)
+                cv, rr = shape_series(tr)
                 if name == next(iter(cfg.missions)):
                     plots.formation_figure(tr, metrics["time_to_form_s"], out)
                 plots.trajectories_figure(tr, out)
@@ -70,7 +57,7 @@ def run_experiment(
         plots.waypoint_figure(waypoint_times, cfg.mode, out)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(_jsonable(result), indent=2))
+        (out / "metrics.json").write_text(json.dumps(jsonable(result), indent=2))
     return result
 
 
@@ -85,16 +72,3 @@ def _progress(name: str, seed: int, m: dict[str, Any]) -> None:
         f"min separation {m['min_separation_m']:.1f} m",
         flush=True,
     )
-
-
-def _jsonable(x: Any) -> Any:
-    """NaN and infinity become null (strict JSON); numpy scalars become Python numbers."""
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

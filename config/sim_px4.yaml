@@ -1,4 +1,4 @@
-# A simulated fleet for `swarm sim --config config/fleet_px4.yaml`.
+# A simulated fleet for `swarm sim --config config/sim_px4.yaml`.
 vehicles: 10
 persona: px4
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}

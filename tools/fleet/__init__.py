@@ -1,0 +1,1 @@
+"""The simulated fleet: launch, watch, record, report (``swarm fleet``, ``swarm report``)."""

@@ -1,0 +1,103 @@
+"""``swarm fleet --config FILE [--out DIR]``: fly a simulated swarm, record it, report on it.
+
+Exit status: 0 when every vehicle arrived and the report finds the circle formed; 1 when
+the mission failed; 130 when interrupted (everything is still stopped cleanly, and what
+was recorded is still reported). A second Ctrl-C kills the children at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from pathlib import Path as FsPath
+from typing import Any
+
+from swarm_common.config import load_model, model_from_mapping
+from tools.fleet.config import FleetRunConfig
+from tools.fleet.progress import SwarmSummary
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", required=True, help="YAML fleet file (config/fleet_*.yaml)")
+    p.add_argument("--out", default="out/fleet", help="folder: recording, report, logs")
+    p.add_argument("--vehicles", type=int, help="override the number of vehicles")
+    p.add_argument("--no-report", action="store_true", help="record only")
+    p.add_argument("--no-animation", action="store_true", help="report without the GIF")
+
+
+class _Printer:
+    """One progress line: rewritten in place on a terminal, every 5 s into a file."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self._next = 0.0
+
+    def __call__(self, summary: SwarmSummary, elapsed: float, remaining: float | None) -> None:
+        text = summary.line(elapsed, remaining)
+        if self.tty:
+            sys.stderr.write("\r\x1b[2K" + text)
+            sys.stderr.flush()
+        elif time.monotonic() >= self._next:
+            self._next = time.monotonic() + 5.0
+            print(text, file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def _config(args: argparse.Namespace) -> FleetRunConfig:
+    cfg = load_model(args.config, FleetRunConfig)
+    over: dict[str, Any] = {}
+    if args.vehicles:
+        over["vehicles"] = args.vehicles
+    if args.no_report:
+        over["report"] = False
+    if args.no_animation:
+        over["animation"] = False
+    if not over:
+        return cfg
+    return model_from_mapping({**cfg.model_dump(), **over}, FleetRunConfig, "command line")
+
+
+def main(args: argparse.Namespace) -> int:
+    from tools.fleet import report
+    from tools.fleet.flight import Flight
+
+    cfg = _config(args)
+    out = FsPath(args.out)
+    stop = threading.Event()
+
+    def on_signal(*_: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt  # second signal: the finally clauses kill the children
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    printer = _Printer()
+    print(f"fleet: {cfg.vehicles} {cfg.persona} vehicles, output in {out}", file=sys.stderr)
+    result = Flight(cfg, out, printer).run(stop)
+    printer.done()
+    codes = ", ".join(f"{k} {v}" for k, v in sorted(result.exit_codes.items()))
+    print(f"fleet: {result.reason} (stopped: {codes})", file=sys.stderr, flush=True)
+    formed = arrived = False
+    if cfg.report and (out / "recording" / "states.csv").exists():
+        try:
+            m = report.build(
+                out / "recording", out / "report", cfg.animation and not result.interrupted
+            )
+            formed, arrived = bool(m["formed"]), bool(m["arrived"])
+            print(
+                f"fleet: report in {out / 'report'}: formed {formed} "
+                f"({m['time_to_form_s']:.1f} s), arrived {arrived}",
+                file=sys.stderr,
+            )
+        except ValueError as err:
+            print(f"fleet: no report: {err}", file=sys.stderr)
+    if result.interrupted:
+        return 130
+    return 0 if result.success and (formed or not cfg.report) else 1

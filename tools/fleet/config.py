@@ -1,0 +1,105 @@
+"""The fleet file (``swarm fleet --config FILE``): simulator, companion template, Zenoh layout.
+
+One origin serves the simulator and every companion, so the shared swarm frame is the
+same on both sides. Per-vehicle settings (MAVLink URL, Zenoh endpoints, logs) are filled
+in by the launcher; everything else in ``companion`` is the file every companion reads.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from companion.config import CompanionConfig
+from sim_bridge.config import FleetConfig
+from tools.formation_sim.config import Thresholds
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ZenohLayout(_Section):
+    """How the companions meet: a full peer mesh, or clients of one Zenoh router process."""
+
+    topology: Literal["peer", "router"] = "peer"
+    host: str = "127.0.0.1"
+    base_port: int = Field(
+        7450, ge=1024, le=65000, description="router: this port; peer i: base_port + 1 + i"
+    )
+
+    def router_endpoint(self) -> str:
+        return f"tcp/{self.host}:{self.base_port}"
+
+    def peer_endpoint(self, vehicle: int) -> str:
+        return f"tcp/{self.host}:{self.base_port + 1 + vehicle}"
+
+
+class FleetRunConfig(_Section):
+    """One simulated flight: N vehicles, each its own simulated autopilot and companion."""
+
+    name: str = Field("fleet", pattern=r"^[A-Za-z0-9_-]+$")
+    vehicles: int = Field(10, ge=1, le=244)
+    persona: Literal["px4", "ardupilot"] = "px4"
+    sim: FleetConfig = Field(
+        default_factory=lambda: FleetConfig.model_validate({"tap": {"capacity": 0}}),
+        description="simulator (vehicles and persona from above)",
+    )
+    companion: CompanionConfig = Field(default_factory=CompanionConfig)
+    zenoh: ZenohLayout = Field(default_factory=ZenohLayout)
+    start: Literal["operator", "auto"] = Field(
+        "operator", description="operator: the launcher sends 'start' once all are ready"
+    )
+    ready_timeout: float = Field(120.0, gt=0, description="s for every vehicle to be ready")
+    time_limit: float = Field(600.0, gt=0, description="s from start to the end of the path")
+    linger: float = Field(3.0, ge=0, description="s of holding recorded after arrival")
+    record_rate: float = Field(10.0, gt=0, le=100, description="Hz of the recording")
+    thresholds: Thresholds = Field(default_factory=Thresholds)
+    report: bool = True
+    animation: bool = True
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults(cls, data: Any) -> Any:
+        """One origin: the companion's follows the simulator's unless given explicitly. The
+        simulator keeps no wire tap unless asked (the recorder is the record here)."""
+        if isinstance(data, dict):
+            sim = data.get("sim") or {}
+            comp = data.get("companion") or {}
+            if isinstance(sim, dict) and isinstance(comp, dict):
+                if "origin" in sim:
+                    comp = {"origin": sim["origin"], **comp}
+                sim = {"tap": {"capacity": 0}, **sim}
+                data = {**data, "sim": sim, "companion": comp}
+        return data
+
+    def sim_config(self) -> FleetConfig:
+        return FleetConfig.model_validate(
+            {**self.sim.model_dump(), "vehicles": self.vehicles, "persona": self.persona}
+        )
+
+    def companion_config(self, vehicle: int, tick_log: str | None) -> CompanionConfig:
+        """The file companion ``vehicle`` is started with."""
+        data = self.companion.model_dump()
+        ports = self.sim.ports
+        data["autopilot"]["url"] = f"udpin:{ports.host}:{ports.api_remote + vehicle}"
+        data["auto_start"] = self.start == "auto"
+        data["tick_log"] = tick_log
+        z = self.zenoh
+        if z.topology == "router":
+            zen = {"mode": "client", "listen": [], "connect": [z.router_endpoint()]}
+        else:  # a full mesh: each peer dials every one started before it
+            zen = {
+                "mode": "peer",
+                "listen": [z.peer_endpoint(vehicle)],
+                "connect": [z.peer_endpoint(j) for j in range(vehicle)],
+            }
+        data["zenoh"] = {**data["zenoh"], **zen}
+        return CompanionConfig.model_validate(data)
+
+    def observer_endpoints(self) -> list[str]:
+        """Where an operator station (recorder, monitor, launcher) connects."""
+        if self.zenoh.topology == "router":
+            return [self.zenoh.router_endpoint()]
+        return [self.zenoh.peer_endpoint(i) for i in range(self.vehicles)]

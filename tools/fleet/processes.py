@@ -1,0 +1,70 @@
+"""The launcher's child processes: started as fresh interpreters, stopped in order.
+
+Every child runs ``python -m tools.cli <subcommand>`` in its own session (a Ctrl-C at the
+terminal reaches only the launcher, which then stops the children in order) and is told
+by the kernel to terminate if the launcher dies, so nothing outlives a crashed launcher.
+Children are exec'd, never forked from a process that holds a Zenoh session.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path as FsPath
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    with contextlib.suppress(OSError, AttributeError):  # not Linux: the orderly stop applies
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+class Processes:
+    """Named child processes with their logs in one folder."""
+
+    def __init__(self, logs: FsPath) -> None:
+        logs.mkdir(parents=True, exist_ok=True)
+        self.logs = logs
+        self.children: dict[str, subprocess.Popen[bytes]] = {}
+
+    def start(self, name: str, args: list[str]) -> subprocess.Popen[bytes]:
+        with open(self.logs / f"{name}.log", "wb") as log:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "tools.cli", *args], stdin=subprocess.DEVNULL,
+                stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+            )  # fmt: skip
+        self.children[name] = proc
+        return proc
+
+    def exited(self) -> dict[str, int]:
+        """Children that have ended, with their exit status."""
+        return {n: p.returncode for n, p in self.children.items() if p.poll() is not None}
+
+    def stop(self, names: list[str], timeout: float = 10.0) -> dict[str, int]:
+        """SIGTERM ``names`` together, wait, SIGKILL whoever is left; their exit statuses."""
+        procs = {n: self.children[n] for n in names if n in self.children}
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        for p in procs.values():
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5.0)
+        return {n: p.returncode for n, p in procs.items()}
+
+    def kill_all(self) -> None:
+        for p in self.children.values():
+            if p.poll() is None:
+                p.kill()
+        for p in self.children.values():
+            with contextlib.suppress(subprocess.TimeoutExpired):  # uninterruptible sleep
+                p.wait(5.0)

@@ -1,0 +1,154 @@
+"""A flight recording: every vehicle's state and mission state over time, in a folder.
+
+Files (all read directly by pandas or numpy):
+
+* ``states.csv``: one row per vehicle per sample (at ``record_rate``), columns
+  ``t`` (s since recording start, recorder's monotonic clock), ``vehicle``, ``seq``,
+  ``north, east, down`` (m, swarm frame), ``v_north, v_east, v_down`` (m/s), ``s``
+  (m along the path), ``waypoint``, ``phase`` (0 form, 1 transit, 2 arrived), ``flags``
+  (bit 0 formed, 1 armed, 2 offboard), ``state`` (the daemon's state, e.g. ``transit``);
+* ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state;
+* ``meta.json``: swarm, vehicles, radius, v_max, comm_range, safety_distance, mission
+  (path spec), thresholds, start time (UTC) and, at the end, each vehicle's last status.
+
+``pandas.read_csv("states.csv")`` or
+``numpy.genfromtxt("states.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import IO, Any
+
+import numpy as np
+
+from companion.mission.spec import MissionSpec
+from tools.fleet.watcher import SwarmWatcher
+from tools.formation_sim.config import Thresholds
+
+STATE_COLUMNS = [
+    "t",
+    "vehicle",
+    "seq",
+    "north",
+    "east",
+    "down",
+    "v_north",
+    "v_east",
+    "v_down",
+    "s",
+    "waypoint",
+    "phase",
+    "flags",
+    "state",
+]
+
+
+class Recorder:
+    """Writes what a :class:`SwarmWatcher` hears into a recording folder."""
+
+    def __init__(self, watcher: SwarmWatcher, folder: FsPath, meta: dict[str, Any]) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.folder = folder
+        self.watcher = watcher
+        self.meta = {**meta, "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        self.t0 = time.monotonic()
+        self.rows = 0
+        self._states: IO[str] = open(folder / "states.csv", "w", newline="")  # noqa: SIM115
+        self._events: IO[str] = open(folder / "events.csv", "w", newline="")  # noqa: SIM115
+        self._state_csv = csv.writer(self._states)
+        self._event_csv = csv.writer(self._events)
+        self._state_csv.writerow(STATE_COLUMNS)
+        self._event_csv.writerow(["t", "vehicle", "state", "reason"])
+        self._written_seq: dict[int, int] = {}
+        self._last_state: dict[int, str] = {}
+        self._write_meta()
+
+    def sample(self) -> None:
+        """Drain the watcher; write the newest state of every vehicle heard since last time."""
+        self.watcher.poll()
+        now = time.monotonic()
+        t = round(now - self.t0, 3)
+        statuses = self.watcher.status
+        for vid, st in sorted(statuses.items()):
+            state = str(st.get("state", ""))
+            if self._last_state.get(vid) != state:
+                self._last_state[vid] = state
+                reason = str(st.get("reason", "")).replace(",", ";")  # keep the CSV plain
+                self._event_csv.writerow([t, vid, state, reason])
+        for vid, heard in sorted(self.watcher.latest.items()):
+            m = heard.msg
+            if self._written_seq.get(vid) == m.seq:
+                continue
+            self._written_seq[vid] = m.seq
+            self._state_csv.writerow([
+                round(heard.received - self.t0, 3), vid, m.seq,
+                *(round(x, 3) for x in (*m.pos, *m.vel, m.s)),
+                m.waypoint, m.phase, m.flags, self._last_state.get(vid, ""),
+            ])  # fmt: skip
+            self.rows += 1
+        self._states.flush()
+        self._events.flush()
+
+    def _write_meta(self, final: dict[str, Any] | None = None) -> None:
+        meta = {**self.meta, **(final or {})}
+        (self.folder / "meta.json").write_text(json.dumps(meta, indent=2))
+
+    def close(self) -> None:
+        statuses = {str(k): v for k, v in sorted(self.watcher.status.items())}
+        self._write_meta({"final_status": statuses, "rows": self.rows})
+        self._states.close()
+        self._events.close()
+
+
+def meta_for(
+    swarm: str, vehicles: int, law: Any, mission: MissionSpec, thresholds: Thresholds, rate: float
+) -> dict[str, Any]:
+    """What a report needs to know besides the states."""
+    return {
+        "swarm": swarm,
+        "vehicles": vehicles,
+        "radius_m": law.radius,
+        "v_max_mps": law.v_max,
+        "comm_range_m": law.comm_range,
+        "safety_distance_m": law.safety_distance,
+        "mission": mission.model_dump(mode="json"),
+        "thresholds": thresholds.model_dump(mode="json"),
+        "record_rate_hz": rate,
+    }
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A loaded recording: the state rows (a numpy structured array), events and meta."""
+
+    states: np.ndarray
+    events: np.ndarray
+    meta: dict[str, Any]
+
+    @property
+    def mission(self) -> MissionSpec:
+        return MissionSpec.model_validate(self.meta["mission"])
+
+    @property
+    def thresholds(self) -> Thresholds:
+        return Thresholds.model_validate(self.meta["thresholds"])
+
+
+def load(folder: FsPath) -> Recording:
+    """Read a recording folder (raises FileNotFoundError or ValueError if it is not one)."""
+    meta = json.loads((folder / "meta.json").read_text())
+    states = _read_csv(folder / "states.csv")
+    events = _read_csv(folder / "events.csv")
+    if states.size == 0:
+        raise ValueError(f"{folder / 'states.csv'}: no state was recorded")
+    return Recording(states, events, meta)
+
+
+def _read_csv(path: FsPath) -> np.ndarray:
+    data = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1)
+    return np.atleast_1d(data)

@@ -1,0 +1,144 @@
+"""``swarm report RECORDING --out DIR``: metrics JSON, a Markdown summary, plots, a GIF.
+
+The recording is resampled onto a regular grid from the moment the first vehicle starts
+forming, and turned into the offline simulator's :class:`Trajectory`, so the fleet's
+flights are measured and drawn by exactly the same code as the simulator's runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from tools.analysis.assignment import bottleneck_time
+from tools.analysis.jsonio import jsonable
+from tools.fleet.recording import Recording, load
+from tools.formation_sim import plots
+from tools.formation_sim.engine import Trajectory
+from tools.formation_sim.evaluate import evaluate, shape_series
+
+STALE_S = 1.0  # a vehicle not heard for this long counts as gone at that instant
+
+
+def trajectory(rec: Recording, dt: float = 0.1) -> tuple[Trajectory, float]:
+    """The recording on a ``dt`` grid from the first 'form' state; and that start time."""
+    st = rec.states
+    ids = np.unique(st["vehicle"])
+    ev = rec.events
+    forming = ev["t"][ev["state"] == "form"] if ev.size else np.array([])
+    t0 = float(forming.min()) if forming.size else float(st["t"].min())
+    grid = np.arange(t0, float(st["t"].max()) + 1e-9, dt)
+    T, N = len(grid), len(ids)
+    pos, vel = np.full((T, N, 2), np.nan), np.zeros((T, N, 2))
+    alive = np.zeros((T, N), dtype=bool)
+    phase, s = np.zeros((T, N), dtype=np.int64), np.zeros((T, N))
+    for j, vid in enumerate(ids):
+        rows = np.sort(st[st["vehicle"] == vid], order="t")
+        k = np.searchsorted(rows["t"], grid, side="right") - 1
+        heard = k >= 0
+        kk = np.maximum(k, 0)
+        alive[:, j] = heard & (grid - rows["t"][kk] <= STALE_S)
+        pos[:, j] = np.where(heard[:, None], np.c_[rows["north"][kk], rows["east"][kk]], np.nan)
+        vel[:, j] = np.c_[rows["v_north"][kk], rows["v_east"][kk]] * heard[:, None]
+        phase[:, j], s[:, j] = rows["phase"][kk], rows["s"][kk]
+    path = rec.mission.path.build()
+    progress = np.array([np.median(s[k][alive[k]]) if alive[k].any() else 0.0 for k in range(T)])
+    m = rec.meta
+    tr = Trajectory(
+        mode="distributed", mission=rec.mission.path.kind, seed=0, dt=dt,
+        radius=m["radius_m"], v_max=m["v_max_mps"], safety_distance=m["safety_distance_m"],
+        comm_range=m["comm_range_m"], path=path, time=grid - t0, pos=pos, vel=vel, alive=alive,
+        phase=phase, s=s, ref_centre=path.point(progress), guard_steps=0,
+    )  # fmt: skip
+    return tr, t0
+
+
+def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
+    """Write ``metrics.json``, ``report.md``, PNG plots and (optionally) a GIF into ``out``."""
+    rec = load(folder)
+    tr, t0 = trajectory(rec)
+    start = tr.alive[0]
+    tstar = bottleneck_time(tr.pos[0][start], tr.path.waypoints[0], tr.radius, tr.v_max)
+    metrics = evaluate(tr, rec.thresholds, tstar)
+    final = rec.meta.get("final_status", {})
+    metrics.update(
+        vehicles=int(tr.pos.shape[1]),
+        forming_started_s=t0,
+        recorded_s=float(rec.states["t"].max()),
+        vehicles_arrived=sum(1 for st in final.values() if st.get("phase", 0) >= 2),
+        loop_overruns=sum(int(st.get("overruns", 0)) for st in final.values()),
+        rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    cv, rr = shape_series(tr)
+    figures = [
+        plots.formation_figure(tr, metrics["time_to_form_s"], out),
+        plots.trajectories_figure(tr, out),
+        plots.waypoint_figure({tr.mission: metrics["waypoint_times_s"]}, tr.mode, out),
+        plots.shape_figure(tr, cv, rr, out),
+    ]
+    if animate:
+        figures.append(plots.animation(tr, out))
+    (out / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2))
+    (out / "report.md").write_text(summary(metrics, rec, [f.name for f in figures]))
+    return metrics
+
+
+def _fmt(value: Any, unit: str = "", digits: int = 2) -> str:
+    if isinstance(value, float):
+        return f"{value:.{digits}f}{unit}" if math.isfinite(value) else "n/a"
+    return f"{value}{unit}"
+
+
+def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
+    """A short Markdown report of one flight."""
+    th = rec.thresholds
+    meta = rec.meta
+    rows = [
+        ("vehicles", _fmt(m["vehicles"])),
+        ("formed", f"{m['formed']} (gap CV ≤ {th.formed_gap_cv}, radius RMS ≤ "
+                   f"{th.formed_radius_rms} R for {th.dwell:g} s)"),
+        ("time to form", f"{_fmt(m['time_to_form_s'], ' s', 1)} "
+                         f"({_fmt(m['form_ratio'])} × T* = {_fmt(m['tstar_s'], ' s', 1)})"),
+        ("arrived", f"{m['arrived']} at {_fmt(m['arrival_time_s'], ' s', 1)}"),
+        ("transit gap CV (max / p95)",
+         f"{_fmt(m['transit_gap_cv_max'], '', 3)} / {_fmt(m['transit_gap_cv_p95'], '', 3)}"),
+        ("transit radius RMS, max", _fmt(m["transit_radius_rms_max_rel"] * 100, " % of R", 1)),
+        ("centroid to path (max / RMS)",
+         f"{_fmt(m['transit_centroid_path_error_max_m'], ' m')} / "
+         f"{_fmt(m['transit_centroid_path_error_rms_m'], ' m')}"),
+        ("minimum separation", f"{_fmt(m['min_separation_m'], ' m')} "
+                               f"(safety distance {meta['safety_distance_m']} m)"),
+        ("connectivity λ2 (min / formed)",
+         f"{_fmt(m['lambda2_min'])} / {_fmt(m['lambda2_formed'])}"),
+        ("time per waypoint (median / max)",
+         f"{_fmt(m['time_per_waypoint_median_s'], ' s', 1)} / "
+         f"{_fmt(m['time_per_waypoint_max_s'], ' s', 1)}"),
+        ("loop overruns, rejected messages",
+         f"{m['loop_overruns']}, {m['rejected_messages']}"),
+    ]  # fmt: skip
+    lines = [
+        f"# Flight report: swarm `{meta['swarm']}`",
+        "",
+        f"Recorded {meta.get('started_utc', '?')}; {m['recorded_s']:.0f} s, forming began "
+        f"at {m['forming_started_s']:.1f} s (times below count from then). "
+        "x is north and y is east in the swarm frame.",
+        "",
+        "| metric | value |",
+        "|---|---|",
+        *(f"| {k} | {v} |" for k, v in rows),
+        "",
+        *(f"![{name}]({name})" for name in figures),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(folder: str, out: str, animate: bool) -> int:
+    m = build(FsPath(folder), FsPath(out), animate)
+    print(f"wrote {out}/report.md: formed {m['formed']}, arrived {m['arrived']}")
+    return 0 if m["formed"] and m["arrived"] else 1
