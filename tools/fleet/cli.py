@@ -96,7 +96,7 @@ def main(args: argparse.Namespace) -> int:
                 f"({m['time_to_form_s']:.1f} s), arrived {arrived}",
                 file=sys.stderr,
             )
-        except ValueError as err:
+        except (OSError, ValueError, KeyError) as err:
             print(f"fleet: no report: {err}", file=sys.stderr)
     if result.interrupted:
         return 130

@@ -108,6 +108,8 @@ class Flight:
         except Exception as err:  # a launcher failure still stops every child below
             result = FlightResult(False, f"launcher error: {err!r}")
         finally:
+            if recorder is not None:
+                recorder.mark_end()
             companions = [f"companion{i}" for i in range(cfg.vehicles)]
             result.exit_codes.update(self.procs.stop(companions, timeout=15.0))
             if recorder is not None:

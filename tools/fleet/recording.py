@@ -9,7 +9,8 @@ Files (all read directly by pandas or numpy):
   (bit 0 formed, 1 armed, 2 offboard), ``state`` (the daemon's state, e.g. ``transit``);
 * ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state;
 * ``meta.json``: swarm, vehicles, radius, v_max, comm_range, safety_distance, mission
-  (path spec), thresholds, start time (UTC) and, at the end, each vehicle's last status.
+  (path spec), thresholds, start time (UTC) and, at the end, when the flight ended
+  (``ended_t``, before the daemons were stopped) and each vehicle's last status.
 
 ``pandas.read_csv("states.csv")`` or
 ``numpy.genfromtxt("states.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")``.
@@ -98,9 +99,16 @@ class Recorder:
         meta = {**self.meta, **(final or {})}
         (self.folder / "meta.json").write_text(json.dumps(meta, indent=2))
 
+    def mark_end(self) -> None:
+        """The flight is over (before the daemons are stopped): reports end here."""
+        self.meta["ended_t"] = round(time.monotonic() - self.t0, 3)
+        self.meta["final_status"] = {str(k): v for k, v in sorted(self.watcher.status.items())}
+
     def close(self) -> None:
-        statuses = {str(k): v for k, v in sorted(self.watcher.status.items())}
-        self._write_meta({"final_status": statuses, "rows": self.rows})
+        self.meta.setdefault("final_status", {
+            str(k): v for k, v in sorted(self.watcher.status.items())
+        })  # fmt: skip
+        self._write_meta({"rows": self.rows})
         self._states.close()
         self._events.close()
 

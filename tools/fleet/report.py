@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -31,7 +32,8 @@ def trajectory(rec: Recording, dt: float = 0.1) -> tuple[Trajectory, float]:
     ev = rec.events
     forming = ev["t"][ev["state"] == "form"] if ev.size else np.array([])
     t0 = float(forming.min()) if forming.size else float(st["t"].min())
-    grid = np.arange(t0, float(st["t"].max()) + 1e-9, dt)
+    end = float(rec.meta.get("ended_t") or st["t"].max())  # not the daemons' shutdown
+    grid = np.arange(t0, max(end, t0) + 1e-9, dt)
     T, N = len(grid), len(ids)
     pos, vel = np.full((T, N, 2), np.nan), np.zeros((T, N, 2))
     alive = np.zeros((T, N), dtype=bool)
@@ -139,6 +141,10 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
 
 
 def main(folder: str, out: str, animate: bool) -> int:
-    m = build(FsPath(folder), FsPath(out), animate)
+    try:
+        m = build(FsPath(folder), FsPath(out), animate)
+    except (OSError, ValueError, KeyError) as err:
+        print(f"swarm report: {folder}: not a usable recording: {err}", file=sys.stderr)
+        return 2
     print(f"wrote {out}/report.md: formed {m['formed']}, arrived {m['arrived']}")
     return 0 if m["formed"] and m["arrived"] else 1

@@ -46,7 +46,8 @@ def formation_figure(tr: Trajectory, formed_time_s: float, out: FsPath) -> FsPat
 
 def trajectories_figure(tr: Trajectory, out: FsPath) -> FsPath:
     """Figs. 4, 6 and 7: every vehicle's track along the path, with the start and end rings."""
-    span = np.ptp(tr.pos.reshape(-1, 2), axis=0) + 1e-9
+    flat = tr.pos.reshape(-1, 2)
+    span = np.nan_to_num(np.nanmax(flat, axis=0) - np.nanmin(flat, axis=0), nan=1.0) + 1e-9
     fig, ax = plt.subplots(figsize=(9.0, float(np.clip(9.0 * span[1] / span[0], 3.0, 9.0)) + 0.8))
     ax.plot(*tr.path.waypoints.T, color="k", lw=1, ls=":", label="path")
     stride = max(1, len(tr.time) // 2000)

@@ -1,0 +1,164 @@
+"""`swarm fleet` end to end: real processes (simulator, router, companions), a recording,
+a report meeting the formation thresholds, and nothing left behind, normally or on a signal."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.integration.sim_helpers import wait_for
+
+pytestmark = pytest.mark.integration
+
+FLEET = """
+name: itest
+vehicles: 4
+persona: px4
+sim:
+  homes: {{layout: grid, spacing: 6}}
+  ready_after: 1
+  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
+companion:
+  swarm: {swarm}
+  formation_altitude: 6
+  climb_speed: 2.0
+  law: {{radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
+  mission:
+    path: {{kind: line, start: [3, 3], end: [33, 3], spacing: 10}}
+    transit_speed: 2.0
+  safety: {{max_speed_xy: 5, safety_distance: 3}}
+zenoh: {{topology: {topology}, base_port: {zenoh}}}
+time_limit: 90
+linger: 1
+animation: false
+thresholds:
+  formed_gap_cv: 0.03
+  formed_radius_rms: 0.05
+  dwell: 2
+  transit_gap_cv: 0.08
+  transit_centroid: 0.1
+"""
+
+
+def _write(tmp_path: Path, base: int, zenoh: int, topology: str, swarm: str) -> Path:
+    cfg = tmp_path / "fleet_itest.yaml"
+    cfg.write_text(
+        FLEET.format(
+            api_local=base, api_remote=base + 1000, zenoh=zenoh, topology=topology, swarm=swarm
+        )
+    )
+    return cfg
+
+
+def _ours(tmp_path: Path) -> list[int]:
+    """Live processes whose command line names this test's folder (the launcher's children)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = next(
+                line for line in (entry / "status").read_text().splitlines()
+                if line.startswith("State:")
+            )  # fmt: skip
+        except (OSError, StopIteration):
+            continue
+        if str(tmp_path) in cmdline and "Z (zombie)" not in state:
+            found.append(int(entry.name))
+    return found
+
+
+def _free(kind: int, port: int) -> bool:
+    """Nobody holds the port (closed connections in TIME_WAIT do not count, as for a server
+    restarting on it with SO_REUSEADDR)."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _launch(cfg: Path, out: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", "fleet", "--config", str(cfg), "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(10)
+
+
+def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(tmp_path: Path) -> None:
+    base, zenoh = 35100, 47800
+    cfg = _write(tmp_path, base, zenoh, "router", "fleetr")
+    out = tmp_path / "out"
+    proc = _launch(cfg, out)
+    try:
+        output, _ = proc.communicate(timeout=240)
+    finally:
+        _stop(proc)
+    text = output.decode(errors="replace")
+    assert proc.returncode == 0, text[-3000:]
+    assert "all 4 vehicles arrived" in text
+    m = json.loads((out / "report" / "metrics.json").read_text())
+    assert m["formed"] and m["arrived"] and m["vehicles"] == 4
+    # The configured thresholds: gap CV and centroid-to-path error all through transit.
+    assert m["transit_ok"], (m["transit_gap_cv_max"], m["transit_centroid_path_error_max_m"])
+    assert m["min_separation_m"] >= 3.0
+    assert m["rejected_messages"] == 0
+    for name in ("formation.png", "trajectories_line.png", "shape_line.png", "report.md"):
+        assert (out / "report" / name).stat().st_size > 0
+    # The recording is plain CSV that numpy reads directly, with every vehicle in it.
+    states = np.genfromtxt(
+        out / "recording" / "states.csv", delimiter=",", names=True, dtype=None, encoding="utf-8"
+    )
+    assert set(np.unique(states["vehicle"])) == {0, 1, 2, 3}
+    assert {"climb", "form", "transit", "arrived"} <= set(np.unique(states["state"]))
+    # Nothing left behind: no child process, every port free again.
+    assert _ours(tmp_path) == []
+    assert _free(socket.SOCK_STREAM, zenoh)
+    assert all(_free(socket.SOCK_DGRAM, base + i) for i in range(4))
+    assert all(_free(socket.SOCK_DGRAM, base + 1000 + i) for i in range(4))
+
+
+def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path: Path) -> None:
+    base, zenoh = 35200, 47850
+    cfg = _write(tmp_path, base, zenoh, "peer", "fleets")
+    out = tmp_path / "out"
+    proc = _launch(cfg, out)
+    try:
+        states = out / "recording" / "states.csv"
+        assert wait_for(lambda: states.exists() and ",climb" in states.read_text(), 90.0)
+        assert len(set(_ours(tmp_path)) - {proc.pid}) == 5  # simulator and four companions
+        view = subprocess.run(
+            [sys.executable, "-m", "tools.cli", "monitor", "--config", str(cfg), "--once",
+             "--wait", "2"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert view.returncode == 0, view.stderr
+        rows = [line.split() for line in view.stdout.splitlines()]
+        assert {r[0] for r in rows if r and r[0].isdigit()} == {"0", "1", "2", "3"}, view.stdout
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        _stop(proc)
+    assert proc.returncode == 130, output.decode(errors="replace")[-3000:]
+    assert _ours(tmp_path) == []
+    assert all(_free(socket.SOCK_STREAM, zenoh + 1 + i) for i in range(4))
+    assert all(_free(socket.SOCK_DGRAM, base + i) for i in range(4))
+    # What was recorded before the signal is still reported.
+    assert (out / "report" / "metrics.json").exists()
