@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
 
-.PHONY: demo test lint unit integration bench clean
+.PHONY: demo offline-demo test lint unit integration bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,8 +13,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# 10 simulated PX4s, one companion process each, over MAVLink and Zenoh; report in out/demo.
 demo: $(STAMP)
-	$(BIN)/swarm formation --config config/formation_demo.yaml --out $(OUT)/demo
+	$(BIN)/swarm fleet --config config/fleet_demo.yaml --out $(OUT)/demo
+
+# The control law alone in the offline swarm simulator (seconds).
+offline-demo: $(STAMP)
+	$(BIN)/swarm formation --config config/formation_demo.yaml --out $(OUT)/offline-demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

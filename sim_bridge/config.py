@@ -107,7 +107,25 @@ class FleetConfig(_Section):
         for f in self.faults:
             if f.vehicle >= self.vehicles:
                 raise ValueError(f"faults: vehicle {f.vehicle} does not exist")
+        self._ports_apart()
         return self
+
+    def _ports_apart(self) -> None:
+        """No two endpoints on one UDP port: with PX4's 14540+i, vehicle 10's API port would
+        be the GCS port 14550, and its client would hear every vehicle."""
+        p, n = self.ports, self.vehicles
+        ranges = {"ports.api_local": (p.api_local, n), "ports.api_remote": (p.api_remote, n)}
+        if p.gcs_local is not None:
+            ranges["ports.gcs_local"] = (p.gcs_local, n)
+            ranges["ports.gcs_remote"] = (p.gcs_remote, 1)
+        items = list(ranges.items())
+        for i, (a, (a0, an)) in enumerate(items):
+            for b, (b0, bn) in items[i + 1 :]:
+                if a0 < b0 + bn and b0 < a0 + an:
+                    raise ValueError(
+                        f"{a} {a0}..{a0 + an - 1} overlaps {b} {b0}..{b0 + bn - 1} for "
+                        f"{n} vehicles: move one of them"
+                    )
 
     def persona_of(self, i: int) -> PersonaName:
         return self.personas.get(i, self.persona)

@@ -83,3 +83,16 @@ def test_every_shipped_config_loads(path: Path) -> None:
     kind = path.stem.split("_")[0]
     assert kind in model, f"{path.name}: name it formation_*, sim_*, fleet_* or companion*"
     load_model(path, model[kind])
+
+
+def test_fleet_ports_may_not_overlap(tmp_path: Path) -> None:
+    from sim_bridge.config import FleetConfig
+
+    f = tmp_path / "sim.yaml"
+    f.write_text("vehicles: 11\n")  # API ports 14540..14550 reach the GCS port 14550
+    with pytest.raises(
+        ConfigError, match=r"ports.api_remote 14540\.\.14550 overlaps ports.gcs_remote"
+    ):
+        load_model(f, FleetConfig)
+    f.write_text("vehicles: 11\nports: {gcs_local: null}\n")
+    assert load_model(f, FleetConfig).vehicles == 11

@@ -84,6 +84,7 @@ class FleetRunConfig(_Section):
         data = self.companion.model_dump()
         ports = self.sim.ports
         data["autopilot"]["url"] = f"udpin:{ports.host}:{ports.api_remote + vehicle}"
+        data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot
         data["auto_start"] = self.start == "auto"
         data["tick_log"] = tick_log
         z = self.zenoh
