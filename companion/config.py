@@ -32,6 +32,12 @@ class ZenohConfig(_Section):
 
 
 class AutopilotConfig(_Section):
+    driver: Literal["pymavlink", "mavsdk"] = Field(
+        "pymavlink", description="pymavlink (our own link) or MAVSDK's plugins"
+    )
+    yaw: Literal["hold", "velocity"] = Field(
+        "hold", description="hold the heading, or turn it along the horizontal velocity"
+    )
     url: str = Field("udpin:127.0.0.1:14540", description="pymavlink connection string")
     system_id: int | None = Field(
         None, ge=1, le=255, description="the autopilot's; default: first heard"

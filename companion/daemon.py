@@ -22,7 +22,7 @@ from typing import IO
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from companion.autopilot.mavlink_driver import MavlinkDriver
+from companion.autopilot import make_driver
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.zenoh_bus import SwarmBus
@@ -51,7 +51,7 @@ class Companion:
         self.vehicle = vehicle
         self.clock = clock
         self.dt = 1.0 / cfg.rate_hz
-        self.driver = MavlinkDriver(cfg.autopilot, clock)
+        self.driver = make_driver(cfg.autopilot, clock)
         self.bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)
         self.table = NeighbourTable(vehicle, cfg.stale_after, clock)
         self.safety = SafetyFilter(cfg.safety)
@@ -74,6 +74,7 @@ class Companion:
         self._formed = False
         self._next_status = 0.0
         self.overruns = 0
+        self.ticks = 0
         compile_law(cfg.law, self.dt)  # the first flying tick must not wait for it
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
         self._tick_log: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
@@ -92,6 +93,7 @@ class Companion:
                     self.counters["tick_error"] += 1
                     log.exception("vehicle %d: tick failed (%d in a row)", self.vehicle, errors)
                     self._contain(errors)
+                self.ticks += 1
                 next_tick += self.dt
                 delay = next_tick - self.clock()
                 if delay > 0:
@@ -378,5 +380,5 @@ class Companion:
                 "neighbours": len(self.table.fresh()), "last_command": self.last_command,
                 "last_command_id": self.last_command_id,
                 "rejects": {k: v for k, v in self.counters.items() if k.startswith("reject")},
-                "overruns": self.overruns,
+                "overruns": self.overruns, "ticks": self.ticks,
             })  # fmt: skip

@@ -28,6 +28,18 @@ PX4_HOLD = (4, 3)
 AP_GUIDED = 4
 AP_BRAKE = 17
 VELOCITY_ONLY = 0x0DC7  # ignore position, acceleration, yaw and yaw rate
+YAW_IGNORE = 0x0400
+YAW_MIN_SPEED = 0.5  # m/s: slower than this, the heading is held rather than turned
+
+
+def yaw_for(mode: str, vn: float, ve: float) -> float | None:
+    """The heading (rad) to command: along the horizontal velocity when so configured and
+    moving, else None (hold the present heading)."""
+    if mode == "velocity" and math.hypot(vn, ve) >= YAW_MIN_SPEED:
+        return math.atan2(ve, vn)
+    return None
+
+
 _SENSORS_GPS = mav.MAV_SYS_STATUS_SENSOR_GPS
 _PREARM = mav.MAV_SYS_STATUS_PREARM_CHECK
 
@@ -275,11 +287,14 @@ class MavlinkDriver:
         return cm == AP_GUIDED
 
     def send_velocity(self, vn: float, ve: float, vd: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED, velocity only, LOCAL_NED (yaw left as it is)."""
+        """SET_POSITION_TARGET_LOCAL_NED, velocity only, LOCAL_NED; yaw held (ignored) or
+        along the velocity, as configured."""
         if self.conn is None or self.target is None:
             return
+        yaw = yaw_for(self.cfg.yaw, vn, ve)
+        mask = VELOCITY_ONLY if yaw is None else VELOCITY_ONLY & ~YAW_IGNORE
         self.conn.mav.set_position_target_local_ned_send(
-            0, self.target, 1, mav.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY, 0, 0, 0, vn, ve, vd,
-            0, 0, 0, 0, 0,
+            0, self.target, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn, ve, vd,
+            0, 0, 0, yaw or 0.0, 0,
         )  # fmt: skip
         self.counters["setpoints_sent"] += 1

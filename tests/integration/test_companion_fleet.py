@@ -195,3 +195,43 @@ def _check_offboard_entry(tap) -> None:
     end = setpoints[-1].sim_time
     recent = [r for r in setpoints if r.sim_time >= end - 5.0]
     assert len(recent) / 5.0 >= 19.0
+
+
+def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path) -> None:
+    """The same five-vehicle case through MAVSDK's plugins instead of our pymavlink link."""
+    base, zbase = 35400, 47900
+    cfg_file = tmp_path / "companion.yaml"
+    cfg_file.write_text(
+        COMPANION.replace("swarm: itest", "swarm: sdktest")
+        + "autopilot: {driver: mavsdk, yaw: velocity}\n"
+    )
+    fleet = fleet_config(
+        base, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
+        ports={"gcs_local": None},
+    )  # fmt: skip
+    with running(fleet) as ft, contextlib.ExitStack() as files:
+        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, files)
+        try:
+            assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0), _states(
+                logs
+            )
+            aps = [v.autopilot for v in ft.fleet.vehicles]
+            pos = np.array([ap.state.pos.copy() for ap in aps])
+            swarm = pos[:, :2] + np.array([_ned_of_home(ft, i) for i in range(N)])
+            snap = snapshot(swarm, swarm.mean(axis=0), 15.0)
+            assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
+            # MAVSDK's own setpoint stream: velocity with yaw (type_mask 2503), LOCAL_NED.
+            got = ft.fleet.tap.records(vehicle=0, direction="in")
+            masks = {
+                (r.msg.type_mask, r.msg.coordinate_frame)
+                for r in got
+                if r.msg_type == "SET_POSITION_TARGET_LOCAL_NED"
+            }
+            assert masks == {(0x09C7, 1)}
+            for p in procs:
+                p.send_signal(signal.SIGTERM)
+            for p in procs:
+                assert p.wait(timeout=15) == 0
+            assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
+        finally:
+            stop_all(procs)

@@ -234,3 +234,21 @@ def test_struct_layout_is_documented_size() -> None:
 def test_autopilot_taking_over_is_its_own_reason() -> None:
     s, why = next_state(State.FORM, _inputs(autopilot_took_over=True, in_air=True))
     assert s is State.HOLD and why is not None and "autopilot left offboard" in why
+
+
+def test_yaw_is_held_or_along_the_velocity() -> None:
+    from companion.autopilot.mavlink_driver import yaw_for
+
+    assert yaw_for("hold", 3.0, 3.0) is None
+    assert yaw_for("velocity", 0.0, 2.0) == pytest.approx(math.pi / 2)  # east
+    assert yaw_for("velocity", 0.1, 0.1) is None  # too slow to say where it is going
+
+
+def test_mavsdk_urls_from_pymavlink_strings() -> None:
+    from companion.autopilot.mavsdk_driver import mavsdk_url
+
+    assert mavsdk_url("udpin:127.0.0.1:14540") == "udpin://127.0.0.1:14540"
+    assert mavsdk_url("tcp:10.0.0.2:5760") == "tcpout://10.0.0.2:5760"
+    assert mavsdk_url("/dev/ttyACM0,921600") == "serial:///dev/ttyACM0:921600"
+    with pytest.raises(ValueError, match="cannot express"):
+        mavsdk_url("bogus")

@@ -73,6 +73,7 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         recorded_s=float(rec.states["t"].max()),
         vehicles_arrived=sum(1 for st in final.values() if st.get("phase", 0) >= 2),
         loop_overruns=sum(int(st.get("overruns", 0)) for st in final.values()),
+        loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
     )
     out.mkdir(parents=True, exist_ok=True)

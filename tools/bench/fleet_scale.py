@@ -1,0 +1,104 @@
+"""How many companions, each its own OS process at 20 Hz, this machine flies in real time.
+
+For each fleet size N: one ``swarm fleet`` flight (simulator, Zenoh router, N companion
+processes, recorder) of the demo mission scaled to N (ring radius so that neighbours stay
+about 8 m apart, a 30 m path), then its report. A size passes when every vehicle arrived,
+the report finds the circle formed, and loop overruns stay under 1 % of ticks.
+
+    python -m tools.bench.fleet_scale [--sizes 10 25 50] [--out out/bench/fleet_scale]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm_common.config import load_model
+from tools.analysis.jsonio import jsonable
+from tools.fleet import report
+from tools.fleet.config import FleetRunConfig
+from tools.fleet.flight import Flight
+
+
+def _config(n: int, base: FleetRunConfig) -> FleetRunConfig:
+    radius = max(20.0, 8.0 * n / (2 * math.pi))
+    data: dict[str, Any] = base.model_dump()
+    data.update(vehicles=n, name=f"scale{n}", time_limit=300.0, linger=1.0, animation=False)
+    data["zenoh"] = {"topology": "router", "host": "127.0.0.1", "base_port": 47000}
+    data["sim"]["ports"] = {
+        **data["sim"]["ports"], "api_local": 42000, "api_remote": 43000, "gcs_local": None,
+    }  # fmt: skip
+    data["sim"]["homes"] = {"layout": "random_box", "size": 6.0 * math.sqrt(n), "min_spacing": 4}
+    comp = data["companion"]
+    comp["swarm"] = f"scale{n}"
+    comp["law"] = {**comp["law"], "radius": radius, "comm_range": 3 * radius}
+    half = 3.0 * math.sqrt(n)
+    comp["mission"]["path"] = {"kind": "line", "start": [half, half], "end": [half + 30, half]}
+    comp["safety"]["geofence"] = {"min_alt": 2, "max_alt": 40, "centre": [half, half],
+                                  "radius": radius + 100}  # fmt: skip
+    return FleetRunConfig.model_validate(data)
+
+
+def _cpu_children() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def measure(n: int, base: FleetRunConfig, out: Path) -> dict[str, Any]:
+    cfg = _config(n, base)
+    folder = out / f"n{n}"
+    cpu0, t0 = _cpu_children(), time.monotonic()
+    result = Flight(cfg, folder, lambda *_: None).run(threading.Event())
+    wall, cpu = time.monotonic() - t0, _cpu_children() - cpu0
+    m = report.build(folder / "recording", folder / "report", animate=False)
+    ticks = max(1, m["loop_ticks"])
+    row = {
+        "vehicles": n,
+        "success": result.success,
+        "reason": result.reason,
+        "formed": m["formed"],
+        "arrived": m["arrived"],
+        "time_to_form_s": m["time_to_form_s"],
+        "transit_gap_cv_max": m["transit_gap_cv_max"],
+        "min_separation_m": m["min_separation_m"],
+        "loop_overrun_percent": 100.0 * m["loop_overruns"] / ticks,
+        "wall_s": wall,
+        "children_cores": cpu / wall,
+    }
+    row["passes"] = bool(
+        result.success and m["formed"] and m["arrived"] and row["loop_overrun_percent"] < 1.0
+    )
+    return row
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[10, 25, 50])
+    p.add_argument("--config", default="config/fleet_demo.yaml", help="the mission to scale")
+    p.add_argument("--out", type=Path, default=Path("out/bench/fleet_scale"))
+    args = p.parse_args()
+    base = load_model(args.config, FleetRunConfig)
+    rows = []
+    for n in args.sizes:
+        row = measure(n, base, args.out)
+        rows.append(row)
+        print(
+            f"N={n:3d}: {'PASS' if row['passes'] else 'FAIL'} formed {row['formed']} "
+            f"({row['time_to_form_s']:.1f} s) arrived {row['arrived']} overruns "
+            f"{row['loop_overrun_percent']:.2f} % transit gap CV max "
+            f"{row['transit_gap_cv_max']:.3f} cores {row['children_cores']:.2f} "
+            f"({row['reason']})",
+            flush=True,
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "fleet_scale.json").write_text(json.dumps(jsonable(rows), indent=1))
+
+
+if __name__ == "__main__":
+    main()
