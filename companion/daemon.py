@@ -13,6 +13,7 @@ import json
 import logging
 import math
 import random
+import select
 import threading
 import time
 from collections import Counter
@@ -39,6 +40,8 @@ log = logging.getLogger("companion")
 
 _FLYING = {State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED}
 _RETRY_AFTER = 1.0  # s before a refused command is tried again
+SURPRISE_M = 0.25  # a pose this far from its published prediction is published at once
+SURPRISE_MPS = 0.5
 
 
 class Companion:
@@ -73,6 +76,7 @@ class Companion:
         self._safety_hold = False
         self._formed = False
         self._next_status = 0.0
+        self._last_published: tuple[float, np.ndarray, np.ndarray] | None = None
         self.overruns = 0
         self.ticks = 0
         compile_law(cfg.law, self.dt)  # the first flying tick must not wait for it
@@ -97,13 +101,53 @@ class Companion:
                 next_tick += self.dt
                 delay = next_tick - self.clock()
                 if delay > 0:
-                    stop.wait(delay)
+                    self._between_ticks(next_tick, stop)
                 else:
                     self.overruns += 1
                     if delay < -1.0:
                         next_tick = self.clock()
         finally:
             self.shutdown()
+
+    def _between_ticks(self, deadline: float, stop: threading.Event) -> None:
+        """Wait for the next tick on the autopilot link: a pose that departs from what was
+        last published (beyond what its velocity predicts) is published at once, so the
+        neighbours hear a surprise without waiting for this vehicle's next tick."""
+        fd = self.driver.fileno()
+        while not stop.is_set():
+            left = deadline - self.clock()
+            if left <= 0:
+                return
+            if fd is None:  # MAVSDK owns its sockets: just wait
+                stop.wait(left)
+                return
+            try:
+                readable, _, _ = select.select([fd], [], [], min(left, 0.1))
+            except (OSError, ValueError):  # the link was closed under us: the tick reopens
+                stop.wait(left)
+                return
+            if not readable:
+                continue
+            try:
+                self.driver.poll()
+                now = self.clock()
+                own = self._own_state(now)
+                if own is not None and self._surprised(own, now):
+                    self.counters["early_publish"] += 1
+                    self._publish(own, now)
+            except Exception:  # the tick will meet it again, and contain it
+                self.counters["between_ticks_error"] += 1
+                return
+
+    def _surprised(self, own: OwnState, now: float) -> bool:
+        if self._last_published is None:
+            return False
+        at, pos, vel = self._last_published
+        predicted = pos + vel * (now - at)
+        return bool(
+            np.hypot(*(own.pos[:2] - predicted[:2])) > SURPRISE_M
+            or np.hypot(*(own.vel[:2] - vel[:2])) > SURPRISE_MPS
+        )
 
     def _contain(self, errors: int) -> None:
         """After a failed tick: zero velocity; after three in a row, the autopilot's hold."""
@@ -156,6 +200,7 @@ class Companion:
                 json.dumps(
                     {
                         "t": round(now, 4),
+                        "dur_ms": round((self.clock() - now) * 1000.0, 3),
                         "state": self.state.value,
                         "phase": self.phase,
                         "s": round(self.s, 3),
@@ -370,6 +415,7 @@ class Companion:
             )
             try:
                 self.bus.publish_state(codec.encode(msg))
+                self._last_published = (now, own.pos.copy(), own.vel.copy())
             except Exception:  # a value the wire format cannot carry: skip, never crash
                 self.counters["publish_error"] += 1
         if now >= self._next_status:

@@ -117,6 +117,11 @@ class MavlinkDriver:
             usec = int(time.time() * 1e6) & ~3
             self._tlog.write(struct.pack(">Q", usec) + bytes(msg.get_msgbuf()))
 
+    def fileno(self) -> int | None:
+        """The link's file descriptor, to wait on between ticks (None when closed)."""
+        fd = getattr(self.conn, "fd", None)
+        return fd if isinstance(fd, int) else None
+
     @property
     def connected(self) -> bool:
         return self.clock() - self.telemetry.heartbeat_at < self.cfg.link_timeout

@@ -115,6 +115,10 @@ class MavsdkDriver:
     def _on_position(self, _position: Any, _user: Any) -> None:  # MAVSDK's thread
         self._position_at = self.clock()
 
+    def fileno(self) -> None:
+        """MAVSDK owns its sockets: nothing to wait on."""
+        return None
+
     @property
     def connected(self) -> bool:
         return self._system is not None and bool(self._system.is_connected())

@@ -1,0 +1,138 @@
+"""Latency from a pose change at vehicle A's autopilot to the setpoint it causes at B's.
+
+Simulator (in this process) → companion A → Zenoh → companion B → simulator. Two PX4
+vehicles hold a formed 10 m circle; every 0.3–0.7 s (random phase against the 20 Hz
+loops) vehicle A is moved 1 m north inside the simulator (as a GPS jump would move it).
+The latency of one event is from that instant to the end of B's first tick whose command
+changed because of it (from B's tick log: tick start + tick duration, the setpoint having
+left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
+
+    python -m tools.bench.latency [--events 200] [--out out/bench]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim_bridge.config import FleetConfig
+from sim_bridge.fleet import FleetThread
+from tools.fleet.processes import Processes
+
+BASE, ZBASE = 44100, 47960
+COMPANION = """
+swarm: latency
+auto_start: true
+formation_altitude: 6
+law: {radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}
+mission: {path: {kind: waypoints, points: [[3, 0]]}}
+safety: {max_speed_xy: 5, safety_distance: 3}
+autopilot: {url: "udpin:127.0.0.1:%d", system_id: %d}
+zenoh: {mode: peer, listen: ["tcp/127.0.0.1:%d"], connect: %s}
+tick_log: %s
+"""
+
+
+def _lines(path: Path) -> list[dict[str, Any]]:
+    text = path.read_text() if path.exists() else ""
+    return [json.loads(x) for x in text[: text.rfind("\n") + 1].splitlines()]
+
+
+def _latencies(events: list[float], ticks: list[dict[str, Any]], threshold: float) -> list[float]:
+    """For each event, first tick after it whose command moved by more than ``threshold``."""
+    t = np.array([r["t"] for r in ticks])
+    end = t + np.array([r.get("dur_ms", 0.0) for r in ticks]) / 1000.0
+    cmd = np.array([r["cmd_law"][:2] if r["cmd_law"] else [np.nan, np.nan] for r in ticks])
+    jump = np.r_[0.0, np.hypot(*np.diff(cmd, axis=0).T)]
+    out = []
+    for t0 in events:
+        after = np.flatnonzero((t > t0) & (jump > threshold))
+        if after.size and t[after[0]] - t0 < 0.5:
+            out.append(float(end[after[0]] - t0))
+    return out
+
+
+def run(events: int, out: Path) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    sim = FleetConfig(
+        vehicles=2, persona="px4", ready_after=1.0, tap={"capacity": 0},
+        homes={"layout": "grid", "spacing": 6},
+        ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": None},
+    )  # fmt: skip
+    procs = Processes(out / "latency_logs")
+    logs = [out / f"latency_ticks{i}.jsonl" for i in range(2)]
+    for log in logs:
+        log.unlink(missing_ok=True)
+    with FleetThread(sim) as ft:
+        ft.start()
+        try:
+            for i in range(2):
+                cfg = out / f"latency_companion{i}.yaml"
+                connect = json.dumps([f"tcp/127.0.0.1:{ZBASE}"] if i else [])
+                cfg.write_text(COMPANION % (BASE + 1000 + i, i + 1, ZBASE + i, connect, logs[i]))
+                procs.start(
+                    f"companion{i}", ["companion", "--config", str(cfg), "--vehicle-id", str(i)]
+                )
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                states = [(_lines(p)[-1:] or [{"state": ""}])[0]["state"] for p in logs]
+                if all(s == "arrived" for s in states):
+                    break
+                time.sleep(0.5)
+            else:
+                raise RuntimeError(f"the two vehicles did not form: {states}")
+            time.sleep(5.0)  # settle
+            rng = random.Random(1)
+            a = ft.fleet.vehicles[0].autopilot
+            stamps: list[float] = []
+            for k in range(events):
+                time.sleep(rng.uniform(0.3, 0.7))
+                step = 1.0 if k % 2 == 0 else -1.0
+
+                def jump(step: float = step) -> float:
+                    a.state.pos[0] += step
+                    return time.monotonic()
+
+                stamps.append(ft.call(jump))
+            time.sleep(1.0)
+        finally:
+            procs.stop(["companion0", "companion1"])
+            procs.kill_all()
+    ticks = _lines(logs[1])
+    lat = np.array(_latencies(stamps, ticks, threshold=0.02)) * 1000.0
+    result = {
+        "events": events,
+        "detected": int(lat.size),
+        "latency_ms": {
+            "p50": float(np.percentile(lat, 50)), "p90": float(np.percentile(lat, 90)),
+            "p99": float(np.percentile(lat, 99)), "max": float(lat.max()),
+        },
+        "control_period_ms": 50.0,
+        "goal_p99_ms": 55.0,
+    }  # fmt: skip
+    return result
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--events", type=int, default=200)
+    p.add_argument("--out", type=Path, default=Path("out/bench"))
+    args = p.parse_args()
+    r = run(args.events, args.out)
+    lat = r["latency_ms"]
+    print(
+        f"pose change at A → setpoint at B: {r['detected']}/{r['events']} events, "
+        f"p50 {lat['p50']:.1f} ms, p90 {lat['p90']:.1f} ms, p99 {lat['p99']:.1f} ms, "
+        f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms)"
+    )
+    (args.out / "latency.json").write_text(json.dumps(r, indent=1))
+
+
+if __name__ == "__main__":
+    main()
