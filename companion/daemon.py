@@ -42,6 +42,7 @@ _FLYING = {State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED}
 _RETRY_AFTER = 1.0  # s before a refused command is tried again
 SURPRISE_M = 0.25  # a pose this far from its published prediction is published at once
 SURPRISE_MPS = 0.5
+_M_PER_DEG = 111_319.49  # metres per degree of latitude (WGS-84 equatorial radius)
 
 
 class Companion:
@@ -76,7 +77,7 @@ class Companion:
         self._safety_hold = False
         self._formed = False
         self._next_status = 0.0
-        self._last_published: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._last_published: tuple[float, float, float, float, float] | None = None
         self.overruns = 0
         self.ticks = 0
         compile_law(cfg.law, self.dt)  # the first flying tick must not wait for it
@@ -129,24 +130,33 @@ class Companion:
             if not readable:
                 continue
             try:
+                seen = self.driver.telemetry.received
                 self.driver.poll()
+                if self.driver.telemetry.received == seen:  # no new position
+                    continue
                 now = self.clock()
-                own = self._own_state(now)
-                if own is not None and self._surprised(own, now):
+                if self._surprised(now):
+                    own = self._own_state(now)
                     self.counters["early_publish"] += 1
                     self._publish(own, now)
             except Exception:  # the tick will meet it again, and contain it
                 self.counters["between_ticks_error"] += 1
                 return
 
-    def _surprised(self, own: OwnState, now: float) -> bool:
-        if self._last_published is None:
+    def _surprised(self, now: float) -> bool:
+        """The newest telemetry departs from the last published state's prediction. A flat
+        approximation on raw latitude and longitude suffices for this decision (it runs at
+        the telemetry rate); what is published is converted exactly."""
+        t = self.driver.telemetry
+        if self._last_published is None or not math.isfinite(t.lat + t.vel[0] + t.vel[1]):
             return False
-        at, pos, vel = self._last_published
-        predicted = pos + vel * (now - at)
-        return bool(
-            np.hypot(*(own.pos[:2] - predicted[:2])) > SURPRISE_M
-            or np.hypot(*(own.vel[:2] - vel[:2])) > SURPRISE_MPS
+        at, lat, lon, vn, ve = self._last_published
+        dt = now - at
+        dn = (t.lat - lat) * _M_PER_DEG - vn * dt
+        de = (t.lon - lon) * _M_PER_DEG * math.cos(math.radians(lat)) - ve * dt
+        return (
+            math.hypot(dn, de) > SURPRISE_M
+            or math.hypot(t.vel[0] - vn, t.vel[1] - ve) > SURPRISE_MPS
         )
 
     def _contain(self, errors: int) -> None:
@@ -201,6 +211,7 @@ class Companion:
                     {
                         "t": round(now, 4),
                         "dur_ms": round((self.clock() - now) * 1000.0, 3),
+                        "published_early": self.counters["early_publish"],
                         "state": self.state.value,
                         "phase": self.phase,
                         "s": round(self.s, 3),
@@ -415,7 +426,8 @@ class Companion:
             )
             try:
                 self.bus.publish_state(codec.encode(msg))
-                self._last_published = (now, own.pos.copy(), own.vel.copy())
+                tel = self.driver.telemetry
+                self._last_published = (now, tel.lat, tel.lon, tel.vel[0], tel.vel[1])
             except Exception:  # a value the wire format cannot carry: skip, never crash
                 self.counters["publish_error"] += 1
         if now >= self._next_status:

@@ -93,7 +93,7 @@ def main() -> None:
             stderr=subprocess.DEVNULL,
         )
     ]
-    tick_log = tmp / "tick.jsonl"
+    tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     try:
         comp = subprocess.Popen(
             [py, *PROFILE, "-m", "tools.cli", "companion", "--config", str(tmp / "companion.yaml"),

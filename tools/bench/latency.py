@@ -70,7 +70,6 @@ def run(events: int, out: Path) -> dict[str, Any]:
     for log in logs:
         log.unlink(missing_ok=True)
     with FleetThread(sim) as ft:
-        ft.start()
         try:
             for i in range(2):
                 cfg = out / f"latency_companion{i}.yaml"
@@ -115,13 +114,15 @@ def run(events: int, out: Path) -> dict[str, Any]:
         },
         "control_period_ms": 50.0,
         "goal_p99_ms": 55.0,
+        "event_stamps": stamps,
+        "samples_ms": lat.round(2).tolist(),
     }  # fmt: skip
     return result
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--events", type=int, default=200)
+    p.add_argument("--events", type=int, default=200, help="pose changes")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
     args = p.parse_args()
     r = run(args.events, args.out)
