@@ -77,6 +77,7 @@ class Companion:
         self._safety_hold = False
         self._formed = False
         self._next_status = 0.0
+        self._key_ids: dict[str, int | None] = {}
         self._last_published: tuple[float, float, float, float, float] | None = None
         self.overruns = 0
         self.ticks = 0
@@ -235,8 +236,12 @@ class Companion:
         self.alive = alive
         for vid in left:
             self.table.remove(vid)
+        if len(self._key_ids) > 4096:  # keys are few and repeat; anything else is an attack
+            self._key_ids.clear()
         for key, payload in states.items():
-            key_vehicle = codec.vehicle_from_key(key)
+            key_vehicle = self._key_ids.get(key, -1)
+            if key_vehicle == -1:
+                key_vehicle = self._key_ids[key] = codec.vehicle_from_key(key)
             if key_vehicle is None:
                 self.counters["reject_key"] += 1
                 continue
@@ -360,7 +365,10 @@ class Companion:
         centre = self.path.point(np.array([self.s]))
         centre_vel = self.path.tangent(np.array([self.s])) * self.centre_speed
         out = distributed_step(
-            Egos(own.pos[None, :2], own.vel[None, :2], np.array([self.vehicle])),
+            Egos(
+                own.pos[None, :2], self.safety.base_velocity(own.vel, now, self.dt)[None, :],
+                np.array([self.vehicle]),
+            ),
             nbrs, RingTarget(centre, centre_vel, np.array([n_live])), self.law_state, self.cfg.law,
             self.dt,
         )  # fmt: skip

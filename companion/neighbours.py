@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,8 +18,7 @@ from companion.bus.codec import StateMsg
 from companion.law.types import Neighbours
 
 
-@dataclass(frozen=True)
-class Entry:
+class Entry(NamedTuple):
     msg: StateMsg
     received: float  # receiver's monotonic time
 
@@ -76,16 +75,10 @@ class NeighbourTable:
         entries = [e for e in self.fresh() if only is None or e.msg.vehicle in only]
         now = self.clock()
         k = len(entries)
-        pos = np.zeros((1, k, 2))
-        vel = np.zeros((1, k, 2))
-        age = np.zeros((1, k))
-        ids = np.zeros((1, k), dtype=np.int64)
-        for j, e in enumerate(entries):
-            a = max(0.0, now - e.received)
-            v = np.array(e.msg.vel[:2])
-            p = np.array(e.msg.pos[:2])
-            pos[0, j] = p + v * a if extrapolate else p
-            vel[0, j] = v
-            age[0, j] = a
-            ids[0, j] = e.msg.vehicle
+        pos = np.array([e.msg.pos[:2] for e in entries], dtype=np.float64).reshape(1, k, 2)
+        vel = np.array([e.msg.vel[:2] for e in entries], dtype=np.float64).reshape(1, k, 2)
+        age = np.maximum(0.0, now - np.array([e.received for e in entries])).reshape(1, k)
+        ids = np.array([e.msg.vehicle for e in entries], dtype=np.int64).reshape(1, k)
+        if extrapolate:
+            pos = pos + vel * age[..., None]
         return Neighbours(pos, vel, ids, np.ones((1, k), dtype=bool), age), entries

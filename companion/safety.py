@@ -87,6 +87,14 @@ class SafetyFilter:
     def __init__(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
         self._untrusted_since: float | None = None
+        self._last: tuple[float, float, float] | None = None  # time, north, east of the output
+
+    def base_velocity(self, measured: np.ndarray, now: float, dt: float) -> np.ndarray:
+        """Where acceleration limits start: the horizontal velocity last sent, if it was
+        sent in the last two ticks, else the measured one (see :class:`Egos`)."""
+        if self._last is not None and now - self._last[0] <= 2.5 * dt:
+            return np.array(self._last[1:])
+        return np.asarray(measured[:2], dtype=float)
 
     def filter(
         self,
@@ -99,7 +107,23 @@ class SafetyFilter:
         dt: float,
     ) -> SafetyResult:
         """The velocity to send (and the action) for this tick."""
+        result = self._decide(command, own, neighbour_offsets, neighbour_ages, expect_neighbours,
+                              now, dt)  # fmt: skip
+        self._last = (now, float(result.velocity[0]), float(result.velocity[1]))
+        return result
+
+    def _decide(
+        self,
+        command: np.ndarray,
+        own: OwnState,
+        neighbour_offsets: np.ndarray,
+        neighbour_ages: np.ndarray,
+        expect_neighbours: bool,
+        now: float,
+        dt: float,
+    ) -> SafetyResult:
         cfg = self.cfg
+        base = self.base_velocity(own.vel, now, dt)
         reasons: list[str] = []
         v = np.asarray(command, dtype=float).copy()
         if not np.isfinite(v).all():
@@ -134,7 +158,7 @@ class SafetyFilter:
                 v[0], v[1] = gx, gy
                 reasons.append("separation")
         vx, vy = limit_acceleration(
-            float(v[0]), float(v[1]), float(own.vel[0]), float(own.vel[1]), cfg.max_accel, dt
+            float(v[0]), float(v[1]), float(base[0]), float(base[1]), cfg.max_accel, dt
         )
         vx, vy = clamp_speed(vx, vy, cfg.max_speed_xy)
         vz = min(max(float(v[2]), -cfg.max_climb), cfg.max_descent)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 VERSION = 2
 KIND_STATE = 1
@@ -44,9 +44,8 @@ OFFBOARD = 4
 OVERRIDE = 8
 
 
-@dataclass(frozen=True)
-class StateMsg:
-    """One vehicle's published state."""
+class StateMsg(NamedTuple):
+    """One vehicle's published state (a tuple: made at the states' full rate)."""
 
     vehicle: int
     boot: int

@@ -20,7 +20,13 @@ Int8Array = NDArray[np.int8]
 
 @dataclass(frozen=True)
 class Egos:
-    """The vehicles the law computes for: positions and velocities (B, 2), ids (B,)."""
+    """The vehicles the law computes for: positions and velocities (B, 2), ids (B,).
+
+    ``vel`` is where the acceleration limit starts from: the velocity last commanded (a
+    slew limit on the setpoint), or the measured velocity when nothing was commanded just
+    now. Starting from the measured velocity of an autopilot that tracks with a lag τ
+    would cap the real acceleration at a_max·dt/τ (0.5 m/s² for 3 m/s², 20 Hz, 0.3 s).
+    """
 
     pos: FloatArray
     vel: FloatArray

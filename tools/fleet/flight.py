@@ -129,12 +129,12 @@ class Flight:
         period = 1.0 / cfg.record_rate
         phase, phase_deadline = "ready", time.monotonic() + cfg.ready_timeout
         start_sent: str | None = None
-        started_at = arrived_at = math.nan
+        started_at = arrived_at = said_at = math.nan
         next_show = 0.0
         while not stop.wait(period):
             recorder.sample()
             now = time.monotonic()
-            died = {k: v for k, v in self.procs.exited().items()}
+            died = self.procs.exited()
             if died:
                 return FlightResult(False, f"process ended early: {died}")
             statuses = {v: st for v, st in watcher.status.items() if v in watcher.alive}
@@ -145,7 +145,7 @@ class Flight:
             if phase == "ready":
                 ready = all(s not in _NOT_READY for s in states)
                 if ready and cfg.start == "operator":
-                    start_sent = watcher.send("start")
+                    start_sent, said_at = watcher.send("start"), now
                     phase, phase_deadline = "starting", now + 5.0
                 elif ready:
                     phase, started_at = "flying", now
@@ -163,6 +163,10 @@ class Flight:
                     phase, arrived_at = "linger", now
                 elif now > phase_deadline:
                     return FlightResult(False, f"time limit {cfg.time_limit:g} s: {states}")
+                elif start_sent and "ready" in states and now - said_at > 3.0:
+                    # Acknowledged means received: a vehicle whose link dropped just then
+                    # is ready again without having started. Say it again, as an operator would.
+                    start_sent, said_at = watcher.send("start"), now
             elif phase == "linger" and now - arrived_at >= cfg.linger:
                 return FlightResult(
                     True, f"all {n} vehicles arrived in {arrived_at - started_at:.1f} s"

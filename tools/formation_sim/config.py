@@ -70,6 +70,9 @@ class FormationSimConfig(_Section):
     n: int = Field(25, ge=2, le=2000, description="number of vehicles")
     dt: float = Field(1.0, gt=0, le=5, description="simulation step, seconds")
     vehicle_a_max: float | None = Field(None, gt=0, description="vehicle accel limit, m/s²")
+    vehicle_tau: float = Field(
+        0.0, ge=0, description="s, velocity tracking lag of the autopilot (0: none; sim_bridge 0.3)"
+    )
     comms: Comms = Field(default_factory=Comms)
     start: StartBox = Field(default_factory=StartBox)
     removals: list[Removal] = Field(default_factory=list)

@@ -214,7 +214,7 @@ def _run_distributed(
             valid = fresh[idx]
             centre_vel = path.tangent(s[idx]) * centre_speed[idx, None]
             out = distributed_step(
-                Egos(pos[idx], vel[idx], ids[idx]),
+                Egos(pos[idx], cmd[idx], ids[idx]),  # the slew limit starts from the last command
                 Neighbours(
                     h_pos, heard.vel[idx], nbr_ids[idx], valid, np.where(valid, age[idx], 0.0)
                 ),
@@ -256,8 +256,9 @@ def _run_distributed(
             if done_at is None and (phase[alive] == Phase.ARRIVED).all():
                 done_at = k + dwell_steps
 
+        want = cmd if cfg.vehicle_tau <= 0 else vel + (cmd - vel) * min(1.0, dt / cfg.vehicle_tau)
         vel = np.where(
-            alive[:, None], limit_acceleration_rows(cmd, vel, _limit(cfg.vehicle_a_max), dt), 0.0
+            alive[:, None], limit_acceleration_rows(want, vel, _limit(cfg.vehicle_a_max), dt), 0.0
         )
         pos = pos + vel * dt
     return rec.trajectory(cfg, name, seed, path, guard_steps)
