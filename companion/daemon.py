@@ -236,7 +236,7 @@ class Companion:
         self.alive = alive
         for vid in left:
             self.table.remove(vid)
-        if len(self._key_ids) > 4096:  # keys are few and repeat; anything else is an attack
+        if len(self._key_ids) > 4096:  # bounded: made-up keys cannot grow it without limit
             self._key_ids.clear()
         for key, payload in states.items():
             key_vehicle = self._key_ids.get(key, -1)

@@ -107,21 +107,6 @@ class SafetyFilter:
         dt: float,
     ) -> SafetyResult:
         """The velocity to send (and the action) for this tick."""
-        result = self._decide(command, own, neighbour_offsets, neighbour_ages, expect_neighbours,
-                              now, dt)  # fmt: skip
-        self._last = (now, float(result.velocity[0]), float(result.velocity[1]))
-        return result
-
-    def _decide(
-        self,
-        command: np.ndarray,
-        own: OwnState,
-        neighbour_offsets: np.ndarray,
-        neighbour_ages: np.ndarray,
-        expect_neighbours: bool,
-        now: float,
-        dt: float,
-    ) -> SafetyResult:
         cfg = self.cfg
         base = self.base_velocity(own.vel, now, dt)
         reasons: list[str] = []
@@ -138,8 +123,10 @@ class SafetyFilter:
             since = self._untrusted_since if self._untrusted_since is not None else now
             self._untrusted_since = since
             if now - since >= cfg.hold_after:
-                return SafetyResult(np.zeros(3), Action.HOLD, [*untrusted, "holding"])
-            return SafetyResult(np.zeros(3), Action.STOP, untrusted)
+                return self._out(
+                    now, SafetyResult(np.zeros(3), Action.HOLD, [*untrusted, "holding"])
+                )
+            return self._out(now, SafetyResult(np.zeros(3), Action.STOP, untrusted))
         self._untrusted_since = None
 
         v = self._geofence(v, own, reasons)
@@ -164,7 +151,11 @@ class SafetyFilter:
         vz = min(max(float(v[2]), -cfg.max_climb), cfg.max_descent)
         if (vx, vy, vz) != (v[0], v[1], v[2]) and "caps" not in reasons:
             reasons.append("caps")
-        return SafetyResult(np.array([vx, vy, vz]), Action.FLY, reasons)
+        return self._out(now, SafetyResult(np.array([vx, vy, vz]), Action.FLY, reasons))
+
+    def _out(self, now: float, result: SafetyResult) -> SafetyResult:
+        self._last = (now, float(result.velocity[0]), float(result.velocity[1]))
+        return result
 
     def _geofence(self, v: np.ndarray, own: OwnState, reasons: list[str]) -> np.ndarray:
         fence = self.cfg.geofence

@@ -106,21 +106,26 @@ def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> No
         try:
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
             _check_offboard_entry(ft.fleet.tap)
-            aps = [v.autopilot for v in ft.fleet.vehicles]
-            pos = np.array([ap.state.pos.copy() for ap in aps])
-            swarm = pos[:, :2] + np.array([_ned_of_home(ft, i) for i in range(N)])
-            snap = snapshot(swarm, swarm.mean(axis=0), 15.0)
-            assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
-            assert snap.min_separation_m > 3.0
-            assert np.allclose(-pos[:, 2], 8.0, atol=1.0)  # at the formation altitude
-            for p in procs:
-                p.send_signal(signal.SIGTERM)
-            for p in procs:
-                assert p.wait(timeout=15) == 0
-            # Left holding, never flying on: every vehicle switched to Hold on shutdown.
-            assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
+            _check_ring_then_stop_holding(ft, procs)
         finally:
             stop_all(procs)
+
+
+def _check_ring_then_stop_holding(ft, procs: list[subprocess.Popen[bytes]]) -> None:
+    """The five form a ring at the formation altitude; on SIGTERM each exits 0 and leaves
+    its vehicle in Hold, never flying on its last setpoint."""
+    aps = [v.autopilot for v in ft.fleet.vehicles]
+    pos = np.array([ap.state.pos.copy() for ap in aps])
+    swarm = pos[:, :2] + np.array([_ned_of_home(ft, i) for i in range(N)])
+    snap = snapshot(swarm, swarm.mean(axis=0), 15.0)
+    assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
+    assert snap.min_separation_m > 3.0
+    assert np.allclose(-pos[:, 2], 8.0, atol=1.0)  # at the formation altitude
+    for p in procs:
+        p.send_signal(signal.SIGTERM)
+    for p in procs:
+        assert p.wait(timeout=15) == 0
+    assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
 
 
 def test_three_companions_fly_arducopter(tmp_path: Path) -> None:
@@ -212,14 +217,8 @@ def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path) -> None:
     with running(fleet) as ft, contextlib.ExitStack() as files:
         procs, logs = launch(N, base, zbase, cfg_file, tmp_path, files)
         try:
-            assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0), _states(
-                logs
-            )
-            aps = [v.autopilot for v in ft.fleet.vehicles]
-            pos = np.array([ap.state.pos.copy() for ap in aps])
-            swarm = pos[:, :2] + np.array([_ned_of_home(ft, i) for i in range(N)])
-            snap = snapshot(swarm, swarm.mean(axis=0), 15.0)
-            assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
+            states_ok = wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0)
+            assert states_ok, _states(logs)
             # MAVSDK's own setpoint stream: velocity with yaw (type_mask 2503), LOCAL_NED.
             got = ft.fleet.tap.records(vehicle=0, direction="in")
             masks = {
@@ -228,10 +227,6 @@ def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path) -> None:
                 if r.msg_type == "SET_POSITION_TARGET_LOCAL_NED"
             }
             assert masks == {(0x09C7, 1)}
-            for p in procs:
-                p.send_signal(signal.SIGTERM)
-            for p in procs:
-                assert p.wait(timeout=15) == 0
-            assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
+            _check_ring_then_stop_holding(ft, procs)
         finally:
             stop_all(procs)
