@@ -239,7 +239,9 @@ def _run_distributed(
                     nbr_phase=heard.phase[idx],
                     nbr_s=heard.s[idx],
                     nbr_speed=heard.speed[idx],
-                    nbr_age=np.where(valid, age[idx], 0.0),
+                    # The s each sender published is for its update instant; the one we are
+                    # about to compute is for one control period later.
+                    nbr_age=np.where(valid, age[idx], 0.0) + control_dt,
                     nbr_formed=heard.formed[idx],
                     nbr_valid=valid,
                     pred=out.pred_id,
