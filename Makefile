@@ -39,6 +39,8 @@ bench: $(STAMP)
 	$(BIN)/python -m tools.bench.law_speed
 	$(BIN)/python -m tools.bench.sim_capacity
 	$(BIN)/python -m tools.bench.companion_cpu
+	$(BIN)/python -m tools.bench.latency --out $(OUT)/bench
+	$(BIN)/python -m tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m tools.bench.formation_quality --out $(OUT)/bench
 
 clean:

@@ -5,7 +5,7 @@ processes, recorder) of the demo mission scaled to N (ring radius so that neighb
 about 8 m apart, a 30 m path), then its report. A size passes when every vehicle arrived,
 the report finds the circle formed, and loop overruns stay under 1 % of ticks.
 
-    python -m tools.bench.fleet_scale [--sizes 10 25 50] [--out out/bench/fleet_scale]
+    python -m tools.bench.fleet_scale [--sizes 10 20 25 30 50] [--out out/bench/fleet_scale]
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def measure(n: int, base: FleetRunConfig, out: Path) -> dict[str, Any]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sizes", type=int, nargs="+", default=[10, 25, 50])
+    p.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 25, 30, 50])
     p.add_argument("--config", default="config/fleet_demo.yaml", help="the mission to scale")
     p.add_argument("--out", type=Path, default=Path("out/bench/fleet_scale"))
     args = p.parse_args()
