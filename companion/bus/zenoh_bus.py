@@ -40,6 +40,15 @@ def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     return c
 
 
+def presence_change(sample: Any) -> tuple[int, bool] | None:
+    """(vehicle id, present) of a liveliness sample on ``…/alive/<id>``; None for any other
+    key."""
+    tail = str(sample.key_expr).rsplit("/", 1)[-1]
+    if not tail.isdigit():
+        return None
+    return int(tail), sample.kind != zenoh.SampleKind.DELETE
+
+
 class SwarmBus:
     """One vehicle's Zenoh session and its declarations."""
 
@@ -79,16 +88,16 @@ class SwarmBus:
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
 
     def _on_alive(self, sample: Any) -> None:
-        tail = str(sample.key_expr).rsplit("/", 1)[-1]
-        if not tail.isdigit():
+        change = presence_change(sample)
+        if change is None:
             return
-        vid = int(tail)
+        vid, present = change
         with self._lock:
-            if sample.kind == zenoh.SampleKind.DELETE:
+            if present:
+                self._alive.add(vid)
+            else:
                 self._alive.discard(vid)
                 self._left.add(vid)
-            else:
-                self._alive.add(vid)
 
     def publish_state(self, payload: bytes) -> None:
         self._pub.put(payload)

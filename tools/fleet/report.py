@@ -20,7 +20,7 @@ from tools.analysis.jsonio import jsonable
 from tools.fleet.recording import Recording, load
 from tools.formation_sim import plots
 from tools.formation_sim.engine import Trajectory
-from tools.formation_sim.evaluate import evaluate, shape_series
+from tools.formation_sim.evaluate import evaluate, step_series
 
 STALE_S = 1.0  # a vehicle not heard for this long counts as gone at that instant
 
@@ -65,7 +65,8 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
     tr, t0 = trajectory(rec)
     start = tr.alive[0]
     tstar = bottleneck_time(tr.pos[0][start], tr.path.waypoints[0], tr.radius, tr.v_max)
-    metrics = evaluate(tr, rec.thresholds, tstar)
+    series = step_series(tr)
+    metrics = evaluate(tr, rec.thresholds, tstar, series)
     final = rec.meta.get("final_status", {})
     metrics.update(
         vehicles=int(tr.pos.shape[1]),
@@ -77,12 +78,11 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
     )
     out.mkdir(parents=True, exist_ok=True)
-    cv, rr = shape_series(tr)
     figures = [
         plots.formation_figure(tr, metrics["time_to_form_s"], out),
         plots.trajectories_figure(tr, out),
         plots.waypoint_figure({tr.mission: metrics["waypoint_times_s"]}, tr.mode, out),
-        plots.shape_figure(tr, cv, rr, out),
+        plots.shape_figure(tr, series.gap_cv, series.radius_rel, out),
     ]
     if animate:
         figures.append(plots.animation(tr, out))

@@ -18,7 +18,7 @@ import zenoh
 
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
-from companion.bus.zenoh_bus import zenoh_config
+from companion.bus.zenoh_bus import presence_change, zenoh_config
 from companion.config import ZenohConfig
 
 
@@ -64,14 +64,15 @@ class SwarmWatcher:
             self._status[vid] = status
 
     def _on_alive(self, sample: Any) -> None:
-        tail = str(sample.key_expr).rsplit("/", 1)[-1]
-        if not tail.isdigit():
+        change = presence_change(sample)
+        if change is None:
             return
+        vid, present = change
         with self._lock:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                self._alive.discard(int(tail))
+            if present:
+                self._alive.add(vid)
             else:
-                self._alive.add(int(tail))
+                self._alive.discard(vid)
 
     def poll(self) -> list[Heard]:
         """Every valid state received since the last call, in arrival order."""

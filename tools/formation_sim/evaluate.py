@@ -7,6 +7,7 @@ Every key carries its unit: ``_s`` seconds, ``_m`` metres, ``_rel`` a fraction o
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,27 +25,39 @@ from tools.formation_sim.config import Thresholds
 from tools.formation_sim.engine import Trajectory
 
 
-def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float) -> dict[str, Any]:
-    """All metrics of one run (see the module docstring for units)."""
+@dataclass(frozen=True)
+class StepSeries:
+    """Shape of the ring at every step (NaN where fewer than two vehicles are alive)."""
+
+    gap_cv: np.ndarray
+    radius_rel: np.ndarray  # radius RMS ÷ R
+    min_sep: np.ndarray  # m
+    path_err: np.ndarray  # m, centroid to path
+    chord: np.ndarray  # m, ideal chord for the live count
+
+
+def step_series(tr: Trajectory) -> StepSeries:
+    """The per-step shape metrics, computed once for both the evaluation and the plots."""
     T = len(tr.time)
-    R = tr.radius
-    gap_cv = np.full(T, np.nan)
-    radius_rel = np.full(T, np.nan)
-    min_sep = np.full(T, np.nan)
-    path_err = np.full(T, np.nan)
-    chord = np.full(T, np.nan)
+    s = StepSeries(*(np.full(T, np.nan) for _ in range(5)))
     for k in range(T):
         alive = tr.alive[k]
         if alive.sum() < 2:
             continue
-        snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], R)
-        gap_cv[k], radius_rel[k], min_sep[k] = (
-            snap.gap_cv,
-            snap.radius_rms_rel,
-            snap.min_separation_m,
-        )
-        path_err[k] = float(tr.path.distance_to(tr.pos[k][alive].mean(axis=0)))
-        chord[k] = ideal_chord(R, int(alive.sum()))
+        snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], tr.radius)
+        s.gap_cv[k], s.radius_rel[k] = snap.gap_cv, snap.radius_rms_rel
+        s.min_sep[k] = snap.min_separation_m
+        s.path_err[k] = float(tr.path.distance_to(tr.pos[k][alive].mean(axis=0)))
+        s.chord[k] = ideal_chord(tr.radius, int(alive.sum()))
+    return s
+
+
+def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries) -> dict[str, Any]:
+    """All metrics of one run (see the module docstring for units)."""
+    T = len(tr.time)
+    R = tr.radius
+    gap_cv, radius_rel, min_sep = series.gap_cv, series.radius_rel, series.min_sep
+    path_err, chord = series.path_err, series.chord
 
     dwell = max(1, round(th.dwell / tr.dt))
     ok = (gap_cv <= th.formed_gap_cv) & (radius_rel <= th.formed_radius_rms)
@@ -124,18 +137,6 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float) -> dict[str, Any]:
         and out["min_separation_formed_ratio"] >= th.formed_min_separation
     )
     return out
-
-
-def shape_series(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Gap CV and radius RMS ÷ R at every step (NaN with fewer than two vehicles)."""
-    cv = np.full(len(tr.time), np.nan)
-    rr = np.full(len(tr.time), np.nan)
-    for k in range(len(tr.time)):
-        alive = tr.alive[k]
-        if alive.sum() >= 2:
-            snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], tr.radius)
-            cv[k], rr[k] = snap.gap_cv, snap.radius_rms_rel
-    return cv, rr
 
 
 def waypoint_times(tr: Trajectory) -> list[float]:

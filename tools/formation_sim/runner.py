@@ -13,7 +13,7 @@ from tools.analysis.jsonio import jsonable
 from tools.formation_sim import plots
 from tools.formation_sim.config import FormationSimConfig
 from tools.formation_sim.engine import run
-from tools.formation_sim.evaluate import aggregate, evaluate, shape_series
+from tools.formation_sim.evaluate import aggregate, evaluate, step_series
 
 
 def run_experiment(
@@ -36,15 +36,15 @@ def run_experiment(
         for seed in range(cfg.seed, cfg.seed + cfg.seeds):
             tr = run(cfg, name, mission, seed)
             tstar = bottleneck_time(tr.pos[0], tr.path.waypoints[0], tr.radius, tr.v_max)
-            metrics = evaluate(tr, cfg.thresholds, tstar)
+            series = step_series(tr)
+            metrics = evaluate(tr, cfg.thresholds, tstar, series)
             metrics["seed"] = seed
             runs.append(metrics)
             if plot and out is not None and seed == cfg.seed:
-                cv, rr = shape_series(tr)
                 if name == next(iter(cfg.missions)):
                     plots.formation_figure(tr, metrics["time_to_form_s"], out)
                 plots.trajectories_figure(tr, out)
-                plots.shape_figure(tr, cv, rr, out)
+                plots.shape_figure(tr, series.gap_cv, series.radius_rel, out)
                 waypoint_times[name] = metrics["waypoint_times_s"]
             if log:
                 _progress(name, seed, metrics)
