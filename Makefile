@@ -36,12 +36,12 @@ test: lint
 	$(BIN)/pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python -m tools.bench.law_speed
-	$(BIN)/python -m tools.bench.sim_capacity
-	$(BIN)/python -m tools.bench.companion_cpu
-	$(BIN)/python -m tools.bench.latency --out $(OUT)/bench
-	$(BIN)/python -m tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
-	$(BIN)/python -m tools.bench.formation_quality --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.law_speed
+	$(BIN)/python -m swarm_tools.bench.sim_capacity
+	$(BIN)/python -m swarm_tools.bench.companion_cpu
+	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
+	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from swarm_tools.analysis.metrics import snapshot
 from tests.integration.sim_helpers import fleet_config, running, wait_for
-from tools.analysis.metrics import snapshot
 
 pytestmark = pytest.mark.integration
 
@@ -55,7 +55,7 @@ def launch(
         args = [
             sys.executable,
             "-m",
-            "tools.cli",
+            "swarm_tools.cli",
             "companion",
             "--config",
             str(cfg_file),

@@ -19,6 +19,7 @@ from companion.bus import codec
 from companion.bus.codec import StateMsg
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
+from swarm_tools.analysis.metrics import snapshot
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tests.integration.test_companion_fleet import (
     COMPANION,
@@ -27,7 +28,6 @@ from tests.integration.test_companion_fleet import (
     launch,
     stop_all,
 )
-from tools.analysis.metrics import snapshot
 
 pytestmark = pytest.mark.integration
 

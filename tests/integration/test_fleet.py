@@ -91,7 +91,7 @@ def _free(kind: int, port: int) -> bool:
 
 def _launch(cfg: Path, out: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", "fleet", "--config", str(cfg), "--out", str(out)],
+        [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg), "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
 
@@ -145,7 +145,7 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
         assert wait_for(lambda: states.exists() and ",climb" in states.read_text(), 90.0)
         assert len(set(_ours(tmp_path)) - {proc.pid}) == 5  # simulator and four companions
         view = subprocess.run(
-            [sys.executable, "-m", "tools.cli", "monitor", "--config", str(cfg), "--once",
+            [sys.executable, "-m", "swarm_tools.cli", "monitor", "--config", str(cfg), "--once",
              "--wait", "2"],
             capture_output=True, text=True, timeout=60,
         )  # fmt: skip

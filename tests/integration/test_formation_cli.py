@@ -28,7 +28,7 @@ thresholds: {dwell: 3}
 
 def _swarm(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "tools.cli", *args],
+        [sys.executable, "-m", "swarm_tools.cli", *args],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.integration
 
 def _cmd(*args: str, zport: int) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "tools.cli", "cmd", *args, "--swarm", "optest",
+        [sys.executable, "-m", "swarm_tools.cli", "cmd", *args, "--swarm", "optest",
          "--connect", f"tcp/127.0.0.1:{zport}", "--timeout", "5"],
         capture_output=True, text=True, timeout=30, check=False,
     )  # fmt: skip

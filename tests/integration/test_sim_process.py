@@ -37,7 +37,7 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(tmp_path: Path, sig: int)
         f"gcs_remote: {base + 2000}, tcp: {base + 4000}}}\n"
     )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", "sim", "--config", str(cfg)],
+        [sys.executable, "-m", "swarm_tools.cli", "sim", "--config", str(cfg)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

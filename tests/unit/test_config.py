@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from swarm_common.config import ConfigError, load_model
-from tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.config import FormationSimConfig
 
 
 def _load(tmp_path: Path, text: str) -> FormationSimConfig:
@@ -72,7 +72,7 @@ def test_fleet_size_is_bounded_by_mavlink_system_ids(tmp_path: Path) -> None:
 def test_every_shipped_config_loads(path: Path) -> None:
     from companion.config import CompanionConfig
     from sim_bridge.config import FleetConfig
-    from tools.fleet.config import FleetRunConfig
+    from swarm_tools.fleet.config import FleetRunConfig
 
     model = {
         "formation": FormationSimConfig,

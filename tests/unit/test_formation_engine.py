@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from tools.analysis.metrics import snapshot
-from tools.formation_sim.comms import Network, Published
-from tools.formation_sim.config import FormationSimConfig
-from tools.formation_sim.engine import run
+from swarm_tools.analysis.metrics import snapshot
+from swarm_tools.formation_sim.comms import Network, Published
+from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.engine import run
 
 
 def _state(n: int, value: float) -> Published:

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from tests.unit.swarm_views import ring
-from tools.analysis.assignment import bottleneck_distance, bottleneck_time, ring_slots
-from tools.analysis.metrics import (
+from swarm_tools.analysis.assignment import bottleneck_distance, bottleneck_time, ring_slots
+from swarm_tools.analysis.metrics import (
     algebraic_connectivity,
     first_held,
     ideal_chord,
@@ -17,6 +16,7 @@ from tools.analysis.metrics import (
     percentile_summary,
     snapshot,
 )
+from tests.unit.swarm_views import ring
 
 
 def test_ideal_ring_scores_perfectly() -> None:

@@ -14,9 +14,9 @@ import time
 
 from companion.mission.path import Path
 from swarm_common.config import load_model
-from tools.fleet.config import FleetRunConfig
-from tools.fleet.progress import summarise
-from tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.progress import summarise
+from swarm_tools.fleet.watcher import SwarmWatcher
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

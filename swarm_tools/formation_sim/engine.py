@@ -2,7 +2,7 @@
 
 The vehicles are point masses tracking their commanded velocity (optionally with an
 acceleration limit). In ``distributed`` mode every vehicle runs :func:`distributed_step`
-on the messages it has received (see :mod:`tools.formation_sim.comms`); in ``paper`` mode
+on the messages it has received (see :mod:`swarm_tools.formation_sim.comms`); in ``paper`` mode
 the swarm runs the appendix algorithm, which needs the global state by construction.
 """
 
@@ -20,8 +20,8 @@ from companion.law.speed import limit_acceleration_rows
 from companion.mission.path import Path
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
 from companion.mission.spec import MissionSpec
-from tools.formation_sim.comms import Network, Published
-from tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.comms import Network, Published
+from swarm_tools.formation_sim.config import FormationSimConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from companion.mission.progress import Phase
-from tools.analysis.metrics import (
+from swarm_tools.analysis.metrics import (
     algebraic_connectivity,
     first_held,
     ideal_chord,
@@ -21,8 +21,8 @@ from tools.analysis.metrics import (
     percentile_summary,
     snapshot,
 )
-from tools.formation_sim.config import Thresholds
-from tools.formation_sim.engine import Trajectory
+from swarm_tools.formation_sim.config import Thresholds
+from swarm_tools.formation_sim.engine import Trajectory
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import argparse
 import time
 from typing import Literal
 
-from tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.watcher import SwarmWatcher
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

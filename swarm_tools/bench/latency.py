@@ -7,7 +7,7 @@ The latency of one event is from that instant to the end of B's first tick whose
 changed because of it (from B's tick log: tick start + tick duration, the setpoint having
 left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
 
-    python -m tools.bench.latency [--events 200] [--out out/bench]
+    python -m swarm_tools.bench.latency [--events 200] [--out out/bench]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import FleetThread
-from tools.fleet.processes import Processes
+from swarm_tools.fleet.processes import Processes
 
 BASE, ZBASE = 44100, 47960
 COMPANION = """

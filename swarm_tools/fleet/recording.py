@@ -28,8 +28,8 @@ from typing import IO, Any
 import numpy as np
 
 from companion.mission.spec import MissionSpec
-from tools.fleet.watcher import SwarmWatcher
-from tools.formation_sim.config import Thresholds
+from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.formation_sim.config import Thresholds
 
 STATE_COLUMNS = [
     "t",

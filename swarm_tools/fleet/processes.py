@@ -1,6 +1,6 @@
 """The launcher's child processes: started as fresh interpreters, stopped in order.
 
-Every child runs ``python -m tools.cli <subcommand>`` in its own session (a Ctrl-C at the
+Every child runs ``python -m swarm_tools.cli <subcommand>`` in its own session (a Ctrl-C at the
 terminal reaches only the launcher, which then stops the children in order) and is told
 by the kernel to terminate if the launcher dies, so nothing outlives a crashed launcher.
 Children are exec'd, never forked from a process that holds a Zenoh session.
@@ -35,7 +35,7 @@ class Processes:
     def start(self, name: str, args: list[str]) -> subprocess.Popen[bytes]:
         with open(self.logs / f"{name}.log", "wb") as log:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "tools.cli", *args], stdin=subprocess.DEVNULL,
+                [sys.executable, "-P", "-m", "swarm_tools.cli", *args], stdin=subprocess.DEVNULL,
                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                 preexec_fn=_die_with_parent if sys.platform == "linux" else None,
             )  # fmt: skip

@@ -8,12 +8,12 @@ import time
 from pathlib import Path as FsPath
 from typing import Any
 
-from tools.analysis.assignment import bottleneck_time
-from tools.analysis.jsonio import jsonable
-from tools.formation_sim import plots
-from tools.formation_sim.config import FormationSimConfig
-from tools.formation_sim.engine import run
-from tools.formation_sim.evaluate import aggregate, evaluate, step_series
+from swarm_tools.analysis.assignment import bottleneck_time
+from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.formation_sim import plots
+from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.engine import run
+from swarm_tools.formation_sim.evaluate import aggregate, evaluate, step_series
 
 
 def run_experiment(

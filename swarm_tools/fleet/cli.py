@@ -16,8 +16,8 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from swarm_common.config import load_model, model_from_mapping
-from tools.fleet.config import FleetRunConfig
-from tools.fleet.progress import SwarmSummary
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.progress import SwarmSummary
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -64,8 +64,8 @@ def _config(args: argparse.Namespace) -> FleetRunConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tools.fleet import report
-    from tools.fleet.flight import Flight
+    from swarm_tools.fleet import report
+    from swarm_tools.fleet.flight import Flight
 
     cfg = _config(args)
     out = FsPath(args.out)

@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.config import CompanionConfig
 from sim_bridge.config import FleetConfig
-from tools.formation_sim.config import Thresholds
+from swarm_tools.formation_sim.config import Thresholds
 
 
 class _Section(BaseModel):

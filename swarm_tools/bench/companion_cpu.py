@@ -1,6 +1,6 @@
 """CPU of one companion at 20 Hz with 25 neighbours (issue 4 §8).
 
-    python -m tools.bench.companion_cpu [--seconds 20]
+    python -m swarm_tools.bench.companion_cpu [--seconds 20]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -88,7 +88,7 @@ def main() -> None:
     py = sys.executable
     procs = [
         subprocess.Popen(
-            [py, "-m", "tools.cli", "sim", "--config", str(tmp / "fleet.yaml")],
+            [py, "-m", "swarm_tools.cli", "sim", "--config", str(tmp / "fleet.yaml")],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -96,16 +96,17 @@ def main() -> None:
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     try:
         comp = subprocess.Popen(
-            [py, *PROFILE, "-m", "tools.cli", "companion", "--config", str(tmp / "companion.yaml"),
-             "--vehicle-id", "0", "--mavlink", "udpin:127.0.0.1:36540", "--zenoh-listen",
-             "tcp/127.0.0.1:47700", "--tick-log", str(tick_log)],
+            [py, *PROFILE, "-m", "swarm_tools.cli", "companion", "--config",
+             str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
+             "udpin:127.0.0.1:36540", "--zenoh-listen", "tcp/127.0.0.1:47700", "--tick-log",
+             str(tick_log)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
         procs.append(comp)
         feeder = subprocess.Popen(
             [
                 py,
                 "-c",
-                f"from tools.bench.companion_cpu import _feeder; "
+                f"from swarm_tools.bench.companion_cpu import _feeder; "
                 f"_feeder('tcp/127.0.0.1:47700', {args.seconds + 90})",
             ]
         )

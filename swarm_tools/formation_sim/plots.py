@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tools.formation_sim.engine import Trajectory
+from swarm_tools.formation_sim.engine import Trajectory
 
 
 def _circle(ax: plt.Axes, centre: np.ndarray, radius: float, **kw: Any) -> None:

@@ -21,11 +21,11 @@ from typing import Literal
 import yaml
 
 from companion.law.distributed import compile_law
-from tools.fleet.config import FleetRunConfig
-from tools.fleet.processes import Processes
-from tools.fleet.progress import SwarmSummary, summarise
-from tools.fleet.recording import Recorder, meta_for
-from tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.processes import Processes
+from swarm_tools.fleet.progress import SwarmSummary, summarise
+from swarm_tools.fleet.recording import Recorder, meta_for
+from swarm_tools.fleet.watcher import SwarmWatcher
 
 _END_STATES = {"arrived", "landed"}
 _NOT_READY = {"connect", "wait_ready", ""}

@@ -1,6 +1,6 @@
 """How many vehicles one simulator process keeps in real time (issue 3 §7).
 
-    python -m tools.bench.sim_capacity [--sizes 50,100,200,300] [--seconds 10]
+    python -m swarm_tools.bench.sim_capacity [--sizes 50,100,200,300] [--seconds 10]
 
 Each fleet runs the PX4 persona at 50 Hz physics with its default telemetry (the API link's
 onboard rates and the GCS link's normal rates), wire tap off, for ``--seconds`` of wall

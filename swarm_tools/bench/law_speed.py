@@ -1,6 +1,6 @@
 """Speed of the law: one vehicle's tick against neighbour count, and simulator steps/s.
 
-    python -m tools.bench.law_speed [--json FILE]
+    python -m swarm_tools.bench.law_speed [--json FILE]
 
 Reports percentiles of single-call wall time (µs) for the daemon's case (B = 1) and the
 offline simulator's steps per second for whole swarms.
@@ -25,8 +25,8 @@ from companion.law import (
     distributed_step,
 )
 from companion.mission.spec import LinePathSpec, MissionSpec
-from tools.formation_sim.config import FormationSimConfig
-from tools.formation_sim.engine import run
+from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.engine import run
 
 
 def tick_times(neighbours: int, calls: int, seed: int = 0) -> np.ndarray:

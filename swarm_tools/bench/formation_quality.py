@@ -1,6 +1,6 @@
 """Formation quality over many seeded starts (issue 2 §5), both law modes side by side.
 
-    python -m tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
+    python -m swarm_tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
 
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
 modes on the line and the sine path; the distributed mode at N = 10, 50 and 100; and with
@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm_common.config import load_model
-from tools.analysis.jsonio import jsonable
-from tools.formation_sim.config import FormationSimConfig
-from tools.formation_sim.evaluate import aggregate
-from tools.formation_sim.runner import run_experiment
+from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.evaluate import aggregate
+from swarm_tools.formation_sim.runner import run_experiment
 
 BASE = Path(__file__).resolve().parents[2] / "config" / "formation_paper.yaml"
 
@@ -156,7 +156,7 @@ def main() -> None:
             )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
-    command = f"python -m tools.bench.formation_quality --seeds {args.seeds}"
+    command = f"python -m swarm_tools.bench.formation_quality --seeds {args.seeds}"
     (args.out / "formation_quality.md").write_text(markdown(results, args.seeds, command))
     print(f"wrote {args.out / 'formation_quality.md'}")
 

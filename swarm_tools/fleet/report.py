@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from tools.analysis.assignment import bottleneck_time
-from tools.analysis.jsonio import jsonable
-from tools.fleet.recording import Recording, load
-from tools.formation_sim import plots
-from tools.formation_sim.engine import Trajectory
-from tools.formation_sim.evaluate import evaluate, step_series
+from swarm_tools.analysis.assignment import bottleneck_time
+from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.fleet.recording import Recording, load
+from swarm_tools.formation_sim import plots
+from swarm_tools.formation_sim.engine import Trajectory
+from swarm_tools.formation_sim.evaluate import evaluate, step_series
 
 STALE_S = 1.0  # a vehicle not heard for this long counts as gone at that instant
 

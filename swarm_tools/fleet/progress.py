@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from companion.mission.path import Path
-from tools.analysis.metrics import snapshot
-from tools.fleet.watcher import Heard
+from swarm_tools.analysis.metrics import snapshot
+from swarm_tools.fleet.watcher import Heard
 
 FRESH_S = 1.0
 

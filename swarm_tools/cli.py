@@ -12,8 +12,8 @@ from swarm_common.config import ConfigError
 
 def _formation(args: argparse.Namespace) -> int:
     from swarm_common.config import load_model
-    from tools.formation_sim.config import FormationSimConfig
-    from tools.formation_sim.runner import run_experiment
+    from swarm_tools.formation_sim.config import FormationSimConfig
+    from swarm_tools.formation_sim.runner import run_experiment
 
     cfg = load_model(args.config, FormationSimConfig)
     overrides: dict[str, object] = {}
@@ -45,31 +45,31 @@ def _companion(args: argparse.Namespace) -> int:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from tools.operator import main
+    from swarm_tools.operator import main
 
     return main(args)
 
 
 def _fleet(args: argparse.Namespace) -> int:
-    from tools.fleet.cli import main
+    from swarm_tools.fleet.cli import main
 
     return main(args)
 
 
 def _report(args: argparse.Namespace) -> int:
-    from tools.fleet.report import main
+    from swarm_tools.fleet.report import main
 
     return main(args.recording, args.out, not args.no_animation)
 
 
 def _router(args: argparse.Namespace) -> int:
-    from tools.router import main
+    from swarm_tools.router import main
 
     return main(args)
 
 
 def _monitor(args: argparse.Namespace) -> int:
-    from tools.monitor import main
+    from swarm_tools.monitor import main
 
     return main(args)
 
@@ -98,13 +98,13 @@ def _parser() -> argparse.ArgumentParser:
     companion_arguments(c)
     c.set_defaults(func=_companion)
 
-    from tools.operator import add_arguments as cmd_arguments
+    from swarm_tools.operator import add_arguments as cmd_arguments
 
     o = sub.add_parser("cmd", help="send an operator command to the swarm over Zenoh")
     cmd_arguments(o)
     o.set_defaults(func=_cmd)
 
-    from tools.fleet.cli import add_arguments as fleet_arguments
+    from swarm_tools.fleet.cli import add_arguments as fleet_arguments
 
     fl = sub.add_parser("fleet", help="fly a simulated fleet: simulator + companions + report")
     fleet_arguments(fl)
@@ -116,13 +116,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-animation", action="store_true", help="skip the GIF")
     r.set_defaults(func=_report)
 
-    from tools.monitor import add_arguments as monitor_arguments
+    from swarm_tools.monitor import add_arguments as monitor_arguments
 
     m = sub.add_parser("monitor", help="live view of the swarm over Zenoh")
     monitor_arguments(m)
     m.set_defaults(func=_monitor)
 
-    from tools.router import add_arguments as router_arguments
+    from swarm_tools.router import add_arguments as router_arguments
 
     z = sub.add_parser("router", help="a Zenoh router for companions in client mode")
     router_arguments(z)

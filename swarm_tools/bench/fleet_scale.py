@@ -5,7 +5,7 @@ processes, recorder) of the demo mission scaled to N (ring radius so that neighb
 about 8 m apart, a 30 m path), then its report. A size passes when every vehicle arrived,
 the report finds the circle formed, and loop overruns stay under 1 % of ticks.
 
-    python -m tools.bench.fleet_scale [--sizes 10 20 25 30 50] [--out out/bench/fleet_scale]
+    python -m swarm_tools.bench.fleet_scale [--sizes 10 20 25 30 50] [--out out/bench/fleet_scale]
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm_common.config import load_model
-from tools.analysis.jsonio import jsonable
-from tools.fleet import report
-from tools.fleet.config import FleetRunConfig
-from tools.fleet.flight import Flight
+from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.fleet import report
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.flight import Flight
 
 
 def _config(n: int, base: FleetRunConfig) -> FleetRunConfig:
