@@ -1,0 +1,51 @@
+"""What the daemon needs of the swarm bus: one decoded inbox per tick, and two publishers.
+
+:class:`~companion.bus.zenoh_bus.SwarmBus` implements :class:`Bus` over Zenoh; unit tests
+pass a fake. Everything in an :class:`Inbox` is already decoded and validated: what could
+not be is only counted in ``rejects``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from companion.bus.codec import StateMsg
+from companion.mission.states import Command
+
+
+@dataclass(frozen=True)
+class OperatorCommand:
+    """An operator's command as received: what, and the id its acknowledgement echoes."""
+
+    command: Command
+    id: str
+
+
+@dataclass(frozen=True)
+class Inbox:
+    """Everything heard since the last tick."""
+
+    states: list[StateMsg] = field(default_factory=list)  # newest per sender, valid
+    commands: list[OperatorCommand] = field(default_factory=list)  # in arrival order
+    alive: frozenset[int] = frozenset()  # vehicles holding a presence token now
+    left: frozenset[int] = frozenset()  # vehicles whose token went away since last time
+    rejects: Counter[str] = field(default_factory=Counter)  # reason → count, this tick
+
+
+class Bus(Protocol):
+    """One vehicle's side of the swarm bus."""
+
+    def take(self) -> Inbox:
+        """What arrived since the last call (bounded work, never blocks)."""
+        ...
+
+    def publish_state(self, msg: StateMsg) -> None:
+        """Publish our state (raises ValueError if the wire format cannot carry it)."""
+        ...
+
+    def publish_status(self, status: Mapping[str, Any]) -> None: ...
+
+    def close(self) -> None: ...
