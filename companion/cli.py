@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import sys
 import threading
 from typing import Any
 
@@ -47,12 +48,17 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    from companion.daemon import Companion
+    from companion.runtime import build_companion
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = config_from_args(args)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM):  # before anything opens: Ctrl-C always works
         signal.signal(sig, lambda *_: stop.set())
-    Companion(cfg, args.vehicle_id).run(stop)
+    try:
+        companion = build_companion(cfg, args.vehicle_id)
+    except (OSError, ValueError) as err:
+        print(f"swarm companion: cannot start vehicle {args.vehicle_id}: {err}", file=sys.stderr)
+        return 2
+    companion.run(stop)
     return 0

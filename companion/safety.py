@@ -62,7 +62,6 @@ class SafetyConfig(BaseModel):
     max_accel: float = Field(3.0, gt=0, description="m/s², horizontal")
     safety_distance: float = Field(3.0, ge=0)
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
-    neighbours_stale_after: float = Field(1.0, gt=0, description="s with no neighbour → stop")
     hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
     geofence: Geofence = Field(default_factory=Geofence)
 

@@ -74,8 +74,18 @@ def _monitor(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("swarm-companion")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm", description="Drone-swarm circle formation.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     f = sub.add_parser("formation", help="offline swarm simulator of the control law")
     f.add_argument("--config", required=True, help="YAML experiment file")

@@ -51,7 +51,8 @@ class Inputs:
     land_on_arrival: bool = False
 
 
-_FLYING = {State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED}
+FLYING = frozenset({State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED})
+"""The states in which the daemon streams setpoints (and the safety filter acts)."""
 
 
 def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
@@ -62,11 +63,11 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.LAND, "operator: land"
     if i.command is Command.RETURN and state not in (State.RETURN, State.LANDED, State.CONNECT):
         return State.RETURN, "operator: return"
-    if i.command is Command.HOLD and state in _FLYING:
+    if i.command is Command.HOLD and state in FLYING:
         return State.HOLD, "operator: hold"
-    if i.autopilot_took_over and state in _FLYING:
+    if i.autopilot_took_over and state in FLYING:
         return State.HOLD, "autopilot left offboard (its own failsafe or a pilot)"
-    if i.safety_hold and state in _FLYING:
+    if i.safety_hold and state in FLYING:
         return State.HOLD, "safety: data not trustworthy"
     if state is State.CONNECT:
         return (State.WAIT_READY, "autopilot heartbeat") if i.link_up else (state, None)

@@ -1,6 +1,7 @@
 """The launcher's child processes: started as fresh interpreters, stopped in order.
 
-Every child runs ``python -m swarm_tools.cli <subcommand>`` in its own session (a Ctrl-C at the
+Every child runs ``python -P -m swarm_tools.cli <subcommand>`` (-P: never the
+user's directory first, whatever packages it holds) in its own session (a Ctrl-C at the
 terminal reaches only the launcher, which then stops the children in order) and is told
 by the kernel to terminate if the launcher dies, so nothing outlives a crashed launcher.
 Children are exec'd, never forked from a process that holds a Zenoh session.

@@ -1,0 +1,84 @@
+"""Our state on the bus: the message, its sequence, and when a pose is worth an early publish.
+
+Between ticks the daemon watches the autopilot link; a pose that departs from what was
+last published (beyond what its velocity predicts) is published at once, so neighbours
+hear a surprise without waiting for our next tick.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import NamedTuple
+
+from companion.autopilot.interface import Telemetry
+from companion.bus import codec
+from companion.bus.codec import StateMsg
+from companion.safety import OwnState
+
+SURPRISE_M = 0.25  # a pose this far from its published prediction is published at once
+SURPRISE_MPS = 0.5
+_M_PER_DEG = 111_319.49  # metres per degree of latitude (WGS-84 equatorial radius)
+
+
+class Progress(NamedTuple):
+    """The mission progress we publish beside the pose."""
+
+    s: float
+    centre_speed: float
+    waypoint: int
+    phase: int
+    formed: bool
+
+
+class _Published(NamedTuple):
+    at: float
+    lat: float
+    lon: float
+    vn: float
+    ve: float
+
+
+class StatePublisher:
+    """Builds our state messages: a random boot id per daemon start, then seq += 1."""
+
+    def __init__(self, vehicle: int, boot: int | None = None) -> None:
+        self.vehicle = vehicle
+        self.boot = random.getrandbits(32) if boot is None else boot
+        self.seq = 0
+        self._last: _Published | None = None
+
+    def message(self, own: OwnState, t: Telemetry, progress: Progress, now: float) -> StateMsg:
+        """The next message (advances the sequence)."""
+        flags = (
+            (codec.FORMED if progress.formed else 0)
+            | (codec.ARMED if t.armed else 0)
+            | (codec.OFFBOARD if t.in_offboard else 0)
+        )
+        self.seq = (self.seq + 1) & 0xFFFFFFFF
+        return StateMsg(
+            self.vehicle, self.boot, self.seq, now, tuple(own.pos.tolist()),
+            tuple(own.vel.tolist()), max(progress.s, 0.0), progress.centre_speed,
+            progress.waypoint, progress.phase, flags,
+        )  # fmt: skip
+
+    def sent(self, t: Telemetry, now: float) -> None:
+        """Remember what was just published, for :meth:`surprised`."""
+        self._last = _Published(now, t.lat, t.lon, t.vel[0], t.vel[1])
+
+    def surprised(self, t: Telemetry, now: float) -> bool:
+        """The newest telemetry departs from the last published state's prediction.
+
+        A flat approximation on raw latitude and longitude suffices for this decision (it
+        runs at the telemetry rate); what is published is converted exactly.
+        """
+        last = self._last
+        if last is None or not math.isfinite(t.lat + t.lon + t.vel[0] + t.vel[1]):
+            return False
+        dt = now - last.at
+        dn = (t.lat - last.lat) * _M_PER_DEG - last.vn * dt
+        de = (t.lon - last.lon) * _M_PER_DEG * math.cos(math.radians(last.lat)) - last.ve * dt
+        return (
+            math.hypot(dn, de) > SURPRISE_M
+            or math.hypot(t.vel[0] - last.vn, t.vel[1] - last.ve) > SURPRISE_MPS
+        )

@@ -1,0 +1,36 @@
+"""Building a real companion: its autopilot driver, its Zenoh bus and its tick log.
+
+Whatever fails while building closes what was already opened, so a bad setting never
+leaves a half-started process behind (a Zenoh session holds threads that outlive a
+failed constructor and would keep the process from exiting on Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from contextlib import ExitStack
+
+from companion.autopilot import make_autopilot
+from companion.bus.zenoh_bus import SwarmBus
+from companion.config import CompanionConfig
+from companion.daemon import Companion
+from companion.tick_log import TickLog
+
+
+def build_companion(
+    cfg: CompanionConfig, vehicle: int, clock: Callable[[], float] = time.monotonic
+) -> Companion:
+    """The daemon for ``vehicle`` with its real parts (raises OSError or ValueError)."""
+    with ExitStack() as opened:
+        path = (cfg.tick_log or "").replace("{id}", str(vehicle))
+        tick_log = TickLog(path or None)
+        opened.callback(tick_log.close)
+        autopilot = make_autopilot(cfg.autopilot, clock)
+        autopilot.open()
+        opened.callback(autopilot.close)
+        bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)
+        opened.callback(bus.close)
+        companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log)
+        opened.pop_all()  # built: the daemon closes them from now on
+    return companion

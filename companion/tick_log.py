@@ -1,0 +1,48 @@
+"""One record per tick: what the daemon saw, decided and sent (JSON lines, flushed)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import IO
+
+
+@dataclass
+class TickRecord:
+    """A tick, as the tick log and the tests read it."""
+
+    t: float
+    state: str
+    phase: int
+    s: float
+    centre_speed: float
+    own: list[float] | None  # north, east, down, v_north, v_east, v_down in the swarm frame
+    neighbours: list[int] = field(default_factory=list)  # ids the law used
+    cmd_law: list[float] | None = None  # the law's velocity, before the safety filter
+    cmd_out: list[float] | None = None  # what was sent
+    action: str | None = None  # the safety filter's verdict (fly, stop, hold)
+    reasons: list[str] = field(default_factory=list)
+    requests: list[str] = field(default_factory=list)  # what was asked of the autopilot
+    dur_ms: float = 0.0
+    published_early: int = 0
+
+
+class TickLog:
+    """Appends records to a file ('' or None: no log)."""
+
+    def __init__(self, path: str | None) -> None:
+        self._file: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
+
+    @property
+    def enabled(self) -> bool:
+        return self._file is not None
+
+    def write(self, record: TickRecord) -> None:
+        if self._file is not None:
+            self._file.write(json.dumps(asdict(record), separators=(",", ":")) + "\n")
+            self._file.flush()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None

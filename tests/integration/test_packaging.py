@@ -1,0 +1,64 @@
+"""Packaging that cannot collide: the launcher's children start the same way from any
+directory, and a non-editable install runs from outside the checkout."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from swarm_tools.fleet.processes import Processes
+
+ROOT = Path(__file__).resolve().parents[2]
+DECOY = "raise SystemExit('decoy imported')\n"
+
+
+def _decoys(where: Path) -> None:
+    """Packages named like ours, and a generic ``tools``, in the user's directory."""
+    for name in ("tools", "swarm_tools", "companion", "sim_bridge", "swarm_common"):
+        (where / name).mkdir()
+        (where / name / "__init__.py").write_text(DECOY)
+        (where / name / "cli.py").write_text(DECOY)
+
+
+def test_children_start_from_a_directory_holding_lookalike_packages(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _decoys(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    children = Processes(tmp_path / "logs")
+    proc = children.start("probe", ["--version"])
+    assert proc.wait(timeout=60) == 0
+    out = (tmp_path / "logs" / "probe.log").read_text()
+    assert out.startswith("swarm ") and "decoy" not in out
+
+
+@pytest.mark.integration
+def test_a_non_editable_install_runs_from_outside_the_checkout(tmp_path: Path) -> None:
+    target = tmp_path / "site"
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
+         str(target), str(ROOT)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert build.returncode == 0, build.stderr[-2000:]
+    assert not (target / "tools").exists()  # no generic top-level module is installed
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    _decoys(work)
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    probe = subprocess.run(
+        [sys.executable, "-P", "-c",
+         "import swarm_tools, companion; print(swarm_tools.__file__); print(companion.__file__)"],
+        cwd=work, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert probe.returncode == 0, probe.stderr
+    assert all(line.startswith(str(target)) for line in probe.stdout.split()), probe.stdout
+    run = subprocess.run(
+        [sys.executable, "-P", "-m", "swarm_tools.cli", "--version"],
+        cwd=work, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert run.returncode == 0 and run.stdout.startswith("swarm "), run.stderr
