@@ -191,9 +191,9 @@ class Companion:
         if plan.velocity is not None:
             ap.send_velocity(*plan.velocity)
         wanted = plan.request
-        if wanted is None and self.state in _LAW_STATES and not ap.telemetry.in_offboard:
-            if self.clock() - self.entered_at <= OFFBOARD_GRACE:
-                wanted = Request.OFFBOARD
+        early = self.clock() - self.entered_at <= OFFBOARD_GRACE
+        if wanted is None and self.state in _LAW_STATES and not ap.telemetry.in_offboard and early:
+            wanted = Request.OFFBOARD
         if wanted is not None:
             self.actuator.attempt(wanted, plan.value)
             requests.append(wanted.value)

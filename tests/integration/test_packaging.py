@@ -4,6 +4,7 @@ directory, and a non-editable install runs from outside the checkout."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -38,10 +39,12 @@ def test_children_start_from_a_directory_holding_lookalike_packages(
 
 @pytest.mark.integration
 def test_a_non_editable_install_runs_from_outside_the_checkout(tmp_path: Path) -> None:
-    target = tmp_path / "site"
+    source, target = tmp_path / "source", tmp_path / "site"
+    junk = shutil.ignore_patterns(".venv", ".git", "build", "out", "*.egg-info", "__pycache__")
+    shutil.copytree(ROOT, source, ignore=junk)  # setuptools builds in the source tree
     build = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
-         str(target), str(ROOT)],
+         str(target), str(source)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert build.returncode == 0, build.stderr[-2000:]
