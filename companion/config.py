@@ -49,6 +49,21 @@ class AutopilotConfig(_Section):
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of what arrives")
 
 
+class NeighbourChecks(_Section):
+    """What a neighbour's state may claim before it is refused (see companion.plausibility)."""
+
+    area_margin: float = Field(
+        300.0, gt=0, description="m: the operating area is the path's bounding box grown by this"
+    )
+    vehicle_speed: float = Field(
+        15.0, gt=0, description="m/s a vehicle may really fly (its autopilot's RTL, say)"
+    )
+    speed_factor: float = Field(1.5, ge=1.0, description="tolerated over-speed")
+    jump_margin: float = Field(5.0, ge=0, description="m beyond what the speed allows")
+    arc_margin: float = Field(5.0, ge=0, description="m of arc beyond what the centre allows")
+    ring_margin: float = Field(0.5, gt=0, description="× R off its circle while in transit")
+
+
 class CompanionConfig(_Section):
     swarm: str = Field("alpha", pattern=r"^[A-Za-z0-9_-]+$")
     rate_hz: float = Field(20.0, ge=5.0, le=100.0, description="control loop (never below 5 Hz)")
@@ -58,6 +73,7 @@ class CompanionConfig(_Section):
     on_arrival: Literal["hold", "land"] = "hold"
     stale_after: float = Field(1.0, gt=0, description="s until a silent neighbour is dropped")
     extrapolate: bool = True
+    neighbour_checks: NeighbourChecks = Field(default_factory=NeighbourChecks)
     origin: Origin = Field(default_factory=Origin)
     law: DistributedParams = Field(
         default_factory=lambda: DistributedParams(

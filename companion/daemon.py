@@ -31,10 +31,12 @@ from companion.bus.interface import Bus, OperatorCommand
 from companion.config import CompanionConfig
 from companion.flight import FlightMemory, altitude_hold, flight_step
 from companion.law.distributed import compile_law
+from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Inputs, State, next_state
 from companion.neighbours import NeighbourTable
 from companion.observe import in_air, own_state, take_in
+from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter
 from companion.tick_log import TickLog, TickRecord
@@ -60,6 +62,17 @@ class Plan:
     used: list[int] = field(default_factory=list)
 
 
+def neighbour_limits(cfg: CompanionConfig, path: Path) -> Limits:
+    """What the mission allows a neighbour's state to claim."""
+    c = cfg.neighbour_checks
+    return Limits(
+        v_max=cfg.law.v_max, vehicle_speed=c.vehicle_speed,
+        transit_speed=cfg.mission.transit_speed, radius=cfg.law.radius, path=path,
+        area_margin=c.area_margin, speed_factor=c.speed_factor, jump_margin=c.jump_margin,
+        arc_margin=c.arc_margin, ring_margin=c.ring_margin,
+    )  # fmt: skip
+
+
 class Companion:
     """One vehicle's daemon. ``run(stop)`` until the event is set, then leave it holding."""
 
@@ -80,13 +93,15 @@ class Companion:
         self.dt = 1.0 / cfg.rate_hz
         self.name = f"vehicle {vehicle}"
         self.counters: Counter[str] = Counter()
-        self.table = NeighbourTable(vehicle, cfg.stale_after, clock)
+        self.path = cfg.mission.path.build()
+        self.table = NeighbourTable(
+            vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
+        )
         self.safety = SafetyFilter(cfg.safety)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
-        self.path = cfg.mission.path.build()
         self.memory = FlightMemory.initial()
         self.state = State.CONNECT
         self.reason = "starting"

@@ -1,8 +1,11 @@
 """The neighbour table: the newest state per vehicle, its age, and the law's view of it.
 
 Ages are on the receiver's monotonic clock (the sender's stamp is informational), so clock
-differences between machines never make data look fresh. A message older than the newest
-one held for its sender (same boot, lower or equal sequence) is a replay and is refused.
+differences between machines never make data look fresh. With :class:`Limits`, every
+state is first checked against physics and the mission (:mod:`companion.plausibility`):
+a replay, an earlier boot or an impossible move is refused; impossible progress is
+stripped (the vehicle stays visible, its progress is not adopted). Without limits only
+replays within one boot are refused.
 """
 
 from __future__ import annotations
@@ -14,8 +17,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from companion.bus.codec import StateMsg
+from companion.bus.codec import FORMED, StateMsg
 from companion.law.types import Neighbours
+from companion.mission.progress import Phase
+from companion.plausibility import Held, Limits, check, serial_newer
 
 
 class Entry(NamedTuple):
@@ -27,29 +32,55 @@ class NeighbourTable:
     """Latest state of every other vehicle heard from."""
 
     def __init__(
-        self, own_id: int, stale_after: float, clock: Callable[[], float] = time.monotonic
+        self,
+        own_id: int,
+        stale_after: float,
+        clock: Callable[[], float] = time.monotonic,
+        limits: Limits | None = None,
     ) -> None:
         self.own_id = own_id
         self.stale_after = stale_after
         self.clock = clock
+        self.limits = limits
         self._latest: dict[int, Entry] = {}
+        self._raw: dict[int, Held] = {}  # the last accepted state as it was sent
+        self._newest_boot: dict[int, int] = {}  # outlives staleness: old boots stay refused
         self.counters: Counter[str] = Counter()
 
-    def update(self, msg: StateMsg) -> bool:
-        """Keep ``msg`` if it is newer than what is held for its sender."""
+    def admit(self, msg: StateMsg) -> str | None:
+        """Take ``msg`` in; returns why it was refused (None: kept)."""
         if msg.vehicle == self.own_id:
             self.counters["own_echo"] += 1
-            return False
-        held = self._latest.get(msg.vehicle)
-        if held is not None and held.msg.boot == msg.boot and msg.seq <= held.msg.seq:
-            self.counters["replayed"] += 1
-            return False
-        self._latest[msg.vehicle] = Entry(msg, self.clock())
+            return "own_echo"
+        now = self.clock()
+        vid = msg.vehicle
+        raw = self._raw.get(vid) if vid in self._latest else None
+        kept = msg
+        if self.limits is not None:
+            verdict = check(msg, raw, self._newest_boot.get(vid), now, self.limits)
+            if verdict.refused is not None:
+                self.counters[verdict.refused] += 1
+                return verdict.refused
+            if verdict.distrusted is not None:
+                self.counters[f"distrusted_{verdict.distrusted}"] += 1
+                kept = msg._replace(phase=int(Phase.FORM), s=0.0, speed=0.0,
+                                    flags=msg.flags & ~FORMED)  # fmt: skip
+        else:
+            refused = _replay(msg, raw, self._newest_boot.get(vid))
+            if refused is not None:
+                self.counters[refused] += 1
+                return refused
+        newest = self._newest_boot.get(vid)
+        if newest is None or serial_newer(msg.boot, newest):
+            self._newest_boot[vid] = msg.boot
+        self._raw[vid] = Held(msg, now)
+        self._latest[vid] = Entry(kept, now)
         self.counters["accepted"] += 1
-        return True
+        return None
 
     def remove(self, vehicle: int) -> None:
         """Forget a vehicle (its liveliness token went away)."""
+        self._raw.pop(vehicle, None)
         if self._latest.pop(vehicle, None) is not None:
             self.counters["left"] += 1
 
@@ -58,6 +89,7 @@ class NeighbourTable:
         now = self.clock()
         for vid in [v for v, e in self._latest.items() if now - e.received > self.stale_after]:
             del self._latest[vid]
+            self._raw.pop(vid, None)
             self.counters["stale_dropped"] += 1
         return list(self._latest.values())
 
@@ -82,3 +114,11 @@ class NeighbourTable:
         if extrapolate:
             pos = pos + vel * age[..., None]
         return Neighbours(pos, vel, ids, np.ones((1, k), dtype=bool), age), entries
+
+
+def _replay(msg: StateMsg, raw: Held | None, newest_boot: int | None) -> str | None:
+    if newest_boot is not None and serial_newer(newest_boot, msg.boot):
+        return "old_boot"
+    if raw is not None and raw.msg.boot == msg.boot and not serial_newer(msg.seq, raw.msg.seq):
+        return "replayed"
+    return None

@@ -51,7 +51,8 @@ def take_in(inbox: Inbox, table: NeighbourTable) -> Heard:
     for vehicle in inbox.left:
         table.remove(vehicle)
     for msg in inbox.states:
-        if not table.update(msg):
-            rejects["reject_replayed"] += 1
+        refused = table.admit(msg)
+        if refused is not None:
+            rejects[f"reject_{refused}"] += 1
     command = inbox.commands[-1] if inbox.commands else None
     return Heard(command, inbox.alive, rejects)

@@ -8,7 +8,7 @@ hear a surprise without waiting for our next tick.
 from __future__ import annotations
 
 import math
-import random
+import time
 from typing import NamedTuple
 
 from companion.autopilot.interface import Telemetry
@@ -39,12 +39,19 @@ class _Published(NamedTuple):
     ve: float
 
 
+def boot_id() -> int:
+    """This daemon start's boot id: the wall-clock second, so boots are ordered and a
+    recording of an earlier boot is refused (compared modulo 2³², like sequences). A
+    restart takes seconds, so two boots of one vehicle never share a second."""
+    return int(time.time()) & 0xFFFFFFFF
+
+
 class StatePublisher:
-    """Builds our state messages: a random boot id per daemon start, then seq += 1."""
+    """Builds our state messages: a boot id per daemon start, then seq += 1."""
 
     def __init__(self, vehicle: int, boot: int | None = None) -> None:
         self.vehicle = vehicle
-        self.boot = random.getrandbits(32) if boot is None else boot
+        self.boot = boot_id() if boot is None else boot
         self.seq = 0
         self._last: _Published | None = None
 

@@ -82,11 +82,12 @@ def test_codec_never_raises_anything_but_rejected(payload: bytes) -> None:
 def test_neighbour_table_keeps_newest_refuses_replays_and_drops_stale() -> None:
     now = [0.0]
     table = NeighbourTable(own_id=1, stale_after=1.0, clock=lambda: now[0])
-    assert table.update(_msg(seq=5))
-    assert not table.update(_msg(seq=5))  # replayed
-    assert not table.update(_msg(seq=4))
-    assert table.update(_msg(seq=1, boot=8))  # the sender restarted: new boot, new sequence
-    assert not table.update(_msg(vehicle=1))  # our own echo
+    assert table.admit(_msg(seq=5)) is None
+    assert table.admit(_msg(seq=5)) == "replayed"
+    assert table.admit(_msg(seq=4)) == "replayed"
+    assert table.admit(_msg(seq=1, boot=8)) is None  # restarted: new boot, new sequence
+    assert table.admit(_msg(seq=99, boot=7)) == "old_boot"  # a recording of the last boot
+    assert table.admit(_msg(vehicle=1)) == "own_echo"
     assert table.counters["replayed"] == 2
     now[0] = 0.5
     view, entries = table.law_view()
