@@ -25,7 +25,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from companion.autopilot import make_driver
 from companion.bus import codec
-from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.codec import StateMsg
+from companion.bus.vocabulary import Status
 from companion.bus.zenoh_bus import SwarmBus
 from companion.config import CompanionConfig
 from companion.law import Egos, LawState, RingTarget, distributed_step
@@ -77,7 +78,6 @@ class Companion:
         self._safety_hold = False
         self._formed = False
         self._next_status = 0.0
-        self._key_ids: dict[str, int | None] = {}
         self._last_published: tuple[float, float, float, float, float] | None = None
         self.overruns = 0
         self.ticks = 0
@@ -232,36 +232,18 @@ class Companion:
 
     # --------------------------------------------------------------------- inputs
     def _read_bus(self) -> None:
-        states, commands, alive, left = self.bus.take()
-        self.alive = alive
-        for vid in left:
+        inbox = self.bus.take()
+        self.alive = set(inbox.alive)
+        for vid in inbox.left:
             self.table.remove(vid)
-        if len(self._key_ids) > 4096:  # bounded: made-up keys cannot grow it without limit
-            self._key_ids.clear()
-        for key, payload in states.items():
-            key_vehicle = self._key_ids.get(key, -1)
-            if key_vehicle == -1:
-                key_vehicle = self._key_ids[key] = codec.vehicle_from_key(key)
-            if key_vehicle is None:
-                self.counters["reject_key"] += 1
-                continue
-            if key_vehicle == self.vehicle:
-                continue
-            try:
-                msg = codec.decode(payload, key_vehicle)
-            except PayloadError as err:
-                self.counters[f"reject_{err.reason}"] += 1
-                continue
+        self.counters.update(inbox.rejects)
+        for msg in inbox.states:
             if not self.table.update(msg):
                 self.counters["reject_replayed"] += 1
-        for raw in commands:
-            try:
-                req = json.loads(raw.decode())
-                self.command = Command(req["cmd"])
-                self.last_command = req["cmd"]
-                self.last_command_id = str(req.get("id", ""))[:64]
-            except (ValueError, KeyError, TypeError, UnicodeDecodeError, AttributeError):
-                self.counters["reject_command"] += 1
+        for req in inbox.commands:
+            self.command = req.command
+            self.last_command = req.command.value
+            self.last_command_id = req.id
 
     def _own_state(self, now: float) -> OwnState | None:
         t = self.driver.telemetry
@@ -433,18 +415,18 @@ class Companion:
                 flags,
             )
             try:
-                self.bus.publish_state(codec.encode(msg))
+                self.bus.publish_state(msg)
                 tel = self.driver.telemetry
                 self._last_published = (now, tel.lat, tel.lon, tel.vel[0], tel.vel[1])
             except Exception:  # a value the wire format cannot carry: skip, never crash
                 self.counters["publish_error"] += 1
         if now >= self._next_status:
             self._next_status = now + 0.5
-            self.bus.publish_status({
-                "vehicle": self.vehicle, "state": self.state.value, "reason": self.reason,
-                "phase": self.phase, "s": round(self.s, 2), "formed": self._formed,
-                "neighbours": len(self.table.fresh()), "last_command": self.last_command,
-                "last_command_id": self.last_command_id,
-                "rejects": {k: v for k, v in self.counters.items() if k.startswith("reject")},
-                "overruns": self.overruns, "ticks": self.ticks,
-            })  # fmt: skip
+            self.bus.publish_status(Status(
+                vehicle=self.vehicle, state=self.state.value, reason=self.reason,
+                phase=self.phase, s=round(self.s, 2), formed=self._formed,
+                neighbours=len(self.table.fresh()), last_command=self.last_command,
+                last_command_id=self.last_command_id,
+                rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
+                overruns=self.overruns, ticks=self.ticks,
+            ))  # fmt: skip

@@ -34,15 +34,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def render(watcher: SwarmWatcher, path: Path | None, radius: float, rates: dict[int, float]) -> str:
     """The whole view as text."""
     now = time.monotonic()
-    alive, statuses = watcher.alive, watcher.status
-    s = summarise(watcher.latest, statuses, alive, path, radius, now)
+    alive, statuses = watcher.alive, watcher.statuses
+    s = summarise(watcher.latest, watcher.status, alive, path, radius, now)
     lines = [s.line(0.0, None).split("] ", 1)[1], ""]
     lines.append(
         f"{'id':>3} {'state':<10} {'ph':>2} {'north':>8} {'east':>8} {'alt':>6} {'speed':>5} "
         f"{'nbrs':>4} {'age ms':>7} {'Hz':>5} {'rej':>4} {'ovr':>4}"
     )
     for vid in sorted(set(watcher.latest) | set(statuses) | alive):
-        st = statuses.get(vid, {})
+        st = statuses.get(vid)
         heard = watcher.latest.get(vid)
         if heard is not None:
             m = heard.msg
@@ -50,10 +50,14 @@ def render(watcher: SwarmWatcher, path: Path | None, radius: float, rates: dict[
             age = f"{(now - heard.received) * 1000:7.0f}"
         else:
             pos, age = f"{'-':>8} {'-':>8} {'-':>6} {'-':>5}", f"{'-':>7}"
+        state, phase, nbrs, rej, ovr = (
+            ("-",) * 5
+            if st is None
+            else (st.state, st.phase, st.neighbours, sum(st.rejects.values()), st.overruns)
+        )
         lines.append(
-            f"{vid:>3} {st.get('state', '-')!s:<10} {st.get('phase', '-')!s:>2} {pos} "
-            f"{st.get('neighbours', '-')!s:>4} {age} {rates.get(vid, 0.0):5.1f} "
-            f"{sum(st.get('rejects', {}).values())!s:>4} {st.get('overruns', '-')!s:>4}"
+            f"{vid:>3} {state!s:<10} {phase!s:>2} {pos} {nbrs!s:>4} {age} "
+            f"{rates.get(vid, 0.0):5.1f} {rej!s:>4} {ovr!s:>4}"
             + ("" if vid in alive else "  (gone)")
         )
     return "\n".join(lines)

@@ -1,9 +1,9 @@
 """``swarm cmd start|hold|land|return [--vehicle N]``: an operator command over Zenoh.
 
-The command goes to ``swarm/<swarm>/cmd`` (every vehicle) or ``swarm/<swarm>/cmd/<N>``
-with a fresh id; a vehicle acknowledges by echoing that id in its status
-(``swarm/<swarm>/status/<id>``). Prints who acknowledged; exit status 0 only if every
-vehicle addressed did (with no ``--vehicle``: every vehicle that is alive).
+The command goes to every vehicle or to vehicle N (keys and JSON of
+:mod:`companion.bus.vocabulary`) with a fresh id; a vehicle acknowledges by echoing that id
+in its status. Prints who acknowledged; exit status 0 only if every vehicle addressed did
+(with no ``--vehicle``: every vehicle that is alive).
 """
 
 from __future__ import annotations
@@ -12,11 +12,12 @@ import argparse
 import time
 from typing import Literal
 
+from companion.mission.states import Command
 from swarm_tools.fleet.watcher import SwarmWatcher
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("command", choices=["start", "hold", "land", "return"])
+    p.add_argument("command", choices=[c.value for c in Command])
     p.add_argument("--vehicle", type=int, help="one vehicle (default: all)")
     p.add_argument("--swarm", default="alpha")
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
@@ -27,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def send_and_wait(
-    watcher: SwarmWatcher, command: str, vehicle: int | None, timeout: float
+    watcher: SwarmWatcher, command: Command, vehicle: int | None, timeout: float
 ) -> tuple[set[int], set[int]]:
     """Send once the addressed vehicles are present; returns (addressed, acknowledged)."""
 
@@ -50,7 +51,7 @@ def send_and_wait(
 def main(args: argparse.Namespace) -> int:
     mode: Literal["peer", "client"] = "client" if args.client else "peer"
     with SwarmWatcher(args.swarm, args.connect, mode) as watcher:
-        addressed, acked = send_and_wait(watcher, args.command, args.vehicle, args.timeout)
+        addressed, acked = send_and_wait(watcher, Command(args.command), args.vehicle, args.timeout)
     for vid in sorted(addressed | acked):
         print(f"vehicle {vid}: {'acknowledged' if vid in acked else 'no acknowledgement'}")
     if not addressed:

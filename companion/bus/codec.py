@@ -1,6 +1,6 @@
 """The state message every vehicle publishes each tick: compact, versioned, validated.
 
-Wire format (little-endian, 56 bytes), key ``swarm/<swarm>/state/<id>``:
+Wire format (little-endian, 56 bytes), on the state key of :mod:`companion.bus.vocabulary`:
 
 | field | type | unit / meaning |
 |---|---|---|
@@ -16,7 +16,7 @@ Wire format (little-endian, 56 bytes), key ``swarm/<swarm>/state/<id>``:
 | speed | f32 | m/s, the speed of the circle's centre along the path |
 | waypoint | u16 | index of the last waypoint reached |
 | phase | u8 | mission phase (``companion.mission.progress.Phase``) |
-| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 safety override active |
+| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard; the other bits are 0 |
 
 Anything else is rejected with a reason the caller counts: never an exception it must
 guard, never a crash.
@@ -41,7 +41,6 @@ MAX_ARC_M = 1e7
 FORMED = 1
 ARMED = 2
 OFFBOARD = 4
-OVERRIDE = 8
 
 
 class StateMsg(NamedTuple):
@@ -74,18 +73,21 @@ class PayloadError(ValueError):
 
 def encode(msg: StateMsg) -> bytes:
     """Pack a state message (raises ValueError on a value outside the wire format)."""
-    return _FORMAT.pack(
-        VERSION, KIND_STATE, msg.vehicle, msg.boot, msg.seq, msg.stamp, *msg.pos, *msg.vel,
-        msg.s, msg.speed, msg.waypoint, msg.phase, msg.flags,
-    )  # fmt: skip
+    try:
+        return _FORMAT.pack(
+            VERSION, KIND_STATE, msg.vehicle, msg.boot, msg.seq, msg.stamp, *msg.pos, *msg.vel,
+            msg.s, msg.speed, msg.waypoint, msg.phase, msg.flags,
+        )  # fmt: skip
+    except struct.error as err:  # not a ValueError: an integer out of its field's range
+        raise ValueError(str(err)) from None
 
 
-def decode(payload: bytes, key_vehicle: int | None = None, phases: int = 3) -> StateMsg:
+def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     """Unpack and validate; raises :class:`PayloadError` with a reason for anything wrong.
 
     Checks: size, version and kind, every number finite, positions, speeds and arc length in
     sane ranges, a known phase, and the sender's id equal to ``key_vehicle`` (the id taken
-    from the key it arrived on).
+    from the key it arrived on: a key without one is rejected before this is called).
     """
     if len(payload) > MAX_PAYLOAD:
         raise PayloadError("oversize")
@@ -107,17 +109,8 @@ def decode(payload: bytes, key_vehicle: int | None = None, phases: int = 3) -> S
         raise PayloadError("out_of_range")
     if not 0.0 <= s <= MAX_ARC_M or not 0.0 <= speed <= MAX_SPEED_MPS or phase >= phases:
         raise PayloadError("out_of_range")
-    if key_vehicle is not None and vehicle != key_vehicle:
+    if vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
     return StateMsg(
         vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags
     )
-
-
-def vehicle_from_key(key: str) -> int | None:
-    """The id in ``swarm/<swarm>/state/<id>``, or None if the key is not of that form."""
-    parts = key.split("/")
-    if len(parts) != 4 or parts[0] != "swarm" or parts[2] != "state" or not parts[3].isdigit():
-        return None
-    value = int(parts[3])
-    return value if value < 65536 else None

@@ -8,12 +8,14 @@ not be is only counted in ``rejects``.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from companion.bus.codec import StateMsg
 from companion.mission.states import Command
+
+if TYPE_CHECKING:  # the vocabulary imports OperatorCommand from here
+    from companion.bus.vocabulary import Status
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,6 @@ class Bus(Protocol):
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
         ...
 
-    def publish_status(self, status: Mapping[str, Any]) -> None: ...
+    def publish_status(self, status: Status) -> None: ...
 
     def close(self) -> None: ...

@@ -1,11 +1,6 @@
-"""The Zenoh side of a companion: publish own state, hear the others', presence, commands.
-
-Key scheme (``<s>`` is the swarm name):
-
-* ``swarm/<s>/state/<id>``: the :mod:`companion.bus.codec` state, every tick (vehicle id);
-* ``swarm/<s>/alive/<id>``: liveliness token, present while the daemon runs (vehicle id);
-* ``swarm/<s>/cmd`` and ``swarm/<s>/cmd/<id>``: operator command, JSON ``{"cmd": "start"}``;
-* ``swarm/<s>/status/<id>``: JSON status: state, reason, last command received (vehicle id).
+"""The Zenoh side of a companion: publish own state and status, hear the others' states,
+presence and operator commands, all decoded into one :class:`~companion.bus.interface.Inbox`
+per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
@@ -25,9 +20,21 @@ from typing import Any
 
 import zenoh
 
+from companion.bus import codec
+from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.interface import Inbox, OperatorCommand
+from companion.bus.vocabulary import (
+    MAX_COMMAND_BYTES,
+    FormatError,
+    Status,
+    SwarmKeys,
+    decode_command,
+)
 from companion.config import ZenohConfig
 
-MAX_COMMAND_BYTES = 1024
+STATE_RING = 4096  # samples buffered in Zenoh between two takes
+MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
+MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
 
 
 def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
@@ -40,55 +47,48 @@ def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     return c
 
 
-def presence_change(sample: Any) -> tuple[int, bool] | None:
-    """(vehicle id, present) of a liveliness sample on ``…/alive/<id>``; None for any other
-    key."""
-    tail = str(sample.key_expr).rsplit("/", 1)[-1]
-    if not tail.isdigit():
-        return None
-    return int(tail), sample.kind != zenoh.SampleKind.DELETE
-
-
 class SwarmBus:
-    """One vehicle's Zenoh session and its declarations."""
+    """One vehicle's Zenoh session and its declarations (implements
+    :class:`companion.bus.interface.Bus`)."""
 
     def __init__(self, cfg: ZenohConfig, swarm: str, vehicle: int) -> None:
-        self.prefix = f"swarm/{swarm}"
+        self.keys = keys = SwarmKeys(swarm)
         self.vehicle = vehicle
-        self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._alive: set[int] = set()
         self._left: set[int] = set()
         self._commands: list[bytes] = []
+        self._commands_dropped = 0
         self.session = zenoh.open(zenoh_config(cfg))
         s = self.session
         self._pub = s.declare_publisher(
-            f"{self.prefix}/state/{vehicle}", congestion_control=zenoh.CongestionControl.DROP,
+            keys.state(vehicle), congestion_control=zenoh.CongestionControl.DROP,
             express=True, priority=zenoh.Priority.INTERACTIVE_HIGH,
         )  # fmt: skip
-        self._status = s.declare_publisher(f"{self.prefix}/status/{vehicle}")
+        self._status = s.declare_publisher(keys.status(vehicle))
         self._subs = [
-            s.declare_subscriber(f"{self.prefix}/cmd", self._on_command),
-            s.declare_subscriber(f"{self.prefix}/cmd/{vehicle}", self._on_command),
-            s.liveliness().declare_subscriber(
-                f"{self.prefix}/alive/*", self._on_alive, history=True
-            ),
+            s.declare_subscriber(keys.cmd(), self._on_command),
+            s.declare_subscriber(keys.cmd(vehicle), self._on_command),
+            s.liveliness().declare_subscriber(keys.every("alive"), self._on_alive, history=True),
         ]
         # States arrive at 20 Hz from every vehicle: a ring buffered in Zenoh (Rust) and drained
         # by the tick costs no Python thread wake-up per sample; a ring, unlike a FIFO, can
         # never block Zenoh's receive path, and the newest per key is what take() keeps.
         self._state_sub = s.declare_subscriber(
-            f"{self.prefix}/state/*", zenoh.handlers.RingChannel(4096)
+            keys.every("state"), zenoh.handlers.RingChannel(STATE_RING)
         )
-        self._token = s.liveliness().declare_token(f"{self.prefix}/alive/{vehicle}")
+        self._token = s.liveliness().declare_token(keys.alive(vehicle))
 
     # Callbacks run on Zenoh's threads: copy and return.
     def _on_command(self, sample: Any) -> None:
         with self._lock:
+            if len(self._commands) >= MAX_COMMANDS_PER_TAKE:
+                self._commands_dropped += 1
+                return
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
 
     def _on_alive(self, sample: Any) -> None:
-        change = presence_change(sample)
+        change = self.keys.presence(sample)
         if change is None:
             return
         vid, present = change
@@ -99,25 +99,54 @@ class SwarmBus:
                 self._alive.discard(vid)
                 self._left.add(vid)
 
-    def publish_state(self, payload: bytes) -> None:
-        self._pub.put(payload)
+    def publish_state(self, msg: StateMsg) -> None:
+        """Publish our state (raises ValueError if the wire format cannot carry it)."""
+        if msg.vehicle != self.vehicle:
+            raise ValueError(f"state of vehicle {msg.vehicle} on vehicle {self.vehicle}'s key")
+        self._pub.put(codec.encode(msg))
 
-    def publish_status(self, status: dict[str, Any]) -> None:
-        self._status.put(json.dumps(status).encode())
+    def publish_status(self, status: Status) -> None:
+        self._status.put(status.to_json())
 
-    def take(self) -> tuple[dict[str, bytes], list[bytes], set[int], set[int]]:
-        """Newest state per key since the last call, commands, who is alive, who left."""
-        states: dict[str, bytes] = {}
-        for _ in range(100_000):  # bounded drain
+    def take(self) -> Inbox:
+        """What arrived since the last call, decoded: the newest valid state per sender
+        (not our own), commands in arrival order, who is alive, who left; the rest counted."""
+        rejects: Counter[str] = Counter()
+        newest: dict[str, bytes] = {}
+        for _ in range(2 * STATE_RING):  # bounded drain
             sample = self._state_sub.try_recv()
             if sample is None:
                 break
-            states[str(sample.key_expr)] = sample.payload.to_bytes()
-        self.counters["state_received"] += len(states)
+            newest[str(sample.key_expr)] = sample.payload.to_bytes()
+        states: list[StateMsg] = []
+        for key, payload in newest.items():
+            vid = self.keys.vehicle_in(key, "state")
+            if vid is None:
+                rejects["reject_key"] += 1
+                continue
+            if vid == self.vehicle:
+                continue
+            if len(states) >= MAX_STATES_PER_TAKE:
+                rejects["reject_excess_states"] += 1
+                continue
+            try:
+                states.append(codec.decode(payload, vid))
+            except PayloadError as err:
+                rejects[f"reject_{err.reason}"] += 1
         with self._lock:
-            commands, self._commands = self._commands, []
-            left, self._left = self._left, set()
-            return states, commands, set(self._alive), left
+            raw, self._commands = self._commands, []
+            dropped, self._commands_dropped = self._commands_dropped, 0
+            left, self._left = frozenset(self._left), set()
+            alive = frozenset(self._alive)
+        commands: list[OperatorCommand] = []
+        for payload in raw:
+            try:
+                commands.append(decode_command(payload))
+            except FormatError:
+                rejects["reject_command"] += 1
+        if dropped:
+            rejects["reject_excess_commands"] += dropped
+        return Inbox(states, commands, alive, left, rejects)
 
     def close(self) -> None:
         for sub in self._subs:

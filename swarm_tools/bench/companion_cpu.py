@@ -32,14 +32,14 @@ def _feeder(endpoint: str, seconds: float) -> None:
     import zenoh
 
     from companion.bus import codec
+    from companion.bus.vocabulary import SwarmKeys
     from companion.bus.zenoh_bus import zenoh_config
     from companion.config import ZenohConfig
 
+    keys = SwarmKeys(SWARM)
     session = zenoh.open(zenoh_config(ZenohConfig(connect=[endpoint])))
-    tokens = [
-        session.liveliness().declare_token(f"swarm/{SWARM}/alive/{100 + k}") for k in range(N_FAKE)
-    ]
-    pubs = [session.declare_publisher(f"swarm/{SWARM}/state/{100 + k}") for k in range(N_FAKE)]
+    tokens = [session.liveliness().declare_token(keys.alive(100 + k)) for k in range(N_FAKE)]
+    pubs = [session.declare_publisher(keys.state(100 + k)) for k in range(N_FAKE)]
     start = time.monotonic()
     seq = 0
     while time.monotonic() - start < seconds:

@@ -74,12 +74,12 @@ class Recorder:
         self.watcher.poll()
         now = time.monotonic()
         t = round(now - self.t0, 3)
-        statuses = self.watcher.status
+        statuses = self.watcher.statuses
         for vid, st in sorted(statuses.items()):
-            state = str(st.get("state", ""))
+            state = st.state
             if self._last_state.get(vid) != state:
                 self._last_state[vid] = state
-                reason = str(st.get("reason", "")).replace(",", ";")  # keep the CSV plain
+                reason = st.reason.replace(",", ";")  # keep the CSV plain
                 self._event_csv.writerow([t, vid, state, reason])
         for vid, heard in sorted(self.watcher.latest.items()):
             m = heard.msg
@@ -102,12 +102,13 @@ class Recorder:
     def mark_end(self) -> None:
         """The flight is over (before the daemons are stopped): reports end here."""
         self.meta["ended_t"] = round(time.monotonic() - self.t0, 3)
-        self.meta["final_status"] = {str(k): v for k, v in sorted(self.watcher.status.items())}
+        self.meta["final_status"] = self._final_status()
+
+    def _final_status(self) -> dict[str, dict[str, Any]]:
+        return {str(k): st.to_dict() for k, st in sorted(self.watcher.statuses.items())}
 
     def close(self) -> None:
-        self.meta.setdefault("final_status", {
-            str(k): v for k, v in sorted(self.watcher.status.items())
-        })  # fmt: skip
+        self.meta.setdefault("final_status", self._final_status())
         self._write_meta({"rows": self.rows})
         self._states.close()
         self._events.close()

@@ -1,13 +1,13 @@
 """An operator station's view of the swarm over Zenoh: who is alive, states, statuses.
 
 Used by the recorder, the launcher's progress line, ``swarm monitor`` and ``swarm cmd``.
-Like the companion's bus, callbacks only copy bytes under a lock; states go through a
-ring drained by :meth:`SwarmWatcher.poll` (never a slow callback on Zenoh's thread).
+Keys and formats are those of :mod:`companion.bus.vocabulary`. Like the companion's bus,
+callbacks only parse small payloads under a lock; states go through a ring drained by
+:meth:`SwarmWatcher.poll` (never a slow callback on Zenoh's thread).
 """
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections import Counter
@@ -18,8 +18,10 @@ import zenoh
 
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
-from companion.bus.zenoh_bus import presence_change, zenoh_config
+from companion.bus.vocabulary import FormatError, Status, SwarmKeys, encode_command
+from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
+from companion.mission.states import Command
 
 
 @dataclass(frozen=True)
@@ -36,35 +38,35 @@ class SwarmWatcher:
     def __init__(
         self, swarm: str, connect: list[str], mode: Literal["peer", "client"] = "peer"
     ) -> None:
-        self.prefix = f"swarm/{swarm}"
-        self.counters: Counter[str] = Counter()
+        self.keys = keys = SwarmKeys(swarm)
+        self.counters: Counter[str] = Counter()  # written under the lock
         self.latest: dict[int, Heard] = {}
         self._lock = threading.Lock()
-        self._status: dict[int, dict[str, Any]] = {}
+        self._status: dict[int, Status] = {}
         self._alive: set[int] = set()
         self.session = zenoh.open(zenoh_config(ZenohConfig(mode=mode, connect=connect)))
         s = self.session
-        self._states = s.declare_subscriber(
-            f"{self.prefix}/state/*", zenoh.handlers.RingChannel(65536)
-        )
+        self._states = s.declare_subscriber(keys.every("state"), zenoh.handlers.RingChannel(65536))
         self._subs = [
-            s.declare_subscriber(f"{self.prefix}/status/*", self._on_status),
-            s.liveliness().declare_subscriber(
-                f"{self.prefix}/alive/*", self._on_alive, history=True
-            ),
+            s.declare_subscriber(keys.every("status"), self._on_status),
+            s.liveliness().declare_subscriber(keys.every("alive"), self._on_alive, history=True),
         ]
 
     def _on_status(self, sample: Any) -> None:
+        vid = self.keys.vehicle_in(str(sample.key_expr), "status")
         try:
-            status = json.loads(sample.payload.to_bytes())
-            vid = int(status["vehicle"])
-        except (ValueError, KeyError, TypeError):
-            return
+            status = Status.from_json(sample.payload.to_bytes())
+            reason = "status_key" if vid is None or status.vehicle != vid else None
+        except FormatError as err:
+            reason = f"status_{err.reason}"
         with self._lock:
-            self._status[vid] = status
+            if reason is not None:
+                self.counters[f"reject_{reason}"] += 1
+            else:
+                self._status[status.vehicle] = status
 
     def _on_alive(self, sample: Any) -> None:
-        change = presence_change(sample)
+        change = self.keys.presence(sample)
         if change is None:
             return
         vid, present = change
@@ -82,11 +84,14 @@ class SwarmWatcher:
             sample = self._states.try_recv()
             if sample is None:
                 break
-            vid = codec.vehicle_from_key(str(sample.key_expr))
+            vid = self.keys.vehicle_in(str(sample.key_expr), "state")
             try:
+                if vid is None:
+                    raise PayloadError("key")
                 msg = codec.decode(sample.payload.to_bytes(), vid)
             except PayloadError as err:
-                self.counters[f"reject_{err.reason}"] += 1
+                with self._lock:
+                    self.counters[f"reject_{err.reason}"] += 1
                 continue
             heard = Heard(msg, now)
             self.latest[msg.vehicle] = heard
@@ -99,19 +104,25 @@ class SwarmWatcher:
             return set(self._alive)
 
     @property
-    def status(self) -> dict[int, dict[str, Any]]:
+    def statuses(self) -> dict[int, Status]:
+        """The newest valid status of each vehicle heard."""
         with self._lock:
             return dict(self._status)
 
-    def send(self, command: str, vehicle: int | None = None) -> str:
-        """Publish an operator command; returns its id (echoed in acknowledging statuses)."""
+    @property
+    def status(self) -> dict[int, dict[str, Any]]:
+        """:attr:`statuses` in their JSON form (for the progress line, which reads it so)."""
+        return {v: st.to_dict() for v, st in self.statuses.items()}
+
+    def send(self, command: Command | str, vehicle: int | None = None) -> str:
+        """Publish an operator command; returns its id (echoed in acknowledging statuses).
+        Raises ValueError for a command that is not one of :class:`Command`'s."""
         cmd_id = f"{time.time_ns():x}"
-        key = f"{self.prefix}/cmd" + (f"/{vehicle}" if vehicle is not None else "")
-        self.session.put(key, json.dumps({"cmd": command, "id": cmd_id}).encode())
+        self.session.put(self.keys.cmd(vehicle), encode_command(Command(command), cmd_id))
         return cmd_id
 
     def acknowledged(self, cmd_id: str) -> set[int]:
-        return {v for v, st in self.status.items() if st.get("last_command_id") == cmd_id}
+        return {v for v, st in self.statuses.items() if st.last_command_id == cmd_id}
 
     def close(self) -> None:
         for sub in self._subs:

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.bus import codec
-from companion.bus.codec import PayloadError, StateMsg, decode, encode, vehicle_from_key
+from companion.bus.codec import PayloadError, StateMsg, decode, encode
 from companion.mission.states import Command, Inputs, State, next_state
 from companion.neighbours import NeighbourTable
 from companion.safety import Action, Geofence, OwnState, SafetyConfig, SafetyFilter
@@ -67,16 +67,13 @@ def test_codec_rejects_with_a_reason(payload: bytes, reason: str) -> None:
 def test_codec_rejects_an_id_that_differs_from_the_key() -> None:
     with pytest.raises(PayloadError, match="id_mismatch"):
         decode(encode(_msg(vehicle=4)), key_vehicle=3)
-    assert vehicle_from_key("swarm/alpha/state/17") == 17
-    assert vehicle_from_key("swarm/alpha/state/x") is None
-    assert vehicle_from_key("swarm/alpha/cmd") is None
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(min_size=0, max_size=80))
 def test_codec_never_raises_anything_but_rejected(payload: bytes) -> None:
     with contextlib.suppress(PayloadError):
-        decode(payload)
+        decode(payload, key_vehicle=3)
 
 
 def test_neighbour_table_keeps_newest_refuses_replays_and_drops_stale() -> None:

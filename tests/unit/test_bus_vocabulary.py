@@ -1,0 +1,314 @@
+"""The swarm bus vocabulary: keys, the one id parser, commands, statuses, presence; and the
+bus's decoded inbox (a real Zenoh session that listens nowhere: local delivery only)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable, Iterator
+from types import SimpleNamespace
+
+import pytest
+import zenoh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.bus import codec
+from companion.bus.codec import StateMsg
+from companion.bus.interface import Bus, Inbox, OperatorCommand
+from companion.bus.vocabulary import (
+    MAX_COMMAND_BYTES,
+    FormatError,
+    Status,
+    SwarmKeys,
+    decode_command,
+    encode_command,
+)
+from companion.bus.zenoh_bus import MAX_COMMANDS_PER_TAKE, SwarmBus
+from companion.config import ZenohConfig
+from companion.mission.states import Command
+from swarm_tools.fleet.watcher import SwarmWatcher
+
+KEYS = SwarmKeys("alpha")
+KINDS = ("state", "alive", "cmd", "status")
+
+
+@given(st.integers(0, 65535), st.sampled_from(KINDS))
+def test_keys_round_trip(vehicle: int, kind: str) -> None:
+    key = KEYS.key(kind, vehicle)  # type: ignore[arg-type]
+    assert key == f"swarm/alpha/{kind}/{vehicle}"
+    assert KEYS.vehicle_in(key, kind) == vehicle  # type: ignore[arg-type]
+    for other in set(KINDS) - {kind}:
+        assert KEYS.vehicle_in(key, other) is None  # type: ignore[arg-type]
+    assert SwarmKeys("beta").vehicle_in(key, kind) is None  # type: ignore[arg-type]
+
+
+def test_named_keys_and_wildcards() -> None:
+    assert KEYS.state(3) == "swarm/alpha/state/3"
+    assert KEYS.alive(3) == "swarm/alpha/alive/3"
+    assert KEYS.status(3) == "swarm/alpha/status/3"
+    assert KEYS.cmd() == "swarm/alpha/cmd"
+    assert KEYS.cmd(3) == "swarm/alpha/cmd/3"
+    assert KEYS.every("state") == "swarm/alpha/state/*"
+    assert zenoh.KeyExpr(KEYS.every("alive")).intersects(zenoh.KeyExpr(KEYS.alive(12)))
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "swarm/alpha/state/x",
+        "swarm/alpha/state/",
+        "swarm/alpha/state",
+        "swarm/alpha/state/-1",
+        "swarm/alpha/state/65536",
+        "swarm/alpha/state/007",  # not canonical: one vehicle, one key
+        "swarm/alpha/state/1.5",
+        "swarm/alpha/state/²",  # a Unicode digit int() refuses
+        "swarm/alpha/state/٣",  # a Unicode digit int() accepts
+        "swarm/alpha/state/3/extra",
+        "swarm/alpha/x/state/3",
+        "swarm/alphax/state/3",
+        "swarm/beta/state/3",
+        "swarm/alpha/cmd",
+        "",
+    ],
+)
+def test_malformed_keys_have_no_vehicle(key: str) -> None:
+    assert KEYS.vehicle_in(key, "state") is None
+
+
+@settings(max_examples=300)
+@given(st.text(max_size=40))
+def test_vehicle_in_never_raises(tail: str) -> None:
+    vid = KEYS.vehicle_in(f"swarm/alpha/state/{tail}", "state")
+    assert vid is None or KEYS.state(vid) == f"swarm/alpha/state/{tail}"
+
+
+@pytest.mark.parametrize("name", ["", "a/b", "a*", "$x", "a?b", "a#"])
+def test_bad_swarm_names_are_refused(name: str) -> None:
+    with pytest.raises(ValueError):
+        SwarmKeys(name)
+
+
+@pytest.mark.parametrize("vehicle", [-1, 65536, True, 1.0])
+def test_keys_refuse_ids_the_codec_cannot_carry(vehicle: object) -> None:
+    with pytest.raises(ValueError):
+        KEYS.state(vehicle)  # type: ignore[arg-type]
+
+
+def test_presence_of_liveliness_samples() -> None:
+    put, delete = zenoh.SampleKind.PUT, zenoh.SampleKind.DELETE
+    assert KEYS.presence(SimpleNamespace(key_expr="swarm/alpha/alive/4", kind=put)) == (4, True)
+    assert KEYS.presence(SimpleNamespace(key_expr="swarm/alpha/alive/4", kind=delete)) == (
+        4,
+        False,
+    )
+    assert KEYS.presence(SimpleNamespace(key_expr="swarm/alpha/alive/x", kind=put)) is None
+    assert KEYS.presence(SimpleNamespace(key_expr="swarm/alpha/state/4", kind=put)) is None
+
+
+# ----------------------------------------------------------------------- commands
+@pytest.mark.parametrize("command", list(Command))
+def test_command_round_trip(command: Command) -> None:
+    assert decode_command(encode_command(command, "abc")) == OperatorCommand(command, "abc")
+
+
+def test_command_without_id_is_accepted() -> None:
+    assert decode_command(b'{"cmd": "hold"}') == OperatorCommand(Command.HOLD, "")
+
+
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (b"", "json"),
+        (b"start", "json"),
+        (b'{"cmd": "start"', "json"),
+        (b"\xff\xfe", "json"),
+        (b"[" * 900 + b"]" * 100, "json"),
+        (b'"start"', "shape"),
+        (b"[]", "shape"),
+        (b"{}", "shape"),
+        (b'{"command": "start"}', "shape"),
+        (b'{"cmd": 1}', "shape"),
+        (b'{"cmd": null}', "shape"),
+        (b'{"cmd": "takeoff"}', "unknown"),
+        (b'{"cmd": "START"}', "unknown"),
+        (b'{"cmd": "start", "id": 5}', "id"),
+        (b'{"cmd": "start", "id": null}', "id"),
+        (json.dumps({"cmd": "start", "id": "x" * 65}).encode(), "id"),
+        (json.dumps({"cmd": "start", "id": "x" * MAX_COMMAND_BYTES}).encode(), "oversize"),
+    ],
+)
+def test_bad_commands_are_rejected_with_a_reason(payload: bytes, reason: str) -> None:
+    with pytest.raises(FormatError) as err:
+        decode_command(payload)
+    assert err.value.reason == reason
+
+
+def test_an_id_too_long_cannot_be_sent() -> None:
+    with pytest.raises(ValueError):
+        encode_command(Command.START, "x" * 65)
+
+
+@settings(max_examples=300)
+@given(st.binary(max_size=MAX_COMMAND_BYTES + 10))
+def test_command_decode_never_raises_anything_but_rejected(payload: bytes) -> None:
+    with contextlib.suppress(FormatError):
+        decode_command(payload)
+
+
+# ------------------------------------------------------------------------- status
+def _status(**kw: object) -> Status:
+    base: dict[str, object] = dict(
+        vehicle=2, state="transit", reason="formed", phase=1, s=12.25, formed=True,
+        neighbours=3, last_command="start", last_command_id="17f", overruns=4, ticks=900,
+        rejects={"reject_key": 2, "reject_size": 1},
+    )  # fmt: skip
+    base.update(kw)
+    return Status(**base)  # type: ignore[arg-type]
+
+
+def test_status_round_trip() -> None:
+    for st_ in (_status(), _status(last_command=None, last_command_id=None, rejects={})):
+        assert Status.from_json(st_.to_json()) == st_
+    assert set(json.loads(_status().to_json())) == {
+        "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
+        "last_command_id", "rejects", "overruns", "ticks",
+    }  # fmt: skip
+
+
+def test_status_defaults_and_unknown_fields() -> None:
+    got = Status.from_json(b'{"vehicle": 1, "state": "ready", "extra": [1]}')
+    assert got == Status(vehicle=1, state="ready")
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"",
+        b"[]",
+        b'{"state": "ready"}',
+        b'{"vehicle": 1}',
+        b'{"vehicle": "1", "state": "ready"}',
+        b'{"vehicle": true, "state": "ready"}',
+        b'{"vehicle": 70000, "state": "ready"}',
+        b'{"vehicle": 1, "state": 3}',
+        b'{"vehicle": 1, "state": "ready", "s": "far"}',
+        b'{"vehicle": 1, "state": "ready", "formed": 1}',
+        b'{"vehicle": 1, "state": "ready", "ticks": 1.5}',
+        b'{"vehicle": 1, "state": "ready", "rejects": {"reject_key": "2"}}',
+        b'{"vehicle": 1, "state": "ready", "rejects": []}',
+        b'{"vehicle": 1, "state": "ready", "last_command_id": 7}',
+        b'{"vehicle": 1, "state": "' + b"x" * 9000 + b'"}',
+    ],
+)
+def test_bad_statuses_are_rejected(payload: bytes) -> None:
+    with pytest.raises(FormatError):
+        Status.from_json(payload)
+
+
+# ---------------------------------------------------------------- the bus's inbox
+def _state(vehicle: int, seq: int = 1) -> StateMsg:
+    return StateMsg(vehicle, 1, seq, 0.0, (1.0, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+
+
+def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 3.0) -> Inbox:
+    """Takes merged (states, commands and rejects summed; the last presence) until
+    ``done(merged)`` or the timeout: callbacks run on Zenoh's threads, a moment later."""
+    merged = Inbox()
+    deadline = time.monotonic() + timeout
+    while not done(merged) and time.monotonic() < deadline:
+        time.sleep(0.02)
+        i = bus.take()
+        merged = Inbox(
+            merged.states + i.states, merged.commands + i.commands, i.alive,
+            merged.left | i.left, merged.rejects + i.rejects,
+        )  # fmt: skip
+    return merged
+
+
+@pytest.fixture
+def bus() -> Iterator[SwarmBus]:
+    b = SwarmBus(ZenohConfig(), "unitbus", 1)
+    yield b
+    b.close()
+
+
+def test_bus_inbox_is_decoded_validated_and_counted(bus: SwarmBus) -> None:
+    as_used: Bus = bus  # structurally a Bus, as the daemon uses it
+    put = bus.session.put
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)  # our own token: the session delivers locally
+    put(keys.state(2), codec.encode(_state(2, 1)))
+    put(keys.state(2), codec.encode(_state(2, 2)))  # newest per sender is kept
+    put(keys.state(3), codec.encode(_state(4)))  # id in the payload differs from the key
+    put("unitbus_other", b"")  # another key space entirely: never heard
+    put("swarm/unitbus/state/x", codec.encode(_state(5)))  # malformed key: never decoded
+    put("swarm/unitbus/state/05", codec.encode(_state(5)))
+    put(keys.state(6), b"x" * 4096)
+    as_used.publish_state(_state(1))  # our own echo: skipped
+    put(keys.cmd(), encode_command(Command.START, "a"))
+    put(keys.cmd(1), b'{"cmd": "fly"}')
+    put(keys.cmd(1), encode_command(Command.HOLD, "b"))
+    put(keys.cmd(9), encode_command(Command.LAND, "c"))  # not for us
+    inbox = _take_until(bus, lambda i: len(i.commands) == 2 and sum(i.rejects.values()) == 5)
+    time.sleep(0.1)
+    assert bus.take() == Inbox(alive=frozenset({1}))  # nothing else came: all was drained
+    assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]
+    assert inbox.commands == [
+        OperatorCommand(Command.START, "a"),
+        OperatorCommand(Command.HOLD, "b"),
+    ]
+    assert inbox.rejects == {
+        "reject_id_mismatch": 1,
+        "reject_key": 2,
+        "reject_oversize": 1,
+        "reject_command": 1,
+    }
+    assert inbox.alive == frozenset({1}) and inbox.left == frozenset()
+
+
+def test_bus_bounds_the_commands_it_keeps(bus: SwarmBus) -> None:
+    for k in range(MAX_COMMANDS_PER_TAKE + 5):
+        bus.session.put(SwarmKeys("unitbus").cmd(), encode_command(Command.HOLD, str(k)))
+    inbox = _take_until(bus, lambda i: i.rejects["reject_excess_commands"] == 5)
+    assert [c.id for c in inbox.commands] == [str(k) for k in range(MAX_COMMANDS_PER_TAKE)]
+    assert inbox.rejects["reject_excess_commands"] == 5
+
+
+def test_bus_refuses_to_publish_another_vehicles_state(bus: SwarmBus) -> None:
+    with pytest.raises(ValueError):
+        bus.publish_state(_state(2))
+    with pytest.raises(ValueError):
+        bus.publish_state(_state(1)._replace(waypoint=70000))
+
+
+def test_watcher_rejects_a_malformed_key_and_bad_statuses() -> None:
+    keys = SwarmKeys("unitwatch")
+    with SwarmWatcher("unitwatch", []) as w:
+        put = w.session.put
+        put("swarm/unitwatch/state/x", codec.encode(_state(5)))  # was decoded without id check
+        put(keys.state(6), codec.encode(_state(6)))
+        put(keys.status(6), _status(vehicle=6).to_json())
+        put(keys.status(7), _status(vehicle=6).to_json())  # id differs from the key
+        put(keys.status(8), b"{")
+        deadline = time.monotonic() + 3.0
+        heard: list[int] = []
+        while time.monotonic() < deadline and not (heard and len(w.statuses) and w.counters):
+            heard += [h.msg.vehicle for h in w.poll()]
+            time.sleep(0.02)
+        time.sleep(0.1)
+        heard += [h.msg.vehicle for h in w.poll()]
+        assert heard == [6]
+        assert w.statuses == {6: _status(vehicle=6)}
+        assert w.status[6]["last_command_id"] == "17f"
+        assert dict(w.counters) == {
+            "reject_key": 1,
+            "reject_status_key": 1,
+            "reject_status_json": 1,
+        }
+        sent = w.send("land", 6)
+        assert w.acknowledged(sent) == set()
+        with pytest.raises(ValueError):
+            w.send("takeoff")
