@@ -1,1 +1,1 @@
-"""Neighbour sharing: the state message codec (pure) and, later, the Zenoh session."""
+"""The swarm bus: its vocabulary (keys, formats), the state codec, the Zenoh session."""
