@@ -28,6 +28,7 @@ import numpy as np
 from companion.actuator import Actuator
 from companion.autopilot.interface import Autopilot, Request
 from companion.bus.interface import Bus, OperatorCommand
+from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.flight import FlightMemory, altitude_hold, flight_step
 from companion.law.distributed import compile_law
@@ -107,7 +108,6 @@ class Companion:
         self.reason = "starting"
         self.entered_at = clock()
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
-        self.neighbours_used = 0
         self.ticks = 0
         self.overruns = 0
         self._next_status = -math.inf
@@ -169,7 +169,6 @@ class Companion:
         ).reshape(-1, 3)
         ages = np.asarray(nbrs.age).reshape(-1) if nbrs.age is not None else np.zeros(len(entries))
         res = self.safety.filter(cmd, own, offsets, ages, len(others) > 0, now, self.dt)
-        self.neighbours_used = len(entries)
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,
@@ -232,18 +231,17 @@ class Companion:
             self._next_status = now + STATUS_PERIOD
             self.bus.publish_status(self.status())
 
-    def status(self) -> dict[str, object]:
-        """What the operator station sees of us (see ``companion.bus`` for the format)."""
+    def status(self) -> Status:
+        """What the operator station sees of us."""
         m, cmd = self.memory, self.last_command
-        return {
-            "vehicle": self.vehicle, "state": self.state.value, "reason": self.reason,
-            "phase": m.phase, "s": round(m.s, 2), "formed": m.formed,
-            "neighbours": self.neighbours_used,
-            "last_command": cmd.command.value if cmd else None,
-            "last_command_id": cmd.id if cmd else None,
-            "rejects": {k: v for k, v in self.counters.items() if k.startswith("reject")},
-            "overruns": self.overruns, "ticks": self.ticks,
-        }  # fmt: skip
+        return Status(
+            vehicle=self.vehicle, state=self.state.value, reason=self.reason, phase=m.phase,
+            s=round(m.s, 2), formed=m.formed, neighbours=len(self.table.fresh()),
+            last_command=cmd.command.value if cmd else None,
+            last_command_id=cmd.id if cmd else None,
+            rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
+            overruns=self.overruns, ticks=self.ticks,
+        )  # fmt: skip
 
     def _record(
         self, now: float, own: OwnState | None, plan: Plan | None, requests: list[str]

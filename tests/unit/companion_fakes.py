@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,6 +20,7 @@ from companion.autopilot.interface import (
 )
 from companion.bus.codec import StateMsg
 from companion.bus.interface import Inbox
+from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.daemon import Companion
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic
@@ -112,7 +112,7 @@ class FakeBus:
     inboxes: list[Inbox] = field(default_factory=list)
     alive: frozenset[int] = frozenset()
     states: list[StateMsg] = field(default_factory=list)
-    statuses: list[Mapping[str, Any]] = field(default_factory=list)
+    statuses: list[Status] = field(default_factory=list)
     closed: bool = False
 
     def take(self) -> Inbox:
@@ -123,7 +123,7 @@ class FakeBus:
     def publish_state(self, msg: StateMsg) -> None:
         self.states.append(msg)
 
-    def publish_status(self, status: Mapping[str, Any]) -> None:
+    def publish_status(self, status: Status) -> None:
         self.statuses.append(status)
 
     def close(self) -> None:

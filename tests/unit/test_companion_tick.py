@@ -80,7 +80,7 @@ def test_operator_hold_is_commanded_in_the_tick_that_hears_it() -> None:
     _tick(c, _command(Command.HOLD, bus.alive, cid="h7"))
     assert c.state is State.HOLD and ap.requests[-1] is Request.HOLD
     assert len(ap.setpoints) == before  # no setpoint after the hold
-    assert c.status()["last_command_id"] == "h7"
+    assert c.status().last_command_id == "h7"
 
 
 def test_a_safety_hold_is_commanded_in_the_tick_that_decides_it() -> None:
@@ -153,4 +153,4 @@ def test_every_tick_publishes_our_state_with_a_rising_sequence() -> None:
         _tick(c)
     seqs = [m.seq for m in bus.states]
     assert seqs == sorted(seqs) and len(set(seqs)) == 5
-    assert bus.statuses and bus.statuses[0]["vehicle"] == 0
+    assert bus.statuses and bus.statuses[0].vehicle == 0
