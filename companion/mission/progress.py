@@ -2,12 +2,12 @@
 
 Each vehicle carries its own phase, arc length ``s`` along the path and centre speed, and
 publishes phase, ``s`` and that speed. Per tick it moves its own ``s`` on at a speed that
-ramps toward the
-transit speed, at a bounded acceleration, while its neighbourhood is formed (itself and
-both angular neighbours report formed) and back toward zero while it is not, so the
-centre never jumps; then it adopts the ``s`` of the vehicle furthest ahead, extrapolated
-by that vehicle's speed × the message's age, together with that speed (so the swarm
-moves as one, and every vehicle's feed-forward is the speed its centre really moves at).
+ramps toward the transit speed, at a bounded acceleration, while its neighbourhood is
+formed (itself and both angular neighbours report formed) and back toward zero while it is
+not, so the centre never jumps; then it adopts the ``s`` of the vehicle furthest ahead,
+extrapolated by that vehicle's speed × its age (:mod:`companion.mission.vehicle_step`
+defines that age), together with that speed (so the swarm moves as one, and every
+vehicle's feed-forward is the speed its centre really moves at).
 Extrapolating, instead of stepping on from what is heard, keeps vehicles that tick
 out of phase from relaying one another's steps: ten companions each adding a step to
 the last one heard would otherwise move the centre ten times too fast. A vehicle starts
@@ -47,7 +47,9 @@ class ProgressInputs:
     nbr_phase: IntArray
     nbr_s: FloatArray
     nbr_speed: FloatArray
-    nbr_age: FloatArray  # s since each neighbour's message was received
+    # Seconds over which each heard s is extrapolated: from the instant it stands for to the
+    # instant the computed s stands for (see companion.mission.vehicle_step).
+    nbr_age: FloatArray
     nbr_formed: BoolArray
     nbr_valid: BoolArray
     pred: IntArray  # index into K of the angular predecessor, −1 if none

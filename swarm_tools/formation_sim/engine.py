@@ -1,8 +1,9 @@
 """Run one seeded start of one mission, in either law mode, in simulated time.
 
 The vehicles are point masses tracking their commanded velocity (optionally with an
-acceleration limit). In ``distributed`` mode every vehicle runs :func:`distributed_step`
-on the messages it has received (see :mod:`swarm_tools.formation_sim.comms`); in ``paper`` mode
+acceleration limit). In ``distributed`` mode every vehicle runs the daemon's step
+(:func:`companion.mission.vehicle_step.vehicle_step`: law, then progress) on the messages it
+has received (see :mod:`swarm_tools.formation_sim.comms`); in ``paper`` mode
 the swarm runs the appendix algorithm, which needs the global state by construction.
 """
 
@@ -14,12 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.law import Egos, LawState, Neighbours, RingTarget, distributed_step
+from companion.law import Egos
 from companion.law.paper import paper_converged, paper_step
 from companion.law.speed import limit_acceleration_rows
 from companion.mission.path import Path
-from companion.mission.progress import Phase, ProgressInputs, advance_progress
+from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
+from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from swarm_tools.formation_sim.comms import Network, Published
 from swarm_tools.formation_sim.config import FormationSimConfig
 
@@ -153,10 +155,8 @@ def _run_distributed(
     cmd = np.zeros((n, 2))
     ids = np.arange(n, dtype=np.int64)
     nbr_ids = np.broadcast_to(ids, (n, n))
-    state = LawState.initial(n)
-    phase = np.zeros(n, dtype=np.int64)
-    s = np.zeros(n)
-    centre_speed = np.zeros(n)
+    memory = Memory.initial(n)
+    transit = Transit(path, mission.transit_speed, mission.transit_accel)
     alive = np.ones(n, dtype=bool)
     removal_at = np.full(n, np.inf)
     for r in cfg.removals:
@@ -177,9 +177,9 @@ def _run_distributed(
     for k in range(steps):
         t = k * dt
         alive &= removal_at > t + 1e-9
-        live_s = s[alive] if alive.any() else s
+        live_s = memory.s[alive] if alive.any() else memory.s
         ref_centre = path.point(np.asarray(np.median(live_s)))
-        rec.add(pos, vel, alive, phase, s, ref_centre)
+        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre)
         if cfg.form_only and alive.sum() >= 2:
             held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
             if held >= dwell_steps:
@@ -195,67 +195,45 @@ def _run_distributed(
             Published(
                 pos.copy(),
                 vel.copy(),
-                phase.copy(),
-                s.copy(),
-                centre_speed.copy(),
-                state.formed.copy(),
+                memory.phase.copy(),
+                memory.s.copy(),
+                memory.speed.copy(),
+                memory.law.formed.copy(),
             ),
         )
         net.receive(k)
         if due.any():
             idx = np.flatnonzero(due)
             heard, age, fresh = net.view(k, dt, comms.stale_after)
-            h_pos = heard.pos[idx]
-            if comms.extrapolate:
-                h_pos = (
-                    h_pos
-                    + heard.vel[idx] * np.where(np.isfinite(age[idx]), age[idx], 0.0)[..., None]
-                )
             valid = fresh[idx]
-            centre_vel = path.tangent(s[idx]) * centre_speed[idx, None]
-            out = distributed_step(
+            step = vehicle_step(
                 Egos(pos[idx], cmd[idx], ids[idx]),  # the slew limit starts from the last command
-                Neighbours(
-                    h_pos, heard.vel[idx], nbr_ids[idx], valid, np.where(valid, age[idx], 0.0)
+                Heard(
+                    pos=heard.pos[idx],
+                    vel=heard.vel[idx],
+                    ids=nbr_ids[idx],
+                    valid=valid,
+                    age=np.where(valid, age[idx], 0.0),
+                    phase=heard.phase[idx],
+                    s=heard.s[idx],
+                    speed=heard.speed[idx],
+                    formed=heard.formed[idx],
                 ),
-                RingTarget(path.point(s[idx]), centre_vel, valid.sum(axis=1) + 1),
-                state.select(idx),
+                valid.sum(axis=1) + 1,
+                memory.select(idx),
+                transit,
                 law,
                 control_dt,
+                # Published before the sender updates: its s stands for its state instant.
+                s_lead=0.0,
+                extrapolate=comms.extrapolate,
             )
-            cmd[idx] = out.velocity
-            guard_steps += int(out.guard_active.sum())
-            state = LawState(
-                alpha=_put(state.alpha, idx, out.state.alpha),
-                beta=_put(state.beta, idx, out.state.beta),
-                formed=_put(state.formed, idx, out.state.formed),
-            )
-            new_phase, new_s, new_speed = advance_progress(
-                ProgressInputs(
-                    phase=phase[idx],
-                    s=s[idx],
-                    speed=centre_speed[idx],
-                    formed=out.state.formed,
-                    nbr_phase=heard.phase[idx],
-                    nbr_s=heard.s[idx],
-                    nbr_speed=heard.speed[idx],
-                    # The s each sender published is for its update instant; the one we are
-                    # about to compute is for one control period later.
-                    nbr_age=np.where(valid, age[idx], 0.0) + control_dt,
-                    nbr_formed=heard.formed[idx],
-                    nbr_valid=valid,
-                    pred=out.pred_id,
-                    succ=out.succ_id,
-                ),
-                mission.transit_speed,
-                mission.transit_accel,
-                control_dt,
-                path.length,
-            )
-            phase[idx], s[idx], centre_speed[idx] = new_phase, new_s, new_speed
+            cmd[idx] = step.velocity
+            guard_steps += int(step.law.guard_active.sum())
+            memory = memory.put(idx, step.memory)
             jitter = rng.uniform(-comms.update_jitter, comms.update_jitter, idx.size)
             next_update[idx] += period * (1.0 + jitter)
-            if done_at is None and (phase[alive] == Phase.ARRIVED).all():
+            if done_at is None and (memory.phase[alive] == Phase.ARRIVED).all():
                 done_at = k + dwell_steps
 
         want = cmd if cfg.vehicle_tau <= 0 else vel + (cmd - vel) * min(1.0, dt / cfg.vehicle_tau)
@@ -268,12 +246,6 @@ def _run_distributed(
 
 def _limit(a_max: float | None) -> float:
     return math.inf if a_max is None else a_max
-
-
-def _put(a: NDArray, idx: NDArray[np.int64], values: NDArray) -> NDArray:
-    out = a.copy()
-    out[idx] = values
-    return out
 
 
 def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int) -> Trajectory:

@@ -1,0 +1,194 @@
+"""One vehicle control step for B egos: the law, then progress along the path.
+
+The daemon calls it with B = 1 each tick, the offline simulator with the egos due to
+update; both keep only their own timing and I/O.
+
+Timing, the one way neighbour ages are read. Each heard message carries a state (position,
+velocity) taken at its *state instant*, ``age`` seconds before this tick on the receiver's
+clock, and an arc length ``s`` that stands for the state instant plus ``s_lead``:
+
+* ``s_lead = 0`` when a sender publishes before it updates: the ``s`` it sends is the one
+  its last update computed for now (the offline simulator);
+* ``s_lead = dt`` when a sender publishes right after it updates: the ``s`` it sends is
+  already the one for its next tick, one control period ahead (the daemon, every vehicle
+  at the same rate).
+
+The ``s`` this step computes stands for this tick + ``dt``: it is the centre the next tick
+flies to. So a heard ``s`` is extrapolated by its speed over ``age + (dt − s_lead)``.
+Positions are extrapolated by velocity × ``age`` to this tick when ``extrapolate``, and the
+separation guard widens its margin by ``age``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.law import (
+    DistributedParams,
+    Egos,
+    LawOutput,
+    LawState,
+    Neighbours,
+    RingTarget,
+    distributed_step,
+)
+from companion.mission.path import Path
+from companion.mission.progress import Phase, ProgressInputs, advance_progress
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+ALTITUDE_GAIN = 0.8  # 1/s: vertical speed per metre of altitude error
+
+
+@dataclass(frozen=True)
+class Heard:
+    """What each ego holds of its K neighbour slots, as the messages carry it (B, K …).
+
+    ``pos`` is as published (not extrapolated); ``age`` is finite wherever ``valid``
+    (entries that are not valid are ignored, whatever they hold).
+    """
+
+    pos: FloatArray  # (B, K, 2)
+    vel: FloatArray  # (B, K, 2)
+    ids: IntArray  # (B, K)
+    valid: BoolArray  # (B, K) fresh and from a live vehicle
+    age: FloatArray  # (B, K) seconds from the message's state instant to this tick
+    phase: IntArray  # (B, K)
+    s: FloatArray  # (B, K) stands for the state instant + s_lead
+    speed: FloatArray  # (B, K) the sender's centre speed along the path
+    formed: BoolArray  # (B, K)
+
+
+@dataclass(frozen=True)
+class Memory:
+    """What a vehicle carries from one step to the next (B,): law modes and progress."""
+
+    law: LawState
+    phase: IntArray
+    s: FloatArray  # arc length of the centre, for the instant of the next tick
+    speed: FloatArray  # the centre's speed along the path, m/s
+
+    @classmethod
+    def initial(cls, batch: int) -> Memory:
+        """Forming at the start of the path, at rest."""
+        return cls(
+            LawState.initial(batch),
+            np.full(batch, int(Phase.FORM), dtype=np.int64),
+            np.zeros(batch),
+            np.zeros(batch),
+        )
+
+    def select(self, index: IntArray) -> Memory:
+        """The memory of a subset of egos."""
+        return Memory(self.law.select(index), self.phase[index], self.s[index], self.speed[index])
+
+    def put(self, index: IntArray, part: Memory) -> Memory:
+        """A copy with the egos at ``index`` replaced by ``part``."""
+
+        def put(a: NDArray, values: NDArray) -> NDArray:
+            out = a.copy()
+            out[index] = values
+            return out
+
+        law = LawState(
+            alpha=put(self.law.alpha, part.law.alpha),
+            beta=put(self.law.beta, part.law.beta),
+            formed=put(self.law.formed, part.law.formed),
+        )
+        return Memory(
+            law, put(self.phase, part.phase), put(self.s, part.s), put(self.speed, part.speed)
+        )
+
+
+@dataclass(frozen=True)
+class Transit:
+    """How the centre moves along the path once formed."""
+
+    path: Path
+    speed: float  # m/s
+    accel: float  # m/s²
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Horizontal velocity command (B, 2), the memory for the next step, and the law's
+    output for logs (pred/succ ids, guard, errors)."""
+
+    velocity: FloatArray
+    memory: Memory
+    law: LawOutput
+
+
+def vehicle_step(
+    egos: Egos,
+    heard: Heard,
+    n_live: IntArray,
+    memory: Memory,
+    transit: Transit,
+    params: DistributedParams,
+    dt: float,
+    *,
+    s_lead: float,
+    extrapolate: bool,
+) -> StepResult:
+    """One control step for every ego; timing as in the module docstring.
+
+    ``egos.vel`` is where the slew limit starts from (see :class:`Egos`); ``n_live`` (B,)
+    the number of vehicles in the swarm, the ego included; ``dt`` the control period.
+    """
+    age = heard.age
+    pos = heard.pos + heard.vel * age[..., None] if extrapolate else heard.pos
+    path = transit.path
+    centre_vel = path.tangent(memory.s) * memory.speed[:, None]
+    out = distributed_step(
+        egos,
+        Neighbours(pos, heard.vel, heard.ids, heard.valid, age),
+        RingTarget(path.point(memory.s), centre_vel, n_live),
+        memory.law,
+        params,
+        dt,
+    )
+    phase, s, speed = advance_progress(
+        ProgressInputs(
+            phase=memory.phase,
+            s=memory.s,
+            speed=memory.speed,
+            formed=out.state.formed,
+            nbr_phase=heard.phase,
+            nbr_s=heard.s,
+            nbr_speed=heard.speed,
+            nbr_age=age + (dt - s_lead),
+            nbr_formed=heard.formed,
+            nbr_valid=heard.valid,
+            pred=_slot_of(heard, out.pred_id),
+            succ=_slot_of(heard, out.succ_id),
+        ),
+        transit.speed,
+        transit.accel,
+        dt,
+        path.length,
+    )
+    return StepResult(out.velocity, Memory(out.state, phase, s, speed), out)
+
+
+def _slot_of(heard: Heard, wanted: IntArray) -> IntArray:
+    """Per ego, the slot (into K) of the valid neighbour with id ``wanted``, −1 if none."""
+    B, K = heard.valid.shape
+    if K == 0:
+        return np.full(B, -1, dtype=np.int64)
+    match = heard.valid & (heard.ids == wanted[:, None]) & (wanted[:, None] >= 0)
+    return np.where(match.any(axis=1), match.argmax(axis=1), -1).astype(np.int64)
+
+
+def altitude_hold(formation_altitude: float, pos_down: float, climb_speed: float) -> float:
+    """Vertical (down) velocity toward the formation altitude, at most ``climb_speed``.
+
+    ``pos_down`` is the NED down coordinate (−altitude); positive result = descend.
+    """
+    alt_err = formation_altitude + pos_down  # > 0: below the target
+    return float(np.clip(-ALTITUDE_GAIN * alt_err, -climb_speed, climb_speed))
