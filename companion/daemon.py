@@ -30,11 +30,12 @@ from companion.autopilot.interface import Autopilot, Request
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from companion.flight import FlightMemory, altitude_hold, flight_step
+from companion.flight import flight_step
 from companion.law.distributed import compile_law
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Inputs, State, next_state
+from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
 from companion.observe import in_air, own_state, take_in
 from companion.plausibility import Limits
@@ -103,7 +104,7 @@ class Companion:
         self.publisher = StatePublisher(vehicle)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
-        self.memory = FlightMemory.initial()
+        self.memory = Memory.initial(1)
         self.state = State.CONNECT
         self.reason = "starting"
         self.entered_at = clock()
@@ -147,7 +148,7 @@ class Companion:
 
     def _plan(self, own: OwnState, alive: frozenset[int], now: float) -> Plan:
         """The flight step for the present state, filtered by the safety filter."""
-        vd = altitude_hold(own.pos, self.cfg.formation_altitude, self.cfg.climb_speed)
+        vd = altitude_hold(self.cfg.formation_altitude, float(own.pos[2]), self.cfg.climb_speed)
         if self.state is State.CLIMB:
             step = self.autopilot.profile.entry_step(self.autopilot.telemetry)
             climb = [0.0, 0.0, vd]
@@ -156,19 +157,18 @@ class Companion:
                 value=self.cfg.formation_altitude, cmd_law=climb, reasons=[step.label],
             )  # fmt: skip
         others = alive - {self.vehicle}
-        nbrs, entries = self.table.law_view(self.cfg.extrapolate, only=set(others))
+        entries = [e for e in self.table.fresh() if e.msg.vehicle in others]
         base = self.safety.base_velocity(own.vel, now, self.dt)
         step = flight_step(
-            own.pos, base, self.vehicle, nbrs, entries, now, len(others) + 1, self.memory,
-            self.path, self.cfg.mission, self.cfg.law, self.dt,
+            self.cfg, self.path, self.vehicle, own.pos, base, entries, len(others) + 1,
+            self.memory, now, self.dt,
         )  # fmt: skip
         self.memory = step.memory
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
-        offsets = np.array(
-            [[e.msg.pos[0] - own.pos[0], e.msg.pos[1] - own.pos[1], 0.0] for e in entries]
-        ).reshape(-1, 3)
-        ages = np.asarray(nbrs.age).reshape(-1) if nbrs.age is not None else np.zeros(len(entries))
-        res = self.safety.filter(cmd, own, offsets, ages, len(others) > 0, now, self.dt)
+        # The safety filter sees each neighbour where it was last heard, and how long ago.
+        offsets = np.zeros((len(entries), 3))
+        offsets[:, :2] = step.heard.pos[0] - own.pos[:2]
+        res = self.safety.filter(cmd, own, offsets, step.heard.age[0], bool(others), now, self.dt)
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,
@@ -189,8 +189,8 @@ class Companion:
         return Inputs(
             link_up=ap.connected, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
-            formed=self.memory.phase >= Phase.TRANSIT,
-            arrived=self.memory.phase >= Phase.ARRIVED,
+            formed=self._phase >= Phase.TRANSIT,
+            arrived=self._phase >= Phase.ARRIVED,
             safety_hold=plan is not None and plan.action is Action.HOLD,
             autopilot_took_over=left_offboard,
             command=command.command if command is not None else None,
@@ -214,10 +214,15 @@ class Companion:
         return requests
 
     # ---------------------------------------------------------------- publishing
+    @property
+    def _phase(self) -> int:
+        return int(self.memory.phase[0])
+
     def _progress(self) -> Progress:
         m = self.memory
-        waypoint = int(self.path.waypoint_index(np.array(m.s)))
-        return Progress(m.s, m.centre_speed, waypoint, m.phase, m.formed)
+        s = float(m.s[0])
+        waypoint = int(self.path.waypoint_index(np.array(s)))
+        return Progress(s, float(m.speed[0]), waypoint, self._phase, bool(m.law.formed[0]))
 
     def _publish(self, own: OwnState | None, now: float) -> None:
         t = self.autopilot.telemetry
@@ -233,10 +238,10 @@ class Companion:
 
     def status(self) -> Status:
         """What the operator station sees of us."""
-        m, cmd = self.memory, self.last_command
+        p, cmd = self._progress(), self.last_command
         return Status(
-            vehicle=self.vehicle, state=self.state.value, reason=self.reason, phase=m.phase,
-            s=round(m.s, 2), formed=m.formed, neighbours=len(self.table.fresh()),
+            vehicle=self.vehicle, state=self.state.value, reason=self.reason, phase=p.phase,
+            s=round(p.s, 2), formed=p.formed, neighbours=len(self.table.fresh()),
             last_command=cmd.command.value if cmd else None,
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
@@ -246,10 +251,10 @@ class Companion:
     def _record(
         self, now: float, own: OwnState | None, plan: Plan | None, requests: list[str]
     ) -> TickRecord:
-        m = self.memory
+        p = self._progress()
         return TickRecord(
-            t=round(now, 4), state=self.state.value, phase=m.phase, s=round(m.s, 3),
-            centre_speed=round(m.centre_speed, 3),
+            t=round(now, 4), state=self.state.value, phase=p.phase, s=round(p.s, 3),
+            centre_speed=round(p.centre_speed, 3),
             own=None if own is None else [round(float(x), 3) for x in (*own.pos, *own.vel)],
             neighbours=plan.used if plan else [], cmd_law=plan.cmd_law if plan else None,
             cmd_out=plan.velocity if plan else None,

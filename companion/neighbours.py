@@ -15,10 +15,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import NamedTuple
 
-import numpy as np
-
 from companion.bus.codec import FORMED, StateMsg
-from companion.law.types import Neighbours
 from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
 
@@ -92,28 +89,6 @@ class NeighbourTable:
             self._raw.pop(vid, None)
             self.counters["stale_dropped"] += 1
         return list(self._latest.values())
-
-    def law_view(
-        self, extrapolate: bool = True, only: set[int] | None = None
-    ) -> tuple[Neighbours, list[Entry]]:
-        """The fresh neighbours (those in ``only``, if given) as the law's (1, K) batch.
-
-        Horizontal swarm frame.
-
-        Positions are advanced by velocity × age when ``extrapolate``; ``age`` is passed on
-        so that the separation guard can widen its margin. The range filter (Rc) is the
-        law's own.
-        """
-        entries = [e for e in self.fresh() if only is None or e.msg.vehicle in only]
-        now = self.clock()
-        k = len(entries)
-        pos = np.array([e.msg.pos[:2] for e in entries], dtype=np.float64).reshape(1, k, 2)
-        vel = np.array([e.msg.vel[:2] for e in entries], dtype=np.float64).reshape(1, k, 2)
-        age = np.maximum(0.0, now - np.array([e.received for e in entries])).reshape(1, k)
-        ids = np.array([e.msg.vehicle for e in entries], dtype=np.int64).reshape(1, k)
-        if extrapolate:
-            pos = pos + vel * age[..., None]
-        return Neighbours(pos, vel, ids, np.ones((1, k), dtype=bool), age), entries
 
 
 def _replay(msg: StateMsg, raw: Held | None, newest_boot: int | None) -> str | None:

@@ -37,7 +37,7 @@ def in_air(t: Telemetry, own: OwnState | None) -> bool:
 
 
 @dataclass(frozen=True)
-class Heard:
+class Arrivals:
     """What the bus brought this tick, once the neighbour table has taken it in."""
 
     command: OperatorCommand | None  # the newest operator command, if any
@@ -45,7 +45,7 @@ class Heard:
     rejects: Counter[str]
 
 
-def take_in(inbox: Inbox, table: NeighbourTable) -> Heard:
+def take_in(inbox: Inbox, table: NeighbourTable) -> Arrivals:
     """Put the inbox's states into the table (replays refused) and forget who left."""
     rejects = Counter(inbox.rejects)
     for vehicle in inbox.left:
@@ -55,4 +55,4 @@ def take_in(inbox: Inbox, table: NeighbourTable) -> Heard:
         if refused is not None:
             rejects[f"reject_{refused}"] += 1
     command = inbox.commands[-1] if inbox.commands else None
-    return Heard(command, inbox.alive, rejects)
+    return Arrivals(command, inbox.alive, rejects)

@@ -87,11 +87,8 @@ def test_neighbour_table_keeps_newest_refuses_replays_and_drops_stale() -> None:
     assert table.admit(_msg(vehicle=1)) == "own_echo"
     assert table.counters["replayed"] == 2
     now[0] = 0.5
-    view, entries = table.law_view()
-    assert len(entries) == 1
-    # Extrapolated by velocity × age, and the age handed to the law.
-    assert view.pos[0, 0] == pytest.approx([10.0 + 0.5, -5.0 + 0.25])
-    assert view.age[0, 0] == pytest.approx(0.5)
+    (entry,) = table.fresh()
+    assert entry.msg.seq == 1 and entry.received == 0.0
     now[0] = 1.6
     assert table.fresh() == [] and table.counters["stale_dropped"] == 1
 
