@@ -21,9 +21,9 @@ from collections.abc import Callable
 from typing import IO
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from companion.autopilot import make_driver
+from companion.autopilot import make_autopilot
+from companion.autopilot.interface import CommandResult, LandedState, Request
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.zenoh_bus import SwarmBus
@@ -55,7 +55,7 @@ class Companion:
         self.vehicle = vehicle
         self.clock = clock
         self.dt = 1.0 / cfg.rate_hz
-        self.driver = make_driver(cfg.autopilot, clock)
+        self.driver = make_autopilot(cfg.autopilot, clock)
         self.bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)
         self.table = NeighbourTable(vehicle, cfg.stale_after, clock)
         self.safety = SafetyFilter(cfg.safety)
@@ -72,7 +72,7 @@ class Companion:
         self.last_command: str | None = None
         self.last_command_id: str | None = None  # echoed in the status: the acknowledgement
         self.alive: set[int] = set()
-        self._sent_at: dict[int, float] = {}
+        self._sent_at: dict[Request, float] = {}
         self._entered_at = clock()
         self._safety_hold = False
         self._formed = False
@@ -166,7 +166,7 @@ class Companion:
             if self.state in _FLYING and self.driver.connected:
                 if errors >= 3:
                     self.state, self.reason = State.HOLD, "internal error"
-                    self.driver.hold()
+                    self.driver.request(Request.HOLD)
                 else:
                     self.driver.send_velocity(0.0, 0.0, 0.0)
         except Exception:
@@ -176,15 +176,15 @@ class Companion:
         """Leave the vehicle holding, never flying on its last setpoint; close everything."""
         try:
             if self.state in _FLYING and self.driver.connected:
-                self.driver.hold()
+                self.driver.request(Request.HOLD)
                 deadline = self.clock() + 1.5
-                while self.driver.pending(mav.MAV_CMD_DO_SET_MODE) and self.clock() < deadline:
+                while self.driver.pending(Request.HOLD) and self.clock() < deadline:
                     self.driver.poll()
                     time.sleep(0.02)
                 log.info(
                     "vehicle %d: shutdown: hold %s",
                     self.vehicle,
-                    self.driver.result(mav.MAV_CMD_DO_SET_MODE),
+                    self.driver.result(Request.HOLD),
                 )
         finally:
             self.bus.close()
@@ -275,21 +275,15 @@ class Companion:
         t = d.telemetry
         alt = -float(own.pos[2]) if own is not None else 0.0
         in_air = (
-            t.landed_state
-            in (
-                mav.MAV_LANDED_STATE_IN_AIR,
-                mav.MAV_LANDED_STATE_TAKEOFF,
-                mav.MAV_LANDED_STATE_LANDING,
-            )
-            or alt > 1.0
+            t.landed in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING) or alt > 1.0
         )
         left_offboard = (
             self.state in (State.FORM, State.TRANSIT)
-            and not d.in_offboard()
+            and not t.in_offboard
             and self.clock() - self._entered_at > 2.0
         )
         inputs = Inputs(
-            link_up=d.connected, autopilot_ready=d.ready(), armed=t.armed, in_air=in_air,
+            link_up=d.connected, autopilot_ready=t.ready, armed=t.armed, in_air=in_air,
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
             formed=self.phase >= Phase.TRANSIT, arrived=self.phase >= Phase.ARRIVED,
             safety_hold=self._safety_hold, autopilot_took_over=left_offboard, command=self.command,
@@ -306,33 +300,27 @@ class Companion:
     def _on_enter(self, state: State) -> None:
         d = self.driver
         if state is State.HOLD:
-            d.hold()
+            d.request(Request.HOLD)
         elif state is State.LAND:
-            d.land()
+            d.request(Request.LAND)
         elif state is State.RETURN:
-            d.return_home()
+            d.request(Request.RETURN)
         elif state is State.CONNECT:
             d.open()  # reconnect
 
-    def _try(self, command: int, send: Callable[[], None]) -> None:
-        """Send ``command`` unless it is waiting for its ACK or was refused just now."""
+    def _try(self, what: Request, value: float = math.nan) -> None:
+        """Request ``what`` unless it is waiting for its answer or was refused just now."""
         d = self.driver
-        if (
-            d.pending(command)
-            or self.clock() - self._sent_at.get(command, -math.inf) < _RETRY_AFTER
-        ):
+        if d.pending(what) or self.clock() - self._sent_at.get(what, -math.inf) < _RETRY_AFTER:
             return
-        result = d.result(command)
-        if result not in (None, mav.MAV_RESULT_ACCEPTED):
+        result = d.result(what)
+        if result not in (None, CommandResult.ACCEPTED):
             log.warning(
-                "vehicle %d: command %d refused (MAV_RESULT %d), retrying",
-                self.vehicle,
-                command,
-                result,
+                "vehicle %d: %s refused (%s), retrying", self.vehicle, what.value, result.value
             )
-            self.counters[f"refused_{command}_{result}"] += 1
-        self._sent_at[command] = self.clock()
-        send()
+            self.counters[f"refused_{what.value}_{result.value}"] += 1
+        self._sent_at[what] = self.clock()
+        d.request(what, value)
 
     # -------------------------------------------------------------------- flying
     def _fly(
@@ -343,20 +331,13 @@ class Companion:
         vd = float(np.clip(-0.8 * alt_err, -self.cfg.climb_speed, self.cfg.climb_speed))
         if self.state is State.CLIMB:
             cmd = np.array([0.0, 0.0, vd])
-            if d.flavour == "px4":
-                d.send_velocity(0.0, 0.0, vd)  # proof of life before OFFBOARD, and the climb
-                if not d.in_offboard():
-                    self._try(mav.MAV_CMD_DO_SET_MODE, d.set_offboard)
-                elif not d.telemetry.armed:
-                    self._try(mav.MAV_CMD_COMPONENT_ARM_DISARM, d.arm)
-                return cmd.tolist(), cmd.tolist(), Action.FLY, ["climb"], []
-            if not d.in_offboard():
-                self._try(mav.MAV_CMD_DO_SET_MODE, d.set_offboard)
-            elif not d.telemetry.armed:
-                self._try(mav.MAV_CMD_COMPONENT_ARM_DISARM, d.arm)
-            elif d.telemetry.landed_state == mav.MAV_LANDED_STATE_ON_GROUND:
-                self._try(mav.MAV_CMD_NAV_TAKEOFF, lambda: d.takeoff(self.cfg.formation_altitude))
-            return cmd.tolist(), [0.0, 0.0, 0.0], Action.FLY, ["takeoff"], []
+            step = d.profile.entry_step(d.telemetry)
+            if step.stream:
+                d.send_velocity(0.0, 0.0, vd)
+            if step.request is not None:
+                self._try(step.request, self.cfg.formation_altitude)
+            out_climb = cmd.tolist() if step.stream else [0.0, 0.0, 0.0]
+            return cmd.tolist(), out_climb, Action.FLY, [step.label], []
 
         # Presence (liveliness) is the authority on who is in the swarm: a well-formed state
         # from a vehicle that holds no token is not used.
@@ -416,7 +397,7 @@ class Companion:
             flags = (
                 (codec.FORMED if self._formed else 0)
                 | (codec.ARMED if t.armed else 0)
-                | (codec.OFFBOARD if self.driver.in_offboard() else 0)
+                | (codec.OFFBOARD if t.in_offboard else 0)
             )
             self.seq = (self.seq + 1) & 0xFFFFFFFF
             msg = StateMsg(

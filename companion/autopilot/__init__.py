@@ -1,17 +1,17 @@
-"""Drivers that speak to the vehicle's autopilot (PX4 or ArduPilot), one interface, chosen
-by ``autopilot.driver``: ``pymavlink`` (:class:`MavlinkDriver`, the default) or ``mavsdk``
-(:class:`MavsdkDriver`)."""
+"""Drivers that speak to the vehicle's autopilot (PX4 or ArduPilot), one interface
+(:class:`~companion.autopilot.interface.Autopilot`), chosen by ``autopilot.driver``:
+``pymavlink`` (:class:`MavlinkDriver`, the default) or ``mavsdk`` (:class:`MavsdkDriver`)."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
 
+from companion.autopilot.interface import Autopilot
 from companion.config import AutopilotConfig
 
 
-def make_driver(cfg: AutopilotConfig, clock: Callable[[], float] = time.monotonic) -> Any:
+def make_autopilot(cfg: AutopilotConfig, clock: Callable[[], float] = time.monotonic) -> Autopilot:
     """The configured driver (MAVSDK is imported only when it is asked for)."""
     if cfg.driver == "mavsdk":
         from companion.autopilot.mavsdk_driver import MavsdkDriver

@@ -2,17 +2,21 @@
 
 Single-threaded and non-blocking: the daemon calls :meth:`MavlinkDriver.poll` every tick,
 which drains what has arrived, resends commands whose ACK is late, and sends our own
-HEARTBEAT (onboard computer, 1 Hz). Commands return at once; their outcome is read later
-with :meth:`result`, so a command waiting for its ACK never stalls the setpoint stream.
+HEARTBEAT (onboard computer, 1 Hz). Requests return at once; their outcome is read later
+with :meth:`MavlinkDriver.result`, so a command waiting for its ACK never stalls the
+setpoint stream. What a mode number means, when the autopilot is ready and which streams
+to ask for is the profile's (chosen by HEARTBEAT.autopilot), never this module's.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import socket
 import struct
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,46 +25,37 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from companion.autopilot.interface import (
+    Autopilot,
+    CommandResult,
+    LandedState,
+    Request,
+    Telemetry,
+)
+from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_for
+from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
 
-PX4_OFFBOARD = (6, 0)
-PX4_HOLD = (4, 3)
-AP_GUIDED = 4
-AP_BRAKE = 17
 VELOCITY_ONLY = 0x0DC7  # ignore position, acceleration, yaw and yaw rate
 YAW_IGNORE = 0x0400
-YAW_MIN_SPEED = 0.5  # m/s: slower than this, the heading is held rather than turned
+_URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:", "/dev/", "COM")
+_MAV_RESULT = {
+    mav.MAV_RESULT_ACCEPTED: CommandResult.ACCEPTED,
+    mav.MAV_RESULT_TEMPORARILY_REJECTED: CommandResult.TEMPORARILY_REJECTED,
+    mav.MAV_RESULT_DENIED: CommandResult.DENIED,
+    mav.MAV_RESULT_UNSUPPORTED: CommandResult.UNSUPPORTED,
+    mav.MAV_RESULT_FAILED: CommandResult.FAILED,
+    mav.MAV_RESULT_CANCELLED: CommandResult.CANCELLED,
+}
+
+__all__ = ["MavlinkDriver", "yaw_for"]
 
 
-def yaw_for(mode: str, vn: float, ve: float) -> float | None:
-    """The heading (rad) to command: along the horizontal velocity when so configured and
-    moving, else None (hold the present heading)."""
-    if mode == "velocity" and math.hypot(vn, ve) >= YAW_MIN_SPEED:
-        return math.atan2(ve, vn)
-    return None
-
-
-_SENSORS_GPS = mav.MAV_SYS_STATUS_SENSOR_GPS
-_PREARM = mav.MAV_SYS_STATUS_PREARM_CHECK
-
-
-@dataclass
-class Telemetry:
-    """The newest of what the autopilot reported, with the monotonic time it arrived."""
-
-    received: float = -math.inf
-    lat: float = math.nan
-    lon: float = math.nan
-    alt: float = math.nan  # m AMSL
-    vel: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # NED m/s
-    heartbeat_at: float = -math.inf
-    armed: bool = False
-    custom_mode: int = -1
-    base_mode: int = 0
-    landed_state: int = mav.MAV_LANDED_STATE_UNDEFINED
-    health: int = 0
-    gps_fix: int = 0
-    home_alt: float = math.nan
+def _landed(value: int) -> LandedState:
+    try:
+        return LandedState(value)
+    except ValueError:
+        return LandedState.UNDEFINED
 
 
 @dataclass
@@ -76,27 +71,49 @@ class MavlinkDriver:
     """One autopilot over one MAVLink connection."""
 
     cfg: AutopilotConfig
-    clock: Any = time.monotonic
+    clock: Callable[[], float] = time.monotonic
     telemetry: Telemetry = field(default_factory=Telemetry)
     counters: Counter[str] = field(default_factory=Counter)
 
     def __post_init__(self) -> None:
         self.conn: Any = None
         self.target: int | None = self.cfg.system_id
-        self.flavour: str | None = None  # "px4" or "ardupilot"
-        self._pending: dict[int, _Pending] = {}
-        self._results: dict[int, int] = {}
+        self.home_alt = math.nan  # m AMSL, from HOME_POSITION
+        self._profile: AutopilotProfile = UNIDENTIFIED
+        self._kind: int | None = None  # HEARTBEAT.autopilot of the target
+        self._base_mode = 0
+        self._custom_mode = 0
+        self._sensors_health = 0
+        self._sys_status_seen = False
+        self._gps_fix = 0
+        # Requests, and the stream commands (keyed "stream:<msg id>"), awaiting their ACK.
+        self._pending: dict[Request | str, _Pending] = {}
+        self._results: dict[Request, CommandResult] = {}
         self._next_heartbeat = -math.inf
         self._streams_requested = False
         self._tlog: Any = None
 
+    @property
+    def profile(self) -> AutopilotProfile:
+        return self._profile
+
     # ------------------------------------------------------------------ connection
     def open(self) -> None:
+        """(Re)open the link; a URL pymavlink cannot open raises one clear ValueError."""
         self.close()
-        self.conn = mavutil.mavlink_connection(
-            self.cfg.url, source_system=self.target or 1, source_component=self.cfg.component_id,
-            dialect="ardupilotmega", autoreconnect=True,
-        )  # fmt: skip
+        url = self.cfg.url
+        if not url.startswith(_URL_PREFIXES):
+            raise ValueError(
+                f"autopilot url {url!r} is not a pymavlink connection string "
+                "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or /dev/DEVICE[,BAUD])"
+            )
+        try:
+            self.conn = mavutil.mavlink_connection(
+                url, source_system=self.target or 1, source_component=self.cfg.component_id,
+                dialect="ardupilotmega", autoreconnect=True,
+            )  # fmt: skip
+        except (ValueError, ImportError, socket.gaierror) as err:
+            raise ValueError(f"autopilot url {url!r} cannot be opened: {err}") from None
         if self.cfg.tlog:
             # pymavlink's UDP link does not write its logfile, so the tlog is kept here: each
             # message in either direction as an 8-byte big-endian µs timestamp and its frame.
@@ -126,13 +143,6 @@ class MavlinkDriver:
     def connected(self) -> bool:
         return self.clock() - self.telemetry.heartbeat_at < self.cfg.link_timeout
 
-    def ready(self) -> bool:
-        """Pre-arm health and a GPS fix, as the autopilot itself reports them."""
-        t = self.telemetry
-        if self.flavour == "px4":
-            return bool(t.health & _PREARM) and bool(t.health & _SENSORS_GPS)
-        return t.gps_fix >= 3 and bool(t.health & _SENSORS_GPS)
-
     # ---------------------------------------------------------------------- polling
     def poll(self) -> None:
         """Drain incoming messages, resend late commands, send our heartbeat when due."""
@@ -153,26 +163,30 @@ class MavlinkDriver:
                 0,
                 mav.MAV_STATE_ACTIVE,
             )
-        for cmd, p in list(self._pending.items()):
+        for key, p in list(self._pending.items()):
             if now - p.sent_at >= self.cfg.command_timeout:
                 if p.attempts > self.cfg.command_retries:
-                    del self._pending[cmd]
-                    self._results[cmd] = -1  # no ACK at all
+                    self._finish(key, CommandResult.NO_ANSWER)
                     self.counters["command_timeout"] += 1
                 else:
                     self._send_command(p, now, confirmation=p.attempts)
-        if self.connected and not self._streams_requested and self.flavour is not None:
+        if self.connected and not self._streams_requested and self._kind is not None:
             self.request_streams()
+        if self._kind is not None:
+            t = self.telemetry
+            health = Health.from_sys_status(self._sensors_health, self._gps_fix)
+            if not self._sys_status_seen:
+                health = Health(False, False, False, self._gps_fix)
+            t.ready, t.not_ready_because = self._profile.readiness(health)
         if self._tlog is not None:
             self._tlog.flush()  # a tlog is for after a crash: keep it on disk
 
     def _on_message(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
-        if kind != "BAD_DATA":
-            self._log(msg)
         if kind == "BAD_DATA":
             self.counters["bad_data"] += 1
             return
+        self._log(msg)
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         if kind == "HEARTBEAT" and comp == 1 and msg.type != mav.MAV_TYPE_GCS:
             if self.target is None:
@@ -180,17 +194,14 @@ class MavlinkDriver:
                 self.conn.mav.srcSystem = src  # a companion shares its vehicle's system id
             if src != self.target:
                 return
-            self.flavour = (
-                "px4"
-                if msg.autopilot == mav.MAV_AUTOPILOT_PX4
-                else (
-                    "ardupilot" if msg.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA else "generic"
-                )
-            )
+            if msg.autopilot != self._kind:
+                self._kind = int(msg.autopilot)
+                self._profile = profile_for(self._kind)
             t = self.telemetry
             t.heartbeat_at = now
             t.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
-            t.custom_mode, t.base_mode = int(msg.custom_mode), int(msg.base_mode)
+            self._custom_mode, self._base_mode = int(msg.custom_mode), int(msg.base_mode)
+            t.mode = self._profile.flight_mode(self._base_mode, self._custom_mode)
             return
         if src != self.target or comp != 1:
             return
@@ -200,96 +211,80 @@ class MavlinkDriver:
             t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
             t.received = now
         elif kind == "SYS_STATUS":
-            t.health = int(msg.onboard_control_sensors_health)
+            self._sensors_health = int(msg.onboard_control_sensors_health)
+            self._sys_status_seen = True
         elif kind == "GPS_RAW_INT":
-            t.gps_fix = int(msg.fix_type)
+            self._gps_fix = int(msg.fix_type)
         elif kind == "EXTENDED_SYS_STATE":
-            t.landed_state = int(msg.landed_state)
+            t.landed = _landed(int(msg.landed_state))
         elif kind == "HOME_POSITION":
-            t.home_alt = msg.altitude / 1000.0
+            self.home_alt = msg.altitude / 1000.0
         elif kind == "COMMAND_ACK":
-            p = self._pending.get(int(msg.command))
-            if p is not None and msg.result != mav.MAV_RESULT_IN_PROGRESS:
-                del self._pending[int(msg.command)]
-                self._results[int(msg.command)] = int(msg.result)
+            self._on_ack(int(msg.command), int(msg.result))
         elif kind == "STATUSTEXT":
             self.counters["statustext"] += 1
 
+    def _on_ack(self, command: int, result: int) -> None:
+        if result == mav.MAV_RESULT_IN_PROGRESS:
+            return
+        for key, p in self._pending.items():  # the oldest waiting for this MAV_CMD
+            if p.command == command:
+                self._finish(key, _MAV_RESULT.get(result, CommandResult.FAILED))
+                return
+
+    def _finish(self, key: Request | str, result: CommandResult) -> None:
+        del self._pending[key]
+        if isinstance(key, Request):
+            self._results[key] = result
+
     def request_streams(self) -> None:
-        """Ask for the telemetry the daemon needs (a real ArduPilot streams little unasked)."""
-        if self.flavour == "ardupilot":  # the stream groups it needs, before exact rates
-            for stream, hz in (
-                (mav.MAV_DATA_STREAM_POSITION, 20),
-                (mav.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
-                (mav.MAV_DATA_STREAM_EXTRA3, 5),
-            ):
-                self.conn.mav.request_data_stream_send(self.target, 1, stream, hz, 1)
-        # What the daemon reads, at the rates it needs; what it does not read, turned down so
-        # that parsing it costs nothing (PX4's onboard link streams ATTITUDE at 100 Hz).
-        rates = {
-            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 20.0,
-            mav.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
-            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
-            mav.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
-            mav.MAVLINK_MSG_ID_ATTITUDE: 2.0,
-            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 2.0,
-        }
-        for msg_id, rate in rates.items():
-            self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate, key=1000 + msg_id)
-        self.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION)
+        """Ask for the telemetry the profile names (a real ArduPilot streams little unasked)."""
+        plan = self._profile.streams()
+        if self.conn is not None and self.target is not None:
+            for stream, hz in plan.data_streams.items():
+                self.conn.mav.request_data_stream_send(self.target, 1, stream, int(hz), 1)
+        for msg_id, rate in plan.message_rates.items():
+            self._command(f"stream:{msg_id}", mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
+        for msg_id in plan.request_once:
+            self._command(f"message:{msg_id}", mav.MAV_CMD_REQUEST_MESSAGE, msg_id)
         self._streams_requested = True
 
     # --------------------------------------------------------------------- commands
-    def command(self, command: int, *params: float, key: int | None = None) -> None:
+    def request(self, what: Request, value: float = math.nan) -> None:
+        """Start ``what`` unless an attempt at it is under way; NOT_SENT at once when there
+        is no link, no target or the profile refuses it."""
+        if what in self._pending:
+            return
+        spec = self._profile.command_for(what, value)
+        if spec is None or self.conn is None or self.target is None or not self.connected:
+            self._results[what] = CommandResult.NOT_SENT
+            self.counters["command_not_sent"] += 1
+            return
+        for key, p in list(self._pending.items()):  # one ACK cannot tell two apart
+            if isinstance(key, Request) and p.command == spec.command:
+                self._finish(key, CommandResult.CANCELLED)
+        self._command(what, spec.command, *spec.params)
+
+    def _command(self, key: Request | str, command: int, *params: float) -> None:
         """Send a COMMAND_LONG now; the ACK is awaited (and the command resent) by poll()."""
         p = _Pending(command, [*params, *([0.0] * (7 - len(params)))], 0.0, 0)
-        self._pending[key if key is not None else command] = p
-        self._results.pop(key if key is not None else command, None)
+        self._pending[key] = p
+        if isinstance(key, Request):
+            self._results.pop(key, None)
         self._send_command(p, self.clock(), confirmation=0)
 
     def _send_command(self, p: _Pending, now: float, confirmation: int) -> None:
+        p.sent_at, p.attempts = now, p.attempts + 1
         if self.conn is None or self.target is None:
             return
         self.conn.mav.command_long_send(self.target, 1, p.command, confirmation, *p.params)
-        p.sent_at, p.attempts = now, p.attempts + 1
         self.counters["commands_sent"] += 1
 
-    def pending(self, command: int) -> bool:
-        return command in self._pending
+    def pending(self, what: Request) -> bool:
+        return what in self._pending
 
-    def result(self, command: int) -> int | None:
-        """MAV_RESULT of the last ``command`` (−1: no ACK after the retries), or None."""
-        return self._results.get(command)
-
-    def set_offboard(self) -> None:
-        if self.flavour == "px4":
-            self.command(mav.MAV_CMD_DO_SET_MODE, 1, *PX4_OFFBOARD)
-        else:
-            self.command(mav.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED, 0)
-
-    def hold(self) -> None:
-        if self.flavour == "px4":
-            self.command(mav.MAV_CMD_DO_SET_MODE, 1, *PX4_HOLD)
-        else:
-            self.command(mav.MAV_CMD_DO_SET_MODE, 1, AP_BRAKE, 0)
-
-    def arm(self) -> None:
-        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-
-    def takeoff(self, height: float) -> None:
-        self.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, height)
-
-    def land(self) -> None:
-        self.command(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
-
-    def return_home(self) -> None:
-        self.command(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-
-    def in_offboard(self) -> bool:
-        cm = self.telemetry.custom_mode
-        if self.flavour == "px4":
-            return cm == (PX4_OFFBOARD[0] << 16)
-        return cm == AP_GUIDED
+    def result(self, what: Request) -> CommandResult | None:
+        return self._results.get(what)
 
     def send_velocity(self, vn: float, ve: float, vd: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED, velocity only, LOCAL_NED; yaw held (ignored) or
@@ -303,3 +298,7 @@ class MavlinkDriver:
             0, 0, 0, yaw or 0.0, 0,
         )  # fmt: skip
         self.counters["setpoints_sent"] += 1
+
+
+def _implements(driver: MavlinkDriver) -> Autopilot:
+    return driver  # mypy checks that MavlinkDriver is an Autopilot

@@ -1,12 +1,12 @@
-"""The autopilot link over MAVSDK (the ``mavsdk`` package): the same interface as
-:class:`companion.autopilot.mavlink_driver.MavlinkDriver`, selected with
-``autopilot.driver: mavsdk``.
+"""The autopilot link over MAVSDK (the ``mavsdk`` package): the same :class:`Autopilot`
+interface as the pymavlink driver, selected with ``autopilot.driver: mavsdk``.
 
 MAVSDK owns the MAVLink connection, its own heartbeat and the 20 Hz setpoint stream.
-Commands are sent with the plugins' ``*_async`` calls, so none blocks a tick; their
-outcome (an ``ActionResult`` or ``OffboardResult``) is kept under the MAVLink command it
-stands for and mapped to a MAV_RESULT, as the pymavlink driver reports it. Own position
-is taken from MAVSDK's position subscription, so its age is known.
+Requests are started with the plugins' ``*_async`` calls, so none blocks a tick; their
+outcome (an ``ActionResult`` or ``OffboardResult``) is kept as a :class:`CommandResult`.
+Own position is taken from MAVSDK's position subscription, so its age is known. The
+profile (from ``System.autopilot_type()``) decides readiness, which streams to ask for and
+which requests to refuse; MAVSDK itself knows each autopilot's mode numbers.
 """
 
 from __future__ import annotations
@@ -15,28 +15,69 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from mavsdk import ComponentType, Configuration, Mavsdk
-from mavsdk.autopilot import Autopilot
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
-from mavsdk.plugins.telemetry import FlightMode
+from mavsdk.plugins.telemetry import FlightMode as SdkMode
 from mavsdk.plugins.telemetry import Telemetry as MavsdkTelemetry
-from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from companion.autopilot.mavlink_driver import Telemetry, yaw_for
+from companion.autopilot.interface import (
+    Autopilot,
+    CommandResult,
+    FlightMode,
+    LandedState,
+    Request,
+    Telemetry,
+)
+from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_named
+from companion.autopilot.profiles.base import (
+    MSG_ATTITUDE,
+    MSG_EXTENDED_SYS_STATE,
+    MSG_GLOBAL_POSITION_INT,
+    MSG_GPS_RAW_INT,
+    MSG_LOCAL_POSITION_NED,
+    MSG_SYS_STATUS,
+)
+from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
 
-_RESULT = {  # MAVSDK's result → the MAV_RESULT the daemon logs (−1: no answer)
-    "SUCCESS": mav.MAV_RESULT_ACCEPTED,
-    "BUSY": mav.MAV_RESULT_TEMPORARILY_REJECTED,
-    "COMMAND_DENIED": mav.MAV_RESULT_DENIED,
-    "COMMAND_DENIED_LANDED_STATE_UNKNOWN": mav.MAV_RESULT_DENIED,
-    "COMMAND_DENIED_NOT_LANDED": mav.MAV_RESULT_DENIED,
-    "UNSUPPORTED": mav.MAV_RESULT_UNSUPPORTED,
-    "TIMEOUT": -1,
+_RESULT = {  # MAVSDK's ActionResult / OffboardResult names → ours (anything else: FAILED)
+    "SUCCESS": CommandResult.ACCEPTED,
+    "BUSY": CommandResult.TEMPORARILY_REJECTED,
+    "COMMAND_DENIED": CommandResult.DENIED,
+    "COMMAND_DENIED_LANDED_STATE_UNKNOWN": CommandResult.DENIED,
+    "COMMAND_DENIED_NOT_LANDED": CommandResult.DENIED,
+    "UNSUPPORTED": CommandResult.UNSUPPORTED,
+    "TIMEOUT": CommandResult.NO_ANSWER,
+    "NO_SYSTEM": CommandResult.NOT_SENT,
+    "CONNECTION_ERROR": CommandResult.NOT_SENT,
+    "NO_SETPOINT_SET": CommandResult.NOT_SENT,
+}
+_MODE = {
+    SdkMode.UNKNOWN: FlightMode.UNKNOWN,
+    SdkMode.OFFBOARD: FlightMode.OFFBOARD,
+    SdkMode.HOLD: FlightMode.HOLD,
+    SdkMode.TAKEOFF: FlightMode.TAKEOFF,
+    SdkMode.LAND: FlightMode.LAND,
+    SdkMode.RETURN_TO_LAUNCH: FlightMode.RETURN,
+    SdkMode.MANUAL: FlightMode.MANUAL,
+    SdkMode.ALTCTL: FlightMode.MANUAL,
+    SdkMode.POSCTL: FlightMode.MANUAL,
+    SdkMode.ACRO: FlightMode.MANUAL,
+    SdkMode.STABILIZED: FlightMode.MANUAL,
+    SdkMode.RATTITUDE: FlightMode.MANUAL,
+}
+_RATE_SETTER = {  # a message the profile asks for → the Telemetry setter that asks for it
+    MSG_GLOBAL_POSITION_INT: "set_rate_position_async",
+    MSG_SYS_STATUS: "set_rate_health_async",
+    MSG_GPS_RAW_INT: "set_rate_gps_info_async",
+    MSG_EXTENDED_SYS_STATE: "set_rate_landed_state_async",
+    MSG_ATTITUDE: "set_rate_attitude_euler_async",
+    MSG_LOCAL_POSITION_NED: "set_rate_position_velocity_ned_async",
 }
 
 
@@ -55,42 +96,56 @@ def mavsdk_url(url: str) -> str:
     raise ValueError(f"cannot express {url!r} as a MAVSDK connection URL")
 
 
+def _ignore(*_: Any) -> None:
+    """A callback for results nobody waits on."""
+
+
 @dataclass
 class MavsdkDriver:
     """One autopilot through MAVSDK's System, Telemetry, Action and Offboard plugins."""
 
     cfg: AutopilotConfig
-    clock: Any = time.monotonic
+    clock: Callable[[], float] = time.monotonic
     telemetry: Telemetry = field(default_factory=Telemetry)
     counters: Counter[str] = field(default_factory=Counter)
 
     def __post_init__(self) -> None:
-        self.flavour: str | None = None
         self._sdk: Any = None
         self._system: Any = None
         self._tel: Any = None
         self._action: Any = None
         self._offboard: Any = None
+        self._profile: AutopilotProfile = UNIDENTIFIED
+        self._kind: str | None = None  # MAVSDK's name for the autopilot
+        self._streams_requested = False
         self._lock = threading.Lock()
-        self._pending: set[int] = set()
-        self._results: dict[int, int] = {}
+        self._pending: set[Request] = set()
+        self._results: dict[Request, CommandResult] = {}
         self._yaw_deg = math.nan
+        self._setpoint_set = False
         self._position_at = -math.inf
+
+    @property
+    def profile(self) -> AutopilotProfile:
+        return self._profile
 
     # ------------------------------------------------------------------ connection
     def open(self) -> None:
+        """(Re)open the link; a URL MAVSDK cannot express raises one clear ValueError."""
         self.close()
+        url = mavsdk_url(self.cfg.url)
         config = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
         config.system_id = self.cfg.system_id or 1
         config.component_id = self.cfg.component_id
         self._sdk = Mavsdk(config)
-        self._sdk.add_any_connection(mavsdk_url(self.cfg.url))
+        self._sdk.add_any_connection(url)
 
     def close(self) -> None:
         if self._sdk is not None:
             self._sdk.destroy()
         self._sdk = self._system = self._tel = self._action = self._offboard = None
-        self.flavour = None
+        self._profile, self._kind, self._streams_requested = UNIDENTIFIED, None, False
+        self._setpoint_set = False
         with self._lock:
             self._pending.clear()
 
@@ -102,13 +157,6 @@ class MavsdkDriver:
                 self._tel = MavsdkTelemetry(system)
                 self._action = Action(system)
                 self._offboard = Offboard(system)
-                self.flavour = (
-                    "ardupilot" if system.autopilot_type() == Autopilot.ARDUPILOT else "px4"
-                )
-                if self.flavour == "ardupilot":  # it streams only what is asked for
-                    for rate in (self._tel.set_rate_position, self._tel.set_rate_velocity_ned):
-                        rate(20.0)
-                    self._tel.set_rate_landed_state(5.0)
                 self._tel.subscribe_position(self._on_position)
                 return
 
@@ -123,12 +171,6 @@ class MavsdkDriver:
     def connected(self) -> bool:
         return self._system is not None and bool(self._system.is_connected())
 
-    def ready(self) -> bool:
-        if self._tel is None:
-            return False
-        health = self._tel.health()
-        return bool(health.is_armable and health.is_global_position_ok)
-
     # ---------------------------------------------------------------------- polling
     def poll(self) -> None:
         """Refresh the telemetry snapshot from MAVSDK's cache (no I/O of our own)."""
@@ -138,73 +180,96 @@ class MavsdkDriver:
             self._find_system()
             if self._system is None:
                 return
+        kind = self._system.autopilot_type().name
+        if kind != self._kind:  # MAVSDK knows it from the first heartbeat
+            self._kind, self._profile = kind, profile_named(kind)
+            self._streams_requested = False
         t, tel = self.telemetry, self._tel
         if self.connected:
             t.heartbeat_at = self.clock()
+            if not self._streams_requested:
+                self._request_streams()
         pos, vel = tel.position(), tel.velocity_ned()
         t.lat, t.lon, t.alt = pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m
         t.vel = (vel.north_m_s, vel.east_m_s, vel.down_m_s)
         t.received = self._position_at
         t.armed = bool(tel.armed())
-        t.landed_state = int(tel.landed_state())  # MAVSDK's numbering is MAVLink's
-        t.custom_mode = int(tel.flight_mode())  # a MAVSDK FlightMode here, not custom_mode
+        t.landed = LandedState(int(tel.landed_state()))  # MAVSDK's numbering is MAVLink's
+        t.mode = _MODE.get(tel.flight_mode(), FlightMode.OTHER)
+        h = tel.health()
+        health = Health(
+            True, bool(h.is_armable), bool(h.is_global_position_ok), int(tel.gps_info().fix_type)
+        )
+        t.ready, t.not_ready_because = self._profile.readiness(health)
+
+    def _request_streams(self) -> None:
+        """The profile's message rates, through MAVSDK's setters (SET_MESSAGE_INTERVAL);
+        ArduPilot streams little unasked, health (SYS_STATUS) included."""
+        for msg_id, hz in self._profile.streams().message_rates.items():
+            setter = _RATE_SETTER.get(msg_id)
+            if setter is not None:
+                getattr(self._tel, setter)(hz, _ignore)
+        self._streams_requested = True
 
     # --------------------------------------------------------------------- commands
-    def _start(self, command: int, call: Any, *args: Any) -> None:
+    def request(self, what: Request, value: float = math.nan) -> None:
+        """Start ``what`` unless an attempt is under way; NOT_SENT at once when there is
+        no system or the profile refuses it."""
+        if self.pending(what):
+            return
+        if (
+            self._action is None
+            or self._offboard is None
+            or not self.connected
+            or self._profile.command_for(what, value) is None
+        ):
+            with self._lock:
+                self._results[what] = CommandResult.NOT_SENT
+            self.counters["command_not_sent"] += 1
+            return
+        if what is Request.OFFBOARD:
+            if not self._setpoint_set:  # MAVSDK refuses start() with NO_SETPOINT_SET
+                self.send_velocity(0.0, 0.0, 0.0)
+            self._start(what, self._offboard.start_async)
+        elif what is Request.HOLD:
+            self._start(what, self._action.hold_async)
+        elif what is Request.ARM:
+            self._start(what, self._action.arm_async)
+        elif what is Request.TAKEOFF:
+            if math.isfinite(value):
+                self._action.set_takeoff_altitude_async(value, _ignore)
+            self._start(what, self._action.takeoff_async)
+        elif what is Request.LAND:
+            self._start(what, self._action.land_async)
+        else:
+            self._start(what, self._action.return_to_launch_async)
+
+    def _start(self, what: Request, call: Callable[..., None]) -> None:
         with self._lock:
-            if command in self._pending:
-                return
-            self._pending.add(command)
+            self._pending.add(what)
+            self._results.pop(what, None)
 
         def done(result: Any, _user: Any) -> None:  # MAVSDK's thread
             with self._lock:
-                self._pending.discard(command)
-                self._results[command] = _RESULT.get(result.name, mav.MAV_RESULT_FAILED)
+                self._pending.discard(what)
+                self._results[what] = _RESULT.get(result.name, CommandResult.FAILED)
 
         self.counters["commands_sent"] += 1
-        call(*args, done)
+        call(done)
 
-    def pending(self, command: int) -> bool:
+    def pending(self, what: Request) -> bool:
         with self._lock:
-            return command in self._pending
+            return what in self._pending
 
-    def result(self, command: int) -> int | None:
+    def result(self, what: Request) -> CommandResult | None:
         with self._lock:
-            return self._results.get(command)
-
-    def set_offboard(self) -> None:
-        if self._offboard is not None:
-            self._start(mav.MAV_CMD_DO_SET_MODE, self._offboard.start_async)
-
-    def hold(self) -> None:
-        if self._action is not None:
-            self._start(mav.MAV_CMD_DO_SET_MODE, self._action.hold_async)
-
-    def arm(self) -> None:
-        if self._action is not None:
-            self._start(mav.MAV_CMD_COMPONENT_ARM_DISARM, self._action.arm_async)
-
-    def takeoff(self, height: float) -> None:
-        if self._action is not None:
-            self._action.set_takeoff_altitude_async(height, lambda *_: None)
-            self._start(mav.MAV_CMD_NAV_TAKEOFF, self._action.takeoff_async)
-
-    def land(self) -> None:
-        if self._action is not None:
-            self._start(mav.MAV_CMD_NAV_LAND, self._action.land_async)
-
-    def return_home(self) -> None:
-        if self._action is not None:
-            self._start(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, self._action.return_to_launch_async)
-
-    def in_offboard(self) -> bool:
-        return self._tel is not None and self.telemetry.custom_mode == FlightMode.OFFBOARD
+            return self._results.get(what)
 
     def send_velocity(self, vn: float, ve: float, vd: float) -> None:
         """The setpoint MAVSDK streams at 20 Hz until the next one; yaw held or along it."""
         if self._offboard is None:
             return
-        if not math.isfinite(self._yaw_deg) or not self.in_offboard():
+        if not math.isfinite(self._yaw_deg) or not self.telemetry.in_offboard:
             heading = self._tel.heading().heading_deg
             self._yaw_deg = heading if math.isfinite(heading) else 0.0
         yaw = yaw_for(self.cfg.yaw, vn, ve)
@@ -212,6 +277,11 @@ class MavsdkDriver:
             self._yaw_deg = math.degrees(yaw)
         try:
             self._offboard.set_velocity_ned(VelocityNedYaw(vn, ve, vd, self._yaw_deg))
+            self._setpoint_set = True
             self.counters["setpoints_sent"] += 1
         except Exception:  # an OffboardError: MAVSDK refused it (no system); counted
             self.counters["setpoint_refused"] += 1
+
+
+def _implements(driver: MavsdkDriver) -> Autopilot:
+    return driver  # mypy checks that MavsdkDriver is an Autopilot

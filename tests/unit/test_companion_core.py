@@ -237,7 +237,7 @@ def test_autopilot_taking_over_is_its_own_reason() -> None:
 
 
 def test_yaw_is_held_or_along_the_velocity() -> None:
-    from companion.autopilot.mavlink_driver import yaw_for
+    from companion.autopilot.yaw import yaw_for
 
     assert yaw_for("hold", 3.0, 3.0) is None
     assert yaw_for("velocity", 0.0, 2.0) == pytest.approx(math.pi / 2)  # east

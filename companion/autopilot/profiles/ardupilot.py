@@ -1,0 +1,86 @@
+"""ArduCopter: custom_mode is the mode number; it takes off itself, in GUIDED."""
+
+from __future__ import annotations
+
+import math
+
+from companion.autopilot.interface import EntryStep, FlightMode, LandedState, Request, Telemetry
+from companion.autopilot.profiles.base import (
+    MAV_CMD_DO_SET_MODE,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MESSAGE_RATES,
+    MSG_HOME_POSITION,
+    AutopilotProfile,
+    Health,
+    MavCommand,
+    StreamPlan,
+    arm,
+    command,
+    land,
+    return_to_launch,
+    takeoff,
+)
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+GUIDED = 4
+BRAKE = 17
+_MODES = {
+    GUIDED: FlightMode.OFFBOARD,
+    BRAKE: FlightMode.HOLD,
+    5: FlightMode.HOLD,  # LOITER
+    9: FlightMode.LAND,
+    6: FlightMode.RETURN,  # RTL
+    21: FlightMode.RETURN,  # SMART_RTL
+    27: FlightMode.RETURN,  # AUTO_RTL
+    0: FlightMode.MANUAL,  # STABILIZE
+    1: FlightMode.MANUAL,  # ACRO
+    2: FlightMode.MANUAL,  # ALT_HOLD
+    16: FlightMode.MANUAL,  # POSHOLD
+}
+# MAV_DATA_STREAM groups it needs (it streams little unasked), before the exact rates.
+_DATA_STREAMS = {6: 20.0, 2: 2.0, 12: 5.0}  # POSITION, EXTENDED_STATUS, EXTRA3
+
+
+class ArduPilotProfile(AutopilotProfile):
+    """ArduCopter (HEARTBEAT.autopilot 3): GUIDED, arm, then its own NAV_TAKEOFF."""
+
+    name = "ardupilot"
+    mav_autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA
+
+    def command_for(self, what: Request, value: float = math.nan) -> MavCommand | None:
+        if what is Request.OFFBOARD:
+            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED, 0)
+        if what is Request.HOLD:
+            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, BRAKE, 0)
+        if what is Request.ARM:
+            return arm()
+        if what is Request.TAKEOFF:
+            return takeoff(value)
+        if what is Request.LAND:
+            return land()
+        return return_to_launch()
+
+    def flight_mode(self, base_mode: int, custom_mode: int) -> FlightMode:
+        if not base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return FlightMode.UNKNOWN
+        return _MODES.get(custom_mode, FlightMode.OTHER)
+
+    def readiness(self, health: Health) -> tuple[bool, str]:
+        if health.gps_fix < 3:
+            return False, f"ArduPilot has no 3D GPS fix (GPS_RAW_INT fix_type {health.gps_fix})"
+        if not health.gps_ok:
+            return False, "ArduPilot reports GPS not healthy (SYS_STATUS)"
+        return True, ""
+
+    def streams(self) -> StreamPlan:
+        return StreamPlan(dict(_DATA_STREAMS), dict(MESSAGE_RATES), (MSG_HOME_POSITION,))
+
+    def entry_step(self, t: Telemetry) -> EntryStep:
+        # No setpoints on the ground: ArduPilot's own take-off climbs.
+        if not t.in_offboard:
+            return EntryStep(Request.OFFBOARD, False, "takeoff")
+        if not t.armed:
+            return EntryStep(Request.ARM, False, "takeoff")
+        if t.landed is LandedState.ON_GROUND:
+            return EntryStep(Request.TAKEOFF, False, "takeoff")
+        return EntryStep(None, False, "takeoff")

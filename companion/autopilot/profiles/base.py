@@ -1,0 +1,136 @@
+"""What one kind of autopilot needs of the companion: modes, readiness, streams, entry.
+
+A profile is pure (numbers in, numbers out): the drivers feed it what the autopilot
+reported and send what it returns. MAVLink numbers are spelled out here, from
+``common.xml`` (see /work/shared/reference/mavlink.md §0), so no profile needs pymavlink.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+from companion.autopilot.interface import EntryStep, FlightMode, Request, Telemetry
+
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+MSG_SYS_STATUS = 1
+MSG_GPS_RAW_INT = 24
+MSG_ATTITUDE = 30
+MSG_LOCAL_POSITION_NED = 32
+MSG_GLOBAL_POSITION_INT = 33
+MSG_HOME_POSITION = 242
+MSG_EXTENDED_SYS_STATE = 245
+
+SENSOR_GPS = 32  # MAV_SYS_STATUS_SENSOR_GPS
+SENSOR_PREARM_CHECK = 268435456  # MAV_SYS_STATUS_PREARM_CHECK
+
+
+@dataclass(frozen=True)
+class MavCommand:
+    """One COMMAND_LONG: the MAV_CMD and its seven params (unset ones 0 or NaN)."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+
+
+def command(cmd: int, *params: float) -> MavCommand:
+    """A :class:`MavCommand` with the params given, the rest 0."""
+    p = (*params, *([0.0] * (7 - len(params))))
+    return MavCommand(cmd, (p[0], p[1], p[2], p[3], p[4], p[5], p[6]))
+
+
+@dataclass(frozen=True)
+class Health:
+    """The autopilot's own health report, as either driver can read it.
+
+    pymavlink: SYS_STATUS ``onboard_control_sensors_health`` bits and GPS_RAW_INT
+    ``fix_type``; MAVSDK: ``Telemetry.health()`` (``is_armable`` is the PREARM_CHECK bit,
+    ``is_global_position_ok`` the GPS bit) and ``gps_info().fix_type``.
+    """
+
+    reported: bool = False  # any health report arrived yet
+    prearm_ok: bool = False
+    gps_ok: bool = False
+    gps_fix: int = 0  # GPS_FIX_TYPE: 3 = 3D
+
+    @classmethod
+    def from_sys_status(cls, sensors_health: int, gps_fix: int) -> Health:
+        return cls(
+            True, bool(sensors_health & SENSOR_PREARM_CHECK), bool(sensors_health & SENSOR_GPS),
+            gps_fix,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class StreamPlan:
+    """What to ask the autopilot to stream: ArduPilot's REQUEST_DATA_STREAM groups
+    (MAV_DATA_STREAM id → Hz), then exact SET_MESSAGE_INTERVAL rates (message id → Hz;
+    what the daemon does not read turned down), then one-off REQUEST_MESSAGEs."""
+
+    data_streams: dict[int, float] = field(default_factory=dict)
+    message_rates: dict[int, float] = field(default_factory=dict)
+    request_once: tuple[int, ...] = ()
+
+
+# What the daemon reads, at the rates it needs; what it does not read, turned down so that
+# parsing it costs nothing (PX4's onboard link streams ATTITUDE at 100 Hz).
+MESSAGE_RATES = {
+    MSG_GLOBAL_POSITION_INT: 20.0,
+    MSG_SYS_STATUS: 2.0,
+    MSG_EXTENDED_SYS_STATE: 5.0,
+    MSG_GPS_RAW_INT: 2.0,
+    MSG_ATTITUDE: 2.0,
+    MSG_LOCAL_POSITION_NED: 2.0,
+}
+
+
+class AutopilotProfile(ABC):
+    """Everything that differs between kinds of autopilot, and nothing else."""
+
+    name: str
+
+    @abstractmethod
+    def command_for(self, what: Request, value: float = math.nan) -> MavCommand | None:
+        """The COMMAND_LONG for ``what`` (``value``: take-off height, m); None: refused."""
+
+    @abstractmethod
+    def flight_mode(self, base_mode: int, custom_mode: int) -> FlightMode:
+        """HEARTBEAT (base_mode, custom_mode) → our mode."""
+
+    @abstractmethod
+    def readiness(self, health: Health) -> tuple[bool, str]:
+        """Would it arm now, by its own reports; and if not, why not ("" when ready)."""
+
+    @abstractmethod
+    def streams(self) -> StreamPlan:
+        """The telemetry to ask for once the link is up."""
+
+    @abstractmethod
+    def entry_step(self, t: Telemetry) -> EntryStep:
+        """One CLIMB tick's share of getting from the ground into offboard flight."""
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name}>"
+
+
+def arm() -> MavCommand:
+    return command(MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+
+def takeoff(height: float) -> MavCommand:
+    return command(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, height)
+
+
+def land() -> MavCommand:
+    return command(MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+
+
+def return_to_launch() -> MavCommand:
+    return command(MAV_CMD_NAV_RETURN_TO_LAUNCH)
