@@ -39,14 +39,15 @@ from companion.config import AutopilotConfig
 VELOCITY_ONLY = 0x0DC7  # ignore position, acceleration, yaw and yaw rate
 YAW_IGNORE = 0x0400
 _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:", "/dev/", "COM")
-_MAV_RESULT = {
-    mav.MAV_RESULT_ACCEPTED: CommandResult.ACCEPTED,
-    mav.MAV_RESULT_TEMPORARILY_REJECTED: CommandResult.TEMPORARILY_REJECTED,
-    mav.MAV_RESULT_DENIED: CommandResult.DENIED,
-    mav.MAV_RESULT_UNSUPPORTED: CommandResult.UNSUPPORTED,
-    mav.MAV_RESULT_FAILED: CommandResult.FAILED,
-    mav.MAV_RESULT_CANCELLED: CommandResult.CANCELLED,
+_MAV_RESULT = {  # MAV_RESULT (common.xml; pymavlink's dialect lacks some names)
+    0: CommandResult.ACCEPTED,
+    1: CommandResult.TEMPORARILY_REJECTED,
+    2: CommandResult.DENIED,
+    3: CommandResult.UNSUPPORTED,
+    4: CommandResult.FAILED,
+    6: CommandResult.CANCELLED,
 }
+_MAV_RESULT_IN_PROGRESS = 5
 
 __all__ = ["MavlinkDriver", "yaw_for"]
 
@@ -225,7 +226,7 @@ class MavlinkDriver:
             self.counters["statustext"] += 1
 
     def _on_ack(self, command: int, result: int) -> None:
-        if result == mav.MAV_RESULT_IN_PROGRESS:
+        if result == _MAV_RESULT_IN_PROGRESS:
             return
         for key, p in self._pending.items():  # the oldest waiting for this MAV_CMD
             if p.command == command:

@@ -1,0 +1,111 @@
+"""The pymavlink driver against a few real MAVLink frames on loopback (no simulator)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.autopilot import make_autopilot
+from companion.autopilot.interface import CommandResult, FlightMode, Request
+from companion.autopilot.mavlink_driver import MavlinkDriver
+from companion.autopilot.profiles import Px4Profile, UnknownProfile
+from companion.config import AutopilotConfig
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class _FakeAutopilot:
+    """Frames from system 1, component 1, sent to the driver's UDP port."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.addr = ("127.0.0.1", port)
+        self.mav = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(self, msg: mav.MAVLink_message) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.addr)
+
+    def heartbeat(self, autopilot: int, custom_mode: int, base_mode: int = 1) -> None:
+        self.send(mav.MAVLink_heartbeat_message(2, autopilot, base_mode, custom_mode, 3, 3))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _poll_until(driver: MavlinkDriver, cond: object, timeout: float = 2.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        driver.poll()
+        if callable(cond) and cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_a_bad_url_is_one_clear_value_error() -> None:
+    for url in ("bogus", "udpin:127.0.0.1", "udpin:no.such.host.invalid:14540"):
+        d = make_autopilot(AutopilotConfig(url=url))
+        with pytest.raises(ValueError, match="autopilot url") as err:
+            d.open()
+        assert url in str(err.value) and "\n" not in str(err.value)
+
+
+def test_requests_before_a_link_are_not_sent() -> None:
+    d = MavlinkDriver(AutopilotConfig(url=f"udpin:127.0.0.1:{_free_port()}"))
+    d.open()
+    try:
+        d.request(Request.ARM)
+        assert not d.pending(Request.ARM)
+        assert d.result(Request.ARM) is CommandResult.NOT_SENT
+        assert isinstance(d.profile, UnknownProfile)
+        assert not d.telemetry.ready and d.telemetry.not_ready_because
+    finally:
+        d.close()
+
+
+def test_heartbeat_picks_the_profile_and_the_mode_and_an_unknown_refuses() -> None:
+    port = _free_port()
+    d = MavlinkDriver(AutopilotConfig(url=f"udpin:127.0.0.1:{port}", command_retries=0))
+    d.open()
+    ap = _FakeAutopilot(port)
+    try:
+        ap.heartbeat(mav.MAV_AUTOPILOT_PX4, 6 << 16)
+        assert _poll_until(d, lambda: isinstance(d.profile, Px4Profile))
+        assert d.telemetry.mode is FlightMode.OFFBOARD and d.telemetry.in_offboard
+        assert not d.telemetry.ready and "SYS_STATUS" in d.telemetry.not_ready_because
+        health = mav.MAV_SYS_STATUS_PREARM_CHECK | mav.MAV_SYS_STATUS_SENSOR_GPS
+        ap.send(
+            mav.MAVLink_sys_status_message(health, health, health, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        )
+        assert _poll_until(d, lambda: d.telemetry.ready)
+
+        d.request(Request.HOLD)
+        assert d.pending(Request.HOLD)
+        ap.send(mav.MAVLink_command_ack_message(mav.MAV_CMD_DO_SET_MODE, 1))
+        assert _poll_until(d, lambda: not d.pending(Request.HOLD))
+        assert d.result(Request.HOLD) is CommandResult.TEMPORARILY_REJECTED
+        d.request(Request.ARM)  # no answer comes: after its one retry, NO_ANSWER
+        assert _poll_until(d, lambda: d.result(Request.ARM) is not None, 3.0)
+        assert d.result(Request.ARM) is CommandResult.NO_ANSWER
+
+        ap.heartbeat(mav.MAV_AUTOPILOT_GENERIC, 4)  # GUIDED's number, but not ArduPilot
+        assert _poll_until(d, lambda: isinstance(d.profile, UnknownProfile))
+        assert d.telemetry.mode is FlightMode.UNKNOWN and not d.telemetry.ready
+        assert d.telemetry.not_ready_because == (
+            "autopilot type 0 is not supported: refusing to fly"
+        )
+        d.request(Request.OFFBOARD)
+        assert d.result(Request.OFFBOARD) is CommandResult.NOT_SENT
+    finally:
+        ap.close()
+        d.close()
