@@ -49,11 +49,14 @@ class Actuator:
         ap.request(what, value)
 
     def enter(self, state: State) -> None:
-        """What entering ``state`` asks of the autopilot (now, in the tick that decided it)."""
+        """What entering ``state`` asks of the autopilot (now, in the tick that decided it).
+
+        A new state is a new decision: no request is held back by an earlier attempt's
+        retry delay."""
+        self._sent_at.clear()
         if state is State.CONNECT:
             self.autopilot.open()  # reconnect
             return
         request = _ON_ENTRY.get(state)
         if request is not None:
-            self._sent_at.pop(request, None)  # a new decision is never held back by a retry
             self.attempt(request)

@@ -46,7 +46,7 @@ from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
 
-OFFBOARD_GRACE = 2.0  # s after entering a law state for the autopilot to show offboard
+OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
 _LAW_STATES = FLYING - {State.CLIMB}
 
@@ -108,6 +108,7 @@ class Companion:
         self.state = State.CONNECT
         self.reason = "starting"
         self.entered_at = clock()
+        self.offboard_seen = False  # the autopilot showed offboard since we entered this state
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
         self.overruns = 0
@@ -130,14 +131,17 @@ class Companion:
         if self.state in FLYING and own is not None and ap.connected:
             plan = self._plan(own, heard.alive, now)
         was = self.state
-        new, why = next_state(was, self._inputs(own, plan, heard.command, now))
+        inputs = self._inputs(own, plan, heard.command, now)
+        new, why = next_state(was, inputs)
         # Act.
         requests: list[str] = []
         if new is not was:
             log.info("%s: %s → %s (%s)", self.name, was.value, new.value, why)
             self.state, self.reason, self.entered_at = new, why or "", now
-            self.actuator.enter(new)
-            requests.append(f"enter {new.value}")
+            self.offboard_seen = False
+            if not inputs.autopilot_took_over:  # a pilot or a failsafe that took it keeps it
+                self.actuator.enter(new)
+                requests.append(f"enter {new.value}")
         if plan is not None and new in FLYING:
             requests += self._fly(plan)
         # Publish.
@@ -150,11 +154,11 @@ class Companion:
         """The flight step for the present state, filtered by the safety filter."""
         vd = altitude_hold(self.cfg.formation_altitude, float(own.pos[2]), self.cfg.climb_speed)
         if self.state is State.CLIMB:
-            step = self.autopilot.profile.entry_step(self.autopilot.telemetry)
+            entry = self.autopilot.profile.entry_step(self.autopilot.telemetry)
             climb = [0.0, 0.0, vd]
             return Plan(
-                velocity=climb if step.stream else None, request=step.request,
-                value=self.cfg.formation_altitude, cmd_law=climb, reasons=[step.label],
+                velocity=climb if entry.stream else None, request=entry.request,
+                value=self.cfg.formation_altitude, cmd_law=climb, reasons=[entry.label],
             )  # fmt: skip
         others = alive - {self.vehicle}
         entries = [e for e in self.table.fresh() if e.msg.vehicle in others]
@@ -205,8 +209,11 @@ class Companion:
         if plan.velocity is not None:
             ap.send_velocity(*plan.velocity)
         wanted = plan.request
+        # Offboard is asked for again only until the autopilot shows it in this state: once
+        # shown, leaving it is the pilot's or the autopilot's decision, never fought.
+        self.offboard_seen |= ap.telemetry.in_offboard
         early = self.clock() - self.entered_at <= OFFBOARD_GRACE
-        if wanted is None and self.state in _LAW_STATES and not ap.telemetry.in_offboard and early:
+        if wanted is None and self.state in _LAW_STATES and not self.offboard_seen and early:
             wanted = Request.OFFBOARD
         if wanted is not None:
             self.actuator.attempt(wanted, plan.value)

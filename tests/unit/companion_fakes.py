@@ -8,8 +8,6 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from companion.autopilot.profiles import profile_for
-
 from companion.autopilot.interface import (
     CommandResult,
     EntryStep,
@@ -18,6 +16,7 @@ from companion.autopilot.interface import (
     Request,
     Telemetry,
 )
+from companion.autopilot.profiles import profile_for
 from companion.bus.codec import StateMsg
 from companion.bus.interface import Inbox
 from companion.bus.vocabulary import Status
@@ -101,7 +100,7 @@ class FakeAutopilot:
         """Report a position in the swarm frame, received now."""
         g = ned_to_geodetic(north, east, down, self.origin)
         t = self.telemetry
-        t.lat, t.lon, t.alt, t.vel, t.received = g.lat, g.lon, g.alt, vel, self.clock()
+        t.lat, t.lon, t.alt, t.vel, t.received = g.lat_deg, g.lon_deg, g.alt_m, vel, self.clock()
 
     def entry(self) -> EntryStep:
         return self.profile.entry_step(self.telemetry)

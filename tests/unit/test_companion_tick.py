@@ -125,13 +125,15 @@ def test_autopilot_leaving_offboard_ends_in_hold_after_the_grace() -> None:
     c = companion()
     ap, _ = _parts(c)
     _to_form(c)
-    ap.refuse.add(Request.OFFBOARD)  # a pilot took it and keeps it
-    ap.telemetry.mode = FlightMode.MANUAL
-    for _ in range(60):
+    _tick(c)  # offboard shown in FORM
+    ap.telemetry.mode = FlightMode.MANUAL  # a pilot took it
+    n_requests = len(ap.requests)
+    for _ in range(100):
         _tick(c)
         if c.state is State.HOLD:
             break
     assert c.state is State.HOLD and "left offboard" in c.reason
+    assert ap.requests[n_requests:] == []  # the pilot is never fought: no offboard, no hold
 
 
 def test_resume_after_hold_asks_for_offboard_again() -> None:
