@@ -139,7 +139,8 @@ class Companion:
             log.info("%s: %s → %s (%s)", self.name, was.value, new.value, why)
             self.state, self.reason, self.entered_at = new, why or "", now
             self.offboard_seen = False
-            if not inputs.autopilot_took_over:  # a pilot or a failsafe that took it keeps it
+            # A pilot or a failsafe that took the vehicle keeps it: our hold is not asked for.
+            if not (new is State.HOLD and inputs.autopilot_took_over):
                 self.actuator.enter(new)
                 requests.append(f"enter {new.value}")
         if plan is not None and new in FLYING:
