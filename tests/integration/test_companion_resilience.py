@@ -75,9 +75,10 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             sub = session.declare_subscriber("swarm/rtest/status/*", on_status)
             stack.callback(sub.undeclare)
             # Keys of ids nobody flies, so no real state overwrites them before a tick reads.
-            far = (1000.0, 1000.0, -8.0)  # well-formed but out of range: not a neighbour
+            far = (0.0, 290.0, -8.0)  # well-formed, in the operating area, beyond Rc
             good = StateMsg(9, 99, 10, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
             older = StateMsg(9, 99, 5, 0.0, far, (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+            away = StateMsg(6, 99, 1, 0.0, (2800.0, 0.0, -8.0), (0.0,) * 3, 0.0, 0.0, 0, 0, 0)
             nan = codec.encode(good).replace(struct.pack("<f", -8.0), struct.pack("<f", math.nan))
             sequence = [
                 ("swarm/rtest/state/7", b"\x00garbage"),
@@ -87,6 +88,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
                 ("swarm/rtest/state/x", codec.encode(good)),
                 ("swarm/rtest/state/9", codec.encode(good)),
                 ("swarm/rtest/state/9", codec.encode(older)),  # replayed sequence
+                ("swarm/rtest/state/6", codec.encode(away)),  # far outside the operating area
             ]
             # Speak once we hear companion 0: then our session is part of the swarm.
             assert wait_for(lambda: 0 in status, 10.0)
@@ -105,6 +107,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
                 "reject_id_mismatch",
                 "reject_key",
                 "reject_replayed",
+                "reject_outside_area",
             }
             assert wait_for(lambda: wanted <= set(rejects()), 10.0), rejects()
             assert _states(logs)[0] in ("form", "transit")
