@@ -330,9 +330,19 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
 
 
 @kernel
-def _batch_tick(inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
+def _ego_loop(inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     for b in range(inp.ego_pos.shape[0]):
         _ego_tick(b, inp, p, dt, out)
+
+
+@kernel
+def _batch_tick(
+    inp: tuple[np.ndarray, ...], p: tuple[float, ...], dt: float, out: tuple[np.ndarray, ...]
+) -> None:
+    """The compiled entry: plain tuples in, named inside. Numba's dispatcher types a plain
+    tuple from a cached fingerprint but a NamedTuple through its slow path (a few µs per
+    call, a third of a one-vehicle tick), so the NamedTuples cross as plain tuples."""
+    _ego_loop(TickInputs(*inp), KernelParams(*p), dt, TickOutputs(*out))
 
 
 def distributed_step(
@@ -345,9 +355,8 @@ def distributed_step(
 ) -> LawOutput:
     """One control tick for every ego in the batch; see the module docstring."""
     out = tick_outputs(egos.pos.shape[0])
-    _batch_tick(
-        tick_inputs(egos, nbrs, target, state), cached_kernel_params(params), float(dt), out
-    )
+    inp = tick_inputs(egos, nbrs, target, state)
+    _batch_tick(tuple(inp), cached_kernel_params(params), float(dt), tuple(out))
     return law_output(out)
 
 

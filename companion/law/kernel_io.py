@@ -101,14 +101,15 @@ def kernel_params(params: DistributedParams) -> KernelParams:
     )
 
 
-_CACHE: dict[int, tuple[DistributedParams, KernelParams]] = {}
+_CACHE: dict[int, tuple[DistributedParams, tuple[float, ...]]] = {}
 
 
-def cached_kernel_params(params: DistributedParams) -> KernelParams:
-    """:func:`kernel_params`, built once per parameter object (the law runs at 20 Hz)."""
+def cached_kernel_params(params: DistributedParams) -> tuple[float, ...]:
+    """:func:`kernel_params` as the plain tuple the compiled entry takes, built once per
+    parameter object (the law runs at 20 Hz)."""
     hit = _CACHE.get(id(params))
     if hit is None or hit[0] is not params:
-        hit = (params, kernel_params(params))
+        hit = (params, tuple(kernel_params(params)))
         _CACHE.clear()
         _CACHE[id(params)] = hit
     return hit[1]
