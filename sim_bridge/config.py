@@ -129,9 +129,3 @@ class FleetConfig(_Section):
 
     def persona_of(self, i: int) -> PersonaName:
         return self.personas.get(i, self.persona)
-
-    def ready_after_of(self, i: int) -> float:
-        """Boot-to-ready time: PX4 SITL ≈ 5 s; a real ArduCopter SITL ≈ 40 s (default 30)."""
-        if self.ready_after is not None:
-            return self.ready_after
-        return 5.0 if self.persona_of(i) == "px4" else 30.0

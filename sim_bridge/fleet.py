@@ -22,11 +22,12 @@ from typing import Any
 import numpy as np
 
 from sim_bridge import telemetry
-from sim_bridge.autopilot import Autopilot, AutopilotConfig
+from sim_bridge.autopilot import Autopilot
 from sim_bridge.config import FleetConfig
-from sim_bridge.faults import apply_fault
+from sim_bridge.faults import FaultSchedule, apply_fault
+from sim_bridge.flight import SimAutopilotSettings
 from sim_bridge.homes import home_offsets
-from sim_bridge.link import LinkFaults, MavlinkLink, TcpClientLink
+from sim_bridge.link import MavlinkLink, TcpClientLink
 from sim_bridge.personas import PERSONAS
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
@@ -39,7 +40,6 @@ class SimVehicle:
 
     index: int
     autopilot: Autopilot
-    link_faults: LinkFaults
     links: dict[str, MavlinkLink] = field(default_factory=dict)
 
     @property
@@ -60,8 +60,7 @@ class Fleet:
         self.vehicles: list[SimVehicle] = []
         self._transports: list[asyncio.BaseTransport] = []
         self._servers: list[asyncio.AbstractServer] = []
-        self._pending_faults = sorted(cfg.faults, key=lambda f: f.at)
-        self._clearing: list[tuple[float, int, str]] = []
+        self._faults = FaultSchedule(cfg.faults)
         self.all_ready_at: float | None = None
         self._origins: np.ndarray | None = None
 
@@ -80,16 +79,17 @@ class Fleet:
         offsets = home_offsets(cfg.homes, cfg.vehicles)
         for i, (north, east) in enumerate(offsets):
             persona = PERSONAS[cfg.persona_of(i)]()
-            ap_cfg = AutopilotConfig(
-                ready_after=cfg.ready_after_of(i), reboot_time=cfg.reboot_time,
-                physics_hz=cfg.physics_rate, limits=limits, seed=cfg.seed,
+            settings = SimAutopilotSettings(
+                ready_after=persona.ready_after if cfg.ready_after is None else cfg.ready_after,
+                reboot_time=cfg.reboot_time, physics_hz=cfg.physics_rate, limits=limits,
+                seed=cfg.seed,
             )  # fmt: skip
             home = ned_to_geodetic(north, east, 0.0, origin)
-            ap = Autopilot(i + 1, persona, home, ap_cfg, self.sim_time())
+            ap = Autopilot(i + 1, persona, home, settings, self.sim_time())
             for name, value in cfg.params.items():
                 if name in ap.params:
                     ap.params[name] = value
-            vehicle = SimVehicle(i, ap, LinkFaults())
+            vehicle = SimVehicle(i, ap)
             ports = cfg.ports
             api = await self._udp(
                 loop,
@@ -98,8 +98,7 @@ class Fleet:
                 (ports.bind, ports.api_local + i),
                 (ports.host, ports.api_remote + i),
             )
-            defaults = telemetry.PX4_ONBOARD_HZ if persona.streams_by_default else {}
-            ap.add_link("api", telemetry.Streams(defaults, cfg.physics_rate), api.send)
+            ap.add_link("api", telemetry.Streams(persona.api_stream_hz, cfg.physics_rate), api.send)
             if ports.gcs_local is not None:
                 gcs = await self._udp(
                     loop,
@@ -108,8 +107,8 @@ class Fleet:
                     (ports.bind, ports.gcs_local + i),
                     (ports.host, ports.gcs_remote),
                 )
-                defaults = telemetry.PX4_NORMAL_HZ if persona.streams_by_default else {}
-                ap.add_link("gcs", telemetry.Streams(defaults, cfg.physics_rate), gcs.send)
+                streams = telemetry.Streams(persona.gcs_stream_hz, cfg.physics_rate)
+                ap.add_link("gcs", streams, gcs.send)
             if ports.tcp is not None:
                 await self._tcp(loop, vehicle, (ports.bind, ports.tcp + 10 * i))
             self.vehicles.append(vehicle)
@@ -142,7 +141,14 @@ class Fleet:
     ) -> MavlinkLink:
         rng = random.Random(self.cfg.seed * 7919 + v.index * 31 + len(v.links))
         link = MavlinkLink(
-            v.index, name, v.autopilot, remote, self.tap, v.link_faults, self.sim_time, rng
+            v.index,
+            name,
+            v.autopilot,
+            remote,
+            self.tap,
+            v.autopilot.faults.link,
+            self.sim_time,
+            rng,
         )
         transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
         self._transports.append(transport)
@@ -158,9 +164,9 @@ class Fleet:
         def register(client: TcpClientLink) -> str:
             count[0] += 1
             name = f"tcp{count[0]}"
-            # A TCP port is a SERIAL port: ArduCopter streams only once asked; PX4 as on GCS.
-            defaults = telemetry.PX4_NORMAL_HZ if ap.persona.streams_by_default else {}
-            ap.add_link(name, telemetry.Streams(defaults, self.cfg.physics_rate), client.send)
+            # A TCP port is a SERIAL port, with the persona's rates for one.
+            streams = telemetry.Streams(ap.persona.serial_stream_hz, self.cfg.physics_rate)
+            ap.add_link(name, streams, client.send)
             return name
 
         server = await loop.create_server(
@@ -209,22 +215,15 @@ class Fleet:
             self._origins = np.array([[a.home.lat_deg, a.home.lon_deg, a.home.alt_m] for a in aps])
         lat, lon, alt = ned_to_geodetic_many(ned, self._origins)
         for i, ap in enumerate(aps):
-            ap.geo = GeoPoint(float(lat[i]), float(lon[i]), float(alt[i]))
-            ap.geo_at = now
+            ap.set_geodetic(GeoPoint(float(lat[i]), float(lon[i]), float(alt[i])), now)
 
     def _scheduled_faults(self, now: float) -> None:
-        while self._pending_faults and self._pending_faults[0].at <= now:
-            f = self._pending_faults.pop(0)
-            self.inject(f.vehicle, f.kind, True, f.value)
-            if f.duration is not None:
-                self._clearing.append((now + f.duration, f.vehicle, f.kind))
-        for item in [c for c in self._clearing if c[0] <= now]:
-            self._clearing.remove(item)
-            self.inject(item[1], item[2], False, None)
+        for s in self._faults.due(now):
+            self.inject(s.vehicle, s.kind, s.on, s.value)
 
     def inject(self, vehicle: int, kind: str, on: bool, value: float | None = None) -> None:
         """Switch a fault on or off (at run time, from tests or the control port)."""
-        apply_fault(self.vehicles[vehicle], kind, on, value, self.sim_time())
+        apply_fault(self.vehicles[vehicle].autopilot, kind, on, value, self.sim_time())
         self.log(f"sim: vehicle {vehicle}: fault {kind} {'on' if on else 'off'}")
 
     def status(self) -> dict[str, Any]:

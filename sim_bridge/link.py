@@ -10,23 +10,15 @@ from __future__ import annotations
 import asyncio
 import random
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from sim_bridge.autopilot import Autopilot
+from sim_bridge.faults import LinkFaults
 from sim_bridge.mavlink import Message, mav
 from sim_bridge.wiretap import WireTap
 
 Address = tuple[str, int]
 PEER_TIMEOUT = 10.0
-
-
-@dataclass
-class LinkFaults:
-    """Loss probability and added one-way latency (s), applied both ways."""
-
-    loss: float = 0.0
-    latency: float = 0.0
 
 
 def dispatch(
@@ -51,7 +43,7 @@ def outgoing(
     msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
 ) -> bytes:
     """Encode ``msg`` with the autopilot's sequence numbers and record it in the tap."""
-    buf: bytes = msg.pack(ap.mav)
+    buf: bytes = msg.pack(ap.encoder)
     if tap.enabled:
         tap.record(now, vehicle, "out", link, msg)
     return buf

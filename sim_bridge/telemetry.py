@@ -1,22 +1,21 @@
 """Telemetry streams: which messages go out on a link, how often, and how they are built.
 
-Default rates are the personas' own: PX4's "onboard" link (the API port) and "normal" link
-(the GCS port) from ``mavlink_main.cpp``; ArduCopter streams nothing until a client asks
-with REQUEST_DATA_STREAM or SET_MESSAGE_INTERVAL. Rates above the physics rate are capped
-to it (one message per physics step at most).
+Default rates are the personas' own (``Persona.api_stream_hz`` and friends). Rates above
+the physics rate are capped to it (one message per physics step at most). The builders
+read the flight (:class:`sim_bridge.flight.Flight`) and encode with the autopilot's
+MAVLink encoder.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
-from sim_bridge.mavlink import Message, mav
+from sim_bridge.flight import Flight
+from sim_bridge.mavlink import Encoder, Message, mav
+from sim_bridge.modes import FlightMode
 
-if TYPE_CHECKING:
-    from sim_bridge.autopilot import Autopilot
-
+Builder = Callable[[Flight, Encoder], Message]
 
 HEARTBEAT = mav.MAVLINK_MSG_ID_HEARTBEAT
 SYS_STATUS = mav.MAVLINK_MSG_ID_SYS_STATUS
@@ -29,15 +28,6 @@ AUTOPILOT_VERSION = mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 HOME_POSITION = mav.MAVLINK_MSG_ID_HOME_POSITION
 EXTENDED_SYS_STATE = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 EKF_STATUS_REPORT = mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
-
-PX4_ONBOARD_HZ = {
-    ATTITUDE: 100.0, GLOBAL_POSITION_INT: 50.0, LOCAL_POSITION_NED: 30.0, SYS_STATUS: 5.0,
-    EXTENDED_SYS_STATE: 5.0, GPS_RAW_INT: 5.0, BATTERY_STATUS: 0.5, HOME_POSITION: 0.5,
-}  # fmt: skip
-PX4_NORMAL_HZ = {
-    ATTITUDE: 15.0, GLOBAL_POSITION_INT: 5.0, LOCAL_POSITION_NED: 1.0, SYS_STATUS: 1.0,
-    EXTENDED_SYS_STATE: 1.0, GPS_RAW_INT: 1.0, BATTERY_STATUS: 0.5, HOME_POSITION: 0.5,
-}  # fmt: skip
 
 # ArduPilot's REQUEST_DATA_STREAM groups (MAV_DATA_STREAM) → the messages we simulate.
 DATA_STREAMS = {
@@ -94,11 +84,29 @@ class Streams:
         return out
 
 
-def _heartbeat(ap: Autopilot) -> Message:
-    p = ap.persona
-    return ap.mav.heartbeat_encode(
-        mav.MAV_TYPE_QUADROTOR, p.autopilot, p.base_mode(ap.mode, ap.armed),
-        p.custom_mode(ap.mode), p.system_status(ap.ready, ap.armed, ap.in_air, ap.failsafe), 3,
+def _time_boot_ms(f: Flight) -> int:
+    return max(0, int((f.now - f.boot_time) * 1000)) & 0xFFFFFFFF
+
+
+def _battery_mv(f: Flight) -> int:
+    return round(1000 * (14.0 + 2.8 * f.state.battery))
+
+
+def _landed_state(f: Flight) -> int:
+    if f.state.on_ground:
+        return mav.MAV_LANDED_STATE_ON_GROUND
+    if f.mode == FlightMode.LAND or (f.mode == FlightMode.RTL and f.rtl_phase == 2):
+        return mav.MAV_LANDED_STATE_LANDING
+    if f.mode == FlightMode.TAKEOFF:
+        return mav.MAV_LANDED_STATE_TAKEOFF
+    return mav.MAV_LANDED_STATE_IN_AIR
+
+
+def _heartbeat(f: Flight, enc: Encoder) -> Message:
+    p = f.persona
+    return enc.heartbeat_encode(
+        mav.MAV_TYPE_QUADROTOR, p.autopilot, p.base_mode(f.mode, f.armed),
+        p.custom_mode(f.mode), p.system_status(f.ready, f.armed, f.in_air, f.failsafe), 3,
     )  # fmt: skip
 
 
@@ -111,66 +119,66 @@ _SENSORS = (
 )  # fmt: skip
 
 
-def _sys_status(ap: Autopilot) -> Message:
+def _sys_status(f: Flight, enc: Encoder) -> Message:
     health = _SENSORS
-    if not ap.gps_ok:
+    if not f.gps_ok:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_GPS
-    if not ap.motors_ok:
+    if not f.motors_ok:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    if ap.battery_low:
+    if f.battery_low:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
-    if not ap.can_arm():
+    if not f.can_arm():
         health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
-    pct = round(ap.state.battery * 100)
-    return ap.mav.sys_status_encode(
-        _SENSORS, _SENSORS, health, 200, ap.battery_voltage_mv(), 1000 if ap.in_air else 50, pct,
+    pct = round(f.state.battery * 100)
+    return enc.sys_status_encode(
+        _SENSORS, _SENSORS, health, 200, _battery_mv(f), 1000 if f.in_air else 50, pct,
         0, 0, 0, 0, 0, 0,
     )  # fmt: skip
 
 
-def _global_position(ap: Autopilot) -> Message:
-    pos, vel = ap.reported_pos(), ap.reported_vel()
-    g = ap.geodetic()
-    hdg = round(math.degrees(ap.state.yaw) * 100) % 36000
-    return ap.mav.global_position_int_encode(
-        ap.time_boot_ms(), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1000),
+def _global_position(f: Flight, enc: Encoder) -> Message:
+    pos, vel = f.reported_pos(), f.reported_vel()
+    g = f.geodetic()
+    hdg = round(math.degrees(f.state.yaw) * 100) % 36000
+    return enc.global_position_int_encode(
+        _time_boot_ms(f), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1000),
         round(-pos[2] * 1000), round(vel[0] * 100), round(vel[1] * 100), round(vel[2] * 100), hdg,
     )  # fmt: skip
 
 
-def _local_position(ap: Autopilot) -> Message:
-    pos, vel = ap.reported_pos(), ap.reported_vel()
-    return ap.mav.local_position_ned_encode(
-        ap.time_boot_ms(), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]
+def _local_position(f: Flight, enc: Encoder) -> Message:
+    pos, vel = f.reported_pos(), f.reported_vel()
+    return enc.local_position_ned_encode(
+        _time_boot_ms(f), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]
     )
 
 
-def _attitude(ap: Autopilot) -> Message:
-    s = ap.state
-    return ap.mav.attitude_encode(ap.time_boot_ms(), s.roll, s.pitch, s.yaw, 0.0, 0.0, s.yaw_rate)
+def _attitude(f: Flight, enc: Encoder) -> Message:
+    s = f.state
+    return enc.attitude_encode(_time_boot_ms(f), s.roll, s.pitch, s.yaw, 0.0, 0.0, s.yaw_rate)
 
 
-def _extended_sys_state(ap: Autopilot) -> Message:
-    return ap.mav.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, ap.landed_state())
+def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
+    return enc.extended_sys_state_encode(mav.MAV_VTOL_STATE_UNDEFINED, _landed_state(f))
 
 
-def _gps_raw(ap: Autopilot) -> Message:
-    vel = ap.reported_vel()
-    g = ap.geodetic()
-    fix = mav.GPS_FIX_TYPE_3D_FIX if ap.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
+def _gps_raw(f: Flight, enc: Encoder) -> Message:
+    vel = f.reported_vel()
+    g = f.geodetic()
+    fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
-    return ap.mav.gps_raw_int_encode(
-        ap.time_boot_ms() * 1000, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
+    return enc.gps_raw_int_encode(
+        _time_boot_ms(f) * 1000, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
         round(g.alt_m * 1000), 80, 120, round(math.hypot(vel[0], vel[1]) * 100), cog,
-        12 if ap.gps_ok else 0,
+        12 if f.gps_ok else 0,
     )  # fmt: skip
 
 
-def _battery(ap: Autopilot) -> Message:
-    cells = [ap.battery_voltage_mv() // 4] * 4 + [65535] * 6
-    return ap.mav.battery_status_encode(
+def _battery(f: Flight, enc: Encoder) -> Message:
+    cells = [_battery_mv(f) // 4] * 4 + [65535] * 6
+    return enc.battery_status_encode(
         0, mav.MAV_BATTERY_FUNCTION_ALL, mav.MAV_BATTERY_TYPE_LIPO, 2500, cells,
-        1000 if ap.in_air else 50, -1, -1, round(ap.state.battery * 100),
+        1000 if f.in_air else 50, -1, -1, round(f.state.battery * 100),
     )  # fmt: skip
 
 
@@ -181,33 +189,33 @@ _EKF_GOOD = (
 )  # fmt: skip
 
 
-def _ekf_status(ap: Autopilot) -> Message:
+def _ekf_status(f: Flight, enc: Encoder) -> Message:
     """ArduPilot's estimator report (MAVSDK reads it for health on ArduPilot)."""
     flags = (
         _EKF_GOOD
-        if ap.gps_ok
+        if f.gps_ok
         else (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE)
     )
-    return ap.mav.ekf_status_report_encode(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
+    return enc.ekf_status_report_encode(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
 
 
-def _home(ap: Autopilot) -> Message:
-    h = ap.home
-    return ap.mav.home_position_encode(
+def _home(f: Flight, enc: Encoder) -> Message:
+    h = f.home
+    return enc.home_position_encode(
         round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000), 0.0, 0.0, 0.0,
         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
     )  # fmt: skip
 
 
-def _autopilot_version(ap: Autopilot) -> Message:
-    uid = 0x5157_0000_0000 + ap.sysid
-    return ap.mav.autopilot_version_encode(
-        ap.persona.capabilities(), 0x010F_00FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011,
+def _autopilot_version(f: Flight, enc: Encoder) -> Message:
+    uid = 0x5157_0000_0000 + f.sysid
+    return enc.autopilot_version_encode(
+        f.persona.capabilities(), 0x010F_00FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011,
         uid,
     )  # fmt: skip
 
 
-BUILDERS: dict[int, Callable[[Autopilot], Message]] = {
+BUILDERS: dict[int, Builder] = {
     HEARTBEAT: _heartbeat,
     SYS_STATUS: _sys_status,
     GLOBAL_POSITION_INT: _global_position,

@@ -45,8 +45,17 @@ class ArduPilot(Persona):
     name = "ardupilot"
     autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
     arm_refused = mav.MAV_RESULT_FAILED
+    mode_refused = mav.MAV_RESULT_FAILED
     boot_mode = FlightMode.STABILIZED
-    streams_by_default = False  # like a real ArduCopter on TCP/serial: streams when asked
+    ready_after = 30.0  # a real ArduCopter SITL takes about 40 s
+    # Like a real ArduCopter on TCP/serial: nothing streams until a client asks.
+    api_stream_hz: ClassVar[dict[int, float]] = {}
+    gcs_stream_hz: ClassVar[dict[int, float]] = {}
+    serial_stream_hz: ClassVar[dict[int, float]] = {}
+    guided_takeoff = True  # a GUIDED takeoff: armed, landed, in GUIDED; ends in GUIDED
+    offboard_entry_holds = True  # GUIDED starts by holding position
+    disarms_on_touchdown = True  # in LAND
+    sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV",)
     params: ClassVar[dict[str, Param]] = {
         "GUID_TIMEOUT": Param(3.0),
         "DISARM_DELAY": Param(10, INT),
@@ -57,6 +66,37 @@ class ArduPilot(Persona):
         "SYSID_THISMAV": Param(1, INT),
         "FS_GCS_ENABLE": Param(0, INT),
     }
+
+    def accepts_setpoint(self, mode: FlightMode) -> bool:
+        return mode in (FlightMode.OFFBOARD, FlightMode.TAKEOFF)  # dropped outside GUIDED
+
+    def takeoff_altitude(
+        self, p7: float, home_alt: float, params: dict[str, float]
+    ) -> float | None:
+        if not finite(p7) or p7 <= 0.0 or p7 > 1000.0:
+            return None
+        return p7  # param 7 is the height above home
+
+    def default_takeoff_altitude(self, params: dict[str, float]) -> float:
+        return 2.5
+
+    def land_speed(self, params: dict[str, float]) -> float:
+        return params["LAND_SPEED"] / 100.0  # cm/s
+
+    def rtl_altitude(self, params: dict[str, float]) -> float:
+        return params["RTL_ALT"] / 100  # cm
+
+    def offboard_loss_timeout(self, params: dict[str, float]) -> None:
+        return None  # GUIDED has no proof-of-life rule (FS_GCS_ENABLE is not simulated)
+
+    def offboard_loss_mode(self, params: dict[str, float]) -> FlightMode:
+        return FlightMode.HOLD  # never used: no offboard-loss rule
+
+    def velocity_timeout(self, params: dict[str, float]) -> float:
+        return params["GUID_TIMEOUT"]  # a velocity target is zeroed: stop and hold
+
+    def disarm_delay(self, params: dict[str, float], after_flight: bool) -> float:
+        return params["DISARM_DELAY"]
 
     def custom_mode(self, mode: FlightMode) -> int:
         if mode == FlightMode.TAKEOFF:

@@ -39,14 +39,75 @@ class Param:
 
 
 class Persona(ABC):
-    """Protocol behaviour of one autopilot family."""
+    """Everything one autopilot family does differently: wire encodings, refusal results,
+    parameters, stream defaults, and the flight rules that differ (asked by
+    :mod:`sim_bridge.flight`; nothing outside the personas compares persona names)."""
 
-    name: str
+    name: str  # the fleet file's name for it; for display, never for behaviour
     autopilot: int  # HEARTBEAT.autopilot
     arm_refused: int  # MAV_RESULT when arming checks fail
+    mode_refused: int  # MAV_RESULT when a mode change or takeoff is refused
     boot_mode: FlightMode
+    ready_after: float  # default seconds from boot until GPS fix and estimator converged
     params: ClassVar[dict[str, Param]]
-    streams_by_default: bool  # does the API link stream telemetry before being asked?
+    sysid_params: ClassVar[tuple[str, ...]]  # parameters that hold the system id
+    # Default telemetry rates (message id → Hz) of the API link, the GCS link and a
+    # TCP (serial-like) client; empty: nothing but HEARTBEAT until a client asks.
+    api_stream_hz: ClassVar[dict[int, float]]
+    gcs_stream_hz: ClassVar[dict[int, float]]
+    serial_stream_hz: ClassVar[dict[int, float]]
+    # Flight rules that differ.
+    guided_takeoff: bool  # NAV_TAKEOFF only armed, landed, in OFFBOARD; ends in OFFBOARD
+    offboard_entry_holds: bool  # entering OFFBOARD drops the last setpoint (hold first)
+    disarms_on_touchdown: bool  # disarm the moment LAND touches down
+
+    def initial_params(self, sysid: int) -> dict[str, float]:
+        """Parameter values at boot for system id ``sysid``."""
+        values = {name: p.default for name, p in self.params.items()}
+        for key in self.sysid_params:
+            values[key] = sysid
+        return values
+
+    @abstractmethod
+    def accepts_setpoint(self, mode: FlightMode) -> bool:
+        """Is a SET_POSITION_TARGET_* taken (stored, counted as proof of life) in ``mode``?"""
+
+    @abstractmethod
+    def takeoff_altitude(
+        self, p7: float, home_alt: float, params: dict[str, float]
+    ) -> float | None:
+        """Height above home NAV_TAKEOFF with param 7 climbs to; None: the command is DENIED."""
+
+    @abstractmethod
+    def default_takeoff_altitude(self, params: dict[str, float]) -> float:
+        """Height above home of a takeoff entered as a mode, with no height given."""
+
+    @abstractmethod
+    def land_speed(self, params: dict[str, float]) -> float:
+        """Descent speed when landing, m/s."""
+
+    @abstractmethod
+    def rtl_altitude(self, params: dict[str, float]) -> float:
+        """Height above home RTL climbs to and returns at, m."""
+
+    @abstractmethod
+    def offboard_loss_timeout(self, params: dict[str, float]) -> float | None:
+        """Seconds without a setpoint after which OFFBOARD is refused and left (the
+        :meth:`offboard_loss_mode` failsafe); None: no such rule."""
+
+    @abstractmethod
+    def offboard_loss_mode(self, params: dict[str, float]) -> FlightMode:
+        """The mode the offboard-loss failsafe switches to."""
+
+    @abstractmethod
+    def velocity_timeout(self, params: dict[str, float]) -> float | None:
+        """Seconds after which a velocity-only setpoint is dropped and the vehicle holds;
+        None: it is flown until replaced."""
+
+    @abstractmethod
+    def disarm_delay(self, params: dict[str, float], after_flight: bool) -> float:
+        """Seconds idle on the ground before auto-disarm (0: never); ``after_flight``: it
+        landed in LAND or RTL."""
 
     @abstractmethod
     def custom_mode(self, mode: FlightMode) -> int:

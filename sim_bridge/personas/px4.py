@@ -34,16 +34,48 @@ _MODES: dict[FlightMode, tuple[int, int]] = {
     FlightMode.STABILIZED: (7, 0),
 }
 _AUTO = {FlightMode.TAKEOFF, FlightMode.HOLD, FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND}
+# COM_OBL_RC_ACT: the mode the offboard-loss failsafe switches to (no RC: Manual holds).
+_OFFBOARD_LOSS_ACTION = {
+    0: FlightMode.POSITION, 1: FlightMode.ALTITUDE, 2: FlightMode.HOLD, 3: FlightMode.RTL,
+    4: FlightMode.LAND, 5: FlightMode.HOLD,
+}  # fmt: skip
 
 INT = mav.MAV_PARAM_TYPE_INT32
+
+# Default stream rates, Hz, from mavlink_main.cpp: the "onboard" mode of the API link
+# and the "normal" mode of the GCS link (a TCP client gets the GCS rates).
+_ATTITUDE = mav.MAVLINK_MSG_ID_ATTITUDE
+_GLOBAL = mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_LOCAL = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_SYS = mav.MAVLINK_MSG_ID_SYS_STATUS
+_EXT = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+_GPS = mav.MAVLINK_MSG_ID_GPS_RAW_INT
+_BATTERY = mav.MAVLINK_MSG_ID_BATTERY_STATUS
+_HOME = mav.MAVLINK_MSG_ID_HOME_POSITION
+ONBOARD_HZ = {
+    _ATTITUDE: 100.0, _GLOBAL: 50.0, _LOCAL: 30.0, _SYS: 5.0, _EXT: 5.0, _GPS: 5.0,
+    _BATTERY: 0.5, _HOME: 0.5,
+}  # fmt: skip
+NORMAL_HZ = {
+    _ATTITUDE: 15.0, _GLOBAL: 5.0, _LOCAL: 1.0, _SYS: 1.0, _EXT: 1.0, _GPS: 1.0,
+    _BATTERY: 0.5, _HOME: 0.5,
+}  # fmt: skip
 
 
 class PX4(Persona):
     name = "px4"
     autopilot = mav.MAV_AUTOPILOT_PX4
     arm_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED  # Commander: TRANSITION_DENIED
+    mode_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED
     boot_mode = FlightMode.HOLD
-    streams_by_default = True
+    ready_after = 5.0  # PX4 SITL
+    api_stream_hz: ClassVar[dict[int, float]] = ONBOARD_HZ
+    gcs_stream_hz: ClassVar[dict[int, float]] = NORMAL_HZ
+    serial_stream_hz: ClassVar[dict[int, float]] = NORMAL_HZ
+    guided_takeoff = False  # NAV_TAKEOFF is the TAKEOFF mode; it ends in HOLD
+    offboard_entry_holds = False
+    disarms_on_touchdown = False  # COM_DISARM_LAND after landing instead
+    sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV", "MAV_SYS_ID")
     params: ClassVar[dict[str, Param]] = {
         "MIS_TAKEOFF_ALT": Param(2.5),
         "COM_OF_LOSS_T": Param(1.0),
@@ -60,6 +92,35 @@ class PX4(Persona):
         "MAV_SYS_ID": Param(1, INT),
         "SYSID_THISMAV": Param(1, INT),  # asked for by generic clients; mirrors MAV_SYS_ID
     }
+
+    def accepts_setpoint(self, mode: FlightMode) -> bool:
+        return True  # proof of life in any mode; flown only in OFFBOARD
+
+    def takeoff_altitude(self, p7: float, home_alt: float, params: dict[str, float]) -> float:
+        if finite(p7) and p7 - home_alt > 0.5:
+            return p7 - home_alt  # param 7 is an AMSL altitude
+        return params["MIS_TAKEOFF_ALT"]
+
+    def default_takeoff_altitude(self, params: dict[str, float]) -> float:
+        return params["MIS_TAKEOFF_ALT"]
+
+    def land_speed(self, params: dict[str, float]) -> float:
+        return params["MPC_LAND_SPEED"]
+
+    def rtl_altitude(self, params: dict[str, float]) -> float:
+        return params["RTL_RETURN_ALT"]
+
+    def offboard_loss_timeout(self, params: dict[str, float]) -> float:
+        return params["COM_OF_LOSS_T"]
+
+    def offboard_loss_mode(self, params: dict[str, float]) -> FlightMode:
+        return _OFFBOARD_LOSS_ACTION.get(int(params["COM_OBL_RC_ACT"]), FlightMode.HOLD)
+
+    def velocity_timeout(self, params: dict[str, float]) -> None:
+        return None
+
+    def disarm_delay(self, params: dict[str, float], after_flight: bool) -> float:
+        return params["COM_DISARM_LAND"] if after_flight else params["COM_DISARM_PRFLT"]
 
     def custom_mode(self, mode: FlightMode) -> int:
         main, sub = _MODES[mode]

@@ -1,0 +1,373 @@
+"""Flight behaviour of one simulated autopilot: modes, arming, guidance, failsafes.
+
+No MAVLink parsing and no sockets: :mod:`sim_bridge.mavlink_handler` turns commands into
+calls here and gets MAV_RESULT codes back; events the links should hear (a status text,
+a mode change) go out through :class:`FlightEvents`. Every rule that differs between
+autopilots is asked of the persona.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from sim_bridge.faults import Faults
+from sim_bridge.mavlink import mav
+from sim_bridge.modes import HOLDING, FlightMode
+from sim_bridge.personas.base import Persona, Setpoint
+from sim_bridge.vehicle import Target, VehicleLimits, VehicleState, step
+from swarm_common.geodesy import GeoPoint, ned_to_geodetic
+
+NEEDS_POSITION = {
+    FlightMode.OFFBOARD, FlightMode.POSITION, FlightMode.HOLD, FlightMode.RTL,
+    FlightMode.TAKEOFF, FlightMode.MISSION,
+}  # fmt: skip
+_OFFSET_FRAMES = (
+    mav.MAV_FRAME_LOCAL_OFFSET_NED,
+    mav.MAV_FRAME_BODY_NED,
+    mav.MAV_FRAME_BODY_OFFSET_NED,
+)
+
+
+@dataclass
+class SimAutopilotSettings:
+    """Per-vehicle settings of a simulated autopilot (the fleet passes them in)."""
+
+    ready_after: float = 5.0  # seconds from boot until GPS fix and estimator converged
+    reboot_time: float = 3.0  # seconds the autopilot is silent while rebooting
+    physics_hz: float = 50.0
+    limits: VehicleLimits = field(default_factory=VehicleLimits)
+    seed: int = 0
+
+
+class FlightEvents(Protocol):
+    """What the flight tells its MAVLink side."""
+
+    def statustext(self, text: str, severity: int) -> None: ...
+
+    def mode_changed(self) -> None: ...
+
+
+class Flight:
+    """The vehicle and what its autopilot makes of it, stepped in simulated time."""
+
+    def __init__(
+        self, sysid: int, persona: Persona, home: GeoPoint, settings: SimAutopilotSettings,
+        faults: Faults, counters: Counter[str], events: FlightEvents, now: float,
+    ) -> None:  # fmt: skip
+        self.sysid = sysid
+        self.persona = persona
+        self.home = home
+        self.settings = settings
+        self.faults = faults
+        self.counters = counters
+        self.events = events
+        self.params = persona.initial_params(sysid)
+        self.rng = np.random.default_rng(settings.seed + sysid)
+        self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
+        self.geo_at = -math.inf
+        self.reported: tuple[np.ndarray, np.ndarray] | None = None
+        self._boot(now)
+
+    # ----------------------------------------------------------------------------- state
+    def _boot(self, now: float) -> None:
+        self.now = now  # simulated time of the call being handled
+        self.boot_time = now
+        self.state = VehicleState()
+        self.target = Target()
+        self.mode = self.persona.boot_mode
+        self.armed = False
+        self.failsafe = False
+        self.rebooting_until = -math.inf
+        self.last_setpoint: float = -math.inf
+        self.setpoint: Setpoint | None = None
+        self.hold_point = np.zeros(3)
+        self.takeoff_alt = 0.0
+        self.rtl_phase = 0  # 0 climb, 1 return, 2 land
+        self.ground_since: float | None = now
+        self.armed_since = now
+
+    @property
+    def ready(self) -> bool:
+        return self.now - self.boot_time >= self.settings.ready_after and not self.rebooting
+
+    @property
+    def rebooting(self) -> bool:
+        return self.now < self.rebooting_until
+
+    @property
+    def gps_ok(self) -> bool:
+        return self.now - self.boot_time >= self.settings.ready_after and not self.faults.gps_lost
+
+    @property
+    def motors_ok(self) -> bool:
+        return not self.faults.motor_failed
+
+    @property
+    def battery_low(self) -> bool:
+        return self.faults.battery_low or self.state.battery < 0.15
+
+    @property
+    def in_air(self) -> bool:
+        return not self.state.on_ground
+
+    def can_arm(self) -> bool:
+        """Pre-arm checks: ready, GPS, motors, battery, on the ground, no failsafe."""
+        return (
+            self.ready and self.gps_ok and self.motors_ok and not self.battery_low
+            and self.state.on_ground and not self.failsafe
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------------ reports
+    def _report(self) -> tuple[np.ndarray, np.ndarray]:
+        # One noisy sample per step, shared by every message of that step.
+        if self.reported is None:
+            lim = self.settings.limits
+            pos = self.state.pos + (
+                self.rng.normal(0, lim.noise_pos, 3) if lim.noise_pos > 0 else 0.0
+            )
+            vel = self.state.vel + (
+                self.rng.normal(0, lim.noise_vel, 3) if lim.noise_vel > 0 else 0.0
+            )
+            self.reported = (pos, vel)
+        return self.reported
+
+    def reported_pos(self) -> np.ndarray:
+        return self._report()[0]
+
+    def reported_vel(self) -> np.ndarray:
+        return self._report()[1]
+
+    def geodetic(self) -> GeoPoint:
+        """Reported position as latitude, longitude, altitude (from the fleet's batch
+        conversion of this step when there is one)."""
+        if self.geo_at == self.now and self.geo is not None:
+            return self.geo
+        pos = self.reported_pos()
+        return ned_to_geodetic(pos[0], pos[1], pos[2], self.home)
+
+    # ------------------------------------------------------------------------ requests
+    def request_arm(self, on: bool, forced: bool) -> int:
+        """ARM_DISARM: the MAV_RESULT (disarming in the air only when ``forced``)."""
+        if on:
+            if self.armed:
+                return mav.MAV_RESULT_ACCEPTED
+            if not self.can_arm():
+                self.events.statustext(
+                    "Arming denied: pre-arm checks failed", mav.MAV_SEVERITY_WARNING
+                )
+                return self.persona.arm_refused
+            self.arm(True, "command")
+            return mav.MAV_RESULT_ACCEPTED
+        if self.in_air and not forced:
+            return self.persona.arm_refused
+        self.arm(False, "command")
+        return mav.MAV_RESULT_ACCEPTED
+
+    def takeoff(self, p7: float) -> int:
+        """NAV_TAKEOFF with param 7: the MAV_RESULT."""
+        p = self.persona
+        if p.guided_takeoff:
+            if not (self.armed and self.state.on_ground and self.mode == FlightMode.OFFBOARD):
+                return p.mode_refused
+            alt = p.takeoff_altitude(p7, self.home.alt_m, self.params)
+            if alt is None:
+                return mav.MAV_RESULT_DENIED
+            self.takeoff_alt = alt
+            self.enter(FlightMode.TAKEOFF)
+            return mav.MAV_RESULT_ACCEPTED
+        if not self.ready or not self.gps_ok:
+            return p.mode_refused
+        alt = p.takeoff_altitude(p7, self.home.alt_m, self.params)
+        if alt is None:
+            return mav.MAV_RESULT_DENIED
+        self.takeoff_alt = alt
+        return self.set_mode(FlightMode.TAKEOFF, "command")
+
+    def set_mode(self, mode: FlightMode, reason: str) -> int:
+        """Switch mode if this autopilot would; the MAV_RESULT a command gets for it."""
+        refused = self.persona.mode_refused
+        if mode in NEEDS_POSITION and not (self.ready and self.gps_ok):
+            return refused
+        # OFFBOARD may want proof of life: a setpoint younger than the loss timeout.
+        timeout = self.persona.offboard_loss_timeout(self.params)
+        stale = timeout is not None and self.now - self.last_setpoint > timeout
+        if mode == FlightMode.OFFBOARD and stale:
+            return refused
+        if mode == FlightMode.TAKEOFF and self.takeoff_alt <= 0:
+            self.takeoff_alt = self.persona.default_takeoff_altitude(self.params)
+        self.enter(mode)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def enter(self, mode: FlightMode) -> None:
+        """Switch to ``mode`` now, holding where the vehicle is."""
+        changed = mode != self.mode
+        self.mode = mode
+        self.hold_point = self.state.pos.copy()
+        self.rtl_phase = 0
+        if mode == FlightMode.OFFBOARD and self.persona.offboard_entry_holds:
+            self.setpoint = None
+        if changed:
+            self.events.mode_changed()  # clients see the new mode at once
+
+    def arm(self, on: bool, reason: str) -> None:
+        self.armed = on
+        self.state.thrust = on and self.motors_ok
+        self.armed_since = self.now
+        self.hold_point = self.state.pos.copy()
+        self.events.statustext(
+            ("Armed" if on else "Disarmed") + f" by {reason}", mav.MAV_SEVERITY_INFO
+        )
+
+    def take_setpoint(self, sp: Setpoint, now: float) -> None:
+        """A decoded setpoint in local NED (offset and body frames still relative)."""
+        if not self.persona.accepts_setpoint(self.mode):
+            self.counters["setpoint_ignored_mode"] += 1
+            return
+        if sp.frame in _OFFSET_FRAMES and sp.position is not None:
+            sp = Setpoint(
+                tuple(np.asarray(sp.position) + self.state.pos),
+                sp.velocity,
+                sp.yaw,
+                sp.yaw_rate,
+                sp.frame,
+            )
+        self.last_setpoint = now  # proof of life for the offboard-loss rule, in any mode
+        self.setpoint = sp
+        self.counters["setpoint_accepted"] += 1
+
+    # ---------------------------------------------------------------------------- time
+    def reboot(self, now: float) -> None:
+        """Reboot: silent for ``reboot_time``, then boot afresh (in the air, it falls)."""
+        pos, vel, on_ground = self.state.pos.copy(), self.state.vel.copy(), self.state.on_ground
+        self._boot(now + self.settings.reboot_time)
+        self.state.pos, self.state.vel, self.state.on_ground = pos, vel, on_ground
+        self.rebooting_until = now + self.settings.reboot_time
+        self.now = now
+
+    def advance(self, now: float, dt: float) -> None:
+        """Physics, failsafes and mode logic for one step (nothing sent but events)."""
+        self.now = now
+        if not self.rebooting:
+            self._failsafes(now)
+            self._guidance(now)
+        self.state.thrust = self.armed and self.motors_ok and not self.rebooting
+        self.state = step(self.state, self.target, self.settings.limits, dt)
+        self._ground_checks(now)
+        self.reported = None
+
+    def _failsafes(self, now: float) -> None:
+        if self.faults.motor_failed and self.armed:
+            self.events.statustext("Motor failure: disarming", mav.MAV_SEVERITY_CRITICAL)
+            self.arm(False, "motor failure")
+        if not self.armed or self.state.on_ground:
+            self.failsafe = False
+            return
+        if (self.faults.gps_lost or self.battery_low) and self.mode != FlightMode.LAND:
+            self.failsafe = True
+            cause = "GPS lost" if self.faults.gps_lost else "battery low"
+            self.events.statustext(f"Failsafe: {cause}, landing", mav.MAV_SEVERITY_WARNING)
+            self.enter(FlightMode.LAND)
+            return
+        if self.mode != FlightMode.OFFBOARD:
+            return
+        timeout = self.persona.offboard_loss_timeout(self.params)
+        if timeout is not None and now - self.last_setpoint > timeout:
+            fallback = self.persona.offboard_loss_mode(self.params)
+            self.events.statustext(
+                f"Failsafe: offboard lost, switching to {fallback.value}", mav.MAV_SEVERITY_WARNING
+            )
+            self.counters["offboard_loss_failsafe"] += 1
+            self.enter(fallback)
+
+    def _guidance(self, now: float) -> None:
+        """Turn the mode into a target for the vehicle model."""
+        m = self.mode
+        t = Target()
+        s = self.state
+        if m in HOLDING:
+            t.position = self.hold_point.copy()
+        elif m == FlightMode.TAKEOFF:
+            t.position = np.array([self.hold_point[0], self.hold_point[1], -self.takeoff_alt])
+            if s.pos[2] <= -self.takeoff_alt + 0.1:
+                if self.persona.guided_takeoff:
+                    self.mode = FlightMode.OFFBOARD  # still GUIDED, now holding the height
+                    self.hold_point = np.array([s.pos[0], s.pos[1], -self.takeoff_alt])
+                    self.setpoint = None
+                else:
+                    self.enter(FlightMode.HOLD)
+        elif m == FlightMode.LAND:
+            t.position = np.array([self.hold_point[0], self.hold_point[1], s.pos[2]])
+            t.velocity = np.array([0.0, 0.0, self.persona.land_speed(self.params)])
+        elif m == FlightMode.RTL:
+            t = self._rtl_target()
+        elif m == FlightMode.OFFBOARD:
+            t = self._offboard_target(now)
+        self.target = t
+
+    def _rtl_target(self) -> Target:
+        s = self.state
+        alt = self.persona.rtl_altitude(self.params)
+        if self.rtl_phase == 0:  # climb
+            if -s.pos[2] >= alt - 0.5:
+                self.rtl_phase = 1
+            return Target(
+                position=np.array([self.hold_point[0], self.hold_point[1], -max(alt, -s.pos[2])])
+            )
+        if self.rtl_phase == 1:  # go home
+            if math.hypot(s.pos[0], s.pos[1]) < 1.0:
+                self.rtl_phase = 2
+            return Target(position=np.array([0.0, 0.0, -alt]))
+        return Target(
+            position=np.array([0.0, 0.0, s.pos[2]]),
+            velocity=np.array([0.0, 0.0, self.persona.land_speed(self.params)]),
+        )
+
+    def _offboard_target(self, now: float) -> Target:
+        sp = self.setpoint
+        if sp is None:
+            return Target(position=self.hold_point.copy())
+        timeout = self.persona.velocity_timeout(self.params)
+        if (
+            timeout is not None
+            and sp.velocity is not None
+            and sp.position is None
+            and now - self.last_setpoint > timeout
+        ):
+            # The velocity target is zeroed: the vehicle stops and holds.
+            self.counters["guided_timeout"] += 1
+            self.hold_point = self.state.pos.copy()
+            self.setpoint = None
+            return Target(position=self.hold_point.copy())
+        return Target(
+            position=None if sp.position is None else np.asarray(sp.position),
+            velocity=None if sp.velocity is None else np.asarray(sp.velocity),
+            yaw=sp.yaw, yaw_rate=sp.yaw_rate,
+        )  # fmt: skip
+
+    def _ground_checks(self, now: float) -> None:
+        s = self.state
+        if not s.on_ground:
+            self.ground_since = None
+            return
+        if self.ground_since is None:
+            self.ground_since = now
+            if self.armed and self.mode == FlightMode.LAND and self.persona.disarms_on_touchdown:
+                self.arm(False, "landing")
+                return
+        if not self.armed:
+            return
+        climbing = (self.target.velocity is not None and self.target.velocity[2] < -0.05) or (
+            self.target.position is not None and self.target.position[2] < -0.3
+        )
+        if climbing:
+            self.ground_since = now
+            return
+        after_flight = self.mode in (FlightMode.LAND, FlightMode.RTL)
+        delay = self.persona.disarm_delay(self.params, after_flight)
+        if delay > 0 and now - max(self.ground_since, self.armed_since) >= delay:
+            self.arm(False, "auto disarm")

@@ -1,0 +1,314 @@
+"""The MAVLink side of one simulated autopilot: links, dispatch, commands, parameters.
+
+I/O-free: :meth:`MavlinkHandler.handle` gets each decoded message and the link it came on;
+outgoing messages go to each link's ``send`` callback. Commands become calls on the
+:class:`~sim_bridge.flight.Flight` and are acknowledged with the MAV_RESULT it returns;
+telemetry is sent when each link's :class:`~sim_bridge.telemetry.Streams` says it is due.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sim_bridge import telemetry
+from sim_bridge.flight import Flight
+from sim_bridge.mavlink import Message, mav
+from sim_bridge.modes import FlightMode
+from swarm_common.geodesy import geodetic_to_ned
+
+COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
+FORCE_DISARM = 21196  # ARM_DISARM param 2: disarm even in the air
+
+
+@dataclass
+class Link:
+    """One MAVLink channel of the autopilot (the API port, the GCS port, a TCP client)."""
+
+    name: str
+    streams: telemetry.Streams
+    send: Callable[[Message], None]
+
+
+class MavlinkHandler:
+    """Messages in, acknowledgements and telemetry out, for one system id."""
+
+    def __init__(self, sysid: int, flight: Flight, counters: Counter[str], now: float) -> None:
+        self.sysid = sysid
+        self.flight = flight
+        self.counters = counters
+        self.encoder = mav.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT)
+        self.links: dict[str, Link] = {}
+        self.next_heartbeat = now
+
+    # --------------------------------------------------------------------------- sending
+    def add_link(
+        self, name: str, streams: telemetry.Streams, send: Callable[[Message], None]
+    ) -> None:
+        self.links[name] = Link(name, streams, send)
+
+    def remove_link(self, name: str) -> None:
+        self.links.pop(name, None)
+
+    def _send(self, msg: Message, link: str | None = None) -> None:
+        if self.flight.rebooting:
+            return
+        for lk in self.links.values() if link is None else (self.links[link],):
+            lk.send(msg)
+
+    def _emit(self, msg_id: int, link: str | None = None) -> None:
+        self._send(telemetry.BUILDERS[msg_id](self.flight, self.encoder), link)
+
+    def statustext(self, text: str, severity: int = mav.MAV_SEVERITY_WARNING) -> None:
+        self._send(self.encoder.statustext_encode(severity, text.encode()[:50]))
+
+    def mode_changed(self) -> None:
+        """A HEARTBEAT on every link at once, so clients see the new mode."""
+        for lk in self.links:
+            self._emit(telemetry.HEARTBEAT, lk)
+
+    def _ack(self, msg: Message, command: int, result: int, link: str) -> None:
+        self.counters[f"ack_{result}"] += 1
+        self._send(
+            self.encoder.command_ack_encode(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            ),
+            link,
+        )
+
+    def send_due(self, now: float) -> None:
+        """Heartbeat and the telemetry due on each link at ``now``."""
+        self.flight.now = now
+        if self.flight.rebooting:
+            return
+        if now + 1e-9 >= self.next_heartbeat:
+            self.next_heartbeat = max(self.next_heartbeat + 1.0, now + 0.5)
+            self._emit(telemetry.HEARTBEAT)
+        if self.flight.faults.telemetry_frozen:
+            return
+        for name, lk in self.links.items():
+            for msg_id in lk.streams.due(now):
+                self._emit(msg_id, name)
+
+    def reboot(self, now: float) -> None:
+        """Reboot the flight; the first heartbeat comes when it boots again."""
+        self.flight.reboot(now)
+        self.next_heartbeat = self.flight.boot_time
+
+    # ------------------------------------------------------------------------ receiving
+    def _for_us(self, msg: Message) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if ts not in (0, self.sysid) or tc not in (0, COMPONENT):
+            self.counters["ignored_other_target"] += 1
+            return False
+        return True
+
+    def handle(self, msg: Message, link: str, now: float) -> None:
+        """React to one decoded message that arrived on ``link``."""
+        self.flight.now = now
+        if self.flight.rebooting:
+            return
+        kind = msg.get_type()
+        self.counters["rx"] += 1
+        handler = _HANDLERS.get(kind)
+        if handler is None:
+            if kind.startswith("UNKNOWN") or kind == "BAD_DATA":
+                self.counters["unknown_message"] += 1
+            return
+        handler(self, msg, link, now)
+
+    def _on_command(self, msg: Message, link: str, now: float) -> None:
+        if not self._for_us(msg):
+            return
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if msg.get_type() == "COMMAND_INT":
+            p += [float(msg.x), float(msg.y), float(msg.z)]
+        else:
+            p += [msg.param5, msg.param6, msg.param7]
+        result = self._command(int(msg.command), p, msg, link, now)
+        if result is not None:
+            if result != mav.MAV_RESULT_ACCEPTED:
+                self.counters["command_refused"] += 1
+            self._ack(msg, int(msg.command), result, link)
+
+    def _command(self, cmd: int, p: list[float], msg: Message, link: str, now: float) -> int | None:
+        """The MAV_RESULT to acknowledge with, or None if already acknowledged."""
+        flight = self.flight
+        if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if not math.isfinite(p[0]) or p[0] not in (0.0, 1.0):
+                return mav.MAV_RESULT_DENIED
+            forced = math.isfinite(p[1]) and round(p[1]) == FORCE_DISARM
+            return flight.request_arm(p[0] == 1.0, forced)
+        if cmd == mav.MAV_CMD_DO_SET_MODE:
+            mode = flight.persona.mode_from_command(p[0], p[1], p[2])
+            return mav.MAV_RESULT_DENIED if mode is None else flight.set_mode(mode, "command")
+        if cmd == mav.MAV_CMD_NAV_TAKEOFF:
+            return flight.takeoff(p[6])
+        if cmd == mav.MAV_CMD_NAV_LAND:
+            return flight.set_mode(FlightMode.LAND, "command")
+        if cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return flight.set_mode(FlightMode.RTL, "command")
+        if cmd == mav.MAV_CMD_NAV_LOITER_UNLIM:
+            return flight.set_mode(FlightMode.HOLD, "command")
+        if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not math.isfinite(p[0]):
+                return mav.MAV_RESULT_DENIED
+            return self.links[link].streams.set_interval(int(p[0]), p[1])
+        if cmd in (
+            mav.MAV_CMD_REQUEST_MESSAGE,
+            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+            mav.MAV_CMD_GET_HOME_POSITION,
+        ):
+            return self._request_message(cmd, p[0], msg, link)
+        if cmd == mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if not math.isfinite(p[0]) or int(p[0]) != 1:
+                return mav.MAV_RESULT_DENIED
+            if flight.armed:
+                return mav.MAV_RESULT_TEMPORARILY_REJECTED
+            self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED, link)
+            self.reboot(now)
+            return None
+        return mav.MAV_RESULT_UNSUPPORTED
+
+    def _request_message(self, cmd: int, p1: float, msg: Message, link: str) -> int | None:
+        wanted = {
+            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: telemetry.AUTOPILOT_VERSION,
+            mav.MAV_CMD_GET_HOME_POSITION: telemetry.HOME_POSITION,
+        }.get(cmd)
+        if wanted is None:
+            if not math.isfinite(p1):
+                return mav.MAV_RESULT_DENIED
+            wanted = int(p1)
+        if wanted not in telemetry.BUILDERS:
+            return mav.MAV_RESULT_UNSUPPORTED
+        self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED, link)
+        self._emit(wanted, link)
+        return None  # acknowledged before the message, as PX4 does
+
+    def _on_set_mode(self, msg: Message, link: str, now: float) -> None:
+        if msg.target_system not in (0, self.sysid):
+            self.counters["ignored_other_target"] += 1
+            return
+        mode = self.flight.persona.mode_from_custom(int(msg.base_mode), int(msg.custom_mode))
+        if mode is not None:
+            self.flight.set_mode(mode, "SET_MODE")
+
+    def _on_setpoint(self, msg: Message, link: str, now: float) -> None:
+        if not self._for_us(msg):
+            return
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            msg = self._global_to_local(msg)
+            if msg is None:
+                self.counters["setpoint_rejected"] += 1
+                return
+        sp = self.flight.persona.decode_setpoint(msg, self.flight.state.yaw)
+        if sp is None:
+            self.counters["setpoint_rejected"] += 1
+            return
+        self.flight.take_setpoint(sp, now)
+
+    def _global_to_local(self, msg: Message) -> Message | None:
+        if msg.coordinate_frame not in (
+            mav.MAV_FRAME_GLOBAL_INT,
+            mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+        ):
+            return None
+        home = self.flight.home
+        use_pos = (int(msg.type_mask) & 0b111) != 0b111
+        x = y = z = 0.0
+        if use_pos:
+            if not all(math.isfinite(v) for v in (msg.lat_int, msg.lon_int, msg.alt)):
+                return None
+            alt = msg.alt + (
+                home.alt_m if msg.coordinate_frame != mav.MAV_FRAME_GLOBAL_INT else 0.0
+            )
+            x, y, z = geodetic_to_ned(msg.lat_int / 1e7, msg.lon_int / 1e7, alt, home)
+        return mav.MAVLink_set_position_target_local_ned_message(
+            msg.time_boot_ms, msg.target_system, msg.target_component, mav.MAV_FRAME_LOCAL_NED,
+            msg.type_mask, x, y, z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw,
+            msg.yaw_rate,
+        )  # fmt: skip
+
+    def _on_param(self, msg: Message, link: str, now: float) -> None:
+        if not self._for_us(msg):
+            return
+        params = self.flight.params
+        names = list(params)
+        kind = msg.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            for i in range(len(names)):
+                self._param_value(names[i], i, link)
+            return
+        if kind == "PARAM_REQUEST_READ":
+            name = (
+                msg.param_id
+                if msg.param_index < 0
+                else (names[msg.param_index] if msg.param_index < len(names) else None)
+            )
+        else:  # PARAM_SET
+            name = msg.param_id
+        if name not in params:
+            self.counters["param_unknown"] += 1
+            return
+        if kind == "PARAM_SET":
+            persona = self.flight.persona
+            value = persona.decode_param(float(msg.param_value), persona.params[name].kind)
+            if not math.isfinite(value):
+                self.counters["param_rejected"] += 1
+            else:
+                params[name] = value
+        self._param_value(name, names.index(name), link)
+
+    def _param_value(self, name: str, index: int, link: str) -> None:
+        persona, params = self.flight.persona, self.flight.params
+        spec = persona.params[name]
+        carried = persona.encode_param(params[name], spec.kind)
+        self._send(
+            self.encoder.param_value_encode(name.encode(), carried, spec.kind, len(params), index),
+            link,
+        )
+
+    def _on_request_data_stream(self, msg: Message, link: str, now: float) -> None:
+        if not self._for_us(msg):
+            return
+        rate = float(msg.req_message_rate) if msg.start_stop else 0.0
+        groups = (
+            telemetry.DATA_STREAMS.values()
+            if msg.req_stream_id == mav.MAV_DATA_STREAM_ALL
+            else [telemetry.DATA_STREAMS.get(msg.req_stream_id, ())]
+        )
+        for group in groups:
+            for msg_id in group:
+                self.links[link].streams.set_rate(msg_id, rate)
+
+    def _on_mission_request_list(self, msg: Message, link: str, now: float) -> None:
+        if self._for_us(msg):
+            self._send(
+                self.encoder.mission_count_encode(
+                    msg.get_srcSystem(), msg.get_srcComponent(), 0, getattr(msg, "mission_type", 0)
+                ),
+                link,
+            )
+
+    def _on_timesync(self, msg: Message, link: str, now: float) -> None:
+        if msg.tc1 == 0:
+            self._send(self.encoder.timesync_encode(int(now * 1e9), msg.ts1), link)
+
+
+_HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
+    "COMMAND_LONG": MavlinkHandler._on_command,
+    "COMMAND_INT": MavlinkHandler._on_command,
+    "SET_MODE": MavlinkHandler._on_set_mode,
+    "SET_POSITION_TARGET_LOCAL_NED": MavlinkHandler._on_setpoint,
+    "SET_POSITION_TARGET_GLOBAL_INT": MavlinkHandler._on_setpoint,
+    "PARAM_REQUEST_LIST": MavlinkHandler._on_param,
+    "PARAM_REQUEST_READ": MavlinkHandler._on_param,
+    "PARAM_SET": MavlinkHandler._on_param,
+    "REQUEST_DATA_STREAM": MavlinkHandler._on_request_data_stream,
+    "MISSION_REQUEST_LIST": MavlinkHandler._on_mission_request_list,
+    "TIMESYNC": MavlinkHandler._on_timesync,
+}
