@@ -41,7 +41,7 @@ class Param:
 class Persona(ABC):
     """Everything one autopilot family does differently: wire encodings, refusal results,
     parameters, stream defaults, and the flight rules that differ (asked by
-    :mod:`sim_bridge.flight`; nothing outside the personas compares persona names)."""
+    :mod:`sim_bridge.flight`; nothing outside the personas asks which autopilot it is)."""
 
     name: str  # the fleet file's name for it; for display, never for behaviour
     autopilot: int  # HEARTBEAT.autopilot
