@@ -10,12 +10,17 @@ import threading
 from typing import Any
 
 from companion.config import CompanionConfig
-from swarm_common.config import load_model, model_from_mapping
+from swarm_common.config import cli_number, load_model, model_from_mapping
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="YAML companion file (defaults built in)")
-    p.add_argument("--vehicle-id", type=int, required=True, help="this vehicle's id in the swarm")
+    p.add_argument(
+        "--vehicle-id",
+        type=cli_number(0, 243, integer=True),
+        required=True,
+        help="this vehicle's id in the swarm (0..243)",
+    )
     p.add_argument("--mavlink", help="autopilot URL, e.g. udpin:127.0.0.1:14540 (default 14540+id)")
     p.add_argument(
         "--zenoh-listen", action="append", help="Zenoh endpoint to listen on (repeatable)"

@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
 from companion.safety import SafetyConfig
 
+# A Zenoh locator: protocol/address, e.g. tcp/127.0.0.1:7447 (Zenoh itself reads the rest).
+Endpoint = Annotated[str, Field(pattern=r"^[a-z][a-z0-9-]*/\S+$", max_length=256)]
+
 
 class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Origin(_Section):
@@ -20,13 +24,13 @@ class Origin(_Section):
 
     lat: float = Field(47.397742, ge=-90, le=90)
     lon: float = Field(8.545594, ge=-180, le=180)
-    alt: float = Field(488.0, description="m AMSL")
+    alt: float = Field(488.0, ge=-500, le=9000, description="m AMSL")
 
 
 class ZenohConfig(_Section):
     mode: Literal["peer", "client"] = "peer"
-    listen: list[str] = Field(default_factory=list, description='e.g. ["tcp/127.0.0.1:7447"]')
-    connect: list[str] = Field(default_factory=list)
+    listen: list[Endpoint] = Field(default_factory=list, description='e.g. ["tcp/127.0.0.1:7447"]')
+    connect: list[Endpoint] = Field(default_factory=list)
     multicast_scouting: bool = False
     lease_ms: int = Field(2000, ge=500, le=60000, description="a silent peer is noticed after this")
 
@@ -38,13 +42,15 @@ class AutopilotConfig(_Section):
     yaw: Literal["hold", "velocity"] = Field(
         "hold", description="hold the heading, or turn it along the horizontal velocity"
     )
-    url: str = Field("udpin:127.0.0.1:14540", description="pymavlink connection string")
+    url: str = Field(
+        "udpin:127.0.0.1:14540", min_length=1, description="pymavlink connection string"
+    )
     system_id: int | None = Field(
         None, ge=1, le=255, description="the autopilot's; default: first heard"
     )
     component_id: int = Field(191, ge=1, le=255, description="ours: MAV_COMP_ID_ONBOARD_COMPUTER")
     command_timeout: float = Field(0.5, gt=0)
-    command_retries: int = Field(3, ge=0)
+    command_retries: int = Field(3, ge=0, le=100)
     link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of what arrives")
 
@@ -69,3 +75,27 @@ class CompanionConfig(_Section):
     autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
+
+    @model_validator(mode="after")
+    def _flyable(self) -> CompanionConfig:
+        """The mission fits the vehicles' speed and the geofence."""
+        fence = self.safety.geofence
+        if not fence.min_alt <= self.formation_altitude <= fence.max_alt:
+            raise ValueError(
+                f"formation_altitude {self.formation_altitude:g} m is outside the geofence's "
+                f"{fence.min_alt:g}..{fence.max_alt:g} m"
+            )
+        if self.mission.transit_speed >= self.law.v_max:
+            raise ValueError(
+                f"mission.transit_speed {self.mission.transit_speed:g} m/s must be below "
+                f"law.v_max {self.law.v_max:g} m/s (the circle would leave its vehicles behind)"
+            )
+        if fence.centre is not None and fence.radius is not None:
+            points = self.mission.path.build().waypoints
+            reach = float(np.hypot(*(points - np.asarray(fence.centre)).T).max())
+            if reach + self.law.radius > fence.radius:
+                raise ValueError(
+                    f"the circle around the path reaches {reach + self.law.radius:.0f} m from "
+                    f"the geofence centre; safety.geofence.radius is {fence.radius:g} m"
+                )
+        return self

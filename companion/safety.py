@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.law.separation import separation_guard, stale_margin
 from companion.law.speed import clamp_speed, limit_acceleration
+from swarm_common.config import FramePoint
 
 
 class Action(Enum):
@@ -32,13 +33,13 @@ class Action(Enum):
 class Geofence(BaseModel):
     """Altitude band (m above the swarm origin) and a horizontal cylinder or polygon."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     min_alt: float = Field(2.0, description="m")
     max_alt: float = Field(120.0, description="m")
-    centre: tuple[float, float] | None = Field(None, description="cylinder centre, north/east m")
+    centre: FramePoint | None = Field(None, description="cylinder centre, north/east m")
     radius: float | None = Field(None, gt=0, description="cylinder radius, m")
-    polygon: list[tuple[float, float]] | None = Field(None, description="north/east m, ≥ 3 points")
+    polygon: list[FramePoint] | None = Field(None, description="north/east m, ≥ 3 points")
     margin: float = Field(5.0, ge=0, description="start turning back this far from the edge, m")
     return_speed: float = Field(2.0, gt=0, description="m/s back inside")
 
@@ -50,11 +51,13 @@ class Geofence(BaseModel):
             raise ValueError("a cylinder needs both centre and radius")
         if self.polygon is not None and len(self.polygon) < 3:
             raise ValueError("a polygon needs at least 3 points")
+        if self.polygon is not None and _area(np.asarray(self.polygon, dtype=float)) <= 0.0:
+            raise ValueError("a polygon needs a non-zero area")
         return self
 
 
 class SafetyConfig(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     max_speed_xy: float = Field(5.0, gt=0)
     max_climb: float = Field(2.0, gt=0)
@@ -197,6 +200,12 @@ class SafetyFilter:
                 toward, n = poly.mean(axis=0) - p, float(np.hypot(*(poly.mean(axis=0) - p)))
             return inside, toward / max(n, 1e-9), dist
         return True, None, math.inf
+
+
+def _area(poly: np.ndarray) -> float:
+    """Unsigned shoelace area."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
 def _point_in_polygon(p: np.ndarray, poly: np.ndarray) -> bool:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+from sim_bridge.param_ranges import check_params
 
 PersonaName = Literal["px4", "ardupilot"]
 FaultKind = Literal[
@@ -19,7 +21,7 @@ FaultKind = Literal[
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Origin(_Section):
@@ -38,14 +40,18 @@ class Homes(_Section):
     radius: float = Field(20.0, gt=0, description="circle: metres")
     size: float = Field(100.0, gt=0, description="random_box: side, metres")
     min_spacing: float = Field(3.0, ge=0, description="random_box: metres")
-    seed: int = 0
+    seed: int = Field(0, ge=0)
 
 
 class Ports(_Section):
     """PX4 SITL's convention by default: vehicle i binds 14580+i, sends to 14540+i."""
 
-    host: str = Field("127.0.0.1", description="where the API and GCS peers listen")
-    bind: str = Field("127.0.0.1", description="address the vehicles bind")
+    host: str = Field(
+        "127.0.0.1", min_length=1, max_length=253, description="where the API and GCS peers listen"
+    )
+    bind: str = Field(
+        "127.0.0.1", min_length=1, max_length=253, description="address the vehicles bind"
+    )
     api_local: int = Field(14580, ge=1, le=65535)
     api_remote: int = Field(14540, ge=1, le=65535)
     gcs_local: int | None = Field(18570, ge=1, le=65535, description="None: no GCS link")
@@ -62,6 +68,12 @@ class FaultSpec(_Section):
     duration: float | None = Field(None, gt=0)
     value: float | None = Field(None, ge=0, description="link_loss: probability; link_latency: s")
 
+    @model_validator(mode="after")
+    def _value_fits(self) -> FaultSpec:
+        if self.kind == "link_loss" and self.value is not None and self.value > 1:
+            raise ValueError(f"link_loss value is a probability, 0..1 (got {self.value:g})")
+        return self
+
 
 class Tap(_Section):
     capacity: int = Field(200_000, ge=0, description="records kept in memory (0: none)")
@@ -75,7 +87,7 @@ class FleetConfig(_Section):
     # stations': vehicle i has id i+1, so one MAVLink network holds at most 244.
     vehicles: int = Field(1, ge=1, le=244)
     persona: PersonaName = "px4"
-    personas: dict[int, PersonaName] = Field(
+    personas: dict[Annotated[int, Field(ge=0)], PersonaName] = Field(
         default_factory=dict, description="per-vehicle override"
     )
     origin: Origin = Field(default_factory=Origin)
@@ -85,7 +97,9 @@ class FleetConfig(_Section):
     speed: float = Field(1.0, gt=0, le=100, description="simulated seconds per wall second")
     ready_after: float | None = Field(None, ge=0, description="s to ready; default per persona")
     reboot_time: float = Field(3.0, gt=0)
-    params: dict[str, float] = Field(default_factory=dict, description="parameter overrides")
+    params: Annotated[dict[str, float], AfterValidator(check_params)] = Field(
+        default_factory=dict, description="parameter overrides (sim_bridge.param_ranges)"
+    )
     faults: list[FaultSpec] = Field(default_factory=list)
     tap: Tap = Field(default_factory=Tap)
     control_port: int | None = Field(None, ge=1, le=65535, description="UDP JSON control, loopback")
@@ -95,7 +109,7 @@ class FleetConfig(_Section):
     max_descent: float = Field(1.5, gt=0)
     noise_pos: float = Field(0.0, ge=0)
     noise_vel: float = Field(0.0, ge=0)
-    seed: int = 0
+    seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> FleetConfig:
@@ -126,6 +140,20 @@ class FleetConfig(_Section):
                         f"{a} {a0}..{a0 + an - 1} overlaps {b} {b0}..{b0 + bn - 1} for "
                         f"{n} vehicles: move one of them"
                     )
+
+    @model_validator(mode="after")
+    def _ports_fit(self) -> FleetConfig:
+        """Every vehicle's port numbers exist (a base port near 65535 runs out)."""
+        p, last = self.ports, self.vehicles - 1
+        bases = {"ports.api_local": p.api_local, "ports.api_remote": p.api_remote}
+        if p.gcs_local is not None:
+            bases["ports.gcs_local"] = p.gcs_local
+        if p.tcp is not None:
+            bases["ports.tcp"] = p.tcp + 9 * last  # +10·i
+        for key, base in bases.items():
+            if base + last > 65535:
+                raise ValueError(f"{key}: vehicle {last} would need port {base + last} > 65535")
+        return self
 
     def persona_of(self, i: int) -> PersonaName:
         return self.personas.get(i, self.persona)

@@ -11,20 +11,19 @@ from swarm_common.config import ConfigError
 
 
 def _formation(args: argparse.Namespace) -> int:
-    from swarm_common.config import load_model
+    from swarm_common.config import load_model, model_from_mapping
     from swarm_tools.formation_sim.config import FormationSimConfig
     from swarm_tools.formation_sim.runner import run_experiment
 
     cfg = load_model(args.config, FormationSimConfig)
     overrides: dict[str, object] = {}
-    if args.mode:
-        overrides["mode"] = args.mode
-    if args.seeds:
-        overrides["seeds"] = args.seeds
-    if args.n:
-        overrides["n"] = args.n
+    for key in ("mode", "seeds", "n"):
+        if getattr(args, key) is not None:
+            overrides[key] = getattr(args, key)
     if overrides:
-        cfg = FormationSimConfig.model_validate({**cfg.model_dump(), **overrides})
+        cfg = model_from_mapping(
+            {**cfg.model_dump(), **overrides}, FormationSimConfig, "command line"
+        )
     out = Path(args.out)
     result = run_experiment(cfg, out, plot=not args.no_plots)
     formed = [m["aggregate"]["formed_fraction"] for m in result["missions"].values()]

@@ -13,7 +13,7 @@ import sys
 import time
 
 from companion.mission.path import Path
-from swarm_common.config import load_model
+from swarm_common.config import cli_number, load_model
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
 from swarm_tools.fleet.watcher import SwarmWatcher
@@ -24,11 +24,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swarm", default="alpha")
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
     p.add_argument("--client", action="store_true", help="connect as a client of a router")
-    p.add_argument("--radius", type=float, default=20.0, help="m, without --config")
-    p.add_argument("--rate", type=float, default=2.0, help="refreshes per second")
+    p.add_argument(
+        "--radius", type=cli_number(0, above=True), default=20.0, help="m, without --config"
+    )
+    p.add_argument("--rate", type=cli_number(0.01, 100), default=2.0, help="refreshes per second")
     p.add_argument("--once", action="store_true", help="print one view after --wait s, exit")
-    p.add_argument("--wait", type=float, default=2.0, help="s to listen before --once prints")
-    p.add_argument("--duration", type=float, help="s to run (default: until Ctrl-C)")
+    p.add_argument(
+        "--wait", type=cli_number(0, 3600), default=2.0, help="s to listen before --once prints"
+    )
+    p.add_argument(
+        "--duration", type=cli_number(0, above=True), help="s to run (default: until Ctrl-C)"
+    )
 
 
 def render(watcher: SwarmWatcher, path: Path | None, radius: float, rates: dict[int, float]) -> str:

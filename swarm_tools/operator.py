@@ -12,17 +12,23 @@ import argparse
 import time
 from typing import Literal
 
+from swarm_common.config import cli_number
 from swarm_tools.fleet.watcher import SwarmWatcher
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("command", choices=["start", "hold", "land", "return"])
-    p.add_argument("--vehicle", type=int, help="one vehicle (default: all)")
+    p.add_argument(
+        "--vehicle", type=cli_number(0, 243, integer=True), help="one vehicle (default: all)"
+    )
     p.add_argument("--swarm", default="alpha")
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
     p.add_argument("--client", action="store_true", help="connect as a client of a router")
     p.add_argument(
-        "--timeout", type=float, default=3.0, help="seconds to wait for acknowledgements"
+        "--timeout",
+        type=cli_number(0, 600, above=True),
+        default=3.0,
+        help="seconds to wait for acknowledgements",
     )
 
 

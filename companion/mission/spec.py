@@ -5,15 +5,17 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.mission.path import Path, line_path, sine_path
+from swarm_common.config import FramePoint
 
-Point = tuple[float, float]
+Point = FramePoint  # metres, each within ±1000 km
+MAX_WAYPOINTS = 100_000
 
 
 class _Spec(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class LinePathSpec(_Spec):
@@ -24,6 +26,13 @@ class LinePathSpec(_Spec):
     end: Point = (1000.0, 1000.0)
     spacing: float = Field(10.0 * 2**0.5, gt=0)
 
+    @model_validator(mode="after")
+    def _bounded(self) -> LinePathSpec:
+        length = float(np.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
+        if length / self.spacing > MAX_WAYPOINTS:
+            raise ValueError(f"spacing too small: at most {MAX_WAYPOINTS} waypoints")
+        return self
+
     def build(self) -> Path:
         return line_path(self.start, self.end, self.spacing)
 
@@ -33,10 +42,16 @@ class SinePathSpec(_Spec):
 
     kind: Literal["sine"] = "sine"
     start: Point = (0.0, 0.0)
-    length: float = Field(1000.0, gt=0, description="extent along x, metres")
-    amplitude: float = Field(100.0, ge=0)
+    length: float = Field(1000.0, gt=0, le=2e6, description="extent along x, metres")
+    amplitude: float = Field(100.0, ge=0, le=1e6)
     wavelength: float = Field(500.0, gt=0)
     step: float = Field(10.0, gt=0, description="waypoint every this many metres in x")
+
+    @model_validator(mode="after")
+    def _bounded(self) -> SinePathSpec:
+        if self.length / self.step > MAX_WAYPOINTS:
+            raise ValueError(f"step too small: at most {MAX_WAYPOINTS} waypoints")
+        return self
 
     def build(self) -> Path:
         return sine_path(self.start, self.length, self.amplitude, self.wavelength, self.step)
@@ -46,7 +61,7 @@ class WaypointPathSpec(_Spec):
     """Explicit waypoints in the swarm frame, metres."""
 
     kind: Literal["waypoints"] = "waypoints"
-    points: list[Point] = Field(min_length=1)
+    points: list[Point] = Field(min_length=1, max_length=MAX_WAYPOINTS)
 
     def build(self) -> Path:
         return Path(np.asarray(self.points, dtype=np.float64))

@@ -52,7 +52,7 @@ class _Printer:
 def _config(args: argparse.Namespace) -> FleetRunConfig:
     cfg = load_model(args.config, FleetRunConfig)
     over: dict[str, Any] = {}
-    if args.vehicles:
+    if args.vehicles is not None:
         over["vehicles"] = args.vehicles
     if args.no_report:
         over["report"] = False

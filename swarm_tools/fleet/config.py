@@ -17,14 +17,14 @@ from swarm_tools.formation_sim.config import Thresholds
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class ZenohLayout(_Section):
     """How the companions meet: a full peer mesh, or clients of one Zenoh router process."""
 
     topology: Literal["peer", "router"] = "peer"
-    host: str = "127.0.0.1"
+    host: str = Field("127.0.0.1", min_length=1, max_length=253)
     base_port: int = Field(
         7450, ge=1024, le=65000, description="router: this port; peer i: base_port + 1 + i"
     )
@@ -63,7 +63,8 @@ class FleetRunConfig(_Section):
     @classmethod
     def _defaults(cls, data: Any) -> Any:
         """One origin: the companion's follows the simulator's unless given explicitly. The
-        simulator keeps no wire tap unless asked (the recorder is the record here)."""
+        simulator keeps no wire tap unless asked (the recorder is the record here), and is
+        checked with the fleet's own vehicle count and persona (so ports and faults are)."""
         if isinstance(data, dict):
             sim = data.get("sim") or {}
             comp = data.get("companion") or {}
@@ -71,6 +72,9 @@ class FleetRunConfig(_Section):
                 if "origin" in sim:
                     comp = {"origin": sim["origin"], **comp}
                 sim = {"tap": {"capacity": 0}, **sim}
+                for key in ("vehicles", "persona"):
+                    if key in data and isinstance(data[key], int | str):
+                        sim[key] = data[key]
                 data = {**data, "sim": sim, "companion": comp}
         return data
 

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.law.params import DistributedParams, LawParams, PaperParams
 from companion.mission.spec import MissionSpec, SinePathSpec
+from swarm_common.config import FramePoint
+
+# Mission names become folder names under --out.
+MissionName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
+MAX_STEPS = 10_000_000
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class StartBox(_Section):
@@ -23,7 +28,7 @@ class StartBox(_Section):
     """
 
     size: float = Field(100.0, gt=0, description="side of the box, metres")
-    offset: tuple[float, float] = Field((0.0, 0.0), description="box corner − first path point")
+    offset: FramePoint = Field((0.0, 0.0), description="box corner − first path point")
     min_spacing: float | None = Field(None, ge=0, description="metres; default safety distance")
 
 
@@ -49,12 +54,12 @@ class Removal(_Section):
 class Thresholds(_Section):
     """What counts as formed, and as keeping the shape in transit (issue 2 §5)."""
 
-    formed_gap_cv: float = 0.02
-    formed_radius_rms: float = Field(0.01, description="× R")
+    formed_gap_cv: float = Field(0.02, gt=0)
+    formed_radius_rms: float = Field(0.01, gt=0, description="× R")
     dwell: float = Field(10.0, gt=0, description="seconds the formed shape must hold")
-    transit_gap_cv: float = 0.05
-    transit_centroid: float = Field(0.05, description="× R, centroid to path")
-    formed_min_separation: float = Field(0.9, description="× ideal chord, once formed")
+    transit_gap_cv: float = Field(0.05, gt=0)
+    transit_centroid: float = Field(0.05, gt=0, description="× R, centroid to path")
+    formed_min_separation: float = Field(0.9, ge=0, description="× ideal chord, once formed")
 
 
 class FormationSimConfig(_Section):
@@ -63,7 +68,7 @@ class FormationSimConfig(_Section):
     mode: Literal["paper", "distributed"] = "distributed"
     distributed: DistributedParams = Field(default_factory=DistributedParams)
     paper: PaperParams = Field(default_factory=PaperParams)
-    missions: dict[str, MissionSpec] = Field(
+    missions: dict[MissionName, MissionSpec] = Field(
         default_factory=lambda: {"line": MissionSpec(), "sine": MissionSpec(path=SinePathSpec())},
         min_length=1,
     )
@@ -77,7 +82,7 @@ class FormationSimConfig(_Section):
     start: StartBox = Field(default_factory=StartBox)
     removals: list[Removal] = Field(default_factory=list)
     thresholds: Thresholds = Field(default_factory=Thresholds)
-    seed: int = Field(0, ge=0, description="first seed")
+    seed: int = Field(0, ge=0, le=2**62, description="first seed")
     seeds: int = Field(1, ge=1, le=100000, description="number of seeded starts")
     max_time: float = Field(3000.0, gt=0, description="seconds of simulated time per run")
     form_only: bool = Field(False, description="stop each run once formed (no transit)")
@@ -90,6 +95,8 @@ class FormationSimConfig(_Section):
                 f"distributed.guidance_rate × dt must be ≤ 1 for a stable step "
                 f"(got {law.guidance_rate} × {self.dt})"
             )
+        if self.max_time / self.dt > MAX_STEPS:
+            raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
         for r in self.removals:
             if r.vehicle >= self.n:
                 raise ValueError(f"removals: vehicle {r.vehicle} does not exist (n = {self.n})")

@@ -26,7 +26,7 @@ def test_valid_file_loads(tmp_path: Path) -> None:
     [
         ("n: 1\n", "n", "greater than or equal to 2"),
         ("distributed: {radius: -3}\n", "distributed.radius", "greater than 0"),
-        ("distributed: {radius: .nan}\n", "distributed.radius", "greater than 0"),
+        ("distributed: {radius: .nan}\n", "distributed.radius", "a finite number"),
         ("distributed: {raduis: 3}\n", "distributed.raduis", "unknown key"),
         ("comms: {loss: 1.5}\n", "comms.loss", "less than 1"),
         ("missions: {a: {path: {kind: spiral}}}\n", "missions.a.path", "'line', 'sine'"),
