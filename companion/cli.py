@@ -53,10 +53,10 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
 
 
 def main(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)  # a bad file fails here, before anything is imported or opened
     from companion.runtime import build_companion
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    cfg = config_from_args(args)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):  # before anything opens: Ctrl-C always works
         signal.signal(sig, lambda *_: stop.set())

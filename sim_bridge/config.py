@@ -153,6 +153,15 @@ class FleetConfig(_Section):
         for key, base in bases.items():
             if base + last > 65535:
                 raise ValueError(f"{key}: vehicle {last} would need port {base + last} > 65535")
+        # Discs of diameter min_spacing in a (size + min_spacing) square cover at most the
+        # densest packing's π/√12 of its area.
+        h = self.homes
+        packed = 1.1548 * (h.size / h.min_spacing + 1.0) ** 2 if h.min_spacing > 0 else 1e9
+        if h.layout == "random_box" and self.vehicles > packed:
+            raise ValueError(
+                f"homes: {self.vehicles} vehicles cannot stand {h.min_spacing:g} m apart "
+                f"in a {h.size:g} m box"
+            )
         return self
 
     def persona_of(self, i: int) -> PersonaName:

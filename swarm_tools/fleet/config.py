@@ -72,9 +72,11 @@ class FleetRunConfig(_Section):
                 if "origin" in sim:
                     comp = {"origin": sim["origin"], **comp}
                 sim = {"tap": {"capacity": 0}, **sim}
-                for key in ("vehicles", "persona"):
-                    if key in data and isinstance(data[key], int | str):
-                        sim[key] = data[key]
+                n, persona = data.get("vehicles"), data.get("persona")
+                if type(n) is int and 1 <= n <= 244:  # else the error is the fleet's own
+                    sim["vehicles"] = n
+                if persona in ("px4", "ardupilot"):
+                    sim["persona"] = persona
                 data = {**data, "sim": sim, "companion": comp}
         return data
 

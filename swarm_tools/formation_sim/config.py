@@ -97,6 +97,13 @@ class FormationSimConfig(_Section):
             )
         if self.max_time / self.dt > MAX_STEPS:
             raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
+        spacing = self.start.min_spacing
+        spacing = law.safety_distance if spacing is None else spacing
+        if spacing > 0 and self.n > 1.1548 * (self.start.size / spacing + 1.0) ** 2:
+            raise ValueError(
+                f"start: {self.n} vehicles cannot start {spacing:g} m apart "
+                f"in a {self.start.size:g} m box"
+            )
         for r in self.removals:
             if r.vehicle >= self.n:
                 raise ValueError(f"removals: vehicle {r.vehicle} does not exist (n = {self.n})")
