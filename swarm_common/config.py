@@ -214,7 +214,7 @@ def _check_graph(root: yaml.Node) -> None:
         stack.extend((c, False) for c in kids if id(c) not in size)
 
 
-def parse_yaml(text: str) -> Any:
+def _parse_yaml(text: str) -> Any:
     """The one document in ``text`` (None if empty), within the bounds above.
 
     Raises :class:`_LimitError` for an exceeded bound, :class:`yaml.YAMLError` for bad YAML.
@@ -257,7 +257,7 @@ def load_yaml(path: str | Path) -> Any:
     p = Path(path)
     text = _read_text(p)
     try:
-        return parse_yaml(text)
+        return _parse_yaml(text)
     except _LimitError as exc:
         raise ConfigError(str(p), [(_where(exc.mark), exc.need)]) from None
     except yaml.reader.ReaderError as exc:
