@@ -70,6 +70,14 @@ class NeighbourChecks(_Section):
     ring_margin: float = Field(0.5, gt=0, description="× R off its circle while in transit")
 
 
+class SilentVehicles(_Section):
+    """How a vehicle whose companion fell silent is kept clear of (see companion.ghosts)."""
+
+    coast: float = Field(1.0, ge=0, le=30, description="s it may fly on at its last velocity")
+    drift: float = Field(0.3, ge=0, le=10, description="m/s its position uncertainty grows")
+    max_margin: float = Field(15.0, ge=0, le=500, description="m: the uncertainty's cap")
+
+
 class CompanionConfig(_Section):
     swarm: str = Field("alpha", pattern=r"^[A-Za-z0-9_-]+$")
     rate_hz: float = Field(20.0, ge=5.0, le=100.0, description="control loop (never below 5 Hz)")
@@ -80,6 +88,11 @@ class CompanionConfig(_Section):
     stale_after: float = Field(1.0, gt=0, description="s until a silent neighbour is dropped")
     extrapolate: bool = True
     neighbour_checks: NeighbourChecks = Field(default_factory=NeighbourChecks)
+    ring_grace: float = Field(
+        5.0, ge=0, le=600,
+        description="s a vehicle out of the formation (holding, landing) keeps its ring slot",
+    )  # fmt: skip
+    silent_vehicles: SilentVehicles = Field(default_factory=SilentVehicles)
     origin: Origin = Field(default_factory=Origin)
     law: DistributedParams = Field(
         default_factory=lambda: DistributedParams(

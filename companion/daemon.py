@@ -27,20 +27,22 @@ import numpy as np
 
 from companion.actuator import Actuator
 from companion.autopilot.interface import Autopilot, Request
+from companion.bus.codec import ARMED
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from companion.flight import flight_step
+from companion.flight import flight_step, heard_from
 from companion.law.distributed import compile_law
 from companion.mission.path import Path
 from companion.mission.progress import Phase
-from companion.mission.states import FLYING, Inputs, State, next_state
+from companion.mission.states import FLYING, Command, Inputs, State, next_state
 from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
 from companion.observe import in_air, own_state, take_in
 from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter
+from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
 from swarm_common.geodesy import GeoPoint
 
@@ -48,6 +50,7 @@ log = logging.getLogger("companion")
 
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
+CLIMB_HOLD_GAIN = 0.5  # 1/s: horizontal speed back to where the climb began, per metre
 _LAW_STATES = FLYING - {State.CLIMB}
 
 
@@ -109,6 +112,7 @@ class Companion:
         self.reason = "starting"
         self.entered_at = clock()
         self.offboard_seen = False  # the autopilot showed offboard since we entered this state
+        self.climb_from: np.ndarray | None = None  # the horizontal position held while climbing
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
         self.overruns = 0
@@ -125,6 +129,9 @@ class Companion:
         self.counters.update(heard.rejects)
         if heard.command is not None:
             self.last_command = heard.command
+            if heard.command.command is Command.CLEAR:
+                log.info("%s: operator: cleared %d silent vehicles", self.name,
+                         self.table.ghosts.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.origin, now)
         # Decide.
         plan = None
@@ -139,6 +146,7 @@ class Companion:
             log.info("%s: %s → %s (%s)", self.name, was.value, new.value, why)
             self.state, self.reason, self.entered_at = new, why or "", now
             self.offboard_seen = False
+            self.climb_from = own.pos[:2].copy() if own is not None else None
             # A pilot or a failsafe that took the vehicle keeps it: our hold is not asked for.
             if not (new is State.HOLD and inputs.autopilot_took_over):
                 self.actuator.enter(new)
@@ -152,32 +160,42 @@ class Companion:
             self.tick_log.write(self._record(now, own, plan, requests))
 
     def _plan(self, own: OwnState, alive: frozenset[int], now: float) -> Plan:
-        """The flight step for the present state, filtered by the safety filter."""
+        """The flight step for the present state, filtered by the safety filter: the law's
+        command among the ring members, kept clear of every obstacle, in every state."""
         vd = altitude_hold(self.cfg.formation_altitude, float(own.pos[2]), self.cfg.climb_speed)
+        around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
+        members = around.members
+        heard = heard_from(members, now)
+        offsets = np.zeros((len(members), 3))
+        offsets[:, :2] = heard.pos[0] - own.pos[:2]  # where each was last heard, and its age
         if self.state is State.CLIMB:
             entry = self.autopilot.profile.entry_step(self.autopilot.telemetry)
-            climb = [0.0, 0.0, vd]
+            hold = self.climb_from if self.climb_from is not None else own.pos[:2]
+            vn, ve = np.clip(CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -1.0, 1.0)
+            cmd = np.array([vn, ve, vd])
+            res = self.safety.filter(
+                cmd, own, offsets, heard.age[0], False, now, self.dt, around.obstacles
+            )
             return Plan(
-                velocity=climb if entry.stream else None, request=entry.request,
-                value=self.cfg.formation_altitude, cmd_law=climb, reasons=[entry.label],
+                velocity=res.velocity.tolist() if entry.stream else None, request=entry.request,
+                value=self.cfg.formation_altitude, action=res.action, cmd_law=cmd.tolist(),
+                reasons=[entry.label, *res.reasons], used=[e.msg.vehicle for e in members],
             )  # fmt: skip
-        others = alive - {self.vehicle}
-        entries = [e for e in self.table.fresh() if e.msg.vehicle in others]
         base = self.safety.base_velocity(own.vel, now, self.dt)
         step = flight_step(
-            self.cfg, self.path, self.vehicle, own.pos, base, entries, len(others) + 1,
-            self.memory, now, self.dt,
+            self.cfg, self.path, self.vehicle, own.pos, base, heard, around.n_live,
+            self.memory, self.dt,
         )  # fmt: skip
         self.memory = step.memory
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
-        # The safety filter sees each neighbour where it was last heard, and how long ago.
-        offsets = np.zeros((len(entries), 3))
-        offsets[:, :2] = step.heard.pos[0] - own.pos[:2]
-        res = self.safety.filter(cmd, own, offsets, step.heard.age[0], bool(others), now, self.dt)
+        expect = around.n_live > 1
+        res = self.safety.filter(
+            cmd, own, offsets, heard.age[0], expect, now, self.dt, around.obstacles
+        )
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,
-            used=[e.msg.vehicle for e in entries],
+            used=[e.msg.vehicle for e in members],
         )  # fmt: skip
 
     def _inputs(
@@ -198,6 +216,7 @@ class Companion:
             arrived=self._phase >= Phase.ARRIVED,
             safety_hold=plan is not None and plan.action is Action.HOLD,
             autopilot_took_over=left_offboard,
+            swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
             command=command.command if command is not None else None,
             auto_start=self.cfg.auto_start, land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip
@@ -230,7 +249,8 @@ class Companion:
         m = self.memory
         s = float(m.s[0])
         waypoint = int(self.path.waypoint_index(np.array(s)))
-        return Progress(s, float(m.speed[0]), waypoint, self._phase, bool(m.law.formed[0]))
+        formed = bool(m.law.formed[0])
+        return Progress(s, float(m.speed[0]), waypoint, self._phase, formed, self.state in FLYING)
 
     def _publish(self, own: OwnState | None, now: float) -> None:
         t = self.autopilot.telemetry

@@ -44,7 +44,6 @@ def heard_from(entries: list[Entry], now: float) -> Heard:
 class FlightStep:
     velocity: tuple[float, float]  # horizontal command, swarm frame
     memory: Memory
-    heard: Heard
     result: StepResult
 
 
@@ -54,14 +53,12 @@ def flight_step(
     vehicle: int,
     pos: FloatArray,
     base_velocity: FloatArray,
-    entries: list[Entry],
+    heard: Heard,
     n_live: int,
     memory: Memory,
-    now: float,
     dt: float,
 ) -> FlightStep:
-    """One vehicle's law and progress for this tick."""
-    heard = heard_from(entries, now)
+    """One vehicle's law and progress for this tick, among the neighbours ``heard``."""
     out = vehicle_step(
         Egos(pos[None, :2], base_velocity[None, :2], np.array([vehicle])), heard,
         np.array([n_live]), memory,
@@ -69,4 +66,4 @@ def flight_step(
         s_lead=dt, extrapolate=cfg.extrapolate,
     )  # fmt: skip
     velocity = (float(out.velocity[0, 0]), float(out.velocity[0, 1]))
-    return FlightStep(velocity, out.memory, heard, out)
+    return FlightStep(velocity, out.memory, out)

@@ -1,4 +1,4 @@
-"""The neighbour table: the newest state per vehicle, its age, and the law's view of it.
+"""The neighbour table: the newest state per vehicle, its age, and who is in the ring.
 
 Ages are on the receiver's monotonic clock (the sender's stamp is informational), so clock
 differences between machines never make data look fresh. With :class:`Limits`, every
@@ -6,6 +6,12 @@ state is first checked against physics and the mission (:mod:`companion.plausibi
 a replay, an earlier boot or an impossible move is refused; impossible progress is
 stripped (the vehicle stays visible, its progress is not adopted). Without limits only
 replays within one boot are refused.
+
+A vehicle that falls silent (its state goes stale, or its presence token goes away) is not
+forgotten: it becomes a :class:`~companion.ghosts.Ghost`, an obstacle the separation guard
+keeps clear of. A vehicle that says it is out of the ring (holding, landing, landed) stays
+a ring member for ``ring_grace`` seconds, so that a brief hold does not re-space the ring,
+and is an obstacle after that.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from companion.bus.codec import FORMED, StateMsg
+from companion.ghosts import Ghosts
 from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
 
@@ -42,6 +49,8 @@ class NeighbourTable:
         self._latest: dict[int, Entry] = {}
         self._raw: dict[int, Held] = {}  # the last accepted state as it was sent
         self._newest_boot: dict[int, int] = {}  # outlives staleness: old boots stay refused
+        self._out_since: dict[int, float] = {}  # when each out-of-ring vehicle said so first
+        self.ghosts = Ghosts()
         self.counters: Counter[str] = Counter()
 
     def admit(self, msg: StateMsg) -> str | None:
@@ -72,21 +81,35 @@ class NeighbourTable:
             self._newest_boot[vid] = msg.boot
         self._raw[vid] = Held(msg, now)
         self._latest[vid] = Entry(kept, now)
+        if msg.in_ring:
+            self._out_since.pop(vid, None)
+        else:
+            self._out_since.setdefault(vid, now)
+        if self.ghosts.discard(vid):
+            self.counters["ghost_heard_again"] += 1
         self.counters["accepted"] += 1
         return None
 
+    def in_ring(self, vehicle: int, grace: float) -> bool:
+        """``vehicle`` flies the formation, or left it less than ``grace`` seconds ago."""
+        since = self._out_since.get(vehicle)
+        return since is None or self.clock() - since < grace
+
     def remove(self, vehicle: int) -> None:
-        """Forget a vehicle (its liveliness token went away)."""
+        """A vehicle's presence token went away: it becomes a ghost."""
         self._raw.pop(vehicle, None)
-        if self._latest.pop(vehicle, None) is not None:
+        entry = self._latest.pop(vehicle, None)
+        if entry is not None:
+            self.ghosts.add(entry.msg, entry.received)
             self.counters["left"] += 1
 
     def fresh(self) -> list[Entry]:
         """Entries younger than ``stale_after``; older ones are dropped."""
         now = self.clock()
         for vid in [v for v, e in self._latest.items() if now - e.received > self.stale_after]:
-            del self._latest[vid]
+            entry = self._latest.pop(vid)
             self._raw.pop(vid, None)
+            self.ghosts.add(entry.msg, entry.received)
             self.counters["stale_dropped"] += 1
         return list(self._latest.values())
 

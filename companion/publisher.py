@@ -29,6 +29,7 @@ class Progress(NamedTuple):
     waypoint: int
     phase: int
     formed: bool
+    in_ring: bool  # we fly the formation (not holding, landing or landed)
 
 
 class _Published(NamedTuple):
@@ -61,6 +62,7 @@ class StatePublisher:
             (codec.FORMED if progress.formed else 0)
             | (codec.ARMED if t.armed else 0)
             | (codec.OFFBOARD if t.in_offboard else 0)
+            | (codec.IN_RING if progress.in_ring else 0)
         )
         self.seq = (self.seq + 1) & 0xFFFFFFFF
         return StateMsg(

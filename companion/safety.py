@@ -66,7 +66,19 @@ class SafetyConfig(BaseModel):
     safety_distance: float = Field(3.0, ge=0)
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
     hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
+    vertical_clearance: float = Field(
+        5.0, gt=0, description="m: others further above or below than this are not in the way"
+    )
     geofence: Geofence = Field(default_factory=Geofence)
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Things to keep clear of that are not ring members: horizontal offsets from us (M, 2),
+    and how much farther than the safety distance to stay from each (M,), m."""
+
+    offsets: np.ndarray
+    margins: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -107,8 +119,10 @@ class SafetyFilter:
         expect_neighbours: bool,
         now: float,
         dt: float,
+        obstacles: Obstacles | None = None,
     ) -> SafetyResult:
-        """The velocity to send (and the action) for this tick."""
+        """The velocity to send (and the action) for this tick. ``obstacles`` are kept
+        clear of like neighbours, each at its own distance, but never expected."""
         cfg = self.cfg
         base = self.base_velocity(own.vel, now, dt)
         reasons: list[str] = []
@@ -132,14 +146,18 @@ class SafetyFilter:
         self._untrusted_since = None
 
         v = self._geofence(v, own, reasons)
-        if len(neighbour_offsets):
-            margins = np.array(
-                [
-                    cfg.safety_distance + stale_margin(float(a), cfg.max_accel, cfg.max_speed_xy)
-                    for a in neighbour_ages
-                ]
-            )
-            offsets = np.ascontiguousarray(neighbour_offsets[:, :2], dtype=float)
+        margins = np.array(
+            [
+                cfg.safety_distance + stale_margin(float(a), cfg.max_accel, cfg.max_speed_xy)
+                for a in neighbour_ages
+            ]
+        )
+        offsets = np.asarray(neighbour_offsets, dtype=float).reshape(-1, 3)[:, :2]
+        if obstacles is not None and len(obstacles.offsets):
+            offsets = np.concatenate([offsets, obstacles.offsets])
+            margins = np.concatenate([margins, cfg.safety_distance + obstacles.margins])
+        if len(offsets):
+            offsets = np.ascontiguousarray(offsets, dtype=float)
             gx, gy, changed = separation_guard(
                 float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy
             )

@@ -16,7 +16,7 @@ Wire format (little-endian, 56 bytes), on the state key of :mod:`companion.bus.v
 | speed | f32 | m/s, the speed of the circle's centre along the path |
 | waypoint | u16 | index of the last waypoint reached |
 | phase | u8 | mission phase (``companion.mission.progress.Phase``) |
-| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard; the other bits are 0 |
+| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 in the ring; others 0 |
 
 Anything else is rejected with a reason the caller counts: never an exception it must
 guard, never a crash.
@@ -41,6 +41,7 @@ MAX_ARC_M = 1e7
 FORMED = 1
 ARMED = 2
 OFFBOARD = 4
+IN_RING = 8  # the sender flies the formation (not holding, landing or landed)
 
 
 class StateMsg(NamedTuple):
@@ -61,6 +62,10 @@ class StateMsg(NamedTuple):
     @property
     def formed(self) -> bool:
         return bool(self.flags & FORMED)
+
+    @property
+    def in_ring(self) -> bool:
+        return bool(self.flags & IN_RING)
 
 
 class PayloadError(ValueError):

@@ -3,7 +3,9 @@
 connect → wait until ready → arm and climb to the formation altitude → form the circle
 around the first path point → transit along the path → arrived → hold or land, as
 configured. Operator commands (start, hold, land, return) work in every state; a lost
-autopilot link goes back to connect; untrustworthy data ends in hold.
+autopilot link goes back to connect; untrustworthy data ends in hold; a vehicle disarmed
+in flight is landed (out of the ring); a restarted daemon whose vehicle is in the air
+rejoins a flying swarm, and holds otherwise.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class Command(Enum):
     HOLD = "hold"
     LAND = "land"
     RETURN = "return"
+    CLEAR = "clear"  # forget the silent vehicles kept as obstacles (the state is unchanged)
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,7 @@ class Inputs:
     arrived: bool  # progress reached the path's end
     safety_hold: bool  # the safety filter asks for the autopilot's hold
     autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
+    swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
     command: Command | None = None
     auto_start: bool = False
     land_on_arrival: bool = False
@@ -65,6 +69,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.RETURN, "operator: return"
     if i.command is Command.HOLD and state in FLYING:
         return State.HOLD, "operator: hold"
+    if state in FLYING and not i.armed and (state is not State.CLIMB or i.in_air):
+        return State.LANDED, "disarmed in flight (by the autopilot, a pilot or a crash)"
     if i.autopilot_took_over and state in FLYING:
         return State.HOLD, "autopilot left offboard (its own failsafe or a pilot)"
     if i.safety_hold and state in FLYING:
@@ -72,6 +78,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
     if state is State.CONNECT:
         return (State.WAIT_READY, "autopilot heartbeat") if i.link_up else (state, None)
     if state is State.WAIT_READY:
+        if i.in_air and i.armed and i.swarm_flying:
+            return State.FORM, "in the air on connect: rejoining the swarm"
         if i.in_air:
             return State.HOLD, "already in the air on connect"
         return (State.READY, "autopilot ready to arm") if i.autopilot_ready else (state, None)
@@ -89,6 +97,6 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.LAND, "arrived: landing as configured"
     if state is State.HOLD and i.command is Command.START and i.in_air:
         return State.FORM, "operator: start (resume)"
-    if state in (State.LAND, State.RETURN) and not i.in_air and not i.armed:
+    if state in (State.HOLD, State.LAND, State.RETURN) and not i.in_air and not i.armed:
         return State.LANDED, "on the ground, disarmed"
     return state, None

@@ -212,14 +212,31 @@ def test_operator_commands_and_failures_work_in_every_state() -> None:
     for state in State:
         s, _ = next_state(state, _inputs(link_up=False))
         assert s is State.CONNECT
+    flying = dict(in_air=True, armed=True)
     for state in (State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED):
-        assert next_state(state, _inputs(command=Command.HOLD, in_air=True))[0] is State.HOLD
-        assert next_state(state, _inputs(safety_hold=True, in_air=True))[0] is State.HOLD
-        assert next_state(state, _inputs(command=Command.LAND, in_air=True))[0] is State.LAND
-        assert next_state(state, _inputs(command=Command.RETURN, in_air=True))[0] is State.RETURN
+        assert next_state(state, _inputs(command=Command.HOLD, **flying))[0] is State.HOLD
+        assert next_state(state, _inputs(safety_hold=True, **flying))[0] is State.HOLD
+        assert next_state(state, _inputs(command=Command.LAND, **flying))[0] is State.LAND
+        assert next_state(state, _inputs(command=Command.RETURN, **flying))[0] is State.RETURN
     assert next_state(State.LAND, _inputs())[0] is State.LANDED
-    assert next_state(State.HOLD, _inputs(command=Command.START, in_air=True))[0] is State.FORM
-    assert next_state(State.WAIT_READY, _inputs(in_air=True))[0] is State.HOLD
+    assert next_state(State.HOLD, _inputs(command=Command.START, **flying))[0] is State.FORM
+    assert next_state(State.WAIT_READY, _inputs(**flying))[0] is State.HOLD
+
+
+def test_a_vehicle_disarmed_in_flight_is_landed_out_of_the_ring() -> None:
+    for state in (State.FORM, State.TRANSIT, State.ARRIVED):
+        s, why = next_state(state, _inputs(in_air=True, armed=False))
+        assert s is State.LANDED and why is not None and "disarmed in flight" in why
+    # Before arming, a climb on the ground is not a disarm.
+    assert next_state(State.CLIMB, _inputs(armed=False))[0] is State.CLIMB
+    assert next_state(State.HOLD, _inputs(armed=False))[0] is State.LANDED
+
+
+def test_a_restart_in_the_air_rejoins_a_flying_swarm_and_holds_otherwise() -> None:
+    air = dict(in_air=True, armed=True)
+    s, why = next_state(State.WAIT_READY, _inputs(swarm_flying=True, **air))
+    assert s is State.FORM and why is not None and "rejoin" in why
+    assert next_state(State.WAIT_READY, _inputs(swarm_flying=False, **air))[0] is State.HOLD
 
 
 def test_struct_layout_is_documented_size() -> None:
@@ -227,7 +244,7 @@ def test_struct_layout_is_documented_size() -> None:
 
 
 def test_autopilot_taking_over_is_its_own_reason() -> None:
-    s, why = next_state(State.FORM, _inputs(autopilot_took_over=True, in_air=True))
+    s, why = next_state(State.FORM, _inputs(autopilot_took_over=True, in_air=True, armed=True))
     assert s is State.HOLD and why is not None and "autopilot left offboard" in why
 
 

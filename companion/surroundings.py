@@ -1,0 +1,68 @@
+"""Who is around us this tick: the ring members the law spaces us among, and the obstacles
+the safety filter keeps us clear of.
+
+- A **member** is a vehicle present on the bus (it holds a presence token) whose fresh
+  state says it flies the formation, or stopped doing so less than ``ring_grace`` ago.
+- An **obstacle** is every other vehicle we know of: a present vehicle that has been out of
+  the formation for longer (holding, landing, disarmed), and every silent one, a ghost
+  (:mod:`companion.ghosts`). Those far above or below us are not in the way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.config import CompanionConfig
+from companion.ghosts import GhostModel
+from companion.neighbours import Entry, NeighbourTable
+from companion.safety import Obstacles, OwnState
+
+
+@dataclass(frozen=True)
+class Surroundings:
+    members: list[Entry]  # fresh states of ring members
+    n_live: int  # vehicles in the ring, us included (members we have not heard yet count)
+    obstacles: Obstacles
+    obstacle_ids: list[int] = field(default_factory=list)
+
+
+def ghost_model(cfg: CompanionConfig) -> GhostModel:
+    g = cfg.silent_vehicles
+    return GhostModel(coast=g.coast, drift=g.drift, max_margin=g.max_margin)
+
+
+def surroundings(
+    table: NeighbourTable,
+    alive: frozenset[int],
+    own: OwnState,
+    vehicle: int,
+    cfg: CompanionConfig,
+    now: float,
+) -> Surroundings:
+    """Members and obstacles, as defined in the module docstring."""
+    present = alive - {vehicle}
+    members: list[Entry] = []
+    out: set[int] = set()
+    points: list[tuple[float, float, float, float]] = []  # north, east, down, extra margin
+    for entry in table.fresh():
+        vid = entry.msg.vehicle
+        if vid in present and table.in_ring(vid, cfg.ring_grace):
+            members.append(entry)
+            continue
+        out.add(vid)
+        age = max(now - entry.received, 0.0)
+        p, v = entry.msg.pos, entry.msg.vel
+        points.append((p[0] + v[0] * age, p[1] + v[1] * age, p[2], 0.0))
+    model = ghost_model(cfg)
+    ghost_ids = []
+    for ghost in table.ghosts:
+        n, e, d = ghost.position(now, model)
+        points.append((n, e, d, ghost.margin(now, model)))
+        ghost_ids.append(ghost.msg.vehicle)
+    near = [q for q in points if abs(q[2] - float(own.pos[2])) < cfg.safety.vertical_clearance]
+    offsets = np.array([[q[0] - own.pos[0], q[1] - own.pos[1]] for q in near]).reshape(-1, 2)
+    margins = np.array([q[3] for q in near], dtype=float)
+    n_live = len(present - out) + 1
+    return Surroundings(members, n_live, Obstacles(offsets, margins), sorted(out) + ghost_ids)
