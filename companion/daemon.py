@@ -31,7 +31,7 @@ from companion.bus.codec import ARMED
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from companion.flight import flight_step, heard_from
+from companion.flight import flight_step, heard_from, progress_held
 from companion.law.distributed import compile_law
 from companion.mission.path import Path
 from companion.mission.progress import Phase
@@ -113,6 +113,8 @@ class Companion:
         self.entered_at = clock()
         self.offboard_seen = False  # the autopilot showed offboard since we entered this state
         self.climb_from: np.ndarray | None = None  # the horizontal position held while climbing
+        self.progress_held: str | None = None  # why the centre does not move on (transit)
+        self.obstacle_ids: list[int] = []
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
         self.overruns = 0
@@ -187,6 +189,11 @@ class Companion:
             self.memory, self.dt,
         )  # fmt: skip
         self.memory = step.memory
+        held = progress_held(step.result, heard)
+        if held != self.progress_held:
+            log.info("%s: progress %s", self.name, f"held: {held}" if held else "moves on")
+            self.progress_held = held
+        self.obstacle_ids = around.obstacle_ids
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
         expect = around.n_live > 1
         res = self.safety.filter(
@@ -273,7 +280,8 @@ class Companion:
             last_command=cmd.command.value if cmd else None,
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
-            overruns=self.overruns, ticks=self.ticks,
+            overruns=self.overruns, ticks=self.ticks, progress_held=self.progress_held,
+            obstacles=tuple(self.obstacle_ids),
         )  # fmt: skip
 
     def _record(
@@ -288,6 +296,7 @@ class Companion:
             cmd_out=plan.velocity if plan else None,
             action=plan.action.value if plan and self.state in _LAW_STATES else None,
             reasons=plan.reasons if plan else [], requests=requests,
+            progress_held=self.progress_held, obstacles=self.obstacle_ids,
             dur_ms=round((self.clock() - now) * 1000.0, 3),
             published_early=self.counters["early_publish"],
         )  # fmt: skip

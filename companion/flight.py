@@ -16,6 +16,7 @@ from companion.config import CompanionConfig
 from companion.law import Egos
 from companion.law.types import FloatArray
 from companion.mission.path import Path
+from companion.mission.progress import Phase
 from companion.mission.vehicle_step import Heard, Memory, StepResult, Transit, vehicle_step
 from companion.neighbours import Entry
 
@@ -67,3 +68,25 @@ def flight_step(
     )  # fmt: skip
     velocity = (float(out.velocity[0, 0]), float(out.velocity[0, 1]))
     return FlightStep(velocity, out.memory, out)
+
+
+def progress_held(result: StepResult, heard: Heard) -> str | None:
+    """Why our centre may not move on this tick (None: nothing holds it), in the terms of
+    :func:`~companion.mission.progress.advance_progress`: we and both angular neighbours
+    must call the neighbourhood formed."""
+    law = result.law
+    if int(result.memory.phase[0]) != Phase.TRANSIT:
+        return None
+    pred, succ = int(law.pred_id[0]), int(law.succ_id[0])
+    if pred < 0 and succ < 0:
+        return "no angular neighbour heard"
+    if not bool(law.state.formed[0]):
+        return (
+            f"own view not formed: radius error {float(law.radial_error[0]):.2f} m, "
+            f"gap error {float(law.gap_error[0]):.3f}"
+        )
+    formed = dict(zip(heard.ids[0].tolist(), heard.formed[0].tolist(), strict=True))
+    for role, vid in (("predecessor", pred), ("successor", succ)):
+        if vid >= 0 and not formed.get(vid, True):
+            return f"{role} {vid} not formed"
+    return None

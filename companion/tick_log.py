@@ -23,6 +23,8 @@ class TickRecord:
     action: str | None = None  # the safety filter's verdict (fly, stop, hold)
     reasons: list[str] = field(default_factory=list)
     requests: list[str] = field(default_factory=list)  # what was asked of the autopilot
+    progress_held: str | None = None  # why the centre did not move on (in transit)
+    obstacles: list[int] = field(default_factory=list)  # vehicles kept clear of, not members
     dur_ms: float = 0.0
     published_early: int = 0
 

@@ -155,6 +155,8 @@ class Status:
     rejects: Mapping[str, int] = field(default_factory=dict)  # counter → count, since start
     overruns: int = 0  # ticks that ended past their deadline
     ticks: int = 0
+    progress_held: str | None = None  # why the centre does not move on, while in transit
+    obstacles: tuple[int, ...] = ()  # vehicles kept clear of, not ring members
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -188,8 +190,10 @@ class Status:
             and isinstance(d.get("formed", False), bool)
             and all(
                 d.get(k) is None or isinstance(d.get(k), str)
-                for k in ("last_command", "last_command_id")
+                for k in ("last_command", "last_command_id", "progress_held")
             )
+            and isinstance(d.get("obstacles", []), list)
+            and all(_is_int(v) for v in d.get("obstacles", []))
         )
         if not ok:
             raise FormatError("shape")
@@ -199,6 +203,7 @@ class Status:
             neighbours=d.get("neighbours", 0), last_command=d.get("last_command"),
             last_command_id=d.get("last_command_id"), rejects=dict(rejects),
             overruns=d.get("overruns", 0), ticks=d.get("ticks", 0),
+            progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
         )  # fmt: skip
 
 
