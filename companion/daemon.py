@@ -50,6 +50,7 @@ log = logging.getLogger("companion")
 
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
+STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
 CLIMB_HOLD_GAIN = 0.5  # 1/s: horizontal speed back to where the climb began, per metre
 _LAW_STATES = FLYING - {State.CLIMB}
 
@@ -115,6 +116,8 @@ class Companion:
         self.climb_from: np.ndarray | None = None  # the horizontal position held while climbing
         self.progress_held: str | None = None  # why the centre does not move on (transit)
         self.obstacle_ids: list[int] = []
+        self.was_armed = False  # at the last tick
+        self.last_tick_at = clock()
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
         self.overruns = 0
@@ -125,6 +128,13 @@ class Companion:
         """One control tick: observe → decide → act → publish → record."""
         now = self.clock()
         ap = self.autopilot
+        if now - self.last_tick_at > STALLED_AFTER and self.state in _LAW_STATES:
+            # We were frozen (stopped, swapped out): the autopilot's own failsafe may hold the
+            # vehicle now. Taking it back is a resume, as after an operator's hold.
+            log.warning("%s: loop stalled %.1f s: resuming", self.name, now - self.last_tick_at)
+            self.entered_at, self.offboard_seen = now, False
+            self.counters["stall_resumed"] += 1
+        self.last_tick_at = now
         # Observe.
         ap.poll()
         heard = take_in(self.bus.take(), self.table)
@@ -141,6 +151,7 @@ class Companion:
             plan = self._plan(own, heard.alive, now)
         was = self.state
         inputs = self._inputs(own, plan, heard.command, now)
+        self.was_armed = ap.telemetry.armed
         new, why = next_state(was, inputs)
         # Act.
         requests: list[str] = []
@@ -224,6 +235,7 @@ class Companion:
             safety_hold=plan is not None and plan.action is Action.HOLD,
             autopilot_took_over=left_offboard,
             swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
+            disarmed=self.was_armed and not t.armed,
             command=command.command if command is not None else None,
             auto_start=self.cfg.auto_start, land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip

@@ -50,6 +50,7 @@ class Inputs:
     safety_hold: bool  # the safety filter asks for the autopilot's hold
     autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
     swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
+    disarmed: bool = False  # armed at the last report, not now (not "not armed yet")
     command: Command | None = None
     auto_start: bool = False
     land_on_arrival: bool = False
@@ -69,7 +70,7 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.RETURN, "operator: return"
     if i.command is Command.HOLD and state in FLYING:
         return State.HOLD, "operator: hold"
-    if state in FLYING and not i.armed and (state is not State.CLIMB or i.in_air):
+    if state in FLYING and i.disarmed:
         return State.LANDED, "disarmed in flight (by the autopilot, a pilot or a crash)"
     if i.autopilot_took_over and state in FLYING:
         return State.HOLD, "autopilot left offboard (its own failsafe or a pilot)"

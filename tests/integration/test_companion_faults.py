@@ -115,7 +115,10 @@ def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(tmp_path: 
             procs[4].send_signal(signal.SIGSTOP)
             time.sleep(5.0)
             procs[4].send_signal(signal.SIGCONT)
-            assert wait_for(lambda: _states(logs)[4] in ("form", "transit", "arrived"), 30.0)
+            ap4 = ft.fleet.vehicles[4].autopilot
+            assert wait_for(lambda: ap4.mode.value == "hold", 1.0)  # its failsafe held it
+            assert wait_for(lambda: ap4.mode.value == "offboard", 15.0)  # taken back
+            assert wait_for(lambda: _states(logs)[4] in ("transit", "arrived"), 30.0)
             # The mission ends with every vehicle arrived.
             assert wait_for(lambda: all(s == "arrived" for s in _states(logs)), 120.0), _states(
                 logs

@@ -224,11 +224,11 @@ def test_operator_commands_and_failures_work_in_every_state() -> None:
 
 
 def test_a_vehicle_disarmed_in_flight_is_landed_out_of_the_ring() -> None:
-    for state in (State.FORM, State.TRANSIT, State.ARRIVED):
-        s, why = next_state(state, _inputs(in_air=True, armed=False))
+    for state in (State.CLIMB, State.FORM, State.TRANSIT, State.ARRIVED):
+        s, why = next_state(state, _inputs(in_air=True, armed=False, disarmed=True))
         assert s is State.LANDED and why is not None and "disarmed in flight" in why
-    # Before arming, a climb on the ground is not a disarm.
-    assert next_state(State.CLIMB, _inputs(armed=False))[0] is State.CLIMB
+    # Not armed yet (or its report not in yet) is not a disarm.
+    assert next_state(State.CLIMB, _inputs(in_air=True, armed=False))[0] is State.CLIMB
     assert next_state(State.HOLD, _inputs(armed=False))[0] is State.LANDED
 
 
