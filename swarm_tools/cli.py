@@ -74,6 +74,12 @@ def _monitor(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _keys(args: argparse.Namespace) -> int:
+    from swarm_tools.keys import main
+
+    return main(args)
+
+
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -137,6 +143,12 @@ def _parser() -> argparse.ArgumentParser:
     z = sub.add_parser("router", help="a Zenoh router for companions in client mode")
     router_arguments(z)
     z.set_defaults(func=_router)
+
+    from swarm_tools.keys import add_arguments as keys_arguments
+
+    k = sub.add_parser("keys", help="the swarm CA, certificates and MAVLink signing keys")
+    keys_arguments(k)
+    k.set_defaults(func=_keys)
     return p
 
 
