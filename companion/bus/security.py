@@ -213,3 +213,28 @@ def apply(config: Any, entries: Mapping[str, Any]) -> None:
     """Insert each entry into ``config`` (a ``zenoh.Config``) as JSON5 text."""
     for key, value in entries.items():
         config.insert_json5(key, json.dumps(value))
+
+
+def _convert(value: Any, sec: ZenohSecurity) -> Any:
+    if isinstance(value, dict):  # per-mode lists: {"router": [...], "peer": [...]}
+        return {mode: secure_endpoints(eps, sec) for mode, eps in value.items()}
+    return secure_endpoints(value, sec)
+
+
+def secure(
+    config: Any,
+    sec: ZenohSecurity,
+    common_name: str,
+    swarm: str,
+    roster: Sequence[int] | None = None,
+) -> bool:
+    """Make a built ``zenoh.Config`` secure in place: its listen and connect endpoints become
+    ``tls/`` (others refused), then TLS and access control are inserted. Returns False (and
+    changes nothing) in plain mode: the caller logs a warning."""
+    if sec.mode == "plain":
+        return False
+    entries = security_entries(sec, common_name, swarm, roster)
+    for key in ("listen/endpoints", "connect/endpoints"):
+        entries[key] = _convert(json.loads(config.get_json(key)), sec)
+    apply(config, entries)
+    return True

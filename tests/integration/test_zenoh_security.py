@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from companion.bus.security import ZenohSecurity, apply, security_entries
+from companion.bus.security import ZenohSecurity, apply, secure, security_entries
 from swarm_tools.keys import ensure_keys
 
 pytestmark = pytest.mark.integration
@@ -125,11 +125,15 @@ class Vehicle0:
 
 
 def test_two_vehicles_exchange_states(sec: ZenohSecurity) -> None:
-    ep = f"tls/localhost:{free_port()}"
+    # built as the bus builds it (tcp endpoints), then made secure: tls/ on an IP address
+    port = free_port()
+    c0 = base_config("peer", [f"tcp/127.0.0.1:{port}"], [])
+    c1 = base_config("peer", [], [f"tcp/127.0.0.1:{port}"])
+    assert secure(c0, sec, "vehicle0", SWARM) and secure(c1, sec, "vehicle1", SWARM)
     with sessions() as opened:
-        s0 = zenoh.open(secure_config(sec, "vehicle0", listen=[ep]))
+        s0 = zenoh.open(c0)
         opened.append(s0)
-        s1 = zenoh.open(secure_config(sec, "vehicle1", connect=[ep]))
+        s1 = zenoh.open(c1)
         opened.append(s1)
         in0, in1 = Inbox(), Inbox()
         subs = [

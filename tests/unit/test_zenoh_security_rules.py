@@ -17,6 +17,7 @@ from companion.bus.security import (
     acl_rules,
     apply,
     own_common_name,
+    secure,
     secure_endpoints,
     security_entries,
 )
@@ -206,3 +207,23 @@ def test_keys_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert main(["keys", "--dir", str(d), "--vehicles", "2", "--operator", "bob"]) == 0
     assert "nothing to do" in capsys.readouterr().out
     assert main(["keys", "--dir", str(d), "--operator", "Bad Name"]) == 2
+
+
+def test_secure_converts_a_built_zenoh_config(tmp_path: Path) -> None:
+    import zenoh
+
+    ensure_keys(tmp_path, "alpha", [0])
+    c = zenoh.Config()
+    c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+    assert secure(c, ZenohSecurity(), "vehicle0", "alpha") is False
+    assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    sec = ZenohSecurity(mode="tls", keys=str(tmp_path), roster=[0])
+    assert secure(c, sec, "vehicle0", "alpha") is True
+    assert json.loads(c.get_json("connect/endpoints")) == ["tls/127.0.0.1:7447"]
+    assert json.loads(c.get_json("listen/endpoints"))["peer"] == ["tls/[::]:0"]
+    assert json.loads(c.get_json("transport/link/tls/enable_mtls")) is True
+    assert json.loads(c.get_json("access_control/default_permission")) == "deny"
+    bad = zenoh.Config()
+    bad.insert_json5("listen/endpoints", '["udp/127.0.0.1:7447"]')
+    with pytest.raises(SecurityConfigError):
+        secure(bad, sec, "vehicle0", "alpha")
