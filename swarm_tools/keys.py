@@ -24,6 +24,7 @@ import ipaddress
 import os
 import re
 import secrets
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -290,7 +291,7 @@ def main(args: argparse.Namespace) -> int:
             d, args.swarm, vehicles, operators, list(range(args.routers)), args.host
         )
     except (KeysError, ValueError) as err:
-        print(f"swarm keys: {err}")
+        print(f"swarm keys: {err}", file=sys.stderr)
         return 2
     for path in written:
         print(f"wrote {path}")

@@ -196,8 +196,9 @@ def test_vehicle_says_only_its_own(sec: ZenohSecurity) -> None:
         own_tok = s1.liveliness().declare_token(f"{P}/alive/1")
 
         def say() -> None:
-            for key in ("state/0", "status/0", "cmd", "cmd/0", "cmd/1"):
+            for key in ("state/0", "status/0", "cmd", "cmd/0", "cmd/1", "state/*", "*"):
                 s1.put(f"{P}/{key}", b"forged")
+            s1.put("swarm/*/cmd", b'{"cmd": "hold"}')  # the wildcard that once held 5 of 5
             s1.put(f"{P}/state/1", b"own")
             s1.put(f"{P}/status/1", b"own")
 
@@ -242,8 +243,10 @@ def test_operator_command_is_delivered(sec: ZenohSecurity) -> None:
         v0 = Vehicle0(s0)
         op = zenoh.open(secure_config(sec, "operator", connect=[ep]))
         opened.append(op)
-        status = Inbox()
+        status, alive = Inbox(), Inbox()
         op_sub = op.declare_subscriber(f"{P}/status/*", status)
+        op_live = op.liveliness().declare_subscriber(f"{P}/alive/*", alive, history=True)
+        assert alive.wait(f"{P}/alive/0") and op_live is not None
         assert v0.inbox.wait(f"{P}/cmd", resend=lambda: op.put(f"{P}/cmd", b'{"cmd":"hold"}'))
         assert v0.inbox.wait(f"{P}/cmd/0", resend=lambda: op.put(f"{P}/cmd/0", b"{}"))
         assert status.wait(f"{P}/status/0", resend=lambda: s0.put(f"{P}/status/0", b"{}"))
