@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import signal
+import sys
 from typing import Any
 
 from sim_bridge.config import FleetConfig
-from sim_bridge.fleet import Fleet
+from sim_bridge.fleet import BindError, Fleet
 from swarm_common.config import load_model, model_from_mapping
 
 
@@ -37,7 +38,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
 
 
 async def serve(cfg: FleetConfig) -> None:
-    """Run until a signal; every socket is closed before returning."""
+    """Run until a signal; every socket is closed before returning. Raises
+    :class:`BindError` (nothing left bound) when a port is taken."""
     fleet = Fleet(cfg)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -45,6 +47,10 @@ async def serve(cfg: FleetConfig) -> None:
         loop.add_signal_handler(sig, stop.set)
     try:
         await fleet.start()
+    except BaseException:
+        await fleet.close()
+        raise
+    try:
         await fleet.run(stop)
     finally:
         await fleet.close()
@@ -52,5 +58,11 @@ async def serve(cfg: FleetConfig) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    asyncio.run(serve(config_from_args(args)))
+    """Exit status 0 after a signal; 2 (one line on stderr) when a port cannot be bound."""
+    cfg = config_from_args(args)
+    try:
+        asyncio.run(serve(cfg))
+    except BindError as err:
+        print(f"swarm sim: cannot bind {err.strerror}", file=sys.stderr, flush=True)
+        return 2
     return 0

@@ -34,6 +34,15 @@ from sim_bridge.wiretap import WireTap
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
 
 
+class BindError(OSError):
+    """A socket of the fleet could not be bound; the message names the port and its user."""
+
+    def __init__(self, protocol: str, local: tuple[str, int], user: str, err: OSError) -> None:
+        super().__init__(
+            err.errno, f"{protocol} port {local[0]}:{local[1]} ({user}): {err.strerror or err}"
+        )
+
+
 @dataclass
 class SimVehicle:
     """One vehicle: its autopilot and its links."""
@@ -113,9 +122,13 @@ class Fleet:
                 await self._tcp(loop, vehicle, (ports.bind, ports.tcp + 10 * i))
             self.vehicles.append(vehicle)
         if cfg.control_port is not None:
-            transport, _ = await loop.create_datagram_endpoint(
-                lambda: _ControlProtocol(self), local_addr=("127.0.0.1", cfg.control_port)
-            )
+            local = ("127.0.0.1", cfg.control_port)
+            try:
+                transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _ControlProtocol(self), local_addr=local
+                )
+            except OSError as err:
+                raise BindError("udp", local, "control port", err) from err
             self._transports.append(transport)
         if cfg.ports.tcp is not None:
             self.log(f"sim: vehicle i also serves tcp {cfg.ports.bind}:{cfg.ports.tcp}+10·i")
@@ -150,7 +163,10 @@ class Fleet:
             self.sim_time,
             rng,
         )
-        transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
+        try:
+            transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
+        except OSError as err:
+            raise BindError("udp", local, f"vehicle {v.index} {name} link", err) from err
         self._transports.append(transport)
         v.links[name] = link
         return link
@@ -169,11 +185,16 @@ class Fleet:
             ap.add_link(name, streams, client.send)
             return name
 
-        server = await loop.create_server(
-            lambda: TcpClientLink(v.index, ap, self.tap, self.sim_time, register, ap.remove_link),
-            host=local[0],
-            port=local[1],
-        )
+        try:
+            server = await loop.create_server(
+                lambda: TcpClientLink(
+                    v.index, ap, self.tap, self.sim_time, register, ap.remove_link
+                ),
+                host=local[0],
+                port=local[1],
+            )
+        except OSError as err:
+            raise BindError("tcp", local, f"vehicle {v.index} TCP", err) from err
         self._servers.append(server)
 
     async def run(self, stop: asyncio.Event) -> None:

@@ -1,8 +1,11 @@
 """``swarm fleet --config FILE [--out DIR]``: fly a simulated swarm, record it, report on it.
 
-Exit status: 0 when every vehicle arrived and the report finds the circle formed; 1 when
-the mission failed; 130 when interrupted (everything is still stopped cleanly, and what
-was recorded is still reported). A second Ctrl-C kills the children at once.
+Exit status: 0 when every vehicle arrived (companions restarted in flight included) and
+the report finds the circle formed; 1 when the mission failed: a vehicle was given up on,
+the time limit passed, a child ended during start-up, the simulator or router ended, or
+the circle did not form; 2 when the fleet file is bad or a port it assigns is busy
+(nothing is started then); 130 when interrupted (everything is still stopped cleanly,
+and what was recorded is still reported). A second Ctrl-C kills the children at once.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Any
 
 from swarm_common.config import load_model, model_from_mapping
 from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.ports import PortBusyError, check_free
 from swarm_tools.fleet.progress import SwarmSummary
 
 
@@ -44,6 +48,10 @@ class _Printer:
             self._next = time.monotonic() + 5.0
             print(text, file=sys.stderr, flush=True)
 
+    def say(self, line: str) -> None:
+        """A line of its own (a fault), above the progress line."""
+        print(("\r\x1b[2K" if self.tty else "") + line, file=sys.stderr, flush=True)
+
     def done(self) -> None:
         if self.tty:
             sys.stderr.write("\n")
@@ -68,6 +76,11 @@ def main(args: argparse.Namespace) -> int:
     from swarm_tools.fleet.flight import Flight
 
     cfg = _config(args)
+    try:
+        check_free(cfg.bound_ports())
+    except PortBusyError as err:
+        print(f"swarm fleet: {err}", file=sys.stderr)
+        return 2
     out = FsPath(args.out)
     stop = threading.Event()
 
@@ -80,7 +93,7 @@ def main(args: argparse.Namespace) -> int:
         signal.signal(sig, on_signal)
     printer = _Printer()
     print(f"fleet: {cfg.vehicles} {cfg.persona} vehicles, output in {out}", file=sys.stderr)
-    result = Flight(cfg, out, printer).run(stop)
+    result = Flight(cfg, out, printer, printer.say).run(stop)
     printer.done()
     codes = ", ".join(f"{k} {v}" for k, v in sorted(result.exit_codes.items()))
     print(f"fleet: {result.reason} (stopped: {codes})", file=sys.stderr, flush=True)

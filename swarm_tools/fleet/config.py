@@ -36,6 +36,31 @@ class ZenohLayout(_Section):
         return f"tcp/{self.host}:{self.base_port + 1 + vehicle}"
 
 
+class RestartPolicy(_Section):
+    """What the launcher does when a companion ends in flight, like a service manager.
+
+    ``on-failure`` restarts after a non-zero exit or a signal, ``always`` after any exit,
+    ``no`` never. The k-th restart within ``window`` seconds waits ``delay · 2^k`` s (at
+    most ``max_delay``); after ``max`` restarts within ``window`` the launcher gives up on
+    the vehicle (config/systemd/swarm-companion@.service uses the same numbers)."""
+
+    policy: Literal["no", "on-failure", "always"] = "on-failure"
+    max: int = Field(5, ge=0, le=100, description="restarts allowed within window")
+    window: float = Field(60.0, gt=0, le=3600, description="s over which restarts are counted")
+    delay: float = Field(1.0, ge=0, le=60, description="s before the first restart")
+    max_delay: float = Field(8.0, ge=0, le=300, description="s: cap of the growing delay")
+
+    @model_validator(mode="after")
+    def _cap_fits(self) -> RestartPolicy:
+        if self.max_delay < self.delay:
+            raise ValueError(f"max_delay {self.max_delay:g} is below delay {self.delay:g}")
+        return self
+
+    def restarts(self, code: int) -> bool:
+        """Whether an exit with status ``code`` (negative: killed by that signal) restarts."""
+        return self.policy == "always" or (self.policy == "on-failure" and code != 0)
+
+
 class FleetRunConfig(_Section):
     """One simulated flight: N vehicles, each its own simulated autopilot and companion."""
 
@@ -56,6 +81,7 @@ class FleetRunConfig(_Section):
     linger: float = Field(3.0, ge=0, description="s of holding recorded after arrival")
     record_rate: float = Field(10.0, gt=0, le=100, description="Hz of the recording")
     thresholds: Thresholds = Field(default_factory=Thresholds)
+    restart: RestartPolicy = Field(default_factory=RestartPolicy)
     report: bool = True
     animation: bool = True
 
@@ -104,6 +130,27 @@ class FleetRunConfig(_Section):
             }
         data["zenoh"] = {**data["zenoh"], **zen}
         return CompanionConfig.model_validate(data)
+
+    def bound_ports(self) -> list[tuple[str, str, int, str]]:
+        """Every port a child of this flight binds: ``(protocol, host, port, who)``."""
+        p, n = self.sim.ports, self.vehicles
+        out: list[tuple[str, str, int, str]] = []
+        if self.zenoh.topology == "router":
+            out.append(("tcp", self.zenoh.host, self.zenoh.base_port, "Zenoh router"))
+        for i in range(n):
+            out.append(("udp", p.bind, p.api_local + i, f"simulator, vehicle {i} API link"))
+            if p.gcs_local is not None:
+                out.append(("udp", p.bind, p.gcs_local + i, f"simulator, vehicle {i} GCS link"))
+            if p.tcp is not None:
+                out.append(("tcp", p.bind, p.tcp + 10 * i, f"simulator, vehicle {i} TCP"))
+        if self.sim.control_port is not None:
+            out.append(("udp", "127.0.0.1", self.sim.control_port, "simulator control"))
+        for i in range(n):
+            out.append(("udp", p.host, p.api_remote + i, f"companion{i} MAVLink"))
+            if self.zenoh.topology == "peer":
+                port = self.zenoh.base_port + 1 + i
+                out.append(("tcp", self.zenoh.host, port, f"companion{i} Zenoh listen"))
+        return out
 
     def observer_endpoints(self) -> list[str]:
         """Where an operator station (recorder, monitor, launcher) connects."""

@@ -5,6 +5,12 @@ Zenoh router (if asked), the simulator and one companion per vehicle, all as fre
 processes; only then open the launcher's own Zenoh session (recorder and progress), so
 that nothing is ever forked from a process holding one. Stop: companions first (each
 leaves its vehicle holding), then the simulator and the router.
+
+Faults: before the mission starts, any child that ends stops the flight at once (its
+name, exit status and last log lines are the reason). Once it has started, a companion
+that ends is restarted by the :class:`Supervisor`'s policy, or given up on and reported;
+the flight then ends when every vehicle it still has arrived. The simulator or the
+router ending is always fatal: every vehicle depends on them.
 """
 
 from __future__ import annotations
@@ -25,10 +31,12 @@ from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.processes import Processes
 from swarm_tools.fleet.progress import SwarmSummary, summarise
 from swarm_tools.fleet.recording import Recorder, meta_for
+from swarm_tools.fleet.supervisor import Fault, Supervisor, describe_exit
 from swarm_tools.fleet.watcher import SwarmWatcher
 
 _END_STATES = {"arrived", "landed"}
 _NOT_READY = {"connect", "wait_ready", ""}
+_START_UP = {"ready", "starting"}
 
 
 @dataclass
@@ -38,6 +46,8 @@ class FlightResult:
     interrupted: bool = False
     exit_codes: dict[str, int] = field(default_factory=dict)
     elapsed_s: float = math.nan
+    faults: list[Fault] = field(default_factory=list)
+    lost: list[int] = field(default_factory=list)  # vehicles given up on
 
 
 def _dump(path: FsPath, data: object) -> str:
@@ -46,10 +56,19 @@ def _dump(path: FsPath, data: object) -> str:
     return str(path)
 
 
-def _wait_for_port(endpoint: str, timeout: float) -> bool:
+def ended_early(procs: Processes, name: str, code: int, when: str) -> str:
+    """``name`` ended ``when``: its exit status and the last lines of its log."""
+    tail = "".join(f"\n    {line}" for line in procs.tail(name))
+    return f"{name} ended {when} ({describe_exit(code)}); {procs.log(name)} ends:{tail or ' -'}"
+
+
+def _wait_for_port(procs: Processes, name: str, endpoint: str, timeout: float) -> bool:
     host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        code = procs.children[name].poll()
+        if code is not None:
+            raise RuntimeError(ended_early(procs, name, code, "during start-up"))
         with socket.socket() as s:
             s.settimeout(0.2)
             if s.connect_ex((host, int(port))) == 0:
@@ -62,7 +81,7 @@ def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes) -> None:
     configs = out / "configs"
     if cfg.zenoh.topology == "router":
         procs.start("router", ["router", "--listen", cfg.zenoh.router_endpoint()])
-        if not _wait_for_port(cfg.zenoh.router_endpoint(), 15.0):
+        if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
             raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
     sim_file = _dump(configs / "sim.yaml", cfg.sim_config().model_dump(mode="json"))
     procs.start("sim", ["sim", "--config", sim_file])
@@ -81,12 +100,16 @@ class Flight:
         cfg: FleetRunConfig,
         out: FsPath,
         show: Callable[[SwarmSummary, float, float | None], None],
+        say: Callable[[str], None] = lambda line: None,
     ) -> None:
         self.cfg = cfg
         self.out = out
         self.show = show
+        self.say = say
         self.path = cfg.companion.mission.path.build()
         self.procs = Processes(out / "logs")
+        self.supervisor = Supervisor(cfg.restart)
+        self.faults: list[Fault] = []
 
     def run(self, stop: threading.Event) -> FlightResult:
         cfg = self.cfg
@@ -105,9 +128,12 @@ class Flight:
             )  # fmt: skip
             recorder = Recorder(watcher, self.out / "recording", meta)
             result = self._mission(watcher, recorder, stop)
+        except RuntimeError as err:  # a child that could not start
+            result = FlightResult(False, str(err))
         except Exception as err:  # a launcher failure still stops every child below
             result = FlightResult(False, f"launcher error: {err!r}")
         finally:
+            result.faults, result.lost = list(self.faults), sorted(self.supervisor.gave_up)
             if recorder is not None:
                 recorder.mark_end()
             companions = [f"companion{i}" for i in range(cfg.vehicles)]
@@ -134,11 +160,12 @@ class Flight:
         while not stop.wait(period):
             recorder.sample()
             now = time.monotonic()
-            died = self.procs.exited()
-            if died:
-                return FlightResult(False, f"process ended early: {died}")
+            fatal = self._children(phase, now, recorder)
+            if fatal is not None:
+                return FlightResult(False, fatal)
             statuses = {v: st for v, st in watcher.status.items() if v in watcher.alive}
             states = [str(statuses.get(v, {}).get("state", "")) for v in range(n)]
+            kept = [v for v in range(n) if v not in self.supervisor.gave_up]
             if now >= next_show:
                 next_show = now + 1.0
                 self._show(watcher, now, started_at)
@@ -159,7 +186,9 @@ class Flight:
                 elif now > phase_deadline:
                     return FlightResult(False, f"'start' acknowledged by {sorted(acked)} only")
             elif phase == "flying":
-                if all(s in _END_STATES for s in states):
+                if not kept:
+                    return FlightResult(False, f"every one of the {n} vehicles was given up on")
+                if all(states[v] in _END_STATES for v in kept):
                     phase, arrived_at = "linger", now
                 elif now > phase_deadline:
                     return FlightResult(False, f"time limit {cfg.time_limit:g} s: {states}")
@@ -168,10 +197,35 @@ class Flight:
                     # is ready again without having started. Say it again, as an operator would.
                     start_sent, said_at = watcher.send("start"), now
             elif phase == "linger" and now - arrived_at >= cfg.linger:
+                took = arrived_at - started_at
+                if len(kept) == n:
+                    return FlightResult(True, f"all {n} vehicles arrived in {took:.1f} s")
+                lost = ", ".join(f"companion{v}" for v in sorted(self.supervisor.gave_up))
                 return FlightResult(
-                    True, f"all {n} vehicles arrived in {arrived_at - started_at:.1f} s"
+                    False, f"{len(kept)} of {n} vehicles arrived in {took:.1f} s; lost {lost}"
                 )
         return FlightResult(False, "interrupted", interrupted=True)
+
+    def _children(self, phase: str, now: float, recorder: Recorder) -> str | None:
+        """Handle children that ended: the reason to stop the flight, or None to go on."""
+        for name, code in sorted(self.procs.exited().items()):
+            vehicle = int(name[9:]) if name.startswith("companion") else None
+            if phase in _START_UP:
+                return ended_early(self.procs, name, code, "during start-up")
+            if vehicle is None:
+                return ended_early(self.procs, name, code, "in flight; every vehicle needs it")
+            if not self.supervisor.handled(vehicle):
+                self._note(self.supervisor.ended(vehicle, code, now), recorder)
+        for vehicle in self.supervisor.due(now):
+            self.procs.restart(f"companion{vehicle}")
+            self._note([self.supervisor.restarted(vehicle, now)], recorder)
+        return None
+
+    def _note(self, faults: list[Fault], recorder: Recorder) -> None:
+        for f in faults:
+            self.faults.append(f)
+            recorder.fault(f.t, f.vehicle, f.kind, f.detail)
+            self.say(f"fleet: {f.line()}")
 
     def _show(self, watcher: SwarmWatcher, now: float, started_at: float) -> None:
         summary = summarise(

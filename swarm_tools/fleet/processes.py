@@ -25,23 +25,52 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-class Processes:
-    """Named child processes with their logs in one folder."""
+SWARM = [sys.executable, "-P", "-m", "swarm_tools.cli"]
 
-    def __init__(self, logs: FsPath) -> None:
+
+class Processes:
+    """Named child processes with their logs in one folder (``command`` + each's args)."""
+
+    def __init__(self, logs: FsPath, command: list[str] | None = None) -> None:
         logs.mkdir(parents=True, exist_ok=True)
         self.logs = logs
+        self.command = SWARM if command is None else command
         self.children: dict[str, subprocess.Popen[bytes]] = {}
+        self.args: dict[str, list[str]] = {}
+
+    def log(self, name: str) -> FsPath:
+        return self.logs / f"{name}.log"
 
     def start(self, name: str, args: list[str]) -> subprocess.Popen[bytes]:
-        with open(self.logs / f"{name}.log", "wb") as log:
+        self.args[name] = args
+        return self._spawn(name, "wb")
+
+    def restart(self, name: str) -> subprocess.Popen[bytes]:
+        """Start ``name`` again with its arguments (it must have ended); its log goes on."""
+        with open(self.log(name), "ab") as log:
+            log.write(f"=== launcher: {name} started again ===\n".encode())
+        return self._spawn(name, "ab")
+
+    def _spawn(self, name: str, mode: str) -> subprocess.Popen[bytes]:
+        with open(self.log(name), mode) as log:
             proc = subprocess.Popen(
-                [sys.executable, "-P", "-m", "swarm_tools.cli", *args], stdin=subprocess.DEVNULL,
+                [*self.command, *self.args[name]], stdin=subprocess.DEVNULL,
                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                 preexec_fn=_die_with_parent if sys.platform == "linux" else None,
             )  # fmt: skip
         self.children[name] = proc
         return proc
+
+    def tail(self, name: str, lines: int = 8) -> list[str]:
+        """The last ``lines`` lines of ``name``'s log (none if it cannot be read)."""
+        try:
+            with open(self.log(name), "rb") as f:
+                f.seek(0, 2)
+                f.seek(max(0, f.tell() - 8192))
+                text = f.read().decode(errors="replace")
+        except OSError:
+            return []
+        return [line for line in text.splitlines() if line.strip()][-lines:]
 
     def exited(self) -> dict[str, int]:
         """Children that have ended, with their exit status."""

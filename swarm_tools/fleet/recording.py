@@ -7,7 +7,9 @@ Files (all read directly by pandas or numpy):
   ``north, east, down`` (m, swarm frame), ``v_north, v_east, v_down`` (m/s), ``s``
   (m along the path), ``waypoint``, ``phase`` (0 form, 1 transit, 2 arrived), ``flags``
   (bit 0 formed, 1 armed, 2 offboard), ``state`` (the daemon's state, e.g. ``transit``);
-* ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state;
+* ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state, and
+  each fault of its process seen by the launcher (``state`` ``died``, ``restarted`` or
+  ``gave_up``; ``reason`` e.g. ``killed by SIGKILL (-9); restart in 1 s``);
 * ``meta.json``: swarm, vehicles, radius, v_max, comm_range, safety_distance, mission
   (path spec), thresholds, start time (UTC) and, at the end, when the flight ended
   (``ended_t``, before the daemons were stopped) and each vehicle's last status.
@@ -47,6 +49,9 @@ STATE_COLUMNS = [
     "flags",
     "state",
 ]
+
+
+FAULT_STATES = ("died", "restarted", "gave_up")  # events.csv states written by the launcher
 
 
 class Recorder:
@@ -93,6 +98,12 @@ class Recorder:
             ])  # fmt: skip
             self.rows += 1
         self._states.flush()
+        self._events.flush()
+
+    def fault(self, t: float, vehicle: int, kind: str, detail: str) -> None:
+        """A launcher event about ``vehicle``'s process, at monotonic time ``t``."""
+        when = round(max(0.0, t - self.t0), 3)
+        self._event_csv.writerow([when, vehicle, kind, detail.replace(",", ";")])
         self._events.flush()
 
     def _write_meta(self, final: dict[str, Any] | None = None) -> None:

@@ -17,7 +17,7 @@ import numpy as np
 
 from swarm_tools.analysis.assignment import bottleneck_time
 from swarm_tools.analysis.jsonio import jsonable
-from swarm_tools.fleet.recording import Recording, load
+from swarm_tools.fleet.recording import FAULT_STATES, Recording, load
 from swarm_tools.formation_sim import plots
 from swarm_tools.formation_sim.engine import Trajectory
 from swarm_tools.formation_sim.evaluate import evaluate, step_series
@@ -76,6 +76,13 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         loop_overruns=sum(int(st.get("overruns", 0)) for st in final.values()),
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
+        faults=faults(rec),
+    )
+    kinds = [(f["kind"], f["vehicle"]) for f in metrics["faults"]]
+    metrics.update(
+        companion_deaths=sum(1 for k, _ in kinds if k == "died"),
+        companion_restarts=sum(1 for k, _ in kinds if k == "restarted"),
+        vehicles_given_up=sorted({v for k, v in kinds if k == "gave_up"}),
     )
     out.mkdir(parents=True, exist_ok=True)
     figures = [
@@ -89,6 +96,35 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
     (out / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2))
     (out / "report.md").write_text(summary(metrics, rec, [f.name for f in figures]))
     return metrics
+
+
+def faults(rec: Recording) -> list[dict[str, Any]]:
+    """The launcher's events about companion processes (died, restarted, gave up), in order."""
+    ev = rec.events
+    if ev.size == 0 or ev.dtype.names is None or "state" not in ev.dtype.names:
+        return []
+    rows = ev[np.isin(ev["state"].astype(str), FAULT_STATES)]
+    return [
+        {"t": float(r["t"]), "vehicle": int(r["vehicle"]), "kind": str(r["state"]),
+         "detail": str(r["reason"]) if "reason" in ev.dtype.names else ""}
+        for r in rows
+    ]  # fmt: skip
+
+
+def _faults_section(found: list[dict[str, Any]]) -> list[str]:
+    if not found:
+        return ["## Faults", "", "None: no companion process ended during the flight.", ""]
+    return [
+        "## Faults",
+        "",
+        "Companion processes that ended during the flight, as the launcher saw them (times in "
+        "s since the recording started).",
+        "",
+        "| t | vehicle | event | detail |",
+        "|---|---|---|---|",
+        *(f"| {f['t']:.1f} | {f['vehicle']} | {f['kind']} | {f['detail']} |" for f in found),
+        "",
+    ]
 
 
 def _fmt(value: Any, unit: str = "", digits: int = 2) -> str:
@@ -135,6 +171,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         "|---|---|",
         *(f"| {k} | {v} |" for k, v in rows),
         "",
+        *_faults_section(m.get("faults", [])),
         *(f"![{name}]({name})" for name in figures),
         "",
     ]
