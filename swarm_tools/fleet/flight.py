@@ -160,7 +160,7 @@ class Flight:
         while not stop.wait(period):
             recorder.sample()
             now = time.monotonic()
-            fatal = self._children(phase, now, recorder)
+            fatal = self.check_children(phase, now, recorder)
             if fatal is not None:
                 return FlightResult(False, fatal)
             statuses = {v: st for v, st in watcher.status.items() if v in watcher.alive}
@@ -206,7 +206,7 @@ class Flight:
                 )
         return FlightResult(False, "interrupted", interrupted=True)
 
-    def _children(self, phase: str, now: float, recorder: Recorder) -> str | None:
+    def check_children(self, phase: str, now: float, recorder: Recorder | None) -> str | None:
         """Handle children that ended: the reason to stop the flight, or None to go on."""
         for name, code in sorted(self.procs.exited().items()):
             vehicle = int(name[9:]) if name.startswith("companion") else None
@@ -221,10 +221,11 @@ class Flight:
             self._note([self.supervisor.restarted(vehicle, now)], recorder)
         return None
 
-    def _note(self, faults: list[Fault], recorder: Recorder) -> None:
+    def _note(self, faults: list[Fault], recorder: Recorder | None) -> None:
         for f in faults:
             self.faults.append(f)
-            recorder.fault(f.t, f.vehicle, f.kind, f.detail)
+            if recorder is not None:
+                recorder.fault(f.t, f.vehicle, f.kind, f.detail)
             self.say(f"fleet: {f.line()}")
 
     def _show(self, watcher: SwarmWatcher, now: float, started_at: float) -> None:
