@@ -1,0 +1,182 @@
+"""Faults a real swarm meets, end to end: a companion killed in flight is restarted by
+`swarm fleet` (events.csv and the report say so); a busy port stops `swarm sim` and
+`swarm fleet` at once, named, with exit status 2 and no traceback."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.integration.sim_helpers import wait_for
+
+pytestmark = pytest.mark.integration
+
+FLEET = """
+name: faults
+vehicles: 3
+persona: px4
+sim:
+  homes: {{layout: grid, spacing: 6}}
+  ready_after: 1
+  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
+companion:
+  swarm: {swarm}
+  formation_altitude: 5
+  climb_speed: 2.5
+  law: {{radius: 8, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
+  mission:
+    path: {{kind: line, start: [3, 3], end: [23, 3], spacing: 10}}
+    transit_speed: 2.0
+  safety: {{max_speed_xy: 5, safety_distance: 3}}
+zenoh: {{topology: {topology}, base_port: {zenoh}}}
+restart: {{policy: on-failure, max: 3, window: 60, delay: 0.5, max_delay: 2}}
+time_limit: {time_limit}
+linger: 1
+animation: false
+"""
+
+
+def _write(tmp_path: Path, base: int, zenoh: int, topology: str, time_limit: float = 60) -> Path:
+    cfg = tmp_path / "fleet_faults.yaml"
+    text = FLEET.format(
+        api_local=base, api_remote=base + 1000, zenoh=zenoh, topology=topology,
+        swarm=f"faults{base}", time_limit=time_limit,
+    )  # fmt: skip
+    cfg.write_text(text)
+    return cfg
+
+
+def _ours(tmp_path: Path, needle: str = "") -> list[int]:
+    """Live processes whose command line names this test's folder (and ``needle``)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            zombie = "Z (zombie)" in (entry / "status").read_text()
+        except OSError:
+            continue
+        if str(tmp_path) in cmdline and needle in cmdline and not zombie:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture
+def reap(tmp_path: Path) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """Processes to stop whatever happens; and any child of theirs left (there should be none)."""
+    procs: list[subprocess.Popen[bytes]] = []
+    yield procs
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait(10)
+    for pid in _ours(tmp_path):
+        os.kill(pid, signal.SIGKILL)
+
+
+def _swarm(*args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "swarm_tools.cli", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+
+def _events(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_a_companion_killed_in_flight_is_restarted_and_the_flight_reported(
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+) -> None:
+    base, zenoh = 35400, 47950
+    cfg = _write(tmp_path, base, zenoh, "router", time_limit=45)
+    out = tmp_path / "out"
+    proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
+    reap.append(proc)
+    states = out / "recording" / "states.csv"
+    assert wait_for(lambda: states.exists() and ",form" in states.read_text(), 90.0)
+    victims = _ours(tmp_path, "--vehicle-id 1")
+    assert len(victims) == 1, victims
+    os.kill(victims[0], signal.SIGKILL)
+    events = out / "recording" / "events.csv"
+
+    def restarted() -> bool:
+        kinds = {(e["vehicle"], e["state"]) for e in _events(events)}
+        return {("1", "died"), ("1", "restarted")} <= kinds
+
+    assert wait_for(restarted, 10.0)
+    new = _ours(tmp_path, "--vehicle-id 1")
+    assert len(new) == 1 and new[0] != victims[0]
+    output, _ = proc.communicate(timeout=90)
+    text = output.decode(errors="replace")
+    assert proc.returncode in (0, 1), text[-3000:]
+    assert "companion1 died: killed by SIGKILL (-9)" in text
+    assert "companion1 restarted" in text
+    died = [e for e in _events(events) if e["state"] == "died"]
+    assert [e["vehicle"] for e in died] == ["1"] and "SIGKILL" in died[0]["reason"]
+    report = (out / "report" / "report.md").read_text()
+    assert "## Faults" in report and "| 1 | died | killed by SIGKILL (-9)" in report
+    assert "| 1 | restarted |" in report
+    assert _ours(tmp_path) == []
+
+
+def _quick(proc: subprocess.Popen[bytes], timeout: float = 20.0) -> tuple[float, str]:
+    t0 = time.monotonic()
+    output, _ = proc.communicate(timeout=timeout)
+    return time.monotonic() - t0, output.decode(errors="replace")
+
+
+def test_swarm_sim_names_a_busy_port_and_exits_2(
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 35502))
+        sim = tmp_path / "sim.yaml"
+        ports = "{api_local: 35500, api_remote: 36500, gcs_local: null}"
+        sim.write_text(f"vehicles: 3\nports: {ports}\n")
+        proc = _swarm("sim", "--config", str(sim))
+        reap.append(proc)
+        took, text = _quick(proc)
+    assert proc.returncode == 2, text
+    assert took < 15
+    assert "127.0.0.1:35502" in text and "vehicle 2" in text
+    assert "Traceback" not in text and "stopped" not in text
+    assert len(text.strip().splitlines()) == 1, text
+
+
+@pytest.mark.parametrize(
+    ("kind", "port", "names"),
+    [
+        (socket.SOCK_STREAM, 47992, "companion1 Zenoh listen"),  # base 47990: peer 1 is +2
+        (socket.SOCK_DGRAM, 36601, "companion1 MAVLink"),
+        (socket.SOCK_DGRAM, 35600, "simulator, vehicle 0 API link"),
+    ],
+)
+def test_swarm_fleet_names_a_busy_port_before_starting_anything(
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]], kind: int, port: int, names: str
+) -> None:
+    cfg = _write(tmp_path, 35600, 47990, "peer")
+    out = tmp_path / "out"
+    with socket.socket(socket.AF_INET, kind) as busy:
+        busy.bind(("127.0.0.1", port))
+        if kind == socket.SOCK_STREAM:
+            busy.listen()
+        proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
+        reap.append(proc)
+        took, text = _quick(proc)
+    assert proc.returncode == 2, text
+    assert took < 15
+    assert f"127.0.0.1:{port} ({names})" in text
+    assert "Traceback" not in text and len(text.strip().splitlines()) == 1, text
+    assert not out.exists()  # nothing was started
