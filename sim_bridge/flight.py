@@ -26,6 +26,7 @@ NEEDS_POSITION = {
     FlightMode.OFFBOARD, FlightMode.POSITION, FlightMode.HOLD, FlightMode.RTL,
     FlightMode.TAKEOFF, FlightMode.MISSION,
 }  # fmt: skip
+GYRO_NOISE = 0.002  # rad/s, standard deviation of the simulated gyro's noise
 _OFFSET_FRAMES = (
     mav.MAV_FRAME_LOCAL_OFFSET_NED,
     mav.MAV_FRAME_BODY_NED,
@@ -68,6 +69,8 @@ class Flight:
         self.events = events
         self.params = persona.initial_params(sysid)
         self.rng = np.random.default_rng(settings.seed + sysid)
+        self.imu_rng = np.random.default_rng((settings.seed + sysid) * 7919 + 17)
+        self.body_rates = (0.0, 0.0, 0.0)  # rad/s, roll, pitch and yaw rates as measured
         self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
         self.geo_at = -math.inf
         self.reported: tuple[np.ndarray, np.ndarray] | None = None
@@ -117,10 +120,18 @@ class Flight:
 
     def can_arm(self) -> bool:
         """Pre-arm checks: ready, GPS, motors, battery, on the ground, no failsafe."""
-        return (
-            self.ready and self.gps_ok and self.motors_ok and not self.battery_low
-            and self.state.on_ground and not self.failsafe
-        )  # fmt: skip
+        return self.arm_blocker() is None and self.state.on_ground
+
+    def arm_blocker(self) -> str | None:
+        """The first pre-arm check that fails ("position", "motors", "battery",
+        "failsafe"; :meth:`Persona.prearm_text` words it), or None."""
+        if not (self.ready and self.gps_ok):
+            return "position"
+        if not self.motors_ok:
+            return "motors"
+        if self.battery_low:
+            return "battery"
+        return "failsafe" if self.failsafe else None
 
     # ------------------------------------------------------------------------ reports
     def _report(self) -> tuple[np.ndarray, np.ndarray]:
@@ -157,9 +168,10 @@ class Flight:
             if self.armed:
                 return mav.MAV_RESULT_ACCEPTED
             if not self.can_arm():
-                self.events.statustext(
-                    "Arming denied: pre-arm checks failed", mav.MAV_SEVERITY_WARNING
-                )
+                reason = self.arm_blocker()
+                if reason is not None:
+                    text = self.persona.prearm_text(reason)
+                    self.events.statustext(text, mav.MAV_SEVERITY_CRITICAL)
                 return self.persona.arm_refused
             self.arm(True, "command")
             return mav.MAV_RESULT_ACCEPTED
@@ -190,14 +202,14 @@ class Flight:
 
     def set_mode(self, mode: FlightMode, reason: str) -> int:
         """Switch mode if this autopilot would; the MAV_RESULT a command gets for it."""
-        refused = self.persona.mode_refused
-        if mode in NEEDS_POSITION and not (self.ready and self.gps_ok):
-            return refused
         # OFFBOARD may want proof of life: a setpoint younger than the loss timeout.
         timeout = self.persona.offboard_loss_timeout(self.params)
         stale = timeout is not None and self.now - self.last_setpoint > timeout
-        if mode == FlightMode.OFFBOARD and stale:
-            return refused
+        if (mode in NEEDS_POSITION and not (self.ready and self.gps_ok)) or (
+            mode == FlightMode.OFFBOARD and stale
+        ):
+            self.events.statustext(self.persona.mode_refused_text(mode), mav.MAV_SEVERITY_WARNING)
+            return self.persona.mode_refused
         if mode == FlightMode.TAKEOFF and self.takeoff_alt <= 0:
             self.takeoff_alt = self.persona.default_takeoff_altitude(self.params)
         self.enter(mode)
@@ -256,7 +268,15 @@ class Flight:
             self._failsafes(now)
             self._guidance(now)
         self.state.thrust = self.armed and self.motors_ok and not self.rebooting
+        roll, pitch = self.state.roll, self.state.pitch
         self.state = step(self.state, self.target, self.settings.limits, dt)
+        # Body rates as a gyro reads them: the attitude's change plus a little sensor noise.
+        noise = self.imu_rng.normal(0.0, GYRO_NOISE, 3)
+        self.body_rates = (
+            (self.state.roll - roll) / dt + noise[0],
+            (self.state.pitch - pitch) / dt + noise[1],
+            self.state.yaw_rate + noise[2],
+        )
         self._ground_checks(now)
         self.reported = None
 

@@ -40,9 +40,11 @@ def dispatch(
 
 
 def outgoing(
-    msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
+    msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float, seq: int
 ) -> bytes:
-    """Encode ``msg`` with the autopilot's sequence numbers and record it in the tap."""
+    """Encode ``msg`` with the autopilot's ids and this link's sequence number ``seq``
+    (each channel counts its own, as a real autopilot's), and record it in the tap."""
+    ap.encoder.seq = seq
     buf: bytes = msg.pack(ap.encoder)
     if tap.enabled:
         tap.record(now, vehicle, "out", link, msg)
@@ -72,6 +74,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.clock = clock
         self.rng = rng
         self.peers: dict[Address, float] = {}
+        self.seq = 0  # this channel's MAVLink sequence number
         self.transport: asyncio.DatagramTransport | None = None
         self.loop = asyncio.get_event_loop()
 
@@ -102,7 +105,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
         if self.transport is None:
             return
         now = self.clock()
-        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now)
+        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq)
+        self.seq = (self.seq + 1) % 256  # a message lost below still used its number
         if self.faults.loss and self.rng.random() < self.faults.loss:
             self.ap.counters["link_out_dropped"] += 1
             return
@@ -158,6 +162,7 @@ class TcpClientLink(asyncio.Protocol):
         self.parser.robust_parsing = True
         self.transport: asyncio.Transport | None = None
         self.name = ""
+        self.seq = 0  # this channel's MAVLink sequence number
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
@@ -169,9 +174,9 @@ class TcpClientLink(asyncio.Protocol):
     def send(self, msg: Message) -> None:
         if self.transport is None or self.transport.is_closing():
             return
-        self.transport.write(
-            outgoing(msg, self.ap, self.tap, self.vehicle, self.name, self.clock())
-        )
+        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, self.clock(), self.seq)
+        self.seq = (self.seq + 1) % 256
+        self.transport.write(buf)
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.transport = None

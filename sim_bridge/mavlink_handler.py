@@ -13,9 +13,10 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sim_bridge import telemetry
+from sim_bridge import ftp, telemetry
 from sim_bridge.flight import Flight
 from sim_bridge.mavlink import Message, mav
+from sim_bridge.missions import Missions
 from sim_bridge.modes import FlightMode
 from swarm_common.geodesy import geodetic_to_ned
 
@@ -42,6 +43,8 @@ class MavlinkHandler:
         self.encoder = mav.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT)
         self.links: dict[str, Link] = {}
         self.next_heartbeat = now
+        self.missions = Missions()  # kept across reboots, as in a real autopilot's storage
+        self.param_specs = flight.persona.all_params()
 
     # --------------------------------------------------------------------------- sending
     def add_link(
@@ -86,6 +89,9 @@ class MavlinkHandler:
         if now + 1e-9 >= self.next_heartbeat:
             self.next_heartbeat = max(self.next_heartbeat + 1.0, now + 0.5)
             self._emit(telemetry.HEARTBEAT)
+        for name, msg in self.missions.resend_due(self.encoder, now):
+            if name in self.links:
+                self._send(msg, name)
         if self.flight.faults.telemetry_frozen:
             return
         for name, lk in self.links.items():
@@ -113,6 +119,9 @@ class MavlinkHandler:
             return
         kind = msg.get_type()
         self.counters["rx"] += 1
+        if kind in self.flight.persona.ignored_messages:
+            self.counters["ignored_not_this_autopilot"] += 1
+            return
         handler = _HANDLERS.get(kind)
         if handler is None:
             if kind.startswith("UNKNOWN") or kind == "BAD_DATA":
@@ -160,6 +169,7 @@ class MavlinkHandler:
         if cmd in (
             mav.MAV_CMD_REQUEST_MESSAGE,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+            mav.MAV_CMD_REQUEST_PROTOCOL_VERSION,
             mav.MAV_CMD_GET_HOME_POSITION,
         ):
             return self._request_message(cmd, p[0], msg, link)
@@ -177,6 +187,7 @@ class MavlinkHandler:
         wanted = {
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: telemetry.AUTOPILOT_VERSION,
             mav.MAV_CMD_GET_HOME_POSITION: telemetry.HOME_POSITION,
+            mav.MAV_CMD_REQUEST_PROTOCOL_VERSION: telemetry.PROTOCOL_VERSION,
         }.get(cmd)
         if wanted is None:
             if not math.isfinite(p1):
@@ -256,7 +267,7 @@ class MavlinkHandler:
             return
         if kind == "PARAM_SET":
             persona = self.flight.persona
-            value = persona.decode_param(float(msg.param_value), persona.params[name].kind)
+            value = persona.decode_param(float(msg.param_value), self.param_specs[name].kind)
             if not math.isfinite(value):
                 self.counters["param_rejected"] += 1
             else:
@@ -265,7 +276,7 @@ class MavlinkHandler:
 
     def _param_value(self, name: str, index: int, link: str) -> None:
         persona, params = self.flight.persona, self.flight.params
-        spec = persona.params[name]
+        spec = self.param_specs[name]
         carried = persona.encode_param(params[name], spec.kind)
         self._send(
             self.encoder.param_value_encode(name.encode(), carried, spec.kind, len(params), index),
@@ -285,20 +296,35 @@ class MavlinkHandler:
             for msg_id in group:
                 self.links[link].streams.set_rate(msg_id, rate)
 
-    def _on_mission_request_list(self, msg: Message, link: str, now: float) -> None:
+    def _on_mission(self, msg: Message, link: str, now: float) -> None:
         if self._for_us(msg):
-            self._send(
-                self.encoder.mission_count_encode(
-                    msg.get_srcSystem(), msg.get_srcComponent(), 0, getattr(msg, "mission_type", 0)
-                ),
-                link,
-            )
+            for reply in self.missions.handle(msg, link, self.encoder, now):
+                self._send(reply, link)
+
+    def _on_ftp(self, msg: Message, link: str, now: float) -> None:
+        if msg.target_network != 0 or not self._for_us(msg):
+            return
+        payload = ftp.reply(msg.payload)
+        if payload is None:
+            self.counters["ftp_ignored"] += 1
+            return
+        self._send(
+            self.encoder.file_transfer_protocol_encode(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload)
+            ),
+            link,
+        )
 
     def _on_timesync(self, msg: Message, link: str, now: float) -> None:
         if msg.tc1 == 0:
             self._send(self.encoder.timesync_encode(int(now * 1e9), msg.ts1), link)
 
 
+_MISSION_MESSAGES = (
+    "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+    "MISSION_ACK",
+)  # fmt: skip
 _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
     "COMMAND_LONG": MavlinkHandler._on_command,
     "COMMAND_INT": MavlinkHandler._on_command,
@@ -309,6 +335,7 @@ _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
     "PARAM_REQUEST_READ": MavlinkHandler._on_param,
     "PARAM_SET": MavlinkHandler._on_param,
     "REQUEST_DATA_STREAM": MavlinkHandler._on_request_data_stream,
-    "MISSION_REQUEST_LIST": MavlinkHandler._on_mission_request_list,
+    **{kind: MavlinkHandler._on_mission for kind in _MISSION_MESSAGES},
+    "FILE_TRANSFER_PROTOCOL": MavlinkHandler._on_ftp,
     "TIMESYNC": MavlinkHandler._on_timesync,
 }

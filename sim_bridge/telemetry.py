@@ -12,8 +12,9 @@ import math
 from collections.abc import Callable
 
 from sim_bridge.flight import Flight
-from sim_bridge.mavlink import Encoder, Message, mav
+from sim_bridge.mavlink import PROTOCOL_VERSION_ID, Encoder, Message, ProtocolVersion, mav
 from sim_bridge.modes import FlightMode
+from sim_bridge.personas.base import version_word
 
 Builder = Callable[[Flight, Encoder], Message]
 
@@ -28,12 +29,15 @@ AUTOPILOT_VERSION = mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 HOME_POSITION = mav.MAVLINK_MSG_ID_HOME_POSITION
 EXTENDED_SYS_STATE = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 EKF_STATUS_REPORT = mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+VFR_HUD = mav.MAVLINK_MSG_ID_VFR_HUD
+PROTOCOL_VERSION = PROTOCOL_VERSION_ID
 
 # ArduPilot's REQUEST_DATA_STREAM groups (MAV_DATA_STREAM) → the messages we simulate.
 DATA_STREAMS = {
     mav.MAV_DATA_STREAM_EXTENDED_STATUS: (SYS_STATUS, GPS_RAW_INT),
     mav.MAV_DATA_STREAM_POSITION: (GLOBAL_POSITION_INT, LOCAL_POSITION_NED),
     mav.MAV_DATA_STREAM_EXTRA1: (ATTITUDE,),
+    mav.MAV_DATA_STREAM_EXTRA2: (VFR_HUD,),
     mav.MAV_DATA_STREAM_EXTRA3: (BATTERY_STATUS, EXTENDED_SYS_STATE, EKF_STATUS_REPORT),
 }
 
@@ -155,7 +159,19 @@ def _local_position(f: Flight, enc: Encoder) -> Message:
 
 def _attitude(f: Flight, enc: Encoder) -> Message:
     s = f.state
-    return enc.attitude_encode(_time_boot_ms(f), s.roll, s.pitch, s.yaw, 0.0, 0.0, s.yaw_rate)
+    p, q, r = f.body_rates
+    return enc.attitude_encode(_time_boot_ms(f), s.roll, s.pitch, s.yaw, p, q, r)
+
+
+def _vfr_hud(f: Flight, enc: Encoder) -> Message:
+    vel = f.reported_vel()
+    speed = math.hypot(vel[0], vel[1])
+    heading = round(math.degrees(f.state.yaw)) % 360
+    # Hover near half throttle, more climbing; nothing disarmed or on the ground.
+    throttle = 0 if not (f.armed and f.in_air) else min(100, max(0, round(50 - 10 * vel[2])))
+    return enc.vfr_hud_encode(
+        speed, speed, heading, throttle, f.geodetic().alt_m, -float(vel[2])
+    )  # no wind: airspeed is the ground speed
 
 
 def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
@@ -167,10 +183,14 @@ def _gps_raw(f: Flight, enc: Encoder) -> Message:
     g = f.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
+    # HDOP/VDOP × 100 and accuracies (mm, mm/s) of a good GNSS fix; unknown without one.
+    eph, epv, h_acc, v_acc, vel_acc = (
+        (70, 110, 450, 750, 180) if f.gps_ok else (65535, 65535, 0, 0, 0)
+    )
     return enc.gps_raw_int_encode(
         _time_boot_ms(f) * 1000, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
-        round(g.alt_m * 1000), 80, 120, round(math.hypot(vel[0], vel[1]) * 100), cog,
-        12 if f.gps_ok else 0,
+        round(g.alt_m * 1000), eph, epv, round(math.hypot(vel[0], vel[1]) * 100), cog,
+        12 if f.gps_ok else 0, 0, h_acc, v_acc, vel_acc, 0, 0,
     )  # fmt: skip
 
 
@@ -209,10 +229,17 @@ def _home(f: Flight, enc: Encoder) -> Message:
 
 def _autopilot_version(f: Flight, enc: Encoder) -> Message:
     uid = 0x5157_0000_0000 + f.sysid
+    fw = f.persona.firmware
     return enc.autopilot_version_encode(
-        f.persona.capabilities(), 0x010F_00FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011,
-        uid,
+        f.persona.capabilities(), version_word(fw.flight), version_word(fw.middleware), 0, 0,
+        list(fw.git_hash), [0] * 8, [0] * 8, fw.vendor_id, fw.product_id, uid,
     )  # fmt: skip
+
+
+def _protocol_version(f: Flight, enc: Encoder) -> Message:
+    """Speaking MAVLink 2, understanding 1 and 2 (as PX4 and ArduPilot answer); hashes
+    unknown (zero)."""
+    return ProtocolVersion(200, 100, 200, b"", b"")
 
 
 BUILDERS: dict[int, Builder] = {
@@ -227,4 +254,6 @@ BUILDERS: dict[int, Builder] = {
     HOME_POSITION: _home,
     EKF_STATUS_REPORT: _ekf_status,
     AUTOPILOT_VERSION: _autopilot_version,
+    VFR_HUD: _vfr_hud,
+    PROTOCOL_VERSION: _protocol_version,
 }

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import FlightMode
 from sim_bridge.personas.base import (
     FORCE_SET,
+    INTEGER_KINDS,
     POS_BITS,
     VEL_BITS,
+    Firmware,
     Param,
     Persona,
     Setpoint,
@@ -39,6 +42,23 @@ _BODY_FRAMES = (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
 _OFFSET_FRAMES = (mav.MAV_FRAME_LOCAL_OFFSET_NED, *_BODY_FRAMES)
 
 INT = mav.MAV_PARAM_TYPE_INT32
+INT16 = mav.MAV_PARAM_TYPE_INT16
+INT8 = mav.MAV_PARAM_TYPE_INT8
+
+# Mode names as Copter's Mode::name() gives them.
+_NAMES = {
+    FlightMode.STABILIZED: "STABILIZE", FlightMode.ALTITUDE: "ALT_HOLD",
+    FlightMode.MISSION: "AUTO", FlightMode.OFFBOARD: "GUIDED", FlightMode.HOLD: "LOITER",
+    FlightMode.RTL: "RTL", FlightMode.LAND: "LAND", FlightMode.POSITION: "POSHOLD",
+    FlightMode.BRAKE: "BRAKE", FlightMode.TAKEOFF: "GUIDED", FlightMode.MANUAL: "STABILIZE",
+}  # fmt: skip
+# check_failed() prefixes "PreArm: ".
+_PREARM = {
+    "position": "PreArm: Need Position Estimate",
+    "motors": "PreArm: Motors: Check frame class and type",
+    "battery": "PreArm: Battery 1 below minimum arming voltage",
+    "failsafe": "PreArm: Battery failsafe",
+}
 
 
 class ArduPilot(Persona):
@@ -56,16 +76,67 @@ class ArduPilot(Persona):
     offboard_entry_holds = True  # GUIDED starts by holding position
     disarms_on_touchdown = True  # in LAND
     sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV",)
+    # ArduCopter V4.5.7 (the current 4.5 release); SITL reports no board ids.
+    firmware: ClassVar[Firmware] = Firmware((4, 5, 7), None, b"\0" * 8, 0, 0)
+    # Types as ArduCopter declares them (AP_Int8/16/32, AP_Float).
     params: ClassVar[dict[str, Param]] = {
         "GUID_TIMEOUT": Param(3.0),
-        "DISARM_DELAY": Param(10, INT),
-        "RTL_ALT": Param(1500.0),  # centimetres
-        "LAND_SPEED": Param(50.0),  # cm/s
+        "DISARM_DELAY": Param(10, INT8),
+        "RTL_ALT": Param(1500, INT),  # centimetres
+        "LAND_SPEED": Param(50, INT16),  # cm/s
         "WPNAV_SPEED": Param(1000.0),
-        "PILOT_SPEED_UP": Param(250.0),
-        "SYSID_THISMAV": Param(1, INT),
-        "FS_GCS_ENABLE": Param(0, INT),
+        "PILOT_SPEED_UP": Param(250, INT16),
+        "SYSID_THISMAV": Param(1, INT16),
+        "FS_GCS_ENABLE": Param(0, INT8),
     }
+    # What QGC's ArduPilot plugin and MAVProxy read on connecting (ArduCopter SITL values).
+    listed_params: ClassVar[dict[str, Param]] = {
+        "FORMAT_VERSION": Param(120, INT16),
+        "SYSID_MYGCS": Param(255, INT16),
+        "FRAME_CLASS": Param(1, INT8),
+        "FRAME_TYPE": Param(1, INT8),
+        "ARMING_CHECK": Param(1, INT),
+        "FLTMODE_CH": Param(5, INT8),
+        "FLTMODE1": Param(7, INT8),
+        "FLTMODE2": Param(9, INT8),
+        "FLTMODE3": Param(6, INT8),
+        "FLTMODE4": Param(3, INT8),
+        "FLTMODE5": Param(5, INT8),
+        "FLTMODE6": Param(0, INT8),
+        "ANGLE_MAX": Param(3000, INT16),
+        "WPNAV_SPEED_UP": Param(250.0),
+        "WPNAV_SPEED_DN": Param(150.0),
+        "WPNAV_RADIUS": Param(200.0),
+        "LOIT_SPEED": Param(1250.0),
+        "RTL_SPEED": Param(0.0),
+        "FENCE_ENABLE": Param(0, INT8),
+        "FENCE_TYPE": Param(7, INT8),
+        "FENCE_ALT_MAX": Param(100.0),
+        "FENCE_RADIUS": Param(300.0),
+        "BATT_MONITOR": Param(4, INT8),
+        "BATT_CAPACITY": Param(3300, INT),
+        "BATT_LOW_VOLT": Param(10.5),
+        "FS_THR_ENABLE": Param(1, INT8),
+        "FS_BATT_ENABLE": Param(0, INT8),
+        "SERIAL0_PROTOCOL": Param(2, INT8),
+        "COMPASS_DEV_ID": Param(97539, INT),
+        "COMPASS_OFS_X": Param(5.0),
+        "COMPASS_OFS_Y": Param(13.0),
+        "COMPASS_OFS_Z": Param(-18.0),
+        "INS_ACC_ID": Param(2753028, INT),
+        "INS_GYR_ID": Param(2752772, INT),
+        "INS_ACCOFFS_X": Param(0.001),
+        "INS_ACCOFFS_Y": Param(0.001),
+        "INS_ACCOFFS_Z": Param(0.001),
+        "STAT_BOOTCNT": Param(1, INT16),
+        "STAT_RUNTIME": Param(0, INT),
+    }
+
+    def prearm_text(self, reason: str) -> str:
+        return _PREARM[reason]
+
+    def mode_refused_text(self, mode: FlightMode) -> str:
+        return f"Mode change to {_NAMES[mode]} failed: requires position"  # mode_change_failed
 
     def accepts_setpoint(self, mode: FlightMode) -> bool:
         return mode in (FlightMode.OFFBOARD, FlightMode.TAKEOFF)  # dropped outside GUIDED
@@ -108,6 +179,13 @@ class ArduPilot(Persona):
             return None
         for mode, number in _MODES.items():
             if number == int(p2):
+                return mode
+        return None
+
+    def mode_from_custom(self, base_mode: int, custom_mode: int) -> FlightMode | None:
+        # Not by custom_mode(): a GUIDED takeoff also reports 4, but 4 asks for GUIDED.
+        for mode, number in _MODES.items():
+            if number == custom_mode:
                 return mode
         return None
 
@@ -161,6 +239,7 @@ class ArduPilot(Persona):
             | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
             | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         )  # fmt: skip
 
@@ -168,4 +247,6 @@ class ArduPilot(Persona):
         return float(value)  # C cast
 
     def decode_param(self, carried: float, kind: int) -> float:
-        return float(round(carried)) if kind == INT else float(carried)
+        if kind in INTEGER_KINDS and math.isfinite(carried):
+            return float(round(carried))
+        return float(carried)

@@ -32,10 +32,37 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Param:
-    """A parameter's default and MAVLink type (REAL32 = 9, INT32 = 6)."""
+    """A parameter's default and MAVLink type (REAL32 = 9, INT32 = 6, INT16 = 4, INT8 = 2)."""
 
     default: float
     kind: int = mav.MAV_PARAM_TYPE_REAL32
+
+
+INTEGER_KINDS = frozenset(
+    {
+        mav.MAV_PARAM_TYPE_UINT8, mav.MAV_PARAM_TYPE_INT8, mav.MAV_PARAM_TYPE_UINT16,
+        mav.MAV_PARAM_TYPE_INT16, mav.MAV_PARAM_TYPE_UINT32, mav.MAV_PARAM_TYPE_INT32,
+    }
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Firmware:
+    """What AUTOPILOT_VERSION says of the software: versions (major, minor, patch), the
+    first 8 bytes of the flight stack's git hash, the board's vendor and product ids."""
+
+    flight: tuple[int, int, int]
+    middleware: tuple[int, int, int] | None
+    git_hash: bytes
+    vendor_id: int
+    product_id: int
+
+
+def version_word(v: tuple[int, int, int] | None) -> int:
+    """A version as AUTOPILOT_VERSION carries it: major, minor, patch, type (255 official)."""
+    if v is None:
+        return 0
+    return (v[0] << 24) | (v[1] << 16) | (v[2] << 8) | mav.FIRMWARE_VERSION_TYPE_OFFICIAL
 
 
 class Persona(ABC):
@@ -49,8 +76,14 @@ class Persona(ABC):
     mode_refused: int  # MAV_RESULT when a mode change or takeoff is refused
     boot_mode: FlightMode
     ready_after: float  # default seconds from boot until GPS fix and estimator converged
+    firmware: ClassVar[Firmware]
+    # Parameters the simulation reads (each in sim_bridge.param_ranges, settable from the
+    # fleet file), and those only listed, as a real autopilot's, for ground stations.
     params: ClassVar[dict[str, Param]]
+    listed_params: ClassVar[dict[str, Param]]
     sysid_params: ClassVar[tuple[str, ...]]  # parameters that hold the system id
+    # Message types this autopilot does not handle (e.g. PX4: REQUEST_DATA_STREAM).
+    ignored_messages: ClassVar[frozenset[str]] = frozenset()
     # Default telemetry rates (message id → Hz) of the API link, the GCS link and a
     # TCP (serial-like) client; empty: nothing but HEARTBEAT until a client asks.
     api_stream_hz: ClassVar[dict[int, float]]
@@ -61,12 +94,25 @@ class Persona(ABC):
     offboard_entry_holds: bool  # entering OFFBOARD drops the last setpoint (hold first)
     disarms_on_touchdown: bool  # disarm the moment LAND touches down
 
+    def all_params(self) -> dict[str, Param]:
+        """Every parameter this autopilot lists (the simulated ones first)."""
+        return {**self.params, **self.listed_params}
+
     def initial_params(self, sysid: int) -> dict[str, float]:
         """Parameter values at boot for system id ``sysid``."""
-        values = {name: p.default for name, p in self.params.items()}
+        values = {name: p.default for name, p in self.all_params().items()}
         for key in self.sysid_params:
             values[key] = sysid
         return values
+
+    @abstractmethod
+    def prearm_text(self, reason: str) -> str:
+        """The STATUSTEXT an arming refusal sends; ``reason`` is "position", "motors",
+        "battery" or "failsafe" (:meth:`sim_bridge.flight.Flight.arm_blocker`)."""
+
+    @abstractmethod
+    def mode_refused_text(self, mode: FlightMode) -> str:
+        """The STATUSTEXT a refused mode change sends."""
 
     @abstractmethod
     def accepts_setpoint(self, mode: FlightMode) -> bool:

@@ -12,6 +12,7 @@ from sim_bridge.personas.base import (
     FORCE_SET,
     POS_BITS,
     VEL_BITS,
+    Firmware,
     Param,
     Persona,
     Setpoint,
@@ -42,6 +43,21 @@ _OFFBOARD_LOSS_ACTION = {
 
 INT = mav.MAV_PARAM_TYPE_INT32
 
+# Commander's mode names (mode_util::nav_state_names) and health-check wordings.
+_NAMES = {
+    FlightMode.MANUAL: "Manual", FlightMode.ALTITUDE: "Altitude",
+    FlightMode.POSITION: "Position", FlightMode.TAKEOFF: "Takeoff", FlightMode.HOLD: "Hold",
+    FlightMode.MISSION: "Mission", FlightMode.RTL: "Return", FlightMode.LAND: "Land",
+    FlightMode.OFFBOARD: "Offboard", FlightMode.STABILIZED: "Stabilized",
+    FlightMode.BRAKE: "Hold",
+}  # fmt: skip
+_PREARM = {
+    "position": "Preflight Fail: GPS fix too low",
+    "motors": "Preflight Fail: ESC failure",
+    "battery": "Preflight Fail: low battery",
+    "failsafe": "Preflight Fail: failsafe active",
+}
+
 # Default stream rates, Hz, from mavlink_main.cpp: the "onboard" mode of the API link
 # and the "normal" mode of the GCS link (a TCP client gets the GCS rates).
 _ATTITUDE = mav.MAVLINK_MSG_ID_ATTITUDE
@@ -52,13 +68,14 @@ _EXT = mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _GPS = mav.MAVLINK_MSG_ID_GPS_RAW_INT
 _BATTERY = mav.MAVLINK_MSG_ID_BATTERY_STATUS
 _HOME = mav.MAVLINK_MSG_ID_HOME_POSITION
+_HUD = mav.MAVLINK_MSG_ID_VFR_HUD
 ONBOARD_HZ = {
     _ATTITUDE: 100.0, _GLOBAL: 50.0, _LOCAL: 30.0, _SYS: 5.0, _EXT: 5.0, _GPS: 5.0,
-    _BATTERY: 0.5, _HOME: 0.5,
+    _BATTERY: 0.5, _HOME: 0.5, _HUD: 10.0,
 }  # fmt: skip
 NORMAL_HZ = {
     _ATTITUDE: 15.0, _GLOBAL: 5.0, _LOCAL: 1.0, _SYS: 1.0, _EXT: 1.0, _GPS: 1.0,
-    _BATTERY: 0.5, _HOME: 0.5,
+    _BATTERY: 0.5, _HOME: 0.5, _HUD: 4.0,
 }  # fmt: skip
 
 
@@ -75,7 +92,10 @@ class PX4(Persona):
     guided_takeoff = False  # NAV_TAKEOFF is the TAKEOFF mode; it ends in HOLD
     offboard_entry_holds = False
     disarms_on_touchdown = False  # COM_DISARM_LAND after landing instead
-    sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV", "MAV_SYS_ID")
+    sysid_params: ClassVar[tuple[str, ...]] = ("MAV_SYS_ID",)
+    # PX4 v1.15.4 (the current 1.15 release); SITL reports no board ids.
+    firmware: ClassVar[Firmware] = Firmware((1, 15, 4), (1, 15, 4), b"\0" * 8, 0, 0)
+    ignored_messages: ClassVar[frozenset[str]] = frozenset({"REQUEST_DATA_STREAM"})
     params: ClassVar[dict[str, Param]] = {
         "MIS_TAKEOFF_ALT": Param(2.5),
         "COM_OF_LOSS_T": Param(1.0),
@@ -90,8 +110,44 @@ class PX4(Persona):
         "MPC_Z_VEL_MAX_DN": Param(1.5),
         "MPC_LAND_SPEED": Param(0.7),
         "MAV_SYS_ID": Param(1, INT),
-        "SYSID_THISMAV": Param(1, INT),  # asked for by generic clients; mirrors MAV_SYS_ID
     }
+    # What QGC's PX4 plugin, MAVSDK and MAVProxy look at on connecting (PX4 SITL values).
+    listed_params: ClassVar[dict[str, Param]] = {
+        "SYS_AUTOSTART": Param(4001, INT),  # gz_x500
+        "SYS_AUTOCONFIG": Param(0, INT),
+        "SYS_HITL": Param(0, INT),
+        "MAV_TYPE": Param(2, INT),
+        "MAV_COMP_ID": Param(1, INT),
+        "CAL_ACC0_ID": Param(1310988, INT),
+        "CAL_GYRO0_ID": Param(1310988, INT),
+        "CAL_MAG0_ID": Param(197388, INT),
+        "CAL_MAG0_ROT": Param(0, INT),
+        "SENS_BOARD_ROT": Param(0, INT),
+        "COM_RC_IN_MODE": Param(1, INT),
+        "COM_ARM_WO_GPS": Param(1, INT),
+        "COM_FLTMODE1": Param(-1, INT),
+        "RC_MAP_FLTMODE": Param(0, INT),
+        "NAV_DLL_ACT": Param(0, INT),
+        "NAV_RCL_ACT": Param(2, INT),
+        "NAV_ACC_RAD": Param(2.0),
+        "MPC_XY_CRUISE": Param(5.0),
+        "MPC_TKO_SPEED": Param(1.5),
+        "MIS_DIST_1WP": Param(900.0),
+        "GF_ACTION": Param(2, INT),
+        "GF_MAX_HOR_DIST": Param(0.0),
+        "GF_MAX_VER_DIST": Param(0.0),
+        "BAT1_N_CELLS": Param(4, INT),
+        "BAT1_V_CHARGED": Param(4.05),
+        "BAT1_V_EMPTY": Param(3.6),
+        "BAT_LOW_THR": Param(0.15),
+        "BAT_CRIT_THR": Param(0.07),
+    }
+
+    def prearm_text(self, reason: str) -> str:
+        return _PREARM[reason]
+
+    def mode_refused_text(self, mode: FlightMode) -> str:
+        return f"Switching to {_NAMES[mode]} is currently not available"  # Commander
 
     def accepts_setpoint(self, mode: FlightMode) -> bool:
         return True  # proof of life in any mode; flown only in OFFBOARD
@@ -191,6 +247,7 @@ class PX4(Persona):
             | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
             | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         )  # fmt: skip
 

@@ -23,7 +23,8 @@ DT = 0.02
 def test_persona_flight_rules() -> None:
     p, a = PX4(), ArduPilot()
     pp, ap = p.initial_params(7), a.initial_params(7)
-    assert pp["MAV_SYS_ID"] == pp["SYSID_THISMAV"] == 7 and ap["SYSID_THISMAV"] == 7
+    assert pp["MAV_SYS_ID"] == 7 and ap["SYSID_THISMAV"] == 7
+    assert "SYSID_THISMAV" not in pp and "MAV_SYS_ID" not in ap  # each its own names
     assert p.land_speed(pp) == pytest.approx(0.7) and a.land_speed(ap) == pytest.approx(0.5)
     assert p.rtl_altitude(pp) == 30.0 and a.rtl_altitude(ap) == 15.0
     assert p.takeoff_altitude(HOME.alt_m + 8.0, HOME.alt_m, pp) == pytest.approx(8.0)  # AMSL
