@@ -1,0 +1,102 @@
+"""sim_bridge's ground-station protocols without sockets: FTP NAKs, missions, PROTOCOL_VERSION."""
+
+from __future__ import annotations
+
+import struct
+
+from pymavlink.generator.mavcrc import x25crc
+
+from sim_bridge import ftp
+from sim_bridge.mavlink import PROTOCOL_VERSION_CRC_EXTRA, ProtocolVersion, mav
+from sim_bridge.missions import RETRIES, RETRY_S, Missions
+
+ENC = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+
+
+def _from_gcs(msg):
+    """``msg`` as if decoded from the GCS 245/190."""
+    decoded = mav.MAVLink(None).decode(bytearray(msg.pack(mav.MAVLink(None, 245, 190))))
+    return decoded
+
+
+def _crc_extra(name: str, fields: list[tuple[str, str, int]]) -> int:
+    crc = x25crc(f"{name} ")
+    for ftype, fname, length in fields:
+        crc.accumulate(f"{ftype} {fname} ")
+        if length:
+            crc.accumulate([length])
+    return (crc.crc & 0xFF) ^ (crc.crc >> 8)
+
+
+def test_protocol_version_crc_extra_follows_from_its_definition() -> None:
+    # The same computation gives pymavlink's own value for TIMESYNC.
+    assert _crc_extra("TIMESYNC", [("int64_t", "tc1", 0), ("int64_t", "ts1", 0)]) == 34
+    fields = [("uint16_t", "version", 0), ("uint16_t", "min_version", 0),
+              ("uint16_t", "max_version", 0), ("uint8_t", "spec_version_hash", 8),
+              ("uint8_t", "library_version_hash", 8)]  # fmt: skip
+    assert _crc_extra("PROTOCOL_VERSION", fields) == PROTOCOL_VERSION_CRC_EXTRA
+    buf = ProtocolVersion(200, 100, 200, b"\1" * 8, b"\2" * 8).pack(ENC)
+    assert buf[7:10] == (300).to_bytes(3, "little") and buf[1] == 22
+
+
+def test_ftp_answers_every_request_with_a_nak_or_ack() -> None:
+    def ask(opcode: int, seq: int = 5) -> tuple[int, int, int, int, bytes]:
+        req = struct.pack("<HBBBBBBI", seq, 0, opcode, 0, 0, 0, 0, 0)
+        reply = ftp.reply(req)
+        assert reply is not None and len(reply) == ftp.PAYLOAD_LEN
+        return ftp.decode(reply)
+
+    assert ask(ftp.OPEN_FILE_RO) == (6, ftp.NAK, ftp.OPEN_FILE_RO, 1, bytes([ftp.FILE_NOT_FOUND]))
+    assert ask(ftp.LIST_DIRECTORY)[4] == bytes([ftp.FILE_NOT_FOUND])
+    assert ask(ftp.READ_FILE)[4] == bytes([ftp.INVALID_SESSION])
+    assert ask(200)[4] == bytes([ftp.UNKNOWN_COMMAND])
+    assert ask(ftp.RESET_SESSIONS, 0xFFFF)[:4] == (0, ftp.ACK, ftp.RESET_SESSIONS, 0)
+    assert ftp.reply(b"\x01\x02") is None  # too short: ignored
+    assert ftp.reply(struct.pack("<HBBBBBBI", 1, 0, ftp.NAK, 0, 0, 0, 0, 0)) is None
+
+
+def test_mission_upload_in_order_with_retries_and_limits() -> None:
+    m = Missions()
+    out = m.handle(_from_gcs(mav.MAVLink_mission_count_message(1, 1, 2, 0)), "api", ENC, 0.0)
+    assert [(r.get_type(), r.seq) for r in out] == [("MISSION_REQUEST_INT", 0)]
+
+    def item(seq: int, legacy: bool = False):
+        cls = mav.MAVLink_mission_item_message if legacy else mav.MAVLink_mission_item_int_message
+        lat = 47.5 if legacy else 475_000_000
+        return _from_gcs(cls(1, 1, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 0, 1, 0, 0, 0, 0,
+                             lat, 8.5 if legacy else 85_000_000, 10.0, 0))  # fmt: skip
+
+    # Out of sequence: the expected item is asked for again.
+    assert [r.seq for r in m.handle(item(1), "api", ENC, 0.1)] == [0]
+    assert [r.seq for r in m.handle(item(0), "api", ENC, 0.2)] == [1]
+    # An unanswered request is repeated, then the upload is cancelled.
+    resent = m.resend_due(ENC, 0.2 + RETRY_S)
+    assert [(link, r.seq) for link, r in resent] == [("api", 1)]
+    ack = m.handle(item(1, legacy=True), "api", ENC, 1.5)
+    assert ack[0].get_type() == "MISSION_ACK" and ack[0].type == mav.MAV_MISSION_ACCEPTED
+    assert [(it.x, it.y) for it in m.plans[0]] == [(475_000_000, 85_000_000)] * 2
+    m.handle(_from_gcs(mav.MAVLink_mission_count_message(1, 1, 1, 2)), "gcs", ENC, 2.0)
+    for k in range(RETRIES):
+        assert len(m.resend_due(ENC, 2.0 + (k + 1) * RETRY_S)) == 1
+    (link, cancel), = m.resend_due(ENC, 2.0 + (RETRIES + 1) * RETRY_S)  # fmt: skip
+    assert link == "gcs" and cancel.type == mav.MAV_MISSION_OPERATION_CANCELLED
+    assert m.uploads == {} and m.plans[2] == []
+    big = m.handle(_from_gcs(mav.MAVLink_mission_count_message(1, 1, 10**4, 0)), "api", ENC, 9)
+    assert big[0].type == mav.MAV_MISSION_NO_SPACE and len(m.plans[0]) == 2
+    odd = m.handle(_from_gcs(mav.MAVLink_mission_request_list_message(1, 1, 7)), "api", ENC, 9)
+    assert odd[0].type == mav.MAV_MISSION_UNSUPPORTED
+
+
+def test_mission_download_legacy_and_clear_all() -> None:
+    m = Missions()
+    m.handle(_from_gcs(mav.MAVLink_mission_count_message(1, 1, 1, 1)), "api", ENC, 0.0)
+    m.handle(_from_gcs(mav.MAVLink_mission_item_int_message(
+        1, 1, 0, mav.MAV_FRAME_GLOBAL_INT, 5003, 0, 1, 30.0, 0, 0, 0, 475_000_000, 85_000_000,
+        0.0, 1)), "api", ENC, 0.1)  # fmt: skip
+    (legacy,) = m.handle(_from_gcs(mav.MAVLink_mission_request_message(1, 1, 0, 1)), "a", ENC, 1)
+    assert legacy.get_type() == "MISSION_ITEM" and abs(legacy.x - 47.5) < 1e-6
+    (bad,) = m.handle(_from_gcs(mav.MAVLink_mission_request_int_message(1, 1, 3, 1)), "a", ENC, 1)
+    assert bad.type == mav.MAV_MISSION_INVALID_SEQUENCE
+    clear = mav.MAVLink_mission_clear_all_message(1, 1, mav.MAV_MISSION_TYPE_ALL)
+    (ack,) = m.handle(_from_gcs(clear), "a", ENC, 2)
+    assert ack.type == mav.MAV_MISSION_ACCEPTED and all(p == [] for p in m.plans.values())
