@@ -174,7 +174,7 @@ def test_status_round_trip() -> None:
         assert Status.from_json(st_.to_json()) == st_
     assert set(json.loads(_status().to_json())) == {
         "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
-        "last_command_id", "rejects", "overruns", "ticks",
+        "last_command_id", "rejects", "overruns", "ticks", "progress_held", "obstacles",
     }  # fmt: skip
 
 
