@@ -31,6 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--auto-start", action="store_true", help="climb and form without a 'start'")
     p.add_argument("--tick-log", help="JSON lines, one record per tick")
     p.add_argument("--tlog", help="MAVLink telemetry log of the autopilot link")
+    p.add_argument("--keys", help="Zenoh mutual TLS with the keys `swarm keys` made here")
+    p.add_argument(
+        "--vehicles", type=cli_number(1, 244, integer=True),
+        help="with --keys: vehicles 0..N-1 belong to the swarm",
+    )  # fmt: skip
 
 
 def config_from_args(args: argparse.Namespace) -> CompanionConfig:
@@ -49,6 +54,11 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
         data["tick_log"] = args.tick_log
     if args.tlog:
         data["autopilot"]["tlog"] = args.tlog
+    if args.keys:
+        security = {**data["zenoh"]["security"], "mode": "tls", "keys": args.keys}
+        if args.vehicles:
+            security["roster"] = list(range(args.vehicles))
+        data["zenoh"]["security"] = security
     return model_from_mapping(data, CompanionConfig, "command line")
 
 

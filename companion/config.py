@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from companion.bus.security import ZenohSecurity
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
 from companion.safety import SafetyConfig
@@ -33,6 +34,7 @@ class ZenohConfig(_Section):
     connect: list[Endpoint] = Field(default_factory=list)
     multicast_scouting: bool = False
     lease_ms: int = Field(2000, ge=500, le=60000, description="a silent peer is noticed after this")
+    security: ZenohSecurity = Field(default_factory=ZenohSecurity)
 
 
 class AutopilotConfig(_Section):

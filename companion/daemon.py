@@ -38,7 +38,7 @@ from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Command, Inputs, State, next_state
 from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
-from companion.observe import in_air, own_state, take_in
+from companion.observe import CommandGate, in_air, own_state, take_in
 from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter
@@ -90,6 +90,7 @@ class Companion:
         bus: Bus,
         clock: Callable[[], float] = time.monotonic,
         tick_log: TickLog | None = None,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.cfg = cfg
         self.vehicle = vehicle
@@ -106,6 +107,7 @@ class Companion:
         self.safety = SafetyFilter(cfg.safety)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
+        self.commands = CommandGate(wall_clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
         self.memory = Memory.initial(1)
@@ -137,7 +139,7 @@ class Companion:
         self.last_tick_at = now
         # Observe.
         ap.poll()
-        heard = take_in(self.bus.take(), self.table)
+        heard = take_in(self.bus.take(), self.table, self.commands)
         self.counters.update(heard.rejects)
         if heard.command is not None:
             self.last_command = heard.command

@@ -6,7 +6,9 @@ Pure functions of the autopilot's telemetry and the decoded inbox: no I/O, no cl
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +47,41 @@ class Arrivals:
     rejects: Counter[str]
 
 
-def take_in(inbox: Inbox, table: NeighbourTable) -> Arrivals:
-    """Put the inbox's states into the table (replays refused) and forget who left."""
+CLOCK_SKEW = 5.0  # s of wall-clock difference tolerated between an operator and us
+MAX_TTL = 60.0  # s: a command valid for longer than this was made to be replayed
+
+
+class CommandGate:
+    """Operator commands are obeyed once, before they expire: an expired command, one
+    valid for too long, and an id already obeyed are refused (a recording replayed on the
+    bus moves nothing). Expiry is on wall clocks: the operator's and ours may differ by up
+    to ``CLOCK_SKEW`` (GPS or NTP time on both)."""
+
+    def __init__(self, wall: Callable[[], float] = time.time, capacity: int = 4096) -> None:
+        self.wall = wall
+        self.capacity = capacity
+        self._seen: dict[str, float] = {}  # id → expiry, kept until it expires
+
+    def refusal(self, cmd: OperatorCommand) -> str | None:
+        """Why ``cmd`` must not be obeyed (None: obey it, and never again)."""
+        now = self.wall()
+        for old in [k for k, exp in self._seen.items() if exp + CLOCK_SKEW < now]:
+            del self._seen[old]
+        if cmd.expires + CLOCK_SKEW < now:
+            return "expired"
+        if cmd.expires - now > MAX_TTL + CLOCK_SKEW:
+            return "expiry_too_far"
+        if cmd.id in self._seen:
+            return "replayed"
+        if len(self._seen) >= self.capacity:
+            return "too_many"
+        self._seen[cmd.id] = cmd.expires
+        return None
+
+
+def take_in(inbox: Inbox, table: NeighbourTable, gate: CommandGate) -> Arrivals:
+    """Put the inbox's states into the table (replays refused), forget who left, and pass
+    the commands the gate lets through (the newest is the one obeyed)."""
     rejects = Counter(inbox.rejects)
     for vehicle in inbox.left:
         table.remove(vehicle)
@@ -54,5 +89,11 @@ def take_in(inbox: Inbox, table: NeighbourTable) -> Arrivals:
         refused = table.admit(msg)
         if refused is not None:
             rejects[f"reject_{refused}"] += 1
-    command = inbox.commands[-1] if inbox.commands else None
+    command = None
+    for cmd in inbox.commands:
+        refused = gate.refusal(cmd)
+        if refused is None:
+            command = cmd
+        else:
+            rejects[f"reject_command_{refused}"] += 1
     return Arrivals(command, inbox.alive, rejects)

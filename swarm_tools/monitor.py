@@ -17,11 +17,13 @@ from swarm_common.config import cli_number, load_model
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
 from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.security_args import security_arguments, security_from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="fleet file: swarm, endpoints, path and radius from it")
     p.add_argument("--swarm", default="alpha")
+    security_arguments(p, roster=True)
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
     p.add_argument("--client", action="store_true", help="connect as a client of a router")
     p.add_argument(
@@ -75,6 +77,7 @@ def main(args: argparse.Namespace) -> int:
     radius = args.radius
     if args.config:
         cfg = load_model(args.config, FleetRunConfig)
+        args.vehicles = args.vehicles or cfg.vehicles
         swarm, connect = cfg.companion.swarm, connect or cfg.observer_endpoints()
         client = client or cfg.zenoh.topology == "router"
         path, radius = cfg.companion.mission.path.build(), cfg.companion.law.radius
@@ -82,7 +85,8 @@ def main(args: argparse.Namespace) -> int:
     end = time.monotonic() + (args.wait if args.once else args.duration or math.inf)
     counts: dict[int, int] = {}
     rates: dict[int, float] = {}
-    with SwarmWatcher(swarm, connect, "client" if client else "peer") as watcher:
+    sec = security_from_args(args)
+    with SwarmWatcher(swarm, connect, "client" if client else "peer", sec) as watcher:
         last = time.monotonic()
         while True:
             time.sleep(1.0 / args.rate if not args.once else args.wait)

@@ -15,6 +15,7 @@ from typing import Literal
 from companion.mission.states import Command
 from swarm_common.config import cli_number
 from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.security_args import security_arguments, security_from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--vehicle", type=cli_number(0, 243, integer=True), help="one vehicle (default: all)"
     )
     p.add_argument("--swarm", default="alpha")
+    security_arguments(p, roster=True)
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
     p.add_argument("--client", action="store_true", help="connect as a client of a router")
     p.add_argument(
@@ -56,7 +58,7 @@ def send_and_wait(
 
 def main(args: argparse.Namespace) -> int:
     mode: Literal["peer", "client"] = "client" if args.client else "peer"
-    with SwarmWatcher(args.swarm, args.connect, mode) as watcher:
+    with SwarmWatcher(args.swarm, args.connect, mode, security_from_args(args)) as watcher:
         addressed, acked = send_and_wait(watcher, Command(args.command), args.vehicle, args.timeout)
     for vid in sorted(addressed | acked):
         print(f"vehicle {vid}: {'acknowledged' if vid in acked else 'no acknowledgement'}")

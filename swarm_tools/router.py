@@ -7,22 +7,34 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 import threading
 
 import zenoh
+
+from companion.bus.security import SecurityConfigError, ZenohSecurity, secure
+from swarm_common.identities import router_cn
+from swarm_tools.security_args import security_arguments, security_from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", action="append", required=True, help="endpoint (repeatable)")
     p.add_argument("--connect", action="append", default=[], help="other routers (repeatable)")
+    security_arguments(p, roster=True)
+    p.add_argument("--router-id", type=int, default=0, help="this router's id (CN router<k>)")
 
 
-def router_config(listen: list[str], connect: list[str]) -> zenoh.Config:
+def router_config(
+    listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0
+) -> zenoh.Config:
+    """A router's config; in tls mode it holds the swarm's rules for its clients."""
     c = zenoh.Config()
     c.insert_json5("mode", '"router"')
     c.insert_json5("listen/endpoints", json.dumps(listen))
     c.insert_json5("connect/endpoints", json.dumps(connect))
     c.insert_json5("scouting/multicast/enabled", "false")
+    if not secure(c, sec, router_cn(router), swarm):
+        print("router: Zenoh security is OFF (--insecure)", file=sys.stderr, flush=True)
     return c
 
 
@@ -30,7 +42,13 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    session = zenoh.open(router_config(args.listen, args.connect))
+    sec = security_from_args(args)
+    try:
+        cfg = router_config(args.listen, args.connect, sec, args.swarm, args.router_id)
+    except SecurityConfigError as err:
+        print(f"swarm router: {err}", file=sys.stderr)
+        return 2
+    session = zenoh.open(cfg)
     try:
         print(f"router: listening on {', '.join(args.listen)}", flush=True)
         stop.wait()

@@ -7,6 +7,7 @@ not be is only counted in ``rejects``.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
@@ -20,10 +21,12 @@ if TYPE_CHECKING:  # the vocabulary imports OperatorCommand from here
 
 @dataclass(frozen=True)
 class OperatorCommand:
-    """An operator's command as received: what, and the id its acknowledgement echoes."""
+    """An operator's command as received: what, the id its acknowledgement echoes, and the
+    wall-clock time (UNIX s) after which it must not be obeyed."""
 
     command: Command
     id: str
+    expires: float = math.inf
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,7 @@ class ZenohSecurity(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     mode: Literal["tls", "plain"] = Field(
-        "plain", description="tls: mutual TLS + access control; plain: neither (warned)"
+        "tls", description="tls: mutual TLS + access control; plain: neither (warned)"
     )
     keys: str | None = Field(None, description="keys directory made by `swarm keys`")
     cert: str | None = Field(None, description="own certificate (default KEYS/<cn>.pem)")
@@ -68,8 +68,6 @@ class ZenohSecurity(BaseModel):
     def _complete(self) -> ZenohSecurity:
         if self.mode == "plain":
             return self
-        if self.keys is None and None in (self.cert, self.key, self.ca):
-            raise ValueError("tls mode needs `keys` (directory) or all of cert, key and ca")
         if any(v < 0 for v in [*self.roster, *self.routers]):
             raise ValueError("vehicle and router ids are >= 0")
         for op in self.operators:
@@ -185,6 +183,11 @@ def security_entries(
     (vehicle ids) defaults to ``sec.roster``."""
     if sec.mode == "plain":
         return {}
+    if sec.keys is None and None in (sec.cert, sec.key, sec.ca):
+        raise SecurityConfigError(
+            "zenoh.security: tls (the default) needs `keys` (a directory made by `swarm keys`)"
+            " or all of cert, key and ca; `mode: plain` turns security off (insecure)"
+        )
     members = list(sec.roster if roster is None else roster)
     if not members:
         raise SecurityConfigError("tls mode needs the roster: the vehicle ids of the swarm")

@@ -18,6 +18,7 @@ of the wrong form yields None.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, Protocol
@@ -113,11 +114,15 @@ class SwarmKeys:
 
 
 # ------------------------------------------------------------------ operator commands
-def encode_command(command: Command, cmd_id: str = "") -> bytes:
-    """The JSON of an operator command (raises ValueError for an id too long)."""
+def encode_command(command: Command, cmd_id: str, expires: float) -> bytes:
+    """The JSON of an operator command valid until ``expires`` (wall clock, UNIX s; raises
+    ValueError for an id too long or an expiry that is not a finite number)."""
     if len(cmd_id) > MAX_COMMAND_ID:
         raise ValueError(f"command id longer than {MAX_COMMAND_ID} characters")
-    return json.dumps({"cmd": command.value, "id": cmd_id}, separators=(",", ":")).encode()
+    if not math.isfinite(expires):
+        raise ValueError("a command's expiry must be a finite time")
+    body = {"cmd": command.value, "id": cmd_id, "expires": round(expires, 3)}
+    return json.dumps(body, separators=(",", ":")).encode()
 
 
 def decode_command(payload: bytes) -> OperatorCommand:
@@ -133,9 +138,14 @@ def decode_command(payload: bytes) -> OperatorCommand:
     except ValueError:
         raise FormatError("unknown") from None
     cmd_id = req.get("id", "")
-    if not isinstance(cmd_id, str) or len(cmd_id) > MAX_COMMAND_ID:
+    if not isinstance(cmd_id, str) or not cmd_id or len(cmd_id) > MAX_COMMAND_ID:
         raise FormatError("id")
-    return OperatorCommand(command, cmd_id)
+    expires = req.get("expires")
+    if not isinstance(expires, int | float) or isinstance(expires, bool):
+        raise FormatError("expiry")
+    if not math.isfinite(expires):
+        raise FormatError("expiry")
+    return OperatorCommand(command, cmd_id, float(expires))
 
 
 # --------------------------------------------------------------------------- status

@@ -14,6 +14,7 @@ silent peer disappear in seconds.
 from __future__ import annotations
 
 import json
+import logging
 import threading
 from collections import Counter
 from typing import Any
@@ -23,6 +24,7 @@ import zenoh
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.interface import Inbox, OperatorCommand
+from companion.bus.security import secure
 from companion.bus.vocabulary import (
     MAX_COMMAND_BYTES,
     FormatError,
@@ -31,19 +33,31 @@ from companion.bus.vocabulary import (
     decode_command,
 )
 from companion.config import ZenohConfig
+from swarm_common.identities import vehicle_cn
+
+log = logging.getLogger("companion")
 
 STATE_RING = 4096  # samples buffered in Zenoh between two takes
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
 
 
-def zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
+def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config:
+    """The session's config as node ``common_name`` of ``swarm``: mutual TLS and access
+    control unless ``security.mode`` is plain (then a warning says so, once per session).
+    Raises :class:`~companion.bus.security.SecurityConfigError` for settings that cannot
+    work (no keys, a missing file, a non-TCP endpoint)."""
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps(cfg.mode))
     c.insert_json5("listen/endpoints", json.dumps(cfg.listen))
     c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     c.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+    if not secure(c, cfg.security, common_name, swarm):
+        log.warning(
+            "%s: Zenoh security is OFF (zenoh.security.mode: plain): anyone who reaches "
+            "this session can read the swarm and command it", common_name,
+        )  # fmt: skip
     return c
 
 
@@ -59,7 +73,7 @@ class SwarmBus:
         self._left: set[int] = set()
         self._commands: list[bytes] = []
         self._commands_dropped = 0
-        self.session = zenoh.open(zenoh_config(cfg))
+        self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
             keys.state(vehicle), congestion_control=zenoh.CongestionControl.DROP,

@@ -32,12 +32,14 @@ def _feeder(endpoint: str, seconds: float) -> None:
     import zenoh
 
     from companion.bus import codec
+    from companion.bus.security import ZenohSecurity
     from companion.bus.vocabulary import SwarmKeys
     from companion.bus.zenoh_bus import zenoh_config
     from companion.config import ZenohConfig
 
     keys = SwarmKeys(SWARM)
-    session = zenoh.open(zenoh_config(ZenohConfig(connect=[endpoint])))
+    plain = ZenohConfig(connect=[endpoint], security=ZenohSecurity(mode="plain"))
+    session = zenoh.open(zenoh_config(plain, "operator", SWARM))
     tokens = [session.liveliness().declare_token(keys.alive(100 + k)) for k in range(N_FAKE)]
     pubs = [session.declare_publisher(keys.state(100 + k)) for k in range(N_FAKE)]
     start = time.monotonic()
@@ -84,6 +86,7 @@ def main() -> None:
         "mission: {path: {kind: line, start: [0, 0], end: [1000, 0], spacing: 10},"
         " transit_speed: 0.5}\n"
         "safety: {safety_distance: 1}\n"
+        "zenoh: {security: {mode: plain}}\n"  # the fake neighbours have no certificates
     )
     py = sys.executable
     procs = [

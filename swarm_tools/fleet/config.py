@@ -11,6 +11,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from companion.bus.security import ZenohSecurity
 from companion.config import CompanionConfig
 from sim_bridge.config import FleetConfig
 from swarm_tools.formation_sim.config import Thresholds
@@ -27,6 +28,12 @@ class ZenohLayout(_Section):
     host: str = Field("127.0.0.1", min_length=1, max_length=253)
     base_port: int = Field(
         7450, ge=1024, le=65000, description="router: this port; peer i: base_port + 1 + i"
+    )
+    security: Literal["tls", "plain"] = Field(
+        "tls", description="tls: mutual TLS and access control with the fleet's own keys"
+    )
+    keys: str | None = Field(
+        None, description="keys directory (made if missing); default: OUT/keys"
     )
 
     def router_endpoint(self) -> str:
@@ -111,8 +118,19 @@ class FleetRunConfig(_Section):
             {**self.sim.model_dump(), "vehicles": self.vehicles, "persona": self.persona}
         )
 
-    def companion_config(self, vehicle: int, tick_log: str | None) -> CompanionConfig:
-        """The file companion ``vehicle`` is started with."""
+    def security(self, keys: str) -> ZenohSecurity:
+        """The swarm's Zenoh security for this flight's members, with keys in ``keys``."""
+        if self.zenoh.security == "plain":
+            return ZenohSecurity(mode="plain")
+        routers = [0] if self.zenoh.topology == "router" else []
+        return ZenohSecurity(
+            mode="tls", keys=keys, roster=list(range(self.vehicles)), routers=routers
+        )
+
+    def companion_config(
+        self, vehicle: int, tick_log: str | None, keys: str = "keys"
+    ) -> CompanionConfig:
+        """The file companion ``vehicle`` is started with (``keys``: the keys directory)."""
         data = self.companion.model_dump()
         ports = self.sim.ports
         data["autopilot"]["url"] = f"udpin:{ports.host}:{ports.api_remote + vehicle}"
@@ -121,13 +139,14 @@ class FleetRunConfig(_Section):
         data["tick_log"] = tick_log
         z = self.zenoh
         if z.topology == "router":
-            zen = {"mode": "client", "listen": [], "connect": [z.router_endpoint()]}
+            zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": [z.router_endpoint()]}
         else:  # a full mesh: each peer dials every one started before it
             zen = {
                 "mode": "peer",
                 "listen": [z.peer_endpoint(vehicle)],
                 "connect": [z.peer_endpoint(j) for j in range(vehicle)],
             }
+        zen["security"] = self.security(keys).model_dump()
         data["zenoh"] = {**data["zenoh"], **zen}
         return CompanionConfig.model_validate(data)
 

@@ -33,6 +33,7 @@ from swarm_tools.fleet.progress import SwarmSummary, summarise
 from swarm_tools.fleet.recording import Recorder, meta_for
 from swarm_tools.fleet.supervisor import Fault, Supervisor, describe_exit
 from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.keys import ensure_keys
 
 _END_STATES = {"arrived", "landed"}
 _NOT_READY = {"connect", "wait_ready", ""}
@@ -77,17 +78,30 @@ def _wait_for_port(procs: Processes, name: str, endpoint: str, timeout: float) -
     return False
 
 
-def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes) -> None:
+def keys_dir(cfg: FleetRunConfig, out: FsPath) -> str:
+    """The flight's keys: made (or completed) before anything starts, in tls mode."""
+    keys = FsPath(cfg.zenoh.keys) if cfg.zenoh.keys else out / "keys"
+    if cfg.zenoh.security == "tls":
+        routers = [0] if cfg.zenoh.topology == "router" else []
+        ensure_keys(keys, cfg.companion.swarm, list(range(cfg.vehicles)), ["operator"],
+                    routers, [cfg.zenoh.host])  # fmt: skip
+    return str(keys.resolve())
+
+
+def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: str) -> None:
     configs = out / "configs"
     if cfg.zenoh.topology == "router":
-        procs.start("router", ["router", "--listen", cfg.zenoh.router_endpoint()])
+        sec = cfg.security(keys)
+        flags = ["--insecure"] if sec.mode == "plain" else ["--keys", keys]
+        flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
+        procs.start("router", ["router", "--listen", cfg.zenoh.router_endpoint(), *flags])
         if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
             raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
     sim_file = _dump(configs / "sim.yaml", cfg.sim_config().model_dump(mode="json"))
     procs.start("sim", ["sim", "--config", sim_file])
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
-        data = cfg.companion_config(i, tick_log).model_dump(mode="json")
+        data = cfg.companion_config(i, tick_log, keys).model_dump(mode="json")
         path = _dump(configs / f"companion{i}.yaml", data)
         procs.start(f"companion{i}", ["companion", "--config", path, "--vehicle-id", str(i)])
 
@@ -119,9 +133,12 @@ class Flight:
         recorder: Recorder | None = None
         result = FlightResult(False, "not started")
         try:
-            _start_children(cfg, self.out, self.procs)
+            keys = keys_dir(cfg, self.out)
+            _start_children(cfg, self.out, self.procs, keys)
             mode: Literal["peer", "client"] = "client" if cfg.zenoh.topology == "router" else "peer"
-            watcher = SwarmWatcher(cfg.companion.swarm, cfg.observer_endpoints(), mode)
+            watcher = SwarmWatcher(
+                cfg.companion.swarm, cfg.observer_endpoints(), mode, cfg.security(keys)
+            )
             meta = meta_for(
                 cfg.companion.swarm, cfg.vehicles, cfg.companion.law, cfg.companion.mission,
                 cfg.thresholds, cfg.record_rate,

@@ -18,6 +18,7 @@ import zenoh
 
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.security import ZenohSecurity, own_common_name
 from companion.bus.vocabulary import FormatError, Status, SwarmKeys, encode_command
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
@@ -32,19 +33,31 @@ class Heard:
     received: float
 
 
+COMMAND_TTL = 10.0  # s an operator command may be obeyed after it was sent
+
+
 class SwarmWatcher:
     """Subscribes to ``swarm/<swarm>/{state,status,alive}/*``; sends operator commands."""
 
     def __init__(
-        self, swarm: str, connect: list[str], mode: Literal["peer", "client"] = "peer"
+        self,
+        swarm: str,
+        connect: list[str],
+        mode: Literal["peer", "client"] = "peer",
+        security: ZenohSecurity | None = None,
+        operator: str = "",
     ) -> None:
+        """``security``: the swarm's (None: plain, warned); the watcher speaks as the operator
+        identity ``operator`` (``operator`` or ``operator-<name>``)."""
         self.keys = keys = SwarmKeys(swarm)
         self.counters: Counter[str] = Counter()  # written under the lock
         self.latest: dict[int, Heard] = {}
         self._lock = threading.Lock()
         self._status: dict[int, Status] = {}
         self._alive: set[int] = set()
-        self.session = zenoh.open(zenoh_config(ZenohConfig(mode=mode, connect=connect)))
+        sec = security or ZenohSecurity(mode="plain")
+        zcfg = ZenohConfig(mode=mode, connect=connect, security=sec)
+        self.session = zenoh.open(zenoh_config(zcfg, own_common_name("operator", operator), swarm))
         s = self.session
         self._states = s.declare_subscriber(keys.every("state"), zenoh.handlers.RingChannel(65536))
         self._subs = [
@@ -118,7 +131,8 @@ class SwarmWatcher:
         """Publish an operator command; returns its id (echoed in acknowledging statuses).
         Raises ValueError for a command that is not one of :class:`Command`'s."""
         cmd_id = f"{time.time_ns():x}"
-        self.session.put(self.keys.cmd(vehicle), encode_command(Command(command), cmd_id))
+        expires = time.time() + COMMAND_TTL
+        self.session.put(self.keys.cmd(vehicle), encode_command(Command(command), cmd_id, expires))
         return cmd_id
 
     def acknowledged(self, cmd_id: str) -> set[int]:

@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from pymavlink import mavutil
 
 from swarm_tools.analysis.metrics import snapshot
+from swarm_tools.keys import ensure_keys
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
@@ -28,6 +30,7 @@ mission:
   path: {kind: line, start: [0, 0], end: [60, 0], spacing: 10}
   transit_speed: 1.5
 safety: {max_speed_xy: 5, safety_distance: 3}
+zenoh: {security: {mode: plain}}  # made tls by launch(), which hands out the keys
 """
 
 
@@ -46,10 +49,21 @@ def _states(logs: list[Path]) -> list[str]:
 
 
 def launch(
-    n: int, base: int, zbase: int, cfg_file: Path, tmp_path: Path, files: contextlib.ExitStack
+    n: int,
+    base: int,
+    zbase: int,
+    cfg_file: Path,
+    tmp_path: Path,
+    files: contextlib.ExitStack,
+    secure: bool = True,
 ) -> tuple[list[subprocess.Popen[bytes]], list[Path]]:
-    """Start one companion process per vehicle, meshed over Zenoh on loopback."""
+    """Start one companion process per vehicle, meshed over Zenoh on loopback: with mutual
+    TLS and access control (keys made in ``tmp_path``), or plain where a test needs it."""
     logs = [tmp_path / f"tick{i}.jsonl" for i in range(n)]
+    keys = tmp_path / "keys"
+    if secure:
+        swarm = yaml.safe_load(cfg_file.read_text())["swarm"]
+        ensure_keys(keys, swarm, list(range(n)))
     procs = []
     for i in range(n):
         args = [
@@ -73,6 +87,8 @@ def launch(
         args += [
             a for j in range(n) if j != i for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
         ]
+        if secure:
+            args += ["--keys", str(keys), "--vehicles", str(n)]
         err = files.enter_context(open(tmp_path / f"c{i}.log", "wb"))  # noqa: SIM115 (the stack closes it)
         procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err))
     return procs, logs

@@ -17,6 +17,7 @@ import zenoh
 
 from companion.bus import codec
 from companion.bus.codec import StateMsg
+from companion.bus.security import ZenohSecurity
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
 from swarm_tools.analysis.metrics import snapshot
@@ -32,6 +33,7 @@ from tests.integration.test_companion_fleet import (
 pytestmark = pytest.mark.integration
 
 N = 4
+PLAIN = ZenohSecurity(mode="plain")  # a stranger's payloads must reach the decoder
 
 
 def _swarm_xy(ft) -> np.ndarray:
@@ -54,7 +56,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
         params={"COM_OBL_RC_ACT": 5},
     )
     with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, stack)
+        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, stack, secure=False)
         try:
             assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
                 _states(logs)
@@ -63,7 +65,8 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             # 1. Bad payloads on the state keys: rejected, counted, and the flight goes on.
             status: dict[int, dict] = {}
             lock = threading.Lock()
-            session = zenoh.open(zenoh_config(ZenohConfig(connect=[f"tcp/127.0.0.1:{zbase}"])))
+            plain = ZenohConfig(connect=[f"tcp/127.0.0.1:{zbase}"], security=PLAIN)
+            session = zenoh.open(zenoh_config(plain, "operator", "rtest"))
             stack.callback(session.close)
 
             def on_status(sample) -> None:
@@ -140,7 +143,9 @@ def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
     cfg_file = tmp_path / "companion.yaml"
     # A long lease: the others stay "alive" while silent, so only staleness can tell.
     cfg_file.write_text(
-        COMPANION.replace("swarm: itest", "swarm: stest") + "zenoh: {lease_ms: 20000}\n"
+        COMPANION.replace("swarm: itest", "swarm: stest").replace(
+            "zenoh: {security: {mode: plain}}", "zenoh: {lease_ms: 20000}"
+        )
     )
     fleet = fleet_config(
         base,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import time
 from collections.abc import Callable, Iterator
 from types import SimpleNamespace
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from companion.bus import codec
 from companion.bus.codec import StateMsg
 from companion.bus.interface import Bus, Inbox, OperatorCommand
+from companion.bus.security import ZenohSecurity
 from companion.bus.vocabulary import (
     MAX_COMMAND_BYTES,
     FormatError,
@@ -111,11 +113,24 @@ def test_presence_of_liveliness_samples() -> None:
 # ----------------------------------------------------------------------- commands
 @pytest.mark.parametrize("command", list(Command))
 def test_command_round_trip(command: Command) -> None:
-    assert decode_command(encode_command(command, "abc")) == OperatorCommand(command, "abc")
+    back = decode_command(encode_command(command, "abc", 1234.5))
+    assert back == OperatorCommand(command, "abc", 1234.5)
 
 
-def test_command_without_id_is_accepted() -> None:
-    assert decode_command(b'{"cmd": "hold"}') == OperatorCommand(Command.HOLD, "")
+def test_a_command_needs_an_id_and_an_expiry() -> None:
+    for payload, reason in (
+        (b'{"cmd": "hold", "expires": 5}', "id"),
+        (b'{"cmd": "hold", "id": "", "expires": 5}', "id"),
+        (b'{"cmd": "hold", "id": "a"}', "expiry"),
+        (b'{"cmd": "hold", "id": "a", "expires": "soon"}', "expiry"),
+        (b'{"cmd": "hold", "id": "a", "expires": true}', "expiry"),
+        (b'{"cmd": "hold", "id": "a", "expires": NaN}', "expiry"),
+    ):
+        with pytest.raises(FormatError) as err:
+            decode_command(payload)
+        assert err.value.reason == reason, payload
+    with pytest.raises(ValueError):
+        encode_command(Command.HOLD, "a", math.inf)
 
 
 @pytest.mark.parametrize(
@@ -148,7 +163,7 @@ def test_bad_commands_are_rejected_with_a_reason(payload: bytes, reason: str) ->
 
 def test_an_id_too_long_cannot_be_sent() -> None:
     with pytest.raises(ValueError):
-        encode_command(Command.START, "x" * 65)
+        encode_command(Command.START, "x" * 65, 1.0)
 
 
 @settings(max_examples=300)
@@ -230,7 +245,7 @@ def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 3
 
 @pytest.fixture
 def bus() -> Iterator[SwarmBus]:
-    b = SwarmBus(ZenohConfig(), "unitbus", 1)
+    b = SwarmBus(ZenohConfig(security=ZenohSecurity(mode="plain")), "unitbus", 1)
     yield b
     b.close()
 
@@ -248,17 +263,17 @@ def test_bus_inbox_is_decoded_validated_and_counted(bus: SwarmBus) -> None:
     put("swarm/unitbus/state/05", codec.encode(_state(5)))
     put(keys.state(6), b"x" * 4096)
     as_used.publish_state(_state(1))  # our own echo: skipped
-    put(keys.cmd(), encode_command(Command.START, "a"))
+    put(keys.cmd(), encode_command(Command.START, "a", 5.0))
     put(keys.cmd(1), b'{"cmd": "fly"}')
-    put(keys.cmd(1), encode_command(Command.HOLD, "b"))
-    put(keys.cmd(9), encode_command(Command.LAND, "c"))  # not for us
+    put(keys.cmd(1), encode_command(Command.HOLD, "b", 5.0))
+    put(keys.cmd(9), encode_command(Command.LAND, "c", 5.0))  # not for us
     inbox = _take_until(bus, lambda i: len(i.commands) == 2 and sum(i.rejects.values()) == 5)
     time.sleep(0.1)
     assert bus.take() == Inbox(alive=frozenset({1}))  # nothing else came: all was drained
     assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]
     assert inbox.commands == [
-        OperatorCommand(Command.START, "a"),
-        OperatorCommand(Command.HOLD, "b"),
+        OperatorCommand(Command.START, "a", 5.0),
+        OperatorCommand(Command.HOLD, "b", 5.0),
     ]
     assert inbox.rejects == {
         "reject_id_mismatch": 1,
@@ -271,7 +286,7 @@ def test_bus_inbox_is_decoded_validated_and_counted(bus: SwarmBus) -> None:
 
 def test_bus_bounds_the_commands_it_keeps(bus: SwarmBus) -> None:
     for k in range(MAX_COMMANDS_PER_TAKE + 5):
-        bus.session.put(SwarmKeys("unitbus").cmd(), encode_command(Command.HOLD, str(k)))
+        bus.session.put(SwarmKeys("unitbus").cmd(), encode_command(Command.HOLD, str(k), 5.0))
     inbox = _take_until(bus, lambda i: i.rejects["reject_excess_commands"] == 5)
     assert [c.id for c in inbox.commands] == [str(k) for k in range(MAX_COMMANDS_PER_TAKE)]
     assert inbox.rejects["reject_excess_commands"] == 5
@@ -286,7 +301,7 @@ def test_bus_refuses_to_publish_another_vehicles_state(bus: SwarmBus) -> None:
 
 def test_watcher_rejects_a_malformed_key_and_bad_statuses() -> None:
     keys = SwarmKeys("unitwatch")
-    with SwarmWatcher("unitwatch", []) as w:
+    with SwarmWatcher("unitwatch", [], security=ZenohSecurity(mode="plain")) as w:
         put = w.session.put
         put("swarm/unitwatch/state/x", codec.encode(_state(5)))  # was decoded without id check
         put(keys.state(6), codec.encode(_state(6)))

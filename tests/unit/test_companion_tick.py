@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
+import time
+
 from companion.autopilot.interface import FlightMode, LandedState, Request
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.daemon import Companion
@@ -24,8 +27,13 @@ def _tick(c: Companion, inbox: Inbox | None = None, dt: float = 0.05) -> None:
     c.tick()
 
 
-def _command(cmd: Command, alive: frozenset[int], cid: str = "c1") -> Inbox:
-    return Inbox(commands=[OperatorCommand(cmd, cid)], alive=alive)
+_ids = itertools.count()
+
+
+def _command(cmd: Command, alive: frozenset[int], cid: str | None = None) -> Inbox:
+    """A fresh operator command (a new id unless given)."""
+    cid = cid or f"c{next(_ids)}"
+    return Inbox(commands=[OperatorCommand(cmd, cid, time.time() + 10.0)], alive=alive)
 
 
 def _to_form(c: Companion) -> None:
@@ -156,3 +164,22 @@ def test_every_tick_publishes_our_state_with_a_rising_sequence() -> None:
     seqs = [m.seq for m in bus.states]
     assert seqs == sorted(seqs) and len(set(seqs)) == 5
     assert bus.statuses and bus.statuses[0].vehicle == 0
+
+
+def test_expired_and_replayed_commands_move_nothing() -> None:
+    c = companion()
+    ap, bus = _parts(c)
+    _to_form(c)
+    stale = OperatorCommand(Command.HOLD, "old", time.time() - 60.0)
+    _tick(c, Inbox(commands=[stale], alive=bus.alive))
+    assert c.state is State.FORM and c.counters["reject_command_expired"] == 1
+    forever = OperatorCommand(Command.HOLD, "long", time.time() + 3600.0)
+    _tick(c, Inbox(commands=[forever], alive=bus.alive))
+    assert c.state is State.FORM and c.counters["reject_command_expiry_too_far"] == 1
+    hold = OperatorCommand(Command.HOLD, "h1", time.time() + 10.0)
+    _tick(c, Inbox(commands=[hold], alive=bus.alive))
+    assert c.state is State.HOLD
+    _tick(c, _command(Command.START, bus.alive, cid="s1"))
+    assert c.state is State.FORM
+    _tick(c, Inbox(commands=[hold], alive=bus.alive))  # the same hold, replayed
+    assert c.state is State.FORM and c.counters["reject_command_replayed"] == 1

@@ -104,13 +104,13 @@ def test_endpoints_must_be_tls() -> None:
     for bad in ("udp/127.0.0.1:7447", "quic/h:1", "nonsense"):
         with pytest.raises(SecurityConfigError, match="tls"):
             secure_endpoints([bad], sec)
-    assert secure_endpoints(["udp/h:1"], ZenohSecurity()) == ["udp/h:1"]
+    assert secure_endpoints(["udp/h:1"], ZenohSecurity(mode="plain")) == ["udp/h:1"]
 
 
 def test_config_section_is_strict() -> None:
-    assert ZenohSecurity().mode == "plain"
-    with pytest.raises(ValidationError):
-        ZenohSecurity(mode="tls")  # no keys, no files
+    assert ZenohSecurity().mode == "tls"  # secure by default
+    with pytest.raises(SecurityConfigError, match="swarm keys"):
+        security_entries(ZenohSecurity(roster=[0]), "vehicle0", "alpha")  # no keys, no files
     with pytest.raises(ValidationError):
         ZenohSecurity.model_validate({"mode": "tls", "keys": "k", "typo": 1})
     with pytest.raises(ValidationError):
@@ -138,7 +138,7 @@ class FakeConfig:
 
 
 def test_entries_plain_empty_tls_complete(tmp_path: Path) -> None:
-    assert security_entries(ZenohSecurity(), "vehicle0", "alpha") == {}
+    assert security_entries(ZenohSecurity(mode="plain"), "vehicle0", "alpha") == {}
     ensure_keys(tmp_path, "alpha", [0, 1])
     sec = ZenohSecurity(mode="tls", keys=str(tmp_path), roster=[0, 1])
     entries = security_entries(sec, "vehicle1", "alpha")
@@ -215,7 +215,7 @@ def test_secure_converts_a_built_zenoh_config(tmp_path: Path) -> None:
     ensure_keys(tmp_path, "alpha", [0])
     c = zenoh.Config()
     c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
-    assert secure(c, ZenohSecurity(), "vehicle0", "alpha") is False
+    assert secure(c, ZenohSecurity(mode="plain"), "vehicle0", "alpha") is False
     assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
     sec = ZenohSecurity(mode="tls", keys=str(tmp_path), roster=[0])
     assert secure(c, sec, "vehicle0", "alpha") is True

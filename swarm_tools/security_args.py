@@ -1,0 +1,30 @@
+"""The command-line options every operator-side tool shares to join a secure swarm."""
+
+from __future__ import annotations
+
+import argparse
+
+from companion.bus.security import ZenohSecurity
+from swarm_common.config import cli_number
+
+
+def security_arguments(p: argparse.ArgumentParser, roster: bool = False) -> None:
+    """``--keys DIR`` (mutual TLS with the swarm's certificates) or ``--insecure``."""
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--keys", help="keys directory made by `swarm keys` (mutual TLS)")
+    g.add_argument("--insecure", action="store_true", help="plain Zenoh, no identities (warned)")
+    if roster:
+        p.add_argument(
+            "--vehicles", type=cli_number(1, 244, integer=True), default=None,
+            help="vehicles 0..N-1 belong to the swarm (needed with --keys)",
+        )  # fmt: skip
+        if not any(a.dest == "swarm" for a in p._actions):
+            p.add_argument("--swarm", default="alpha")
+
+
+def security_from_args(args: argparse.Namespace) -> ZenohSecurity:
+    if args.insecure:
+        return ZenohSecurity(mode="plain")
+    vehicles = getattr(args, "vehicles", None)
+    roster = list(range(vehicles)) if vehicles else []
+    return ZenohSecurity(mode="tls", keys=args.keys, roster=roster)
