@@ -168,7 +168,7 @@ def test_every_tick_publishes_our_state_with_a_rising_sequence() -> None:
 
 def test_expired_and_replayed_commands_move_nothing() -> None:
     c = companion()
-    ap, bus = _parts(c)
+    _, bus = _parts(c)
     _to_form(c)
     stale = OperatorCommand(Command.HOLD, "old", time.time() - 60.0)
     _tick(c, Inbox(commands=[stale], alive=bus.alive))
