@@ -23,7 +23,7 @@ from swarm_tools.security_args import security_arguments, security_from_args
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="fleet file: swarm, endpoints, path and radius from it")
     p.add_argument("--swarm", default="alpha")
-    security_arguments(p, roster=True)
+    security_arguments(p, roster=True, required=False)  # with --config: the fleet's
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeatable)")
     p.add_argument("--client", action="store_true", help="connect as a client of a router")
     p.add_argument(
@@ -85,7 +85,10 @@ def main(args: argparse.Namespace) -> int:
     end = time.monotonic() + (args.wait if args.once else args.duration or math.inf)
     counts: dict[int, int] = {}
     rates: dict[int, float] = {}
-    sec = security_from_args(args)
+    if args.config and not (args.keys or args.insecure):
+        sec = cfg.security(str(cfg.keys_dir()))
+    else:
+        sec = security_from_args(args)
     with SwarmWatcher(swarm, connect, "client" if client else "peer", sec) as watcher:
         last = time.monotonic()
         while True:

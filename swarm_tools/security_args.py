@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 
 from companion.bus.security import ZenohSecurity
-from swarm_common.config import cli_number
+from swarm_common.config import ConfigError, cli_number
 
 
-def security_arguments(p: argparse.ArgumentParser, roster: bool = False) -> None:
+def security_arguments(
+    p: argparse.ArgumentParser, roster: bool = False, required: bool = True
+) -> None:
     """``--keys DIR`` (mutual TLS with the swarm's certificates) or ``--insecure``."""
-    g = p.add_mutually_exclusive_group(required=True)
+    g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--keys", help="keys directory made by `swarm keys` (mutual TLS)")
     g.add_argument("--insecure", action="store_true", help="plain Zenoh, no identities (warned)")
     if roster:
@@ -23,6 +25,9 @@ def security_arguments(p: argparse.ArgumentParser, roster: bool = False) -> None
 
 
 def security_from_args(args: argparse.Namespace) -> ZenohSecurity:
+    """The security the options ask for (``--keys`` or ``--insecure`` must be given)."""
+    if not args.keys and not args.insecure:
+        raise ConfigError("command line", [("--keys", "a keys directory, or --insecure")])
     if args.insecure:
         return ZenohSecurity(mode="plain")
     vehicles = getattr(args, "vehicles", None)

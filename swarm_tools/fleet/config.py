@@ -7,6 +7,7 @@ in by the launcher; everything else in ``companion`` is the file every companion
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -33,7 +34,7 @@ class ZenohLayout(_Section):
         "tls", description="tls: mutual TLS and access control with the fleet's own keys"
     )
     keys: str | None = Field(
-        None, description="keys directory (made if missing); default: OUT/keys"
+        None, description="keys directory (made if missing); default: keys/<fleet name>"
     )
 
     def router_endpoint(self) -> str:
@@ -117,6 +118,10 @@ class FleetRunConfig(_Section):
         return FleetConfig.model_validate(
             {**self.sim.model_dump(), "vehicles": self.vehicles, "persona": self.persona}
         )
+
+    def keys_dir(self) -> Path:
+        """Where this fleet's keys live (``swarm monitor --config`` finds them there too)."""
+        return Path(self.zenoh.keys) if self.zenoh.keys else Path("keys") / self.name
 
     def security(self, keys: str) -> ZenohSecurity:
         """The swarm's Zenoh security for this flight's members, with keys in ``keys``."""

@@ -80,7 +80,7 @@ def _wait_for_port(procs: Processes, name: str, endpoint: str, timeout: float) -
 
 def keys_dir(cfg: FleetRunConfig, out: FsPath) -> str:
     """The flight's keys: made (or completed) before anything starts, in tls mode."""
-    keys = FsPath(cfg.zenoh.keys) if cfg.zenoh.keys else out / "keys"
+    keys = cfg.keys_dir()
     if cfg.zenoh.security == "tls":
         routers = [0] if cfg.zenoh.topology == "router" else []
         ensure_keys(keys, cfg.companion.swarm, list(range(cfg.vehicles)), ["operator"],
