@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.law import adaptive
-from companion.law.jit import kernel
+from companion.law.jit import inline_kernel, kernel
 from companion.law.kernel_io import (
     KernelParams,
     TickInputs,
@@ -75,7 +75,7 @@ def _finite2(a: float, b: float) -> bool:
     return math.isfinite(a) and math.isfinite(b)
 
 
-@kernel
+@inline_kernel
 def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntArray:
     """Step 1: slots of ego ``b``'s neighbours that are valid, finite and within ``reach``."""
     K = inp.nbr_pos.shape[1]
@@ -93,7 +93,7 @@ def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntA
     return idx[:m]
 
 
-@kernel
+@inline_kernel
 def _view(
     b: int, inp: TickInputs, idx: IntArray, ex: float, ey: float, cx: float, cy: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
@@ -115,7 +115,7 @@ def _view(
     return offsets, bearings, radii, ids
 
 
-@kernel
+@inline_kernel
 def _feed_forward(cvx: float, cvy: float, v_max: float) -> tuple[float, float]:
     """Step 3b: the force the speed law maps to the centre's velocity."""
     c_speed = math.hypot(cvx, cvy)
@@ -125,7 +125,7 @@ def _feed_forward(cvx: float, cvy: float, v_max: float) -> tuple[float, float]:
     return 0.0, 0.0
 
 
-@kernel
+@inline_kernel
 def _topology(
     offsets: FloatArray,
     pred: int,
@@ -166,7 +166,7 @@ def _topology(
     return ax, ay, rx, ry, excess, spread
 
 
-@kernel
+@inline_kernel
 def _command(
     fx: float,
     fy: float,
@@ -201,7 +201,7 @@ def _command(
     return separation_guard(vx, vy, offsets, margins, a_max, dt, v_max)
 
 
-@kernel
+@inline_kernel
 def _formed_test(
     ego_radius: float,
     radii: FloatArray,
@@ -234,18 +234,18 @@ def _formed_test(
     return radial, gap_err, formed
 
 
-@kernel
+@inline_kernel
 def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     """One ego's tick (the module docstring's steps), written into row ``b`` of ``out``."""
     R, v_max = p.radius, p.v_max
     ex, ey = inp.ego_pos[b, 0], inp.ego_pos[b, 1]
     cx, cy = inp.centre[b, 0], inp.centre[b, 1]
     out.alpha[b], out.beta[b] = inp.alpha[b], inp.beta[b]
-    out.vel[b, 0] = out.vel[b, 1] = 0.0
+    out.velocity[b, 0] = out.velocity[b, 1] = 0.0
     out.slot[b, 0], out.slot[b, 1] = cx, cy
-    out.radial[b] = out.gap[b] = math.nan
-    out.used[b], out.pred[b], out.succ[b] = 0, -1, -1
-    out.guard[b], out.formed[b] = False, False
+    out.radial_error[b] = out.gap_error[b] = math.nan
+    out.n_used[b], out.pred_id[b], out.succ_id[b] = 0, -1, -1
+    out.guard_active[b], out.formed[b] = False, False
     if not (_finite2(ex, ey) and _finite2(cx, cy)):
         return  # no trustworthy own state: command nothing
     evx, evy = inp.ego_vel[b, 0], inp.ego_vel[b, 1]
@@ -317,19 +317,19 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     # 7. Formed test over the one-hop view, with hysteresis.
     radial, gap_err, formed = _formed_test(ego_radius, radii, gaps, unheard, n, inp.formed[b], p)
 
-    out.vel[b, 0], out.vel[b, 1] = vx, vy
+    out.velocity[b, 0], out.velocity[b, 1] = vx, vy
     out.alpha[b], out.beta[b] = alpha, beta
     out.formed[b] = formed
     out.slot[b, 0], out.slot[b, 1] = sx, sy
-    out.radial[b] = radial
-    out.gap[b] = gap_err
-    out.used[b] = m
-    out.pred[b] = inp.nbr_id[b, idx[pred]] if has_pred else -1
-    out.succ[b] = inp.nbr_id[b, idx[succ]] if has_succ else -1
-    out.guard[b] = guarded
+    out.radial_error[b] = radial
+    out.gap_error[b] = gap_err
+    out.n_used[b] = m
+    out.pred_id[b] = inp.nbr_id[b, idx[pred]] if has_pred else -1
+    out.succ_id[b] = inp.nbr_id[b, idx[succ]] if has_succ else -1
+    out.guard_active[b] = guarded
 
 
-@kernel
+@inline_kernel
 def _ego_loop(inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     for b in range(inp.ego_pos.shape[0]):
         _ego_tick(b, inp, p, dt, out)
@@ -355,8 +355,9 @@ def distributed_step(
 ) -> LawOutput:
     """One control tick for every ego in the batch; see the module docstring."""
     out = tick_outputs(egos.pos.shape[0])
-    inp = tick_inputs(egos, nbrs, target, state)
-    _batch_tick(tuple(inp), cached_kernel_params(params), float(dt), tuple(out))
+    _batch_tick(
+        tick_inputs(egos, nbrs, target, state), cached_kernel_params(params), float(dt), out
+    )
     return law_output(out)
 
 

@@ -39,3 +39,9 @@ def kernel(func: F) -> F:
     """Compile ``func`` to machine code (cached on disk; callable from Python too)."""
     compiled: Any = numba.njit(cache=True, fastmath=False, nogil=True)(func)
     return cast(F, compiled)
+
+
+def inline_kernel(func: F) -> F:
+    """:func:`kernel`, inlined into its compiled callers (no call boundary to cross)."""
+    compiled: Any = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(func)
+    return cast(F, compiled)

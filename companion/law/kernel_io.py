@@ -8,8 +8,10 @@ once per :class:`DistributedParams` object.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,19 +66,20 @@ class TickInputs(NamedTuple):
 
 
 class TickOutputs(NamedTuple):
-    """Buffers the kernel fills, one row per ego (see :class:`LawOutput`)."""
+    """Buffers the kernel fills, one row per ego: :class:`LawOutput`'s fields by the same
+    names, its ``state`` as :class:`LawState`'s three."""
 
-    vel: FloatArray  # (B, 2)
+    velocity: FloatArray  # (B, 2)
     alpha: Int8Array
     beta: Int8Array
     formed: BoolArray
     slot: FloatArray  # (B, 2)
-    radial: FloatArray
-    gap: FloatArray
-    used: IntArray
-    pred: IntArray  # neighbour ids, −1 if none
-    succ: IntArray
-    guard: BoolArray
+    radial_error: FloatArray
+    gap_error: FloatArray
+    n_used: IntArray
+    pred_id: IntArray  # neighbour ids, −1 if none
+    succ_id: IntArray
+    guard_active: BoolArray
 
 
 def kernel_params(params: DistributedParams) -> KernelParams:
@@ -115,57 +118,101 @@ def cached_kernel_params(params: DistributedParams) -> tuple[float, ...]:
     return hit[1]
 
 
-def _f64(a: np.ndarray) -> FloatArray:
-    return np.ascontiguousarray(a, dtype=np.float64)
+# Each kernel input by field name, from the law's dataclasses: contiguous and of the kernel's
+# dtype, the caller's array itself when it already is. Dtypes are positional: numpy parses
+# keyword arguments slower than it converts an array.
+_INPUTS = {
+    "ego_pos": "asc(egos.pos, f8)",
+    "ego_vel": "asc(egos.vel, f8)",
+    "ego_id": "asc(egos.ids, i8)",
+    "nbr_pos": "asc(nbrs.pos, f8)",
+    "nbr_vel": "asc(nbrs.vel, f8)",
+    "nbr_id": "asc(nbrs.ids, i8)",
+    "nbr_valid": "asc(nbrs.valid, b1)",
+    "nbr_age": "zeros(nbrs.valid.shape) if nbrs.age is None else asc(nbrs.age, f8)",
+    "centre": "asc(target.centre, f8)",
+    "centre_vel": "asc(target.centre_vel, f8)",
+    "n_live": "asc(target.n_live, i8)",
+    "alpha": "asc(state.alpha, i1)",
+    "beta": "asc(state.beta, i1)",
+    "formed": "asc(state.formed, b1)",
+}
+# Each output buffer by field name, fresh for every call (a LawOutput's arrays are its own).
+_OUTPUTS = {
+    "velocity": "empty((batch, 2), f8)",
+    "alpha": "empty(batch, i1)",
+    "beta": "empty(batch, i1)",
+    "formed": "empty(batch, b1)",
+    "slot": "empty((batch, 2), f8)",
+    "radial_error": "empty(batch, f8)",
+    "gap_error": "empty(batch, f8)",
+    "n_used": "empty(batch, i8)",
+    "pred_id": "empty(batch, i8)",
+    "succ_id": "empty(batch, i8)",
+    "guard_active": "empty(batch, b1)",
+}
+_NAMESPACE: dict[str, Any] = {
+    "asc": np.ascontiguousarray, "empty": np.empty, "zeros": np.zeros,
+    "f8": np.float64, "i8": np.int64, "i1": np.int8, "b1": np.bool_,
+    "new": object.__new__, "set_attr": object.__setattr__,
+    "LawOutput": LawOutput, "LawState": LawState,
+}  # fmt: skip
 
 
-def tick_inputs(egos: Egos, nbrs: Neighbours, target: RingTarget, state: LawState) -> TickInputs:
-    """The law's dataclasses as the kernel's contiguous arrays (no copy when already so)."""
-    return TickInputs(
-        ego_pos=_f64(egos.pos),
-        ego_vel=_f64(egos.vel),
-        ego_id=np.ascontiguousarray(egos.ids, dtype=np.int64),
-        nbr_pos=_f64(nbrs.pos),
-        nbr_vel=_f64(nbrs.vel),
-        nbr_id=np.ascontiguousarray(nbrs.ids, dtype=np.int64),
-        nbr_valid=np.ascontiguousarray(nbrs.valid, dtype=np.bool_),
-        nbr_age=np.zeros(nbrs.valid.shape) if nbrs.age is None else _f64(nbrs.age),
-        centre=_f64(target.centre),
-        centre_vel=_f64(target.centre_vel),
-        n_live=np.ascontiguousarray(target.n_live, dtype=np.int64),
-        alpha=np.ascontiguousarray(state.alpha, dtype=np.int8),
-        beta=np.ascontiguousarray(state.beta, dtype=np.int8),
-        formed=np.ascontiguousarray(state.formed, dtype=np.bool_),
+def _define(signature: str, body: str, doc: str) -> Any:
+    """A function compiled from source once at import (as :func:`collections.namedtuple`
+    does): one straight-line tuple expression, with no per-field Python step at run time."""
+    namespace = dict(_NAMESPACE)
+    exec(f"def {signature}:\n    {body}\n", namespace)  # source built here, from constants
+    func = namespace[signature.partition("(")[0]]
+    func.__doc__ = doc
+    func.__module__ = __name__
+    return func
+
+
+def _tuple_of(fields: tuple[str, ...], exprs: dict[str, str]) -> str:
+    """``exprs`` as one tuple expression in ``fields``' order; every field named once."""
+    if set(exprs) != set(fields) or len(exprs) != len(fields):
+        raise TypeError(f"fields {sorted(fields)} but expressions for {sorted(exprs)}")
+    return "(" + "".join(f"{exprs[name]}, " for name in fields) + ")"
+
+
+def _law_output_body() -> str:
+    """LawOutput and its LawState from the buffers by field name, set as their ``__dict__``
+    directly: a frozen dataclass's ``__init__`` sets each field through
+    ``object.__setattr__``, a third of the Python time of a one-vehicle tick."""
+    state_fields = tuple(f.name for f in dataclasses.fields(LawState))
+    output_fields = tuple(f.name for f in dataclasses.fields(LawOutput))
+    buffers = {name: i for i, name in enumerate(TickOutputs._fields)}
+    if set(buffers) != set(state_fields) | (set(output_fields) - {"state"}):
+        raise TypeError("TickOutputs must name LawOutput's and LawState's fields")
+    for cls in (LawState, LawOutput):
+        if hasattr(cls, "__post_init__") or hasattr(cls, "__slots__"):
+            raise TypeError(f"{cls.__name__} needs its __init__")
+
+    def fields_of(names: tuple[str, ...]) -> str:
+        items = ("'state': s" if n == "state" else f"{n!r}: o[{buffers[n]}]" for n in names)
+        return "{" + ", ".join(items) + "}"
+
+    return (
+        f"s = new(LawState); set_attr(s, '__dict__', {fields_of(state_fields)}); "
+        f"r = new(LawOutput); set_attr(r, '__dict__', {fields_of(output_fields)}); return r"
     )
 
 
-def tick_outputs(batch: int) -> TickOutputs:
-    """Fresh output buffers for ``batch`` egos."""
-    return TickOutputs(
-        vel=np.empty((batch, 2)),
-        alpha=np.empty(batch, dtype=np.int8),
-        beta=np.empty(batch, dtype=np.int8),
-        formed=np.empty(batch, dtype=np.bool_),
-        slot=np.empty((batch, 2)),
-        radial=np.empty(batch),
-        gap=np.empty(batch),
-        used=np.empty(batch, dtype=np.int64),
-        pred=np.empty(batch, dtype=np.int64),
-        succ=np.empty(batch, dtype=np.int64),
-        guard=np.empty(batch, dtype=np.bool_),
-    )
-
-
-def law_output(out: TickOutputs) -> LawOutput:
-    """The filled buffers as the law's result."""
-    return LawOutput(
-        velocity=out.vel,
-        state=LawState(alpha=out.alpha, beta=out.beta, formed=out.formed),
-        slot=out.slot,
-        radial_error=out.radial,
-        gap_error=out.gap,
-        n_used=out.used,
-        pred_id=out.pred,
-        succ_id=out.succ,
-        guard_active=out.guard,
-    )
+tick_inputs: Callable[[Egos, Neighbours, RingTarget, LawState], tuple[np.ndarray, ...]] = _define(
+    "tick_inputs(egos, nbrs, target, state)",
+    "return " + _tuple_of(TickInputs._fields, _INPUTS),
+    "The law's dataclasses as the kernel's :class:`TickInputs`, a plain tuple in its field "
+    "order (numba types a plain tuple from a cached fingerprint, a NamedTuple slowly).",
+)
+tick_outputs: Callable[[int], tuple[np.ndarray, ...]] = _define(
+    "tick_outputs(batch)",
+    "return " + _tuple_of(TickOutputs._fields, _OUTPUTS),
+    "Fresh :class:`TickOutputs` buffers for ``batch`` egos, a plain tuple in its field order.",
+)
+law_output: Callable[[tuple[np.ndarray, ...]], LawOutput] = _define(
+    "law_output(o)",
+    _law_output_body(),
+    "The filled :class:`TickOutputs` buffers (a plain tuple) as the law's result.",
+)
