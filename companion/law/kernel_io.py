@@ -4,6 +4,13 @@ Numba compiles a NamedTuple of floats into a struct whose fields are read by nam
 kernel cannot read a parameter from the wrong slot; NamedTuples of arrays carry the
 batched inputs and the output buffers the kernel fills. :func:`kernel_params` is built
 once per :class:`DistributedParams` object.
+
+They cross into the kernel as plain tuples (numba's dispatcher types a NamedTuple slowly).
+The Python side of a one-vehicle tick is as long as the compiled part, so the tuples are
+built by straight-line functions compiled from source at import, each field's expression
+given by its name (:data:`_INPUTS`, :data:`_OUTPUTS`) and placed in the NamedTuple's
+field order: no field order is written twice by hand, and no per-field Python step runs
+per call.
 """
 
 from __future__ import annotations
@@ -104,18 +111,18 @@ def kernel_params(params: DistributedParams) -> KernelParams:
     )
 
 
-_CACHE: dict[int, tuple[DistributedParams, tuple[float, ...]]] = {}
+_LAST: tuple[DistributedParams | None, tuple[float, ...]] = (None, ())
 
 
 def cached_kernel_params(params: DistributedParams) -> tuple[float, ...]:
     """:func:`kernel_params` as the plain tuple the compiled entry takes, built once per
-    parameter object (the law runs at 20 Hz)."""
-    hit = _CACHE.get(id(params))
-    if hit is None or hit[0] is not params:
-        hit = (params, tuple(kernel_params(params)))
-        _CACHE.clear()
-        _CACHE[id(params)] = hit
-    return hit[1]
+    parameter object (the law runs at 20 Hz). The object and its tuple are kept as one pair,
+    replaced in one assignment."""
+    global _LAST
+    last = _LAST
+    if last[0] is not params:
+        last = _LAST = (params, tuple(kernel_params(params)))
+    return last[1]
 
 
 # Each kernel input by field name, from the law's dataclasses: contiguous and of the kernel's
@@ -180,14 +187,16 @@ def _tuple_of(fields: tuple[str, ...], exprs: dict[str, str]) -> str:
 def _law_output_body() -> str:
     """LawOutput and its LawState from the buffers by field name, set as their ``__dict__``
     directly: a frozen dataclass's ``__init__`` sets each field through
-    ``object.__setattr__``, a third of the Python time of a one-vehicle tick."""
+    ``object.__setattr__``, which takes twice as long. Refused at import if either class
+    does more in its ``__init__`` than set its fields."""
     state_fields = tuple(f.name for f in dataclasses.fields(LawState))
     output_fields = tuple(f.name for f in dataclasses.fields(LawOutput))
     buffers = {name: i for i, name in enumerate(TickOutputs._fields)}
     if set(buffers) != set(state_fields) | (set(output_fields) - {"state"}):
         raise TypeError("TickOutputs must name LawOutput's and LawState's fields")
     for cls in (LawState, LawOutput):
-        if hasattr(cls, "__post_init__") or hasattr(cls, "__slots__"):
+        init = all(f.init for f in dataclasses.fields(cls))
+        if not init or hasattr(cls, "__post_init__") or hasattr(cls, "__slots__"):
             raise TypeError(f"{cls.__name__} needs its __init__")
 
     def fields_of(names: tuple[str, ...]) -> str:
