@@ -25,7 +25,11 @@ Per ego, one tick:
 Pure: no I/O, no clock. The per-ego tick is compiled (:mod:`companion.law.jit`), one small
 kernel per step, its parameters, inputs and outputs typed NamedTuples
 (:mod:`companion.law.kernel_io`); the daemon calls it for one vehicle, the offline
-simulator for the whole swarm.
+simulator for the whole swarm. The step kernels are inlined into the per-ego tick and take
+the arrays they read, not the NamedTuples: binding a NamedTuple of arrays to an inlined
+kernel's argument counts a reference to each of its arrays, which cost more per ego than
+the steps' own arithmetic for a few neighbours. The per-ego tick itself is a true call
+(passing arguments counts no references).
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarge
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 @kernel
@@ -76,16 +81,24 @@ def _finite2(a: float, b: float) -> bool:
 
 
 @inline_kernel
-def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntArray:
+def _usable(
+    b: int,
+    nbr_pos: FloatArray,
+    nbr_vel: FloatArray,
+    nbr_valid: BoolArray,
+    ex: float,
+    ey: float,
+    reach: float,
+) -> IntArray:
     """Step 1: slots of ego ``b``'s neighbours that are valid, finite and within ``reach``."""
-    K = inp.nbr_pos.shape[1]
+    K = nbr_pos.shape[1]
     idx = np.empty(K, dtype=np.int64)
     m = 0
     for k in range(K):
-        if not inp.nbr_valid[b, k]:
+        if not nbr_valid[b, k]:
             continue
-        nx, ny = inp.nbr_pos[b, k, 0], inp.nbr_pos[b, k, 1]
-        if not (_finite2(nx, ny) and _finite2(inp.nbr_vel[b, k, 0], inp.nbr_vel[b, k, 1])):
+        nx, ny = nbr_pos[b, k, 0], nbr_pos[b, k, 1]
+        if not (_finite2(nx, ny) and _finite2(nbr_vel[b, k, 0], nbr_vel[b, k, 1])):
             continue
         if math.hypot(nx - ex, ny - ey) <= reach:
             idx[m] = k
@@ -95,7 +108,14 @@ def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntA
 
 @inline_kernel
 def _view(
-    b: int, inp: TickInputs, idx: IntArray, ex: float, ey: float, cx: float, cy: float
+    b: int,
+    nbr_pos: FloatArray,
+    nbr_id: IntArray,
+    idx: IntArray,
+    ex: float,
+    ey: float,
+    cx: float,
+    cy: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
     """The usable neighbours' offsets from the ego (M, 2), bearings and radii about the
     centre (M,), and ids (M,)."""
@@ -106,12 +126,12 @@ def _view(
     ids = np.empty(m, dtype=np.int64)
     for j in range(m):
         k = idx[j]
-        offsets[j, 0] = inp.nbr_pos[b, k, 0] - ex
-        offsets[j, 1] = inp.nbr_pos[b, k, 1] - ey
-        rx, ry = inp.nbr_pos[b, k, 0] - cx, inp.nbr_pos[b, k, 1] - cy
+        offsets[j, 0] = nbr_pos[b, k, 0] - ex
+        offsets[j, 1] = nbr_pos[b, k, 1] - ey
+        rx, ry = nbr_pos[b, k, 0] - cx, nbr_pos[b, k, 1] - cy
         bearings[j] = math.atan2(ry, rx)
         radii[j] = math.hypot(rx, ry)
-        ids[j] = inp.nbr_id[b, k]
+        ids[j] = nbr_id[b, k]
     return offsets, bearings, radii, ids
 
 
@@ -234,7 +254,7 @@ def _formed_test(
     return radial, gap_err, formed
 
 
-@inline_kernel
+@kernel
 def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     """One ego's tick (the module docstring's steps), written into row ``b`` of ``out``."""
     R, v_max = p.radius, p.v_max
@@ -256,9 +276,10 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
         cvx = cvy = 0.0
 
     # 1. Usable neighbours.
-    idx = _usable(b, inp, ex, ey, p.comm_range * (1.0 + p.range_tolerance))
+    reach = p.comm_range * (1.0 + p.range_tolerance)
+    idx = _usable(b, inp.nbr_pos, inp.nbr_vel, inp.nbr_valid, ex, ey, reach)
     m = idx.shape[0]
-    offsets, bearings, radii, ids = _view(b, inp, idx, ex, ey, cx, cy)
+    offsets, bearings, radii, ids = _view(b, inp.nbr_pos, inp.nbr_id, idx, ex, ey, cx, cy)
 
     # 2. Ring order and target spacing.
     ego_bearing = math.atan2(ey - cy, ex - cx)
