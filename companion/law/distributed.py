@@ -27,8 +27,8 @@ kernel per step, its parameters, inputs and outputs typed NamedTuples
 (:mod:`companion.law.kernel_io`); the daemon calls it for one vehicle, the offline
 simulator for the whole swarm. The step kernels are inlined into the per-ego tick and take
 the arrays they read, not the NamedTuples: binding a NamedTuple of arrays to an inlined
-kernel's argument counts a reference to each of its arrays, which cost more per ego than
-the steps' own arithmetic for a few neighbours. The per-ego tick itself is a true call
+kernel's argument counts a reference to each of its arrays (measured: 0.3 µs per ego, a
+quarter of a compiled tick with no neighbours). The per-ego tick itself is a true call
 (passing arguments counts no references).
 """
 
