@@ -25,7 +25,11 @@ Per ego, one tick:
 Pure: no I/O, no clock. The per-ego tick is compiled (:mod:`companion.law.jit`), one small
 kernel per step, its parameters, inputs and outputs typed NamedTuples
 (:mod:`companion.law.kernel_io`); the daemon calls it for one vehicle, the offline
-simulator for the whole swarm.
+simulator for the whole swarm. The step kernels are inlined into the per-ego tick and take
+the arrays they read, not the NamedTuples: binding a NamedTuple of arrays to an inlined
+kernel's argument counts a reference to each of its arrays (measured: 0.3 µs per ego, a
+quarter of a compiled tick with no neighbours). The per-ego tick itself is a true call
+(passing arguments counts no references).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.law import adaptive
-from companion.law.jit import kernel
+from companion.law.jit import inline_kernel, kernel
 from companion.law.kernel_io import (
     KernelParams,
     TickInputs,
@@ -54,6 +58,7 @@ from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarge
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 @kernel
@@ -75,17 +80,25 @@ def _finite2(a: float, b: float) -> bool:
     return math.isfinite(a) and math.isfinite(b)
 
 
-@kernel
-def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntArray:
+@inline_kernel
+def _usable(
+    b: int,
+    nbr_pos: FloatArray,
+    nbr_vel: FloatArray,
+    nbr_valid: BoolArray,
+    ex: float,
+    ey: float,
+    reach: float,
+) -> IntArray:
     """Step 1: slots of ego ``b``'s neighbours that are valid, finite and within ``reach``."""
-    K = inp.nbr_pos.shape[1]
+    K = nbr_pos.shape[1]
     idx = np.empty(K, dtype=np.int64)
     m = 0
     for k in range(K):
-        if not inp.nbr_valid[b, k]:
+        if not nbr_valid[b, k]:
             continue
-        nx, ny = inp.nbr_pos[b, k, 0], inp.nbr_pos[b, k, 1]
-        if not (_finite2(nx, ny) and _finite2(inp.nbr_vel[b, k, 0], inp.nbr_vel[b, k, 1])):
+        nx, ny = nbr_pos[b, k, 0], nbr_pos[b, k, 1]
+        if not (_finite2(nx, ny) and _finite2(nbr_vel[b, k, 0], nbr_vel[b, k, 1])):
             continue
         if math.hypot(nx - ex, ny - ey) <= reach:
             idx[m] = k
@@ -93,9 +106,16 @@ def _usable(b: int, inp: TickInputs, ex: float, ey: float, reach: float) -> IntA
     return idx[:m]
 
 
-@kernel
+@inline_kernel
 def _view(
-    b: int, inp: TickInputs, idx: IntArray, ex: float, ey: float, cx: float, cy: float
+    b: int,
+    nbr_pos: FloatArray,
+    nbr_id: IntArray,
+    idx: IntArray,
+    ex: float,
+    ey: float,
+    cx: float,
+    cy: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
     """The usable neighbours' offsets from the ego (M, 2), bearings and radii about the
     centre (M,), and ids (M,)."""
@@ -106,16 +126,16 @@ def _view(
     ids = np.empty(m, dtype=np.int64)
     for j in range(m):
         k = idx[j]
-        offsets[j, 0] = inp.nbr_pos[b, k, 0] - ex
-        offsets[j, 1] = inp.nbr_pos[b, k, 1] - ey
-        rx, ry = inp.nbr_pos[b, k, 0] - cx, inp.nbr_pos[b, k, 1] - cy
+        offsets[j, 0] = nbr_pos[b, k, 0] - ex
+        offsets[j, 1] = nbr_pos[b, k, 1] - ey
+        rx, ry = nbr_pos[b, k, 0] - cx, nbr_pos[b, k, 1] - cy
         bearings[j] = math.atan2(ry, rx)
         radii[j] = math.hypot(rx, ry)
-        ids[j] = inp.nbr_id[b, k]
+        ids[j] = nbr_id[b, k]
     return offsets, bearings, radii, ids
 
 
-@kernel
+@inline_kernel
 def _feed_forward(cvx: float, cvy: float, v_max: float) -> tuple[float, float]:
     """Step 3b: the force the speed law maps to the centre's velocity."""
     c_speed = math.hypot(cvx, cvy)
@@ -125,7 +145,7 @@ def _feed_forward(cvx: float, cvy: float, v_max: float) -> tuple[float, float]:
     return 0.0, 0.0
 
 
-@kernel
+@inline_kernel
 def _topology(
     offsets: FloatArray,
     pred: int,
@@ -166,7 +186,7 @@ def _topology(
     return ax, ay, rx, ry, excess, spread
 
 
-@kernel
+@inline_kernel
 def _command(
     fx: float,
     fy: float,
@@ -201,7 +221,7 @@ def _command(
     return separation_guard(vx, vy, offsets, margins, a_max, dt, v_max)
 
 
-@kernel
+@inline_kernel
 def _formed_test(
     ego_radius: float,
     radii: FloatArray,
@@ -241,11 +261,11 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     ex, ey = inp.ego_pos[b, 0], inp.ego_pos[b, 1]
     cx, cy = inp.centre[b, 0], inp.centre[b, 1]
     out.alpha[b], out.beta[b] = inp.alpha[b], inp.beta[b]
-    out.vel[b, 0] = out.vel[b, 1] = 0.0
+    out.velocity[b, 0] = out.velocity[b, 1] = 0.0
     out.slot[b, 0], out.slot[b, 1] = cx, cy
-    out.radial[b] = out.gap[b] = math.nan
-    out.used[b], out.pred[b], out.succ[b] = 0, -1, -1
-    out.guard[b], out.formed[b] = False, False
+    out.radial_error[b] = out.gap_error[b] = math.nan
+    out.n_used[b], out.pred_id[b], out.succ_id[b] = 0, -1, -1
+    out.guard_active[b], out.formed[b] = False, False
     if not (_finite2(ex, ey) and _finite2(cx, cy)):
         return  # no trustworthy own state: command nothing
     evx, evy = inp.ego_vel[b, 0], inp.ego_vel[b, 1]
@@ -256,9 +276,10 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
         cvx = cvy = 0.0
 
     # 1. Usable neighbours.
-    idx = _usable(b, inp, ex, ey, p.comm_range * (1.0 + p.range_tolerance))
+    reach = p.comm_range * (1.0 + p.range_tolerance)
+    idx = _usable(b, inp.nbr_pos, inp.nbr_vel, inp.nbr_valid, ex, ey, reach)
     m = idx.shape[0]
-    offsets, bearings, radii, ids = _view(b, inp, idx, ex, ey, cx, cy)
+    offsets, bearings, radii, ids = _view(b, inp.nbr_pos, inp.nbr_id, idx, ex, ey, cx, cy)
 
     # 2. Ring order and target spacing.
     ego_bearing = math.atan2(ey - cy, ex - cx)
@@ -317,19 +338,19 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     # 7. Formed test over the one-hop view, with hysteresis.
     radial, gap_err, formed = _formed_test(ego_radius, radii, gaps, unheard, n, inp.formed[b], p)
 
-    out.vel[b, 0], out.vel[b, 1] = vx, vy
+    out.velocity[b, 0], out.velocity[b, 1] = vx, vy
     out.alpha[b], out.beta[b] = alpha, beta
     out.formed[b] = formed
     out.slot[b, 0], out.slot[b, 1] = sx, sy
-    out.radial[b] = radial
-    out.gap[b] = gap_err
-    out.used[b] = m
-    out.pred[b] = inp.nbr_id[b, idx[pred]] if has_pred else -1
-    out.succ[b] = inp.nbr_id[b, idx[succ]] if has_succ else -1
-    out.guard[b] = guarded
+    out.radial_error[b] = radial
+    out.gap_error[b] = gap_err
+    out.n_used[b] = m
+    out.pred_id[b] = inp.nbr_id[b, idx[pred]] if has_pred else -1
+    out.succ_id[b] = inp.nbr_id[b, idx[succ]] if has_succ else -1
+    out.guard_active[b] = guarded
 
 
-@kernel
+@inline_kernel
 def _ego_loop(inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     for b in range(inp.ego_pos.shape[0]):
         _ego_tick(b, inp, p, dt, out)
@@ -355,8 +376,9 @@ def distributed_step(
 ) -> LawOutput:
     """One control tick for every ego in the batch; see the module docstring."""
     out = tick_outputs(egos.pos.shape[0])
-    inp = tick_inputs(egos, nbrs, target, state)
-    _batch_tick(tuple(inp), cached_kernel_params(params), float(dt), tuple(out))
+    _batch_tick(
+        tick_inputs(egos, nbrs, target, state), cached_kernel_params(params), float(dt), out
+    )
     return law_output(out)
 
 
