@@ -271,10 +271,11 @@ def test_bus_inbox_is_decoded_validated_and_counted(bus: SwarmBus) -> None:
     time.sleep(0.1)
     assert bus.take() == Inbox(alive=frozenset({1}))  # nothing else came: all was drained
     assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]
-    assert inbox.commands == [
+    # The two command keys have a subscriber each: their order between them is not kept.
+    assert set(inbox.commands) == {
         OperatorCommand(Command.START, "a", 5.0),
         OperatorCommand(Command.HOLD, "b", 5.0),
-    ]
+    }
     assert inbox.rejects == {
         "reject_id_mismatch": 1,
         "reject_key": 2,
