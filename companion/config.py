@@ -46,13 +46,28 @@ class AutopilotConfig(_Section):
         "udpin:127.0.0.1:14540", min_length=1, description="pymavlink connection string"
     )
     system_id: int | None = Field(
-        None, ge=1, le=255, description="the autopilot's; default: first heard"
+        None, ge=1, le=255, description="the autopilot's; default: vehicle id + 1 (PX4 SITL)"
     )
     component_id: int = Field(191, ge=1, le=255, description="ours: MAV_COMP_ID_ONBOARD_COMPUTER")
     command_timeout: float = Field(0.5, gt=0)
     command_retries: int = Field(3, ge=0, le=100)
     link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of what arrives")
+    signing_key: str | None = Field(
+        None,
+        min_length=1,
+        max_length=4096,
+        description="MAVLink 2 signing key file (64 hex digits, mode 0600); {id}: vehicle id",
+    )
+
+    @model_validator(mode="after")
+    def _signing_possible(self) -> AutopilotConfig:
+        if self.signing_key is not None and self.driver == "mavsdk":
+            raise ValueError(
+                "autopilot.signing_key needs driver pymavlink: MAVSDK cannot sign MAVLink "
+                "(see docs/security_mavlink.md)"
+            )
+        return self
 
 
 class NeighbourChecks(_Section):

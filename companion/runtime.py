@@ -26,7 +26,7 @@ def build_companion(
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
         tick_log = TickLog(path or None)
         opened.callback(tick_log.close)
-        autopilot = make_autopilot(cfg.autopilot, clock)
+        autopilot = make_autopilot(cfg.autopilot, clock, vehicle)
         autopilot.open()
         opened.callback(autopilot.close)
         bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)

@@ -11,12 +11,15 @@ from companion.autopilot.interface import Autopilot
 from companion.config import AutopilotConfig
 
 
-def make_autopilot(cfg: AutopilotConfig, clock: Callable[[], float] = time.monotonic) -> Autopilot:
-    """The configured driver (MAVSDK is imported only when it is asked for)."""
+def make_autopilot(
+    cfg: AutopilotConfig, clock: Callable[[], float] = time.monotonic, vehicle: int | None = None
+) -> Autopilot:
+    """The configured driver for ``vehicle`` (whose id gives the autopilot's default system
+    id and the signing key's ``{id}``); MAVSDK is imported only when it is asked for."""
     if cfg.driver == "mavsdk":
         from companion.autopilot.mavsdk_driver import MavsdkDriver
 
         return MavsdkDriver(cfg, clock)
     from companion.autopilot.mavlink_driver import MavlinkDriver
 
-    return MavlinkDriver(cfg, clock)
+    return MavlinkDriver(cfg, clock, vehicle=vehicle)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import struct
 import time
 from collections import Counter
@@ -33,8 +32,10 @@ from companion.autopilot.interface import (
     Telemetry,
 )
 from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_for
+from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
+from swarm_common.mavlink_signing import carried_signature, install, read_key, refused_signature
 
 VELOCITY_ONLY = 0x0DC7  # ignore position, acceleration, yaw and yaw rate
 YAW_IGNORE = 0x0400
@@ -48,6 +49,7 @@ _MAV_RESULT = {  # MAV_RESULT (common.xml; pymavlink's dialect lacks some names)
     6: CommandResult.CANCELLED,
 }
 _MAV_RESULT_IN_PROGRESS = 5
+SIGNING_LINK_ID = 1  # ours, in the signature of every frame we send
 
 __all__ = ["MavlinkDriver", "yaw_for"]
 
@@ -67,18 +69,35 @@ class _Pending:
     attempts: int
 
 
+def autopilot_system_id(cfg: AutopilotConfig, vehicle: int | None) -> int | None:
+    """The configured id, else PX4 SITL's convention (vehicle i is system i+1); None (the
+    first autopilot heard) only when neither is known."""
+    if cfg.system_id is not None:
+        return cfg.system_id
+    return vehicle + 1 if vehicle is not None and 0 <= vehicle < 255 else None
+
+
 @dataclass
 class MavlinkDriver:
-    """One autopilot over one MAVLink connection."""
+    """One autopilot over one MAVLink connection.
+
+    Trust: only HEARTBEATs of the autopilot's system id (see :func:`autopilot_system_id`),
+    component 1, are believed; over UDP the source address that first sent one is pinned
+    (:class:`~companion.autopilot.udp_link.PinnedUdp`): every other source is dropped
+    unparsed and nothing is sent to it; after ``link_timeout`` without a heartbeat the pin
+    is let go, so a restarted autopilot is found again. With ``signing_key``, every frame
+    sent is signed and every unsigned or badly signed frame is dropped (counted).
+    """
 
     cfg: AutopilotConfig
     clock: Callable[[], float] = time.monotonic
     telemetry: Telemetry = field(default_factory=Telemetry)
     counters: Counter[str] = field(default_factory=Counter)
+    vehicle: int | None = None
 
     def __post_init__(self) -> None:
         self.conn: Any = None
-        self.target: int | None = self.cfg.system_id
+        self.target: int | None = autopilot_system_id(self.cfg, self.vehicle)
         self.home_alt = math.nan  # m AMSL, from HOME_POSITION
         self._profile: AutopilotProfile = UNIDENTIFIED
         self._kind: int | None = None  # HEARTBEAT.autopilot of the target
@@ -108,19 +127,38 @@ class MavlinkDriver:
                 f"autopilot url {url!r} is not a pymavlink connection string "
                 "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or /dev/DEVICE[,BAUD])"
             )
+        key = read_key(self._key_path()) if self.cfg.signing_key else None
         try:
-            self.conn = mavutil.mavlink_connection(
-                url, source_system=self.target or 1, source_component=self.cfg.component_id,
-                dialect="ardupilotmega", autoreconnect=True,
-            )  # fmt: skip
-        except (ValueError, ImportError, socket.gaierror) as err:
+            if url.startswith(("udpin:", "udpout:")):
+                listen = url.startswith("udpin:")
+                self.conn = PinnedUdp(
+                    url.split(":", 1)[1], listen, self.target or 1, self.cfg.component_id,
+                    self.counters,
+                )  # fmt: skip
+            else:
+                self.conn = mavutil.mavlink_connection(
+                    url, source_system=self.target or 1, source_component=self.cfg.component_id,
+                    dialect="ardupilotmega", autoreconnect=True,
+                )  # fmt: skip
+        except (ValueError, ImportError, OSError) as err:
             raise ValueError(f"autopilot url {url!r} cannot be opened: {err}") from None
+        if key is not None:
+            self.conn.setup_signing(key, sign_outgoing=True, link_id=SIGNING_LINK_ID)
+            install(self.conn.mav, self.conn.mav.signing)  # verify with the fixed check
         if self.cfg.tlog:
             # pymavlink's UDP link does not write its logfile, so the tlog is kept here: each
             # message in either direction as an 8-byte big-endian µs timestamp and its frame.
             self._tlog = open(self.cfg.tlog, "ab")  # noqa: SIM115 (closed in close())
             self.conn.mav.set_send_callback(self._log)
         self._streams_requested = False
+
+    def _key_path(self) -> str:
+        path = self.cfg.signing_key or ""
+        if "{id}" in path:
+            if self.vehicle is None:
+                raise ValueError(f"signing key {path}: {{id}} needs the vehicle id")
+            path = path.replace("{id}", str(self.vehicle))
+        return path
 
     def close(self) -> None:
         if self.conn is not None:
@@ -150,8 +188,13 @@ class MavlinkDriver:
         if self.conn is None:
             self.open()
         now = self.clock()
+        if isinstance(self.conn, PinnedUdp):
+            self.conn.refill()
+            if self.conn.peer is not None and not self.connected:
+                self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
+                self.counters["peer_unpinned"] += 1
         for _ in range(1000):  # bounded: at most this many messages per tick
-            msg = self.conn.recv_match(blocking=False)
+            msg = self.conn.recv_msg()
             if msg is None:
                 break
             self._on_message(msg, now)
@@ -185,16 +228,26 @@ class MavlinkDriver:
     def _on_message(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.counters["bad_data"] += 1
+            if not refused_signature(msg):
+                self.counters["bad_data"] += 1
+            elif carried_signature(msg):
+                self.counters["bad_signature"] += 1
+            else:
+                self.counters["unsigned_refused"] += 1
             return
         self._log(msg)
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        pinned = not isinstance(self.conn, PinnedUdp) or self.conn.peer is not None
         if kind == "HEARTBEAT" and comp == 1 and msg.type != mav.MAV_TYPE_GCS:
             if self.target is None:
                 self.target = src
                 self.conn.mav.srcSystem = src  # a companion shares its vehicle's system id
             if src != self.target:
+                self.counters["other_system"] += 1
                 return
+            if not pinned:
+                self.conn.pin(self.conn.last_address)
+                self.counters["peer_pinned"] += 1
             if msg.autopilot != self._kind:
                 self._kind = int(msg.autopilot)
                 self._profile = profile_for(self._kind)
@@ -205,6 +258,9 @@ class MavlinkDriver:
             t.mode = self._profile.flight_mode(self._base_mode, self._custom_mode)
             return
         if src != self.target or comp != 1:
+            return
+        if not pinned:  # the autopilot's, but before its heartbeat told us where it is
+            self.counters["before_pin"] += 1
             return
         t = self.telemetry
         if kind == "GLOBAL_POSITION_INT":
