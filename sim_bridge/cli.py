@@ -52,5 +52,11 @@ async def serve(cfg: FleetConfig) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    asyncio.run(serve(config_from_args(args)))
+    try:
+        asyncio.run(serve(config_from_args(args)))
+    except ValueError as err:  # an unusable signing key file, say: refused, not a traceback
+        if "signing key" not in str(err):
+            raise
+        print(f"sim: {err}", flush=True)
+        return 2
     return 0

@@ -75,6 +75,20 @@ class FaultSpec(_Section):
         return self
 
 
+class Signing(_Section):
+    """MAVLink 2 signing (docs/sim_bridge.md, "Signing"): one key file per vehicle."""
+
+    key: str | None = Field(
+        None,
+        min_length=1,
+        max_length=4096,
+        description="key file per vehicle, {id} = its index (e.g. keys/vehicle{id}.mavlink.key)",
+    )
+    unsigned_links: list[Literal["api", "gcs", "tcp"]] = Field(
+        default_factory=list, description="links where signing is not required"
+    )
+
+
 class Tap(_Section):
     capacity: int = Field(200_000, ge=0, description="records kept in memory (0: none)")
     file: str | None = Field(None, description="also write JSON lines here")
@@ -102,6 +116,7 @@ class FleetConfig(_Section):
     )
     faults: list[FaultSpec] = Field(default_factory=list)
     tap: Tap = Field(default_factory=Tap)
+    signing: Signing = Field(default_factory=Signing)
     control_port: int | None = Field(None, ge=1, le=65535, description="UDP JSON control, loopback")
     max_speed_xy: float = Field(12.0, gt=0)
     max_accel_xy: float = Field(5.0, gt=0)

@@ -29,6 +29,7 @@ from sim_bridge.flight import SimAutopilotSettings
 from sim_bridge.homes import home_offsets
 from sim_bridge.link import MavlinkLink, TcpClientLink
 from sim_bridge.personas import PERSONAS
+from sim_bridge.signing import VehicleSigning
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
@@ -41,6 +42,7 @@ class SimVehicle:
     index: int
     autopilot: Autopilot
     links: dict[str, MavlinkLink] = field(default_factory=dict)
+    signing: VehicleSigning = field(default_factory=lambda: VehicleSigning(None))
 
     @property
     def sysid(self) -> int:
@@ -89,7 +91,10 @@ class Fleet:
             for name, value in cfg.params.items():
                 if name in ap.params:
                     ap.params[name] = value
-            vehicle = SimVehicle(i, ap)
+            signing = VehicleSigning.from_file(
+                cfg.signing.key, i, cfg.persona_of(i), list(cfg.signing.unsigned_links)
+            )
+            vehicle = SimVehicle(i, ap, signing=signing)
             ports = cfg.ports
             api = await self._udp(
                 loop,
@@ -149,6 +154,7 @@ class Fleet:
             v.autopilot.faults.link,
             self.sim_time,
             rng,
+            v.signing,
         )
         transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
         self._transports.append(transport)
@@ -170,7 +176,9 @@ class Fleet:
             return name
 
         server = await loop.create_server(
-            lambda: TcpClientLink(v.index, ap, self.tap, self.sim_time, register, ap.remove_link),
+            lambda: TcpClientLink(
+                v.index, ap, self.tap, self.sim_time, register, ap.remove_link, v.signing
+            ),
             host=local[0],
             port=local[1],
         )

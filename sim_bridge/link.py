@@ -3,6 +3,10 @@
 A link binds its local port and sends to its configured remote, like PX4 SITL's
 ``mavlink start -u 14580+i -o 14540+i``; it also answers every address it hears from
 (dropped after 10 s of silence), so ``udpout:`` clients on ephemeral ports work too.
+
+Signing (:mod:`sim_bridge.signing`) is the link layer's: frames are verified as they are
+parsed, refused ones never reach the autopilot (counted ``unsigned_refused`` or
+``bad_signature``), SETUP_SIGNING is handled here, and frames out are signed when on.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from typing import Any
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.faults import LinkFaults
 from sim_bridge.mavlink import Message, mav
+from sim_bridge.signing import VehicleSigning
 from sim_bridge.wiretap import WireTap
 
 Address = tuple[str, int]
@@ -22,9 +27,11 @@ PEER_TIMEOUT = 10.0
 
 
 def dispatch(
-    parser: Any, data: bytes, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
-) -> None:
-    """Parse ``data``, record each message in the tap, hand the good ones to the autopilot."""
+    parser: Any, data: bytes, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float,
+    signing: VehicleSigning | None = None,
+) -> None:  # fmt: skip
+    """Parse ``data``, record each message in the tap, hand the good ones to the autopilot
+    (with ``signing``: only those it does not refuse; SETUP_SIGNING goes to it)."""
     try:
         msgs = parser.parse_buffer(data) or []
     except Exception:  # a frame pymavlink cannot even classify
@@ -36,14 +43,24 @@ def dispatch(
         if msg.get_type() == "BAD_DATA":
             ap.counters["bad_data"] += 1
             continue
+        if signing is not None:
+            refused = signing.refusal(msg, link)
+            if refused is not None:
+                ap.counters[refused] += 1
+                continue
+            if msg.get_type() == "SETUP_SIGNING":
+                ap.counters[signing.setup(msg, ap.sysid, ap.armed)] += 1
+                continue
         ap.handle(msg, link, now)
 
 
 def outgoing(
-    msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float
-) -> bytes:
-    """Encode ``msg`` with the autopilot's sequence numbers and record it in the tap."""
-    buf: bytes = msg.pack(ap.encoder)
+    msg: Message, ap: Autopilot, tap: WireTap, vehicle: int, link: str, now: float,
+    signing: VehicleSigning | None = None,
+) -> bytes:  # fmt: skip
+    """Encode ``msg`` with the autopilot's sequence numbers (signed when ``signing`` is on
+    for ``link``) and record it in the tap."""
+    buf: bytes = msg.pack(ap.encoder) if signing is None else signing.pack(msg, ap.encoder, link)
     if tap.enabled:
         tap.record(now, vehicle, "out", link, msg)
     return buf
@@ -62,6 +79,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         faults: LinkFaults,
         clock: Callable[[], float],
         rng: random.Random,
+        signing: VehicleSigning | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.name = name
@@ -71,6 +89,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.faults = faults
         self.clock = clock
         self.rng = rng
+        self.signing = signing or VehicleSigning(None)
         self.peers: dict[Address, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.loop = asyncio.get_event_loop()
@@ -90,9 +109,10 @@ class MavlinkLink(asyncio.DatagramProtocol):
 
     def _deliver(self, data: bytes) -> None:
         # A datagram is a unit: parse it alone, so a garbage one cannot eat the next.
-        parser = mav.MAVLink(None)
-        parser.robust_parsing = True
-        dispatch(parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock())
+        parser = self.signing.parser(self.name)
+        dispatch(
+            parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock(), self.signing
+        )
 
     def error_received(self, exc: Exception) -> None:
         self.ap.counters["socket_error"] += 1
@@ -102,7 +122,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         if self.transport is None:
             return
         now = self.clock()
-        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now)
+        buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.signing)
         if self.faults.loss and self.rng.random() < self.faults.loss:
             self.ap.counters["link_out_dropped"] += 1
             return
@@ -147,6 +167,7 @@ class TcpClientLink(asyncio.Protocol):
         clock: Callable[[], float],
         register: Callable[[TcpClientLink], str],
         unregister: Callable[[str], None],
+        signing: VehicleSigning | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.ap = autopilot
@@ -154,6 +175,7 @@ class TcpClientLink(asyncio.Protocol):
         self.clock = clock
         self.register = register
         self.unregister = unregister
+        self.signing = signing or VehicleSigning(None)
         self.parser = mav.MAVLink(None)
         self.parser.robust_parsing = True
         self.transport: asyncio.Transport | None = None
@@ -162,18 +184,23 @@ class TcpClientLink(asyncio.Protocol):
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
         self.name = self.register(self)
+        self.signing.install(self.parser, self.name)
 
     def data_received(self, data: bytes) -> None:
-        dispatch(self.parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock())
+        dispatch(
+            self.parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock(),
+            self.signing,
+        )  # fmt: skip
 
     def send(self, msg: Message) -> None:
         if self.transport is None or self.transport.is_closing():
             return
         self.transport.write(
-            outgoing(msg, self.ap, self.tap, self.vehicle, self.name, self.clock())
+            outgoing(msg, self.ap, self.tap, self.vehicle, self.name, self.clock(), self.signing)
         )
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.transport = None
         if self.name:
             self.unregister(self.name)
+            self.signing.forget(self.name)
