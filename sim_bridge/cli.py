@@ -11,6 +11,7 @@ from typing import Any
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import BindError, Fleet
 from swarm_common.config import load_model, model_from_mapping
+from swarm_common.mavlink_signing import SigningKeyError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -58,11 +59,15 @@ async def serve(cfg: FleetConfig) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Exit status 0 after a signal; 2 (one line on stderr) when a port cannot be bound."""
+    """Exit status 0 after a signal; 2 (one line on stderr) when a port cannot be bound or
+    a signing key cannot be used."""
     cfg = config_from_args(args)
     try:
         asyncio.run(serve(cfg))
     except BindError as err:
         print(f"swarm sim: cannot bind {err.strerror}", file=sys.stderr, flush=True)
+        return 2
+    except SigningKeyError as err:
+        print(f"swarm sim: {err}", file=sys.stderr, flush=True)
         return 2
     return 0
