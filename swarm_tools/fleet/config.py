@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from companion.bus.security import ZenohSecurity
 from companion.config import CompanionConfig
 from sim_bridge.config import FleetConfig
+from swarm_common.identities import mavlink_key_path
 from swarm_tools.formation_sim.config import Thresholds
 
 
@@ -90,6 +91,9 @@ class FleetRunConfig(_Section):
     record_rate: float = Field(10.0, gt=0, le=100, description="Hz of the recording")
     thresholds: Thresholds = Field(default_factory=Thresholds)
     restart: RestartPolicy = Field(default_factory=RestartPolicy)
+    mavlink_signing: bool = Field(
+        True, description="sign every autopilot link with the fleet's per-vehicle keys"
+    )
     report: bool = True
     animation: bool = True
 
@@ -114,10 +118,22 @@ class FleetRunConfig(_Section):
                 data = {**data, "sim": sim, "companion": comp}
         return data
 
-    def sim_config(self) -> FleetConfig:
-        return FleetConfig.model_validate(
-            {**self.sim.model_dump(), "vehicles": self.vehicles, "persona": self.persona}
-        )
+    @model_validator(mode="after")
+    def _signing_driver(self) -> FleetRunConfig:
+        if self.mavlink_signing and self.companion.autopilot.driver == "mavsdk":
+            raise ValueError(
+                "mavlink_signing needs companion.autopilot.driver pymavlink (MAVSDK cannot "
+                "sign, see docs/security_mavlink.md): set mavlink_signing: false to fly unsigned"
+            )
+        return self
+
+    def sim_config(self, keys: str = "keys") -> FleetConfig:
+        """The simulator's file (``keys``: the keys directory, for the signing keys)."""
+        data = {**self.sim.model_dump(), "vehicles": self.vehicles, "persona": self.persona}
+        if self.mavlink_signing:
+            signing = {**data["signing"], "key": str(Path(keys) / "vehicle{id}.mavlink.key")}
+            data["signing"] = signing
+        return FleetConfig.model_validate(data)
 
     def keys_dir(self) -> Path:
         """Where this fleet's keys live (``swarm monitor --config`` finds them there too)."""
@@ -142,6 +158,8 @@ class FleetRunConfig(_Section):
         data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot
         data["auto_start"] = self.start == "auto"
         data["tick_log"] = tick_log
+        if self.mavlink_signing:
+            data["autopilot"]["signing_key"] = str(mavlink_key_path(keys, vehicle))
         z = self.zenoh
         if z.topology == "router":
             zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": [z.router_endpoint()]}

@@ -81,7 +81,7 @@ def _wait_for_port(procs: Processes, name: str, endpoint: str, timeout: float) -
 def keys_dir(cfg: FleetRunConfig, out: FsPath) -> str:
     """The flight's keys: made (or completed) before anything starts, in tls mode."""
     keys = cfg.keys_dir()
-    if cfg.zenoh.security == "tls":
+    if cfg.zenoh.security == "tls" or cfg.mavlink_signing:
         routers = [0] if cfg.zenoh.topology == "router" else []
         ensure_keys(keys, cfg.companion.swarm, list(range(cfg.vehicles)), ["operator"],
                     routers, [cfg.zenoh.host])  # fmt: skip
@@ -97,7 +97,7 @@ def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: st
         procs.start("router", ["router", "--listen", cfg.zenoh.router_endpoint(), *flags])
         if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
             raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
-    sim_file = _dump(configs / "sim.yaml", cfg.sim_config().model_dump(mode="json"))
+    sim_file = _dump(configs / "sim.yaml", cfg.sim_config(keys).model_dump(mode="json"))
     procs.start("sim", ["sim", "--config", sim_file])
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")

@@ -15,10 +15,12 @@ from tests.integration.test_companion_fleet import COMPANION, _states, launch, s
 pytestmark = pytest.mark.integration
 
 
-def _cmd(*args: str, zport: int) -> subprocess.CompletedProcess[str]:
+def _cmd(*args: str, zport: int, keys: Path | None) -> subprocess.CompletedProcess[str]:
+    """``swarm cmd`` as the operator (``keys``), or as a stranger with no certificate."""
+    who = ["--keys", str(keys), "--vehicles", "2"] if keys else ["--insecure"]
     return subprocess.run(
         [sys.executable, "-m", "swarm_tools.cli", "cmd", *args, "--swarm", "optest",
-         "--connect", f"tcp/127.0.0.1:{zport}", "--timeout", "5"],
+         "--connect", f"tcp/127.0.0.1:{zport}", "--timeout", "5", *who],
         capture_output=True, text=True, timeout=30, check=False,
     )  # fmt: skip
 
@@ -42,14 +44,18 @@ def test_start_then_hold_one_vehicle(tmp_path: Path) -> None:
         procs, logs = launch(2, base, zbase, cfg_file, tmp_path, files)
         try:
             assert wait_for(lambda: _states(logs) == ["ready", "ready"], 30.0), _states(logs)
-            started = _cmd("start", zport=zbase)
+            keys = tmp_path / "keys"  # made by launch(): the companions fly secure
+            stranger = _cmd("start", zport=zbase, keys=None)  # no certificate: not even heard
+            assert stranger.returncode == 1 and "no vehicle alive" in stranger.stdout
+            assert _states(logs) == ["ready", "ready"]
+            started = _cmd("start", zport=zbase, keys=keys)
             assert started.returncode == 0, started.stdout + started.stderr
             assert "vehicle 0: acknowledged" in started.stdout
             assert "vehicle 1: acknowledged" in started.stdout
             assert wait_for(
                 lambda: all(s in ("climb", "form", "transit") for s in _states(logs)), 20.0
             )
-            held = _cmd("hold", "--vehicle", "1", zport=zbase)
+            held = _cmd("hold", "--vehicle", "1", zport=zbase, keys=keys)
             assert held.returncode == 0, held.stdout + held.stderr
             assert "vehicle 1: acknowledged" in held.stdout and "vehicle 0" not in held.stdout
             assert wait_for(lambda: _states(logs)[1] == "hold", 5.0)
