@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.law import adaptive
+import companion.law.adaptive as adaptive
 from companion.law.jit import inline_kernel, kernel
 from companion.law.kernel_io import (
     KernelParams,
