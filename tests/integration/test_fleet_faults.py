@@ -96,7 +96,7 @@ def _events(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def test_a_companion_killed_in_flight_is_restarted_and_the_flight_reported(
+def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
     tmp_path: Path, reap: list[subprocess.Popen[bytes]]
 ) -> None:
     base, zenoh = 35400, 47950
@@ -118,13 +118,16 @@ def test_a_companion_killed_in_flight_is_restarted_and_the_flight_reported(
     assert wait_for(restarted, 10.0)
     new = _ours(tmp_path, "--vehicle-id 1")
     assert len(new) == 1 and new[0] != victims[0]
+    time.sleep(3.0)  # it rejoins the flying swarm; then it dies a second time
+    os.kill(new[0], signal.SIGKILL)
+    assert wait_for(lambda: sum(e["state"] == "restarted" for e in _events(events)) == 2, 15.0)
     output, _ = proc.communicate(timeout=90)
     text = output.decode(errors="replace")
-    assert proc.returncode in (0, 1), text[-3000:]
+    assert proc.returncode == 0, text[-3000:]  # every vehicle arrived, the killed one too
     assert "companion1 died: killed by SIGKILL (-9)" in text
     assert "companion1 restarted" in text
     died = [e for e in _events(events) if e["state"] == "died"]
-    assert [e["vehicle"] for e in died] == ["1"] and "SIGKILL" in died[0]["reason"]
+    assert [e["vehicle"] for e in died] == ["1", "1"] and "SIGKILL" in died[0]["reason"]
     report = (out / "report" / "report.md").read_text()
     assert "## Faults" in report and "| 1 | died | killed by SIGKILL (-9)" in report
     assert "| 1 | restarted |" in report
