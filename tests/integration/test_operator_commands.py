@@ -5,10 +5,15 @@ from __future__ import annotations
 import contextlib
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
+from companion.bus.security import ZenohSecurity
+from companion.bus.vocabulary import encode_command
+from companion.mission.states import Command
+from swarm_tools.fleet.watcher import SwarmWatcher
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tests.integration.test_companion_fleet import COMPANION, _states, launch, stop_all
 
@@ -61,5 +66,30 @@ def test_start_then_hold_one_vehicle(tmp_path: Path) -> None:
             assert wait_for(lambda: _states(logs)[1] == "hold", 5.0)
             assert wait_for(lambda: ft.fleet.vehicles[1].autopilot.mode.value == "hold", 5.0)
             assert _states(logs)[0] != "hold"
+            _expired_and_replayed_commands_are_refused(zbase, keys, logs)
         finally:
             stop_all(procs)
+
+
+def _expired_and_replayed_commands_are_refused(zport: int, keys: Path, logs: list[Path]) -> None:
+    """As the operator, over the secure bus: an expired hold and a replayed one move
+    nothing (vehicle 0 flies on); a fresh one holds it; each refusal is counted."""
+    sec = ZenohSecurity(mode="tls", keys=str(keys), roster=[0, 1])
+    with SwarmWatcher("optest", [f"tcp/127.0.0.1:{zport}"], security=sec) as w:
+        assert wait_for(lambda: 0 in w.statuses, 10.0)
+
+        def rejects() -> dict[str, int]:
+            return dict(w.statuses[0].rejects)
+
+        put = w.session.put
+        put(w.keys.cmd(0), encode_command(Command.HOLD, "old", time.time() - 60.0))
+        assert wait_for(lambda: rejects().get("reject_command_expired", 0) == 1, 5.0), rejects()
+        assert _states(logs)[0] != "hold"
+        hold = encode_command(Command.HOLD, "h-once", time.time() + 10.0)
+        put(w.keys.cmd(0), hold)
+        assert wait_for(lambda: _states(logs)[0] == "hold", 5.0)
+        w.send(Command.START, vehicle=0)  # resume
+        assert wait_for(lambda: _states(logs)[0] in ("form", "transit"), 5.0)
+        put(w.keys.cmd(0), hold)  # the same bytes again: a replay
+        assert wait_for(lambda: rejects().get("reject_command_replayed", 0) == 1, 5.0), rejects()
+        assert _states(logs)[0] in ("form", "transit")
