@@ -35,7 +35,7 @@ class ZenohLayout(_Section):
         "tls", description="tls: mutual TLS and access control with the fleet's own keys"
     )
     keys: str | None = Field(
-        None, description="keys directory (made if missing); default: keys/<fleet name>"
+        None, description="keys directory (made if missing); default: keys/<swarm name>"
     )
 
     def router_endpoint(self) -> str:
@@ -137,7 +137,7 @@ class FleetRunConfig(_Section):
 
     def keys_dir(self) -> Path:
         """Where this fleet's keys live (``swarm monitor --config`` finds them there too)."""
-        return Path(self.zenoh.keys) if self.zenoh.keys else Path("keys") / self.name
+        return Path(self.zenoh.keys) if self.zenoh.keys else Path("keys") / self.companion.swarm
 
     def security(self, keys: str) -> ZenohSecurity:
         """The swarm's Zenoh security for this flight's members, with keys in ``keys``."""

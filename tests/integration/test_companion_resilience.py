@@ -1,4 +1,5 @@
-"""Companions under trouble: bad payloads, a vehicle lost in flight, a lost autopilot link."""
+"""Companions under trouble: bad payloads, a vehicle lost in flight, a lost autopilot link
+(after which the companion rejoins the flying swarm)."""
 
 from __future__ import annotations
 
@@ -133,7 +134,9 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             assert wait_for(lambda: _states(logs)[0] == "connect", 10.0)
             assert wait_for(lambda: ap0.mode.value == "hold", 5.0)
             ft.call(lambda: ft.fleet.inject(0, "link_loss", False))
-            assert wait_for(lambda: _states(logs)[0] == "hold", 15.0)  # back, and holding
+            # Back, in the air, with the swarm flying: it takes its vehicle back and rejoins.
+            assert wait_for(lambda: _states(logs)[0] in ("form", "transit"), 15.0), _states(logs)
+            assert wait_for(lambda: ap0.mode.value == "offboard", 10.0)
         finally:
             stop_all(procs)
 

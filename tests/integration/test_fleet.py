@@ -35,7 +35,7 @@ companion:
     path: {{kind: line, start: [3, 3], end: [33, 3], spacing: 10}}
     transit_speed: 2.0
   safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: {topology}, base_port: {zenoh}}}
+zenoh: {{topology: {topology}, base_port: {zenoh}, keys: {keys}}}
 time_limit: 90
 linger: 1
 animation: false
@@ -52,7 +52,12 @@ def _write(tmp_path: Path, base: int, zenoh: int, topology: str, swarm: str) -> 
     cfg = tmp_path / "fleet_itest.yaml"
     cfg.write_text(
         FLEET.format(
-            api_local=base, api_remote=base + 1000, zenoh=zenoh, topology=topology, swarm=swarm
+            api_local=base,
+            api_remote=base + 1000,
+            zenoh=zenoh,
+            topology=topology,
+            swarm=swarm,
+            keys=tmp_path / "keys",
         )
     )
     return cfg

@@ -37,7 +37,7 @@ companion:
     path: {{kind: line, start: [3, 3], end: [23, 3], spacing: 10}}
     transit_speed: 2.0
   safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: {topology}, base_port: {zenoh}}}
+zenoh: {{topology: {topology}, base_port: {zenoh}, keys: {keys}}}
 restart: {{policy: on-failure, max: 3, window: 60, delay: 0.5, max_delay: 2}}
 time_limit: {time_limit}
 linger: 1
@@ -49,7 +49,7 @@ def _write(tmp_path: Path, base: int, zenoh: int, topology: str, time_limit: flo
     cfg = tmp_path / "fleet_faults.yaml"
     text = FLEET.format(
         api_local=base, api_remote=base + 1000, zenoh=zenoh, topology=topology,
-        swarm=f"faults{base}", time_limit=time_limit,
+        swarm=f"faults{base}", time_limit=time_limit, keys=tmp_path / "keys",
     )  # fmt: skip
     cfg.write_text(text)
     return cfg
