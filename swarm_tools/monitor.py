@@ -1,8 +1,14 @@
 """``swarm monitor``: a live terminal view of the swarm as an operator station hears it.
 
-Per vehicle: daemon state, mission phase, position, speed, neighbours, age and rate of its
-state messages (link health), rejected messages and loop overruns; for the swarm: spacing
-(gap CV), radius error and minimum separation. ``--once`` prints one table and exits.
+Per vehicle, units in the headers: whether its liveliness token is up; the daemon's state
+and the reason it entered it, from its status; armed and in offboard, from the flags of its
+state messages; position, altitude (m) and horizontal speed (m/s); the rate (Hz) and age (s)
+of its state messages (the health of its Zenoh link); neighbours; progress (m along the
+path / the path's length, and the phase); the vehicles it keeps clear of as obstacles;
+rejected messages and loop overruns; and, under its row while it lasts, ``progress held:
+<why>``. For the swarm: spacing (gap CV), radius error and minimum separation.
+``--once`` prints one table and exits. Battery and GPS are not shown: no daemon publishes
+them (the autopilot drivers do not read them).
 """
 
 from __future__ import annotations
@@ -11,12 +17,16 @@ import argparse
 import math
 import sys
 import time
+from typing import Protocol
 
+from companion.bus.codec import ARMED, OFFBOARD
+from companion.bus.vocabulary import Status
 from companion.mission.path import Path
+from companion.mission.progress import Phase
 from swarm_common.config import cli_number, load_model
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
-from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.watcher import Heard, SwarmWatcher
 from swarm_tools.security_args import security_arguments, security_from_args
 
 
@@ -39,35 +49,106 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def render(watcher: SwarmWatcher, path: Path | None, radius: float, rates: dict[int, float]) -> str:
-    """The whole view as text."""
-    now = time.monotonic()
+class SwarmView(Protocol):
+    """What :func:`render` reads of a :class:`SwarmWatcher` (a test passes a fake)."""
+
+    latest: dict[int, Heard]
+
+    @property
+    def alive(self) -> set[int]: ...
+
+    @property
+    def statuses(self) -> dict[int, Status]: ...
+
+
+# Every column is one whitespace-free token (``-`` when unknown), the header's too, so
+# ``line.split(maxsplit=len(COLUMNS) - 1)`` parses a row; the last column is free text.
+COLUMNS = (  # (name, width): a positive width right-aligns (numbers), a negative one left
+    ("id", 3), ("up", -3), ("state", -10), ("armed", -5), ("offbd", -5), ("north[m]", 8),
+    ("east[m]", 8), ("alt[m]", 6), ("speed[m/s]", 10), ("rate[Hz]", 8), ("age[s]", 6),
+    ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("obstacles", -9), ("rej", 4), ("ovr", 4),
+    ("reason", 0),
+)  # fmt: skip
+NAMES = tuple(name for name, _ in COLUMNS)
+HELD = "progress held:"  # the continuation line under a vehicle whose progress is held
+
+
+def _row(cells: list[str]) -> str:
+    widths = [w for _, w in COLUMNS]
+    padded = [c.rjust(w) if w > 0 else c.ljust(-w) for c, w in zip(cells, widths, strict=True)]
+    return " ".join(padded).rstrip()
+
+
+def _yes(flags: int, bit: int) -> str:
+    return "yes" if flags & bit else "no"
+
+
+def _phase(phase: int) -> str:
+    try:
+        return Phase(phase).name.lower()
+    except ValueError:
+        return str(phase)
+
+
+def vehicle_lines(
+    vid: int,
+    heard: Heard | None,
+    st: Status | None,
+    alive: bool,
+    rate: float,
+    path_length: float | None,
+    now: float,
+) -> list[str]:
+    """One vehicle's row (cells in :data:`COLUMNS`' order) and, while its progress is held,
+    an indented ``progress held: <reason>`` line."""
+    dash = "-"
+    cells = [str(vid), "yes" if alive else "no"]
+    cells.append(st.state if st is not None else dash)
+    length = f"{path_length:.1f}" if path_length is not None else dash
+    if heard is not None:
+        m = heard.msg
+        cells += [
+            _yes(m.flags, ARMED), _yes(m.flags, OFFBOARD), f"{m.pos[0]:.1f}", f"{m.pos[1]:.1f}",
+            f"{-m.pos[2]:.1f}", f"{math.hypot(*m.vel[:2]):.1f}", f"{rate:.1f}",
+            f"{max(0.0, now - heard.received):.2f}",
+        ]  # fmt: skip
+        s, phase = m.s, m.phase
+    else:
+        cells += [dash] * 6 + [f"{rate:.1f}", dash]
+        s, phase = (st.s, st.phase) if st is not None else (math.nan, -1)
+    cells.append(str(st.neighbours) if st is not None else dash)
+    cells.append(f"{s:.1f}/{length}" if math.isfinite(s) else dash)
+    cells.append(_phase(phase) if phase >= 0 else dash)
+    if st is not None:
+        obstacles = ",".join(str(v) for v in st.obstacles) or dash
+        cells += [obstacles, str(sum(st.rejects.values())), str(st.overruns), st.reason or dash]
+    else:
+        cells += [dash] * 4
+    lines = [_row(cells)]
+    if st is not None and st.progress_held:
+        lines.append(f"    {HELD} {st.progress_held}")
+    return lines
+
+
+def render(
+    watcher: SwarmView,
+    path: Path | None,
+    radius: float,
+    rates: dict[int, float],
+    now: float | None = None,
+) -> str:
+    """The whole view as text: the swarm's summary line, a header, one row per vehicle."""
+    now = time.monotonic() if now is None else now
     alive, statuses = watcher.alive, watcher.statuses
-    s = summarise(watcher.latest, watcher.status, alive, path, radius, now)
-    lines = [s.line(0.0, None).split("] ", 1)[1], ""]
-    lines.append(
-        f"{'id':>3} {'state':<10} {'ph':>2} {'north':>8} {'east':>8} {'alt':>6} {'speed':>5} "
-        f"{'nbrs':>4} {'age ms':>7} {'Hz':>5} {'rej':>4} {'ovr':>4}"
-    )
+    as_dicts = {v: st.to_dict() for v, st in statuses.items()}
+    s = summarise(watcher.latest, as_dicts, alive, path, radius, now)
+    lines = [s.line(0.0, None).split("] ", 1)[1], "", _row(list(NAMES))]
+    length = path.length if path is not None else None
     for vid in sorted(set(watcher.latest) | set(statuses) | alive):
-        st = statuses.get(vid)
-        heard = watcher.latest.get(vid)
-        if heard is not None:
-            m = heard.msg
-            pos = f"{m.pos[0]:8.1f} {m.pos[1]:8.1f} {-m.pos[2]:6.1f} {math.hypot(*m.vel[:2]):5.1f}"
-            age = f"{(now - heard.received) * 1000:7.0f}"
-        else:
-            pos, age = f"{'-':>8} {'-':>8} {'-':>6} {'-':>5}", f"{'-':>7}"
-        state, phase, nbrs, rej, ovr = (
-            ("-",) * 5
-            if st is None
-            else (st.state, st.phase, st.neighbours, sum(st.rejects.values()), st.overruns)
-        )
-        lines.append(
-            f"{vid:>3} {state!s:<10} {phase!s:>2} {pos} {nbrs!s:>4} {age} "
-            f"{rates.get(vid, 0.0):5.1f} {rej!s:>4} {ovr!s:>4}"
-            + ("" if vid in alive else "  (gone)")
-        )
+        lines += vehicle_lines(
+            vid, watcher.latest.get(vid), statuses.get(vid), vid in alive,
+            rates.get(vid, 0.0), length, now,
+        )  # fmt: skip
     return "\n".join(lines)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm_tools import monitor
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -150,8 +151,15 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
             capture_output=True, text=True, timeout=60,
         )  # fmt: skip
         assert view.returncode == 0, view.stderr
-        rows = [line.split() for line in view.stdout.splitlines()]
-        assert {r[0] for r in rows if r and r[0].isdigit()} == {"0", "1", "2", "3"}, view.stdout
+        lines = view.stdout.splitlines()
+        assert lines[2].split() == list(monitor.NAMES), view.stdout
+        rows = [line.split(maxsplit=len(monitor.NAMES) - 1) for line in lines[3:]]
+        rows = [r for r in rows if r and r[0].isdigit()]
+        assert {r[0] for r in rows} == {"0", "1", "2", "3"}, view.stdout
+        for r in rows:  # every vehicle up, heard at its rate, with a daemon status
+            cell = dict(zip(monitor.NAMES, r, strict=True))
+            assert cell["up"] == "yes" and float(cell["rate[Hz]"]) > 1.0, view.stdout
+            assert cell["state"] != "-" and float(cell["age[s]"]) < 1.0, view.stdout
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
     finally:
