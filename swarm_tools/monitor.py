@@ -73,6 +73,17 @@ NAMES = tuple(name for name, _ in COLUMNS)
 HELD = "progress held:"  # the continuation line under a vehicle whose progress is held
 
 
+def _text(x: str, limit: int = 200) -> str:
+    """A vehicle's free text made safe to print: no control characters (no terminal escape,
+    no line of its own), at most ``limit`` characters."""
+    return "".join(c if c.isprintable() else "?" for c in x[:limit])
+
+
+def _token(x: str) -> str:
+    """Free text as one cell: printable, without spaces, never empty."""
+    return "_".join(_text(x, 20).split()) or "-"
+
+
 def _row(cells: list[str]) -> str:
     widths = [w for _, w in COLUMNS]
     padded = [c.rjust(w) if w > 0 else c.ljust(-w) for c, w in zip(cells, widths, strict=True)]
@@ -103,7 +114,7 @@ def vehicle_lines(
     an indented ``progress held: <reason>`` line."""
     dash = "-"
     cells = [str(vid), "yes" if alive else "no"]
-    cells.append(st.state if st is not None else dash)
+    cells.append(_token(st.state) if st is not None else dash)
     length = f"{path_length:.1f}" if path_length is not None else dash
     if heard is not None:
         m = heard.msg
@@ -121,12 +132,17 @@ def vehicle_lines(
     cells.append(_phase(phase) if phase >= 0 else dash)
     if st is not None:
         obstacles = ",".join(str(v) for v in st.obstacles) or dash
-        cells += [obstacles, str(sum(st.rejects.values())), str(st.overruns), st.reason or dash]
+        cells += [
+            obstacles,
+            str(sum(st.rejects.values())),
+            str(st.overruns),
+            _text(st.reason) or dash,
+        ]
     else:
         cells += [dash] * 4
     lines = [_row(cells)]
     if st is not None and st.progress_held:
-        lines.append(f"    {HELD} {st.progress_held}")
+        lines.append(f"    {HELD} {_text(st.progress_held)}")
     return lines
 
 

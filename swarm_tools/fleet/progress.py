@@ -29,7 +29,7 @@ class SwarmSummary:
     min_separation_m: float
 
     def line(self, elapsed: float, remaining: float | None) -> str:
-        states = " ".join(f"{k} {v}" for k, v in sorted(self.states.items())) or "-"
+        states = " ".join(f"{_word(k)} {v}" for k, v in sorted(self.states.items())) or "-"
         left = f", ~{remaining:.0f} s left" if remaining is not None else ""
         return (
             f"[{elapsed:6.1f} s] {states} | alive {self.alive} | waypoint "
@@ -37,6 +37,11 @@ class SwarmSummary:
             f"radius err {_f(self.radius_rms_m, 2)} m | min sep {_f(self.min_separation_m, 1)} m"
             f"{left}"
         )
+
+
+def _word(x: str) -> str:
+    """A state name as a vehicle sent it, made one printable word (no escape, no newline)."""
+    return "_".join("".join(c if c.isprintable() else "?" for c in x[:20]).split()) or "-"
 
 
 def _f(x: float, digits: int) -> str:

@@ -87,3 +87,19 @@ def test_render_without_a_path_or_vehicles() -> None:
     assert rows[0]["s/path[m]"] == "3.5/-" and rows[0]["rate[Hz]"] == "0.0"
     header, rows, _ = _parse(render(FakeWatcher(), None, 20.0, {}, now=NOW))
     assert header == list(NAMES) and rows == {}
+
+
+def test_a_vehicles_own_text_cannot_break_the_table_or_the_terminal() -> None:
+    w = FakeWatcher(alive={4})
+    w.statuses[4] = Status(
+        4, "hold on\n 9 yes transit", reason="\x1b[2Jbye\nnow", phase=1,
+        progress_held="x\r\n 9 fake row",
+    )  # fmt: skip
+    text = render(w, None, 20.0, {}, now=NOW)
+    assert "\x1b" not in text and "\r" not in text
+    _, rows, under = _parse(text)
+    assert set(rows) == {4}
+    assert rows[4]["state"] == "hold_on?_9_yes_trans"  # one word, cut to 20 characters
+    assert rows[4]["reason"] == "?[2Jbye?now"
+    assert text.splitlines()[0].startswith("hold_on?_9_yes_trans 1 |")  # the summary too
+    assert under[4] == [f"{HELD} x?? 9 fake row"]
