@@ -136,7 +136,7 @@ def vehicle_lines(
             obstacles,
             str(sum(st.rejects.values())),
             str(st.overruns),
-            _text(st.reason) or dash,
+            _text(st.reason).strip() or dash,
         ]
     else:
         cells += [dash] * 4

@@ -92,7 +92,7 @@ def test_render_without_a_path_or_vehicles() -> None:
 def test_a_vehicles_own_text_cannot_break_the_table_or_the_terminal() -> None:
     w = FakeWatcher(alive={4})
     w.statuses[4] = Status(
-        4, "hold on\n 9 yes transit", reason="\x1b[2Jbye\nnow", phase=1,
+        4, "hold on\n 9 yes transit", reason="\x1b[2Jbye\nnow ", phase=1,
         progress_held="x\r\n 9 fake row",
     )  # fmt: skip
     text = render(w, None, 20.0, {}, now=NOW)
