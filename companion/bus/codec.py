@@ -7,7 +7,7 @@ Wire format (little-endian, 56 bytes), on the state key of :mod:`companion.bus.v
 | version | u8 | 2 (1 had no centre speed) |
 | kind | u8 | 1 = state |
 | vehicle | u16 | the sender's id; must equal the id in the key |
-| boot | u32 | random per daemon start, so a restarted sender's sequence can start again |
+| boot | u32 | wall-clock second the daemon started: ordered, an earlier boot is refused |
 | seq | u32 | increases by one per message of that boot |
 | stamp | f64 | sender's clock, seconds (informational: staleness is judged on receipt) |
 | north, east, down | 3 × f32 | m, swarm frame |
