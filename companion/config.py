@@ -55,6 +55,11 @@ class AutopilotConfig(_Section):
     command_retries: int = Field(3, ge=0, le=100)
     link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of what arrives")
+    on_companion_loss: Literal["hold", "land"] = Field(
+        "land",
+        description="what the autopilot is set up to do, before arming, when this companion "
+        "falls silent (docs/companion.md, 'When the companion dies')",
+    )
     signing_key: str | None = Field(
         None,
         min_length=1,

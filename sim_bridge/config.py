@@ -89,6 +89,18 @@ class Signing(_Section):
     )
 
 
+class Realism(_Section):
+    """Take-off drift and velocity tracking error (sim_bridge.realism); off by default, so
+    that tests and benchmarks see the clean model. Unset numbers are the persona's."""
+
+    enabled: bool = False
+    takeoff_drift: float | None = Field(None, ge=0, le=20, description="m sideways per take-off")
+    drift_time: float | None = Field(None, gt=0, le=120, description="s from lift-off")
+    tracking_noise: float | None = Field(None, ge=0, le=5, description="m/s, std per axis")
+    noise_tau: float | None = Field(None, gt=0, le=60, description="s, its correlation time")
+    seed: int = Field(0, ge=0, description="with the system id, each vehicle's generator")
+
+
 class Tap(_Section):
     capacity: int = Field(200_000, ge=0, description="records kept in memory (0: none)")
     file: str | None = Field(None, description="also write JSON lines here")
@@ -124,6 +136,7 @@ class FleetConfig(_Section):
     max_descent: float = Field(1.5, gt=0)
     noise_pos: float = Field(0.0, ge=0)
     noise_vel: float = Field(0.0, ge=0)
+    realism: Realism = Field(default_factory=Realism)
     seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")

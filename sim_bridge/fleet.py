@@ -29,6 +29,7 @@ from sim_bridge.flight import SimAutopilotSettings
 from sim_bridge.homes import home_offsets
 from sim_bridge.link import MavlinkLink, TcpClientLink
 from sim_bridge.personas import PERSONAS
+from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
@@ -93,7 +94,8 @@ class Fleet:
             settings = SimAutopilotSettings(
                 ready_after=persona.ready_after if cfg.ready_after is None else cfg.ready_after,
                 reboot_time=cfg.reboot_time, physics_hz=cfg.physics_rate, limits=limits,
-                seed=cfg.seed,
+                seed=cfg.seed, realism=realism_numbers(cfg.realism, persona.realism),
+                realism_seed=cfg.realism.seed,
             )  # fmt: skip
             home = ned_to_geodetic(north, east, 0.0, origin)
             ap = Autopilot(i + 1, persona, home, settings, self.sim_time())

@@ -19,6 +19,7 @@ from sim_bridge.faults import Faults
 from sim_bridge.mavlink import mav
 from sim_bridge.modes import HOLDING, FlightMode
 from sim_bridge.personas.base import Persona, Setpoint
+from sim_bridge.realism import Disturbance, RealismNumbers
 from sim_bridge.vehicle import Target, VehicleLimits, VehicleState, step
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic
 
@@ -43,6 +44,8 @@ class SimAutopilotSettings:
     physics_hz: float = 50.0
     limits: VehicleLimits = field(default_factory=VehicleLimits)
     seed: int = 0
+    realism: RealismNumbers | None = None  # take-off drift and tracking error; None: off
+    realism_seed: int = 0
 
 
 class FlightEvents(Protocol):
@@ -74,6 +77,11 @@ class Flight:
         self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
         self.geo_at = -math.inf
         self.reported: tuple[np.ndarray, np.ndarray] | None = None
+        self.disturbance = (
+            None
+            if settings.realism is None
+            else Disturbance(settings.realism, settings.realism_seed, sysid)
+        )
         self._boot(now)
 
     # ----------------------------------------------------------------------------- state
@@ -93,6 +101,8 @@ class Flight:
         self.rtl_phase = 0  # 0 climb, 1 return, 2 land
         self.ground_since: float | None = now
         self.armed_since = now
+        self.gcs_seen_at: float | None = None  # the GCS failsafe's heartbeat (never: None)
+        self.gcs_failsafe = False
 
     @property
     def ready(self) -> bool:
@@ -144,6 +154,8 @@ class Flight:
             vel = self.state.vel + (
                 self.rng.normal(0, lim.noise_vel, 3) if lim.noise_vel > 0 else 0.0
             )
+            if self.disturbance is not None:
+                vel = vel + self.disturbance.drift  # truth moves at it too
             self.reported = (pos, vel)
         return self.reported
 
@@ -252,6 +264,11 @@ class Flight:
         self.setpoint = sp
         self.counters["setpoint_accepted"] += 1
 
+    def heard_heartbeat(self, sysid: int, now: float) -> None:
+        """A HEARTBEAT from ``sysid``: the GCS failsafe's, when it is the one it watches."""
+        if sysid == self.persona.gcs_sysid(self.params):
+            self.gcs_seen_at = now
+
     # ---------------------------------------------------------------------------- time
     def reboot(self, now: float) -> None:
         """Reboot: silent for ``reboot_time``, then boot afresh (in the air, it falls)."""
@@ -269,7 +286,11 @@ class Flight:
             self._guidance(now)
         self.state.thrust = self.armed and self.motors_ok and not self.rebooting
         roll, pitch = self.state.roll, self.state.pitch
-        self.state = step(self.state, self.target, self.settings.limits, dt)
+        drift = self._disturb(dt)
+        was_on_ground = self.state.on_ground
+        self.state = step(self.state, self.target, self.settings.limits, dt, drift)
+        if self.disturbance is not None and was_on_ground and self.in_air and self.armed:
+            self.disturbance.lift_off()
         # Body rates as a gyro reads them: the attitude's change plus a little sensor noise.
         noise = self.imu_rng.normal(0.0, GYRO_NOISE, 3)
         self.body_rates = (
@@ -279,6 +300,20 @@ class Flight:
         )
         self._ground_checks(now)
         self.reported = None
+
+    def _disturb(self, dt: float) -> np.ndarray | None:
+        """Realism: the tracking error joins the target's velocity; the take-off drift is
+        returned for the physics, and the hold point moves with it (not fought)."""
+        d = self.disturbance
+        if d is None:
+            return None
+        d.step(dt, self.in_air and self.state.thrust)
+        if d.noise.any():
+            t = self.target
+            t.velocity = d.noise.copy() if t.velocity is None else t.velocity + d.noise
+        if d.drift.any():
+            self.hold_point[:2] += d.drift[:2] * dt
+        return d.drift
 
     def _failsafes(self, now: float) -> None:
         if self.faults.motor_failed and self.armed:
@@ -293,6 +328,8 @@ class Flight:
             self.events.statustext(f"Failsafe: {cause}, landing", mav.MAV_SEVERITY_WARNING)
             self.enter(FlightMode.LAND)
             return
+        if self._gcs_failsafe(now):
+            return
         if self.mode != FlightMode.OFFBOARD:
             return
         timeout = self.persona.offboard_loss_timeout(self.params)
@@ -303,6 +340,24 @@ class Flight:
             )
             self.counters["offboard_loss_failsafe"] += 1
             self.enter(fallback)
+
+    def _gcs_failsafe(self, now: float) -> bool:
+        """ArduPilot's GCS failsafe (FS_GCS_*): once its GCS was heard, silence longer than
+        the timeout switches to the action's mode, once per loss. True when it acted."""
+        rule = self.persona.gcs_failsafe(self.params)
+        if rule is None or self.gcs_seen_at is None:
+            return False
+        timeout, fallback = rule
+        if now - self.gcs_seen_at <= timeout:
+            self.gcs_failsafe = False
+            return False
+        if self.gcs_failsafe or self.mode in (FlightMode.LAND, fallback):
+            return False
+        self.gcs_failsafe = True
+        self.events.statustext("GCS Failsafe", mav.MAV_SEVERITY_CRITICAL)
+        self.counters["gcs_failsafe"] += 1
+        self.enter(fallback)
+        return True
 
     def _guidance(self, now: float) -> None:
         """Turn the mode into a target for the vehicle model."""

@@ -244,6 +244,9 @@ class MavlinkHandler:
             msg.yaw_rate,
         )  # fmt: skip
 
+    def _on_heartbeat(self, msg: Message, link: str, now: float) -> None:
+        self.flight.heard_heartbeat(int(msg.get_srcSystem()), now)
+
     def _on_param(self, msg: Message, link: str, now: float) -> None:
         if not self._for_us(msg):
             return
@@ -326,6 +329,7 @@ _MISSION_MESSAGES = (
     "MISSION_ACK",
 )  # fmt: skip
 _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
+    "HEARTBEAT": MavlinkHandler._on_heartbeat,
     "COMMAND_LONG": MavlinkHandler._on_command,
     "COMMAND_INT": MavlinkHandler._on_command,
     "SET_MODE": MavlinkHandler._on_set_mode,

@@ -42,6 +42,8 @@ RANGES: dict[str, Range] = {
     "WPNAV_SPEED": Range(1.0, 5000.0, unit="cm/s"),
     "PILOT_SPEED_UP": Range(1.0, 5000.0, unit="cm/s"),
     "FS_GCS_ENABLE": Range(0, 7, integer=True),
+    "FS_GCS_TIMEOUT": Range(2.0, 120.0, unit="s"),
+    "SYSID_MYGCS": Range(1, 255, integer=True),
     # both
     "SYSID_THISMAV": Range(1, 255, integer=True),
 }

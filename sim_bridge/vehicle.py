@@ -65,8 +65,14 @@ def _limit_norm(v: np.ndarray, limit: float) -> np.ndarray:
     return v * (limit / n) if n > limit else v
 
 
-def step(state: VehicleState, target: Target, limits: VehicleLimits, dt: float) -> VehicleState:
-    """Advance ``state`` by ``dt`` seconds toward ``target`` (a new state; input untouched)."""
+def step(
+    state: VehicleState, target: Target, limits: VehicleLimits, dt: float,
+    drift: np.ndarray | None = None,
+) -> VehicleState:  # fmt: skip
+    """Advance ``state`` by ``dt`` seconds toward ``target`` (a new state; input untouched).
+
+    ``drift``: a velocity (NED m/s) the vehicle is carried at, beyond its own, while it has
+    thrust and is off the ground; the controller does not see it (take-off wander)."""
     s = VehicleState(
         pos=state.pos.copy(), vel=state.vel.copy(), yaw=state.yaw, yaw_rate=state.yaw_rate,
         roll=state.roll, pitch=state.pitch, thrust=state.thrust, battery=state.battery,
@@ -100,6 +106,8 @@ def step(state: VehicleState, target: Target, limits: VehicleLimits, dt: float) 
         s.roll = math.atan2(right, GRAVITY)
         s.yaw_rate = _yaw_rate(s.yaw, target, limits)
         s.battery = max(0.0, s.battery - (0.0 if s.on_ground else dt / limits.battery_capacity_s))
+    if drift is not None and s.thrust and not s.on_ground:
+        s.pos += drift * dt
     s.pos += s.vel * dt
     s.yaw = math.atan2(math.sin(s.yaw + s.yaw_rate * dt), math.cos(s.yaw + s.yaw_rate * dt))
     if s.pos[2] >= 0.0 and s.vel[2] >= 0.0:

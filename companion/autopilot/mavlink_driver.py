@@ -24,6 +24,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from companion.autopilot.failsafe_setup import FailsafeSetup
 from companion.autopilot.interface import (
     Autopilot,
     CommandResult,
@@ -112,6 +113,7 @@ class MavlinkDriver:
         self._next_heartbeat = -math.inf
         self._streams_requested = False
         self._tlog: Any = None
+        self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -216,14 +218,41 @@ class MavlinkDriver:
                     self._send_command(p, now, confirmation=p.attempts)
         if self.connected and not self._streams_requested and self._kind is not None:
             self.request_streams()
+        self._configure_failsafe(now)
         if self._kind is not None:
             t = self.telemetry
             health = Health.from_sys_status(self._sensors_health, self._gps_fix)
             if not self._sys_status_seen:
                 health = Health(False, False, False, self._gps_fix)
             t.ready, t.not_ready_because = self._profile.readiness(health)
+            if t.ready and (self.failsafe is None or not self.failsafe.done):
+                t.ready = False  # never armed with the companion-loss behaviour unknown
+                t.not_ready_because = (
+                    self.failsafe.why if self.failsafe else "configuring failsafe: no link"
+                )
         if self._tlog is not None:
             self._tlog.flush()  # a tlog is for after a crash: keep it on disk
+
+    def _configure_failsafe(self, now: float) -> None:
+        """Set the profile's companion-loss parameters, one PARAM_SET at a time, each until
+        it is read back; afresh on every new link (a restarted autopilot is asked again)."""
+        if not self.connected or self._kind is None or self.conn is None:
+            self.failsafe = None
+            return
+        if self.failsafe is None:
+            wanted = self._profile.companion_loss_params(
+                self.cfg.on_companion_loss, int(self.conn.mav.srcSystem)
+            )
+            cfg = self.cfg
+            self.failsafe = FailsafeSetup(wanted, cfg.command_timeout, cfg.command_retries)
+        had_refusal = bool(self.failsafe.refused)
+        name = self.failsafe.due(now)
+        if self.failsafe.refused and not had_refusal:
+            self.counters["failsafe_param_refused"] += 1
+        if name is not None and self.target is not None:
+            carried, kind = self._profile.encode_param(name, self.failsafe.wanted[name])
+            self.conn.mav.param_set_send(self.target, 1, name.encode(), carried, kind)
+            self.counters["param_set_sent"] += 1
 
     def _on_message(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
@@ -251,6 +280,7 @@ class MavlinkDriver:
             if msg.autopilot != self._kind:
                 self._kind = int(msg.autopilot)
                 self._profile = profile_for(self._kind)
+                self.failsafe = None  # another autopilot: its own parameters
             t = self.telemetry
             t.heartbeat_at = now
             t.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -278,6 +308,11 @@ class MavlinkDriver:
             self.home_alt = msg.altitude / 1000.0
         elif kind == "COMMAND_ACK":
             self._on_ack(int(msg.command), int(msg.result))
+        elif kind == "PARAM_VALUE":
+            if self.failsafe is not None:
+                name = str(msg.param_id).rstrip("\x00")
+                value = self._profile.decode_param(float(msg.param_value), int(msg.param_type))
+                self.failsafe.answer(name, value)
         elif kind == "STATUSTEXT":
             self.counters["statustext"] += 1
 

@@ -22,9 +22,11 @@ from typing import Any
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
+from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode as SdkMode
 from mavsdk.plugins.telemetry import Telemetry as MavsdkTelemetry
 
+from companion.autopilot.failsafe_setup import RETRY_AFTER_REFUSAL
 from companion.autopilot.interface import (
     Autopilot,
     CommandResult,
@@ -41,6 +43,8 @@ from companion.autopilot.profiles.base import (
     MSG_GPS_RAW_INT,
     MSG_LOCAL_POSITION_NED,
     MSG_SYS_STATUS,
+    is_integer_type,
+    param_matches,
 )
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
@@ -124,6 +128,11 @@ class MavsdkDriver:
         self._yaw_deg = math.nan
         self._setpoint_set = False
         self._position_at = -math.inf
+        self._param: Any = None
+        self._failsafe_thread: threading.Thread | None = None
+        self._failsafe_done = False
+        self._failsafe_why = "configuring failsafe"
+        self._failsafe_retry_at = -math.inf
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -141,9 +150,13 @@ class MavsdkDriver:
         self._sdk.add_any_connection(url)
 
     def close(self) -> None:
+        if self._failsafe_thread is not None:
+            self._failsafe_thread.join(10.0)  # its blocking calls use the system
+            self._failsafe_thread = None
         if self._sdk is not None:
             self._sdk.destroy()
         self._sdk = self._system = self._tel = self._action = self._offboard = None
+        self._param, self._failsafe_done = None, False
         self._profile, self._kind, self._streams_requested = UNIDENTIFIED, None, False
         self._setpoint_set = False
         with self._lock:
@@ -157,6 +170,7 @@ class MavsdkDriver:
                 self._tel = MavsdkTelemetry(system)
                 self._action = Action(system)
                 self._offboard = Offboard(system)
+                self._param = Param(system)
                 self._tel.subscribe_position(self._on_position)
                 return
 
@@ -184,6 +198,7 @@ class MavsdkDriver:
         if kind != self._kind:  # MAVSDK knows it from the first heartbeat
             self._kind, self._profile = kind, profile_named(kind)
             self._streams_requested = False
+            self._failsafe_done = False
         t, tel = self.telemetry, self._tel
         if self.connected:
             t.heartbeat_at = self.clock()
@@ -201,6 +216,53 @@ class MavsdkDriver:
             True, bool(h.is_armable), bool(h.is_global_position_ok), int(tel.gps_info().fix_type)
         )
         t.ready, t.not_ready_because = self._profile.readiness(health)
+        self._configure_failsafe()
+        if t.ready and not self._failsafe_done:
+            t.ready = False  # never armed with the companion-loss behaviour unknown
+            with self._lock:
+                t.not_ready_because = self._failsafe_why
+
+    # --------------------------------------------------------------------- failsafe
+    def _configure_failsafe(self) -> None:
+        """Set the profile's companion-loss parameters through MAVSDK's Param plugin, whose
+        calls block (each with MAVSDK's own retries): in a thread, one round at a time."""
+        busy = self._failsafe_thread is not None and self._failsafe_thread.is_alive()
+        if self._failsafe_done or busy or not self.connected or self._param is None:
+            return
+        if self.clock() < self._failsafe_retry_at:
+            return
+        wanted = self._profile.companion_loss_params(
+            self.cfg.on_companion_loss, self.cfg.system_id or 1
+        )
+        self._failsafe_thread = threading.Thread(
+            target=self._set_params, args=(wanted, self._profile, self._param), daemon=True
+        )
+        self._failsafe_thread.start()
+
+    def _set_params(self, wanted: dict[str, float], profile: AutopilotProfile, param: Any) -> None:
+        for name, value in wanted.items():  # in order: the profile's order matters
+            with self._lock:
+                self._failsafe_why = f"configuring failsafe: {name}"
+            try:
+                if is_integer_type(profile.param_type(name)):
+                    param.set_param_int(name, int(value))
+                    got = float(param.get_param_int(name))
+                else:
+                    param.set_param_float(name, value)
+                    got = float(param.get_param_float(name))
+                heard = f"it reads back {got:g}"
+            except (ParamError, RuntimeError) as err:
+                got, heard = math.nan, str(getattr(err, "result", err))
+            if not param_matches(value, got):
+                with self._lock:
+                    self._failsafe_why = (
+                        f"failsafe not configured: the autopilot did not take {name} = "
+                        f"{value:g} ({heard}); retrying"
+                    )
+                self.counters["failsafe_param_refused"] += 1
+                self._failsafe_retry_at = self.clock() + RETRY_AFTER_REFUSAL
+                return
+        self._failsafe_done = True
 
     def _request_streams(self) -> None:
         """The profile's message rates, through MAVSDK's setters (SET_MESSAGE_INTERVAL);

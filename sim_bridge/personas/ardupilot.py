@@ -21,6 +21,7 @@ from sim_bridge.personas.base import (
     velocity_of,
     yaw_of,
 )
+from sim_bridge.realism import RealismNumbers
 
 # ArduCopter mode numbers (GCS_Copter::custom_mode()).
 _MODES: dict[FlightMode, int] = {
@@ -44,6 +45,10 @@ _OFFSET_FRAMES = (mav.MAV_FRAME_LOCAL_OFFSET_NED, *_BODY_FRAMES)
 INT = mav.MAV_PARAM_TYPE_INT32
 INT16 = mav.MAV_PARAM_TYPE_INT16
 INT8 = mav.MAV_PARAM_TYPE_INT8
+
+# FS_GCS_ENABLE → the mode its failsafe switches to: 5 Land, 7 Brake (or Land); the
+# RTL and SmartRTL variants (1, 3, 4, 6) are all RTL here.
+_GCS_FAILSAFE_MODE = {5: FlightMode.LAND, 7: FlightMode.BRAKE}
 
 # Mode names as Copter's Mode::name() gives them.
 _NAMES = {
@@ -76,6 +81,8 @@ class ArduPilot(Persona):
     offboard_entry_holds = True  # GUIDED starts by holding position
     disarms_on_touchdown = True  # in LAND
     sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV",)
+    # Not measured on ArduCopter SITL: PX4 SIH's numbers, assumed.
+    realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # ArduCopter V4.5.7 (the current 4.5 release); SITL reports no board ids.
     firmware: ClassVar[Firmware] = Firmware((4, 5, 7), None, b"\0" * 8, 0, 0)
     # Types as ArduCopter declares them (AP_Int8/16/32, AP_Float).
@@ -87,12 +94,13 @@ class ArduPilot(Persona):
         "WPNAV_SPEED": Param(1000.0),
         "PILOT_SPEED_UP": Param(250, INT16),
         "SYSID_THISMAV": Param(1, INT16),
-        "FS_GCS_ENABLE": Param(0, INT8),
+        "FS_GCS_ENABLE": Param(0, INT8),  # 0 off, 1/2/3/4/6 RTL (simulated), 5 LAND, 7 BRAKE
+        "FS_GCS_TIMEOUT": Param(5.0),
+        "SYSID_MYGCS": Param(255, INT16),  # whose heartbeats the GCS failsafe watches
     }
     # What QGC's ArduPilot plugin and MAVProxy read on connecting (ArduCopter SITL values).
     listed_params: ClassVar[dict[str, Param]] = {
         "FORMAT_VERSION": Param(120, INT16),
-        "SYSID_MYGCS": Param(255, INT16),
         "FRAME_CLASS": Param(1, INT8),
         "FRAME_TYPE": Param(1, INT8),
         "ARMING_CHECK": Param(1, INT),
@@ -158,10 +166,20 @@ class ArduPilot(Persona):
         return params["RTL_ALT"] / 100  # cm
 
     def offboard_loss_timeout(self, params: dict[str, float]) -> None:
-        return None  # GUIDED has no proof-of-life rule (FS_GCS_ENABLE is not simulated)
+        return None  # GUIDED has no proof-of-life rule (the GCS failsafe: gcs_failsafe())
 
     def offboard_loss_mode(self, params: dict[str, float]) -> FlightMode:
         return FlightMode.HOLD  # never used: no offboard-loss rule
+
+    def gcs_sysid(self, params: dict[str, float]) -> int:
+        return int(params["SYSID_MYGCS"])  # GCS_MAVLINK::handle_heartbeat
+
+    def gcs_failsafe(self, params: dict[str, float]) -> tuple[float, FlightMode] | None:
+        action = int(params["FS_GCS_ENABLE"])  # Copter::failsafe_gcs_on_event
+        if action == 0:
+            return None
+        mode = _GCS_FAILSAFE_MODE.get(action, FlightMode.RTL)  # SmartRTL: plain RTL here
+        return params["FS_GCS_TIMEOUT"], mode
 
     def velocity_timeout(self, params: dict[str, float]) -> float:
         return params["GUID_TIMEOUT"]  # a velocity target is zeroed: stop and hold

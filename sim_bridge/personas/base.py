@@ -9,6 +9,7 @@ from typing import ClassVar
 
 from sim_bridge.mavlink import Message, mav
 from sim_bridge.modes import FlightMode
+from sim_bridge.realism import RealismNumbers
 
 # POSITION_TARGET_TYPEMASK groups (a set bit means "ignore").
 POS_BITS = 0b111
@@ -93,6 +94,8 @@ class Persona(ABC):
     guided_takeoff: bool  # NAV_TAKEOFF only armed, landed, in OFFBOARD; ends in OFFBOARD
     offboard_entry_holds: bool  # entering OFFBOARD drops the last setpoint (hold first)
     disarms_on_touchdown: bool  # disarm the moment LAND touches down
+    # Take-off drift and tracking error when the fleet switches realism on (sim_bridge.realism).
+    realism: ClassVar[RealismNumbers] = RealismNumbers()
 
     def all_params(self) -> dict[str, Param]:
         """Every parameter this autopilot lists (the simulated ones first)."""
@@ -149,6 +152,14 @@ class Persona(ABC):
     def velocity_timeout(self, params: dict[str, float]) -> float | None:
         """Seconds after which a velocity-only setpoint is dropped and the vehicle holds;
         None: it is flown until replaced."""
+
+    def gcs_sysid(self, params: dict[str, float]) -> int | None:
+        """The system id whose HEARTBEATs feed the GCS failsafe (None: no such failsafe)."""
+        return None
+
+    def gcs_failsafe(self, params: dict[str, float]) -> tuple[float, FlightMode] | None:
+        """(timeout s, mode) of the GCS-heartbeat failsafe, or None when it is off."""
+        return None
 
     @abstractmethod
     def disarm_delay(self, params: dict[str, float], after_flight: bool) -> float:

@@ -20,6 +20,7 @@ from sim_bridge.personas.base import (
     velocity_of,
     yaw_of,
 )
+from sim_bridge.realism import RealismNumbers
 
 # (main, sub) of PX4's custom mode, from px4_custom_mode.h.
 _MODES: dict[FlightMode, tuple[int, int]] = {
@@ -93,6 +94,9 @@ class PX4(Persona):
     offboard_entry_holds = False
     disarms_on_touchdown = False  # COM_DISARM_LAND after landing instead
     sysid_params: ClassVar[tuple[str, ...]] = ("MAV_SYS_ID",)
+    # Measured on PX4 SIH (v1.15): 2.1–2.6 m sideways by the end of a take-off; the tracking
+    # error is what made formed tests stall there (0.1–0.3 m/s).
+    realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # PX4 v1.15.4 (the current 1.15 release); SITL reports no board ids.
     firmware: ClassVar[Firmware] = Firmware((1, 15, 4), (1, 15, 4), b"\0" * 8, 0, 0)
     ignored_messages: ClassVar[frozenset[str]] = frozenset({"REQUEST_DATA_STREAM"})

@@ -34,6 +34,7 @@ mission:
 safety: {{max_speed_xy: 5, safety_distance: {SAFETY}}}
 ring_grace: 3
 zenoh: {{lease_ms: 1000}}
+autopilot: {{on_companion_loss: hold}}  # a killed or frozen one may come back to its vehicle
 """
 
 

@@ -33,6 +33,7 @@ from tests.integration.test_companion_fleet import (
 pytestmark = pytest.mark.integration
 
 N = 4
+HOLD_ON_LOSS = "autopilot: {on_companion_loss: hold}\n"  # a companion cut off comes back
 PLAIN = ZenohSecurity(mode="plain")  # a stranger's payloads must reach the decoder
 
 
@@ -46,7 +47,7 @@ def _swarm_xy(ft) -> np.ndarray:
 def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
     base, zbase = 34300, 47400
     cfg_file = tmp_path / "companion.yaml"
-    cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: rtest"))
+    cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: rtest") + HOLD_ON_LOSS)
     fleet = fleet_config(
         base,
         vehicles=N,
@@ -146,6 +147,7 @@ def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
         COMPANION.replace("swarm: itest", "swarm: stest").replace(
             "zenoh: {security: {mode: plain}}", "zenoh: {lease_ms: 20000}"
         )
+        + HOLD_ON_LOSS
     )
     fleet = fleet_config(
         base,

@@ -38,6 +38,27 @@ class _FakeAutopilot:
     def heartbeat(self, autopilot: int, custom_mode: int, base_mode: int = 1) -> None:
         self.send(mav.MAVLink_heartbeat_message(2, autopilot, base_mode, custom_mode, 3, 3))
 
+    def answer_params(self, refuse: frozenset[str] = frozenset()) -> list[str]:
+        """Take every PARAM_SET that arrived and read it back (as PX4 and ArduPilot do), or
+        for the names in ``refuse`` read back 0; the names set, in order."""
+        self.sock.setblocking(False)
+        parser = mav.MAVLink(None)
+        names = []
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(4096)
+            except BlockingIOError:
+                return names
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "PARAM_SET":
+                    value = 0.0 if m.param_id in refuse else m.param_value
+                    self.send(
+                        mav.MAVLink_param_value_message(
+                            m.param_id.encode(), value, m.param_type, 2, 0
+                        )
+                    )
+                    names.append(m.param_id)
+
     def close(self) -> None:
         self.sock.close()
 
@@ -50,6 +71,11 @@ def _poll_until(driver: MavlinkDriver, cond: object, timeout: float = 2.0) -> bo
             return True
         time.sleep(0.01)
     return False
+
+
+def _answered_and_ready(d: MavlinkDriver, ap: _FakeAutopilot) -> bool:
+    ap.answer_params()
+    return d.telemetry.ready
 
 
 def test_a_bad_url_is_one_clear_value_error() -> None:
@@ -87,7 +113,9 @@ def test_heartbeat_picks_the_profile_and_the_mode_and_an_unknown_refuses() -> No
         ap.send(
             mav.MAVLink_sys_status_message(health, health, health, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
         )
-        assert _poll_until(d, lambda: d.telemetry.ready)
+        assert _poll_until(d, lambda: "failsafe" in d.telemetry.not_ready_because)
+        assert not d.telemetry.ready  # healthy, but the companion-loss parameters are unset
+        assert _poll_until(d, lambda: _answered_and_ready(d, ap))
 
         d.request(Request.HOLD)
         assert d.pending(Request.HOLD)

@@ -8,13 +8,21 @@ name MAVSDK gives it (``Autopilot.PX4.name``); anything else gets an
 from __future__ import annotations
 
 from companion.autopilot.profiles.ardupilot import ArduPilotProfile
-from companion.autopilot.profiles.base import AutopilotProfile, Health, MavCommand, StreamPlan
+from companion.autopilot.profiles.base import (
+    AutopilotProfile,
+    CompanionLoss,
+    Health,
+    MavCommand,
+    StreamPlan,
+    param_matches,
+)
 from companion.autopilot.profiles.px4 import Px4Profile
 from companion.autopilot.profiles.unknown import UnknownProfile
 
 __all__ = [
-    "UNIDENTIFIED", "ArduPilotProfile", "AutopilotProfile", "Health", "MavCommand",
-    "Px4Profile", "StreamPlan", "UnknownProfile", "profile_for", "profile_named",
+    "UNIDENTIFIED", "ArduPilotProfile", "AutopilotProfile", "CompanionLoss", "Health",
+    "MavCommand", "Px4Profile", "StreamPlan", "UnknownProfile", "param_matches", "profile_for",
+    "profile_named",
 ]  # fmt: skip
 
 _PX4 = Px4Profile()

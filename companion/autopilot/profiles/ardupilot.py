@@ -10,7 +10,11 @@ from companion.autopilot.profiles.base import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MESSAGE_RATES,
     MSG_HOME_POSITION,
+    PARAM_INT8,
+    PARAM_INT16,
+    PARAM_REAL32,
     AutopilotProfile,
+    CompanionLoss,
     Health,
     MavCommand,
     StreamPlan,
@@ -37,6 +41,16 @@ _MODES = {
     2: FlightMode.MANUAL,  # ALT_HOLD
     16: FlightMode.MANUAL,  # POSHOLD
 }
+# A velocity target older than GUID_TIMEOUT s is zeroed: the vehicle stops and hovers, in
+# GUIDED, for ever. Landing takes the GCS failsafe, fed by our heartbeat: SYSID_MYGCS is
+# the companion's system id, FS_GCS_ENABLE 5 lands after FS_GCS_TIMEOUT s without it.
+GUIDED_TIMEOUT = 1.0  # s (ArduCopter's range 0.1–5, default 3)
+GCS_TIMEOUT = 3.0  # s (range 2–120): three of our 1 Hz heartbeats
+FS_GCS_LAND = 5
+_PARAM_TYPES = {
+    "GUID_TIMEOUT": PARAM_REAL32, "SYSID_MYGCS": PARAM_INT16, "FS_GCS_TIMEOUT": PARAM_REAL32,
+    "FS_GCS_ENABLE": PARAM_INT8,
+}  # fmt: skip
 # MAV_DATA_STREAM groups it needs (it streams little unasked), before the exact rates.
 _DATA_STREAMS = {6: 20.0, 2: 2.0, 12: 5.0}  # POSITION, EXTENDED_STATUS, EXTRA3
 
@@ -74,6 +88,20 @@ class ArduPilotProfile(AutopilotProfile):
 
     def streams(self) -> StreamPlan:
         return StreamPlan(dict(_DATA_STREAMS), dict(MESSAGE_RATES), (MSG_HOME_POSITION,))
+
+    def companion_loss_params(
+        self, policy: CompanionLoss, companion_sysid: int
+    ) -> dict[str, float]:
+        if policy == "hold":
+            return {"GUID_TIMEOUT": GUIDED_TIMEOUT}
+        # FS_GCS_ENABLE last: never armed with a GCS failsafe watching somebody else.
+        return {
+            "GUID_TIMEOUT": GUIDED_TIMEOUT, "SYSID_MYGCS": float(companion_sysid),
+            "FS_GCS_TIMEOUT": GCS_TIMEOUT, "FS_GCS_ENABLE": float(FS_GCS_LAND),
+        }  # fmt: skip
+
+    def param_type(self, name: str) -> int:
+        return _PARAM_TYPES.get(name, PARAM_REAL32)
 
     def entry_step(self, t: Telemetry) -> EntryStep:
         # No setpoints on the ground: ArduPilot's own take-off climbs.

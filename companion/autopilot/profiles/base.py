@@ -8,8 +8,10 @@ reported and send what it returns. MAVLink numbers are spelled out here, from
 from __future__ import annotations
 
 import math
+import struct
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Literal
 
 from companion.autopilot.interface import EntryStep, FlightMode, Request, Telemetry
 
@@ -27,6 +29,16 @@ MSG_LOCAL_POSITION_NED = 32
 MSG_GLOBAL_POSITION_INT = 33
 MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
+
+# MAV_PARAM_TYPE
+PARAM_INT8 = 2
+PARAM_INT16 = 4
+PARAM_INT32 = 6
+PARAM_REAL32 = 9
+_INTEGER_TYPES = frozenset({1, 2, 3, 4, 5, 6})  # UINT8 … INT32
+
+CompanionLoss = Literal["hold", "land"]
+"""What the autopilot is configured to do when the companion falls silent."""
 
 SENSOR_GPS = 32  # MAV_SYS_STATUS_SENSOR_GPS
 SENSOR_PREARM_CHECK = 268435456  # MAV_SYS_STATUS_PREARM_CHECK
@@ -116,8 +128,47 @@ class AutopilotProfile(ABC):
     def entry_step(self, t: Telemetry) -> EntryStep:
         """One CLIMB tick's share of getting from the ground into offboard flight."""
 
+    def companion_loss_params(
+        self, policy: CompanionLoss, companion_sysid: int
+    ) -> dict[str, float]:
+        """The parameters to set (in this order) before arming, so that a silent companion
+        leaves the vehicle doing ``policy``; ``companion_sysid``: the system id our
+        heartbeats carry. None by default (an autopilot we do not know is not flown)."""
+        return {}
+
+    def param_type(self, name: str) -> int:
+        """The MAV_PARAM_TYPE of one of :meth:`companion_loss_params`' parameters."""
+        return PARAM_REAL32
+
+    def encode_param(self, name: str, value: float) -> tuple[float, int]:
+        """The float PARAM_SET carries for ``value``, and its MAV_PARAM_TYPE (C cast)."""
+        return float(value), self.param_type(name)
+
+    def decode_param(self, carried: float, mav_type: int) -> float:
+        """The value a PARAM_VALUE float carries (C cast)."""
+        return float(carried)
+
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name}>"
+
+
+def param_matches(wanted: float, got: float) -> bool:
+    """A read-back value is the one set (within float32 rounding)."""
+    return math.isfinite(got) and abs(got - wanted) <= 1e-5 * max(1.0, abs(wanted))
+
+
+def bytewise_int(value: float) -> float:
+    """An integer carried bytewise in PARAM_SET's float (PX4's encoding)."""
+    return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+
+
+def int_of_bytewise(carried: float) -> float:
+    """The integer a bytewise-encoded float carries."""
+    return float(struct.unpack("<i", struct.pack("<f", carried))[0])
+
+
+def is_integer_type(mav_type: int) -> bool:
+    return mav_type in _INTEGER_TYPES
 
 
 def arm() -> MavCommand:
