@@ -67,7 +67,7 @@ class AutopilotConfig(_Section):
         if self.signing_key is not None and self.driver == "mavsdk":
             raise ValueError(
                 "autopilot.signing_key needs driver pymavlink: MAVSDK cannot sign MAVLink "
-                "(see docs/security_mavlink.md)"
+                "(see docs/security.md, MAVLink)"
             )
         return self
 

@@ -40,6 +40,7 @@ log = logging.getLogger("companion")
 STATE_RING = 4096  # samples buffered in Zenoh between two takes
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
+MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 
 
 def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config:
@@ -73,6 +74,7 @@ class SwarmBus:
         self._left: set[int] = set()
         self._commands: list[bytes] = []
         self._commands_dropped = 0
+        self._presence_dropped = 0
         self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
@@ -93,7 +95,8 @@ class SwarmBus:
         )
         self._token = s.liveliness().declare_token(keys.alive(vehicle))
 
-    # Callbacks run on Zenoh's threads: copy and return.
+    # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
+    # bounded here, not only in take(): a flood between ticks must not grow it.
     def _on_command(self, sample: Any) -> None:
         with self._lock:
             if len(self._commands) >= MAX_COMMANDS_PER_TAKE:
@@ -108,10 +111,16 @@ class SwarmBus:
         vid, present = change
         with self._lock:
             if present:
-                self._alive.add(vid)
+                if len(self._alive) < MAX_PRESENCE or vid in self._alive:
+                    self._alive.add(vid)
+                else:
+                    self._presence_dropped += 1
             else:
                 self._alive.discard(vid)
-                self._left.add(vid)
+                if len(self._left) < MAX_PRESENCE or vid in self._left:
+                    self._left.add(vid)
+                else:  # it stays in the neighbour table until it goes stale
+                    self._presence_dropped += 1
 
     def publish_state(self, msg: StateMsg) -> None:
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
@@ -150,6 +159,7 @@ class SwarmBus:
         with self._lock:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0
+            unkept, self._presence_dropped = self._presence_dropped, 0
             left, self._left = frozenset(self._left), set()
             alive = frozenset(self._alive)
         commands: list[OperatorCommand] = []
@@ -160,6 +170,8 @@ class SwarmBus:
                 rejects["reject_command"] += 1
         if dropped:
             rejects["reject_excess_commands"] += dropped
+        if unkept:
+            rejects["reject_excess_presence"] += unkept
         return Inbox(states, commands, alive, left, rejects)
 
     def close(self) -> None:

@@ -123,7 +123,7 @@ class FleetRunConfig(_Section):
         if self.mavlink_signing and self.companion.autopilot.driver == "mavsdk":
             raise ValueError(
                 "mavlink_signing needs companion.autopilot.driver pymavlink (MAVSDK cannot "
-                "sign, see docs/security_mavlink.md): set mavlink_signing: false to fly unsigned"
+                "sign, see docs/security.md, MAVLink): set mavlink_signing: false to fly unsigned"
             )
         return self
 

@@ -1,0 +1,90 @@
+"""Bounded work under flood: a stranger's malformed payloads never slow a companion's loop.
+
+The short version of ``swarm_tools.bench.flood`` (which holds the strict numbers: ≥ 19 Hz,
+no tick longer than two periods). Timed assertions flake on a shared machine, so this one
+counts ticks in the flood's window with a margin that holds on a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from companion.bus.security import ZenohSecurity
+from companion.bus.vocabulary import SwarmKeys, encode_command
+from companion.bus.zenoh_bus import MAX_COMMANDS_PER_TAKE, MAX_PRESENCE, SwarmBus, zenoh_config
+from companion.config import ZenohConfig
+from companion.mission.states import Command
+from swarm_tools.bench.flood import RATE_HZ, Ports, run
+
+pytestmark = pytest.mark.integration
+
+PLAIN = ZenohSecurity(mode="plain")  # the flood must reach the decoders
+
+
+def test_a_flood_of_malformed_payloads_keeps_every_loop_at_its_rate(tmp_path: Path) -> None:
+    result = run("plain", 3, 30_000, 20_000.0, Ports(36670, 36680, 48250), tmp_path,
+                 ready=("climb", "form", "transit"), altitude=3.0, timeout=40.0)  # fmt: skip
+    flooder = result["flooder"]
+    assert sum(flooder["sent"].values()) == 30_000
+    window = flooder["t1"] - flooder["t0"]
+    for c in result["companions"]:
+        # The flood reached the decoder: each kind was refused, with its reason.
+        assert {
+            "reject_size", "reject_oversize", "reject_non_finite", "reject_id_mismatch",
+            "reject_key", "reject_command", "reject_command_expired",
+        } <= set(c["rejects"]), c  # fmt: skip
+        # At least 15 of the 20 ticks a second, and at most one in ten more than two periods
+        # after the one before (the strict 19 Hz and none are the benchmark's).
+        assert c["ticks"] >= 0.75 * RATE_HZ * window, (c, window)
+        assert c["late_gaps"] <= max(2, c["ticks"] // 10), c
+        assert c["max_gap_ms"] < 500.0, c  # never frozen (one tick once took 580 ms)
+    assert all(s in ("climb", "form", "transit") for s in result["states_after"]), result
+
+
+def test_the_bus_bounds_what_its_callbacks_keep_between_two_takes() -> None:
+    """Commands and presence heard between two ticks are capped where they are heard."""
+    port = 48290
+    keys = SwarmKeys("floodbus")
+    cfg = ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"], security=PLAIN)
+    bus = SwarmBus(cfg, "floodbus", 0)
+    stranger = zenoh.open(
+        zenoh_config(ZenohConfig(connect=[f"tcp/127.0.0.1:{port}"], security=PLAIN), "x", "s")
+    )
+    try:
+        tokens = [stranger.liveliness().declare_token(keys.alive(1))]
+        deadline = time.monotonic() + 10.0
+        while 1 not in bus.take().alive:  # the stranger's link is up
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        n_cmd, n_tok = 50 * MAX_COMMANDS_PER_TAKE, MAX_PRESENCE + 100
+        for k in range(n_cmd):
+            stranger.put(keys.cmd(), encode_command(Command.HOLD, f"c{k}", 5.0))
+        tokens += [stranger.liveliness().declare_token(keys.alive(100 + k)) for k in range(n_tok)]
+        unkept = 1 + n_tok - MAX_PRESENCE  # vehicle 1 is tracked too
+        heard = {"alive": 0, "commands": 0, "dropped": 0, "unkept": 0}
+        time.sleep(1.0)  # all of it arrives between two takes
+        deadline = time.monotonic() + 10.0
+        while heard["commands"] + heard["dropped"] < n_cmd or heard["unkept"] < unkept:
+            assert time.monotonic() < deadline, heard
+            inbox = bus.take()
+            assert len(inbox.commands) <= MAX_COMMANDS_PER_TAKE
+            assert len(inbox.alive) <= MAX_PRESENCE
+            heard["alive"] = max(heard["alive"], len(inbox.alive))
+            heard["commands"] += len(inbox.commands)
+            heard["dropped"] += inbox.rejects["reject_excess_commands"]
+            heard["unkept"] += inbox.rejects["reject_excess_presence"]
+            time.sleep(0.05)
+        assert heard["alive"] == MAX_PRESENCE and heard["unkept"] == unkept, heard
+        # All came before the first take: one take's worth kept (a little more if a loaded
+        # machine spread the arrivals over two or three), the rest counted.
+        assert heard["commands"] + heard["dropped"] == n_cmd, heard
+        assert heard["commands"] <= 3 * MAX_COMMANDS_PER_TAKE, heard
+        for tok in tokens:
+            tok.undeclare()
+    finally:
+        stranger.close()
+        bus.close()
