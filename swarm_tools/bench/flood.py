@@ -1,7 +1,7 @@
 """Bounded work under flood: a simulated fleet keeps its loop rate while a stranger floods.
 
     python -m swarm_tools.bench.flood [--vehicles 3] [--payloads 100000] [--rate 20000]
-                                      [--security plain tls] [--out out/bench]
+                                      [--security plain tls] [--out out/bench] [--check]
 
 A simulator process flies ``--vehicles`` PX4s, one companion process each (meshed over Zenoh
 on loopback, auto start); once all fly the formation, a flooder process puts ``--payloads``
@@ -17,7 +17,8 @@ With ``plain`` security the flood reaches every decoder; with ``tls`` the floode
 stranger holding a certificate from another CA, and the report says whether it connected.
 Each companion's tick log (``t``, ``dur_ms``) gives, over the flood: the tick rate, p50/p99/max
 tick duration, ticks longer than two periods and gaps between ticks longer than two periods;
-the statuses give the reject counters the flood added.
+the statuses give the reject counters the flood added. With ``--check`` it exits 1 unless
+every companion ticked at >= 19 Hz with no tick (duration or gap) over two periods.
 """
 
 from __future__ import annotations
@@ -339,7 +340,9 @@ def run(security: str, n: int, payloads: int, rate: float, ports: Ports, tmp: Pa
             spec = {"endpoints": endpoints, "real": list(range(n)), "payloads": payloads,
                     "rate": rate, "foreign": foreign}  # fmt: skip
             cmd = [sys.executable, "-m", "swarm_tools.bench.flood", "--flooder", json.dumps(spec)]
-            out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+            if out.returncode != 0:
+                raise RuntimeError(f"flooder failed: {out.stderr[-2000:]}")
             report: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
             time.sleep(1.5)
             after = statuses.rejects()
@@ -385,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=20_000.0, help="payloads per second")
     p.add_argument("--security", nargs="+", choices=["plain", "tls"], default=["plain", "tls"])
     p.add_argument("--out", help="folder for flood.json")
+    p.add_argument("--check", action="store_true", help="exit 1 unless the strict numbers hold")
     p.add_argument("--flooder", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.flooder:
@@ -411,7 +415,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "flood.json").write_text(json.dumps(results, indent=2))
-    return 0 if ok else 1
+    return 0 if ok or not args.check else 1
 
 
 if __name__ == "__main__":
