@@ -188,6 +188,7 @@ class TickStats:
     long_ticks: int  # ticks whose own duration exceeded two periods
     late_gaps: int  # starts of consecutive ticks further apart than two periods
     max_gap_ms: float
+    neighbours_median: float = math.nan  # neighbours the law used per tick (n-1 when all heard)
     rejects: dict[str, int] = field(default_factory=dict)
 
 
@@ -208,6 +209,7 @@ def tick_stats(records: list[dict[str, Any]], t0: float, t1: float,
         p50_ms=float(np.percentile(dur, 50)), p99_ms=float(np.percentile(dur, 99)),
         max_ms=float(dur.max()), long_ticks=int((dur > two).sum()),
         late_gaps=int((gaps > two).sum()), max_gap_ms=float(gaps.max()),
+        neighbours_median=float(np.median([len(r["neighbours"]) for r in inside])),
     )  # fmt: skip
 
 
@@ -368,15 +370,15 @@ def table(result: dict[str, Any]) -> str:
         f"states after: {', '.join(result['states_after'])}",
         "",
         "| vehicle | ticks | Hz | p50 ms | p99 ms | max ms | ticks > 2 periods | gaps > 2 periods "
-        "| max gap ms | rejects added |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| max gap ms | neighbours used | rejects added |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for i, c in enumerate(result["companions"]):
         rej = ", ".join(f"{k.removeprefix('reject_')} {v}" for k, v in c["rejects"].items())
         lines.append(
             f"| {i} | {c['ticks']} | {c['hz']:.1f} | {c['p50_ms']:.1f} | {c['p99_ms']:.1f} | "
             f"{c['max_ms']:.1f} | {c['long_ticks']} | {c['late_gaps']} | {c['max_gap_ms']:.0f} "
-            f"| {rej or 'none'} |"
+            f"| {c['neighbours_median']:.0f} | {rej or 'none'} |"
         )
     return "\n".join(lines)
 
