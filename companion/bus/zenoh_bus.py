@@ -4,8 +4,9 @@ per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
-session); states go through a large ring drained each tick, and the newest per key is kept
-by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber, not per key);
+session); states go through a large ring drained each tick, and the newest valid one per
+key is kept by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber,
+not per key);
 every handle is kept and undeclared before the session closes (no hang at exit);
 the session is opened after any fork (the daemon never forks); a short lease makes a
 silent peer disappear in seconds.
@@ -39,6 +40,8 @@ log = logging.getLogger("companion")
 
 STATE_RING = 4096  # samples buffered in Zenoh between two takes
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
+MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
+_OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
 MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 
@@ -133,16 +136,21 @@ class SwarmBus:
 
     def take(self) -> Inbox:
         """What arrived since the last call, decoded: the newest valid state per sender
-        (not our own), commands in arrival order, who is alive, who left; the rest counted."""
+        (not our own), commands in arrival order, who is alive, who left; the rest counted.
+        Bounded work: at most ``2 * STATE_RING`` samples drained, ``MAX_DECODES_PER_TAKE``
+        decodes (then one per key), ``MAX_STATES_PER_TAKE`` senders."""
         rejects: Counter[str] = Counter()
-        newest: dict[str, bytes] = {}
+        arrived: dict[str, list[bytes]] = {}
         for _ in range(2 * STATE_RING):  # bounded drain
             sample = self._state_sub.try_recv()
             if sample is None:
                 break
-            newest[str(sample.key_expr)] = sample.payload.to_bytes()
+            zbytes = sample.payload  # longer than any state: counted, never copied
+            data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
+            arrived.setdefault(str(sample.key_expr), []).append(data)
         states: list[StateMsg] = []
-        for key, payload in newest.items():
+        budget = MAX_DECODES_PER_TAKE
+        for key, samples in arrived.items():
             vid = self.keys.vehicle_in(key, "state")
             if vid is None:
                 rejects["reject_key"] += 1
@@ -152,10 +160,15 @@ class SwarmBus:
             if len(states) >= MAX_STATES_PER_TAKE:
                 rejects["reject_excess_states"] += 1
                 continue
-            try:
-                states.append(codec.decode(payload, vid))
-            except PayloadError as err:
-                rejects[f"reject_{err.reason}"] += 1
+            # The newest *valid* one, so garbage on a sender's key cannot hide its state;
+            # once the budget is spent, only the newest of each key.
+            for data in reversed(samples[-max(budget, 1) :]):
+                budget -= 1
+                try:
+                    states.append(codec.decode(data, vid))
+                    break
+                except PayloadError as err:
+                    rejects[f"reject_{err.reason}"] += 1
         with self._lock:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0

@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from companion.bus import codec
+from companion.bus.codec import StateMsg
 from companion.bus.security import ZenohSecurity
 from companion.bus.vocabulary import SwarmKeys, encode_command
 from companion.bus.zenoh_bus import MAX_COMMANDS_PER_TAKE, MAX_PRESENCE, SwarmBus, zenoh_config
@@ -46,7 +48,8 @@ def test_a_flood_of_malformed_payloads_keeps_every_loop_at_its_rate(tmp_path: Pa
 
 
 def test_the_bus_bounds_what_its_callbacks_keep_between_two_takes() -> None:
-    """Commands and presence heard between two ticks are capped where they are heard."""
+    """Commands and presence heard between two ticks are capped where they are heard; garbage
+    after a sender's state on its key does not hide the state."""
     port = 48290
     keys = SwarmKeys("floodbus")
     cfg = ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"], security=PLAIN)
@@ -83,6 +86,15 @@ def test_the_bus_bounds_what_its_callbacks_keep_between_two_takes() -> None:
         # machine spread the arrivals over two or three), the rest counted.
         assert heard["commands"] + heard["dropped"] == n_cmd, heard
         assert heard["commands"] <= 3 * MAX_COMMANDS_PER_TAKE, heard
+        # Garbage after a sender's state on its key does not hide that state.
+        real = StateMsg(1, 5, 1, 0.0, (0.0, 0.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+        stranger.put(keys.state(1), codec.encode(real))
+        for k in range(100):
+            stranger.put(keys.state(1), bytes([k]) * (codec.SIZE if k % 2 else 2000))
+        time.sleep(0.5)
+        inbox = bus.take()
+        assert [m.vehicle for m in inbox.states] == [1], inbox.rejects
+        assert inbox.rejects["reject_version"] + inbox.rejects["reject_oversize"] == 100
         for tok in tokens:
             tok.undeclare()
     finally:
