@@ -67,7 +67,7 @@ def test_the_bus_bounds_what_its_callbacks_keep_between_two_takes() -> None:
         for k in range(n_cmd):
             stranger.put(keys.cmd(), encode_command(Command.HOLD, f"c{k}", 5.0))
         tokens += [stranger.liveliness().declare_token(keys.alive(100 + k)) for k in range(n_tok)]
-        unkept = 1 + n_tok - MAX_PRESENCE  # vehicle 1 is tracked too
+        unkept = 2 + n_tok - MAX_PRESENCE  # the bus's own token and vehicle 1 count too
         heard = {"alive": 0, "commands": 0, "dropped": 0, "unkept": 0}
         time.sleep(1.0)  # all of it arrives between two takes
         deadline = time.monotonic() + 10.0
