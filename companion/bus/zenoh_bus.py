@@ -4,8 +4,9 @@ per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
-session); states go through a large ring drained each tick, and the newest per key is kept
-by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber, not per key);
+session); states go through a large ring drained each tick, and the newest valid one per
+key is kept by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber,
+not per key);
 every handle is kept and undeclared before the session closes (no hang at exit);
 the session is opened after any fork (the daemon never forks); a short lease makes a
 silent peer disappear in seconds.
@@ -39,7 +40,10 @@ log = logging.getLogger("companion")
 
 STATE_RING = 4096  # samples buffered in Zenoh between two takes
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
+MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
+_OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
+MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 
 
 def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config:
@@ -73,6 +77,7 @@ class SwarmBus:
         self._left: set[int] = set()
         self._commands: list[bytes] = []
         self._commands_dropped = 0
+        self._presence_dropped = 0
         self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
@@ -93,7 +98,8 @@ class SwarmBus:
         )
         self._token = s.liveliness().declare_token(keys.alive(vehicle))
 
-    # Callbacks run on Zenoh's threads: copy and return.
+    # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
+    # bounded here, not only in take(): a flood between ticks must not grow it.
     def _on_command(self, sample: Any) -> None:
         with self._lock:
             if len(self._commands) >= MAX_COMMANDS_PER_TAKE:
@@ -108,10 +114,16 @@ class SwarmBus:
         vid, present = change
         with self._lock:
             if present:
-                self._alive.add(vid)
+                if len(self._alive) < MAX_PRESENCE or vid in self._alive:
+                    self._alive.add(vid)
+                else:
+                    self._presence_dropped += 1
             else:
                 self._alive.discard(vid)
-                self._left.add(vid)
+                if len(self._left) < MAX_PRESENCE or vid in self._left:
+                    self._left.add(vid)
+                else:  # it stays in the neighbour table until it goes stale
+                    self._presence_dropped += 1
 
     def publish_state(self, msg: StateMsg) -> None:
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
@@ -124,16 +136,21 @@ class SwarmBus:
 
     def take(self) -> Inbox:
         """What arrived since the last call, decoded: the newest valid state per sender
-        (not our own), commands in arrival order, who is alive, who left; the rest counted."""
+        (not our own), commands in arrival order, who is alive, who left; the rest counted.
+        Bounded work: at most ``2 * STATE_RING`` samples drained, ``MAX_DECODES_PER_TAKE``
+        decodes (then one per key), ``MAX_STATES_PER_TAKE`` senders."""
         rejects: Counter[str] = Counter()
-        newest: dict[str, bytes] = {}
+        arrived: dict[str, list[bytes]] = {}
         for _ in range(2 * STATE_RING):  # bounded drain
             sample = self._state_sub.try_recv()
             if sample is None:
                 break
-            newest[str(sample.key_expr)] = sample.payload.to_bytes()
+            zbytes = sample.payload  # longer than any state: counted, never copied
+            data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
+            arrived.setdefault(str(sample.key_expr), []).append(data)
         states: list[StateMsg] = []
-        for key, payload in newest.items():
+        budget = MAX_DECODES_PER_TAKE
+        for key, samples in arrived.items():
             vid = self.keys.vehicle_in(key, "state")
             if vid is None:
                 rejects["reject_key"] += 1
@@ -143,13 +160,19 @@ class SwarmBus:
             if len(states) >= MAX_STATES_PER_TAKE:
                 rejects["reject_excess_states"] += 1
                 continue
-            try:
-                states.append(codec.decode(payload, vid))
-            except PayloadError as err:
-                rejects[f"reject_{err.reason}"] += 1
+            # The newest *valid* one, so garbage on a sender's key cannot hide its state;
+            # once the budget is spent, only the newest of each key.
+            for data in reversed(samples[-max(budget, 1) :]):
+                budget -= 1
+                try:
+                    states.append(codec.decode(data, vid))
+                    break
+                except PayloadError as err:
+                    rejects[f"reject_{err.reason}"] += 1
         with self._lock:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0
+            unkept, self._presence_dropped = self._presence_dropped, 0
             left, self._left = frozenset(self._left), set()
             alive = frozenset(self._alive)
         commands: list[OperatorCommand] = []
@@ -160,6 +183,8 @@ class SwarmBus:
                 rejects["reject_command"] += 1
         if dropped:
             rejects["reject_excess_commands"] += dropped
+        if unkept:
+            rejects["reject_excess_presence"] += unkept
         return Inbox(states, commands, alive, left, rejects)
 
     def close(self) -> None:
