@@ -45,14 +45,21 @@ class Ghost:
         return min(grown, model.max_margin)
 
 
+MAX_GHOSTS = 256  # bounded: a flood of made-up ids (plain mode) cannot grow the work
+
+
 class Ghosts:
-    """The silent vehicles one companion keeps clear of."""
+    """The silent vehicles one companion keeps clear of (at most ``MAX_GHOSTS``; past that
+    the one silent longest is forgotten first)."""
 
     def __init__(self) -> None:
         self._by_id: dict[int, Ghost] = {}
 
     def add(self, msg: StateMsg, since: float) -> None:
         self._by_id[msg.vehicle] = Ghost(msg, since)
+        if len(self._by_id) > MAX_GHOSTS:
+            oldest = min(self._by_id.values(), key=lambda g: g.since)
+            del self._by_id[oldest.msg.vehicle]
 
     def discard(self, vehicle: int) -> bool:
         """Forget a ghost (heard again, or cleared); True if there was one."""

@@ -118,3 +118,15 @@ def test_progress_faster_than_the_centre_can_move_is_stripped() -> None:
     clock.t += 0.05
     assert table.admit(_msg(seq=2, s=40.0, speed=3.0, phase=int(Phase.TRANSIT), pos=both)) is None
     assert table.counters["distrusted_progress_jump"] == 1  # 20 m of arc in 50 ms
+
+
+def test_silent_vehicles_become_bounded_ghosts_until_heard_again() -> None:
+    from companion.ghosts import MAX_GHOSTS
+
+    table, clock = _table()
+    for vid in range(MAX_GHOSTS + 10):
+        table.admit(_msg(vehicle=vid + 1))
+    clock.t += 2.0
+    assert table.fresh() == [] and len(table.ghosts) == MAX_GHOSTS
+    assert table.admit(_msg(vehicle=MAX_GHOSTS + 10, seq=2, stamp=20.0)) is None
+    assert MAX_GHOSTS + 10 not in table.ghosts.ids()  # heard again: a neighbour, not a ghost
