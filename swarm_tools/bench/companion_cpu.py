@@ -1,11 +1,17 @@
 """CPU of one companion at 20 Hz with 25 neighbours (issue 4 §8).
 
-    python -m swarm_tools.bench.companion_cpu [--seconds 20]
+    python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
 companion flies the real vehicle into that ring. Once it has formed, its CPU time is read
 from /proc over ``--seconds`` and reported as a fraction of one core, with its loop overruns.
+
+``--secure``: an A/B in one run, plain then secure, ``--rounds`` times. Both legs give each
+fake vehicle its own Zenoh session (ids 1..24, so the companion has 24 links, as in a peer
+mesh); the secure leg adds mutual TLS and access control (keys made by
+:func:`swarm_tools.keys.ensure_keys`, the companion started with ``--keys DIR --vehicles 25``,
+each fake vehicle with its own certificate) and MAVLink 2 signing of the autopilot link.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 N_FAKE = 24
 RADIUS = 15.0
@@ -28,7 +35,9 @@ PROFILE = (
 )
 
 
-def _feeder(endpoint: str, seconds: float) -> None:
+def _feeder(endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False) -> None:
+    """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
+    one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set."""
     import zenoh
 
     from companion.bus import codec
@@ -36,12 +45,24 @@ def _feeder(endpoint: str, seconds: float) -> None:
     from companion.bus.vocabulary import SwarmKeys
     from companion.bus.zenoh_bus import zenoh_config
     from companion.config import ZenohConfig
+    from swarm_common.identities import vehicle_cn
 
-    keys = SwarmKeys(SWARM)
-    plain = ZenohConfig(connect=[endpoint], security=ZenohSecurity(mode="plain"))
-    session = zenoh.open(zenoh_config(plain, "operator", SWARM))
-    tokens = [session.liveliness().declare_token(keys.alive(100 + k)) for k in range(N_FAKE)]
-    pubs = [session.declare_publisher(keys.state(100 + k)) for k in range(N_FAKE)]
+    swarm_keys = SwarmKeys(SWARM)
+    # formed, armed, offboard and flying the ring: members (without IN_RING, obstacles)
+    ring_flags = codec.FORMED | codec.ARMED | codec.OFFBOARD | codec.IN_RING
+    if keys:
+        sec = ZenohSecurity(mode="tls", keys=keys, roster=list(range(N_FAKE + 1)))
+    else:
+        sec = ZenohSecurity(mode="plain")
+    cfg = ZenohConfig(connect=[endpoint], security=sec)
+    ids = [1 + k for k in range(N_FAKE)] if per_vehicle else [100 + k for k in range(N_FAKE)]
+    if per_vehicle:
+        sessions = [zenoh.open(zenoh_config(cfg, vehicle_cn(v), SWARM)) for v in ids]
+    else:
+        sessions = [zenoh.open(zenoh_config(cfg, "operator", SWARM))] * N_FAKE
+    pairs = list(zip(sessions, ids, strict=True))
+    tokens = [s.liveliness().declare_token(swarm_keys.alive(v)) for s, v in pairs]
+    pubs = [s.declare_publisher(swarm_keys.state(v)) for s, v in pairs]
     start = time.monotonic()
     seq = 0
     while time.monotonic() - start < seconds:
@@ -49,15 +70,16 @@ def _feeder(endpoint: str, seconds: float) -> None:
         for k, pub in enumerate(pubs):
             a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
-            msg = codec.StateMsg(100 + k, 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
-                                 0.0, 0, 0, codec.FORMED)  # fmt: skip
+            msg = codec.StateMsg(ids[k], 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
+                                 0.0, 0, 0, ring_flags)  # fmt: skip
             pub.put(codec.encode(msg))
         time.sleep(0.05)
     for t in tokens:
         t.undeclare()
     for p in pubs:
         p.undeclare()
-    session.close()
+    for s in dict.fromkeys(sessions):
+        s.close()
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -71,22 +93,29 @@ def _state(tick_log: Path) -> str:
     return json.loads(lines[-1])["state"] if lines else "none"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=20.0)
-    args = ap.parse_args()
+def _percentile(values: list[float], q: float) -> float:
+    return sorted(values)[min(len(values) - 1, int(q * len(values)))] if values else math.nan
+
+
+def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, Any]:
+    """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
+    session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
+    vehicle; secure: mutual TLS, access control and MAVLink signing with ``keys``)."""
     tmp = Path(tempfile.mkdtemp())
+    secure = mode == "secure"
+    signing = f"signing: {{key: {keys}/vehicle{{id}}.mavlink.key}}\n" if secure else ""
     (tmp / "fleet.yaml").write_text(
         "vehicles: 1\npersona: px4\nready_after: 1\n"
-        "ports: {api_local: 36580, api_remote: 36540, gcs_local: null}\n"
+        "ports: {api_local: 36580, api_remote: 36540, gcs_local: null}\n" + signing
     )
+    autopilot = f"autopilot: {{signing_key: {keys}/vehicle0.mavlink.key}}\n" if secure else ""
+    zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
     (tmp / "companion.yaml").write_text(
         f"swarm: {SWARM}\nauto_start: true\nformation_altitude: 8\n"
         f"law: {{radius: {RADIUS}, comm_range: 200, v_max: 4, a_max: 3, safety_distance: 1}}\n"
         "mission: {path: {kind: line, start: [0, 0], end: [1000, 0], spacing: 10},"
         " transit_speed: 0.5}\n"
-        "safety: {safety_distance: 1}\n"
-        "zenoh: {security: {mode: plain}}\n"  # the fake neighbours have no certificates
+        "safety: {safety_distance: 1}\n" + zen + autopilot
     )
     py = sys.executable
     procs = [
@@ -97,39 +126,37 @@ def main() -> None:
         )
     ]
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
+    tick_log.unlink(missing_ok=True)
+    extra = ["--keys", keys, "--vehicles", str(N_FAKE + 1)] if secure else []
     try:
         comp = subprocess.Popen(
             [py, *PROFILE, "-m", "swarm_tools.cli", "companion", "--config",
              str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
              "udpin:127.0.0.1:36540", "--zenoh-listen", "tcp/127.0.0.1:47700", "--tick-log",
-             str(tick_log)],
+             str(tick_log), *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
         procs.append(comp)
+        feeder_keys = keys if secure else ""
+        per_vehicle = mode != "default"
         feeder = subprocess.Popen(
             [
                 py,
                 "-c",
                 f"from swarm_tools.bench.companion_cpu import _feeder; "
-                f"_feeder('tcp/127.0.0.1:47700', {args.seconds + 90})",
+                f"_feeder('tcp/127.0.0.1:47700', {seconds + 90}, {feeder_keys!r}, {per_vehicle})",
             ]
         )
         procs.append(feeder)
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and _state(tick_log) not in ("form", "transit"):
             time.sleep(0.5)
-        print(f"companion state: {_state(tick_log)}", flush=True)
+        state = _state(tick_log)
         time.sleep(3.0)
         c0, w0 = _cpu_seconds(comp.pid), time.monotonic()
         n0 = len(tick_log.read_text().splitlines())
-        time.sleep(args.seconds)
+        time.sleep(seconds)
         c1, w1 = _cpu_seconds(comp.pid), time.monotonic()
         lines = tick_log.read_text().splitlines()
-        used = [len(json.loads(x)["neighbours"]) for x in lines[n0:-1]]
-        print(f"neighbours used per tick: median {sorted(used)[len(used) // 2]} (of {N_FAKE})")
-        print(
-            f"ticks: {len(lines) - n0} in {w1 - w0:.1f} s ({(len(lines) - n0) / (w1 - w0):.1f} Hz)"
-        )
-        print(f"companion CPU: {100 * (c1 - c0) / (w1 - w0):.2f} % of one core")
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -138,6 +165,56 @@ def main() -> None:
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+    recs = [json.loads(x) for x in lines[n0:-1]]
+    used = [len(r["neighbours"]) for r in recs]
+    dur = [float(r.get("dur_ms", math.nan)) for r in recs]
+    return {
+        "mode": mode,
+        "state": state,
+        "neighbours_median": sorted(used)[len(used) // 2] if used else 0,
+        "ticks": len(lines) - n0,
+        "rate_hz": (len(lines) - n0) / (w1 - w0),
+        "tick_ms_p50": _percentile(dur, 0.5),
+        "tick_ms_p90": _percentile(dur, 0.9),
+        "cpu_pct_core": 100 * (c1 - c0) / (w1 - w0),
+    }
+
+
+def _print(r: dict[str, Any]) -> None:
+    print(f"[{r['mode']}] companion state: {r['state']}", flush=True)
+    print(f"[{r['mode']}] neighbours used per tick: median {r['neighbours_median']} (of {N_FAKE})")
+    print(f"[{r['mode']}] ticks: {r['ticks']} ({r['rate_hz']:.1f} Hz), tick duration p50 "
+          f"{r['tick_ms_p50']:.2f} ms, p90 {r['tick_ms_p90']:.2f} ms")  # fmt: skip
+    print(f"[{r['mode']}] companion CPU: {r['cpu_pct_core']:.2f} % of one core", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument(
+        "--secure", action="store_true", help="A/B: plain then TLS + ACL + MAVLink signing"
+    )
+    ap.add_argument("--rounds", type=int, default=2, help="with --secure: A/B pairs")
+    ap.add_argument("--json", type=Path, help="write the results here")
+    args = ap.parse_args()
+    results: list[dict[str, Any]] = []
+    if not args.secure:
+        results.append(measure(args.seconds))
+        _print(results[-1])
+    else:
+        from swarm_tools.keys import ensure_keys
+
+        keys = Path(tempfile.mkdtemp()) / "keys"
+        ensure_keys(keys, SWARM, range(N_FAKE + 1))
+        for _ in range(args.rounds):
+            for mode in ("plain", "secure"):
+                results.append(measure(args.seconds, mode, str(keys)))
+                _print(results[-1])
+        for mode in ("plain", "secure"):
+            cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
+            print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in cpu)} % of one core")
+    if args.json:
+        args.json.write_text(json.dumps({"seconds": args.seconds, "runs": results}, indent=1))
 
 
 if __name__ == "__main__":

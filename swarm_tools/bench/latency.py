@@ -7,7 +7,11 @@ The latency of one event is from that instant to the end of B's first tick whose
 changed because of it (from B's tick log: tick start + tick duration, the setpoint having
 left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
 
-    python -m swarm_tools.bench.latency [--events 200] [--out out/bench]
+    python -m swarm_tools.bench.latency [--events 200] [--out out/bench] [--secure]
+
+``--secure``: an A/B in one run, plain then secure (mutual TLS + access control on the Zenoh
+link between A and B, keys made by :func:`swarm_tools.keys.ensure_keys`, and MAVLink 2
+signing of both autopilot links), written to ``latency.json`` under ``plain`` and ``secure``.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import FleetThread
+from swarm_common.identities import mavlink_key_path
 from swarm_tools.fleet.processes import Processes
 
 BASE, ZBASE = 44100, 47960
@@ -34,9 +39,10 @@ law: {radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}
 mission: {path: {kind: waypoints, points: [[3, 0]]}}
 safety: {max_speed_xy: 5, safety_distance: 3}
 autopilot: {url: "udpin:127.0.0.1:%d", system_id: %d}
-zenoh: {mode: peer, listen: ["tcp/127.0.0.1:%d"], connect: %s}
+zenoh: {mode: peer, listen: ["tcp/127.0.0.1:%d"], connect: %s, security: %s}
 tick_log: %s
 """
+SWARM = "latency"
 
 
 def _lines(path: Path) -> list[dict[str, Any]]:
@@ -58,13 +64,19 @@ def _latencies(events: list[float], ticks: list[dict[str, Any]], threshold: floa
     return out
 
 
-def run(events: int, out: Path) -> dict[str, Any]:
+def run(events: int, out: Path, keys: Path | None = None) -> dict[str, Any]:
+    """``keys``: fly secure (Zenoh TLS + access control, MAVLink signing) with these keys."""
     out.mkdir(parents=True, exist_ok=True)
+    signing = {"key": str(keys / "vehicle{id}.mavlink.key")} if keys else {}
     sim = FleetConfig(
         vehicles=2, persona="px4", ready_after=1.0, tap={"capacity": 0},
-        homes={"layout": "grid", "spacing": 6},
+        homes={"layout": "grid", "spacing": 6}, signing=signing,
         ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": None},
     )  # fmt: skip
+    if keys:
+        security = json.dumps({"mode": "tls", "keys": str(keys), "roster": [0, 1]})
+    else:
+        security = json.dumps({"mode": "plain"})
     procs = Processes(out / "latency_logs")
     logs = [out / f"latency_ticks{i}.jsonl" for i in range(2)]
     for log in logs:
@@ -74,7 +86,13 @@ def run(events: int, out: Path) -> dict[str, Any]:
             for i in range(2):
                 cfg = out / f"latency_companion{i}.yaml"
                 connect = json.dumps([f"tcp/127.0.0.1:{ZBASE}"] if i else [])
-                cfg.write_text(COMPANION % (BASE + 1000 + i, i + 1, ZBASE + i, connect, logs[i]))
+                cfg.write_text(
+                    COMPANION % (BASE + 1000 + i, i + 1, ZBASE + i, connect, security, logs[i])
+                )
+                if keys:
+                    key = json.dumps(str(mavlink_key_path(keys, i)))
+                    text = cfg.read_text().replace("system_id:", f"signing_key: {key}, system_id:")
+                    cfg.write_text(text)
                 procs.start(
                     f"companion{i}", ["companion", "--config", str(cfg), "--vehicle-id", str(i)]
                 )
@@ -112,6 +130,7 @@ def run(events: int, out: Path) -> dict[str, Any]:
             "p50": float(np.percentile(lat, 50)), "p90": float(np.percentile(lat, 90)),
             "p99": float(np.percentile(lat, 99)), "max": float(lat.max()),
         },
+        "secure": keys is not None,
         "control_period_ms": 50.0,
         "goal_p99_ms": 55.0,
         "event_stamps": stamps,
@@ -120,19 +139,37 @@ def run(events: int, out: Path) -> dict[str, Any]:
     return result
 
 
+def _print(r: dict[str, Any], label: str = "") -> None:
+    lat = r["latency_ms"]
+    print(
+        f"{label}pose change at A → setpoint at B: {r['detected']}/{r['events']} events, "
+        f"p50 {lat['p50']:.1f} ms, p90 {lat['p90']:.1f} ms, p99 {lat['p99']:.1f} ms, "
+        f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms)",
+        flush=True,
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--events", type=int, default=200, help="pose changes")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
-    args = p.parse_args()
-    r = run(args.events, args.out)
-    lat = r["latency_ms"]
-    print(
-        f"pose change at A → setpoint at B: {r['detected']}/{r['events']} events, "
-        f"p50 {lat['p50']:.1f} ms, p90 {lat['p90']:.1f} ms, p99 {lat['p99']:.1f} ms, "
-        f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms)"
+    p.add_argument(
+        "--secure", action="store_true", help="A/B: plain, then TLS + ACL + MAVLink signing"
     )
-    (args.out / "latency.json").write_text(json.dumps(r, indent=1))
+    args = p.parse_args()
+    if not args.secure:
+        r = run(args.events, args.out)
+        _print(r)
+        (args.out / "latency.json").write_text(json.dumps(r, indent=1))
+        return
+    from swarm_tools.keys import ensure_keys
+
+    keys = args.out / "latency_keys"
+    ensure_keys(keys, SWARM, [0, 1])
+    both = {"plain": run(args.events, args.out), "secure": run(args.events, args.out, keys)}
+    for label, r in both.items():
+        _print(r, f"[{label}] ")
+    (args.out / "latency.json").write_text(json.dumps(both, indent=1))
 
 
 if __name__ == "__main__":
