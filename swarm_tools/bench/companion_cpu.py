@@ -103,12 +103,12 @@ def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, 
     vehicle; secure: mutual TLS, access control and MAVLink signing with ``keys``)."""
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
-    signing = f"signing: {{key: {keys}/vehicle{{id}}.mavlink.key}}\n" if secure else ""
+    signing = f'signing: {{key: "{keys}/vehicle{{id}}.mavlink.key"}}\n' if secure else ""
     (tmp / "fleet.yaml").write_text(
         "vehicles: 1\npersona: px4\nready_after: 1\n"
         "ports: {api_local: 36580, api_remote: 36540, gcs_local: null}\n" + signing
     )
-    autopilot = f"autopilot: {{signing_key: {keys}/vehicle0.mavlink.key}}\n" if secure else ""
+    autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
     (tmp / "companion.yaml").write_text(
         f"swarm: {SWARM}\nauto_start: true\nformation_altitude: 8\n"
