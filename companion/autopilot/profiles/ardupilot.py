@@ -6,7 +6,6 @@ import math
 
 from companion.autopilot.interface import EntryStep, FlightMode, LandedState, Request, Telemetry
 from companion.autopilot.profiles.base import (
-    MAV_CMD_DO_SET_MODE,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MESSAGE_RATES,
     MSG_HOME_POSITION,
@@ -18,11 +17,7 @@ from companion.autopilot.profiles.base import (
     Health,
     MavCommand,
     StreamPlan,
-    arm,
-    command,
-    land,
-    return_to_launch,
-    takeoff,
+    standard_command,
 )
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -62,17 +57,7 @@ class ArduPilotProfile(AutopilotProfile):
     mav_autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA
 
     def command_for(self, what: Request, value: float = math.nan) -> MavCommand | None:
-        if what is Request.OFFBOARD:
-            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED, 0)
-        if what is Request.HOLD:
-            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, BRAKE, 0)
-        if what is Request.ARM:
-            return arm()
-        if what is Request.TAKEOFF:
-            return takeoff(value)
-        if what is Request.LAND:
-            return land()
-        return return_to_launch()
+        return standard_command(what, value, (GUIDED, 0), (BRAKE, 0))
 
     def flight_mode(self, base_mode: int, custom_mode: int) -> FlightMode:
         if not base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:

@@ -185,3 +185,22 @@ def land() -> MavCommand:
 
 def return_to_launch() -> MavCommand:
     return command(MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
+
+def standard_command(
+    what: Request, value: float, offboard: tuple[float, ...], hold: tuple[float, ...]
+) -> MavCommand:
+    """The COMMAND_LONG for ``what`` on an autopilot whose offboard and hold modes are set
+    by DO_SET_MODE with the custom-mode ``offboard`` and ``hold`` params; the rest are
+    MAVLink's own commands."""
+    if what is Request.OFFBOARD:
+        return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *offboard)
+    if what is Request.HOLD:
+        return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *hold)
+    if what is Request.ARM:
+        return arm()
+    if what is Request.TAKEOFF:
+        return takeoff(value)
+    if what is Request.LAND:
+        return land()
+    return return_to_launch()

@@ -6,7 +6,6 @@ import math
 
 from companion.autopilot.interface import EntryStep, FlightMode, Request, Telemetry
 from companion.autopilot.profiles.base import (
-    MAV_CMD_DO_SET_MODE,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MESSAGE_RATES,
     MSG_HOME_POSITION,
@@ -17,14 +16,10 @@ from companion.autopilot.profiles.base import (
     Health,
     MavCommand,
     StreamPlan,
-    arm,
     bytewise_int,
-    command,
     int_of_bytewise,
     is_integer_type,
-    land,
-    return_to_launch,
-    takeoff,
+    standard_command,
 )
 
 MAV_AUTOPILOT_PX4 = 12
@@ -50,17 +45,7 @@ class Px4Profile(AutopilotProfile):
     mav_autopilot = MAV_AUTOPILOT_PX4
 
     def command_for(self, what: Request, value: float = math.nan) -> MavCommand | None:
-        if what is Request.OFFBOARD:
-            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *OFFBOARD)
-        if what is Request.HOLD:
-            return command(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *HOLD)
-        if what is Request.ARM:
-            return arm()
-        if what is Request.TAKEOFF:
-            return takeoff(value)
-        if what is Request.LAND:
-            return land()
-        return return_to_launch()
+        return standard_command(what, value, OFFBOARD, HOLD)
 
     def flight_mode(self, base_mode: int, custom_mode: int) -> FlightMode:
         if not base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
