@@ -20,6 +20,7 @@ from swarm_tools.security_args import security_arguments, security_from_args
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", action="append", required=True, help="endpoint (repeatable)")
     p.add_argument("--connect", action="append", default=[], help="other routers (repeatable)")
+    p.add_argument("--swarm", default="alpha", help="the swarm whose rules the router holds")
     security_arguments(p, roster=True)
     p.add_argument("--router-id", type=int, default=0, help="this router's id (CN router<k>)")
 

@@ -20,8 +20,6 @@ def security_arguments(
             "--vehicles", type=cli_number(1, 244, integer=True), default=None,
             help="vehicles 0..N-1 belong to the swarm (needed with --keys)",
         )  # fmt: skip
-        if not any(a.dest == "swarm" for a in p._actions):
-            p.add_argument("--swarm", default="alpha")
 
 
 def security_from_args(args: argparse.Namespace) -> ZenohSecurity:
