@@ -69,8 +69,20 @@ def recv(
     return None
 
 
+def drain(conn: Any, limit: int = 100_000) -> int:
+    """Read and discard what waits on ``conn`` (at most ``limit`` messages); how many.
+
+    A client left idle while the test talks on another link fills its socket's receive
+    buffer with telemetry, and the kernel then drops the reply the test waits for."""
+    for n in range(limit):
+        if conn.recv_match(blocking=False) is None:
+            return n
+    return limit
+
+
 def command(conn: Any, sysid: int, cmd: int, *params: float, timeout: float = 3.0) -> int | None:
     """Send COMMAND_LONG to (sysid, 1) and return the ACK's result (None if no ACK)."""
+    drain(conn)
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(sysid, 1, cmd, 0, *p)
     ack = recv(

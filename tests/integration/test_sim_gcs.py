@@ -16,7 +16,15 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 from pymavlink.generator.mavcrc import x25crc
 
-from tests.integration.sim_helpers import client, command, fleet_config, recv, running, wait_for
+from tests.integration.sim_helpers import (
+    client,
+    command,
+    drain,
+    fleet_config,
+    recv,
+    running,
+    wait_for,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -40,6 +48,7 @@ def _crc_extra_of_protocol_version() -> int:
 def _ftp(gcs: Any, opcode: int, seq: int, data: bytes = b"") -> tuple[int, int, int, bytes]:
     """Send one FTP request; the reply's (seq, opcode, req_opcode, data), within 0.5 s."""
     payload = FTP_HEADER.pack(seq, 0, opcode, len(data), 0, 0, 0, 0) + data
+    drain(gcs)
     gcs.mav.file_transfer_protocol_send(0, 1, 1, list(payload.ljust(251, b"\0")))
     reply = recv(gcs, "FILE_TRANSFER_PROTOCOL", 0.5)
     assert reply is not None, "no FTP answer"
@@ -49,6 +58,7 @@ def _ftp(gcs: Any, opcode: int, seq: int, data: bytes = b"") -> tuple[int, int, 
 
 
 def _params(gcs: Any) -> dict[str, Any]:
+    drain(gcs)
     gcs.mav.param_request_list_send(1, 1)
     got: dict[str, Any] = {}
     total = None
@@ -65,6 +75,7 @@ def _params(gcs: Any) -> dict[str, Any]:
 
 def _upload(gcs: Any, items: list[tuple[int, int, int, float]], mtype: int) -> int:
     """Upload (command, lat e7, lon e7, alt) items; the MISSION_ACK type."""
+    drain(gcs)
     gcs.mav.mission_count_send(1, 1, len(items), mtype)
     for _ in items:
         req = recv(gcs, "MISSION_REQUEST_INT", 1.0, lambda m: m.mission_type == mtype)
@@ -80,6 +91,7 @@ def _upload(gcs: Any, items: list[tuple[int, int, int, float]], mtype: int) -> i
 
 
 def _download(gcs: Any, mtype: int) -> list[tuple[int, int, int, float]]:
+    drain(gcs)
     gcs.mav.mission_request_list_send(1, 1, mtype)
     count = recv(gcs, "MISSION_COUNT", 1.0, lambda m: m.mission_type == mtype)
     assert count is not None
@@ -96,6 +108,7 @@ def _download(gcs: Any, mtype: int) -> list[tuple[int, int, int, float]]:
 def _refused_with_text(gcs: Any, cmd: int, *params: float) -> tuple[int, str]:
     """Send COMMAND_LONG; its ACK result and the STATUSTEXT sent with it (either order)."""
     p = list(params) + [0.0] * (7 - len(params))
+    drain(gcs)
     gcs.mav.command_long_send(1, 1, cmd, 0, *p)
     result, text = None, None
     deadline = time.monotonic() + 2.0
