@@ -33,6 +33,7 @@ from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.flight import flight_step, heard_from, progress_held
 from companion.law.distributed import compile_law
+from companion.mission.avoidance import obstacle_plan, with_map
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Command, Inputs, State, next_state
@@ -101,6 +102,9 @@ class Companion:
         self.name = f"vehicle {vehicle}"
         self.counters: Counter[str] = Counter()
         self.path = cfg.mission.path.build()
+        self.obstacle_plan = obstacle_plan(
+            self.path, cfg.mission.obstacles, cfg.mission.avoidance, cfg.law.radius
+        )
         self.table = NeighbourTable(
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
@@ -179,6 +183,9 @@ class Companion:
         command among the ring members, kept clear of every obstacle, in every state."""
         vd = altitude_hold(self.cfg.formation_altitude, float(own.pos[2]), self.cfg.climb_speed)
         around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
+        obstacles = with_map(
+            around.obstacles, self.obstacle_plan, own.pos, self.cfg.safety.safety_distance
+        )
         members = around.members
         heard = heard_from(members, now)
         offsets = np.zeros((len(members), 3))
@@ -189,7 +196,7 @@ class Companion:
             vn, ve = np.clip(CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -1.0, 1.0)
             cmd = np.array([vn, ve, vd])
             res = self.safety.filter(
-                cmd, own, offsets, heard.age[0], False, now, self.dt, around.obstacles
+                cmd, own, offsets, heard.age[0], False, now, self.dt, obstacles
             )
             return Plan(
                 velocity=res.velocity.tolist() if entry.stream else None, request=entry.request,
@@ -199,7 +206,7 @@ class Companion:
         base = self.safety.base_velocity(own.vel, now, self.dt)
         step = flight_step(
             self.cfg, self.path, self.vehicle, own.pos, base, heard, around.n_live,
-            self.memory, self.dt,
+            self.memory, self.dt, self.obstacle_plan,
         )  # fmt: skip
         self.memory = step.memory
         held = progress_held(step.result, heard)
@@ -209,9 +216,7 @@ class Companion:
         self.obstacle_ids = around.obstacle_ids
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
         expect = around.n_live > 1
-        res = self.safety.filter(
-            cmd, own, offsets, heard.age[0], expect, now, self.dt, around.obstacles
-        )
+        res = self.safety.filter(cmd, own, offsets, heard.age[0], expect, now, self.dt, obstacles)
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,

@@ -15,6 +15,7 @@ import numpy as np
 from companion.config import CompanionConfig
 from companion.law import Egos
 from companion.law.types import FloatArray
+from companion.mission.avoidance import ObstaclePlan
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.vehicle_step import Heard, Memory, StepResult, Transit, vehicle_step
@@ -58,12 +59,15 @@ def flight_step(
     n_live: int,
     memory: Memory,
     dt: float,
+    obstacles: ObstaclePlan | None = None,
 ) -> FlightStep:
-    """One vehicle's law and progress for this tick, among the neighbours ``heard``."""
+    """One vehicle's law and progress for this tick, among the neighbours ``heard``,
+    clear of the map's ``obstacles``."""
     out = vehicle_step(
         Egos(pos[None, :2], base_velocity[None, :2], np.array([vehicle])), heard,
         np.array([n_live]), memory,
-        Transit(path, cfg.mission.transit_speed, cfg.mission.transit_accel), cfg.law, dt,
+        Transit(path, cfg.mission.transit_speed, cfg.mission.transit_accel, obstacles), cfg.law,
+        dt,
         s_lead=dt, extrapolate=cfg.extrapolate,
     )  # fmt: skip
     velocity = (float(out.velocity[0, 0]), float(out.velocity[0, 1]))

@@ -230,9 +230,9 @@ def _formed_test(
     n: int,
     was_formed: bool,
     p: KernelParams,
+    R: float,
 ) -> tuple[float, float, bool]:
     """Step 7: (own radius error, worst relative gap error in the view, formed)."""
-    R = p.radius
     m = radii.shape[0]
     radial = abs(ego_radius - R)
     view_radial = radial
@@ -258,6 +258,8 @@ def _formed_test(
 def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
     """One ego's tick (the module docstring's steps), written into row ``b`` of ``out``."""
     R, v_max = p.radius, p.v_max
+    if inp.radius[b] > 0.0:  # NaN compares false: the parameters' radius
+        R = inp.radius[b]
     ex, ey = inp.ego_pos[b, 0], inp.ego_pos[b, 1]
     cx, cy = inp.centre[b, 0], inp.centre[b, 1]
     out.alpha[b], out.beta[b] = inp.alpha[b], inp.beta[b]
@@ -336,7 +338,7 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     )
 
     # 7. Formed test over the one-hop view, with hysteresis.
-    radial, gap_err, formed = _formed_test(ego_radius, radii, gaps, unheard, n, inp.formed[b], p)
+    radial, gap_err, formed = _formed_test(ego_radius, radii, gaps, unheard, n, inp.formed[b], p, R)
 
     out.velocity[b, 0], out.velocity[b, 1] = vx, vy
     out.alpha[b], out.beta[b] = alpha, beta

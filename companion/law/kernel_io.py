@@ -67,6 +67,7 @@ class TickInputs(NamedTuple):
     centre: FloatArray  # (B, 2)
     centre_vel: FloatArray  # (B, 2)
     n_live: IntArray  # (B,)
+    radius: FloatArray  # (B,) ring radius, NaN: the parameters'
     alpha: Int8Array  # (B,) modes carried from the last tick
     beta: Int8Array
     formed: BoolArray
@@ -140,6 +141,7 @@ _INPUTS = {
     "centre": "asc(target.centre, f8)",
     "centre_vel": "asc(target.centre_vel, f8)",
     "n_live": "asc(target.n_live, i8)",
+    "radius": "full(target.n_live.shape, nan) if target.radius is None else asc(target.radius, f8)",
     "alpha": "asc(state.alpha, i1)",
     "beta": "asc(state.beta, i1)",
     "formed": "asc(state.formed, b1)",
@@ -160,6 +162,7 @@ _OUTPUTS = {
 }
 _NAMESPACE: dict[str, Any] = {
     "asc": np.ascontiguousarray, "empty": np.empty, "zeros": np.zeros,
+    "full": np.full, "nan": math.nan,
     "f8": np.float64, "i8": np.int64, "i1": np.int8, "b1": np.bool_,
     "new": object.__new__, "set_attr": object.__setattr__,
     "LawOutput": LawOutput, "LawState": LawState,

@@ -52,11 +52,13 @@ class Neighbours:
 
 @dataclass(frozen=True)
 class RingTarget:
-    """The circle each ego forms on: centre and its velocity (B, 2), live count (B,)."""
+    """The circle each ego forms on: centre and its velocity (B, 2), live count (B,), and
+    its radius (B,) where it differs from the parameters' (None or NaN: theirs)."""
 
     centre: FloatArray
     centre_vel: FloatArray
     n_live: IntArray
+    radius: FloatArray | None = None
 
 
 @dataclass(frozen=True)

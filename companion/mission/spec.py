@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from companion.mission.obstacles import AvoidanceSpec, ObstacleSpec
 from companion.mission.path import Path, line_path, sine_path
 from swarm_common.config import FramePoint
 
@@ -76,3 +77,7 @@ class MissionSpec(_Spec):
     path: PathSpec = Field(default_factory=LinePathSpec)
     transit_speed: float = Field(2.0, gt=0, description="speed of the circle's centre, m/s")
     transit_accel: float = Field(0.5, gt=0, description="its acceleration limit, m/s²")
+    obstacles: list[ObstacleSpec] = Field(
+        default_factory=list, max_length=1000, description="the known map, swarm frame"
+    )
+    avoidance: AvoidanceSpec = Field(default_factory=AvoidanceSpec)

@@ -17,6 +17,10 @@ The ``s`` this step computes stands for this tick + ``dt``: it is the centre the
 flies to. So a heard ``s`` is extrapolated by its speed over ``age + (dt − s_lead)``.
 Positions are extrapolated by velocity × ``age`` to this tick when ``extrapolate``, and the
 separation guard widens its margin by ``age``.
+
+With obstacles (:attr:`Transit.obstacles`), the ring radius follows the plan at the
+centre's arc length, and :func:`companion.mission.avoidance.avoid_obstacles` has the last
+word on the law's velocity.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from companion.law import (
     RingTarget,
     distributed_step,
 )
+from companion.mission.avoidance import ObstaclePlan, avoid_obstacles
 from companion.mission.path import Path
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
 
@@ -112,6 +117,7 @@ class Transit:
     path: Path
     speed: float  # m/s
     accel: float  # m/s²
+    obstacles: ObstaclePlan | None = None
 
 
 @dataclass(frozen=True)
@@ -145,14 +151,21 @@ def vehicle_step(
     pos = heard.pos + heard.vel * age[..., None] if extrapolate else heard.pos
     path = transit.path
     centre_vel = path.tangent(memory.s) * memory.speed[:, None]
+    plan = transit.obstacles
     out = distributed_step(
         egos,
         Neighbours(pos, heard.vel, heard.ids, heard.valid, age),
-        RingTarget(path.point(memory.s), centre_vel, n_live),
+        RingTarget(
+            path.point(memory.s), centre_vel, n_live,
+            None if plan is None else plan.radius.at(memory.s),
+        ),
         memory.law,
         params,
         dt,
-    )
+    )  # fmt: skip
+    velocity = out.velocity
+    if plan is not None:
+        velocity, _ = avoid_obstacles(egos.pos, velocity, pos, heard.valid, age, plan, params, dt)
     phase, s, speed = advance_progress(
         ProgressInputs(
             phase=memory.phase,
@@ -173,7 +186,7 @@ def vehicle_step(
         dt,
         path.length,
     )
-    return StepResult(out.velocity, Memory(out.state, phase, s, speed), out)
+    return StepResult(velocity, Memory(out.state, phase, s, speed), out)
 
 
 def _slot_of(heard: Heard, wanted: IntArray) -> IntArray:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from companion.law import Egos
 from companion.law.paper import paper_converged, paper_step
 from companion.law.speed import limit_acceleration_rows
+from companion.mission.avoidance import ObstaclePlan, obstacle_plan
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
@@ -49,6 +50,7 @@ class Trajectory:
     s: FloatArray  # (T, N) arc length of each vehicle's centre
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
+    obstacles: ObstaclePlan | None = None  # the mission's map and ring radius plan
 
 
 def random_start(
@@ -108,7 +110,13 @@ class _Recorder:
         self.count += 1
 
     def trajectory(
-        self, cfg: FormationSimConfig, name: str, seed: int, path: Path, guard_steps: int
+        self,
+        cfg: FormationSimConfig,
+        name: str,
+        seed: int,
+        path: Path,
+        guard_steps: int,
+        obstacles: ObstaclePlan | None = None,
     ) -> Trajectory:
         k = self.count
         law = cfg.law()
@@ -130,6 +138,7 @@ class _Recorder:
             s=self.s[:k],
             ref_centre=self.centre[:k],
             guard_steps=guard_steps,
+            obstacles=obstacles,
         )
 
 
@@ -156,7 +165,8 @@ def _run_distributed(
     ids = np.arange(n, dtype=np.int64)
     nbr_ids = np.broadcast_to(ids, (n, n))
     memory = Memory.initial(n)
-    transit = Transit(path, mission.transit_speed, mission.transit_accel)
+    plan = obstacle_plan(path, mission.obstacles, mission.avoidance, law.radius)
+    transit = Transit(path, mission.transit_speed, mission.transit_accel, plan)
     alive = np.ones(n, dtype=bool)
     removal_at = np.full(n, np.inf)
     for r in cfg.removals:
@@ -241,7 +251,7 @@ def _run_distributed(
             alive[:, None], limit_acceleration_rows(want, vel, _limit(cfg.vehicle_a_max), dt), 0.0
         )
         pos = pos + vel * dt
-    return rec.trajectory(cfg, name, seed, path, guard_steps)
+    return rec.trajectory(cfg, name, seed, path, guard_steps, plan)
 
 
 def _limit(a_max: float | None) -> float:

@@ -40,16 +40,47 @@ def step_series(tr: Trajectory) -> StepSeries:
     """The per-step shape metrics, computed once for both the evaluation and the plots."""
     T = len(tr.time)
     s = StepSeries(*(np.full(T, np.nan) for _ in range(5)))
+    radius = planned_radius(tr)
     for k in range(T):
         alive = tr.alive[k]
         if alive.sum() < 2:
             continue
-        snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], tr.radius)
+        snap = snapshot(tr.pos[k][alive], tr.ref_centre[k], float(radius[k]))
         s.gap_cv[k], s.radius_rel[k] = snap.gap_cv, snap.radius_rms_rel
         s.min_sep[k] = snap.min_separation_m
         s.path_err[k] = float(tr.path.distance_to(tr.pos[k][alive].mean(axis=0)))
-        s.chord[k] = ideal_chord(tr.radius, int(alive.sum()))
+        s.chord[k] = ideal_chord(float(radius[k]), int(alive.sum()))
     return s
+
+
+def planned_radius(tr: Trajectory) -> np.ndarray:
+    """The ring radius the swarm aims for at each step (T,): R, or the obstacle plan's at
+    the live vehicles' median progress."""
+    if tr.obstacles is None:
+        return np.full(len(tr.time), tr.radius)
+    s = np.where(tr.alive, tr.s, np.nan)
+    any_alive = np.asarray(tr.alive.any(axis=1))
+    median = np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1)
+    return tr.obstacles.radius.at(median)
+
+
+def obstacle_metrics(tr: Trajectory) -> dict[str, Any]:
+    """Margin violations (vehicle-steps inside any margin), the least clearance, and the
+    steps whose communication graph is partitioned (λ2 = 0, every step)."""
+    assert tr.obstacles is not None
+    omap = tr.obstacles.map
+    clear = np.array(
+        [omap.clearance(tr.pos[k][tr.alive[k]]).min(initial=np.inf) for k in range(len(tr.time))]
+    )
+    lam = np.array(
+        [algebraic_connectivity(tr.pos[k][tr.alive[k]], tr.comm_range) for k in range(len(tr.time))]
+    )
+    return {
+        "obstacle_violation_steps": int((clear < -1e-6).sum()),
+        "obstacle_clearance_min_m": float(clear.min()),
+        "partitioned_steps": int((lam <= 1e-9).sum()),
+        "ring_radius_min_m": float(planned_radius(tr).min()),
+    }
 
 
 def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries) -> dict[str, Any]:
@@ -130,6 +161,8 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
     steps = np.diff([0.0, *[w for w in waypoint if math.isfinite(w)]])
     out["time_per_waypoint_median_s"] = float(np.median(steps[1:])) if steps.size > 1 else math.nan
     out["time_per_waypoint_max_s"] = float(np.max(steps[1:])) if steps.size > 1 else math.nan
+    if tr.obstacles is not None:
+        out.update(obstacle_metrics(tr))
     out["meets_targets"] = bool(
         out["formed"]
         and out["form_ratio"] <= 3.0

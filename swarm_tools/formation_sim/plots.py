@@ -20,6 +20,25 @@ def _circle(ax: plt.Axes, centre: np.ndarray, radius: float, **kw: Any) -> None:
     ax.plot(centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), **kw)
 
 
+def draw_obstacles(ax: plt.Axes, tr: Trajectory) -> None:
+    """The map's obstacles filled, their margins dashed (nothing without obstacles)."""
+    if tr.obstacles is None:
+        return
+    omap = tr.obstacles.map
+    for c, r, m in zip(omap.disc_centre, omap.disc_radius, omap.disc_margin, strict=True):
+        ax.add_patch(plt.Circle(tuple(c), r, color="tab:brown", alpha=0.6, lw=0))
+        _circle(ax, c, r + m, color="tab:brown", ls="--", lw=0.7)
+    for i, poly in enumerate(omap.poly_inside):
+        ax.add_patch(plt.Polygon(poly, closed=True, color="tab:brown", alpha=0.6, lw=0))
+        margin = float(omap.seg_margin[omap.seg_owner == i][0])
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):  # margin: edges moved out
+            d = b - a
+            n = np.array([d[1], -d[0]]) / max(float(np.hypot(*d)), 1e-9)
+            for side in (1.0, -1.0):
+                ax.plot(*np.array([a + side * n * margin, b + side * n * margin]).T,
+                        color="tab:brown", ls="--", lw=0.5)  # fmt: skip
+
+
 def formation_figure(tr: Trajectory, formed_time_s: float, out: FsPath) -> FsPath:
     """Fig. 3: initial positions and the formed circle around the first path point."""
     k = len(tr.time) - 1 if not math.isfinite(formed_time_s) else round(formed_time_s / tr.dt)
@@ -62,12 +81,25 @@ def trajectories_figure(tr: Trajectory, out: FsPath) -> FsPath:
         label="end",
     )
     _circle(ax, tr.ref_centre[-1], tr.radius, color="0.5", ls="--", lw=0.8)
+    if tr.obstacles is not None:
+        draw_obstacles(ax, tr)
+        _snapshots(ax, tr)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(f"{tr.mode} mode on the {tr.mission} path: trajectories ({tr.time[-1]:.0f} s)")
     ax.legend(loc="lower right", fontsize=8)
     return _save(fig, out / f"trajectories_{tr.mission}.png")
+
+
+def _snapshots(ax: plt.Axes, tr: Trajectory, count: int = 6) -> None:
+    """The swarm at a few instants in transit, as the paper's figures show it."""
+    moving = np.flatnonzero((tr.phase == 1).any(axis=1))
+    if moving.size == 0:
+        return
+    for k in np.linspace(moving[0], moving[-1], count).round().astype(int):
+        alive = tr.alive[k]
+        ax.scatter(tr.pos[k][alive][:, 0], tr.pos[k][alive][:, 1], s=6, c="tab:purple", zorder=3)
 
 
 def waypoint_figure(times: dict[str, list[float]], mode: str, out: FsPath) -> FsPath:
@@ -135,6 +167,7 @@ def animation(tr: Trajectory, out: FsPath, seconds: float = 12.0, fps: int = 10)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    draw_obstacles(ax, tr)
     a = np.linspace(0, 2 * np.pi, 181)
     (ring,) = ax.plot([], [], color="0.6", ls="--", lw=0.8)
     tails = [ax.plot([], [], lw=0.6, alpha=0.6)[0] for _ in range(tr.pos.shape[1])]

@@ -1,0 +1,147 @@
+"""Passing the map's obstacles: a hook after the law, the same in daemon and simulator.
+
+Per ego, once the law has chosen a velocity:
+
+1. **Ring radius** (before the law): the centre's arc length gives the planned radius
+   (:func:`companion.mission.obstacles.ring_radius_plan`), so every vehicle, knowing the
+   same map and hearing the same progress, shrinks the ring alike ahead of a gate.
+2. **Boundary following**: near an obstacle's margin, the part of the velocity heading
+   into it is turned along its boundary, to the side the velocity already leans to
+   (counter-clockwise when it heads straight in), so a vehicle whose slot lies beyond a
+   small obstacle slides around it instead of stopping behind it (the paper's left- or
+   right-hand rule, chosen per vehicle, no leader needed).
+3. **Guard**: the law's separation guard again, with every piece of every obstacle near
+   enough to matter as one more neighbour, at its margin. Convex pieces and the guard's
+   half bound keep every vehicle outside every margin; the neighbours stay in the same
+   guard, so the separation guarantee holds as before.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.law.params import DistributedParams
+from companion.law.separation import separation_guard, stale_margin
+from companion.mission.obstacles import (
+    AvoidanceSpec,
+    ObstacleMap,
+    ObstacleSpec,
+    RadiusPlan,
+    ring_radius_plan,
+)
+from companion.mission.path import Path
+from companion.safety import Obstacles
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+PLAN_STEP = 5.0  # m of arc length between radius samples
+
+
+@dataclass(frozen=True)
+class ObstaclePlan:
+    """The compiled map, the radius along the path, and how to pass."""
+
+    map: ObstacleMap
+    radius: RadiusPlan
+    spec: AvoidanceSpec
+
+
+def obstacle_plan(
+    path: Path, specs: list[ObstacleSpec], spec: AvoidanceSpec, radius: float
+) -> ObstaclePlan | None:
+    """The plan for a mission, None without obstacles."""
+    if not specs:
+        return None
+    omap = ObstacleMap.build(list(specs))
+    s = np.unique(np.append(np.arange(0.0, path.length, PLAN_STEP), path.length))
+    return ObstaclePlan(omap, ring_radius_plan(path.point(s), s, omap, radius, spec), spec)
+
+
+def follow_boundary(
+    vx: float, vy: float, offsets: FloatArray, margins: FloatArray, follow: float
+) -> tuple[float, float]:
+    """Step 2 for one ego: pieces at ``offsets`` (M, 2), nearest first."""
+    dist = np.hypot(offsets[:, 0], offsets[:, 1])
+    for j in np.argsort(dist):
+        d = float(dist[j])
+        if d <= 1e-9:
+            continue
+        nx, ny = offsets[j, 0] / d, offsets[j, 1] / d
+        inward = vx * nx + vy * ny
+        w = min(max(1.0 - (d - float(margins[j])) / follow, 0.0), 1.0)
+        if inward <= 0.0 or w <= 0.0:
+            continue
+        side = 1.0 if nx * vy - ny * vx >= 0.0 else -1.0
+        turn = w * inward
+        vx += -turn * nx - side * turn * ny
+        vy += -turn * ny + side * turn * nx
+    return vx, vy
+
+
+def avoid_obstacles(
+    pos: FloatArray,
+    velocity: FloatArray,
+    nbr_pos: FloatArray,
+    nbr_valid: BoolArray,
+    nbr_age: FloatArray,
+    plan: ObstaclePlan,
+    params: DistributedParams,
+    dt: float,
+) -> tuple[FloatArray, BoolArray]:
+    """Steps 2 and 3 for every ego (B): the velocity (B, 2) and whether it changed (B,).
+
+    ``nbr_pos`` (B, K, 2) are the neighbours where the law saw them (extrapolated).
+    """
+    a_max = math.inf if params.a_max is None else params.a_max
+    v_max = params.v_max
+    reach = plan.spec.follow_distance + 2.0 * v_max * dt
+    comm = params.comm_range * (1.0 + params.range_tolerance)
+    out = np.array(velocity, dtype=float, copy=True)
+    changed = np.zeros(len(out), dtype=bool)
+    ok = np.isfinite(pos).all(axis=1) & np.isfinite(out).all(axis=1)
+    ok[ok] = plan.map.clearance(pos[ok]) < reach  # the rest are far from every margin
+    for b in np.flatnonzero(ok):
+        offsets, margins = plan.map.nearest(pos[b])
+        near = np.hypot(offsets[:, 0], offsets[:, 1]) - margins < reach
+        if not near.any():
+            continue
+        offsets, margins = offsets[near], margins[near]
+        vx, vy = follow_boundary(
+            float(out[b, 0]), float(out[b, 1]), offsets, margins, plan.spec.follow_distance
+        )
+        rel = nbr_pos[b] - pos[b]
+        usable = nbr_valid[b] & np.isfinite(rel).all(axis=1)
+        usable &= np.hypot(rel[:, 0], rel[:, 1]) <= comm
+        nbr_margin = [
+            params.safety_distance + stale_margin(float(a), a_max, v_max)
+            for a in nbr_age[b][usable]
+        ]
+        gx, gy, _ = separation_guard(
+            vx, vy,
+            np.ascontiguousarray(np.concatenate([rel[usable], offsets])),
+            np.ascontiguousarray(np.concatenate([np.array(nbr_margin, dtype=float), margins])),
+            a_max, dt, v_max,
+        )  # fmt: skip
+        changed[b] = (gx, gy) != (out[b, 0], out[b, 1])
+        out[b] = gx, gy
+    return out, changed
+
+
+def with_map(
+    obstacles: Obstacles, plan: ObstaclePlan | None, pos: FloatArray, safety_distance: float
+) -> Obstacles:
+    """The safety filter's obstacles plus the map's pieces near ``pos`` (north, east), each
+    kept at its own margin (the filter adds ``safety_distance`` to every extra margin)."""
+    if plan is None:
+        return obstacles
+    offsets, margins = plan.map.nearest(np.asarray(pos[:2], dtype=float))
+    near = np.hypot(offsets[:, 0], offsets[:, 1]) - margins < plan.spec.follow_distance * 4
+    return Obstacles(
+        np.concatenate([obstacles.offsets.reshape(-1, 2), offsets[near]]),
+        np.concatenate([obstacles.margins, np.maximum(margins[near] - safety_distance, 0.0)]),
+    )
