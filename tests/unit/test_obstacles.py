@@ -1,0 +1,126 @@
+"""Obstacles of a known map: geometry, the ring radius plan, and passing them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from companion.law import DistributedParams
+from companion.mission.avoidance import avoid_obstacles, obstacle_plan, with_map
+from companion.mission.obstacles import (
+    AvoidanceSpec,
+    CircleObstacle,
+    ObstacleMap,
+    PolygonObstacle,
+)
+from companion.mission.path import line_path
+from companion.mission.spec import MissionSpec
+from companion.safety import Obstacles
+
+PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
+SQUARE = PolygonObstacle(points=[(0, 0), (10, 0), (10, 10), (0, 10)], margin=2.0)
+DISC = CircleObstacle(centre=(100.0, 0.0), radius=20.0, margin=10.0)
+
+
+def test_clearance_is_signed_distance_from_the_margin() -> None:
+    omap = ObstacleMap.build([DISC, SQUARE])
+    got = omap.clearance(np.array([[100.0, 40.0], [5.0, 5.0], [5.0, -3.0], [50.0, 50.0]]))
+    assert got[0] == pytest.approx(10.0)  # 40 from the centre: 20 radius, 10 margin
+    assert got[1] == pytest.approx(-7.0)  # inside the square, 5 from its edges
+    assert got[2] == pytest.approx(1.0)  # 3 below the square, margin 2
+    assert got[3] > 20.0
+
+
+def test_polygon_without_area_is_refused() -> None:
+    with pytest.raises(ValidationError):
+        PolygonObstacle(points=[(0, 0), (1, 1), (2, 2)])
+
+
+def test_mission_reads_obstacles_from_config() -> None:
+    m = MissionSpec.model_validate(
+        {"obstacles": [{"kind": "circle", "centre": [1, 2], "radius": 3}, SQUARE.model_dump()]}
+    )
+    assert [o.kind for o in m.obstacles] == ["circle", "polygon"]
+
+
+def _gate(half_width: float) -> list[PolygonObstacle]:
+    """Two posts across the x axis at x = 500, their inner edges ``half_width`` off it."""
+    h = half_width
+    return [
+        PolygonObstacle(points=[(480, h), (520, h), (520, h + 100), (480, h + 100)], margin=10),
+        PolygonObstacle(points=[(480, -h), (480, -h - 100), (520, -h - 100), (520, -h)], margin=10),
+    ]
+
+
+def test_ring_shrinks_through_a_gate_at_a_bounded_slope() -> None:
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    spec = AvoidanceSpec()
+    plan = obstacle_plan(path, list(_gate(110.0)), spec, 150.0)
+    assert plan is not None
+    r = plan.radius.radius
+    assert r[0] == pytest.approx(150.0) and r[-1] == pytest.approx(150.0)
+    assert plan.radius.at(np.array([500.0]))[0] == pytest.approx(110 - 10 - spec.clearance)
+    assert np.all(np.abs(np.diff(r)) <= spec.radius_slope * np.diff(plan.radius.s) + 1e-9)
+
+
+def test_small_obstacles_do_not_shrink_the_ring() -> None:
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, [CircleObstacle(centre=(500, 0), radius=20)], AvoidanceSpec(), 150)
+    assert plan is not None
+    assert np.all(plan.radius.radius == 150.0)
+    assert obstacle_plan(path, [], AvoidanceSpec(), 150.0) is None
+
+
+def _fly_past(goal_x: float, steps: int, dt: float = 1.0) -> np.ndarray:
+    """One vehicle heading straight through DISC toward (goal_x, 0), the hook having the
+    last word each step; returns its track."""
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, [DISC], AvoidanceSpec(), 150.0)
+    assert plan is not None
+    pos = np.array([[0.0, 0.0]])
+    track = [pos[0].copy()]
+    none = np.zeros((1, 0, 2))
+    for _ in range(steps):
+        want = np.array([goal_x, 0.0]) - pos[0]
+        v = want / max(np.hypot(*want), 1e-9) * min(5.0, float(np.hypot(*want)))
+        vel, _ = avoid_obstacles(
+            pos, v[None], none, np.zeros((1, 0), dtype=bool), np.zeros((1, 0)), plan, PARAMS, dt
+        )
+        pos = pos + vel * dt
+        track.append(pos[0].copy())
+    return np.array(track)
+
+
+def test_a_vehicle_never_enters_a_margin_and_follows_the_boundary_past_it() -> None:
+    track = _fly_past(200.0, 120)
+    clearance = ObstacleMap.build([DISC]).clearance(track)
+    assert clearance.min() >= 0.0
+    assert np.hypot(*(track[-1] - [200.0, 0.0])) < 1.0  # not stuck behind it
+
+
+def test_guard_keeps_neighbours_apart_next_to_an_obstacle() -> None:
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, [DISC], AvoidanceSpec(), 150.0)
+    assert plan is not None
+    pos = np.array([[65.0, 0.0]])  # 5 m outside the margin
+    nbr = np.array([[[65.0, 6.0]]])  # 1 m outside the safety distance, to the left
+    vel, changed = avoid_obstacles(
+        pos, np.array([[5.0, 5.0]]), nbr, np.ones((1, 1), dtype=bool), np.zeros((1, 1)),
+        plan, PARAMS, 1.0,
+    )  # fmt: skip
+    assert changed[0]
+    assert vel[0, 0] <= 2.5 + 1e-9  # half of the 5 m left to the margin
+    assert vel[0, 1] <= 0.5 + 1e-9  # half of the 1 m left to the neighbour
+
+
+def test_safety_filter_gets_the_map_near_us_only() -> None:
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    far = PolygonObstacle(points=[(500, 500), (510, 500), (510, 510)], margin=2.0)
+    plan = obstacle_plan(path, [DISC, far], AvoidanceSpec(), 150.0)
+    base = Obstacles(np.zeros((0, 2)), np.zeros(0))
+    near = with_map(base, plan, np.array([60.0, 0.0, -10.0]), 5.0)
+    assert len(near.offsets) == 1  # the disc; the triangle is far away
+    assert near.offsets[0] == pytest.approx([20.0, 0.0])
+    assert near.margins[0] == pytest.approx(5.0)  # 10 m margin less the filter's 5 m
+    assert with_map(base, None, np.zeros(3), 5.0) is base
