@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from companion.law import DistributedParams
+from companion.law import DistributedParams, Egos
 from companion.mission.avoidance import avoid_obstacles, obstacle_plan, with_map
 from companion.mission.obstacles import (
     AvoidanceSpec,
@@ -16,6 +16,7 @@ from companion.mission.obstacles import (
 )
 from companion.mission.path import line_path
 from companion.mission.spec import MissionSpec
+from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from companion.safety import Obstacles
 
 PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
@@ -124,3 +125,24 @@ def test_safety_filter_gets_the_map_near_us_only() -> None:
     assert near.offsets[0] == pytest.approx([20.0, 0.0])
     assert near.margins[0] == pytest.approx(5.0)  # 10 m margin less the filter's 5 m
     assert with_map(base, None, np.zeros(3), 5.0) is base
+
+
+def test_vehicle_step_aims_at_the_planned_radius() -> None:
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, list(_gate(110.0)), AvoidanceSpec(), 150.0)
+    assert plan is not None
+    memory = Memory.initial(1)
+    memory = Memory(memory.law, memory.phase, np.array([500.0]), np.array([0.0]))
+    empty = np.zeros((1, 0))
+    heard = Heard(
+        pos=np.zeros((1, 0, 2)), vel=np.zeros((1, 0, 2)), ids=empty.astype(np.int64),
+        valid=empty.astype(bool), age=empty, phase=empty.astype(np.int64), s=empty,
+        speed=empty, formed=empty.astype(bool),
+    )  # fmt: skip
+    for transit, want in ((Transit(path, 2.0, 0.5, plan), 90.0), (Transit(path, 2.0, 0.5), 150.0)):
+        res = vehicle_step(
+            Egos(np.array([[500.0, 60.0]]), np.zeros((1, 2)), np.array([0])), heard,
+            np.array([1]), memory, transit, PARAMS, 0.1, s_lead=0.0, extrapolate=True,
+        )  # fmt: skip
+        slot = res.law.slot[0]
+        assert np.hypot(slot[0] - 500.0, slot[1]) == pytest.approx(want)
