@@ -117,6 +117,7 @@ class Companion:
         self.offboard_seen = False  # the autopilot showed offboard since we entered this state
         self.climb_from: np.ndarray | None = None  # the horizontal position held while climbing
         self.progress_held: str | None = None  # why the centre does not move on (transit)
+        self._held_why: str | None = None
         self.obstacle_ids: list[int] = []
         self.was_armed = False  # at the last tick
         self.last_tick_at = clock()
@@ -203,9 +204,11 @@ class Companion:
         )  # fmt: skip
         self.memory = step.memory
         held = progress_held(step.result, heard)
-        if held != self.progress_held:
+        why = None if held is None else held.why
+        if why != self._held_why:  # the cause, not every tick's figures
             log.info("%s: progress %s", self.name, f"held: {held}" if held else "moves on")
-            self.progress_held = held
+            self._held_why = why
+        self.progress_held = None if held is None else str(held)
         self.obstacle_ids = around.obstacle_ids
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
         expect = around.n_live > 1

@@ -9,6 +9,7 @@ publishes right after it updates, so a heard ``s`` leads its state by one period
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -70,7 +71,18 @@ def flight_step(
     return FlightStep(velocity, out.memory, out)
 
 
-def progress_held(result: StepResult, heard: Heard) -> str | None:
+class Held(NamedTuple):
+    """Why the centre does not move on: ``why`` names the cause (logged when it changes),
+    ``detail`` this tick's figures."""
+
+    why: str
+    detail: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.why}: {self.detail}" if self.detail else self.why
+
+
+def progress_held(result: StepResult, heard: Heard) -> Held | None:
     """Why our centre may not move on this tick (None: nothing holds it), in the terms of
     :func:`~companion.mission.progress.advance_progress`: we and both angular neighbours
     must call the neighbourhood formed."""
@@ -79,14 +91,15 @@ def progress_held(result: StepResult, heard: Heard) -> str | None:
         return None
     pred, succ = int(law.pred_id[0]), int(law.succ_id[0])
     if pred < 0 and succ < 0:
-        return "no angular neighbour heard"
+        return Held("no angular neighbour heard")
     if not bool(law.state.formed[0]):
-        return (
-            f"own view not formed: radius error {float(law.radial_error[0]):.2f} m, "
-            f"gap error {float(law.gap_error[0]):.3f}"
+        return Held(
+            "own view not formed",
+            f"radius error {float(law.radial_error[0]):.2f} m, "
+            f"gap error {float(law.gap_error[0]):.3f}",
         )
     formed = dict(zip(heard.ids[0].tolist(), heard.formed[0].tolist(), strict=True))
     for role, vid in (("predecessor", pred), ("successor", succ)):
         if vid >= 0 and not formed.get(vid, True):
-            return f"{role} {vid} not formed"
+            return Held(f"{role} {vid} not formed")
     return None

@@ -229,9 +229,19 @@ def _formed_test(
     unheard: IntArray,
     n: int,
     was_formed: bool,
+    noise: FloatArray,
     p: KernelParams,
+    dt: float,
 ) -> tuple[float, float, bool]:
-    """Step 7: (own radius error, worst relative gap error in the view, formed)."""
+    """Step 7: (own radius error, worst relative gap error in the view, formed); ``noise``
+    (the two errors' mean squares while formed) updated in place.
+
+    Formed: both errors within their tolerances; unformed again only past
+    ``formed_release`` × them. To count as formed again, a ring needs only to look as good
+    as it did while formed: a real autopilot's tracking noise keeps the worst gap in a
+    view above a tolerance set for a clean model most of the time, which would stall the
+    transit on a good ring. The entry tolerance grows to ``formed_noise_margin`` × the
+    measured RMS, never past half the release tolerance."""
     R = p.radius
     m = radii.shape[0]
     radial = abs(ego_radius - R)
@@ -245,12 +255,19 @@ def _formed_test(
         for q in range(m + 1):
             worst = max(worst, abs(gaps[q] / (1 + unheard[q]) - g))
         gap_err = worst / g
-    scale = p.formed_release if was_formed else 1.0
-    formed = (
-        math.isfinite(gap_err)
-        and view_radial <= max(p.formed_radius_tol * R, p.formed_radius_floor) * scale
-        and gap_err <= p.formed_gap_tol * scale
-    )
+    r_tol = max(p.formed_radius_tol * R, p.formed_radius_floor)
+    g_tol = p.formed_gap_tol
+    if was_formed:
+        r_tol, g_tol = r_tol * p.formed_release, g_tol * p.formed_release
+    else:
+        k, cap = p.formed_noise_margin, 0.5 * p.formed_release
+        r_tol = min(max(r_tol, k * math.sqrt(noise[0])), cap * r_tol)
+        g_tol = min(max(g_tol, k * math.sqrt(noise[1])), cap * g_tol)
+    formed = math.isfinite(gap_err) and view_radial <= r_tol and gap_err <= g_tol
+    if formed:
+        w = min(dt / p.formed_noise_tau, 1.0)
+        noise[0] += w * (view_radial * view_radial - noise[0])
+        noise[1] += w * (gap_err * gap_err - noise[1])
     return radial, gap_err, formed
 
 
@@ -261,6 +278,7 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     ex, ey = inp.ego_pos[b, 0], inp.ego_pos[b, 1]
     cx, cy = inp.centre[b, 0], inp.centre[b, 1]
     out.alpha[b], out.beta[b] = inp.alpha[b], inp.beta[b]
+    out.noise[b, 0], out.noise[b, 1] = inp.noise[b, 0], inp.noise[b, 1]
     out.velocity[b, 0] = out.velocity[b, 1] = 0.0
     out.slot[b, 0], out.slot[b, 1] = cx, cy
     out.radial_error[b] = out.gap_error[b] = math.nan
@@ -336,7 +354,9 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     )
 
     # 7. Formed test over the one-hop view, with hysteresis.
-    radial, gap_err, formed = _formed_test(ego_radius, radii, gaps, unheard, n, inp.formed[b], p)
+    radial, gap_err, formed = _formed_test(
+        ego_radius, radii, gaps, unheard, n, inp.formed[b], out.noise[b], p, dt
+    )
 
     out.velocity[b, 0], out.velocity[b, 1] = vx, vy
     out.alpha[b], out.beta[b] = alpha, beta

@@ -50,6 +50,8 @@ class KernelParams(NamedTuple):
     formed_gap_tol: float
     formed_radius_floor: float
     formed_release: float
+    formed_noise_tau: float
+    formed_noise_margin: float
     range_tolerance: float
 
 
@@ -70,16 +72,18 @@ class TickInputs(NamedTuple):
     alpha: Int8Array  # (B,) modes carried from the last tick
     beta: Int8Array
     formed: BoolArray
+    noise: FloatArray  # (B, 2)
 
 
 class TickOutputs(NamedTuple):
     """Buffers the kernel fills, one row per ego: :class:`LawOutput`'s fields by the same
-    names, its ``state`` as :class:`LawState`'s three."""
+    names, its ``state`` as :class:`LawState`'s fields."""
 
     velocity: FloatArray  # (B, 2)
     alpha: Int8Array
     beta: Int8Array
     formed: BoolArray
+    noise: FloatArray  # (B, 2)
     slot: FloatArray  # (B, 2)
     radial_error: FloatArray
     gap_error: FloatArray
@@ -107,6 +111,8 @@ def kernel_params(params: DistributedParams) -> KernelParams:
         formed_gap_tol=params.formed_gap_tol,
         formed_radius_floor=params.formed_radius_floor,
         formed_release=params.formed_release,
+        formed_noise_tau=params.formed_noise_tau,
+        formed_noise_margin=params.formed_noise_margin,
         range_tolerance=params.range_tolerance,
     )
 
@@ -143,6 +149,7 @@ _INPUTS = {
     "alpha": "asc(state.alpha, i1)",
     "beta": "asc(state.beta, i1)",
     "formed": "asc(state.formed, b1)",
+    "noise": "asc(state.noise, f8)",
 }
 # Each output buffer by field name, fresh for every call (a LawOutput's arrays are its own).
 _OUTPUTS = {
@@ -150,6 +157,7 @@ _OUTPUTS = {
     "alpha": "empty(batch, i1)",
     "beta": "empty(batch, i1)",
     "formed": "empty(batch, b1)",
+    "noise": "empty((batch, 2), f8)",
     "slot": "empty((batch, 2), f8)",
     "radial_error": "empty(batch, f8)",
     "gap_error": "empty(batch, f8)",

@@ -48,6 +48,12 @@ class DistributedParams(_Frozen):
     )
     formed_gap_tol: float = Field(0.02, gt=0, description="formed: |gap − 2π/N| ≤ this × 2π/N")
     formed_release: float = Field(5.0, ge=1, description="unformed again past this × tolerance")
+    formed_noise_tau: float = Field(
+        10.0, gt=0, description="s over which the formed test's errors are averaged while formed"
+    )
+    formed_noise_margin: float = Field(
+        3.0, ge=0, description="formed again within this × their RMS (tracking noise); 0: off"
+    )
     range_tolerance: float = Field(1e-6, ge=0, description="neighbours count up to Rc·(1+this)")
 
     @model_validator(mode="after")

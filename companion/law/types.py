@@ -61,11 +61,15 @@ class RingTarget:
 
 @dataclass(frozen=True)
 class LawState:
-    """What the law carries between ticks: the α/β modes and the formed flag (B,)."""
+    """What the law carries between ticks: the α/β modes and the formed flag (B,), and
+    ``noise`` (B, 2): the mean squares of the formed test's two errors (worst radius error
+    in the view, m; worst relative gap error) measured while formed, from which the test
+    sets how good a ring must look to count as formed again."""
 
     alpha: Int8Array
     beta: Int8Array
     formed: BoolArray
+    noise: FloatArray
 
     @classmethod
     def initial(cls, batch: int) -> LawState:
@@ -74,12 +78,17 @@ class LawState:
             alpha=np.zeros(batch, dtype=np.int8),
             beta=np.ones(batch, dtype=np.int8),
             formed=np.zeros(batch, dtype=bool),
+            noise=np.zeros((batch, 2)),
         )
 
     def select(self, index: IntArray | BoolArray) -> LawState:
         """The state of a subset of egos."""
         return replace(
-            self, alpha=self.alpha[index], beta=self.beta[index], formed=self.formed[index]
+            self,
+            alpha=self.alpha[index],
+            beta=self.beta[index],
+            formed=self.formed[index],
+            noise=self.noise[index],
         )
 
 

@@ -99,6 +99,7 @@ class Memory:
             alpha=put(self.law.alpha, part.law.alpha),
             beta=put(self.law.beta, part.law.beta),
             formed=put(self.law.formed, part.law.formed),
+            noise=put(self.law.noise, part.law.noise),
         )
         return Memory(
             law, put(self.phase, part.phase), put(self.s, part.s), put(self.speed, part.speed)

@@ -110,6 +110,15 @@ def first_held(ok: BoolArray, dwell_steps: int) -> int | None:
     return None
 
 
+def longest_run(flags: BoolArray) -> int:
+    """Length of the longest run of consecutive true values."""
+    best = run = 0
+    for f in flags:
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best
+
+
 def percentile_summary(
     values: list[float], higher_is_better: bool = False
 ) -> dict[str, float | None]:

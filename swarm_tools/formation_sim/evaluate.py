@@ -17,6 +17,7 @@ from swarm_tools.analysis.metrics import (
     algebraic_connectivity,
     first_held,
     ideal_chord,
+    longest_run,
     order_parameter,
     percentile_summary,
     snapshot,
@@ -118,6 +119,10 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
         ):
             out[key] = math.nan
     out["transit_centroid_path_error_max_rel"] = out["transit_centroid_path_error_max_m"] / R
+    stalled = transit & _stalled(tr)
+    good_ring = gap_cv <= th.transit_gap_cv
+    out["transit_stall_max_s"] = longest_run(stalled) * tr.dt
+    out["transit_stall_good_ring_max_s"] = longest_run(stalled & good_ring) * tr.dt
     out["transit_ok"] = bool(
         transit.any()
         and out["transit_gap_cv_max"] <= th.transit_gap_cv
@@ -137,6 +142,21 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
         and out["min_separation_formed_ratio"] >= th.formed_min_separation
     )
     return out
+
+
+STALL_SPEED = 0.1  # m/s: progress slower than this, over a second, is a stall
+STALL_WINDOW_S = 1.0
+
+
+def _stalled(tr: Trajectory) -> np.ndarray:
+    """Per step: the swarm's progress (median arc length of the live vehicles) moves on
+    slower than :data:`STALL_SPEED` over the :data:`STALL_WINDOW_S` that follows."""
+    s = np.where(tr.alive, tr.s, np.nan)
+    any_alive = np.asarray(tr.alive.any(axis=1))
+    progress = np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1)
+    w = max(1, round(STALL_WINDOW_S / tr.dt))
+    ahead = np.concatenate([progress[w:], np.full(w, np.inf)])  # the end is not a stall
+    return np.asarray(ahead - progress < STALL_SPEED * w * tr.dt)
 
 
 def waypoint_times(tr: Trajectory) -> list[float]:

@@ -99,9 +99,56 @@ def test_formed_test_uses_the_whole_view_with_hysteresis() -> None:
     fresh = _step(bumped)
     assert not fresh.state.formed.any()  # every vehicle hears it
     egos, nbrs, target, _ = swarm_views(bumped)
-    already = LawState(np.zeros(10, np.int8), np.zeros(10, np.int8), np.ones(10, bool))
+    already = LawState(
+        np.zeros(10, np.int8), np.zeros(10, np.int8), np.ones(10, bool), np.zeros((10, 2))
+    )
     kept = distributed_step(egos, nbrs, target, already, P, 0.1)
     assert kept.state.formed.all()  # within the 5× release tolerance
+
+
+def _unformed(n: int, noise: tuple[float, float]) -> LawState:
+    return LawState(
+        np.zeros(n, np.int8), np.zeros(n, np.int8), np.zeros(n, bool), np.tile(noise, (n, 1))
+    )
+
+
+def test_formed_again_once_the_ring_looks_as_good_as_it_did_while_formed() -> None:
+    pos = ring(10, 100.0)
+    theta = 2 * math.pi * 3 / 10 + 0.035 * 2 * math.pi / 10  # one slot 3.5 % of a gap on
+    pos[3] = [100.0 * math.cos(theta), 100.0 * math.sin(theta)]
+    egos, nbrs, target, _ = swarm_views(pos)
+
+    def formed(noise: tuple[float, float]) -> np.ndarray:
+        return distributed_step(egos, nbrs, target, _unformed(10, noise), P, 0.1).state.formed
+
+    assert not formed((0.0, 0.0)).any()  # nothing measured: the 2 % entry tolerance
+    assert formed((0.0, 0.015**2)).all()  # 3 × a measured 1.5 % RMS covers 3.5 %
+    assert not formed((0.0, 0.011**2)).any()  # 3 × 1.1 % does not
+    # However noisy the ring was while formed, entry stays within half the release (5 %):
+    # the slot 6 % on is not formed.
+    theta = 2 * math.pi * 3 / 10 + 0.06 * 2 * math.pi / 10
+    pos[3] = [100.0 * math.cos(theta), 100.0 * math.sin(theta)]
+    egos, nbrs, target, _ = swarm_views(pos)
+    assert not formed((0.0, 0.5**2)).any()
+
+
+def test_the_errors_are_measured_only_while_formed() -> None:
+    pos = ring(10, 100.0)
+    pos[3] *= 1.002  # 0.2 m off the circle: formed, with a radius error to measure
+    egos, nbrs, target, _ = swarm_views(pos)
+    state = LawState(
+        np.zeros(10, np.int8), np.zeros(10, np.int8), np.ones(10, bool), np.zeros((10, 2))
+    )
+    out = distributed_step(egos, nbrs, target, state, P, 0.1)
+    assert out.state.formed.all()
+    w = 0.1 / P.formed_noise_tau
+    np.testing.assert_allclose(out.state.noise[:, 0], w * 0.2**2, rtol=1e-6)
+    bumped = ring(10, 100.0)
+    bumped[3] *= 1.2  # far off: unformed, and the noise measured so far is kept
+    egos, nbrs, target, _ = swarm_views(bumped)
+    lost = distributed_step(egos, nbrs, target, out.state, P, 0.1)
+    assert not lost.state.formed.any()
+    np.testing.assert_array_equal(lost.state.noise, out.state.noise)
 
 
 def test_non_finite_inputs_are_ignored_or_give_zero_velocity() -> None:

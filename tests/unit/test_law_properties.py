@@ -43,7 +43,7 @@ def test_distributed_output_is_finite_and_within_vmax(swarm, a_max, dt, formed, 
     )
     egos, nbrs, target, state = swarm_views(pos, vel, centre_vel=centre_vel, heard=heard)
     if formed:
-        state = LawState(state.alpha, state.beta, np.ones(len(pos), bool))
+        state = LawState(state.alpha, state.beta, np.ones(len(pos), bool), state.noise)
     out = distributed_step(egos, nbrs, target, state, params, dt)
     assert np.isfinite(out.velocity).all()
     assert (np.hypot(out.velocity[:, 0], out.velocity[:, 1]) <= params.v_max * (1 + 1e-9)).all()

@@ -1,0 +1,102 @@
+"""The demo flown with the simulator's take-off drift and tracking noise on, over seeds.
+
+Each flight is one ``swarm fleet`` run of the demo (10 companion processes over MAVLink
+and Zenoh) with ``sim.realism`` enabled and its own realism seed. Per flight: the closest
+approach of two airborne vehicles in any phase (3-D, climb included), the longest transit
+stall and the longest on a good ring (gap CV within the transit threshold), formation and
+arrival times. A flight passes when every vehicle arrived, nothing came closer than the
+safety distance, and no stall on a good ring lasted longer than ``--max-stall`` s.
+
+    python -m swarm_tools.bench.realism_flights [--flights 20] [--out out/bench/realism]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import threading
+from pathlib import Path
+from typing import Any
+
+from swarm_common.config import load_model
+from swarm_tools.analysis.airborne import closest_airborne
+from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.analysis.metrics import percentile_summary
+from swarm_tools.fleet import report
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.flight import Flight
+from swarm_tools.fleet.recording import load
+
+
+def realism_config(base: FleetRunConfig, seed: int, name: str) -> FleetRunConfig:
+    """``base`` with realism on (seeded) and a swarm name of its own."""
+    data: dict[str, Any] = base.model_dump()
+    data["sim"]["realism"] = {**data["sim"].get("realism", {}), "enabled": True, "seed": seed}
+    data.update(name=name, animation=False)
+    data["companion"]["swarm"] = name
+    return FleetRunConfig.model_validate(data)
+
+
+def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
+    """One flight and what the benchmark reads of it."""
+    result = Flight(cfg, folder, lambda *_: None).run(threading.Event())
+    m = report.build(folder / "recording", folder / "report", animate=False)
+    closest = closest_airborne(load(folder / "recording"))
+    safety = float(cfg.companion.law.safety_distance)
+    return {
+        "success": result.success,
+        "arrived": m["arrived"],
+        "closest_airborne_m": closest.distance_m,
+        "closest_state": closest.state,
+        "time_to_form_s": m["time_to_form_s"],
+        "arrival_time_s": m["arrival_time_s"],
+        "transit_gap_cv_max": m["transit_gap_cv_max"],
+        "transit_stall_max_s": m["transit_stall_max_s"],
+        "transit_stall_good_ring_max_s": m["transit_stall_good_ring_max_s"],
+        "loop_overrun_percent": 100.0 * m["loop_overruns"] / max(1, m["loop_ticks"]),
+        "safe": closest.distance_m >= safety,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--flights", type=int, default=20)
+    p.add_argument("--config", default="config/fleet_demo.yaml")
+    p.add_argument("--max-stall", type=float, default=5.0, help="s, on a good ring")
+    p.add_argument("--out", type=Path, default=Path("out/bench/realism"))
+    args = p.parse_args()
+    base = load_model(args.config, FleetRunConfig)
+    rows = []
+    for seed in range(1, args.flights + 1):
+        row = fly(realism_config(base, seed, f"realism{seed}"), args.out / f"seed{seed}")
+        row["seed"] = seed
+        row["passes"] = bool(
+            row["success"] and row["safe"]
+            and row["transit_stall_good_ring_max_s"] <= args.max_stall
+        )  # fmt: skip
+        rows.append(row)
+        print(
+            f"seed {seed:2d}: {'PASS' if row['passes'] else 'FAIL'} closest "
+            f"{row['closest_airborne_m']:.2f} m ({row['closest_state']}) form "
+            f"{row['time_to_form_s']:.1f} s arrive {row['arrival_time_s']:.1f} s stall "
+            f"{row['transit_stall_max_s']:.1f} s (good ring "
+            f"{row['transit_stall_good_ring_max_s']:.1f} s) gap CV max {row['transit_gap_cv_max']:.3f} overruns "
+            f"{row['loop_overrun_percent']:.2f} %",
+            flush=True,
+        )
+    summary: dict[str, Any] = {
+        key: percentile_summary([float(r[key]) for r in rows], key == "closest_airborne_m")
+        for key in ("closest_airborne_m", "time_to_form_s", "arrival_time_s",
+                    "transit_stall_max_s", "transit_stall_good_ring_max_s", "transit_gap_cv_max")
+    }  # fmt: skip
+    summary["passed"] = sum(r["passes"] for r in rows)
+    summary["flights"] = len(rows)
+    print(json.dumps(jsonable(summary), indent=1))
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "realism_flights.json").write_text(
+        json.dumps(jsonable({"flights": rows, "summary": summary}), indent=1)
+    )
+
+
+if __name__ == "__main__":
+    main()
