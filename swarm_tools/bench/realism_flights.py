@@ -80,7 +80,8 @@ def main() -> None:
             f"{row['closest_airborne_m']:.2f} m ({row['closest_state']}) form "
             f"{row['time_to_form_s']:.1f} s arrive {row['arrival_time_s']:.1f} s stall "
             f"{row['transit_stall_max_s']:.1f} s (good ring "
-            f"{row['transit_stall_good_ring_max_s']:.1f} s) gap CV max {row['transit_gap_cv_max']:.3f} overruns "
+            f"{row['transit_stall_good_ring_max_s']:.1f} s) gap CV max "
+            f"{row['transit_gap_cv_max']:.3f} overruns "
             f"{row['loop_overrun_percent']:.2f} %",
             flush=True,
         )
