@@ -28,10 +28,13 @@ from swarm_tools.fleet.flight import Flight
 from swarm_tools.fleet.recording import load
 
 
-def realism_config(base: FleetRunConfig, seed: int, name: str) -> FleetRunConfig:
-    """``base`` with realism on (seeded) and a swarm name of its own."""
+def realism_config(base: FleetRunConfig, seed: int, name: str, **realism: float) -> FleetRunConfig:
+    """``base`` with realism on (seeded, ``realism`` overriding the persona's numbers) and
+    a swarm name of its own."""
     data: dict[str, Any] = base.model_dump()
-    data["sim"]["realism"] = {**data["sim"].get("realism", {}), "enabled": True, "seed": seed}
+    data["sim"]["realism"] = {
+        **data["sim"].get("realism", {}), **realism, "enabled": True, "seed": seed,
+    }  # fmt: skip
     data.update(name=name, animation=False)
     data["companion"]["swarm"] = name
     return FleetRunConfig.model_validate(data)
