@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import signal
 import sys
 import threading
@@ -11,6 +10,7 @@ from typing import Any
 
 from companion.config import CompanionConfig
 from swarm_common.config import cli_number, load_model, model_from_mapping
+from swarm_common.logs import setup_logging
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -66,7 +66,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)  # a bad file fails here, before anything is imported or opened
     from companion.runtime import build_companion
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    setup_logging(args, cfg.log_level)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):  # before anything opens: Ctrl-C always works
         signal.signal(sig, lambda *_: stop.set())

@@ -11,6 +11,7 @@ from companion.bus.security import ZenohSecurity
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
 from companion.safety import SafetyConfig
+from swarm_common.logs import LogLevel
 
 # A Zenoh locator: protocol/address, e.g. tcp/127.0.0.1:7447 (Zenoh itself reads the rest).
 Endpoint = Annotated[str, Field(pattern=r"^[a-z][a-z0-9-]*/\S+$", max_length=256)]
@@ -126,6 +127,7 @@ class CompanionConfig(_Section):
     autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
+    log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
 
     @model_validator(mode="after")
     def _flyable(self) -> CompanionConfig:

@@ -10,17 +10,23 @@ from typing import Any
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import BindError, Fleet
-from swarm_common.config import load_model, model_from_mapping
+from swarm_common.config import cli_number, load_model, model_from_mapping
+from swarm_common.logs import setup_logging
 from swarm_common.mavlink_signing import SigningKeyError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="YAML fleet file")
-    p.add_argument("--vehicles", type=int, help="number of vehicles")
+    p.add_argument("--vehicles", type=cli_number(1, 244, integer=True), help="number of vehicles")
     p.add_argument("--persona", choices=["px4", "ardupilot"], help="autopilot persona")
-    p.add_argument("--speed", type=float, help="simulated seconds per wall second")
-    p.add_argument("--ready-after", type=float, help="seconds from boot until ready to arm")
-    p.add_argument("--control-port", type=int, help="UDP port for run-time fault injection")
+    p.add_argument(
+        "--speed", type=cli_number(0, 100, above=True), help="simulated seconds per wall second"
+    )
+    p.add_argument("--ready-after", type=cli_number(0), help="seconds from boot until ready to arm")
+    p.add_argument(
+        "--control-port", type=cli_number(1, 65535, integer=True),
+        help="UDP port for run-time fault injection",
+    )  # fmt: skip
     p.add_argument("--tap-file", help="write every message in and out as JSON lines here")
 
 
@@ -62,6 +68,7 @@ def main(args: argparse.Namespace) -> int:
     """Exit status 0 after a signal; 2 (one line on stderr) when a port cannot be bound or
     a signing key cannot be used."""
     cfg = config_from_args(args)
+    setup_logging(args, cfg.log_level)
     try:
         asyncio.run(serve(cfg))
     except BindError as err:

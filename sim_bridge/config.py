@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from sim_bridge.param_ranges import check_params
+from swarm_common.logs import LogLevel
 
 PersonaName = Literal["px4", "ardupilot"]
 FaultKind = Literal[
@@ -137,6 +138,7 @@ class FleetConfig(_Section):
     noise_pos: float = Field(0.0, ge=0)
     noise_vel: float = Field(0.0, ge=0)
     realism: Realism = Field(default_factory=Realism)
+    log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
     seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")

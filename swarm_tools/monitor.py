@@ -24,6 +24,7 @@ from companion.bus.vocabulary import Status
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from swarm_common.config import cli_number, load_model
+from swarm_common.logs import setup_logging
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
 from swarm_tools.fleet.watcher import Heard, SwarmWatcher
@@ -174,6 +175,7 @@ def main(args: argparse.Namespace) -> int:
     radius = args.radius
     if args.config:
         cfg = load_model(args.config, FleetRunConfig)
+        setup_logging(args, cfg.log_level)
         args.vehicles = args.vehicles or cfg.vehicles
         swarm, connect = cfg.companion.swarm, connect or cfg.observer_endpoints()
         client = client or cfg.zenoh.topology == "router"

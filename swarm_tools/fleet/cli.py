@@ -18,7 +18,8 @@ import time
 from pathlib import Path as FsPath
 from typing import Any
 
-from swarm_common.config import load_model, model_from_mapping
+from swarm_common.config import cli_number, load_model, model_from_mapping
+from swarm_common.logs import setup_logging
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.ports import PortBusyError, check_free
 from swarm_tools.fleet.progress import SwarmSummary
@@ -27,7 +28,9 @@ from swarm_tools.fleet.progress import SwarmSummary
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="YAML fleet file (config/fleet_*.yaml)")
     p.add_argument("--out", default="out/fleet", help="folder: recording, report, logs")
-    p.add_argument("--vehicles", type=int, help="override the number of vehicles")
+    p.add_argument(
+        "--vehicles", type=cli_number(1, 244, integer=True), help="override the number of vehicles"
+    )
     p.add_argument("--no-report", action="store_true", help="record only")
     p.add_argument("--no-animation", action="store_true", help="report without the GIF")
 
@@ -76,6 +79,7 @@ def main(args: argparse.Namespace) -> int:
     from swarm_tools.fleet.flight import Flight
 
     cfg = _config(args)
+    setup_logging(args, cfg.log_level)
     try:
         check_free(cfg.bound_ports())
     except PortBusyError as err:

@@ -16,6 +16,7 @@ from companion.bus.security import ZenohSecurity
 from companion.config import CompanionConfig
 from sim_bridge.config import FleetConfig
 from swarm_common.identities import mavlink_key_path
+from swarm_common.logs import LogLevel
 from swarm_tools.formation_sim.config import Thresholds
 
 
@@ -96,6 +97,9 @@ class FleetRunConfig(_Section):
     )
     report: bool = True
     animation: bool = True
+    log_level: LogLevel = Field(
+        "info", description="the launcher's (each companion's: companion.log_level)"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -149,10 +153,13 @@ class FleetRunConfig(_Section):
         )
 
     def companion_config(
-        self, vehicle: int, tick_log: str | None, keys: str = "keys"
+        self, vehicle: int, tick_log: str | None, keys: str = "keys", tlog: str | None = None
     ) -> CompanionConfig:
-        """The file companion ``vehicle`` is started with (``keys``: the keys directory)."""
+        """The file companion ``vehicle`` is started with (``keys``: the keys directory;
+        ``tlog``: its own MAVLink telemetry log, else the template's)."""
         data = self.companion.model_dump()
+        if tlog is not None:
+            data["autopilot"]["tlog"] = tlog
         ports = self.sim.ports
         data["autopilot"]["url"] = f"udpin:{ports.host}:{ports.api_remote + vehicle}"
         data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot

@@ -101,7 +101,11 @@ def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: st
     procs.start("sim", ["sim", "--config", sim_file])
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
-        data = cfg.companion_config(i, tick_log, keys).model_dump(mode="json")
+        tlog = None
+        if cfg.companion.autopilot.driver == "pymavlink":  # MAVSDK keeps no tlog
+            (out / "tlogs").mkdir(parents=True, exist_ok=True)
+            tlog = str((out / "tlogs" / f"vehicle{i}.tlog").resolve())
+        data = cfg.companion_config(i, tick_log, keys, tlog).model_dump(mode="json")
         path = _dump(configs / f"companion{i}.yaml", data)
         procs.start(f"companion{i}", ["companion", "--config", path, "--vehicle-id", str(i)])
 

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from companion.law.params import DistributedParams, LawParams, PaperParams
 from companion.mission.spec import MissionSpec, SinePathSpec
 from swarm_common.config import FramePoint
+from swarm_common.logs import LogLevel
 
 # Mission names become folder names under --out.
 MissionName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
@@ -73,6 +74,7 @@ class FormationSimConfig(_Section):
         min_length=1,
     )
     n: int = Field(25, ge=2, le=2000, description="number of vehicles")
+    log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
     dt: float = Field(1.0, gt=0, le=5, description="simulation step, seconds")
     vehicle_a_max: float | None = Field(None, gt=0, description="vehicle accel limit, m/s²")
     vehicle_tau: float = Field(
