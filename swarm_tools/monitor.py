@@ -9,17 +9,24 @@ rejected messages and loop overruns; and, under its row while it lasts, ``progre
 <why>``. For the swarm: spacing (gap CV), radius error and minimum separation.
 ``--once`` prints one table and exits. Battery and GPS are not shown: no daemon publishes
 them (the autopilot drivers do not read them).
+
+``--web [--port P]`` serves the same view as a live map on 127.0.0.1 instead
+(:mod:`swarm_tools.web`): positions, the ring and its target, the path, the geofence,
+obstacles, the table, and operator commands sent as the operator identity.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
 import time
-from typing import Protocol
+from typing import Any, Protocol
 
 from companion.bus.codec import ARMED, OFFBOARD
+from companion.bus.security import ZenohSecurity
 from companion.bus.vocabulary import Status
 from companion.mission.path import Path
 from companion.mission.progress import Phase
@@ -29,6 +36,7 @@ from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
 from swarm_tools.fleet.watcher import Heard, SwarmWatcher
 from swarm_tools.security_args import security_arguments, security_from_args
+from swarm_tools.web.snapshot import Scene
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,6 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration", type=cli_number(0, above=True), help="s to run (default: until Ctrl-C)"
     )
+    p.add_argument("--web", action="store_true", help="serve a live map on 127.0.0.1 instead")
+    p.add_argument(
+        "--port", type=cli_number(0, 65535, integer=True), default=8470,
+        help="--web: the page's port (0: any free one, printed)",
+    )  # fmt: skip
 
 
 class SwarmView(Protocol):
@@ -169,26 +182,49 @@ def render(
     return "\n".join(lines)
 
 
-def main(args: argparse.Namespace) -> int:
+def _scene(args: argparse.Namespace) -> tuple[Any, Scene, ZenohSecurity, list[str], bool]:
+    """From ``--config`` or the flags: (config or None, scene, security, endpoints, client)."""
     swarm, connect, client = args.swarm, args.connect, args.client
-    path: Path | None = None
-    radius = args.radius
-    if args.config:
-        cfg = load_model(args.config, FleetRunConfig)
-        setup_logging(args, cfg.log_level)
-        args.vehicles = args.vehicles or cfg.vehicles
-        swarm, connect = cfg.companion.swarm, connect or cfg.observer_endpoints()
-        client = client or cfg.zenoh.topology == "router"
-        path, radius = cfg.companion.mission.path.build(), cfg.companion.law.radius
-    tty = sys.stdout.isatty() and not args.once
-    end = time.monotonic() + (args.wait if args.once else args.duration or math.inf)
-    counts: dict[int, int] = {}
-    rates: dict[int, float] = {}
-    if args.config and not (args.keys or args.insecure):
-        sec = cfg.security(str(cfg.keys_dir()))
-    else:
-        sec = security_from_args(args)
-    with SwarmWatcher(swarm, connect, "client" if client else "peer", sec) as watcher:
+    if not args.config:
+        scene = Scene(swarm, args.radius)
+        return None, scene, security_from_args(args), connect, client
+    cfg = load_model(args.config, FleetRunConfig)
+    setup_logging(args, cfg.log_level)
+    args.vehicles = args.vehicles or cfg.vehicles
+    comp = cfg.companion
+    fence = comp.safety.geofence
+    shape: dict[str, Any] = {}
+    if fence.centre is not None and fence.radius is not None:
+        shape = {"centre": list(fence.centre), "radius": fence.radius}
+    elif fence.polygon is not None:
+        shape = {"polygon": [list(p) for p in fence.polygon]}
+    scene = Scene(comp.swarm, comp.law.radius, comp.mission.path.build(), shape)
+    keys_given = args.keys or args.insecure
+    sec = security_from_args(args) if keys_given else cfg.security(str(cfg.keys_dir()))
+    client = client or cfg.zenoh.topology == "router"
+    return cfg, scene, sec, connect or cfg.observer_endpoints(), client
+
+
+def _web(args: argparse.Namespace, watcher: SwarmWatcher, scene: Scene) -> int:
+    from swarm_tools.web.server import serve
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.duration:
+        threading.Timer(args.duration, stop.set).start()
+    serve(watcher, scene, args.port, args.rate, stop, lambda line: print(line, flush=True))
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    _, scene, sec, connect, client = _scene(args)
+    with SwarmWatcher(scene.swarm, connect, "client" if client else "peer", sec) as watcher:
+        if args.web:
+            return _web(args, watcher, scene)
+        tty = sys.stdout.isatty() and not args.once
+        end = time.monotonic() + (args.wait if args.once else args.duration or math.inf)
+        counts: dict[int, int] = {}
         last = time.monotonic()
         while True:
             time.sleep(1.0 / args.rate if not args.once else args.wait)
@@ -197,7 +233,7 @@ def main(args: argparse.Namespace) -> int:
             now = time.monotonic()
             rates = {v: c / max(now - last, 1e-3) for v, c in counts.items()}
             counts, last = {}, now
-            text = render(watcher, path, radius, rates)
+            text = render(watcher, scene.path, scene.radius, rates)
             print(("\x1b[H\x1b[2J" if tty else "") + text, flush=True)
             if now >= end:
                 return 0

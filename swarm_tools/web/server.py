@@ -1,0 +1,156 @@
+"""The web monitor's HTTP server: the page, its state as JSON, operator commands.
+
+Stdlib only (:mod:`http.server`), bound to loopback. One thread polls the
+:class:`~swarm_tools.fleet.watcher.SwarmWatcher` and keeps the newest snapshot; requests
+only read it. ``GET /`` is the page with that snapshot inlined (it renders before any
+request of its own), ``GET /state.json`` the snapshot, ``POST /command`` with
+``{"command": "hold", "vehicle": 3}`` (``vehicle`` null or absent: all) sends an operator
+command through the watcher's operator identity (:func:`swarm_tools.operator.send_and_wait`)
+and answers who acknowledged. A bad request is a 400 with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib.resources import files
+from typing import Any
+
+from companion.mission.states import Command
+from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.operator import send_and_wait
+from swarm_tools.web.snapshot import Scene, snapshot
+
+MAX_BODY = 1024
+PAGE = files("swarm_tools.web").joinpath("page.html")
+
+
+def to_json(data: Any) -> bytes:
+    """JSON safe to inline in a ``<script>`` (no ``<`` to close it early)."""
+    return json.dumps(data, separators=(",", ":")).replace("<", "\\u003c").encode()
+
+
+def parse_command(body: bytes) -> tuple[Command, int | None]:
+    """``{"command": NAME, "vehicle": N|null}`` → (command, vehicle); ValueError if bad."""
+    try:
+        d = json.loads(body)
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ValueError("body is not JSON") from None
+    if not isinstance(d, dict):
+        raise ValueError("body is not a JSON object")
+    try:
+        command = Command(d.get("command"))
+    except ValueError:
+        raise ValueError(f"command: one of {', '.join(c.value for c in Command)}") from None
+    vehicle = d.get("vehicle")
+    if vehicle is not None and (type(vehicle) is not int or not 0 <= vehicle <= 243):
+        raise ValueError("vehicle: a whole number 0..243, or null for all")
+    return command, vehicle
+
+
+class MonitorState:
+    """The newest snapshot, refreshed by :meth:`run` from the watcher at ``rate`` Hz."""
+
+    def __init__(self, watcher: SwarmWatcher, scene: Scene, rate: float) -> None:
+        self.watcher, self.scene, self.rate = watcher, scene, rate
+        self._lock = threading.Lock()
+        self._json = to_json(snapshot(watcher, scene, {}, time.monotonic()))
+
+    @property
+    def json(self) -> bytes:
+        with self._lock:
+            return self._json
+
+    def refresh(self, rates: dict[int, float]) -> None:
+        data = to_json(snapshot(self.watcher, self.scene, rates, time.monotonic()))
+        with self._lock:
+            self._json = data
+
+    def run(self, stop: threading.Event) -> None:
+        counts: dict[int, int] = {}
+        last = time.monotonic()
+        while not stop.wait(1.0 / self.rate):
+            for heard in self.watcher.poll():
+                counts[heard.msg.vehicle] = counts.get(heard.msg.vehicle, 0) + 1
+            now = time.monotonic()
+            rates = {v: c / max(now - last, 1e-3) for v, c in counts.items()}
+            counts, last = {}, now
+            self.refresh(rates)
+
+
+def handler(state: MonitorState, command_timeout: float) -> type[BaseHTTPRequestHandler]:
+    """A request handler class bound to ``state``."""
+
+    class Handler(BaseHTTPRequestHandler):
+        server_version = "swarm-monitor"
+
+        def log_message(self, format: str, *args: Any) -> None:
+            pass  # the operator's terminal is not an access log
+
+        def _send(self, code: int, body: bytes, kind: str = "application/json") -> None:
+            self.send_response(code)
+            self.send_header("Content-Type", kind)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_GET(self) -> None:
+            route = self.path.split("?", 1)[0]
+            if route == "/":
+                page = PAGE.read_text().replace("/*STATE*/null", state.json.decode())
+                self._send(HTTPStatus.OK, page.encode(), "text/html; charset=utf-8")
+            elif route == "/state.json":
+                self._send(HTTPStatus.OK, state.json)
+            else:
+                self._send(HTTPStatus.NOT_FOUND, to_json({"error": "not found"}))
+
+        def do_POST(self) -> None:
+            if self.path != "/command":
+                self._send(HTTPStatus.NOT_FOUND, to_json({"error": "not found"}))
+                return
+            try:
+                length = int(self.headers.get("Content-Length") or 0)
+                if not 0 < length <= MAX_BODY:
+                    raise ValueError(f"a body of 1..{MAX_BODY} bytes")
+                command, vehicle = parse_command(self.rfile.read(length))
+            except ValueError as err:
+                self._send(HTTPStatus.BAD_REQUEST, to_json({"error": str(err)}))
+                return
+            addressed, acked = send_and_wait(state.watcher, command, vehicle, command_timeout)
+            answer = {"command": command.value, "vehicle": vehicle,
+                      "addressed": sorted(addressed), "acknowledged": sorted(acked)}  # fmt: skip
+            self._send(HTTPStatus.OK, to_json(answer))
+
+    return Handler
+
+
+def serve(
+    watcher: SwarmWatcher,
+    scene: Scene,
+    port: int,
+    rate: float,
+    stop: threading.Event,
+    on_listening: Any = print,
+    command_timeout: float = 3.0,
+) -> None:
+    """Serve on 127.0.0.1:``port`` (0: any free one) until ``stop`` is set."""
+    state = MonitorState(watcher, scene, rate)
+    httpd = ThreadingHTTPServer(("127.0.0.1", port), handler(state, command_timeout))
+    httpd.daemon_threads = True
+    threads = [
+        threading.Thread(target=state.run, args=(stop,), daemon=True),
+        threading.Thread(target=httpd.serve_forever, args=(0.2,), daemon=True),
+    ]
+    for t in threads:
+        t.start()
+    on_listening(f"monitor: http://127.0.0.1:{httpd.server_address[1]}/")
+    try:
+        stop.wait()
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+        threads[0].join(2.0)

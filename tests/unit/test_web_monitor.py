@@ -1,0 +1,128 @@
+"""The web monitor's snapshot and HTTP server, fed by a fake watcher (loopback HTTP only)."""
+
+from __future__ import annotations
+
+import json
+import threading
+import urllib.error
+import urllib.request
+from dataclasses import dataclass, field
+
+import pytest
+
+from companion.bus.codec import ARMED, FORMED, OFFBOARD, StateMsg
+from companion.bus.vocabulary import Status
+from companion.mission.path import line_path
+from companion.mission.states import Command
+from swarm_tools.fleet.watcher import Heard
+from swarm_tools.web.server import MonitorState, handler, parse_command, to_json
+from swarm_tools.web.snapshot import Scene, snapshot
+
+NOW = 1000.0
+
+
+@dataclass
+class FakeWatcher:
+    latest: dict[int, Heard] = field(default_factory=dict)
+    alive: set[int] = field(default_factory=set)
+    statuses: dict[int, Status] = field(default_factory=dict)
+    sent: list[tuple[Command, int | None]] = field(default_factory=list)
+
+    def poll(self) -> list[Heard]:
+        return []
+
+    def send(self, command: Command, vehicle: int | None = None) -> str:
+        self.sent.append((command, vehicle))
+        for v in self.alive if vehicle is None else {vehicle}:
+            old = self.statuses[v]
+            self.statuses[v] = Status(v, old.state, last_command_id="id1")
+        return "id1"
+
+    def acknowledged(self, cmd_id: str) -> set[int]:
+        return {v for v, st in self.statuses.items() if st.last_command_id == cmd_id}
+
+
+def _msg(vid: int, north: float, east: float, flags: int = ARMED | OFFBOARD) -> StateMsg:
+    return StateMsg(vid, 7, 1, 0.0, (north, east, -9.5), (3.0, 4.0, 0.0), 12.0, 1.0, 0, 1, flags)
+
+
+def _watcher() -> FakeWatcher:
+    w = FakeWatcher()
+    w.latest[0] = Heard(_msg(0, 10.0, 0.0, ARMED | OFFBOARD | FORMED), NOW - 0.2)
+    w.latest[1] = Heard(_msg(1, -10.0, 0.0), NOW - 5.0)
+    w.alive = {0, 1, 2}
+    w.statuses = {
+        0: Status(0, "transit", reason="formed", obstacles=(1,)),
+        1: Status(1, "hold", reason="<script>alert(1)</script>"),
+        2: Status(2, "wait_ready"),
+    }
+    return w
+
+
+def test_snapshot_has_every_vehicle_the_ring_target_path_and_obstacles() -> None:
+    scene = Scene("alpha", 10.0, line_path((0.0, 0.0), (40.0, 0.0), 10.0), {"centre": [0, 0]})
+    s = snapshot(_watcher(), scene, {0: 9.96}, NOW)
+    assert [v["id"] for v in s["vehicles"]] == [0, 1, 2]
+    v0, v1, v2 = s["vehicles"]
+    assert (v0["north"], v0["east"], v0["alt"], v0["speed"]) == (10.0, 0.0, 9.5, 5.0)
+    assert v0["armed"] and v0["offboard"] and v0["formed"] and v0["fresh"]
+    assert (v0["state"], v0["rate_hz"], v0["obstacles"]) == ("transit", 10.0, [1])
+    assert not v1["fresh"] and v1["age_s"] == 5.0
+    assert "north" not in v2 and v2["state"] == "wait_ready"
+    assert s["target"] == [12.0, 0.0]  # the path point at the median progress
+    assert s["path"][0] == [0.0, 0.0] and s["path"][-1] == [40.0, 0.0]
+    assert s["obstacles"] == [1] and s["radius"] == 10.0
+    json.dumps(s, allow_nan=False)  # strict JSON: no NaN reaches the page
+
+
+def test_snapshot_without_a_path_targets_the_centroid() -> None:
+    s = snapshot(_watcher(), Scene("alpha", 10.0), {}, NOW)
+    assert s["target"] == [0.0, 0.0] and s["path"] == []
+    assert snapshot(FakeWatcher(), Scene("alpha", 10.0), {}, NOW)["target"] is None
+
+
+def test_inlined_json_cannot_close_the_script() -> None:
+    text = to_json(snapshot(_watcher(), Scene("a", 10.0), {}, NOW)).decode()
+    assert "<" not in text and "\\u003cscript>" in text
+
+
+@pytest.mark.parametrize(
+    "body",
+    [b"", b"nope", b"[]", b'{"command": "fly"}', b'{"command": "hold", "vehicle": -1}',
+     b'{"command": "hold", "vehicle": "3"}', b'{"command": "hold", "vehicle": true}'],
+)  # fmt: skip
+def test_bad_commands_are_refused(body: bytes) -> None:
+    with pytest.raises(ValueError):
+        parse_command(body)
+
+
+def test_server_serves_the_page_the_state_and_commands() -> None:
+    from http.server import ThreadingHTTPServer
+
+    w = _watcher()
+    state = MonitorState(w, Scene("alpha", 10.0), 10.0)  # type: ignore[arg-type]
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler(state, 1.0))
+    threading.Thread(target=httpd.serve_forever, args=(0.05,), daemon=True).start()
+    base = f"http://127.0.0.1:{httpd.server_address[1]}"
+    try:
+        page = urllib.request.urlopen(base + "/", timeout=5).read().decode()
+        assert "/*STATE*/" not in page and '"swarm":"alpha"' in page
+        assert "<script>alert" not in page
+        state_json = json.loads(urllib.request.urlopen(base + "/state.json", timeout=5).read())
+        assert [v["id"] for v in state_json["vehicles"]] == [0, 1, 2]
+        req = urllib.request.Request(
+            base + "/command", data=b'{"command": "hold", "vehicle": 2}', method="POST"
+        )
+        answer = json.loads(urllib.request.urlopen(req, timeout=5).read())
+        assert answer == {"command": "hold", "vehicle": 2, "addressed": [2], "acknowledged": [2]}
+        assert w.sent == [(Command.HOLD, 2)]
+        bad = urllib.request.Request(base + "/command", data=b'{"command": "x"}', method="POST")
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(bad, timeout=5)
+        assert err.value.code == 400 and w.sent == [(Command.HOLD, 2)]
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(base + "/etc/passwd", timeout=5)
+        assert err.value.code == 404
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
