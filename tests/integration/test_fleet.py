@@ -9,12 +9,14 @@ import signal
 import socket
 import subprocess
 import sys
+import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from swarm_tools import monitor
+from tests.integration import ux_checks
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -134,6 +136,9 @@ def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(tmp_pat
     )
     assert set(np.unique(states["vehicle"])) == {0, 1, 2, 3}
     assert {"climb", "form", "transit", "arrived"} <= set(np.unique(states["state"]))
+    # One tlog per companion, read by pymavlink and its tools, and played back.
+    ux_checks.check_tlogs(out / "tlogs", 4)
+    ux_checks.check_replay(out / "tlogs", 43150, 4)
     # Nothing left behind: no child process, every port free again.
     assert _ours(tmp_path) == []
     assert _free(socket.SOCK_STREAM, zenoh)
@@ -165,6 +170,7 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
             cell = dict(zip(monitor.NAMES, r, strict=True))
             assert cell["up"] == "yes" and float(cell["rate[Hz]"]) > 1.0, view.stdout
             assert cell["state"] != "-" and float(cell["age[s]"]) < 1.0, view.stdout
+        no_browser = _web_monitor(cfg, tmp_path)
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
     finally:
@@ -175,3 +181,45 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
     assert all(_free(socket.SOCK_DGRAM, base + i) for i in range(4))
     # What was recorded before the signal is still reported.
     assert (out / "report" / "metrics.json").exists()
+    if no_browser:
+        pytest.skip(no_browser)
+
+
+def _web_monitor(cfg: Path, tmp_path: Path) -> str | None:
+    """``swarm monitor --web`` beside a flying fleet: every vehicle on the page that headless
+    Chromium renders, a screenshot with a drawing, and an operator command acknowledged.
+    Returns why the browser part was skipped (None when it ran)."""
+    port = 43100
+    web = subprocess.Popen(
+        [sys.executable, "-m", "swarm_tools.cli", "monitor", "--config", str(cfg), "--web",
+         "--port", str(port)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}/"
+    try:
+        state = ux_checks.wait_for_page(url, 4, 30.0)
+        assert {v["id"] for v in state["vehicles"]} == {0, 1, 2, 3}
+        assert state["target"] is not None and len(state["path"]) >= 2
+        skipped = None
+        if ux_checks.chromium() is None:
+            skipped = "Chromium is not installed (apt-get install -y chromium): page not rendered"
+        else:
+            dom, shot = ux_checks.render_in_chromium(url, tmp_path)
+            for vid in range(4):  # a row in the table and a marker on the map, each
+                assert f'<tr data-vehicle="{vid}"' in dom, dom[-3000:]
+                assert f'<g data-vehicle="{vid}"' in dom, dom[-3000:]
+            assert 'id="ring"' in dom and 'id="path"' in dom, dom[-3000:]
+            ux_checks.assert_not_blank(shot)
+        req = urllib.request.Request(
+            url + "command", data=b'{"command": "hold", "vehicle": 3}', method="POST"
+        )
+        answer = json.loads(urllib.request.urlopen(req, timeout=10).read())
+        assert answer["acknowledged"] == [3], answer
+        return skipped
+    finally:
+        web.send_signal(signal.SIGINT)
+        try:
+            web.wait(15)
+        except subprocess.TimeoutExpired:
+            web.kill()
+            web.wait(5)
