@@ -85,14 +85,15 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         vehicles_given_up=sorted({v for k, v in kinds if k == "gave_up"}),
     )
     out.mkdir(parents=True, exist_ok=True)
+    who = f"flight of swarm {rec.meta.get('swarm', '?')}"  # a flight has no seed
     figures = [
-        plots.formation_figure(tr, metrics["time_to_form_s"], out),
-        plots.trajectories_figure(tr, out),
-        plots.waypoint_figure({tr.mission: metrics["waypoint_times_s"]}, tr.mode, out),
-        plots.shape_figure(tr, series.gap_cv, series.radius_rel, out),
+        plots.formation_figure(tr, metrics["time_to_form_s"], out, who),
+        plots.trajectories_figure(tr, out, who),
+        plots.waypoint_figure({tr.mission: metrics["waypoint_times_s"]}, tr.mode, out, who),
+        plots.shape_figure(tr, series.gap_cv, series.radius_rel, out, rec.thresholds, who),
     ]
     if animate:
-        figures.append(plots.animation(tr, out))
+        figures.append(plots.animation(tr, out, subject=who))
     (out / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2))
     (out / "report.md").write_text(summary(metrics, rec, [f.name for f in figures]))
     return metrics
@@ -165,7 +166,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         "",
         f"Recorded {meta.get('started_utc', '?')}; {m['recorded_s']:.0f} s, forming began "
         f"at {m['forming_started_s']:.1f} s (times below count from then). "
-        "x is north and y is east in the swarm frame.",
+        "Maps are drawn north up, east to the right, in metres of the swarm frame.",
         "",
         "| metric | value |",
         "|---|---|",

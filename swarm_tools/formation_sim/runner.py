@@ -44,7 +44,7 @@ def run_experiment(
                 if name == next(iter(cfg.missions)):
                     plots.formation_figure(tr, metrics["time_to_form_s"], out)
                 plots.trajectories_figure(tr, out)
-                plots.shape_figure(tr, series.gap_cv, series.radius_rel, out)
+                plots.shape_figure(tr, series.gap_cv, series.radius_rel, out, cfg.thresholds)
                 waypoint_times[name] = metrics["waypoint_times_s"]
             if log:
                 _progress(name, seed, metrics)
