@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -42,12 +43,25 @@ def test_a_non_editable_install_runs_from_outside_the_checkout(tmp_path: Path) -
     source, target = tmp_path / "source", tmp_path / "site"
     junk = shutil.ignore_patterns(".venv", ".git", "build", "out", "*.egg-info", "__pycache__")
     shutil.copytree(ROOT, source, ignore=junk)  # setuptools builds in the source tree
+    wheels = tmp_path / "wheels"
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
-         str(target), str(source)],
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir",
+         str(wheels), str(source)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert build.returncode == 0, build.stderr[-2000:]
+    (wheel,) = wheels.glob("swarm_companion-*.whl")
+    with zipfile.ZipFile(wheel) as z:  # the example configs and the monitor's page ship
+        names = set(z.namelist())
+    shipped = {f"swarm_tools/configs/{p.name}" for p in (ROOT / "config").glob("*.yaml")}
+    assert shipped and shipped <= names, sorted(names)
+    assert "swarm_tools/web/page.html" in names
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
+         str(target), str(wheel)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert install.returncode == 0, install.stderr[-2000:]
     assert not (target / "tools").exists()  # no generic top-level module is installed
     work = tmp_path / "elsewhere"
     work.mkdir()
@@ -65,3 +79,9 @@ def test_a_non_editable_install_runs_from_outside_the_checkout(tmp_path: Path) -
         cwd=work, env=env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert run.returncode == 0 and run.stdout.startswith("swarm "), run.stderr
+    listed = subprocess.run(
+        [sys.executable, "-P", "-m", "swarm_tools.cli", "config", "copy", "fleet_demo"],
+        cwd=work, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert listed.returncode == 0, listed.stderr
+    assert (work / "fleet_demo.yaml").read_text() == (ROOT / "config/fleet_demo.yaml").read_text()
