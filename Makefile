@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
 
-.PHONY: demo offline-demo test lint unit integration bench clean
+.PHONY: demo offline-demo test lint unit integration bench clean browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,13 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
+
+# Headless Chromium for the web monitor's browser test (Debian's package; skipped without it).
+browser:
+	@command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	  { [ "$$(id -u)" = 0 ] && apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get install -y -qq --no-install-recommends chromium; } || \
+	  echo "make browser: cannot install chromium (not root?): the browser test will skip"
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

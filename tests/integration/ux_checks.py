@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -49,6 +50,12 @@ def check_tlogs(folder: Path, vehicles: int) -> None:
                             str(folder / "vehicle0.tlog")],
                            capture_output=True, text=True, timeout=60)  # fmt: skip
     assert modes.returncode == 0 and "OFFBOARD" in modes.stdout.upper(), modes.stdout[-2000:]
+    graph = folder / "altitude.png"
+    drawn = subprocess.run([sys.executable, str(BIN / "mavgraph.py"), "--output", str(graph),
+                            str(folder / "vehicle0.tlog"), "GLOBAL_POSITION_INT.relative_alt"],
+                           capture_output=True, text=True, timeout=120,
+                           env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
+    assert drawn.returncode == 0 and graph.stat().st_size > 0, drawn.stderr[-2000:]
 
 
 def check_replay(folder: Path, port: int, vehicles: int) -> None:
