@@ -24,6 +24,19 @@ CHROMIUM_FLAGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]  # fmt: skip
 
+# mavgraph.py calls Axes.plot_date, which matplotlib 3.10 removed: run it with that one
+# call mapped onto Axes.plot (its own parsing of the tlog is what is tested).
+MAVGRAPH = """
+import runpy, sys
+import matplotlib.axes
+def plot_date(self, x, y, fmt="o", tz=None, xdate=True, ydate=False, **kw):
+    return self.plot(x, y, fmt, **kw)
+if not hasattr(matplotlib.axes.Axes, "plot_date"):
+    matplotlib.axes.Axes.plot_date = plot_date
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
 
 def check_tlogs(folder: Path, vehicles: int) -> None:
     """One tlog per vehicle, each only its own autopilot's, in time order, with heartbeats
@@ -51,8 +64,9 @@ def check_tlogs(folder: Path, vehicles: int) -> None:
                            capture_output=True, text=True, timeout=60)  # fmt: skip
     assert modes.returncode == 0 and "OFFBOARD" in modes.stdout.upper(), modes.stdout[-2000:]
     graph = folder / "altitude.png"
-    drawn = subprocess.run([sys.executable, str(BIN / "mavgraph.py"), "--output", str(graph),
-                            str(folder / "vehicle0.tlog"), "GLOBAL_POSITION_INT.relative_alt"],
+    drawn = subprocess.run([sys.executable, "-c", MAVGRAPH, str(BIN / "mavgraph.py"), "--output",
+                            str(graph), str(folder / "vehicle0.tlog"),
+                            "GLOBAL_POSITION_INT.relative_alt"],
                            capture_output=True, text=True, timeout=120,
                            env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
     assert drawn.returncode == 0 and graph.stat().st_size > 0, drawn.stderr[-2000:]
