@@ -44,6 +44,7 @@ from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
+from companion.wallclock import wall_clock
 from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
@@ -90,7 +91,7 @@ class Companion:
         bus: Bus,
         clock: Callable[[], float] = time.monotonic,
         tick_log: TickLog | None = None,
-        wall_clock: Callable[[], float] = time.time,
+        wall_clock: Callable[[], float] = wall_clock,
     ) -> None:
         self.cfg = cfg
         self.vehicle = vehicle

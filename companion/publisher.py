@@ -8,13 +8,13 @@ hear a surprise without waiting for our next tick.
 from __future__ import annotations
 
 import math
-import time
 from typing import NamedTuple
 
 from companion.autopilot.interface import Telemetry
 from companion.bus import codec
 from companion.bus.codec import StateMsg
 from companion.safety import OwnState
+from companion.wallclock import wall_clock
 
 SURPRISE_M = 0.25  # a pose this far from its published prediction is published at once
 SURPRISE_MPS = 0.5
@@ -44,7 +44,7 @@ def boot_id() -> int:
     """This daemon start's boot id: the wall-clock second, so boots are ordered and a
     recording of an earlier boot is refused (compared modulo 2³², like sequences). A
     restart takes seconds, so two boots of one vehicle never share a second."""
-    return int(time.time()) & 0xFFFFFFFF
+    return int(wall_clock()) & 0xFFFFFFFF
 
 
 class StatePublisher:

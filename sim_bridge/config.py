@@ -57,6 +57,15 @@ class Ports(_Section):
     gcs_local: int | None = Field(18570, ge=1, le=65535, description="None: no GCS link")
     gcs_remote: int = Field(14550, ge=1, le=65535)
     tcp: int | None = Field(None, ge=1, le=65535, description="ArduPilot-style TCP base: +10·i")
+    hosts: list[str] | None = Field(
+        None, description="per-vehicle API peer address (vehicle i: hosts[i]); None: host"
+    )
+
+    def api_host(self, vehicle: int) -> str:
+        """Where vehicle ``vehicle``'s API peer (its companion) listens."""
+        if self.hosts and vehicle < len(self.hosts):
+            return self.hosts[vehicle]
+        return self.host
 
 
 class FaultSpec(_Section):

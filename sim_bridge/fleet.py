@@ -112,7 +112,7 @@ class Fleet:
                 vehicle,
                 "api",
                 (ports.bind, ports.api_local + i),
-                (ports.host, ports.api_remote + i),
+                (ports.api_host(i), ports.api_remote + i),
             )
             ap.add_link("api", telemetry.Streams(persona.api_stream_hz, cfg.physics_rate), api.send)
             if ports.gcs_local is not None:

@@ -37,12 +37,20 @@ class ZenohLayout(_Section):
     keys: str | None = Field(
         None, description="keys directory (made if missing); default: keys/<swarm name>"
     )
+    hosts: list[str] | None = Field(
+        None, description="peer: vehicle i listens on hosts[i] (one host each); None: host"
+    )
 
     def router_endpoint(self) -> str:
         return f"tcp/{self.host}:{self.base_port}"
 
+    def peer_host(self, vehicle: int) -> str:
+        if self.hosts and vehicle < len(self.hosts):
+            return self.hosts[vehicle]
+        return self.host
+
     def peer_endpoint(self, vehicle: int) -> str:
-        return f"tcp/{self.host}:{self.base_port + 1 + vehicle}"
+        return f"tcp/{self.peer_host(vehicle)}:{self.base_port + 1 + vehicle}"
 
 
 class RestartPolicy(_Section):
@@ -154,7 +162,7 @@ class FleetRunConfig(_Section):
         """The file companion ``vehicle`` is started with (``keys``: the keys directory)."""
         data = self.companion.model_dump()
         ports = self.sim.ports
-        data["autopilot"]["url"] = f"udpin:{ports.host}:{ports.api_remote + vehicle}"
+        data["autopilot"]["url"] = f"udpin:{ports.api_host(vehicle)}:{ports.api_remote + vehicle}"
         data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot
         data["auto_start"] = self.start == "auto"
         data["tick_log"] = tick_log
@@ -188,10 +196,11 @@ class FleetRunConfig(_Section):
         if self.sim.control_port is not None:
             out.append(("udp", "127.0.0.1", self.sim.control_port, "simulator control"))
         for i in range(n):
-            out.append(("udp", p.host, p.api_remote + i, f"companion{i} MAVLink"))
+            out.append(("udp", p.api_host(i), p.api_remote + i, f"companion{i} MAVLink"))
             if self.zenoh.topology == "peer":
                 port = self.zenoh.base_port + 1 + i
-                out.append(("tcp", self.zenoh.host, port, f"companion{i} Zenoh listen"))
+                host = self.zenoh.peer_host(i)
+                out.append(("tcp", host, port, f"companion{i} Zenoh listen"))
         return out
 
     def observer_endpoints(self) -> list[str]:

@@ -84,26 +84,38 @@ def keys_dir(cfg: FleetRunConfig, out: FsPath) -> str:
     if cfg.zenoh.security == "tls" or cfg.mavlink_signing:
         routers = [0] if cfg.zenoh.topology == "router" else []
         ensure_keys(keys, cfg.companion.swarm, list(range(cfg.vehicles)), ["operator"],
-                    routers, [cfg.zenoh.host])  # fmt: skip
+                    routers, [cfg.zenoh.host, *(cfg.zenoh.hosts or [])])  # fmt: skip
     return str(keys.resolve())
 
 
-def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: str) -> None:
+Wrap = Callable[[str], list[str]]  # child name -> its command prefix (its host's namespace)
+
+
+def _no_wrap(name: str) -> list[str]:
+    return []
+
+
+def _start_children(
+    cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: str, wrap: Wrap = _no_wrap
+) -> None:
     configs = out / "configs"
     if cfg.zenoh.topology == "router":
         sec = cfg.security(keys)
         flags = ["--insecure"] if sec.mode == "plain" else ["--keys", keys]
         flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
-        procs.start("router", ["router", "--listen", cfg.zenoh.router_endpoint(), *flags])
+        procs.start(
+            "router", ["router", "--listen", cfg.zenoh.router_endpoint(), *flags], wrap("router")
+        )
         if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
             raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
     sim_file = _dump(configs / "sim.yaml", cfg.sim_config(keys).model_dump(mode="json"))
-    procs.start("sim", ["sim", "--config", sim_file])
+    procs.start("sim", ["sim", "--config", sim_file], wrap("sim"))
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
         data = cfg.companion_config(i, tick_log, keys).model_dump(mode="json")
         path = _dump(configs / f"companion{i}.yaml", data)
-        procs.start(f"companion{i}", ["companion", "--config", path, "--vehicle-id", str(i)])
+        name = f"companion{i}"
+        procs.start(name, ["companion", "--config", path, "--vehicle-id", str(i)], wrap(name))
 
 
 class Flight:
@@ -115,7 +127,10 @@ class Flight:
         out: FsPath,
         show: Callable[[SwarmSummary, float, float | None], None],
         say: Callable[[str], None] = lambda line: None,
+        wrap: Wrap = _no_wrap,
     ) -> None:
+        """``wrap``: each child's command prefix (the test bed starts each in its host)."""
+        self.wrap = wrap
         self.cfg = cfg
         self.out = out
         self.show = show
@@ -134,7 +149,7 @@ class Flight:
         result = FlightResult(False, "not started")
         try:
             keys = keys_dir(cfg, self.out)
-            _start_children(cfg, self.out, self.procs, keys)
+            _start_children(cfg, self.out, self.procs, keys, self.wrap)
             mode: Literal["peer", "client"] = "client" if cfg.zenoh.topology == "router" else "peer"
             watcher = SwarmWatcher(
                 cfg.companion.swarm, cfg.observer_endpoints(), mode, cfg.security(keys)

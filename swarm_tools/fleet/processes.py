@@ -37,12 +37,17 @@ class Processes:
         self.command = SWARM if command is None else command
         self.children: dict[str, subprocess.Popen[bytes]] = {}
         self.args: dict[str, list[str]] = {}
+        self.wraps: dict[str, list[str]] = {}  # a prefix per child (``ip netns exec NS``)
 
     def log(self, name: str) -> FsPath:
         return self.logs / f"{name}.log"
 
-    def start(self, name: str, args: list[str]) -> subprocess.Popen[bytes]:
+    def start(
+        self, name: str, args: list[str], wrap: list[str] | None = None
+    ) -> subprocess.Popen[bytes]:
+        """Start ``name``: ``wrap`` (e.g. ``ip netns exec NS``, kept for restarts) + command."""
         self.args[name] = args
+        self.wraps[name] = list(wrap or [])
         return self._spawn(name, "wb")
 
     def restart(self, name: str) -> subprocess.Popen[bytes]:
@@ -53,8 +58,9 @@ class Processes:
 
     def _spawn(self, name: str, mode: str) -> subprocess.Popen[bytes]:
         with open(self.log(name), mode) as log:
+            command = [*self.wraps.get(name, []), *self.command, *self.args[name]]
             proc = subprocess.Popen(
-                [*self.command, *self.args[name]], stdin=subprocess.DEVNULL,
+                command, stdin=subprocess.DEVNULL,
                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                 preexec_fn=_die_with_parent if sys.platform == "linux" else None,
             )  # fmt: skip

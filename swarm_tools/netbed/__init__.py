@@ -1,0 +1,1 @@
+"""A multi-host test bed on one machine: network namespaces, a bridge, impaired links."""

@@ -1,0 +1,73 @@
+"""When the scenario's impairments happen during a flight: a partition into two halves some
+seconds after the swarm enters transit, then the heal. Stepped by the launcher's progress
+callback (once a second); the events are kept with their monotonic times."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from swarm_tools.fleet.progress import SwarmSummary
+from swarm_tools.netbed import impair
+from swarm_tools.netbed.plan import Plan
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the bed does to the network (and to one clock) during a flight."""
+
+    loss: float = 0.0  # per direction, on every link between the swarm's hosts
+    delay: float = 0.0  # s one way, on every Zenoh link between vehicles (relays)
+    partition_after: float | None = None  # s after the first vehicle is in transit
+    partition_for: float = 10.0  # s
+    clock_offsets: dict[int, float] = field(default_factory=dict)  # vehicle -> s
+    seed: int = 0
+
+
+def halves(plan: Plan, vehicles: int) -> tuple[list[str], list[str]]:
+    """The vehicle hosts of the two halves (the first ``vehicles // 2`` and the rest)."""
+    names = [f"vehicle{i}" for i in range(vehicles)]
+    return names[: vehicles // 2], names[vehicles // 2 :]
+
+
+class Timeline:
+    """Applies the partition and the heal at their times; ``events``: (what, monotonic t)."""
+
+    def __init__(
+        self, scenario: Scenario, plan: Plan, vehicles: int,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:  # fmt: skip
+        self.scenario, self.plan, self.vehicles, self.clock = scenario, plan, vehicles, clock
+        self.events: list[tuple[str, float]] = []
+        self._transit_at: float | None = None
+
+    def has(self, what: str) -> bool:
+        return any(w == what for w, _ in self.events)
+
+    def step(self, summary: SwarmSummary) -> None:
+        sc, now = self.scenario, self.clock()
+        if self._transit_at is None and summary.states.get("transit"):
+            self._transit_at = now
+            self.events.append(("transit", now))
+        if sc.partition_after is None or self._transit_at is None:
+            return
+        if not self.has("partition") and now >= self._transit_at + sc.partition_after:
+            self._cut()
+            self.events.append(("partition", self.clock()))
+        elif self.has("partition") and not self.has("heal"):
+            cut_at = dict(self.events)["partition"]
+            if now >= cut_at + sc.partition_for:
+                self.heal()
+                self.events.append(("heal", self.clock()))
+
+    def _cut(self) -> None:
+        a, b = halves(self.plan, self.vehicles)
+        for mine, theirs in ((a, b), (b, a)):
+            far = [self.plan.host(h).address for h in theirs]
+            for h in mine:
+                impair.partition(self.plan.host(h).netns, far)
+
+    def heal(self) -> None:
+        for i in range(self.vehicles):
+            impair.clear(self.plan.vehicle(i).netns, impair.PARTITION_PRIO)
