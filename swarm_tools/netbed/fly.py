@@ -42,6 +42,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", type=float, default=0.0, help="s one way on Zenoh links")
     p.add_argument("--partition-after", type=float, help="s after transit begins")
     p.add_argument("--partition-for", type=float, default=10.0, help="s")
+    p.add_argument("--resume-after", type=float, default=2.0, help="s after the heal: start")
+    p.add_argument("--no-resume", action="store_true", help="no 'start' after the heal")
     p.add_argument("--clock-offset", type=_offset, action="append", default=[], help="V:S")
     p.add_argument("--seed", type=int, default=0, help="of the loss pattern")
     p.add_argument("--prefix", default=DEFAULT_PREFIX, help="namespace name prefix")
@@ -54,6 +56,7 @@ def scenario(args: argparse.Namespace) -> Scenario:
     return Scenario(
         loss=args.loss, delay=args.delay, partition_after=args.partition_after,
         partition_for=args.partition_for, clock_offsets=dict(args.clock_offset), seed=args.seed,
+        resume_after=None if args.no_resume else args.resume_after,
     )  # fmt: skip
 
 

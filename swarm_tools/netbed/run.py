@@ -36,14 +36,18 @@ Show = Callable[[SwarmSummary, float, float | None], None]
 
 
 class BedFlight(Flight):
-    """The fleet's flight, keeping its recorder (for the recording's clock)."""
+    """The fleet's flight, keeping its recorder (for the recording's clock) and giving the
+    timeline the operator's command sender."""
 
     recorder: Recorder | None = None
+    timeline: Timeline | None = None
 
     def _mission(
         self, watcher: SwarmWatcher, recorder: Recorder, stop: threading.Event
     ) -> FlightResult:
         self.recorder = recorder
+        if self.timeline is not None:
+            self.timeline.send = watcher.send
         return super()._mission(watcher, recorder, stop)
 
 
@@ -94,6 +98,7 @@ def fly(
 
     relays: Processes | None = None
     flight = BedFlight(bed_cfg, out, on_progress, say, HostWrap(plan, sc.clock_offsets))
+    flight.timeline = timeline
     with Bed(plan):
         try:
             _impair(plan, cfg, sc)

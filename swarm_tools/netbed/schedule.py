@@ -1,6 +1,8 @@
 """When the scenario's impairments happen during a flight: a partition into two halves some
 seconds after the swarm enters transit, then the heal. Stepped by the launcher's progress
-callback (once a second); the events are kept with their monotonic times."""
+callback (once a second); the events are kept with their monotonic times. A vehicle that
+held during the partition waits for its operator: ``resume_after`` s after the heal the
+operator says ``start`` (a vehicle in transit or arrived ignores it), as one would."""
 
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ class Scenario:
     partition_for: float = 10.0  # s
     clock_offsets: dict[int, float] = field(default_factory=dict)  # vehicle -> s
     seed: int = 0
+    resume_after: float | None = 2.0  # s after the heal the operator says 'start' (None: not)
 
 
 def halves(plan: Plan, vehicles: int) -> tuple[list[str], list[str]]:
@@ -41,6 +44,7 @@ class Timeline:
         self.scenario, self.plan, self.vehicles, self.clock = scenario, plan, vehicles, clock
         self.events: list[tuple[str, float]] = []
         self._transit_at: float | None = None
+        self.send: Callable[[str], object] | None = None  # the operator's command sender
 
     def has(self, what: str) -> bool:
         return any(w == what for w, _ in self.events)
@@ -60,6 +64,15 @@ class Timeline:
             if now >= cut_at + sc.partition_for:
                 self.heal()
                 self.events.append(("heal", self.clock()))
+        elif self._resume_due(now) and self.send is not None:
+            self.send("start")
+            self.events.append(("resume", now))
+
+    def _resume_due(self, now: float) -> bool:
+        after = self.scenario.resume_after
+        if after is None or not self.has("heal") or self.has("resume"):
+            return False
+        return now >= dict(self.events)["heal"] + after
 
     def _cut(self) -> None:
         a, b = halves(self.plan, self.vehicles)

@@ -1,0 +1,100 @@
+"""The multi-host test bed, for real (root): the impairments measured, a partition flown.
+
+Every host is a network namespace on a bridge (swarm_tools.netbed); nothing is mocked.
+Ports are inside the bed's own namespaces (12000-12999 of this suite's range)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+import yaml
+
+from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.netbed import impair
+from swarm_tools.netbed.analyse import analyse
+from swarm_tools.netbed.bed import Bed, cleanup, namespaces
+from swarm_tools.netbed.plan import make_plan
+from swarm_tools.netbed.probe import probe
+from swarm_tools.netbed.run import fly
+from swarm_tools.netbed.schedule import Scenario
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("ip") is None or shutil.which("tc") is None,
+    reason="the network-namespace test bed needs root and the ip and tc programs",
+)
+PREFIX = "swnbt"
+
+
+def test_probe_measures_the_loss_the_partition_and_the_relay_delay() -> None:
+    with Bed(make_plan(2, prefix=PREFIX)) as bed:
+        a, b = bed.plan.vehicle(0), bed.plan.vehicle(1)
+        assert probe(a.netns, b.netns, b.address, 12001, 500).loss == 0.0
+        impair.prepare(a.netns)
+        impair.set_loss(a.netns, 0.3, seed=1)
+        lossy = probe(a.netns, b.netns, b.address, 12002, 2048)
+        assert 0.27 <= lossy.loss <= 0.33, lossy.line()
+        assert impair.dropped(a.netns) == lossy.sent - lossy.received
+        impair.partition(a.netns, [b.address])
+        assert probe(a.netns, b.netns, b.address, 12003, 200).received == 0
+        impair.clear(a.netns, impair.PARTITION_PRIO)
+        impair.clear(a.netns, impair.LOSS_PRIO)
+        assert probe(a.netns, b.netns, b.address, 12004, 200).loss == 0.0
+        relay = [sys.executable, "-m", "swarm_tools.netbed.relay", "--delay", "0.2",
+                 "--listen", f"{b.address}:12010", "--to", "127.0.0.1:12011"]  # fmt: skip
+        with subprocess.Popen(bed.command("vehicle1", relay), stdout=subprocess.PIPE) as rp:
+            assert rp.stdout is not None
+            rp.stdout.readline()
+            slow = probe(a.netns, b.netns, b.address, 12010, 200, 0.005, tcp_to=12011)
+            rp.terminate()
+        assert slow.received == 200 and 195.0 <= slow.delay_ms(50) <= 260.0, slow.line()
+    assert namespaces(PREFIX) == []
+
+
+def test_the_bed_is_removed_on_an_exception_and_leftovers_by_prefix() -> None:
+    with pytest.raises(RuntimeError), Bed(make_plan(2, prefix=PREFIX)):
+        assert len(namespaces(PREFIX)) == 5
+        raise RuntimeError("boom")
+    assert namespaces(PREFIX) == []
+    subprocess.run(["ip", "netns", "add", f"{PREFIX}-left"], check=True)
+    assert cleanup(PREFIX) == [f"{PREFIX}-left"] and namespaces(PREFIX) == []
+
+
+FLEET = {
+    "name": "nbt", "vehicles": 4,
+    "sim": {"origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0},
+            "homes": {"layout": "random_box", "size": 20, "min_spacing": 4, "seed": 7},
+            "ready_after": 1, "ports": {"api_local": 12580, "api_remote": 12540}},
+    "companion": {
+        "swarm": "nbt", "formation_altitude": 6, "climb_speed": 3.0,
+        "law": {"radius": 8, "comm_range": 200, "v_max": 5, "a_max": 3, "safety_distance": 3},
+        "mission": {"path": {"kind": "line", "start": [10, 10], "end": [70, 10], "spacing": 15},
+                    "transit_speed": 3.0},
+        "safety": {"max_speed_xy": 5, "safety_distance": 3,
+                   "geofence": {"min_alt": 2, "max_alt": 40, "centre": [40, 10], "radius": 100}},
+    },
+    "zenoh": {"topology": "peer", "base_port": 12450},
+    "time_limit": 90, "linger": 1, "animation": False,
+}  # fmt: skip
+
+
+def test_partition_and_heal_across_hosts_with_one_clock_two_seconds_off(tmp_path: Path) -> None:
+    """4 vehicles on 4 hosts, TLS on; cut in two halves for 6 s in transit, healed; companion
+    1's wall clock is 2 s ahead. No separation violation, every vehicle arrives (the one
+    with the offset clock obeyed 'start'), one progress value and one ring after the heal."""
+    cfg = FleetRunConfig.model_validate(FLEET)
+    (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(FLEET))
+    sc = Scenario(partition_after=2.0, partition_for=6.0, clock_offsets={1: 2.0})
+    res = fly(cfg, tmp_path, sc, threading.Event(), prefix=PREFIX)
+    assert namespaces(PREFIX) == []
+    assert res.flight.success, res.flight.reason
+    assert {"partition", "heal"} <= set(res.events)
+    assert sum(res.dropped.values()) > 0  # the partition did cut traffic
+    fig = analyse(tmp_path / "recording", res.events)
+    assert fig["min_separation_m"] >= fig["safety_distance_m"], fig
+    assert fig["agreement_after_heal_s"] <= 10.0, fig
