@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.netbed --out $(OUT)/bench/netbed  # root: namespaces
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache
