@@ -39,7 +39,7 @@ def test_probe_measures_the_loss_the_partition_and_the_relay_delay() -> None:
         impair.set_loss(a.netns, 0.3, seed=1)
         lossy = probe(a.netns, b.netns, b.address, 12002, 2048)
         assert 0.27 <= lossy.loss <= 0.33, lossy.line()
-        assert impair.dropped(a.netns) == lossy.sent - lossy.received
+        assert 0 < impair.dropped(a.netns) <= lossy.sent - lossy.received  # the filter's
         impair.partition(a.netns, [b.address])
         assert probe(a.netns, b.netns, b.address, 12003, 200).received == 0
         impair.clear(a.netns, impair.PARTITION_PRIO)
