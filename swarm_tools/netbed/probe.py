@@ -120,8 +120,8 @@ def probe(
     ``tcp_to``, 64-byte records over TCP to ``dst:port``, a relay in front of a receiver on
     ``dst_netns``'s loopback port ``tcp_to`` (TCP hides loss: only the delays count)."""
     me = [sys.executable, "-m", "swarm_tools.netbed.probe"]
-    idle = 3.0 + interval
     tcp = "-tcp" if tcp_to is not None else ""
+    idle = (3.0 if tcp else 0.5) + interval  # TCP: the sender's close ends it first
     rx_port = tcp_to if tcp_to is not None else port
     with subprocess.Popen(
         in_netns(dst_netns, [*me, f"recv{tcp}", "--port", str(rx_port), "--idle", f"{idle}"]),
