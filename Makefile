@@ -44,6 +44,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.obstacles --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.netbed --out $(OUT)/bench/netbed  # root: namespaces
 
 # Headless Chromium for the web monitor's browser test (Debian's package; skipped without it).
 browser:
