@@ -1,4 +1,4 @@
-"""Mission as written in a config file: the path, and the transit speed."""
+"""Mission as written in a config file: the path, the transit speed, the guidance."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from companion.mission.leader import NO_LEADER, LeaderRule
 from companion.mission.path import Path, line_path, sine_path
 from swarm_common.config import FramePoint
 
@@ -70,9 +71,31 @@ class WaypointPathSpec(_Spec):
 PathSpec = Annotated[LinePathSpec | SinePathSpec | WaypointPathSpec, Field(discriminator="kind")]
 
 
+class LeaderSpec(_Spec):
+    """Leader mode (``guidance: leader``): who leads first, who may take over, and when."""
+
+    id: int | None = Field(0, ge=0, le=65534, description="first leader; null: elect one")
+    candidates: list[int] | None = Field(
+        None, description="ids that carry the path and may be elected (null: every vehicle)"
+    )
+    lost_after: float = Field(2.0, gt=0, le=60, description="s without news of the leader")
+
+    def rule(self) -> LeaderRule:
+        cands = None if self.candidates is None else frozenset(self.candidates)
+        return LeaderRule(NO_LEADER if self.id is None else self.id, cands, self.lost_after)
+
+
 class MissionSpec(_Spec):
     """Form around the path's first point, then move the circle along it."""
 
     path: PathSpec = Field(default_factory=LinePathSpec)
     transit_speed: float = Field(2.0, gt=0, description="speed of the circle's centre, m/s")
     transit_accel: float = Field(0.5, gt=0, description="its acceleration limit, m/s²")
+    guidance: Literal["path", "leader"] = Field(
+        "path", description="path: every vehicle flies the path; leader: only the leader does"
+    )
+    leader: LeaderSpec = Field(default_factory=LeaderSpec)
+
+    def leader_rule(self) -> LeaderRule | None:
+        """The leader rule in leader mode, None in path mode."""
+        return self.leader.rule() if self.guidance == "leader" else None

@@ -35,6 +35,14 @@ from companion.law import (
     RingTarget,
     distributed_step,
 )
+from companion.mission.leader import (
+    HeardLead,
+    LeaderRule,
+    LeadMemory,
+    dead_reckon,
+    decide_roles,
+    follow_parents,
+)
 from companion.mission.path import Path
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
 
@@ -62,6 +70,7 @@ class Heard:
     s: FloatArray  # (B, K) stands for the state instant + s_lead
     speed: FloatArray  # (B, K) the sender's centre speed along the path
     formed: BoolArray  # (B, K)
+    lead: HeardLead | None = None  # leader mode: each slot's leader view (None: none heard)
 
 
 @dataclass(frozen=True)
@@ -72,20 +81,25 @@ class Memory:
     phase: IntArray
     s: FloatArray  # arc length of the centre, for the instant of the next tick
     speed: FloatArray  # the centre's speed along the path, m/s
+    lead: LeadMemory | None = None  # leader mode only
 
     @classmethod
-    def initial(cls, batch: int) -> Memory:
-        """Forming at the start of the path, at rest."""
+    def initial(cls, batch: int, lead: LeadMemory | None = None) -> Memory:
+        """Forming at the start of the path, at rest (``lead``: in leader mode)."""
         return cls(
             LawState.initial(batch),
             np.full(batch, int(Phase.FORM), dtype=np.int64),
             np.zeros(batch),
             np.zeros(batch),
+            lead,
         )
 
     def select(self, index: IntArray) -> Memory:
         """The memory of a subset of egos."""
-        return Memory(self.law.select(index), self.phase[index], self.s[index], self.speed[index])
+        lead = None if self.lead is None else self.lead.select(index)
+        return Memory(
+            self.law.select(index), self.phase[index], self.s[index], self.speed[index], lead
+        )
 
     def put(self, index: IntArray, part: Memory) -> Memory:
         """A copy with the egos at ``index`` replaced by ``part``."""
@@ -100,9 +114,13 @@ class Memory:
             beta=put(self.law.beta, part.law.beta),
             formed=put(self.law.formed, part.law.formed),
         )
+        lead = None
+        if self.lead is not None and part.lead is not None:
+            lead = self.lead.put(index, part.lead)
         return Memory(
-            law, put(self.phase, part.phase), put(self.s, part.s), put(self.speed, part.speed)
-        )
+            law, put(self.phase, part.phase), put(self.s, part.s), put(self.speed, part.speed),
+            lead,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -135,14 +153,21 @@ def vehicle_step(
     *,
     s_lead: float,
     extrapolate: bool,
+    rule: LeaderRule | None = None,
 ) -> StepResult:
     """One control step for every ego; timing as in the module docstring.
 
     ``egos.vel`` is where the slew limit starts from (see :class:`Egos`); ``n_live`` (B,)
     the number of vehicles in the swarm, the ego included; ``dt`` the control period.
+    With a ``rule`` (leader mode, :mod:`companion.mission.leader`) only the leader uses the
+    path; ``memory.lead`` must then be set.
     """
     age = heard.age
     pos = heard.pos + heard.vel * age[..., None] if extrapolate else heard.pos
+    if rule is not None:
+        return _leader_step(
+            egos, heard, pos, n_live, memory, transit, params, dt, s_lead, rule
+        )  # fmt: skip
     path = transit.path
     centre_vel = path.tangent(memory.s) * memory.speed[:, None]
     out = distributed_step(
@@ -174,6 +199,82 @@ def vehicle_step(
         path.length,
     )
     return StepResult(out.velocity, Memory(out.state, phase, s, speed), out)
+
+
+def _leader_step(
+    egos: Egos,
+    heard: Heard,
+    pos: FloatArray,
+    n_live: IntArray,
+    memory: Memory,
+    transit: Transit,
+    params: DistributedParams,
+    dt: float,
+    s_lead: float,
+    rule: LeaderRule,
+) -> StepResult:
+    """Leader mode: roles, then the law around the leader's or the parents' centre, then
+    the leader's progress along the path or the followers' copy of their parents'."""
+    lm = memory.lead
+    if lm is None:
+        raise ValueError("leader mode needs memory.lead")
+    B, K = heard.valid.shape
+    hl = heard.lead if heard.lead is not None else HeardLead.empty(B, K)
+    reach = params.comm_range * (1.0 + params.range_tolerance)
+    dist = np.hypot(*(pos - egos.pos[:, None, :]).transpose(2, 0, 1))
+    usable = heard.valid & (dist <= reach)
+    roles = decide_roles(egos.ids, lm, heard.ids, usable, heard.age, hl, rule, dt)
+    lead_age = heard.age + (dt - s_lead)
+    fol = follow_parents(roles.parents, hl, lead_age, heard.phase, heard.s, heard.speed)
+    path = transit.path
+    on_path = roles.leading & ~roles.takeover
+    known = lm.known | fol.has | on_path
+    centre = np.where(
+        on_path[:, None],
+        path.point(memory.s),
+        np.where(lm.known[:, None], lm.centre, np.where(fol.has[:, None], fol.centre, egos.pos)),
+    )
+    centre_vel = np.where(
+        on_path[:, None],
+        path.tangent(memory.s) * memory.speed[:, None],
+        np.where(lm.known[:, None], lm.centre_vel, fol.centre_vel),
+    )
+    out = distributed_step(
+        egos,
+        Neighbours(pos, heard.vel, heard.ids, heard.valid, heard.age),
+        RingTarget(centre, centre_vel, n_live),
+        memory.law,
+        params,
+        dt,
+    )
+    # The leader: progress as in path mode, adopting others' progress only on takeover.
+    phase, s, speed = advance_progress(
+        ProgressInputs(
+            phase=memory.phase, s=memory.s, speed=memory.speed, formed=out.state.formed,
+            nbr_phase=heard.phase, nbr_s=heard.s, nbr_speed=heard.speed, nbr_age=lead_age,
+            nbr_formed=heard.formed, nbr_valid=heard.valid & roles.takeover[:, None],
+            pred=_slot_of(heard, out.pred_id), succ=_slot_of(heard, out.succ_id),
+        ),
+        transit.speed, transit.accel, dt, path.length,
+    )  # fmt: skip
+    reckoned, reckoned_vel = dead_reckon(lm, roles.age, rule, transit.accel, dt)
+    reckoned_speed = np.hypot(reckoned_vel[:, 0], reckoned_vel[:, 1])
+    lead, has = roles.leading, fol.has
+    phase = np.where(lead, phase, np.where(has, fol.phase, memory.phase))
+    s = np.where(lead, s, np.where(has, fol.s, memory.s + reckoned_speed * dt))
+    speed = np.where(lead, speed, np.where(has, fol.speed, reckoned_speed))
+    next_centre = np.where(
+        lead[:, None], path.point(s), np.where(has[:, None], fol.centre, reckoned)
+    )
+    next_vel = np.where(
+        lead[:, None],
+        path.tangent(s) * speed[:, None],
+        np.where(has[:, None], fol.centre_vel, reckoned_vel),
+    )
+    velocity = np.where(known[:, None], out.velocity, 0.0)  # no centre yet: hover
+    new_lead = LeadMemory(roles.leader, roles.age, roles.hop, next_centre, next_vel, known)
+    memory_out = Memory(out.state, phase.astype(np.int64), s, speed, new_lead)
+    return StepResult(velocity, memory_out, out)
 
 
 def _slot_of(heard: Heard, wanted: IntArray) -> IntArray:

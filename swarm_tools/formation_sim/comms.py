@@ -8,7 +8,7 @@ newest message per sender, as the daemon's neighbour table does.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,13 @@ class Published:
     s: FloatArray
     speed: FloatArray
     formed: BoolArray
+    # Leader mode only (companion.mission.leader): each sender's leader view.
+    leader: IntArray | None = None
+    lead_age: FloatArray | None = None
+    hop: IntArray | None = None
+    centre: FloatArray | None = None
+    centre_vel: FloatArray | None = None
+    known: BoolArray | None = None
 
 
 class Network:
@@ -50,24 +57,20 @@ class Network:
         self.loss = loss
         self.rng = rng
         self.size = self.delay_steps + self.jitter_steps + math.ceil(horizon / dt) + 2
-        self.history_pos = np.zeros((self.size, n, 2))
-        self.history_vel = np.zeros((self.size, n, 2))
-        self.history_phase = np.zeros((self.size, n), dtype=np.int64)
-        self.history_s = np.zeros((self.size, n))
-        self.history_speed = np.zeros((self.size, n))
-        self.history_formed = np.zeros((self.size, n), dtype=bool)
+        self.history: dict[str, np.ndarray] = {}  # field → (size, n, …), made on first use
         self.pending = np.full((self.size, n, n), -1, dtype=np.int64)  # [arrival, rx, tx] = step
         self.last_rx = np.full((n, n), -1, dtype=np.int64)  # [rx, tx] step of newest received
 
     def publish(self, step: int, senders: BoolArray, state: Published) -> None:
         """Record the state of ``senders`` published at ``step`` and schedule deliveries."""
         slot = step % self.size
-        self.history_pos[slot] = state.pos
-        self.history_vel[slot] = state.vel
-        self.history_phase[slot] = state.phase
-        self.history_s[slot] = state.s
-        self.history_speed[slot] = state.speed
-        self.history_formed[slot] = state.formed
+        for f in fields(state):
+            value = getattr(state, f.name)
+            if value is None:
+                continue
+            if f.name not in self.history:
+                self.history[f.name] = np.zeros((self.size, *value.shape), dtype=value.dtype)
+            self.history[f.name][slot] = value
         tx = np.flatnonzero(senders)
         if tx.size == 0:
             return
@@ -98,12 +101,5 @@ class Network:
         np.fill_diagonal(fresh, False)
         slot = np.where(have, self.last_rx, 0) % self.size
         cols = np.broadcast_to(np.arange(self.n), slot.shape)
-        state = Published(
-            pos=self.history_pos[slot, cols],
-            vel=self.history_vel[slot, cols],
-            phase=self.history_phase[slot, cols],
-            s=self.history_s[slot, cols],
-            speed=self.history_speed[slot, cols],
-            formed=self.history_formed[slot, cols],
-        )
+        state = Published(**{name: h[slot, cols] for name, h in self.history.items()})
         return state, age, fresh

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from companion.law import Egos
 from companion.law.paper import paper_converged, paper_step
 from companion.law.speed import limit_acceleration_rows
+from companion.mission.leader import HeardLead, LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
@@ -49,6 +50,7 @@ class Trajectory:
     s: FloatArray  # (T, N) arc length of each vehicle's centre
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
+    leader: NDArray[np.int64] | None = None  # (T, N) whom each takes for the leader
 
 
 def random_start(
@@ -91,6 +93,7 @@ class _Recorder:
         self.phase = np.zeros((steps, n), dtype=np.int64)
         self.s = np.zeros((steps, n))
         self.centre = np.zeros((steps, 2))
+        self.leader = np.full((steps, n), -1, dtype=np.int64)
         self.count = 0
 
     def add(
@@ -101,8 +104,11 @@ class _Recorder:
         phase: NDArray[np.int64],
         s: FloatArray,
         centre: FloatArray,
+        leader: NDArray[np.int64] | None = None,
     ) -> None:
         k = self.count
+        if leader is not None:
+            self.leader[k] = leader
         self.pos[k], self.vel[k], self.alive[k] = pos, vel, alive
         self.phase[k], self.s[k], self.centre[k] = phase, s, centre
         self.count += 1
@@ -130,6 +136,7 @@ class _Recorder:
             s=self.s[:k],
             ref_centre=self.centre[:k],
             guard_steps=guard_steps,
+            leader=self.leader[:k],
         )
 
 
@@ -155,7 +162,8 @@ def _run_distributed(
     cmd = np.zeros((n, 2))
     ids = np.arange(n, dtype=np.int64)
     nbr_ids = np.broadcast_to(ids, (n, n))
-    memory = Memory.initial(n)
+    rule = mission.leader_rule()
+    memory = Memory.initial(n, None if rule is None else LeadMemory.initial(ids, rule))
     transit = Transit(path, mission.transit_speed, mission.transit_accel)
     alive = np.ones(n, dtype=bool)
     removal_at = np.full(n, np.inf)
@@ -179,7 +187,8 @@ def _run_distributed(
         alive &= removal_at > t + 1e-9
         live_s = memory.s[alive] if alive.any() else memory.s
         ref_centre = path.point(np.asarray(np.median(live_s)))
-        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre)
+        lead_ids = None if memory.lead is None else memory.lead.leader
+        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre, lead_ids)
         if cfg.form_only and alive.sum() >= 2:
             held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
             if held >= dwell_steps:
@@ -189,18 +198,7 @@ def _run_distributed(
 
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
-        net.publish(
-            k,
-            due,
-            Published(
-                pos.copy(),
-                vel.copy(),
-                memory.phase.copy(),
-                memory.s.copy(),
-                memory.speed.copy(),
-                memory.law.formed.copy(),
-            ),
-        )
+        net.publish(k, due, _published(pos, vel, memory))
         net.receive(k)
         if due.any():
             idx = np.flatnonzero(due)
@@ -218,6 +216,7 @@ def _run_distributed(
                     s=heard.s[idx],
                     speed=heard.speed[idx],
                     formed=heard.formed[idx],
+                    lead=_heard_lead(heard, idx),
                 ),
                 valid.sum(axis=1) + 1,
                 memory.select(idx),
@@ -227,6 +226,7 @@ def _run_distributed(
                 # Published before the sender updates: its s stands for its state instant.
                 s_lead=0.0,
                 extrapolate=comms.extrapolate,
+                rule=rule,
             )
             cmd[idx] = step.velocity
             guard_steps += int(step.law.guard_active.sum())
@@ -242,6 +242,31 @@ def _run_distributed(
         )
         pos = pos + vel * dt
     return rec.trajectory(cfg, name, seed, path, guard_steps)
+
+
+def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
+    """What every vehicle publishes this step (copies: the memory moves on)."""
+    lead = memory.lead
+    return Published(
+        pos.copy(), vel.copy(), memory.phase.copy(), memory.s.copy(), memory.speed.copy(),
+        memory.law.formed.copy(),
+        *(() if lead is None else (
+            lead.leader.copy(), lead.age.copy(), lead.hop.copy(), lead.centre.copy(),
+            lead.centre_vel.copy(), lead.known.copy(),
+        )),
+    )  # fmt: skip
+
+
+def _heard_lead(heard: Published, idx: NDArray[np.int64]) -> HeardLead | None:
+    """The leader views heard by the egos ``idx`` (None in path mode)."""
+    if heard.leader is None:
+        return None
+    assert heard.lead_age is not None and heard.hop is not None and heard.known is not None
+    assert heard.centre is not None and heard.centre_vel is not None
+    return HeardLead(
+        heard.leader[idx], heard.lead_age[idx], heard.hop[idx], heard.centre[idx],
+        heard.centre_vel[idx], heard.known[idx],
+    )  # fmt: skip
 
 
 def _limit(a_max: float | None) -> float:
