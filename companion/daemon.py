@@ -22,6 +22,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,8 +32,9 @@ from companion.bus.codec import ARMED
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from companion.flight import flight_step, heard_from, progress_held
+from companion.flight import flight_step, heard_from, lead_info, progress_held, role_of
 from companion.law.distributed import compile_law
+from companion.mission.leader import LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Command, Inputs, State, next_state
@@ -110,7 +112,10 @@ class Companion:
         self.commands = CommandGate(wall_clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
-        self.memory = Memory.initial(1)
+        self.rule = cfg.mission.leader_rule()
+        self.memory = Memory.initial(
+            1, None if self.rule is None else LeadMemory.initial(np.array([vehicle]), self.rule)
+        )
         self.state = State.CONNECT
         self.reason = "starting"
         self.entered_at = clock()
@@ -199,7 +204,7 @@ class Companion:
         base = self.safety.base_velocity(own.vel, now, self.dt)
         step = flight_step(
             self.cfg, self.path, self.vehicle, own.pos, base, heard, around.n_live,
-            self.memory, self.dt,
+            self.memory, self.dt, self.rule,
         )  # fmt: skip
         self.memory = step.memory
         held = progress_held(step.result, heard)
@@ -271,7 +276,10 @@ class Companion:
         s = float(m.s[0])
         waypoint = int(self.path.waypoint_index(np.array(s)))
         formed = bool(m.law.formed[0])
-        return Progress(s, float(m.speed[0]), waypoint, self._phase, formed, self.state in FLYING)
+        in_ring = self.state in FLYING
+        return Progress(
+            s, float(m.speed[0]), waypoint, self._phase, formed, in_ring, lead_info(m, in_ring)
+        )
 
     def _publish(self, own: OwnState | None, now: float) -> None:
         t = self.autopilot.telemetry
@@ -295,7 +303,7 @@ class Companion:
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
             overruns=self.overruns, ticks=self.ticks, progress_held=self.progress_held,
-            obstacles=tuple(self.obstacle_ids),
+            obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
         )  # fmt: skip
 
     def _record(
@@ -399,3 +407,8 @@ class Companion:
             self.bus.close()
             ap.close()
             self.tick_log.close()
+
+
+def _role(memory: Memory, vehicle: int) -> dict[str, Any]:
+    role, leader, hop = role_of(memory, vehicle)
+    return {"role": role, "leader": leader, "hop": hop}

@@ -12,9 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.bus.codec import LeadInfo
 from companion.config import CompanionConfig
 from companion.law import Egos
 from companion.law.types import FloatArray
+from companion.mission.leader import NO_HOP, NO_LEADER, HeardLead, LeaderRule
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.vehicle_step import Heard, Memory, StepResult, Transit, vehicle_step
@@ -38,7 +40,47 @@ def heard_from(entries: list[Entry], now: float) -> Heard:
         s=row([e.msg.s for e in entries], np.float64),
         speed=row([e.msg.speed for e in entries], np.float64),
         formed=row([e.msg.formed for e in entries], bool),
+        lead=_heard_lead(entries),
     )
+
+
+def _heard_lead(entries: list[Entry]) -> HeardLead | None:
+    """The leader views the entries carry (an entry without one: no leader, no centre)."""
+    if not any(e.msg.lead is not None for e in entries):
+        return None
+    k = len(entries)
+    out = HeardLead.empty(1, k)
+    for j, e in enumerate(entries):
+        lead = e.msg.lead
+        if lead is None:
+            continue
+        out.leader[0, j], out.age[0, j], out.hop[0, j] = lead.leader, lead.age, lead.hop
+        out.centre[0, j], out.centre_vel[0, j] = lead.centre, lead.centre_vel
+        out.known[0, j] = lead.known
+    return out
+
+
+def lead_info(memory: Memory, in_ring: bool) -> LeadInfo | None:
+    """Our leader view for the state message: only while we fly the formation (a vehicle
+    on the ground, whose view no longer ages, must not keep a dead leader alive)."""
+    lead = memory.lead
+    if lead is None or not in_ring:
+        return None
+    c, v = lead.centre[0], lead.centre_vel[0]
+    return LeadInfo(
+        (float(c[0]), float(c[1])), (float(v[0]), float(v[1])), int(lead.leader[0]),
+        int(lead.hop[0]), bool(lead.known[0]), float(lead.age[0]),
+    )  # fmt: skip
+
+
+def role_of(memory: Memory, vehicle: int) -> tuple[str, int | None, int | None]:
+    """(role, leader, hop) for the status: ("", None, None) in path mode."""
+    lead = memory.lead
+    if lead is None:
+        return "", None, None
+    leader, hop = int(lead.leader[0]), int(lead.hop[0])
+    role = "leader" if leader == vehicle else "follower"
+    return role, None if leader == NO_LEADER else leader, None if hop == NO_HOP else hop
 
 
 @dataclass(frozen=True)
@@ -58,13 +100,14 @@ def flight_step(
     n_live: int,
     memory: Memory,
     dt: float,
+    rule: LeaderRule | None = None,
 ) -> FlightStep:
     """One vehicle's law and progress for this tick, among the neighbours ``heard``."""
     out = vehicle_step(
         Egos(pos[None, :2], base_velocity[None, :2], np.array([vehicle])), heard,
         np.array([n_live]), memory,
         Transit(path, cfg.mission.transit_speed, cfg.mission.transit_accel), cfg.law, dt,
-        s_lead=dt, extrapolate=cfg.extrapolate,
+        s_lead=dt, extrapolate=cfg.extrapolate, rule=rule,
     )  # fmt: skip
     velocity = (float(out.velocity[0, 0]), float(out.velocity[0, 1]))
     return FlightStep(velocity, out.memory, out)

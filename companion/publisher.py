@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from companion.autopilot.interface import Telemetry
 from companion.bus import codec
-from companion.bus.codec import StateMsg
+from companion.bus.codec import LeadInfo, StateMsg
 from companion.safety import OwnState
 
 SURPRISE_M = 0.25  # a pose this far from its published prediction is published at once
@@ -30,6 +30,7 @@ class Progress(NamedTuple):
     phase: int
     formed: bool
     in_ring: bool  # we fly the formation (not holding, landing or landed)
+    lead: LeadInfo | None = None  # leader mode: our leader view (sent as version 3)
 
 
 class _Published(NamedTuple):
@@ -68,7 +69,7 @@ class StatePublisher:
         return StateMsg(
             self.vehicle, self.boot, self.seq, now, tuple(own.pos.tolist()),
             tuple(own.vel.tolist()), max(progress.s, 0.0), progress.centre_speed,
-            progress.waypoint, progress.phase, flags,
+            progress.waypoint, progress.phase, flags, progress.lead,
         )  # fmt: skip
 
     def sent(self, t: Telemetry, now: float) -> None:

@@ -4,7 +4,8 @@ Per vehicle, units in the headers: whether its liveliness token is up; the daemo
 and the reason it entered it, from its status; armed and in offboard, from the flags of its
 state messages; position, altitude (m) and horizontal speed (m/s); the rate (Hz) and age (s)
 of its state messages (the health of its Zenoh link); neighbours; progress (m along the
-path / the path's length, and the phase); the vehicles it keeps clear of as obstacles;
+path / the path's length, and the phase); in leader mode its role (``L`` the leader,
+``F<hop>`` a follower and its hop index); the vehicles it keeps clear of as obstacles;
 rejected messages and loop overruns; and, under its row while it lasts, ``progress held:
 <why>``. For the swarm: spacing (gap CV), radius error and minimum separation.
 ``--once`` prints one table and exits. Battery and GPS are not shown: no daemon publishes
@@ -66,7 +67,8 @@ class SwarmView(Protocol):
 COLUMNS = (  # (name, width): a positive width right-aligns (numbers), a negative one left
     ("id", 3), ("up", -3), ("state", -10), ("armed", -5), ("offbd", -5), ("north[m]", 8),
     ("east[m]", 8), ("alt[m]", 6), ("speed[m/s]", 10), ("rate[Hz]", 8), ("age[s]", 6),
-    ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("obstacles", -9), ("rej", 4), ("ovr", 4),
+    ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("role", -6),
+    ("obstacles", -9), ("rej", 4), ("ovr", 4),
     ("reason", 0),
 )  # fmt: skip
 NAMES = tuple(name for name, _ in COLUMNS)
@@ -82,6 +84,16 @@ def _text(x: str, limit: int = 200) -> str:
 def _token(x: str) -> str:
     """Free text as one cell: printable, without spaces, never empty."""
     return "_".join(_text(x, 20).split()) or "-"
+
+
+def _role(st: Status) -> str:
+    """Leader mode: ``L`` for the leader, ``F<hop>`` for a follower (``F?`` without a fresh
+    leader); ``-`` in path mode."""
+    if st.role == "leader":
+        return "L"
+    if st.role == "follower":
+        return f"F{st.hop}" if st.hop is not None else "F?"
+    return "-"
 
 
 def _row(cells: list[str]) -> str:
@@ -130,6 +142,7 @@ def vehicle_lines(
     cells.append(str(st.neighbours) if st is not None else dash)
     cells.append(f"{s:.1f}/{length}" if math.isfinite(s) else dash)
     cells.append(_phase(phase) if phase >= 0 else dash)
+    cells.append(_role(st) if st is not None else dash)
     if st is not None:
         obstacles = ",".join(str(v) for v in st.obstacles) or dash
         cells += [

@@ -1,6 +1,7 @@
 """The state message every vehicle publishes each tick: compact, versioned, validated.
 
-Wire format (little-endian, 56 bytes), on the state key of :mod:`companion.bus.vocabulary`:
+Wire format, version 2 (little-endian, 56 bytes), on the state key of
+:mod:`companion.bus.vocabulary`:
 
 | field | type | unit / meaning |
 |---|---|---|
@@ -18,6 +19,19 @@ Wire format (little-endian, 56 bytes), on the state key of :mod:`companion.bus.v
 | phase | u8 | mission phase (``companion.mission.progress.Phase``) |
 | flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 in the ring; others 0 |
 
+Version 3 (leader mode, 80 bytes) is version 2's fields followed by the sender's leader view
+(:mod:`companion.mission.leader`); a sender in path mode still sends version 2, and either
+version is accepted:
+
+| field | type | unit / meaning |
+|---|---|---|
+| centre north, east | 2 × f32 | m, the centre it flies around (for its next tick) |
+| centre v_north, v_east | 2 × f32 | m/s |
+| leader | u16 | whom it takes for the leader; 65535 = none |
+| hop | u8 | hop index from that leader (0: it leads; 255: no fresh leader) |
+| known | u8 | 1 when it has a centre at all, else 0 |
+| leader age | f32 | s since its freshest news of that leader |
+
 Anything else is rejected with a reason the caller counts: never an exception it must
 guard, never a crash.
 """
@@ -29,9 +43,14 @@ import struct
 from typing import NamedTuple
 
 VERSION = 2
+VERSION_LEAD = 3
 KIND_STATE = 1
 _FORMAT = struct.Struct("<BBHIIdffffffffHBB")
+_LEAD = struct.Struct("<ffffHBBf")
 SIZE = _FORMAT.size
+SIZE_LEAD = SIZE + _LEAD.size
+NO_LEADER_WIRE = 0xFFFF
+MAX_LEAD_AGE_S = 1e6
 MAX_PAYLOAD = 512  # anything longer is refused before it is looked at
 
 MAX_POSITION_M = 100_000.0
@@ -42,6 +61,17 @@ FORMED = 1
 ARMED = 2
 OFFBOARD = 4
 IN_RING = 8  # the sender flies the formation (not holding, landing or landed)
+
+
+class LeadInfo(NamedTuple):
+    """A sender's leader view (leader mode only)."""
+
+    centre: tuple[float, float]
+    centre_vel: tuple[float, float]
+    leader: int  # −1: none
+    hop: int
+    known: bool
+    age: float  # s since its freshest news of ``leader``
 
 
 class StateMsg(NamedTuple):
@@ -58,6 +88,7 @@ class StateMsg(NamedTuple):
     waypoint: int
     phase: int
     flags: int
+    lead: LeadInfo | None = None  # version 3 only
 
     @property
     def formed(self) -> bool:
@@ -78,11 +109,19 @@ class PayloadError(ValueError):
 
 def encode(msg: StateMsg) -> bytes:
     """Pack a state message (raises ValueError on a value outside the wire format)."""
+    lead = msg.lead
     try:
-        return _FORMAT.pack(
-            VERSION, KIND_STATE, msg.vehicle, msg.boot, msg.seq, msg.stamp, *msg.pos, *msg.vel,
-            msg.s, msg.speed, msg.waypoint, msg.phase, msg.flags,
+        head = _FORMAT.pack(
+            VERSION if lead is None else VERSION_LEAD, KIND_STATE, msg.vehicle, msg.boot,
+            msg.seq, msg.stamp, *msg.pos, *msg.vel, msg.s, msg.speed, msg.waypoint, msg.phase,
+            msg.flags,
         )  # fmt: skip
+        if lead is None:
+            return head
+        leader = NO_LEADER_WIRE if lead.leader < 0 else lead.leader
+        return head + _LEAD.pack(
+            *lead.centre, *lead.centre_vel, leader, lead.hop, int(lead.known), lead.age
+        )
     except struct.error as err:  # not a ValueError: an integer out of its field's range
         raise ValueError(str(err)) from None
 
@@ -96,11 +135,11 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     """
     if len(payload) > MAX_PAYLOAD:
         raise PayloadError("oversize")
-    if len(payload) != SIZE:
+    if len(payload) not in (SIZE, SIZE_LEAD):
         raise PayloadError("size")
     (version, kind, vehicle, boot, seq, stamp, n, e, d, vn, ve, vd, s, speed, waypoint, phase,
-     flags) = _FORMAT.unpack(payload)  # fmt: skip
-    if version != VERSION:
+     flags) = _FORMAT.unpack_from(payload)  # fmt: skip
+    if version != (VERSION if len(payload) == SIZE else VERSION_LEAD):
         raise PayloadError("version")
     if kind != KIND_STATE:
         raise PayloadError("kind")
@@ -116,6 +155,24 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
         raise PayloadError("out_of_range")
     if vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
+    lead = _decode_lead(payload) if version == VERSION_LEAD else None
     return StateMsg(
-        vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags
+        vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags,
+        lead,
+    )  # fmt: skip
+
+
+def _decode_lead(payload: bytes) -> LeadInfo:
+    cn, ce, cvn, cve, leader, hop, known, age = _LEAD.unpack_from(payload, SIZE)
+    if not math.isfinite(cn + ce + cvn + cve + age):
+        raise PayloadError("non_finite")
+    if (
+        max(abs(cn), abs(ce)) > MAX_POSITION_M
+        or max(abs(cvn), abs(cve)) > MAX_SPEED_MPS
+        or not 0.0 <= age <= MAX_LEAD_AGE_S
+        or known > 1
+    ):
+        raise PayloadError("out_of_range")
+    return LeadInfo(
+        (cn, ce), (cvn, cve), -1 if leader == NO_LEADER_WIRE else leader, hop, bool(known), age
     )

@@ -167,6 +167,9 @@ class Status:
     ticks: int = 0
     progress_held: str | None = None  # why the centre does not move on, while in transit
     obstacles: tuple[int, ...] = ()  # vehicles kept clear of, not ring members
+    role: str = ""  # leader mode: "leader" or "follower"; "" in path mode
+    leader: int | None = None  # leader mode: whom we take for the leader (None: nobody)
+    hop: int | None = None  # leader mode: hop index from the leader (None: no fresh leader)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -204,6 +207,8 @@ class Status:
             )
             and isinstance(d.get("obstacles", []), list)
             and all(_is_int(v) for v in d.get("obstacles", []))
+            and isinstance(d.get("role", ""), str)
+            and all(d.get(k) is None or _is_int(d.get(k)) for k in ("leader", "hop"))
         )
         if not ok:
             raise FormatError("shape")
@@ -214,6 +219,7 @@ class Status:
             last_command_id=d.get("last_command_id"), rejects=dict(rejects),
             overruns=d.get("overruns", 0), ticks=d.get("ticks", 0),
             progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
+            role=d.get("role", ""), leader=d.get("leader"), hop=d.get("hop"),
         )  # fmt: skip
 
 

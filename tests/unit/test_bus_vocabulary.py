@@ -185,12 +185,24 @@ def _status(**kw: object) -> Status:
 
 
 def test_status_round_trip() -> None:
-    for st_ in (_status(), _status(last_command=None, last_command_id=None, rejects={})):
+    for st_ in (
+        _status(),
+        _status(last_command=None, last_command_id=None, rejects={}),
+        _status(role="follower", leader=3, hop=2),
+    ):
         assert Status.from_json(st_.to_json()) == st_
     assert set(json.loads(_status().to_json())) == {
         "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
         "last_command_id", "rejects", "overruns", "ticks", "progress_held", "obstacles",
+        "role", "leader", "hop",
     }  # fmt: skip
+
+
+def test_status_role_of_the_wrong_type_is_rejected() -> None:
+    for bad in ({"role": 3}, {"leader": "3"}, {"hop": True}, {"hop": 1.5}):
+        d = {**_status().to_dict(), **bad}
+        with pytest.raises(FormatError):
+            Status.from_json(json.dumps(d).encode())
 
 
 def test_status_defaults_and_unknown_fields() -> None:

@@ -1,0 +1,204 @@
+"""Leader mode: roles from claims, the wire's version 3, and the offline swarm's takeover."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.bus import codec
+from companion.bus.codec import LeadInfo, PayloadError, StateMsg, decode, encode
+from companion.law import DistributedParams, Egos
+from companion.mission.leader import (
+    NO_HOP,
+    NO_LEADER,
+    HeardLead,
+    LeaderRule,
+    LeadMemory,
+    decide_roles,
+)
+from companion.mission.path import line_path
+from companion.mission.progress import Phase
+from companion.mission.spec import MissionSpec
+from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
+from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.engine import run
+
+RULE = LeaderRule(leader=0, candidates=None, lost_after=2.0)
+
+
+# ------------------------------------------------------------------------- wire
+def _msg(lead: LeadInfo | None) -> StateMsg:
+    return StateMsg(3, 7, 1, 0.0, (1.0, 2.0, -8.0), (0.5, 0.0, 0.0), 4.0, 1.5, 0, 1, 0, lead)
+
+
+def test_version_3_carries_the_leader_view_and_version_2_is_unchanged() -> None:
+    assert len(encode(_msg(None))) == codec.SIZE == 56
+    lead = LeadInfo((10.0, -4.0), (1.5, 0.25), 2, 3, True, 0.75)
+    raw = encode(_msg(lead))
+    assert len(raw) == codec.SIZE_LEAD == 80
+    back = decode(raw, key_vehicle=3)
+    assert back.lead is not None and back.lead.leader == 2 and back.lead.hop == 3
+    assert back.lead.centre == pytest.approx(lead.centre) and back.lead.known
+    none = decode(encode(_msg(lead._replace(leader=NO_LEADER))), key_vehicle=3)
+    assert none.lead is not None and none.lead.leader == NO_LEADER
+    assert decode(encode(_msg(None)), key_vehicle=3).lead is None
+
+
+@pytest.mark.parametrize(
+    ("lead", "reason"),
+    [
+        (LeadInfo((math.nan, 0.0), (0.0, 0.0), 1, 1, True, 0.0), "non_finite"),
+        (LeadInfo((0.0, 0.0), (500.0, 0.0), 1, 1, True, 0.0), "out_of_range"),
+        (LeadInfo((0.0, 0.0), (0.0, 0.0), 1, 1, True, -1.0), "out_of_range"),
+    ],
+)
+def test_a_bad_leader_view_is_rejected(lead: LeadInfo, reason: str) -> None:
+    with pytest.raises(PayloadError) as err:
+        decode(encode(_msg(lead)), key_vehicle=3)
+    assert err.value.reason == reason
+
+
+def test_the_version_must_match_the_size() -> None:
+    raw = encode(_msg(LeadInfo((0.0, 0.0), (0.0, 0.0), 1, 1, True, 0.0)))
+    with pytest.raises(PayloadError, match="version"):
+        decode(b"\x02" + raw[1:], key_vehicle=3)
+    with pytest.raises(PayloadError, match="version"):
+        decode(b"\x03" + encode(_msg(None))[1:], key_vehicle=3)
+
+
+# ------------------------------------------------------------------------- roles
+def _claims(leader: list[int], age: list[float], hop: list[int]) -> HeardLead:
+    k = len(leader)
+    out = HeardLead.empty(1, k)
+    out.leader[0], out.age[0], out.hop[0] = leader, age, hop
+    out.known[0] = True
+    return out
+
+
+def _roles(ego: int, memory: LeadMemory, nbrs: list[int], claims: HeardLead, rule=RULE):
+    k = len(nbrs)
+    return decide_roles(
+        np.array([ego]), memory, np.array([nbrs]), np.ones((1, k), dtype=bool),
+        np.full((1, k), 0.1), claims, rule, 0.1,
+    )  # fmt: skip
+
+
+def test_the_hop_index_is_one_more_than_the_nearest_parent() -> None:
+    mem = LeadMemory.initial(np.array([5]), RULE)
+    roles = _roles(5, mem, [1, 2, 3], _claims([0, 0, 0], [0.2, 0.3, 0.1], [1, 2, 1]))
+    assert roles.hop.tolist() == [2] and roles.leader.tolist() == [0]
+    assert roles.parents[0].tolist() == [True, False, True]
+    assert roles.age[0] == pytest.approx(0.2)  # the freshest news, plus its message's age
+    assert not roles.leading[0]
+
+
+def test_news_older_than_lost_after_elects_the_lowest_live_candidate() -> None:
+    fresh = LeadMemory.initial(np.array([3]), RULE)
+    mem = LeadMemory(fresh.leader, np.array([1.95]), fresh.hop, fresh.centre,
+                     fresh.centre_vel, fresh.known)  # fmt: skip
+    assert not _roles(3, fresh, [4, 6], _claims([0], [5.0], [1])).leading[0]  # waits first
+    stale = _claims([0, 0], [1.95, 1.95], [1, 2])  # + 0.1 s message age: 2.05 s ≥ 2 s
+    lower = _roles(3, mem, [2, 4], stale)  # 2 is a live, lower candidate: it will claim
+    assert not lower.leading[0] and lower.hop.tolist() == [NO_HOP]
+    alone = _roles(3, mem, [4, 6], stale)
+    assert alone.leading[0] and alone.takeover[0] and alone.hop.tolist() == [0]
+    picky = LeaderRule(0, frozenset({1, 4}), 2.0)  # 3 does not carry the path
+    assert not _roles(3, mem, [4, 6], stale, picky).leading[0]
+
+
+def test_a_leader_steps_down_for_a_fresh_lower_claim_only() -> None:
+    mem = LeadMemory.initial(np.array([4]), LeaderRule(4, None, 2.0))
+    assert _roles(4, mem, [6], _claims([6], [0.0], [0])).leading[0]
+    down = _roles(4, mem, [2], _claims([2], [0.5], [0]))
+    assert not down.leading[0] and down.leader.tolist() == [2] and down.hop.tolist() == [1]
+    assert _roles(4, mem, [2], _claims([2], [5.0], [0])).leading[0]  # news of a dead one
+
+
+def test_a_follower_hears_no_leader_for_lost_after_before_anyone_claims() -> None:
+    rule = LeaderRule(NO_LEADER, None, 0.35)
+    mem = LeadMemory.initial(np.array([1]), rule)
+    empty = HeardLead.empty(1, 0)
+    ticks = 0
+    while not _roles(1, mem, [], empty, rule).leading[0]:
+        r = _roles(1, mem, [], empty, rule)
+        mem = LeadMemory(r.leader, r.age, r.hop, mem.centre, mem.centre_vel, mem.known)
+        ticks += 1
+    assert ticks == 3  # 0.1, 0.2, 0.3 s wait; the fourth tick (0.4 s ≥ 0.35 s) claims
+
+
+# ------------------------------------------------------------------- vehicle step
+def test_a_follower_never_looks_at_the_path() -> None:
+    params = DistributedParams(radius=20.0, comm_range=100.0, safety_distance=2.0)
+    lead = _claims([0, 0], [0.0, 0.0], [0, 1])
+    lead.centre[0] = [[5.0, 1.0], [5.0, 1.0]]
+    lead.centre_vel[0] = [[1.0, 0.0], [1.0, 0.0]]
+    heard = Heard(
+        pos=np.array([[[25.0, 1.0], [5.0, 21.0]]]), vel=np.zeros((1, 2, 2)),
+        ids=np.array([[0, 1]]), valid=np.ones((1, 2), dtype=bool), age=np.full((1, 2), 0.1),
+        phase=np.full((1, 2), int(Phase.TRANSIT)), s=np.array([[30.0, 29.0]]),
+        speed=np.full((1, 2), 1.0), formed=np.ones((1, 2), dtype=bool), lead=lead,
+    )  # fmt: skip
+    memory = Memory.initial(1, LeadMemory.initial(np.array([2]), RULE))
+    outs = []
+    for end in ((100.0, 0.0), (0.0, -300.0)):
+        out = vehicle_step(
+            Egos(np.array([[-15.0, 1.0]]), np.zeros((1, 2)), np.array([2])), heard,
+            np.array([3]), memory, Transit(line_path((0.0, 0.0), end, 10.0), 1.0, 0.5),
+            params, 0.1, s_lead=0.0, extrapolate=True, rule=RULE,
+        )  # fmt: skip
+        outs.append(out)
+    a, b = outs
+    assert a.velocity == pytest.approx(b.velocity) and np.abs(a.velocity).max() > 0
+    assert a.memory.lead is not None and b.memory.lead is not None
+    assert a.memory.lead.centre == pytest.approx(b.memory.lead.centre)
+    # The parent (hop 0) only, extrapolated over its age + one period: 5 + 1 × 0.2.
+    assert a.memory.lead.centre[0] == pytest.approx([5.2, 1.0])
+    assert a.memory.lead.hop.tolist() == [1] and a.memory.s[0] == pytest.approx(30.2)
+
+
+# --------------------------------------------------------------- offline swarm
+def _swarm(removal: float | None, comm_range: float = 100.0) -> FormationSimConfig:
+    return FormationSimConfig(
+        n=8, dt=0.1, max_time=140.0, vehicle_a_max=3.0,
+        distributed=DistributedParams(radius=15.0, comm_range=comm_range, safety_distance=2.0),
+        comms={"update_rate": 10.0, "delay": 0.1, "loss": 0.05, "stale_after": 1.0},
+        start={"size": 20.0, "offset": (-10.0, -10.0), "min_spacing": 3.0},
+        removals=[] if removal is None else [{"vehicle": 0, "at": removal}],
+        missions={"line": MissionSpec(
+            path={"kind": "line", "start": (0.0, 0.0), "end": (200.0, 0.0), "spacing": 10.0},
+            transit_speed=2.0, guidance="leader",
+        )},
+    )  # fmt: skip
+
+
+def test_the_swarm_elects_a_new_leader_and_goes_on() -> None:
+    cfg = _swarm(removal=40.0)
+    tr = run(cfg, "line", cfg.missions["line"], 1)
+    assert tr.leader is not None
+    t_loss = round(40.0 / cfg.dt)
+    assert (tr.leader[t_loss - 1] == 0).all()  # everyone followed vehicle 0
+    live = tr.alive[-1]
+    assert (tr.leader[-1][live] == 1).all()  # the lowest live id took over
+    # Resumed: the new leader's progress moves on at the transit speed within 10 s.
+    s1 = tr.s[:, 1]
+    after = t_loss + round(10.0 / cfg.dt)
+    speed = (s1[after + 10] - s1[after]) / (10 * cfg.dt)
+    assert speed == pytest.approx(2.0, abs=0.2)
+    assert s1[-1] > s1[t_loss] + 100.0
+    # Nobody's centre stood still for more than 3 s between the loss and the arrival.
+    end = int(np.argmax(tr.phase[:, 1] == Phase.ARRIVED))
+    assert end > after
+    moving = np.diff(tr.s[t_loss:end, live], axis=0) > 0
+    assert _longest_false(moving) * cfg.dt <= 3.0
+
+
+def _longest_false(moving: np.ndarray) -> int:
+    longest = 0
+    for col in moving.T:
+        run_ = 0
+        for m in col:
+            run_ = 0 if m else run_ + 1
+            longest = max(longest, run_)
+    return longest
