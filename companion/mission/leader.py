@@ -8,8 +8,8 @@ centre it flies around with that centre's velocity.
 
 Per step, the same rule on every vehicle:
 
-* **Claims.** A heard claim is fresh while its leader age plus the message's age is below
-  ``lost_after``. Ages grow in real time, so news of a dead leader expires everywhere at
+* **Claims.** A heard claim is fresh while its sender has a hop index and its leader age
+  plus the message's age is below ``lost_after``. Ages grow in real time, so news of a dead leader expires everywhere at
   about the same instant: no count to infinity.
 * **Follow.** Among fresh claims, the lowest leader id wins; the hop index is one more than
   the smallest hop among its claims, and the neighbours at that smallest hop are the
@@ -151,6 +151,7 @@ def decide_roles(
     claim_age = heard.age + np.where(usable, msg_age, np.inf)
     fresh = usable & (heard.leader >= 0) & (claim_age < rule.lost_after)
     fresh &= heard.leader != ids[:, None]  # an echo of our own old claim
+    fresh &= heard.hop < NO_HOP  # a sender that has no fresh leader itself
     big = np.iinfo(np.int64).max
     best = np.where(fresh, heard.leader, big).min(axis=1, initial=big)
     have = best < big

@@ -1,0 +1,120 @@
+"""Leader mode end to end (issue 15 §1): four companions over MAVLink and Zenoh follow
+vehicle 0; its companion is killed in transit and not restarted; the others elect
+vehicle 1 (the monitor shows it as ``L``), go on and arrive, never closer than the safety
+distance."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_tools import monitor
+from tests.integration.sim_helpers import wait_for
+
+pytestmark = pytest.mark.integration
+
+BASE, ZENOH = 22100, 22600  # this helper's range: 22000-24999
+
+FLEET = """
+name: leader
+vehicles: 4
+persona: px4
+sim:
+  homes: {{layout: grid, spacing: 6}}
+  ready_after: 1
+  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
+companion:
+  swarm: leader{api_local}
+  formation_altitude: 5
+  climb_speed: 2.5
+  law: {{radius: 8, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
+  mission:
+    path: {{kind: line, start: [3, 3], end: [43, 3], spacing: 10}}
+    transit_speed: 2.0
+    guidance: leader
+    leader: {{id: 0, lost_after: 1.5}}
+  safety: {{max_speed_xy: 5, safety_distance: 3}}
+zenoh: {{topology: peer, base_port: {zenoh}, keys: {keys}}}
+restart: {{policy: "no"}}
+time_limit: 70
+linger: 1
+animation: false
+"""
+
+
+def _ours(tmp_path: Path, needle: str = "") -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            zombie = "Z (zombie)" in (entry / "status").read_text()
+        except OSError:
+            continue
+        if str(tmp_path) in cmdline and needle in cmdline and not zombie:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture
+def reap(tmp_path: Path) -> Iterator[list[subprocess.Popen[bytes]]]:
+    procs: list[subprocess.Popen[bytes]] = []
+    yield procs
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait(10)
+    for pid in _ours(tmp_path):
+        os.kill(pid, signal.SIGKILL)
+
+
+def _roles(cfg: Path) -> dict[str, str]:
+    view = subprocess.run(
+        [sys.executable, "-m", "swarm_tools.cli", "monitor", "--config", str(cfg), "--once",
+         "--wait", "2"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    rows = [line.split(maxsplit=len(monitor.NAMES) - 1) for line in view.stdout.splitlines()[3:]]
+    cells = [dict(zip(monitor.NAMES, r, strict=False)) for r in rows if r and r[0].isdigit()]
+    return {c["id"]: c.get("role", "?") for c in cells}
+
+
+def test_the_leader_is_killed_in_transit_and_the_swarm_elects_another_and_arrives(
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+) -> None:
+    cfg = tmp_path / "fleet_leader.yaml"
+    cfg.write_text(
+        FLEET.format(api_local=BASE, api_remote=BASE + 1000, zenoh=ZENOH, keys=tmp_path / "k")
+    )
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg), "--out",
+         str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    reap.append(proc)
+    states = out / "recording" / "states.csv"
+    assert wait_for(lambda: states.exists() and ",transit" in states.read_text(), 120.0)
+    before = _roles(cfg)
+    assert before.get("0") == "L" and before.get("1", "").startswith("F"), before
+    victims = _ours(tmp_path, "--vehicle-id 0")
+    assert len(victims) == 1, victims
+    os.kill(victims[0], signal.SIGKILL)
+    assert wait_for(lambda: _roles(cfg).get("1") == "L", 30.0)
+    output, _ = proc.communicate(timeout=150)
+    text = output.decode(errors="replace")
+    assert "3 of 4 vehicles arrived" in text, text[-3000:]
+    rec = np.genfromtxt(states, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    for v in (1, 2, 3):
+        assert "arrived" in set(rec["state"][rec["vehicle"] == v]), v
+    m = json.loads((out / "report" / "metrics.json").read_text())
+    assert m["min_separation_m"] >= 3.0 - 0.2, m["min_separation_m"]
