@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.leader --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
 
 clean:

@@ -173,6 +173,13 @@ def markdown(results: dict[str, Any], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _write(results: dict[str, Any], out: Path, seeds: int) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "leader.json").write_text(json.dumps(jsonable(results), indent=1))
+    command = f"python -m swarm_tools.bench.leader --seeds {seeds}"
+    (out / "leader.md").write_text(markdown(results, command))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
@@ -190,10 +197,7 @@ def main() -> None:
                 runs = pool.map(_one, jobs, chunksize=max(1, args.seeds // (4 * args.workers)))
                 results[name][mission] = summarise(runs)
                 print(f"{name}, {mission}: {json.dumps(jsonable(results[name][mission]))}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "leader.json").write_text(json.dumps(jsonable(results), indent=1))
-    command = f"python -m swarm_tools.bench.leader --seeds {args.seeds}"
-    (args.out / "leader.md").write_text(markdown(results, command))
+                _write(results, args.out, args.seeds)  # after every column: partial runs count
     print(f"wrote {args.out / 'leader.md'} in {time.perf_counter() - started:.0f} s")
 
 

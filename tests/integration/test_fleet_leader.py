@@ -35,13 +35,16 @@ companion:
   swarm: leader{api_local}
   formation_altitude: 5
   climb_speed: 2.5
-  law: {{radius: 8, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
+  law: {{radius: 12, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
   mission:
     path: {{kind: line, start: [3, 3], end: [43, 3], spacing: 10}}
     transit_speed: 2.0
     guidance: leader
     leader: {{id: 0, lost_after: 1.5}}
   safety: {{max_speed_xy: 5, safety_distance: 3}}
+  # The dead leader's vehicle holds where it was (PX4's offboard-loss hold): a small keep-out,
+  # so the ring of three re-forms beside it.
+  silent_vehicles: {{coast: 0.5, drift: 0.05, max_margin: 2}}
 zenoh: {{topology: peer, base_port: {zenoh}, keys: {keys}}}
 restart: {{policy: "no"}}
 time_limit: 70
