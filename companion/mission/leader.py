@@ -9,8 +9,8 @@ centre it flies around with that centre's velocity.
 Per step, the same rule on every vehicle:
 
 * **Claims.** A heard claim is fresh while its sender has a hop index and its leader age
-  plus the message's age is below ``lost_after``. Ages grow in real time, so news of a dead leader expires everywhere at
-  about the same instant: no count to infinity.
+  plus the message's age is below ``lost_after``. Ages grow in real time, so news of a dead
+  leader expires everywhere at about the same instant: no count to infinity.
 * **Follow.** Among fresh claims, the lowest leader id wins; the hop index is one more than
   the smallest hop among its claims, and the neighbours at that smallest hop are the
   *parents*: their centres, extrapolated by velocity × age, are averaged into ours, and

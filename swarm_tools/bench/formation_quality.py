@@ -3,9 +3,11 @@
     python -m swarm_tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
 
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
-modes on the line and the sine path; the distributed mode at N = 10, 50 and 100; and with
-200 ms delay plus 20 % loss at a 10 Hz update rate. Writes ``formation_quality.json`` and
-``formation_quality.md`` to ``--out`` (default docs/benchmarks).
+modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
+and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
+50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate. Writes
+``formation_quality.json`` and ``formation_quality.md`` to ``--out`` (default
+docs/benchmarks).
 """
 
 from __future__ import annotations
@@ -35,12 +37,24 @@ def suites(seeds: int) -> dict[str, dict[str, Any]]:
         "distributed N=10": {"n": 10, **line_only},
         "distributed N=50": {"n": 50, **line_only},
         "distributed N=100": {"n": 100, **line_only},
+        # The appendix's exact start (round(rand(N,2)*100), no minimum spacing) and its 100
+        # path points (0:10:990 on the diagonal), beside the spaced start above.
+        "paper N=25, paper's exact start": {"mode": "paper", **_exact()},
+        "distributed N=25, paper's exact start": {"mode": "distributed", **_exact()},
         "distributed N=25, 10 Hz, 200 ms delay, 20 % loss": {
             "dt": 0.1,
             "comms": {"update_rate": 10.0, "delay": 0.2, "loss": 0.2, "stale_after": 1.0},
             **line_only,
         },
     }
+
+
+def _exact() -> dict[str, Any]:
+    line = {**_paper_missions()["line"]}
+    line["path"] = {"kind": "line", "start": (0.0, 0.0), "end": (990.0, 990.0),
+                    "spacing": 10.0 * 2**0.5}  # fmt: skip
+    return {"start": {"size": 100.0, "offset": (0.0, 0.0), "rounded": True},
+            "missions": {"line": line}}  # fmt: skip
 
 
 def _paper_missions() -> dict[str, Any]:
@@ -84,6 +98,13 @@ ROWS = [
     ("time to form ÷ T*, p95", "form_ratio", "p95"),
     ("time to form ÷ T*, worst", "form_ratio", "worst"),
     ("time to form (s), median", "time_to_form_s", "median"),
+    (
+        "appendix's own test passed at the first point (fraction)",
+        "appendix_converged_fraction",
+        None,
+    ),
+    ("appendix's own test first passed (s), median", "appendix_converged_s", "median"),
+    ("appendix's own test first passed (s), worst", "appendix_converged_s", "worst"),
     ("min separation (m), worst", "min_separation_m", "worst"),
     ("min separation once formed ÷ chord, worst", "min_separation_formed_ratio", "worst"),
     ("transit gap CV max, median", "transit_gap_cv_max", "median"),

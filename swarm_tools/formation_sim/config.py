@@ -30,6 +30,9 @@ class StartBox(_Section):
     size: float = Field(100.0, gt=0, description="side of the box, metres")
     offset: FramePoint = Field((0.0, 0.0), description="box corner − first path point")
     min_spacing: float | None = Field(None, ge=0, description="metres; default safety distance")
+    rounded: bool = Field(
+        False, description="the paper's exact start: round(rand(N,2)*size), no minimum spacing"
+    )
 
 
 class Comms(_Section):
@@ -85,6 +88,10 @@ class FormationSimConfig(_Section):
     seed: int = Field(0, ge=0, le=2**62, description="first seed")
     seeds: int = Field(1, ge=1, le=100000, description="number of seeded starts")
     max_time: float = Field(3000.0, gt=0, description="seconds of simulated time per run")
+    paper_min_steps: int = Field(
+        20_000, ge=0, le=MAX_STEPS,
+        description="paper mode runs at least this many steps (or until the path ends)",
+    )  # fmt: skip
     form_only: bool = Field(False, description="stop each run once formed (no transit)")
 
     @model_validator(mode="after")
@@ -99,7 +106,11 @@ class FormationSimConfig(_Section):
             raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
         spacing = self.start.min_spacing
         spacing = law.safety_distance if spacing is None else spacing
-        if spacing > 0 and self.n > 1.1548 * (self.start.size / spacing + 1.0) ** 2:
+        if (
+            not self.start.rounded
+            and spacing > 0
+            and self.n > 1.1548 * (self.start.size / spacing + 1.0) ** 2
+        ):
             raise ValueError(
                 f"start: {self.n} vehicles cannot start {spacing:g} m apart "
                 f"in a {self.start.size:g} m box"

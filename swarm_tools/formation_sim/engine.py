@@ -51,6 +51,9 @@ class Trajectory:
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
     leader: NDArray[np.int64] | None = None  # (T, N) whom each takes for the leader
+    # Paper mode: when the appendix's own test first passed at the first path point (None:
+    # never, or not paper mode).
+    appendix_converged_s: float | None = None
 
 
 def random_start(
@@ -71,10 +74,12 @@ def random_start(
 
 
 def _start(cfg: FormationSimConfig, path: Path, rng: np.random.Generator) -> FloatArray:
+    corner = path.waypoints[0] + np.asarray(cfg.start.offset)
+    if cfg.start.rounded:  # the appendix's C = round(rand(N,2)*100): ties are possible
+        return np.asarray(corner + np.round(rng.random((cfg.n, 2)) * cfg.start.size))
     spacing = cfg.start.min_spacing
     if spacing is None:
         spacing = cfg.distributed.safety_distance
-    corner = path.waypoints[0] + np.asarray(cfg.start.offset)
     return random_start(rng, cfg.n, cfg.start.size, corner, spacing)
 
 
@@ -283,8 +288,9 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
     alive = np.ones(n, dtype=bool)
     points = path.waypoints
     kk = 0
-    steps = round(cfg.max_time / dt)
+    steps = max(round(cfg.max_time / dt), cfg.paper_min_steps)
     rec = _Recorder(steps, n)
+    converged_at: float | None = None
     dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
     held = 0
     for _ in range(steps):
@@ -310,6 +316,10 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
         vel = limit_acceleration_rows(step.velocity, vel, _limit(cfg.vehicle_a_max), dt)
         new_pos = pos + vel * dt
         if paper_converged(step, new_pos, params):
+            if kk == 0:
+                converged_at = (rec.count - 1) * dt
             kk += 1
         pos = new_pos
-    return rec.trajectory(cfg, name, seed, path, 0)
+    tr = rec.trajectory(cfg, name, seed, path, 0)
+    tr.appendix_converged_s = converged_at
+    return tr

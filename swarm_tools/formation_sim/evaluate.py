@@ -72,6 +72,10 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
         "guard_vehicle_ticks": tr.guard_steps,
     }
     out["form_ratio"] = out["time_to_form_s"] / tstar_s if tstar_s > 0 else math.nan
+    if tr.mode == "paper":  # the appendix's own convergence test, at the first path point
+        conv = tr.appendix_converged_s
+        out["appendix_converged_s"] = math.nan if conv is None else conv
+        out["appendix_converged"] = conv is not None
 
     alive_phase = np.where(tr.alive, tr.phase, Phase.ARRIVED)
     in_transit = (tr.phase == Phase.TRANSIT).any(axis=1)
