@@ -9,6 +9,7 @@ import pytest
 
 from companion.bus import codec
 from companion.bus.codec import LeadInfo, PayloadError, StateMsg, decode, encode
+from companion.flight import heard_from, lead_info, role_of
 from companion.law import DistributedParams, Egos
 from companion.mission.leader import (
     NO_HOP,
@@ -22,6 +23,7 @@ from companion.mission.path import line_path
 from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
 from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
+from companion.neighbours import Entry
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.engine import run
 
@@ -202,3 +204,21 @@ def _longest_false(moving: np.ndarray) -> int:
             run_ = 0 if m else run_ + 1
             longest = max(longest, run_)
     return longest
+
+
+# ------------------------------------------------------------------------ daemon
+def test_the_daemon_reads_and_writes_the_leader_view() -> None:
+    lead = LeadInfo((10.0, -4.0), (1.5, 0.25), 0, 0, True, 0.0)
+    entries = [Entry(_msg(lead)._replace(vehicle=0), 9.9), Entry(_msg(None), 9.8)]
+    heard = heard_from(entries, 10.0)
+    assert heard.lead is not None
+    assert heard.lead.leader[0].tolist() == [0, NO_LEADER]  # a version 2 sender: no claim
+    assert heard.lead.hop[0].tolist() == [0, NO_HOP] and heard.lead.known[0].tolist() == [1, 0]
+    assert heard_from(entries[1:], 10.0).lead is None
+    memory = Memory.initial(1, LeadMemory.initial(np.array([2]), RULE))
+    assert role_of(memory, 2) == ("follower", 0, None)
+    assert role_of(Memory.initial(1), 2) == ("", None, None)
+    assert lead_info(memory, in_ring=False) is None  # on the ground: never keeps a leader alive
+    sent = lead_info(memory, in_ring=True)
+    assert sent is not None and sent.leader == 0 and sent.hop == NO_HOP and not sent.known
+    assert decode(encode(_msg(sent)), key_vehicle=3).lead == sent
