@@ -51,6 +51,7 @@ class Trajectory:
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
     leader: NDArray[np.int64] | None = None  # (T, N) whom each takes for the leader
+    hop: NDArray[np.int64] | None = None  # (T, N) hop index from it (leader mode)
     # Paper mode: when the appendix's own test first passed at the first path point (None:
     # never, or not paper mode).
     appendix_converged_s: float | None = None
@@ -99,6 +100,7 @@ class _Recorder:
         self.s = np.zeros((steps, n))
         self.centre = np.zeros((steps, 2))
         self.leader = np.full((steps, n), -1, dtype=np.int64)
+        self.hop = np.full((steps, n), -1, dtype=np.int64)
         self.count = 0
 
     def add(
@@ -109,11 +111,11 @@ class _Recorder:
         phase: NDArray[np.int64],
         s: FloatArray,
         centre: FloatArray,
-        leader: NDArray[np.int64] | None = None,
+        lead: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
     ) -> None:
         k = self.count
-        if leader is not None:
-            self.leader[k] = leader
+        if lead is not None:
+            self.leader[k], self.hop[k] = lead
         self.pos[k], self.vel[k], self.alive[k] = pos, vel, alive
         self.phase[k], self.s[k], self.centre[k] = phase, s, centre
         self.count += 1
@@ -142,6 +144,7 @@ class _Recorder:
             ref_centre=self.centre[:k],
             guard_steps=guard_steps,
             leader=self.leader[:k],
+            hop=self.hop[:k],
         )
 
 
@@ -192,8 +195,8 @@ def _run_distributed(
         alive &= removal_at > t + 1e-9
         live_s = memory.s[alive] if alive.any() else memory.s
         ref_centre = path.point(np.asarray(np.median(live_s)))
-        lead_ids = None if memory.lead is None else memory.lead.leader
-        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre, lead_ids)
+        lead = None if memory.lead is None else (memory.lead.leader, memory.lead.hop)
+        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre, lead)
         if cfg.form_only and alive.sum() >= 2:
             held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
             if held >= dwell_steps:

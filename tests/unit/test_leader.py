@@ -26,6 +26,7 @@ from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from companion.neighbours import Entry
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.engine import run
+from swarm_tools.formation_sim.evaluate import evaluate, step_series
 
 RULE = LeaderRule(leader=0, candidates=None, lost_after=2.0)
 
@@ -194,6 +195,16 @@ def test_the_swarm_elects_a_new_leader_and_goes_on() -> None:
     assert end > after
     moving = np.diff(tr.s[t_loss:end, live], axis=0) > 0
     assert _longest_false(moving) * cfg.dt <= 3.0
+
+
+def test_followers_out_of_the_leaders_range_follow_through_others() -> None:
+    cfg = _swarm(removal=None, comm_range=25.0)  # R = 15: the far side is two hops away
+    tr = run(cfg, "line", cfg.missions["line"], 1)
+    assert tr.hop is not None
+    m = evaluate(tr, cfg.thresholds, 1.0, step_series(tr))
+    assert tr.hop[-1].max() == 2 and tr.hop[-1].min() == 0  # multi-hop, and one leader
+    assert m["formed"] and m["arrived"] and m["transit_gap_cv_max"] <= 0.05
+    assert m["safety_violation_steps"] == 0
 
 
 def _longest_false(moving: np.ndarray) -> int:
