@@ -4,11 +4,12 @@
 
 The paper's case (config/formation_paper.yaml: R = 150 m, Rc = 300 m, 1 s steps) with
 ``guidance: leader`` (vehicle 0 leads, every vehicle may take over), N = 25 on the line and
-the sine path and N = 50 on the line; then the same with the leader removed 200 s in (in
-transit). Per run: time to form ÷ T*, transit gap CV (while the ring is whole), and after
-the loss: the seconds until the centre moves on at ≥ 90 % of the transit speed for 5 s
-(``resume_s``), until the ring is back within gap CV 0.05 for 5 s (``reformed_s``), the
-longest stretch any live vehicle's centre stood still (``longest_stop_s``) and who leads.
+the sine path and N = 50 on the line; the leader is removed 200 s in (in transit; up to
+then each run is the intact one). Per run: time to form ÷ T*, transit gap CV while the ring
+is whole and again once the ring of N − 1 has re-formed, and after the loss: the seconds
+until the centre moves on at ≥ 90 % of the transit speed for 5 s (``resume_s``), until the
+ring is back within gap CV 0.05 for 5 s (``reformed_s``), the longest stretch any live
+vehicle's centre stood still (``longest_stop_s``) and who leads.
 Writes ``leader.json`` and ``leader.md`` to ``--out`` (default docs/benchmarks).
 """
 
@@ -39,14 +40,12 @@ HOLD = 5.0  # s a resumed speed or re-formed ring must hold
 
 
 def suites() -> dict[str, dict[str, Any]]:
-    """Name → (overrides of the paper config, missions to run)."""
-    out: dict[str, dict[str, Any]] = {}
-    for n, missions in ((25, ("line", "sine")), (50, ("line",))):
-        out[f"leader N={n}"] = {"n": n, "missions": missions, "loss": False}
-        out[f"leader N={n}, leader lost at {LOSS_AT:g} s"] = {
-            "n": n, "missions": missions, "loss": True,
-        }  # fmt: skip
-    return out
+    """Name → swarm size and missions; every run loses its leader at ``LOSS_AT`` (before it,
+    the run is the intact one: the same seed, the same start, the same messages)."""
+    return {
+        "leader N=25": {"n": 25, "missions": ("line", "sine")},
+        "leader N=50": {"n": 50, "missions": ("line",)},
+    }
 
 
 def _config(n: int, loss: bool, mission: str, seed: int) -> FormationSimConfig:
@@ -88,8 +87,9 @@ def loss_metrics(
     }
 
 
-def _one(args: tuple[int, bool, str, int]) -> dict[str, Any]:
-    n, loss, mission, seed = args
+def _one(args: tuple[int, str, int]) -> dict[str, Any]:
+    n, mission, seed = args
+    loss = True
     cfg = _config(n, loss, mission, seed)
     tr = run(cfg, mission, cfg.missions[mission], seed)
     tstar = bottleneck_time(tr.pos[0], tr.path.waypoints[0], tr.radius, tr.v_max)
@@ -105,13 +105,21 @@ def _one(args: tuple[int, bool, str, int]) -> dict[str, Any]:
         cv = series.gap_cv[k1:k0][transit]
         out["transit_gap_cv_max"] = float(np.nanmax(cv)) if cv.size else math.nan
         out.update(loss_metrics(tr, LOSS_AT, cfg.missions[mission].transit_speed, series))
+        # And once the ring of N − 1 has re-formed, to the end of the path.
+        if math.isfinite(out["reformed_s"]):
+            k2 = k0 + round(out["reformed_s"] / tr.dt)
+            transit = (tr.phase[k2:] == Phase.TRANSIT).any(axis=1)
+            cv = series.gap_cv[k2:][transit]
+            out["transit_gap_cv_after_max"] = float(np.nanmax(cv)) if cv.size else math.nan
+        else:
+            out["transit_gap_cv_after_max"] = math.nan
     out["seed"] = seed
     return out
 
 
 KEYS = (
-    "form_ratio", "transit_gap_cv_max", "min_separation_m", "resume_s", "reformed_s",
-    "longest_stop_s",
+    "form_ratio", "transit_gap_cv_max", "transit_gap_cv_after_max", "min_separation_m",
+    "resume_s", "reformed_s", "longest_stop_s",
 )  # fmt: skip
 FLAGS = ("formed", "arrived", "one_new_leader")
 
@@ -140,6 +148,7 @@ def markdown(results: dict[str, Any], command: str) -> str:
         ("time to form ÷ T*, median / worst", "form_ratio", "mw"),
         ("transit gap CV max (ring whole), median / worst", "transit_gap_cv_max", "mw"),
         ("transit gap CV ≤ 0.05 (fraction)", "transit_cv_ok_fraction", None),
+        ("transit gap CV max after re-forming, median / worst", "transit_gap_cv_after_max", "mw"),
         ("min separation (m), worst", "min_separation_m", "worst"),
         ("arrived (fraction)", "arrived_fraction", None),
         ("resumed within 10 s of the loss (fraction)", "resume_within_10s_fraction", None),
@@ -193,7 +202,7 @@ def main() -> None:
         for name, suite in suites().items():
             results[name] = {}
             for mission in suite["missions"]:
-                jobs = [(suite["n"], suite["loss"], mission, s) for s in range(args.seeds)]
+                jobs = [(suite["n"], mission, s) for s in range(args.seeds)]
                 runs = pool.map(_one, jobs, chunksize=max(1, args.seeds // (4 * args.workers)))
                 results[name][mission] = summarise(runs)
                 print(f"{name}, {mission}: {json.dumps(jsonable(results[name][mission]))}")
