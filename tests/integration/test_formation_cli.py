@@ -70,7 +70,8 @@ def test_formation_writes_metrics_with_units_and_plots(tmp_path: Path) -> None:
 
 def test_paper_mode_override_runs(tmp_path: Path) -> None:
     cfg = tmp_path / "small.yaml"
-    cfg.write_text(SMALL.replace("seeds: 2", "seeds: 1").replace("max_time: 200", "max_time: 20"))
+    small = SMALL.replace("seeds: 2", "seeds: 1").replace("max_time: 200", "max_time: 20")
+    cfg.write_text(small + "paper_min_steps: 0\n")  # paper mode's 20,000-step floor: off
     proc = _swarm(
         "formation",
         "--config",
