@@ -19,6 +19,7 @@ from companion.law import Egos
 from companion.law.paper import paper_converged, paper_step
 from companion.law.speed import limit_acceleration_rows
 from companion.mission.avoidance import ObstaclePlan, obstacle_plan
+from companion.mission.leader import HeardLead, LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
@@ -51,6 +52,11 @@ class Trajectory:
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
     obstacles: ObstaclePlan | None = None  # the mission's map and ring radius plan
+    leader: NDArray[np.int64] | None = None  # (T, N) whom each takes for the leader
+    hop: NDArray[np.int64] | None = None  # (T, N) hop index from it (leader mode)
+    # Paper mode: when the appendix's own test first passed at the first path point (None:
+    # never, or not paper mode).
+    appendix_converged_s: float | None = None
 
 
 def random_start(
@@ -71,10 +77,12 @@ def random_start(
 
 
 def _start(cfg: FormationSimConfig, path: Path, rng: np.random.Generator) -> FloatArray:
+    corner = path.waypoints[0] + np.asarray(cfg.start.offset)
+    if cfg.start.rounded:  # the appendix's C = round(rand(N,2)*100): ties are possible
+        return np.asarray(corner + np.round(rng.random((cfg.n, 2)) * cfg.start.size))
     spacing = cfg.start.min_spacing
     if spacing is None:
         spacing = cfg.distributed.safety_distance
-    corner = path.waypoints[0] + np.asarray(cfg.start.offset)
     return random_start(rng, cfg.n, cfg.start.size, corner, spacing)
 
 
@@ -93,6 +101,8 @@ class _Recorder:
         self.phase = np.zeros((steps, n), dtype=np.int64)
         self.s = np.zeros((steps, n))
         self.centre = np.zeros((steps, 2))
+        self.leader = np.full((steps, n), -1, dtype=np.int64)
+        self.hop = np.full((steps, n), -1, dtype=np.int64)
         self.count = 0
 
     def add(
@@ -103,8 +113,11 @@ class _Recorder:
         phase: NDArray[np.int64],
         s: FloatArray,
         centre: FloatArray,
+        lead: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
     ) -> None:
         k = self.count
+        if lead is not None:
+            self.leader[k], self.hop[k] = lead
         self.pos[k], self.vel[k], self.alive[k] = pos, vel, alive
         self.phase[k], self.s[k], self.centre[k] = phase, s, centre
         self.count += 1
@@ -139,6 +152,8 @@ class _Recorder:
             ref_centre=self.centre[:k],
             guard_steps=guard_steps,
             obstacles=obstacles,
+            leader=self.leader[:k],
+            hop=self.hop[:k],
         )
 
 
@@ -164,7 +179,8 @@ def _run_distributed(
     cmd = np.zeros((n, 2))
     ids = np.arange(n, dtype=np.int64)
     nbr_ids = np.broadcast_to(ids, (n, n))
-    memory = Memory.initial(n)
+    rule = mission.leader_rule()
+    memory = Memory.initial(n, None if rule is None else LeadMemory.initial(ids, rule))
     plan = obstacle_plan(path, mission.obstacles, mission.avoidance, law.radius)
     transit = Transit(path, mission.transit_speed, mission.transit_accel, plan)
     alive = np.ones(n, dtype=bool)
@@ -189,7 +205,8 @@ def _run_distributed(
         alive &= removal_at > t + 1e-9
         live_s = memory.s[alive] if alive.any() else memory.s
         ref_centre = path.point(np.asarray(np.median(live_s)))
-        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre)
+        lead = None if memory.lead is None else (memory.lead.leader, memory.lead.hop)
+        rec.add(pos, vel, alive, memory.phase, memory.s, ref_centre, lead)
         if cfg.form_only and alive.sum() >= 2:
             held = held + 1 if _shape_ok(pos[alive], ref_centre, law.radius, cfg) else 0
             if held >= dwell_steps:
@@ -199,18 +216,7 @@ def _run_distributed(
 
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
-        net.publish(
-            k,
-            due,
-            Published(
-                pos.copy(),
-                vel.copy(),
-                memory.phase.copy(),
-                memory.s.copy(),
-                memory.speed.copy(),
-                memory.law.formed.copy(),
-            ),
-        )
+        net.publish(k, due, _published(pos, vel, memory))
         net.receive(k)
         if due.any():
             idx = np.flatnonzero(due)
@@ -228,6 +234,7 @@ def _run_distributed(
                     s=heard.s[idx],
                     speed=heard.speed[idx],
                     formed=heard.formed[idx],
+                    lead=_heard_lead(heard, idx),
                 ),
                 valid.sum(axis=1) + 1,
                 memory.select(idx),
@@ -237,6 +244,7 @@ def _run_distributed(
                 # Published before the sender updates: its s stands for its state instant.
                 s_lead=0.0,
                 extrapolate=comms.extrapolate,
+                rule=rule,
             )
             cmd[idx] = step.velocity
             guard_steps += int(step.law.guard_active.sum())
@@ -254,6 +262,31 @@ def _run_distributed(
     return rec.trajectory(cfg, name, seed, path, guard_steps, plan)
 
 
+def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
+    """What every vehicle publishes this step (copies: the memory moves on)."""
+    lead = memory.lead
+    return Published(
+        pos.copy(), vel.copy(), memory.phase.copy(), memory.s.copy(), memory.speed.copy(),
+        memory.law.formed.copy(),
+        *(() if lead is None else (
+            lead.leader.copy(), lead.age.copy(), lead.hop.copy(), lead.centre.copy(),
+            lead.centre_vel.copy(), lead.known.copy(),
+        )),
+    )  # fmt: skip
+
+
+def _heard_lead(heard: Published, idx: NDArray[np.int64]) -> HeardLead | None:
+    """The leader views heard by the egos ``idx`` (None in path mode)."""
+    if heard.leader is None:
+        return None
+    assert heard.lead_age is not None and heard.hop is not None and heard.known is not None
+    assert heard.centre is not None and heard.centre_vel is not None
+    return HeardLead(
+        heard.leader[idx], heard.lead_age[idx], heard.hop[idx], heard.centre[idx],
+        heard.centre_vel[idx], heard.known[idx],
+    )  # fmt: skip
+
+
 def _limit(a_max: float | None) -> float:
     return math.inf if a_max is None else a_max
 
@@ -268,8 +301,9 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
     alive = np.ones(n, dtype=bool)
     points = path.waypoints
     kk = 0
-    steps = round(cfg.max_time / dt)
+    steps = max(round(cfg.max_time / dt), cfg.paper_min_steps)
     rec = _Recorder(steps, n)
+    converged_at: float | None = None
     dwell_steps = max(1, round(cfg.thresholds.dwell / dt))
     held = 0
     for _ in range(steps):
@@ -295,6 +329,10 @@ def _run_paper(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: i
         vel = limit_acceleration_rows(step.velocity, vel, _limit(cfg.vehicle_a_max), dt)
         new_pos = pos + vel * dt
         if paper_converged(step, new_pos, params):
+            if kk == 0:
+                converged_at = (rec.count - 1) * dt
             kk += 1
         pos = new_pos
-    return rec.trajectory(cfg, name, seed, path, 0)
+    tr = rec.trajectory(cfg, name, seed, path, 0)
+    tr.appendix_converged_s = converged_at
+    return tr

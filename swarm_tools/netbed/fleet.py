@@ -17,9 +17,9 @@ class BedFleetConfig(FleetRunConfig):
     relayed: bool = False
 
     def companion_config(
-        self, vehicle: int, tick_log: str | None, keys: str = "keys"
+        self, vehicle: int, tick_log: str | None, keys: str = "keys", tlog: str | None = None
     ) -> CompanionConfig:
-        cfg = super().companion_config(vehicle, tick_log, keys)
+        cfg = super().companion_config(vehicle, tick_log, keys, tlog)
         if not self.relayed or self.zenoh.topology != "peer":
             return cfg
         data = cfg.model_dump()
