@@ -76,7 +76,15 @@ def ranks_with_unheard(
         prev = a
     gaps[m] = TWO_PI - prev
     unheard = np.zeros(m + 1, dtype=np.int64)
-    for _ in range(max(n_live - (m + 1), 0)):
+    left = max(n_live - (m + 1), 0)
+    # This greedy is D'Hondt's apportionment, which gives every gap at least its lower quota
+    # ⌊left·gap/2π⌋: one fewer than that surely ends in the gap, so placing those first
+    # changes nothing and leaves O(m) to place one by one (a big swarm heard in part).
+    if left > m + 1:
+        for q in range(m + 1):
+            unheard[q] = max(math.floor(left * gaps[q] / TWO_PI) - 1, 0)
+        left -= unheard.sum()
+    for _ in range(left):
         best = 0
         best_share = -1.0
         for q in range(m + 1):

@@ -3,10 +3,12 @@
     python -m swarm_tools.bench.law_speed [--json FILE] [--compare OTHER.py]
 
 Reports percentiles of single-call wall time (µs) for the daemon's case (B = 1) and the
-offline simulator's steps per second for whole swarms. ``--compare`` also times the
-``distributed_step`` of another copy of ``companion/law/distributed.py`` (an older commit's,
-written outside the repository) in the same process, interleaved in blocks with this one,
-so that a noisy machine slows both alike.
+offline simulator's steps per second for whole swarms: the paper's disc (everyone within
+Rc) and big swarms heard in part (R so the chord is 2 × the safety distance, Rc = 30 m),
+the latter with the spatial index and, at N = 500, the all-pairs views side by side.
+``--compare`` also times the ``distributed_step`` of another copy of
+``companion/law/distributed.py`` (an older commit's, written outside the repository) in the
+same process, interleaved in blocks with this one, so that a noisy machine slows both alike.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -104,6 +107,22 @@ def sim_steps_per_second(n: int, steps: int) -> float:
     return len(tr.time) / (time.perf_counter() - t0)
 
 
+def big_swarm_steps_per_second(n: int, steps: int, all_pairs: bool = False) -> float:
+    """Steps per second of a swarm too big for everyone to hear everyone: ring radius so the
+    chord is 2 × the 5 m safety distance, Rc = 30 m, starts in a box of side 20·√N."""
+    cfg = FormationSimConfig(
+        n=n,
+        dt=1.0,
+        max_time=float(steps),
+        start={"size": 20.0 * n**0.5},
+        distributed={"radius": max(150.0, 5.0 / math.sin(math.pi / n)), "comm_range": 30.0},
+        missions={"line": MissionSpec(path=LinePathSpec())},
+    )
+    t0 = time.perf_counter()
+    tr = run(cfg, "line", cfg.missions["line"], seed=0, all_pairs=all_pairs)
+    return len(tr.time) / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="also write the figures here")
@@ -135,6 +154,15 @@ def main() -> None:
         sps = sim_steps_per_second(n, steps_)
         result["sim_steps_per_s"][n] = sps
         print(f"                  {n:>4}  {sps:8.1f}  ({sps * n:,.0f})")
+    print("big swarms (Rc = 30 m):  N   index steps/s   all-pairs steps/s")
+    result["big_swarm_steps_per_s"] = {}
+    for n, steps_, pairs in ((500, 200, True), (2000, 30, False)):
+        row = {"index": big_swarm_steps_per_second(n, steps_)}
+        if pairs:
+            row["all_pairs"] = big_swarm_steps_per_second(n, steps_ // 10, all_pairs=True)
+        result["big_swarm_steps_per_s"][n] = row
+        other = f"{row['all_pairs']:8.1f}" if pairs else "       -"
+        print(f"                     {n:>5}  {row['index']:8.1f}        {other}", flush=True)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))

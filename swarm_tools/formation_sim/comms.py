@@ -3,6 +3,11 @@
 Each vehicle publishes its state when it updates. Every (receiver, sender) pair delivers a
 message with probability 1 − loss after the delay (plus jitter); the receiver keeps the
 newest message per sender, as the daemon's neighbour table does.
+
+Without loss and delay jitter every receiver hears a sender's message at the same step, so
+the network keeps one newest message per sender (``broadcast``: O(N) per step instead of
+O(N²)); it still advances the random stream as the per-pair draws would, so a seed gives
+the same run either way.
 """
 
 from __future__ import annotations
@@ -56,8 +61,15 @@ class Network:
         self.history_s = np.zeros((self.size, n))
         self.history_speed = np.zeros((self.size, n))
         self.history_formed = np.zeros((self.size, n), dtype=bool)
-        self.pending = np.full((self.size, n, n), -1, dtype=np.int64)  # [arrival, rx, tx] = step
-        self.last_rx = np.full((n, n), -1, dtype=np.int64)  # [rx, tx] step of newest received
+        self.broadcast = loss == 0.0 and self.jitter_steps == 0
+        shape = (self.size, n) if self.broadcast else (self.size, n, n)
+        self.pending = np.full(shape, -1, dtype=np.int64)  # [arrival, (rx,) tx] = step
+        self.last = np.full(shape[1:], -1, dtype=np.int64)  # [(rx,) tx] step of newest received
+
+    @property
+    def last_rx(self) -> IntArray:
+        """[rx, tx] the step of the newest message received (−1: none yet)."""
+        return np.broadcast_to(self.last, (self.n, self.n)) if self.broadcast else self.last
 
     def publish(self, step: int, senders: BoolArray, state: Published) -> None:
         """Record the state of ``senders`` published at ``step`` and schedule deliveries."""
@@ -71,6 +83,11 @@ class Network:
         tx = np.flatnonzero(senders)
         if tx.size == 0:
             return
+        if self.broadcast:
+            self._skip(self.n * tx.size)  # the per-pair loss draws, all delivered
+            due = (step + self.delay_steps) % self.size
+            self.pending[due, tx] = np.maximum(self.pending[due, tx], step)
+            return
         delivered = self.rng.random((self.n, tx.size)) >= self.loss
         extra = (
             self.rng.integers(0, self.jitter_steps + 1, size=(self.n, tx.size))
@@ -82,10 +99,17 @@ class Network:
         cells = (arrival[rx_idx, tx_col], rx_idx, tx[tx_col])
         np.maximum.at(self.pending, cells, step)
 
+    def _skip(self, draws: int) -> None:
+        bits = self.rng.bit_generator
+        if hasattr(bits, "advance"):  # PCG64: one 64-bit output per double
+            bits.advance(draws)
+        else:
+            self.rng.random(draws)
+
     def receive(self, step: int) -> None:
         """Deliver everything arriving at ``step``: keep the newest per (receiver, sender)."""
         slot = step % self.size
-        np.maximum(self.last_rx, self.pending[slot], out=self.last_rx)
+        np.maximum(self.last, self.pending[slot], out=self.last)
         self.pending[slot] = -1
 
     def view(
@@ -98,6 +122,26 @@ class Network:
         np.fill_diagonal(fresh, False)
         slot = np.where(have, self.last_rx, 0) % self.size
         cols = np.broadcast_to(np.arange(self.n), slot.shape)
+        state = Published(
+            pos=self.history_pos[slot, cols],
+            vel=self.history_vel[slot, cols],
+            phase=self.history_phase[slot, cols],
+            s=self.history_s[slot, cols],
+            speed=self.history_speed[slot, cols],
+            formed=self.history_formed[slot, cols],
+        )
+        return state, age, fresh
+
+    def sender_view(
+        self, step: int, dt: float, stale_after: float
+    ) -> tuple[Published, FloatArray, BoolArray]:
+        """``broadcast`` only: per sender (N,), the newest state every receiver holds, its
+        age (s) and freshness (a receiver ignores its own)."""
+        have = self.last >= 0
+        age = np.where(have, (step - self.last) * dt, np.inf)
+        fresh = have & (age <= stale_after)
+        slot = np.where(have, self.last, 0) % self.size
+        cols = np.arange(self.n)
         state = Published(
             pos=self.history_pos[slot, cols],
             vel=self.history_vel[slot, cols],

@@ -3,7 +3,9 @@
 The vehicles are point masses tracking their commanded velocity (optionally with an
 acceleration limit). In ``distributed`` mode every vehicle runs the daemon's step
 (:func:`companion.mission.vehicle_step.vehicle_step`: law, then progress) on the messages it
-has received (see :mod:`swarm_tools.formation_sim.comms`); in ``paper`` mode
+has received (see :mod:`swarm_tools.formation_sim.comms`), over the neighbour slots a
+spatial index gives it (:mod:`swarm_tools.formation_sim.neighbourhood`) when every receiver
+holds the same messages, else over every sender; in ``paper`` mode
 the swarm runs the appendix algorithm, which needs the global state by construction.
 """
 
@@ -24,6 +26,7 @@ from companion.mission.spec import MissionSpec
 from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from swarm_tools.formation_sim.comms import Network, Published
 from swarm_tools.formation_sim.config import FormationSimConfig
+from swarm_tools.formation_sim.neighbourhood import local_heard
 
 FloatArray = NDArray[np.float64]
 
@@ -76,11 +79,14 @@ def _start(cfg: FormationSimConfig, path: Path, rng: np.random.Generator) -> Flo
     return random_start(rng, cfg.n, cfg.start.size, corner, spacing)
 
 
-def run(cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int) -> Trajectory:
-    """One run of the configured mode."""
+def run(
+    cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int, *, all_pairs: bool = False
+) -> Trajectory:
+    """One run of the configured mode (``all_pairs``: every sender in every ego's view, never
+    the spatial index: the reference it must equal)."""
     if cfg.mode == "paper":
         return _run_paper(cfg, name, mission, seed)
-    return _run_distributed(cfg, name, mission, seed)
+    return _run_distributed(cfg, name, mission, seed, all_pairs)
 
 
 class _Recorder:
@@ -143,8 +149,27 @@ def _shape_ok(pos: FloatArray, centre: FloatArray, radius: float, cfg: Formation
     return bool(cv <= th.formed_gap_cv and rms <= th.formed_radius_rms)
 
 
+def _dense_heard(
+    net: Network, k: int, dt: float, stale_after: float, idx: NDArray[np.int64]
+) -> tuple[Heard, NDArray[np.int64]]:
+    heard, age, fresh = net.view(k, dt, stale_after)
+    valid = fresh[idx]
+    n = fresh.shape[0]
+    return Heard(
+        pos=heard.pos[idx],
+        vel=heard.vel[idx],
+        ids=np.broadcast_to(np.arange(n, dtype=np.int64), (idx.size, n)),
+        valid=valid,
+        age=np.where(valid, age[idx], 0.0),
+        phase=heard.phase[idx],
+        s=heard.s[idx],
+        speed=heard.speed[idx],
+        formed=heard.formed[idx],
+    ), valid.sum(axis=1) + 1
+
+
 def _run_distributed(
-    cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int
+    cfg: FormationSimConfig, name: str, mission: MissionSpec, seed: int, all_pairs: bool
 ) -> Trajectory:
     law = cfg.distributed
     path = mission.path.build()
@@ -154,7 +179,7 @@ def _run_distributed(
     vel = np.zeros((n, 2))
     cmd = np.zeros((n, 2))
     ids = np.arange(n, dtype=np.int64)
-    nbr_ids = np.broadcast_to(ids, (n, n))
+    reach = law.comm_range * (1.0 + law.range_tolerance)
     memory = Memory.initial(n)
     transit = Transit(path, mission.transit_speed, mission.transit_accel)
     alive = np.ones(n, dtype=bool)
@@ -204,22 +229,17 @@ def _run_distributed(
         net.receive(k)
         if due.any():
             idx = np.flatnonzero(due)
-            heard, age, fresh = net.view(k, dt, comms.stale_after)
-            valid = fresh[idx]
+            if net.broadcast and not all_pairs:
+                state, age, fresh = net.sender_view(k, dt, comms.stale_after)
+                heard, n_live = local_heard(
+                    state, age, fresh, pos[idx], idx, reach, control_dt, comms.extrapolate
+                )
+            else:
+                heard, n_live = _dense_heard(net, k, dt, comms.stale_after, idx)
             step = vehicle_step(
                 Egos(pos[idx], cmd[idx], ids[idx]),  # the slew limit starts from the last command
-                Heard(
-                    pos=heard.pos[idx],
-                    vel=heard.vel[idx],
-                    ids=nbr_ids[idx],
-                    valid=valid,
-                    age=np.where(valid, age[idx], 0.0),
-                    phase=heard.phase[idx],
-                    s=heard.s[idx],
-                    speed=heard.speed[idx],
-                    formed=heard.formed[idx],
-                ),
-                valid.sum(axis=1) + 1,
+                heard,
+                n_live,
                 memory.select(idx),
                 transit,
                 law,
