@@ -77,3 +77,33 @@ def main(args: argparse.Namespace) -> int:
         return 2
     companion.run(stop)
     return 0
+
+
+def add_packed_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--config", required=True, help="YAML companion file per vehicle, '{id}' in its path"
+    )
+    p.add_argument(
+        "--vehicle-id", type=cli_number(0, 243, integer=True), action="append", required=True,
+        help="a vehicle this process hosts (repeatable)",
+    )  # fmt: skip
+
+
+def packed_main(args: argparse.Namespace) -> int:
+    """``swarm packed``: the companions of several vehicles in one process (rehearsals)."""
+    ids: list[int] = list(dict.fromkeys(args.vehicle_id))
+    members = [(load_model(args.config.replace("{id}", str(v)), CompanionConfig), v) for v in ids]
+    from companion.packed import build_all, run_all
+    from companion.runtime import build_companion
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        companions = build_all(members, build_companion)
+    except (OSError, ValueError) as err:
+        print(f"swarm packed: cannot start vehicles {ids}: {err}", file=sys.stderr)
+        return 2
+    run_all(companions, stop)
+    return 0

@@ -43,6 +43,12 @@ def _companion(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _packed(args: argparse.Namespace) -> int:
+    from companion.cli import packed_main
+
+    return packed_main(args)
+
+
 def _cmd(args: argparse.Namespace) -> int:
     from swarm_tools.operator import main
 
@@ -112,6 +118,11 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("companion", help="one vehicle's companion daemon (MAVLink + Zenoh)")
     companion_arguments(c)
     c.set_defaults(func=_companion)
+    from companion.cli import add_packed_arguments
+
+    pk = sub.add_parser("packed", help="rehearsals: several vehicles' companions in one process")
+    add_packed_arguments(pk)
+    pk.set_defaults(func=_packed)
 
     from swarm_tools.operator import add_arguments as cmd_arguments
 

@@ -1,11 +1,15 @@
-"""How many companions, each its own OS process at 20 Hz, this machine flies in real time.
+"""How many companions at 20 Hz this machine flies in real time, a process each or packed.
 
-For each fleet size N: one ``swarm fleet`` flight (simulator, Zenoh router, N companion
-processes, recorder) of the demo mission scaled to N (ring radius so that neighbours stay
-about 8 m apart, a 30 m path), then its report. A size passes when every vehicle arrived,
-the report finds the circle formed, and loop overruns stay under 1 % of ticks.
+For each fleet size N and each ``--packed`` K (0: a process per companion; K: K companions
+per process, :mod:`companion.packed`), sizes and modes interleaved in one run: one
+``swarm fleet`` flight (simulator, Zenoh router, the companions, recorder) of the demo
+mission scaled to N (ring radius so that neighbours stay about 8 m apart and the chord at
+least twice the safety distance, a 30 m path), then its report. A size passes when every
+vehicle arrived, the report finds the circle formed, and loop overruns stay under 1 % of
+ticks. Packed rows also give each host's threads and resident memory once built.
 
-    python -m swarm_tools.bench.fleet_scale [--sizes 10 20 25 30 50] [--out out/bench/fleet_scale]
+    python -m swarm_tools.bench.fleet_scale [--sizes 10 20 25 30 50] [--packed 0 25]
+        [--out out/bench/fleet_scale]
 """
 
 from __future__ import annotations
@@ -26,10 +30,18 @@ from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.flight import Flight
 
 
-def _config(n: int, base: FleetRunConfig) -> FleetRunConfig:
-    radius = max(20.0, 8.0 * n / (2 * math.pi))
+def ring_radius(n: int, safety_distance: float, spacing: float = 8.0) -> float:
+    """R for N vehicles: about ``spacing`` apart along the ring, and the chord
+    2R·sin(π/N) at least twice the safety distance (at least 20 m)."""
+    chord_floor = safety_distance / math.sin(math.pi / n) if n > 1 else 0.0
+    return max(20.0, spacing * n / (2 * math.pi), chord_floor)
+
+
+def _config(n: int, base: FleetRunConfig, packed: int = 0) -> FleetRunConfig:
+    radius = ring_radius(n, base.companion.law.safety_distance)
     data: dict[str, Any] = base.model_dump()
     data.update(vehicles=n, name=f"scale{n}", time_limit=300.0, linger=1.0, animation=False)
+    data["packed"] = packed
     data["zenoh"] = {"topology": "router", "host": "127.0.0.1", "base_port": 47000}
     data["sim"]["ports"] = {
         **data["sim"]["ports"], "api_local": 42000, "api_remote": 43000, "gcs_local": None,
@@ -50,9 +62,18 @@ def _cpu_children() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def measure(n: int, base: FleetRunConfig, out: Path) -> dict[str, Any]:
-    cfg = _config(n, base)
-    folder = out / f"n{n}"
+def _usage(logs: Path) -> list[str]:
+    """What each packed host said of itself once built (threads, resident memory)."""
+    lines = []
+    for log in sorted(logs.glob("pack*.log")):
+        lines += [f"{log.stem}: {ln.split('packed: ', 1)[1]}" for ln in log.read_text(
+            errors="replace").splitlines() if "packed: " in ln]  # fmt: skip
+    return lines
+
+
+def measure(n: int, base: FleetRunConfig, out: Path, packed: int = 0) -> dict[str, Any]:
+    cfg = _config(n, base, packed)
+    folder = out / (f"n{n}" if packed == 0 else f"n{n}_packed{packed}")
     cpu0, t0 = _cpu_children(), time.monotonic()
     result = Flight(cfg, folder, lambda *_: None).run(threading.Event())
     wall, cpu = time.monotonic() - t0, _cpu_children() - cpu0
@@ -60,6 +81,9 @@ def measure(n: int, base: FleetRunConfig, out: Path) -> dict[str, Any]:
     ticks = max(1, m["loop_ticks"])
     row = {
         "vehicles": n,
+        "packed": packed,
+        "radius_m": cfg.companion.law.radius,
+        "hosts": _usage(folder / "logs"),
         "success": result.success,
         "reason": result.reason,
         "formed": m["formed"],
@@ -80,24 +104,32 @@ def measure(n: int, base: FleetRunConfig, out: Path) -> dict[str, Any]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 25, 30, 50])
+    p.add_argument("--packed", type=int, nargs="+", default=[0], help="K per process; 0: one")
     p.add_argument("--config", default="config/fleet_demo.yaml", help="the mission to scale")
     p.add_argument("--out", type=Path, default=Path("out/bench/fleet_scale"))
     args = p.parse_args()
     base = load_model(args.config, FleetRunConfig)
     rows = []
     for n in args.sizes:
-        row = measure(n, base, args.out)
-        rows.append(row)
-        print(
-            f"N={n:3d}: {'PASS' if row['passes'] else 'FAIL'} formed {row['formed']} "
-            f"({row['time_to_form_s']:.1f} s) arrived {row['arrived']} overruns "
-            f"{row['loop_overrun_percent']:.2f} % transit gap CV max "
-            f"{row['transit_gap_cv_max']:.3f} cores {row['children_cores']:.2f} "
-            f"({row['reason']})",
-            flush=True,
-        )
+        for k in args.packed:
+            row = measure(n, base, args.out, min(k, n))
+            rows.append(row)
+            _print(row)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "fleet_scale.json").write_text(json.dumps(jsonable(rows), indent=1))
+
+
+def _print(row: dict[str, Any]) -> None:
+    n, k = row["vehicles"], row["packed"]
+    print(
+        f"N={n:3d} {'packed ' + str(k) if k else 'processes'}: "
+        f"{'PASS' if row['passes'] else 'FAIL'} formed {row['formed']} "
+        f"({row['time_to_form_s']:.1f} s) arrived {row['arrived']} overruns "
+        f"{row['loop_overrun_percent']:.2f} % transit gap CV max "
+        f"{row['transit_gap_cv_max']:.3f} cores {row['children_cores']:.2f} "
+        f"({row['reason']}) {'; '.join(row['hosts'])}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

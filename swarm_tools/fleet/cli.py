@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="YAML fleet file (config/fleet_*.yaml)")
     p.add_argument("--out", default="out/fleet", help="folder: recording, report, logs")
     p.add_argument("--vehicles", type=int, help="override the number of vehicles")
+    p.add_argument(
+        "--packed", type=int, metavar="K", help="rehearsal: K companions per process (0: one each)"
+    )
     p.add_argument("--no-report", action="store_true", help="record only")
     p.add_argument("--no-animation", action="store_true", help="report without the GIF")
 
@@ -62,6 +65,8 @@ def _config(args: argparse.Namespace) -> FleetRunConfig:
     over: dict[str, Any] = {}
     if args.vehicles is not None:
         over["vehicles"] = args.vehicles
+    if args.packed is not None:
+        over["packed"] = args.packed
     if args.no_report:
         over["report"] = False
     if args.no_animation:

@@ -96,6 +96,9 @@ class FleetRunConfig(_Section):
     )
     report: bool = True
     animation: bool = True
+    packed: int = Field(
+        0, ge=0, le=244, description="rehearsal: K companions per process (0: a process each)"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -172,6 +175,14 @@ class FleetRunConfig(_Section):
         zen["security"] = self.security(keys).model_dump()
         data["zenoh"] = {**data["zenoh"], **zen}
         return CompanionConfig.model_validate(data)
+
+    def companion_hosts(self) -> dict[str, list[int]]:
+        """The companion processes by name, with the vehicles each hosts: ``companion<i>``
+        for one each, ``pack<j>`` for K each when ``packed``."""
+        n, k = self.vehicles, self.packed
+        if k == 0:
+            return {f"companion{i}": [i] for i in range(n)}
+        return {f"pack{j}": list(range(j * k, min(n, (j + 1) * k))) for j in range(-(-n // k))}
 
     def bound_ports(self) -> list[tuple[str, str, int, str]]:
         """Every port a child of this flight binds: ``(protocol, host, port, who)``."""

@@ -1,9 +1,10 @@
 """One simulated flight: start everything, start the mission, watch it, stop everything.
 
 Order: compile the law once (the companions then load it from the disk cache); start the
-Zenoh router (if asked), the simulator and one companion per vehicle, all as fresh
-processes; only then open the launcher's own Zenoh session (recorder and progress), so
-that nothing is ever forked from a process holding one. Stop: companions first (each
+Zenoh router (if asked), the simulator and one companion per vehicle (or, packed for a
+rehearsal, K per process: :mod:`companion.packed`), all as fresh processes; only then
+open the launcher's own Zenoh session (recorder and progress), so that nothing is ever
+forked from a process holding one. Stop: companions first (each
 leaves its vehicle holding), then the simulator and the router.
 
 Faults: before the mission starts, any child that ends stops the flight at once (its
@@ -102,8 +103,14 @@ def _start_children(cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: st
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
         data = cfg.companion_config(i, tick_log, keys).model_dump(mode="json")
-        path = _dump(configs / f"companion{i}.yaml", data)
-        procs.start(f"companion{i}", ["companion", "--config", path, "--vehicle-id", str(i)])
+        _dump(configs / f"companion{i}.yaml", data)
+    pattern = str(configs / "companion{id}.yaml")
+    for name, vehicles in cfg.companion_hosts().items():
+        ids = [a for v in vehicles for a in ("--vehicle-id", str(v))]
+        if cfg.packed:
+            procs.start(name, ["packed", "--config", pattern, *ids])
+        else:
+            procs.start(name, ["companion", "--config", pattern.replace("{id}", name[9:]), *ids])
 
 
 class Flight:
@@ -153,7 +160,7 @@ class Flight:
             result.faults, result.lost = list(self.faults), sorted(self.supervisor.gave_up)
             if recorder is not None:
                 recorder.mark_end()
-            companions = [f"companion{i}" for i in range(cfg.vehicles)]
+            companions = list(cfg.companion_hosts())
             result.exit_codes.update(self.procs.stop(companions, timeout=15.0))
             if recorder is not None:
                 recorder.sample()
@@ -229,6 +236,8 @@ class Flight:
             vehicle = int(name[9:]) if name.startswith("companion") else None
             if phase in _START_UP:
                 return ended_early(self.procs, name, code, "during start-up")
+            if name.startswith("pack"):
+                return ended_early(self.procs, name, code, "in flight; a pack is never restarted")
             if vehicle is None:
                 return ended_early(self.procs, name, code, "in flight; every vehicle needs it")
             if not self.supervisor.handled(vehicle):

@@ -1,0 +1,52 @@
+"""Packed rehearsal mode: the same mission flown with a process per companion and with all
+four in one process; both meet the same formation figures, each companion with its own
+Zenoh identity (mutual TLS with per-vehicle keys and access rules, as a fleet always has)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.integration.test_fleet import _ours, _stop, _write
+
+pytestmark = pytest.mark.integration
+
+
+def _fly(tmp_path: Path, base: int, zenoh: int, packed: int) -> tuple[dict[str, Any], Path]:
+    folder = tmp_path / f"packed{packed}"
+    folder.mkdir()
+    cfg = _write(folder, base, zenoh, "peer", f"pack{packed}")
+    out = folder / "out"
+    cmd = [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg)]
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(out), "--packed", str(packed)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    try:
+        output, _ = proc.communicate(timeout=200)
+    finally:
+        _stop(proc)
+    text = output.decode(errors="replace")
+    assert proc.returncode == 0, text[-3000:]
+    assert "all 4 vehicles arrived" in text
+    assert _ours(folder) == []
+    return json.loads((out / "report" / "metrics.json").read_text()), out / "logs"
+
+
+def test_a_packed_fleet_flies_the_mission_as_separate_processes_do(tmp_path: Path) -> None:
+    apart, _ = _fly(tmp_path, 51100, 53100, packed=0)
+    packed, logs = _fly(tmp_path, 51200, 53200, packed=4)
+    # One process hosted all four companions.
+    assert sorted(p.name for p in logs.glob("*.log")) == ["pack0.log", "sim.log"]
+    assert "packed: 4 companions" in (logs / "pack0.log").read_text()
+    for m in (apart, packed):
+        assert m["formed"] and m["arrived"] and m["vehicles"] == 4
+        assert m["transit_ok"], (m["transit_gap_cv_max"], m["transit_centroid_path_error_max_m"])
+        assert m["min_separation_m"] >= 3.0
+        assert m["rejected_messages"] == 0
+        assert m["loop_overruns"] <= 0.01 * m["loop_ticks"]
