@@ -114,7 +114,11 @@ class Fleet:
                 (ports.bind, ports.api_local + i),
                 (ports.host, ports.api_remote + i),
             )
-            ap.add_link("api", telemetry.Streams(persona.api_stream_hz, cfg.physics_rate), api.send)
+            # Vehicle i's streams start i/N of an interval late: the fleet's sends spread
+            # over the steps of each interval instead of all landing in one.
+            phase = i / cfg.vehicles
+            streams = telemetry.Streams(persona.api_stream_hz, cfg.physics_rate, phase)
+            ap.add_link("api", streams, api.send)
             if ports.gcs_local is not None:
                 gcs = await self._udp(
                     loop,
@@ -123,7 +127,7 @@ class Fleet:
                     (ports.bind, ports.gcs_local + i),
                     (ports.host, ports.gcs_remote),
                 )
-                streams = telemetry.Streams(persona.gcs_stream_hz, cfg.physics_rate)
+                streams = telemetry.Streams(persona.gcs_stream_hz, cfg.physics_rate, phase + 0.5)
                 ap.add_link("gcs", streams, gcs.send)
             if ports.tcp is not None:
                 await self._tcp(loop, vehicle, (ports.bind, ports.tcp + 10 * i))

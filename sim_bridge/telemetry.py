@@ -45,9 +45,12 @@ DATA_STREAMS = {
 class Streams:
     """Per-link schedule: message id → interval (s), and when each is next due."""
 
-    def __init__(self, defaults_hz: dict[int, float], max_hz: float) -> None:
+    def __init__(self, defaults_hz: dict[int, float], max_hz: float, phase: float = 0.0) -> None:
+        """``phase`` in [0, 1): a stream starts that fraction of its interval late, so that
+        a fleet's vehicles do not all send their slower streams in the same step."""
         self.defaults = {k: 1.0 / v for k, v in defaults_hz.items()}
         self.max_hz = max_hz
+        self.phase = phase % 1.0
         self.interval: dict[int, float] = dict(self.defaults)
         self.next_due: dict[int, float] = {}
 
@@ -80,6 +83,8 @@ class Streams:
         out = []
         for msg_id, interval in self.interval.items():
             t = self.next_due.get(msg_id)
+            if t is None and self.phase > 0.0:
+                self.next_due[msg_id] = t = now + self.phase * interval
             if t is None or now + 1e-9 >= t:
                 out.append(msg_id)
                 # Keep the phase (no drift), but never queue up missed sends.

@@ -136,3 +136,12 @@ def test_geodesy_round_trip() -> None:
     n, e, d = geodetic_to_ned(g.lat_deg, g.lon_deg, g.alt_m, origin)
     assert (n, e, d) == pytest.approx((120.0, -45.0, -30.0), abs=1e-6)
     assert g.alt_m == pytest.approx(518.0, abs=0.01)
+
+
+def test_a_phased_stream_starts_its_fraction_of_an_interval_late_then_keeps_its_rate() -> None:
+    from sim_bridge import telemetry
+
+    s = telemetry.Streams({telemetry.ATTITUDE: 10.0}, max_hz=50.0, phase=0.5)
+    sent = [t for t in (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.14, 0.16) if s.due(t)]
+    assert sent == [0.06, 0.16]  # first at 0.05 s (the 0.06 step), then every 0.1 s
+    assert telemetry.Streams({telemetry.ATTITUDE: 10.0}, max_hz=50.0).due(0.0)  # no phase: now
