@@ -40,7 +40,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.sim_capacity
 	$(BIN)/python -m swarm_tools.bench.companion_cpu
 	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench
-	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
+	$(BIN)/python -m swarm_tools.bench.fleet_scale --sizes 10 25 50 100 244 --packed 0 50 --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
 
