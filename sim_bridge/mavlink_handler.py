@@ -18,6 +18,7 @@ from sim_bridge.flight import Flight
 from sim_bridge.mavlink import Message, mav
 from sim_bridge.missions import Missions
 from sim_bridge.modes import FlightMode
+from sim_bridge.param_ranges import acceptable
 from swarm_common.geodesy import geodetic_to_ned
 
 COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
@@ -271,7 +272,7 @@ class MavlinkHandler:
         if kind == "PARAM_SET":
             persona = self.flight.persona
             value = persona.decode_param(float(msg.param_value), self.param_specs[name].kind)
-            if not math.isfinite(value):
+            if not acceptable(name, value):  # answered with the value kept
                 self.counters["param_rejected"] += 1
             else:
                 params[name] = value

@@ -49,6 +49,15 @@ RANGES: dict[str, Range] = {
 }
 
 
+def acceptable(name: str, value: float) -> bool:
+    """Whether a PARAM_SET of ``name`` to ``value`` is taken: finite, and within its range
+    when the table has one (an autopilot refuses the rest and keeps the old value)."""
+    r = RANGES.get(name)
+    if not math.isfinite(value):
+        return False
+    return r is None or (r.low <= value <= r.high and (not r.integer or value == int(value)))
+
+
 def check_params(params: dict[str, float]) -> dict[str, float]:
     """``params`` unchanged if every name is known and every value is in its range."""
     for name, value in params.items():

@@ -58,11 +58,15 @@ zenoh: {{security: {{mode: plain}}}}
 
 @dataclass(frozen=True)
 class Ports:
-    """MAVLink: simulator binds ``api_local+i``, companion ``api_remote+i``; Zenoh ``zenoh+i``."""
+    """MAVLink: simulator binds ``api_local+i`` (and ``gcs_local+i``, sending to
+    ``gcs_remote``), companion ``api_remote+i``; Zenoh ``zenoh+i``."""
 
     api_local: int = 36610
     api_remote: int = 36640
     zenoh: int = 48200
+    gcs_local: int | None = None  # None: no GCS link
+    gcs_remote: int = 14550
+    control: int | None = None  # the simulator's fault-injection port
 
 
 # ----------------------------------------------------------------------------- payloads
@@ -89,12 +93,18 @@ def malformed(swarm: str, real: list[int], wall: float) -> list[tuple[str, str, 
         out.append(("state_wrong_id", k, state(vid + 1, (0.0, 0.0, -8.0))))
     for tail in ("abc", "007", "-1", "70000"):
         out.append(("state_bad_key", f"{keys.prefix}/state/{tail}", state(1, (0.0, 0.0, -8.0))))
+    for vid in real:  # a valid state of the right id with bytes overwritten
+        buf = bytearray(state(vid, (5.0, 5.0, -8.0)))
+        for _ in range(8):
+            buf[rng.randrange(len(buf))] = rng.randrange(256)
+            out.append(("state_mutated", keys.state(vid), bytes(buf)))
     for vid in [None, *real]:
         k = keys.cmd(vid)
         for n in range(8):
             out.append(("cmd_bad_json", k, b'{"cmd": "hold", "id": ' + bytes([0xFF - n])))
             expired = encode_command(Command.HOLD, f"flood-{vid}-{n}", wall - 3600.0)
             out.append(("cmd_expired", k, expired))
+            out.append(("cmd_garbage", k, rng.randbytes(rng.randrange(1, 1200))))
     rng.shuffle(out)
     return out
 
@@ -266,25 +276,42 @@ class Statuses:
 
 # ------------------------------------------------------------------------------ a run
 @contextlib.contextmanager
-def fleet(n: int, ports: Ports, tmp: Path, secure: bool,
-          altitude: float = 8.0) -> Iterator[tuple[list[Path], str | None]]:  # fmt: skip
+def fleet(n: int, ports: Ports, tmp: Path, secure: bool, altitude: float = 8.0,
+          mavlink_keys: str | None = None,
+          procs: list[subprocess.Popen[bytes]] | None = None, companion: str = COMPANION,
+          ) -> Iterator[tuple[list[Path], str | None]]:  # fmt: skip
     """A simulator and ``n`` companion processes (stopped on exit): their tick logs, and the
-    keys directory with ``secure``."""
-    from swarm_tools.keys import ensure_keys
+    keys directory with ``secure``. ``companion``: the companions' config (a template of
+    ``swarm`` and ``altitude``); ``mavlink_keys``: a folder where each vehicle's MAVLink
+    signing key is made and used by both ends; ``procs``: filled with the processes
+    (simulator first)."""
+    from swarm_common.identities import mavlink_key_path
+    from swarm_tools.keys import create_mavlink_key, ensure_keys
 
     tmp.mkdir(parents=True, exist_ok=True)
+    gcs = "null" if ports.gcs_local is None else str(ports.gcs_local)
+    signing = ""
+    companion = companion.format(swarm=SWARM, altitude=altitude)
+    control = "" if ports.control is None else f"control_port: {ports.control}\n"
+    if mavlink_keys is not None:
+        for i in range(n):
+            if not mavlink_key_path(mavlink_keys, i).exists():
+                create_mavlink_key(mavlink_keys, i)
+        pattern = str(mavlink_key_path(mavlink_keys, 0)).replace("0.mavlink", "{id}.mavlink")
+        signing = f"signing: {{key: '{pattern}'}}\n"
+        companion += f"autopilot: {{signing_key: '{pattern}'}}\n"
     (tmp / "fleet.yaml").write_text(
         f"vehicles: {n}\npersona: px4\nready_after: 1\nhomes: {{layout: grid, spacing: 6}}\n"
         f"ports: {{api_local: {ports.api_local}, api_remote: {ports.api_remote}, "
-        "gcs_local: null}\n"
+        f"gcs_local: {gcs}, gcs_remote: {ports.gcs_remote}}}\n{signing}{control}"
     )
-    (tmp / "companion.yaml").write_text(COMPANION.format(swarm=SWARM, altitude=altitude))
+    (tmp / "companion.yaml").write_text(companion)
     keys = None
     if secure:
         keys = str(tmp / "keys")
         ensure_keys(keys, SWARM, list(range(n)), ["operator"])
     py = [sys.executable, "-m", "swarm_tools.cli"]
-    procs: list[subprocess.Popen[bytes]] = []
+    procs = [] if procs is None else procs
     logs = [tmp / f"tick{i}.jsonl" for i in range(n)]
     with contextlib.ExitStack() as files:
         try:

@@ -162,11 +162,16 @@ def samples(rng: random.Random, sysid: int) -> list[mav.MAVLink_message]:
 
 
 def _extreme(rng: random.Random, sysid: int) -> mav.MAVLink_message:
-    """A message whose every float is non-finite or huge (never an arming command)."""
+    """A message whose every float is non-finite or huge: only commands that need a finite
+    param1 (never LAND, RTL or TAKEOFF: they take none, or NaN as "the default")."""
     x = [rng.choice(EXTREME_FLOATS) for _ in range(11)]
+    # A setpoint with one NaN or inf (the rest may be huge: a real PX4 flies toward a finite
+    # 3e38, clamped, so a setpoint that is finite throughout would be obeyed).
+    sp = [rng.choice(EXTREME_FLOATS) for _ in range(11)]
+    sp[rng.randrange(6)] = rng.choice(EXTREME_FLOATS[:3])
     options: list[Callable[[], mav.MAVLink_message]] = [
         lambda: mav.MAVLink_set_position_target_local_ned_message(
-            0, sysid, 1, mav.MAV_FRAME_LOCAL_NED, rng.randrange(65536), *x
+            0, sysid, 1, mav.MAV_FRAME_LOCAL_NED, rng.randrange(65536), *sp
         ),
         lambda: mav.MAVLink_set_position_target_global_int_message(
             0,
@@ -179,7 +184,7 @@ def _extreme(rng: random.Random, sysid: int) -> mav.MAVLink_message:
             *x[:9],
         ),
         lambda: mav.MAVLink_command_long_message(
-            sysid, 1, rng.choice((176, 400, 511, 512, 246, 21, 20, 22)), 0, math.nan, *x[:6]
+            sysid, 1, rng.choice((176, 400, 511, 512, 246)), 0, math.nan, *x[:6]
         ),
         lambda: mav.MAVLink_param_set_message(sysid, 1, b"COM_OF_LOSS_T", x[0], 9),
         lambda: mav.MAVLink_param_value_message(b"COM_OF_LOSS_T", x[0], 9, 999, 0),

@@ -17,7 +17,8 @@ from companion.config import AutopilotConfig
 from sim_bridge import telemetry
 from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
 from sim_bridge.link import dispatch
-from sim_bridge.personas import PX4, ArduPilot
+from sim_bridge.modes import FlightMode
+from sim_bridge.personas import PX4, ArduPilot, Setpoint
 from sim_bridge.signing import VehicleSigning
 from sim_bridge.wiretap import WireTap
 from swarm_common.geodesy import GeoPoint
@@ -25,6 +26,8 @@ from swarm_common.mavlink_signing import datagram_parser, new_signing
 from swarm_tools.bench.fuzz_frames import _encoder, mav
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
+HOVER = Setpoint(None, (0.0, 0.0, 0.0), None, None, mav.MAV_FRAME_LOCAL_NED)
+CLIMB = Setpoint(None, (0.0, 0.0, -2.0), None, None, mav.MAV_FRAME_LOCAL_NED)
 
 
 class FrameConn:
@@ -72,21 +75,41 @@ class DriverHarness:
 
 
 class SimHarness:
-    """A simulated autopilot (system 1) with an api and a gcs link; ``signing`` optional."""
+    """A simulated autopilot (system 1) with an api and a gcs link; ``signing`` optional.
 
-    def __init__(self, ardupilot: bool = False, key: bytes | None = None) -> None:
+    On the ground it is never ready (so never armed); ``airborne``: a PX4 flying offboard
+    at 5 m, kept there by a hover setpoint every tick (as its companion would)."""
+
+    def __init__(self, ardupilot: bool = False, key: bytes | None = None,
+                 airborne: bool = False) -> None:  # fmt: skip
         persona = ArduPilot() if ardupilot else PX4()
-        self.ap = Autopilot(1, persona, HOME, SimAutopilotSettings(ready_after=1e6), 0.0)
+        ready = 1.0 if airborne else 1e6
+        self.ap = Autopilot(1, persona, HOME, SimAutopilotSettings(ready_after=ready), 0.0)
         for name in ("api", "gcs"):
             self.ap.add_link(name, telemetry.Streams({}, 50.0), lambda m: None)
         self.signing = VehicleSigning(key)
         self.tap = WireTap(16)
         self.now = 0.0
+        self.airborne = airborne
+        if airborne:
+            self._tick(1.5, HOVER)
+            self._tick(0.2, CLIMB)
+            self.ap.flight.set_mode(FlightMode.OFFBOARD, "harness")
+            self.ap.flight.request_arm(True, False)
+            while self.ap.state.pos[2] > -5.0:
+                self._tick(0.05, CLIMB)
+        self.armed = self.ap.armed
+
+    def _tick(self, seconds: float, setpoint: Setpoint | None) -> None:
+        for _ in range(round(seconds / 0.05)):
+            self.now += 0.05
+            if setpoint is not None:
+                self.ap.flight.take_setpoint(setpoint, self.now)
+            self.ap.tick(self.now, 0.05)
 
     def feed(self, data: bytes) -> None:
         parser = self.signing.parser("api")
         dispatch(parser, data, self.ap, self.tap, 0, "api", self.now, self.signing)
-        self.now += 0.05
-        self.ap.tick(self.now, 0.05)
-        assert not self.ap.armed, "a fuzzed frame armed a vehicle that is never ready"
+        self._tick(0.05, HOVER if self.airborne else None)
+        assert self.ap.armed == self.armed, "a fuzzed frame armed or disarmed the vehicle"
         assert all(math.isfinite(x) for x in (*self.ap.state.pos, *self.ap.state.vel))

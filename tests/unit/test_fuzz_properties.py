@@ -26,6 +26,7 @@ from swarm_common.config import ConfigError, load_model, model_from_mapping
 from swarm_common.mavlink_signing import datagram_parser, new_signing
 from swarm_tools.bench import fuzz_frames
 from swarm_tools.bench.fuzz_harness import DriverHarness, SimHarness
+from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS
 from swarm_tools.fleet.config import FleetRunConfig
 
 FUZZ = settings(
@@ -142,6 +143,18 @@ def test_the_sim_survives_any_frame_and_stays_finite(ardupilot: bool) -> None:
     run()
 
 
+@FUZZ
+@given(seeds, st.lists(st.sampled_from(UNSIGNED_KINDS), min_size=1, max_size=30))
+def test_frames_sent_to_an_unsigned_sim_never_change_its_mode(seed: int, ks: Any) -> None:
+    """The live campaign's contract with signing off (an extreme LAND was obeyed once)."""
+    h = SimHarness(airborne=True)
+    rng, mode = random.Random(seed), h.ap.mode
+    assert mode.value == "offboard" and h.ap.armed
+    for kind in ks:
+        h.feed(fuzz_frames.frame(rng, kind, 1))
+    assert h.ap.mode == mode and h.ap.counters["ack_0"] == 0  # nothing accepted
+
+
 # --------------------------------------------------------------------------- config
 MODELS: list[type[BaseModel]] = [CompanionConfig, FleetConfig, FleetRunConfig]
 
@@ -178,3 +191,18 @@ def test_recrc_makes_a_mutated_frame_decode() -> None:
     assert parse(bytes(buf))[0].get_type() == "BAD_DATA"
     assert parse(fuzz_frames.recrc(bytes(buf)))[0].type == 7
     assert struct.unpack("<H", fuzz_frames.recrc(bytes(buf))[-2:])
+
+
+def test_a_param_set_outside_its_range_is_refused_and_the_value_kept() -> None:
+    """Finding: PARAM_SET COM_OF_LOSS_T = 1e-45 was taken, and the offboard-loss failsafe
+    fired at once; an autopilot refuses a value outside the parameter's range."""
+    h = SimHarness(airborne=True)
+    enc = fuzz_frames._encoder(255, 190)
+    for value in (1e-45, -3e38, 3e38, 0.0):
+        h.feed(
+            fuzz_frames.mav.MAVLink_param_set_message(1, 1, b"COM_OF_LOSS_T", value, 9).pack(enc)
+        )
+    assert h.ap.params["COM_OF_LOSS_T"] == 1.0 and h.ap.counters["param_rejected"] == 4
+    assert h.ap.mode.value == "offboard"
+    h.feed(fuzz_frames.mav.MAVLink_param_set_message(1, 1, b"COM_OF_LOSS_T", 2.5, 9).pack(enc))
+    assert h.ap.params["COM_OF_LOSS_T"] == 2.5

@@ -1,0 +1,174 @@
+"""Soak: a 10-vehicle flight for ``--minutes`` with a fault every minute.
+
+    python -m swarm_tools.bench.soak --minutes 30 [--vehicles 10] [--out out/bench]
+
+A simulator and one companion per vehicle (:func:`flood.fleet`) fly a line long enough for
+the whole soak (0.5 m/s along 1.2 km: 40 min). Each minute, 20 s in, one fault in turn on
+the next vehicle:
+
+* ``kill``: the companion is SIGKILLed and started again 2 s later (as a supervisor would);
+* ``freeze``: the companion is SIGSTOPped for 5 s, then SIGCONTed;
+* ``loss``: the simulator's links of that vehicle lose 50 % both ways for 10 s (its
+  fault injection, sim_bridge/faults.py, through the control port);
+* ``telemetry``: that vehicle's telemetry frozen for 5 s (the simulator's fault).
+
+A network partition needs namespaces or a filter (issue 12 §1), so it is not among them.
+Three times a minute the RSS and open file descriptors of every process are sampled. Per fault: the
+time until every companion is again in a formation state and ticking (recovered). Per
+minute: the ring's p95 radius error (|distance from the centroid − radius|, the drift).
+The report is a table per minute and, per process, RSS and fds first → last sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm_tools.bench import flood
+from swarm_tools.bench.fuzz_live import READY, _p95, ring_errors
+
+FAULTS = ("kill", "freeze", "loss", "telemetry")
+COMPANION = flood.COMPANION.replace("end: [400, 0]", "end: [1200, 0]")
+PORTS = flood.Ports(16000, 16040, 16100, control=16090)
+
+
+def sample(pid: int) -> tuple[float, int]:
+    """(RSS MB, open fds) of a process (NaN, -1 when it is gone)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        rss = next(int(x.split()[1]) for x in status.splitlines() if x.startswith("VmRSS"))
+        return rss / 1024.0, len(os.listdir(f"/proc/{pid}/fd"))
+    except (OSError, StopIteration):
+        return float("nan"), -1
+
+
+def control(port: int, request: dict[str, Any]) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.settimeout(3.0)
+        s.sendto(json.dumps(request).encode(), ("127.0.0.1", port))
+        return bool(json.loads(s.recv(65536)).get("ok"))
+
+
+def recovered(logs: list[Path]) -> bool:
+    """Every companion ticked in the last second, in a formation state."""
+    now = time.monotonic()
+    for p in logs:
+        ticks = flood.read_ticks(p)
+        if not ticks or ticks[-1]["state"] not in READY or now - ticks[-1]["t"] > 1.0:
+            return False
+    return True
+
+
+def inject(kind: str, v: int, procs: list[subprocess.Popen[bytes]], tmp: Path) -> None:
+    """Start fault ``kind`` on vehicle ``v`` and end it (blocking for its duration)."""
+    proc = procs[v + 1]
+    if kind == "kill":
+        proc.kill()
+        proc.wait(10)
+        time.sleep(2.0)
+        log = open(tmp / f"c{v}.log", "ab")  # noqa: SIM115 (the child holds it)
+        procs[v + 1] = subprocess.Popen(proc.args, stdout=log, stderr=log)
+        log.close()
+    elif kind == "freeze":
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(5.0)
+        proc.send_signal(signal.SIGCONT)
+    elif kind == "loss":
+        assert PORTS.control is not None
+        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": True, "value": 0.5})
+        time.sleep(10.0)
+        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": False})
+    else:
+        assert PORTS.control is not None
+        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": True})
+        time.sleep(5.0)
+        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": False})
+
+
+def soak(minutes: float, n: int, tmp: Path, timeout: float = 180.0) -> dict[str, Any]:
+    """Fly, fault, sample; the per-minute rows and the per-process resource samples."""
+    procs: list[subprocess.Popen[bytes]] = []
+    rows: list[dict[str, Any]] = []
+    samples: dict[str, list[tuple[float, float, int]]] = {}
+    with flood.fleet(n, PORTS, tmp, False, procs=procs, companion=COMPANION) as (logs, _):
+        deadline = time.monotonic() + timeout
+        while not all(flood._state(p) in READY for p in logs):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"fleet not ready: {[flood._state(p) for p in logs]}")
+            time.sleep(0.5)
+        t_start = time.monotonic()
+
+        def take() -> None:
+            for i, p in enumerate(procs):
+                name = "simulator" if i == 0 else f"companion {i - 1}"
+                rss, fds = sample(p.pid)
+                samples.setdefault(name, []).append((time.monotonic() - t_start, rss, fds))
+
+        for minute in range(int(minutes)):
+            m0 = t_start + 60.0 * minute
+            while time.monotonic() < m0 + 20.0:
+                time.sleep(0.5)
+            take()
+            kind, v = FAULTS[minute % len(FAULTS)], minute % n
+            f0 = time.monotonic()
+            inject(kind, v, procs, tmp)
+            rec = None
+            while time.monotonic() < m0 + 60.0:
+                if rec is None and recovered(logs):
+                    rec = time.monotonic() - f0
+                if time.monotonic() > m0 + 30.0 and len(samples["simulator"]) < 3 * minute + 2:
+                    take()
+                time.sleep(0.25)
+            take()
+            records = [flood.read_ticks(p) for p in logs]
+            crashed = [i - 1 for i, p in enumerate(procs) if i and p.poll() is not None]
+            rows.append({"minute": minute + 1, "fault": kind, "vehicle": v,
+                         "recovered_s": rec, "crashed": crashed,
+                         "ring_p95_m": _p95(ring_errors(records, m0 + 45.0, m0 + 60.0)),
+                         "states": sorted({flood._state(p) for p in logs})})  # fmt: skip
+            print(json.dumps(rows[-1]), flush=True)
+    return {"vehicles": n, "minutes": minutes, "rows": rows, "samples": samples}
+
+
+def table(r: dict[str, Any]) -> str:
+    lines = ["| minute | fault | vehicle | recovered after s | ring p95 m (last 15 s) | states |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for row in r["rows"]:
+        rec = "never" if row["recovered_s"] is None else f"{row['recovered_s']:.1f}"
+        lines.append(f"| {row['minute']} | {row['fault']} | {row['vehicle']} | {rec} "
+                     f"| {row['ring_p95_m']:.2f} | {', '.join(row['states'])} |")  # fmt: skip
+    lines += ["", "| process | RSS MB first → last | fds first → last |", "|---|---|---|"]
+    for name, xs in r["samples"].items():
+        lines.append(f"| {name} | {xs[0][1]:.0f} → {xs[-1][1]:.0f} | {xs[0][2]} → {xs[-1][2]} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--minutes", type=float, default=30.0)
+    p.add_argument("--vehicles", type=int, default=10, choices=range(2, 11))
+    p.add_argument("--out", help="folder for soak.json")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        r = soak(args.minutes, args.vehicles, Path(tmp))
+    print(table(r))
+    ok = all(row["recovered_s"] is not None for row in r["rows"])
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("PASS: every fault recovered" if ok else "FAIL: a fault was not recovered")
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "soak.json").write_text(json.dumps(r, indent=2))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,31 @@
+"""Fuzzing a flying swarm (the short version of ``swarm_tools.bench.fuzz_live``).
+
+Three companions fly over an unsigned simulator (so hostile frames reach its handlers)
+while 12,000 hostile MAVLink frames hit every companion's and simulator's port and 10,000
+malformed Zenoh payloads every key a companion reads: nothing crashes and nothing acts on
+them. Loop-rate figures are the benchmark's; here only that every loop kept ticking.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from swarm_tools.bench.flood import Ports
+from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, run
+
+pytestmark = pytest.mark.integration
+
+
+def test_hostile_frames_and_payloads_crash_nothing_and_move_nothing(tmp_path: Path) -> None:
+    ports = Ports(14000, 14040, 14160, gcs_local=14080, gcs_remote=14120)
+    r = run(3, 12_000, 4_000.0, 10_000, 4_000.0, False, ports, tmp_path, baseline=4.0,
+            timeout=60.0)  # fmt: skip
+    assert sum(r["mavlink"]["sent"].values()) == 12_000
+    assert set(r["mavlink"]["sent"]) == set(UNSIGNED_KINDS)
+    assert r["mavlink"]["per_port"] == {"companion": 4000, "sim_api": 4000, "sim_gcs": 4000}
+    assert sum(r["zenoh"]["sent"].values()) == 10_000
+    assert r["crashed"] == []
+    assert r["wrong_actions"] == []
+    assert all(c["ticks"] > 0 for c in r["fuzz"]["companions"])
