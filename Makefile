@@ -43,6 +43,10 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.fuzz_live --out $(OUT)/bench
+	$(BIN)/python -m pip install --quiet -e '.[fuzz]'
+	$(BIN)/python -m swarm_tools.bench.fuzz_coverage --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.soak --minutes 30 --out $(OUT)/bench
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache
