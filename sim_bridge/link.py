@@ -2,7 +2,9 @@
 
 A link binds its local port and sends to its configured remote, like PX4 SITL's
 ``mavlink start -u 14580+i -o 14540+i``; it also answers every address it hears from
-(dropped after 10 s of silence), so ``udpout:`` clients on ephemeral ports work too.
+(dropped after 10 s of silence, and at most :data:`MAX_PEERS` of them: a flood from many
+source ports would otherwise multiply every frame sent), so ``udpout:`` clients on
+ephemeral ports work too.
 
 Signing (:mod:`sim_bridge.signing`) is the link layer's: frames are verified as they are
 parsed, refused ones never reach the autopilot (counted ``unsigned_refused`` or
@@ -24,6 +26,7 @@ from sim_bridge.wiretap import WireTap
 
 Address = tuple[str, int]
 PEER_TIMEOUT = 10.0
+MAX_PEERS = 16  # answered addresses besides the configured remote; the least recent goes
 
 
 def dispatch(
@@ -101,6 +104,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.transport = transport  # type: ignore[assignment]
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
+        if addr not in self.peers and len(self.peers) >= MAX_PEERS:
+            del self.peers[min(self.peers, key=self.peers.__getitem__)]
+            self.ap.counters["peers_evicted"] += 1
         self.peers[addr] = self.clock()
         if self.faults.loss and self.rng.random() < self.faults.loss:
             self.ap.counters["link_in_dropped"] += 1

@@ -206,3 +206,28 @@ def test_a_param_set_outside_its_range_is_refused_and_the_value_kept() -> None:
     assert h.ap.mode.value == "offboard"
     h.feed(fuzz_frames.mav.MAVLink_param_set_message(1, 1, b"COM_OF_LOSS_T", 2.5, 9).pack(enc))
     assert h.ap.params["COM_OF_LOSS_T"] == 2.5
+
+
+def test_a_flood_from_many_source_ports_does_not_multiply_what_the_sim_sends() -> None:
+    """Finding: every source address was answered for 10 s, so 20,000 spoofed ports meant
+    20,000 sends of every frame; at most MAX_PEERS (and the configured remote) now."""
+    import asyncio
+
+    from sim_bridge.faults import LinkFaults
+    from sim_bridge.link import MAX_PEERS, MavlinkLink
+    from sim_bridge.wiretap import WireTap
+
+    loop = asyncio.new_event_loop()
+    asyncio.set_event_loop(loop)
+    try:
+        h = SimHarness()
+        link = MavlinkLink(0, "api", h.ap, ("127.0.0.1", 9), WireTap(0), LinkFaults(),
+                           lambda: 1.0, random.Random(0))  # fmt: skip
+        for port in range(1000, 3000):
+            link.datagram_received(b"\x00", ("127.0.0.1", port))
+        assert len(link._destinations(1.0)) == MAX_PEERS + 1
+        assert ("127.0.0.1", 9) in link._destinations(1.0)
+        assert h.ap.counters["peers_evicted"] == 2000 - MAX_PEERS
+    finally:
+        asyncio.set_event_loop(None)
+        loop.close()
