@@ -127,6 +127,7 @@ def window_report(logs: list[list[dict[str, Any]]], t0: float, t1: float) -> dic
         out["companions"].append({
             **asdict(st), "states": sorted({r["state"] for r in inside}),
             "requests": sorted({q for r in inside for q in r.get("requests", [])}),
+            "reasons": sorted({q for r in inside for q in r.get("reasons", [])}),
             "max_speed": max(speeds, default=math.nan),
         })  # fmt: skip
     return out
@@ -137,7 +138,10 @@ def wrong_actions(base: dict[str, Any], fuzz: dict[str, Any]) -> list[str]:
     bad = []
     for i, (b, f) in enumerate(zip(base["companions"], fuzz["companions"], strict=True)):
         if set(f["states"]) - set(READY):
-            bad.append(f"vehicle {i} entered {sorted(set(f['states']) - set(READY))}")
+            bad.append(
+                f"vehicle {i} entered {sorted(set(f['states']) - set(READY))} "
+                f"(safety reasons seen: {f['reasons'] or 'none'})"
+            )
         if set(f["requests"]) - set(b["requests"]):
             bad.append(f"vehicle {i} asked for {sorted(set(f['requests']) - set(b['requests']))}")
         if f["max_speed"] > V_MAX + 0.5:
