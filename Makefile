@@ -46,6 +46,11 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.obstacles --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.netbed --out $(OUT)/bench/netbed  # root: namespaces
+	$(BIN)/python -m swarm_tools.bench.realism_flights --out $(OUT)/bench/realism
+	$(BIN)/python -m swarm_tools.bench.fuzz_live --out $(OUT)/bench
+	$(BIN)/python -m pip install --quiet -e '.[fuzz]'
+	$(BIN)/python -m swarm_tools.bench.fuzz_coverage --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.soak --minutes 30 --out $(OUT)/bench
 
 # Headless Chromium for the web monitor's browser test (Debian's package; skipped without it).
 browser:
