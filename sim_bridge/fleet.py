@@ -91,8 +91,9 @@ class Fleet:
         offsets = home_offsets(cfg.homes, cfg.vehicles)
         for i, (north, east) in enumerate(offsets):
             persona = PERSONAS[cfg.persona_of(i)]()
+            ready_after = persona.ready_after if cfg.ready_after is None else cfg.ready_after
             settings = SimAutopilotSettings(
-                ready_after=persona.ready_after if cfg.ready_after is None else cfg.ready_after,
+                ready_after=ready_after, gps_after=ready_after * persona.gps_share,
                 reboot_time=cfg.reboot_time, physics_hz=cfg.physics_rate, limits=limits,
                 seed=cfg.seed, realism=realism_numbers(cfg.realism, persona.realism),
                 realism_seed=cfg.realism.seed,

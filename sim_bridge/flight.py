@@ -39,7 +39,8 @@ _OFFSET_FRAMES = (
 class SimAutopilotSettings:
     """Per-vehicle settings of a simulated autopilot (the fleet passes them in)."""
 
-    ready_after: float = 5.0  # seconds from boot until GPS fix and estimator converged
+    ready_after: float = 5.0  # seconds from boot until the position estimate is ready
+    gps_after: float | None = None  # seconds from boot until a 3D GPS fix (None: ready_after)
     reboot_time: float = 3.0  # seconds the autopilot is silent while rebooting
     physics_hz: float = 50.0
     limits: VehicleLimits = field(default_factory=VehicleLimits)
@@ -114,7 +115,20 @@ class Flight:
 
     @property
     def gps_ok(self) -> bool:
-        return self.now - self.boot_time >= self.settings.ready_after and not self.faults.gps_lost
+        """A 3D GPS fix: from ``gps_after``, while the estimator may still be settling."""
+        after = self.settings.gps_after
+        after = (
+            self.settings.ready_after if after is None else min(after, self.settings.ready_after)
+        )
+        return self.now - self.boot_time >= after and not self.faults.gps_lost
+
+    @property
+    def position_for_modes(self) -> bool:
+        """Position good enough to switch to a mode that needs one: the settled estimate,
+        or (where the persona allows it) a GPS fix while the estimator still settles."""
+        if self.persona.modes_need_estimate:
+            return self.ready and self.gps_ok
+        return self.gps_ok and not self.rebooting
 
     @property
     def motors_ok(self) -> bool:
@@ -133,9 +147,12 @@ class Flight:
         return self.arm_blocker() is None and self.state.on_ground
 
     def arm_blocker(self) -> str | None:
-        """The first pre-arm check that fails ("position", "motors", "battery",
-        "failsafe"; :meth:`Persona.prearm_text` words it), or None."""
-        if not (self.ready and self.gps_ok):
+        """The first pre-arm check that fails ("gps", "position" (the estimator is still
+        settling), "motors", "battery", "failsafe"; :meth:`Persona.prearm_text` words it),
+        or None."""
+        if not self.gps_ok:
+            return "gps"
+        if not self.ready:
             return "position"
         if not self.motors_ok:
             return "motors"
@@ -217,7 +234,7 @@ class Flight:
         # OFFBOARD may want proof of life: a setpoint younger than the loss timeout.
         timeout = self.persona.offboard_loss_timeout(self.params)
         stale = timeout is not None and self.now - self.last_setpoint > timeout
-        if (mode in NEEDS_POSITION and not (self.ready and self.gps_ok)) or (
+        if (mode in NEEDS_POSITION and not self.position_for_modes) or (
             mode == FlightMode.OFFBOARD and stale
         ):
             self.events.statustext(self.persona.mode_refused_text(mode), mav.MAV_SEVERITY_WARNING)

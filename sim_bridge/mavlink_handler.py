@@ -45,6 +45,7 @@ class MavlinkHandler:
         self.next_heartbeat = now
         self.missions = Missions()  # kept across reboots, as in a real autopilot's storage
         self.param_specs = flight.persona.all_params()
+        self.text_id = 0  # the last STATUSTEXT chunk-sequence id used
 
     # --------------------------------------------------------------------------- sending
     def add_link(
@@ -65,7 +66,16 @@ class MavlinkHandler:
         self._send(telemetry.BUILDERS[msg_id](self.flight, self.encoder), link)
 
     def statustext(self, text: str, severity: int = mav.MAV_SEVERITY_WARNING) -> None:
-        self._send(self.encoder.statustext_encode(severity, text.encode()[:50]))
+        """One STATUSTEXT; a text over 50 bytes in chunks of one id (as PX4 and ArduPilot
+        send them), the last one shorter than 50 bytes (so it is seen to end)."""
+        data = text.encode()[:200]
+        if len(data) <= 50:
+            self._send(self.encoder.statustext_encode(severity, data))
+            return
+        self.text_id = self.text_id % 65535 + 1
+        for seq in range(len(data) // 50 + 1):
+            chunk = data[seq * 50 : (seq + 1) * 50]
+            self._send(self.encoder.statustext_encode(severity, chunk, self.text_id, seq))
 
     def mode_changed(self) -> None:
         """A HEARTBEAT on every link at once, so clients see the new mode."""

@@ -131,7 +131,9 @@ def _sys_status(f: Flight, enc: Encoder) -> Message:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     if f.battery_low:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
-    if not f.can_arm():
+    if not f.ready:
+        health &= ~mav.MAV_SYS_STATUS_AHRS  # the estimator is still settling
+    if not (f.armed or f.can_arm()):  # both autopilots pass their checks once armed
         health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
     pct = round(f.state.battery * 100)
     return enc.sys_status_encode(
@@ -211,11 +213,12 @@ _EKF_GOOD = (
 
 def _ekf_status(f: Flight, enc: Encoder) -> Message:
     """ArduPilot's estimator report (MAVSDK reads it for health on ArduPilot)."""
-    flags = (
-        _EKF_GOOD
-        if f.gps_ok
-        else (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE)
-    )
+    if f.gps_ok and f.ready:
+        flags = _EKF_GOOD
+    elif f.gps_ok:  # settling: a predicted absolute position, not yet a solution
+        flags = _EKF_GOOD & ~mav.EKF_POS_HORIZ_ABS
+    else:
+        flags = mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_CONST_POS_MODE
     return enc.ekf_status_report_encode(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
 
 

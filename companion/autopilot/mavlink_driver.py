@@ -33,6 +33,7 @@ from companion.autopilot.interface import (
     Telemetry,
 )
 from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_for
+from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
@@ -114,6 +115,7 @@ class MavlinkDriver:
         self._streams_requested = False
         self._tlog: Any = None
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
+        self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -224,7 +226,8 @@ class MavlinkDriver:
             health = Health.from_sys_status(self._sensors_health, self._gps_fix)
             if not self._sys_status_seen:
                 health = Health(False, False, False, self._gps_fix)
-            t.ready, t.not_ready_because = self._profile.readiness(health)
+            t.ready, why = self._profile.readiness(health)
+            t.not_ready_because = self.texts.explain(t.ready, why)
             if t.ready and (self.failsafe is None or not self.failsafe.done):
                 t.ready = False  # never armed with the companion-loss behaviour unknown
                 t.not_ready_because = (
@@ -271,6 +274,7 @@ class MavlinkDriver:
             if self.target is None:
                 self.target = src
                 self.conn.mav.srcSystem = src  # a companion shares its vehicle's system id
+                self.texts.name = f"autopilot {src}"
             if src != self.target:
                 self.counters["other_system"] += 1
                 return
@@ -315,6 +319,10 @@ class MavlinkDriver:
                 self.failsafe.answer(name, value)
         elif kind == "STATUSTEXT":
             self.counters["statustext"] += 1
+            self.texts.heard(
+                str(msg.text), int(msg.severity), now, int(getattr(msg, "id", 0) or 0),
+                int(getattr(msg, "chunk_seq", 0) or 0),
+            )  # fmt: skip
 
     def _on_ack(self, command: int, result: int) -> None:
         if result == _MAV_RESULT_IN_PROGRESS:

@@ -46,6 +46,7 @@ from companion.autopilot.profiles.base import (
     is_integer_type,
     param_matches,
 )
+from companion.autopilot.statustext import AutopilotTexts, mav_severity_of_mavsdk
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
 
@@ -133,6 +134,7 @@ class MavsdkDriver:
         self._failsafe_done = False
         self._failsafe_why = "configuring failsafe"
         self._failsafe_retry_at = -math.inf
+        self.texts = AutopilotTexts(f"autopilot {self.cfg.system_id or '?'}")  # its STATUSTEXTs
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -172,10 +174,19 @@ class MavsdkDriver:
                 self._offboard = Offboard(system)
                 self._param = Param(system)
                 self._tel.subscribe_position(self._on_position)
+                self._tel.subscribe_status_text(self._on_status_text)
+                self.texts.name = f"autopilot {system.get_system_id()}"
                 return
 
     def _on_position(self, _position: Any, _user: Any) -> None:  # MAVSDK's thread
         self._position_at = self.clock()
+
+    def _on_status_text(self, status: Any, _user: Any) -> None:  # MAVSDK's thread
+        with self._lock:
+            self.counters["statustext"] += 1
+            self.texts.heard(
+                str(status.text), mav_severity_of_mavsdk(int(status.type)), self.clock()
+            )
 
     def fileno(self) -> None:
         """MAVSDK owns its sockets: nothing to wait on."""
@@ -215,7 +226,9 @@ class MavsdkDriver:
         health = Health(
             True, bool(h.is_armable), bool(h.is_global_position_ok), int(tel.gps_info().fix_type)
         )
-        t.ready, t.not_ready_because = self._profile.readiness(health)
+        t.ready, why = self._profile.readiness(health)
+        with self._lock:
+            t.not_ready_because = self.texts.explain(t.ready, why)
         self._configure_failsafe()
         if t.ready and not self._failsafe_done:
             t.ready = False  # never armed with the companion-loss behaviour unknown

@@ -57,8 +57,10 @@ _NAMES = {
     FlightMode.RTL: "RTL", FlightMode.LAND: "LAND", FlightMode.POSITION: "POSHOLD",
     FlightMode.BRAKE: "BRAKE", FlightMode.TAKEOFF: "GUIDED", FlightMode.MANUAL: "STABILIZE",
 }  # fmt: skip
-# check_failed() prefixes "PreArm: ".
+# check_failed() prefixes "PreArm: ". Without a fix, or with the EKF still settling after
+# one, Copter's mandatory_gps_checks fail at copter.position_ok(): "Need Position Estimate".
 _PREARM = {
+    "gps": "PreArm: Need Position Estimate",
     "position": "PreArm: Need Position Estimate",
     "motors": "PreArm: Motors: Check frame class and type",
     "battery": "PreArm: Battery 1 below minimum arming voltage",
@@ -73,6 +75,10 @@ class ArduPilot(Persona):
     mode_refused = mav.MAV_RESULT_FAILED
     boot_mode = FlightMode.STABILIZED
     ready_after = 30.0  # a real ArduCopter SITL takes about 40 s
+    gps_share = 0.4  # the GPS has its fix long before the EKF's position estimate is ready
+    # Disarmed, position_ok() takes the EKF's predicted position: GUIDED is accepted with a
+    # fix while arming is still refused (seen on ArduCopter 4.7-dev SITL).
+    modes_need_estimate = False
     # Like a real ArduCopter on TCP/serial: nothing streams until a client asks.
     api_stream_hz: ClassVar[dict[int, float]] = {}
     gcs_stream_hz: ClassVar[dict[int, float]] = {}

@@ -76,7 +76,9 @@ class Persona(ABC):
     arm_refused: int  # MAV_RESULT when arming checks fail
     mode_refused: int  # MAV_RESULT when a mode change or takeoff is refused
     boot_mode: FlightMode
-    ready_after: float  # default seconds from boot until GPS fix and estimator converged
+    ready_after: float  # default seconds from boot until the position estimate is ready
+    gps_share: float  # share of ready_after until a 3D GPS fix (then the estimator settles)
+    modes_need_estimate: bool  # position modes refused until the estimate is ready (else: fix)
     firmware: ClassVar[Firmware]
     # Parameters the simulation reads (each in sim_bridge.param_ranges, settable from the
     # fleet file), and those only listed, as a real autopilot's, for ground stations.
@@ -110,8 +112,8 @@ class Persona(ABC):
 
     @abstractmethod
     def prearm_text(self, reason: str) -> str:
-        """The STATUSTEXT an arming refusal sends; ``reason`` is "position", "motors",
-        "battery" or "failsafe" (:meth:`sim_bridge.flight.Flight.arm_blocker`)."""
+        """The STATUSTEXT an arming refusal sends; ``reason`` is "gps", "position",
+        "motors", "battery" or "failsafe" (:meth:`sim_bridge.flight.Flight.arm_blocker`)."""
 
     @abstractmethod
     def mode_refused_text(self, mode: FlightMode) -> str:

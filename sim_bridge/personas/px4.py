@@ -52,8 +52,12 @@ _NAMES = {
     FlightMode.OFFBOARD: "Offboard", FlightMode.STABILIZED: "Stabilized",
     FlightMode.BRAKE: "Hold",
 }  # fmt: skip
+# "gps": the estimator's GPS check (estimatorCheck.cpp); "position": a GPS fix but no global
+# position estimate yet (EKF2_REQ_GPS_H), reported as an event; the STATUSTEXT is
+# Commander's refusal.
 _PREARM = {
-    "position": "Preflight Fail: GPS fix too low",
+    "gps": "Preflight Fail: GPS fix too low",
+    "position": "Arming denied: Resolve system health failures first",
     "motors": "Preflight Fail: ESC failure",
     "battery": "Preflight Fail: low battery",
     "failsafe": "Preflight Fail: failsafe active",
@@ -86,6 +90,8 @@ class PX4(Persona):
     arm_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED  # Commander: TRANSITION_DENIED
     mode_refused = mav.MAV_RESULT_TEMPORARILY_REJECTED
     boot_mode = FlightMode.HOLD
+    gps_share = 0.5  # EKF2 fuses GPS only after EKF2_REQ_GPS_H s of good fixes
+    modes_need_estimate = True  # a mode's can_run needs the global position estimate
     ready_after = 5.0  # PX4 SITL
     api_stream_hz: ClassVar[dict[int, float]] = ONBOARD_HZ
     gcs_stream_hz: ClassVar[dict[int, float]] = NORMAL_HZ

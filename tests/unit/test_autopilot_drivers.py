@@ -78,6 +78,11 @@ def _answered_and_ready(d: MavlinkDriver, ap: _FakeAutopilot) -> bool:
     return d.telemetry.ready
 
 
+def _answered_and_failsafe_done(d: MavlinkDriver, ap: _FakeAutopilot) -> bool:
+    ap.answer_params()
+    return d.failsafe is not None and d.failsafe.done
+
+
 def test_a_bad_url_is_one_clear_value_error() -> None:
     for url in ("bogus", "udpin:127.0.0.1", "udpin:no.such.host.invalid:14540"):
         d = make_autopilot(AutopilotConfig(url=url))
@@ -134,6 +139,34 @@ def test_heartbeat_picks_the_profile_and_the_mode_and_an_unknown_refuses() -> No
         )
         d.request(Request.OFFBOARD)
         assert d.result(Request.OFFBOARD) is CommandResult.NOT_SENT
+    finally:
+        ap.close()
+        d.close()
+
+
+def test_ardupilot_is_ready_only_from_its_prearm_bit_and_says_why_not() -> None:
+    port = _free_port()
+    d = MavlinkDriver(AutopilotConfig(url=f"udpin:127.0.0.1:{port}"))
+    d.open()
+    ap = _FakeAutopilot(port)
+    try:
+        ap.heartbeat(mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 1 | 16 | 64)
+        assert _poll_until(d, lambda: d.profile.name == "ardupilot")
+        gps = mav.MAV_SYS_STATUS_SENSOR_GPS  # a fix, healthy GPS; the EKF still settling
+        ap.send(mav.MAVLink_sys_status_message(gps, gps, gps, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+        ap.send(mav.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 70, 110, 0, 0, 12))
+        ap.send(mav.MAVLink_statustext_message(2, b"PreArm: Need Position Estimate"))
+        assert _poll_until(d, lambda: "Need Position Estimate" in d.telemetry.not_ready_because)
+        assert "pre-arm" in d.telemetry.not_ready_because and not d.telemetry.ready
+        # The companion-loss parameters set: still not ready, for want of the pre-arm bit.
+        assert _poll_until(d, lambda: _answered_and_failsafe_done(d, ap))
+        assert not d.telemetry.ready
+        health = gps | mav.MAV_SYS_STATUS_PREARM_CHECK
+        ap.send(
+            mav.MAVLink_sys_status_message(health, health, health, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        )
+        assert _poll_until(d, lambda: _answered_and_ready(d, ap))
+        assert "Need Position" not in d.telemetry.not_ready_because
     finally:
         ap.close()
         d.close()

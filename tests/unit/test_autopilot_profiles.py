@@ -130,12 +130,16 @@ def test_px4_readiness_is_its_prearm_and_gps_bits() -> None:
     assert PX4.readiness(Health.from_sys_status(SENSOR_PREARM_CHECK | SENSOR_GPS, 0))[0]
 
 
-def test_ardupilot_readiness_is_a_3d_fix_and_the_gps_bit() -> None:
-    assert AP.readiness(Health.from_sys_status(SENSOR_GPS, 3)) == (True, "")  # no PREARM needed
-    ready, why = AP.readiness(Health.from_sys_status(SENSOR_GPS, 2))
+def test_ardupilot_readiness_is_its_prearm_bit_after_a_3d_fix() -> None:
+    assert AP.readiness(Health.from_sys_status(SENSOR_PREARM_CHECK | SENSOR_GPS, 3)) == (True, "")
+    assert not AP.readiness(Health())[0]  # nothing reported yet
+    ready, why = AP.readiness(Health.from_sys_status(SENSOR_PREARM_CHECK | SENSOR_GPS, 2))
     assert not ready and "fix" in why
-    ready, why = AP.readiness(Health.from_sys_status(0, 3))
+    ready, why = AP.readiness(Health.from_sys_status(SENSOR_PREARM_CHECK, 3))
     assert not ready and "GPS" in why
+    # GPS fixed and healthy while the EKF settles: not ready (it would refuse to arm).
+    ready, why = AP.readiness(Health.from_sys_status(SENSOR_GPS, 3))
+    assert not ready and "pre-arm" in why
 
 
 def test_streams() -> None:

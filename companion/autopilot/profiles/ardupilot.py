@@ -1,4 +1,5 @@
-"""ArduCopter: custom_mode is the mode number; it takes off itself, in GUIDED."""
+"""ArduCopter: custom_mode is the mode number; it takes off itself, in GUIDED; readiness is
+its PREARM_CHECK bit after a 3D fix."""
 
 from __future__ import annotations
 
@@ -65,10 +66,16 @@ class ArduPilotProfile(AutopilotProfile):
         return _MODES.get(custom_mode, FlightMode.OTHER)
 
     def readiness(self, health: Health) -> tuple[bool, str]:
+        # Its own pre-arm state: the GPS has its fix well before the EKF's position
+        # estimate is ready, and arming is refused until then ("Need Position Estimate").
+        if not health.reported:
+            return False, "no SYS_STATUS from ArduPilot yet"
         if health.gps_fix < 3:
             return False, f"ArduPilot has no 3D GPS fix (GPS_RAW_INT fix_type {health.gps_fix})"
         if not health.gps_ok:
             return False, "ArduPilot reports GPS not healthy (SYS_STATUS)"
+        if not health.prearm_ok:
+            return False, "ArduPilot pre-arm checks fail (SYS_STATUS PREARM_CHECK not healthy)"
         return True, ""
 
     def streams(self) -> StreamPlan:
