@@ -107,8 +107,6 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
         ap = ft.fleet.vehicles[0].autopilot
         procs, logs = launch(1, base, zbase, cfg_file, tmp_path, files, secure=False)
         try:
-            assert wait_for(lambda: ap.flight.gps_ok, 10.0)
-            assert not ap.ready  # the GPS is fixed; the estimate is not
             up = ("wait_ready", "ready", "climb")  # the companion is up and listening
             assert wait_for(lambda: _states(logs)[0] in up, 20.0), _states(logs)
             ft.call(lambda: ap.statustext("PreArm: Need Position Estimate", 2))
@@ -122,6 +120,14 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
             assert arms and arms[0].sim_time >= ready_at  # not before the estimate
             acks = ft.fleet.tap.records(vehicle=0, direction="out", msg_type="COMMAND_ACK")
             assert all(r.msg.result == 0 for r in acks if r.msg.command == 400)  # never refused
+            # It was told: the GPS fixed and healthy, the pre-arm bit not, for a while.
+            told = ft.fleet.tap.records(vehicle=0, direction="out", msg_type="SYS_STATUS")
+            settling = [
+                r for r in told
+                if r.msg.onboard_control_sensors_health & GPS
+                and not r.msg.onboard_control_sensors_health & PREARM
+            ]  # fmt: skip
+            assert settling and settling[-1].sim_time < ready_at <= arms[0].sim_time
             assert ap.persona.custom_mode(ap.mode) == 4  # GUIDED (its take-off, or after)
         finally:
             stop_all(procs)
