@@ -55,7 +55,11 @@ log = logging.getLogger("companion")
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
-CLIMB_HOLD_GAIN = 0.5  # 1/s: horizontal speed back to where the climb began, per metre
+# Horizontal hold while climbing: speed back to where the climb began, per metre (1/s), and
+# at most (m/s). A take-off drift d m/s leaves d / gain metres: 0.3 m for PX4's measured
+# 0.46 m/s (2.3 m in 5 s); at 0.5 /s it left 0.9 m, and two vehicles 4 m apart came to 2.8 m.
+CLIMB_HOLD_GAIN = 1.5
+CLIMB_HOLD_MAX = 1.5
 _LAW_STATES = FLYING - {State.CLIMB}
 
 
@@ -200,7 +204,9 @@ class Companion:
         if self.state is State.CLIMB:
             entry = self.autopilot.profile.entry_step(self.autopilot.telemetry)
             hold = self.climb_from if self.climb_from is not None else own.pos[:2]
-            vn, ve = np.clip(CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -1.0, 1.0)
+            vn, ve = np.clip(
+                CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -CLIMB_HOLD_MAX, CLIMB_HOLD_MAX
+            )
             cmd = np.array([vn, ve, vd])
             res = self.safety.filter(
                 cmd, own, offsets, heard.age[0], False, now, self.dt, obstacles
