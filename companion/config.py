@@ -109,6 +109,9 @@ class CompanionConfig(_Section):
     on_arrival: Literal["hold", "land"] = "hold"
     stale_after: float = Field(1.0, gt=0, description="s until a silent neighbour is dropped")
     extrapolate: bool = True
+    early_tick: bool = Field(
+        True, description="an urgent neighbour state runs one early tick (≤ 1 per period)"
+    )
     neighbour_checks: NeighbourChecks = Field(default_factory=NeighbourChecks)
     ring_grace: float = Field(
         5.0, ge=0, le=600,

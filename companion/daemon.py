@@ -7,6 +7,11 @@
     publish  our state (and, twice a second, our status)
     record   one tick record
 
+Between two periodic ticks the daemon waits on the autopilot link and looks at the bus: a
+neighbour state that departs from its prediction or comes within the separation influence
+distance runs one early tick, on its true elapsed time (:mod:`companion.urgency` bounds
+them: at most one per period).
+
 The autopilot, the bus and the clock are passed in (:mod:`companion.runtime` builds the
 real ones), so a test can run one tick at a time with fakes. No maths lives here: it is in
 ``companion.law``, ``companion.mission`` and ``companion.safety``.
@@ -44,6 +49,7 @@ from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
+from companion.urgency import early_tick_at, urgency
 from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
@@ -52,6 +58,8 @@ OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a 
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
 CLIMB_HOLD_GAIN = 0.5  # 1/s: horizontal speed back to where the climb began, per metre
+BUS_POLL = 0.004  # s between two looks at the bus while waiting (law states, early ticks on)
+MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
 _LAW_STATES = FLYING - {State.CLIMB}
 
 
@@ -123,13 +131,22 @@ class Companion:
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
         self.overruns = 0
+        self.early_ticks = 0  # extra ticks on an urgent neighbour state (not in ``ticks``)
+        self._last_early = False  # the tick before was an early one
+        self._own_pos: tuple[float, float, float] | None = None  # at the last tick
         self._next_status = -math.inf
 
     # ----------------------------------------------------------------------- tick
-    def tick(self) -> None:
-        """One control tick: observe → decide → act → publish → record."""
+    def tick(self, early: str | None = None) -> None:
+        """One control tick: observe → decide → act → publish → record. ``early``: why this
+        is an early tick (it and the periodic tick after it step over their true elapsed
+        time; a periodic tick after a periodic one steps one period)."""
         now = self.clock()
         ap = self.autopilot
+        dt = self.dt
+        if early is not None or self._last_early:
+            dt = min(max(now - self.last_tick_at, MIN_STEP), self.dt)
+        self._last_early = early is not None
         if now - self.last_tick_at > STALLED_AFTER and self.state in _LAW_STATES:
             # We were frozen (stopped, swapped out): the autopilot's own failsafe may hold the
             # vehicle now. Taking it back is a resume, as after an operator's hold.
@@ -147,10 +164,11 @@ class Companion:
                 log.info("%s: operator: cleared %d silent vehicles", self.name,
                          self.table.ghosts.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.origin, now)
+        self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
         # Decide.
         plan = None
         if self.state in FLYING and own is not None and ap.connected:
-            plan = self._plan(own, heard.alive, now)
+            plan = self._plan(own, heard.alive, now, dt)
         was = self.state
         inputs = self._inputs(own, plan, heard.command, now)
         self.was_armed = ap.telemetry.armed
@@ -172,9 +190,9 @@ class Companion:
         self._publish(own, now)
         # Record.
         if self.tick_log.enabled:
-            self.tick_log.write(self._record(now, own, plan, requests))
+            self.tick_log.write(self._record(now, own, plan, requests, early))
 
-    def _plan(self, own: OwnState, alive: frozenset[int], now: float) -> Plan:
+    def _plan(self, own: OwnState, alive: frozenset[int], now: float, dt: float) -> Plan:
         """The flight step for the present state, filtered by the safety filter: the law's
         command among the ring members, kept clear of every obstacle, in every state."""
         vd = altitude_hold(self.cfg.formation_altitude, float(own.pos[2]), self.cfg.climb_speed)
@@ -189,17 +207,17 @@ class Companion:
             vn, ve = np.clip(CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -1.0, 1.0)
             cmd = np.array([vn, ve, vd])
             res = self.safety.filter(
-                cmd, own, offsets, heard.age[0], False, now, self.dt, around.obstacles
+                cmd, own, offsets, heard.age[0], False, now, dt, around.obstacles
             )
             return Plan(
                 velocity=res.velocity.tolist() if entry.stream else None, request=entry.request,
                 value=self.cfg.formation_altitude, action=res.action, cmd_law=cmd.tolist(),
                 reasons=[entry.label, *res.reasons], used=[e.msg.vehicle for e in members],
             )  # fmt: skip
-        base = self.safety.base_velocity(own.vel, now, self.dt)
+        base = self.safety.base_velocity(own.vel, now, dt)
         step = flight_step(
             self.cfg, self.path, self.vehicle, own.pos, base, heard, around.n_live,
-            self.memory, self.dt,
+            self.memory, dt, s_lead=self.dt,
         )  # fmt: skip
         self.memory = step.memory
         held = progress_held(step.result, heard)
@@ -209,9 +227,7 @@ class Companion:
         self.obstacle_ids = around.obstacle_ids
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
         expect = around.n_live > 1
-        res = self.safety.filter(
-            cmd, own, offsets, heard.age[0], expect, now, self.dt, around.obstacles
-        )
+        res = self.safety.filter(cmd, own, offsets, heard.age[0], expect, now, dt, around.obstacles)
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,
@@ -294,12 +310,18 @@ class Companion:
             last_command=cmd.command.value if cmd else None,
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
-            overruns=self.overruns, ticks=self.ticks, progress_held=self.progress_held,
+            overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
+            progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids),
         )  # fmt: skip
 
     def _record(
-        self, now: float, own: OwnState | None, plan: Plan | None, requests: list[str]
+        self,
+        now: float,
+        own: OwnState | None,
+        plan: Plan | None,
+        requests: list[str],
+        early: str | None,
     ) -> TickRecord:
         p = self._progress()
         return TickRecord(
@@ -312,7 +334,7 @@ class Companion:
             reasons=plan.reasons if plan else [], requests=requests,
             progress_held=self.progress_held, obstacles=self.obstacle_ids,
             dur_ms=round((self.clock() - now) * 1000.0, 3),
-            published_early=self.counters["early_publish"],
+            published_early=self.counters["early_publish"], early=early,
         )  # fmt: skip
 
     # ----------------------------------------------------------------------- loop
@@ -321,20 +343,25 @@ class Companion:
         compile_law(self.cfg.law, self.dt)  # the first flying tick must not wait for it
         next_tick = self.clock()
         errors = 0
+        early: str | None = None
         try:
             while not stop.is_set():
                 try:
-                    self.tick()
+                    self.tick(early)
                     errors = 0
                 except Exception:
                     errors += 1
                     self.counters["tick_error"] += 1
                     log.exception("%s: tick failed (%d in a row)", self.name, errors)
                     self._contain(errors)
-                self.ticks += 1
-                next_tick += self.dt
+                if early is None:
+                    self.ticks += 1
+                    next_tick += self.dt
+                else:
+                    self.early_ticks += 1
+                early = None
                 if next_tick - self.clock() > 0:
-                    self._between_ticks(next_tick, stop)
+                    early = self._between_ticks(next_tick, stop)
                 else:
                     self.overruns += 1
                     if next_tick - self.clock() < -1.0:
@@ -342,35 +369,72 @@ class Companion:
         finally:
             self.shutdown()
 
-    def _between_ticks(self, deadline: float, stop: threading.Event) -> None:
-        """Wait for the next tick on the autopilot link, publishing a surprising pose at
-        once (see :mod:`companion.publisher`)."""
+    def _between_ticks(self, deadline: float, stop: threading.Event) -> str | None:
+        """Wait for the next periodic tick on the autopilot link, publishing a surprising
+        pose at once (see :mod:`companion.publisher`); in a law state, look at the bus
+        every ``BUS_POLL`` s too. Returns why an early tick is due now (None: the periodic
+        tick is)."""
         ap = self.autopilot
         fd = ap.fileno()
+        watch = self.cfg.early_tick and self.state in _LAW_STATES and not self._last_early
+        early_at, why = math.inf, None
         while not stop.is_set():
-            left = deadline - self.clock()
+            now = self.clock()
+            if now >= early_at:
+                return why
+            left = min(deadline, early_at) - now
             if left <= 0:
-                return
+                return None
+            wait = min(left, BUS_POLL if watch else 0.1)
+            readable: list[int] = []
             if fd is None:  # the driver owns its sockets: just wait
-                stop.wait(left)
-                return
+                stop.wait(wait)
+            else:
+                try:
+                    readable, _, _ = select.select([fd], [], [], wait)
+                except (OSError, ValueError):  # the link was closed under us: the tick reopens
+                    stop.wait(left)
+                    return None
             try:
-                readable, _, _ = select.select([fd], [], [], min(left, 0.1))
-            except (OSError, ValueError):  # the link was closed under us: the tick reopens
-                stop.wait(left)
-                return
-            if not readable:
-                continue
-            try:
-                seen = ap.telemetry.received
-                ap.poll()
-                now = self.clock()
-                if ap.telemetry.received != seen and self.publisher.surprised(ap.telemetry, now):
-                    self.counters["early_publish"] += 1
-                    self._publish(own_state(ap.telemetry, self.origin, now), now)
+                if readable:
+                    self._telemetry_between_ticks()
+                if watch:
+                    why = self._urgent()
+                    if why is not None:
+                        watch = False  # one early tick per period at most
+                        at = early_tick_at(
+                            self.clock(), self.last_tick_at, self._last_early, deadline, self.dt
+                        )
+                        early_at = math.inf if at is None else at
+                        self.counters[f"urgent_{why}"] += 1
             except Exception:  # the tick will meet it again, and contain it
                 self.counters["between_ticks_error"] += 1
-                return
+                stop.wait(max(0.0, deadline - self.clock()))
+                return None
+        return None
+
+    def _telemetry_between_ticks(self) -> None:
+        """Read the autopilot link; publish at once a pose that departs from the last one."""
+        ap = self.autopilot
+        seen = ap.telemetry.received
+        ap.poll()
+        now = self.clock()
+        if ap.telemetry.received != seen and self.publisher.surprised(ap.telemetry, now):
+            self.counters["early_publish"] += 1
+            self._publish(own_state(ap.telemetry, self.origin, now), now)
+
+    def _urgent(self) -> str | None:
+        """Why a state the bus brought since the last look calls for an early tick."""
+        law, safety = self.cfg.law, self.cfg.safety
+        influence = law.safety_distance * law.repulsion_influence
+        for msg in self.bus.poll_states():
+            why = urgency(
+                msg, self.table.entry(msg.vehicle), self._own_pos, influence,
+                safety.vertical_clearance,
+            )  # fmt: skip
+            if why is not None:
+                return why
+        return None
 
     def _contain(self, errors: int) -> None:
         """After a failed tick: zero velocity; after three in a row, the autopilot's hold."""

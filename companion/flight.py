@@ -58,13 +58,16 @@ def flight_step(
     n_live: int,
     memory: Memory,
     dt: float,
+    s_lead: float | None = None,
 ) -> FlightStep:
-    """One vehicle's law and progress for this tick, among the neighbours ``heard``."""
+    """One vehicle's law and progress for this tick, among the neighbours ``heard``:
+    ``dt`` the time this tick steps over, ``s_lead`` how far a heard ``s`` leads its state
+    (the control period; default ``dt``)."""
     out = vehicle_step(
         Egos(pos[None, :2], base_velocity[None, :2], np.array([vehicle])), heard,
         np.array([n_live]), memory,
         Transit(path, cfg.mission.transit_speed, cfg.mission.transit_accel), cfg.law, dt,
-        s_lead=dt, extrapolate=cfg.extrapolate,
+        s_lead=dt if s_lead is None else s_lead, extrapolate=cfg.extrapolate,
     )  # fmt: skip
     velocity = (float(out.velocity[0, 0]), float(out.velocity[0, 1]))
     return FlightStep(velocity, out.memory, out)

@@ -90,6 +90,10 @@ class NeighbourTable:
         self.counters["accepted"] += 1
         return None
 
+    def entry(self, vehicle: int) -> Entry | None:
+        """The latest kept state of ``vehicle`` (stale or not), if any."""
+        return self._latest.get(vehicle)
+
     def in_ring(self, vehicle: int, grace: float) -> bool:
         """``vehicle`` flies the formation, or left it less than ``grace`` seconds ago."""
         since = self._out_since.get(vehicle)

@@ -27,6 +27,7 @@ class TickRecord:
     obstacles: list[int] = field(default_factory=list)  # vehicles kept clear of, not members
     dur_ms: float = 0.0
     published_early: int = 0
+    early: str | None = None  # why this tick ran before its period (an urgent neighbour)
 
 
 class TickLog:

@@ -47,6 +47,11 @@ class Bus(Protocol):
         """What arrived since the last call (bounded work, never blocks)."""
         ...
 
+    def poll_states(self) -> list[StateMsg]:
+        """States that arrived since the last poll (decoded, valid, the newest per sender),
+        kept for the next :meth:`take` as well: the daemon looks at them between ticks."""
+        ...
+
     def publish_state(self, msg: StateMsg) -> None:
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
         ...

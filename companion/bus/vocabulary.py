@@ -165,6 +165,7 @@ class Status:
     rejects: Mapping[str, int] = field(default_factory=dict)  # counter → count, since start
     overruns: int = 0  # ticks that ended past their deadline
     ticks: int = 0
+    early_ticks: int = 0  # extra ticks run on an urgent neighbour state (not in ``ticks``)
     progress_held: str | None = None  # why the centre does not move on, while in transit
     obstacles: tuple[int, ...] = ()  # vehicles kept clear of, not ring members
 
@@ -194,7 +195,7 @@ class Status:
             and 0 <= d["vehicle"] <= MAX_VEHICLE
             and isinstance(d["state"], str)
             and isinstance(d.get("reason", ""), str)
-            and all(_is_int(d.get(k, 0)) for k in ("phase", "neighbours", "overruns", "ticks"))
+            and all(_is_int(d.get(k, 0)) for k in _COUNTS)
             and isinstance(s, int | float)
             and not isinstance(s, bool)
             and isinstance(d.get("formed", False), bool)
@@ -213,8 +214,12 @@ class Status:
             neighbours=d.get("neighbours", 0), last_command=d.get("last_command"),
             last_command_id=d.get("last_command_id"), rejects=dict(rejects),
             overruns=d.get("overruns", 0), ticks=d.get("ticks", 0),
+            early_ticks=d.get("early_ticks", 0),
             progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
         )  # fmt: skip
+
+
+_COUNTS = ("phase", "neighbours", "overruns", "ticks", "early_ticks")
 
 
 def _is_int(x: object) -> bool:

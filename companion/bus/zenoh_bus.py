@@ -78,6 +78,9 @@ class SwarmBus:
         self._commands: list[bytes] = []
         self._commands_dropped = 0
         self._presence_dropped = 0
+        self._pending: dict[int, StateMsg] = {}  # decoded since the last take, per sender
+        self._rejects: Counter[str] = Counter()  # counted since the last take
+        self._budget = MAX_DECODES_PER_TAKE
         self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
@@ -134,12 +137,10 @@ class SwarmBus:
     def publish_status(self, status: Status) -> None:
         self._status.put(status.to_json())
 
-    def take(self) -> Inbox:
-        """What arrived since the last call, decoded: the newest valid state per sender
-        (not our own), commands in arrival order, who is alive, who left; the rest counted.
-        Bounded work: at most ``2 * STATE_RING`` samples drained, ``MAX_DECODES_PER_TAKE``
-        decodes (then one per key), ``MAX_STATES_PER_TAKE`` senders."""
-        rejects: Counter[str] = Counter()
+    def poll_states(self) -> list[StateMsg]:
+        """Drain and decode what arrived since the last drain: the newest valid state per
+        sender of this batch (not our own). They are kept for the next :meth:`take` too, so
+        each payload is decoded once. Cheap when nothing arrived (one ``try_recv``)."""
         arrived: dict[str, list[bytes]] = {}
         for _ in range(2 * STATE_RING):  # bounded drain
             sample = self._state_sub.try_recv()
@@ -148,8 +149,10 @@ class SwarmBus:
             zbytes = sample.payload  # longer than any state: counted, never copied
             data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
             arrived.setdefault(str(sample.key_expr), []).append(data)
-        states: list[StateMsg] = []
-        budget = MAX_DECODES_PER_TAKE
+        if not arrived:
+            return []
+        fresh: list[StateMsg] = []
+        pending, rejects = self._pending, self._rejects
         for key, samples in arrived.items():
             vid = self.keys.vehicle_in(key, "state")
             if vid is None:
@@ -157,18 +160,33 @@ class SwarmBus:
                 continue
             if vid == self.vehicle:
                 continue
-            if len(states) >= MAX_STATES_PER_TAKE:
+            if vid not in pending and len(pending) >= MAX_STATES_PER_TAKE:
                 rejects["reject_excess_states"] += 1
                 continue
             # The newest *valid* one, so garbage on a sender's key cannot hide its state;
             # once the budget is spent, only the newest of each key.
-            for data in reversed(samples[-max(budget, 1) :]):
-                budget -= 1
+            for data in reversed(samples[-max(self._budget, 1) :]):
+                self._budget -= 1
                 try:
-                    states.append(codec.decode(data, vid))
-                    break
+                    msg = codec.decode(data, vid)
                 except PayloadError as err:
                     rejects[f"reject_{err.reason}"] += 1
+                    continue
+                pending[vid] = msg
+                fresh.append(msg)
+                break
+        return fresh
+
+    def take(self) -> Inbox:
+        """What arrived since the last call, decoded: the newest valid state per sender
+        (not our own), commands in arrival order, who is alive, who left; the rest counted.
+        Bounded work: at most ``2 * STATE_RING`` samples drained per drain,
+        ``MAX_DECODES_PER_TAKE`` decodes between two takes (then one per key),
+        ``MAX_STATES_PER_TAKE`` senders."""
+        self.poll_states()
+        states = list(self._pending.values())
+        rejects = self._rejects
+        self._pending, self._rejects, self._budget = {}, Counter(), MAX_DECODES_PER_TAKE
         with self._lock:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0

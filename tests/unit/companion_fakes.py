@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from companion.autopilot.interface import (
@@ -113,6 +113,15 @@ class FakeBus:
     states: list[StateMsg] = field(default_factory=list)
     statuses: list[Status] = field(default_factory=list)
     closed: bool = False
+    arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
+
+    def poll_states(self) -> list[StateMsg]:
+        """What arrived, for a look between ticks; it is in the next take too."""
+        fresh, self.arriving = self.arriving, []
+        if fresh:
+            inbox = self.inboxes.pop(0) if self.inboxes else Inbox(alive=self.alive)
+            self.inboxes.insert(0, replace(inbox, states=[*inbox.states, *fresh]))
+        return fresh
 
     def take(self) -> Inbox:
         if self.inboxes:

@@ -178,7 +178,7 @@ def _status(**kw: object) -> Status:
     base: dict[str, object] = dict(
         vehicle=2, state="transit", reason="formed", phase=1, s=12.25, formed=True,
         neighbours=3, last_command="start", last_command_id="17f", overruns=4, ticks=900,
-        rejects={"reject_key": 2, "reject_size": 1},
+        early_ticks=7, rejects={"reject_key": 2, "reject_size": 1},
     )  # fmt: skip
     base.update(kw)
     return Status(**base)  # type: ignore[arg-type]
@@ -189,7 +189,8 @@ def test_status_round_trip() -> None:
         assert Status.from_json(st_.to_json()) == st_
     assert set(json.loads(_status().to_json())) == {
         "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
-        "last_command_id", "rejects", "overruns", "ticks", "progress_held", "obstacles",
+        "last_command_id", "rejects", "overruns", "ticks", "early_ticks", "progress_held",
+        "obstacles",
     }  # fmt: skip
 
 

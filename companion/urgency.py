@@ -1,0 +1,77 @@
+"""When a neighbour's new state is worth an early tick, and when one may run.
+
+A state is **urgent** when it departs from what the neighbour's previous state predicts
+(the sender publishes such a pose at once, :mod:`companion.publisher`), or when the
+neighbour enters the separation influence distance around us. Early ticks are bounded: at
+most one per control period, never closer than ``min_spacing`` to the tick before, and
+none when the periodic tick is about as near. Pure functions: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companion.bus.codec import StateMsg
+from companion.neighbours import Entry
+from companion.publisher import SURPRISE_M, SURPRISE_MPS
+
+MAX_PREDICTION_S = 2.0  # a previous state older than this (sender's clock) predicts nothing
+MIN_SPACING = 0.2  # × the period: an early tick never follows a tick sooner than this
+
+
+def departed(msg: StateMsg, prev: StateMsg | None) -> bool:
+    """``msg`` is not where ``prev`` (the same sender's earlier state) predicted."""
+    if prev is None or prev.boot != msg.boot:
+        return False
+    dt = msg.stamp - prev.stamp
+    if not 0.0 <= dt <= MAX_PREDICTION_S:
+        return False
+    dn = msg.pos[0] - prev.pos[0] - prev.vel[0] * dt
+    de = msg.pos[1] - prev.pos[1] - prev.vel[1] * dt
+    dv = math.hypot(msg.vel[0] - prev.vel[0], msg.vel[1] - prev.vel[1])
+    return math.hypot(dn, de) > SURPRISE_M or dv > SURPRISE_MPS
+
+
+Point = tuple[float, float, float]  # north, east, down (m, swarm frame)
+
+
+def _near(pos: Point, own: Point, d: float, dz: float) -> bool:
+    return abs(pos[2] - own[2]) < dz and math.hypot(pos[0] - own[0], pos[1] - own[1]) < d
+
+
+def urgency(
+    msg: StateMsg,
+    prev: Entry | None,
+    own: Point | None,
+    influence: float,
+    vertical_clearance: float,
+) -> str | None:
+    """Why ``msg`` calls for an early tick (``departed``, ``near``), or None.
+
+    ``prev`` is the table's entry for the sender, ``own`` our last position (swarm frame),
+    ``influence`` the separation influence distance: ``near`` is entering it (a neighbour
+    already inside it is followed by the periodic ticks)."""
+    before = prev.msg if prev is not None else None
+    if departed(msg, before):
+        return "departed"
+    inside = own is not None and _near(msg.pos, own, influence, vertical_clearance)
+    was_inside = (
+        own is not None
+        and before is not None
+        and _near(before.pos, own, influence, vertical_clearance)
+    )
+    return "near" if inside and not was_inside else None
+
+
+def early_tick_at(
+    urgent_at: float, last_tick: float, last_was_early: bool, next_tick: float, period: float
+) -> float | None:
+    """When to run the early tick an urgent state arriving at ``urgent_at`` calls for, or
+    None: not after another early tick in this period, not within ``MIN_SPACING`` of the
+    previous tick (it is delayed to that), and not if the periodic tick comes as soon."""
+    if last_was_early:
+        return None
+    at = max(urgent_at, last_tick + MIN_SPACING * period)
+    if at >= next_tick - MIN_SPACING * period:
+        return None
+    return at
