@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -60,6 +61,11 @@ class Limits:
     jump_margin: float = 5.0  # m beyond what the speed allows (GPS noise, extrapolation)
     arc_margin: float = 5.0  # m of arc beyond what the centre speed allows
     ring_margin: float = 0.5  # fraction of R a vehicle in transit may be off its circle
+
+    @cached_property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """The operating area (north low, high, east low, high), computed once."""
+        return self.area()
 
     def area(self) -> tuple[float, float, float, float]:
         w = self.path.waypoints
@@ -103,7 +109,7 @@ def _refused(
     fast = max(limits.v_max * limits.speed_factor + 1.0, limits.vehicle_speed)
     if math.hypot(msg.vel[0], msg.vel[1]) > fast or abs(msg.vel[2]) > fast:
         return "too_fast"
-    n_lo, n_hi, e_lo, e_hi = limits.area()
+    n_lo, n_hi, e_lo, e_hi = limits.bounds
     if not (n_lo <= msg.pos[0] <= n_hi and e_lo <= msg.pos[1] <= e_hi):
         return "outside_area"
     if held is None or held.msg.boot != msg.boot:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import IO
 
 
@@ -42,7 +42,9 @@ class TickLog:
 
     def write(self, record: TickRecord) -> None:
         if self._file is not None:
-            self._file.write(json.dumps(asdict(record), separators=(",", ":")) + "\n")
+            # The record's fields are flat (numbers, strings, lists of them): its own dict
+            # serialises as asdict() would, without asdict's deep copy (a tenth of a tick).
+            self._file.write(json.dumps(vars(record), separators=(",", ":")) + "\n")
             self._file.flush()
 
     def close(self) -> None:

@@ -1,6 +1,7 @@
 """CPU of one companion at 20 Hz with 25 neighbours (issue 4 §8).
 
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
+        [--baseline-src /work/main [--rounds 2]] [--mavsdk] [--profile DIR]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -12,6 +13,12 @@ fake vehicle its own Zenoh session (ids 1..24, so the companion has 24 links, as
 mesh); the secure leg adds mutual TLS and access control (keys made by
 :func:`swarm_tools.keys.ensure_keys`, the companion started with ``--keys DIR --vehicles 25``,
 each fake vehicle with its own certificate) and MAVLink 2 signing of the autopilot link.
+
+``--baseline-src DIR``: an A/B in one run, ``--rounds`` times: this tree's companion, then
+the companion of the checkout at DIR (e.g. /work/main; the simulator and the feeder stay
+this tree's). ``--mavsdk``: one more leg with the MAVSDK driver; its CPU includes its
+mavsdk_server (every descendant process is counted, for every leg). ``--profile DIR``: this
+tree's companion also runs once under cProfile, its profile written to DIR/companion.prof.
 """
 
 from __future__ import annotations
@@ -82,9 +89,30 @@ def _feeder(endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = F
         s.close()
 
 
+def _descendants(pid: int) -> list[int]:
+    """``pid`` and every process below it (a driver's server process)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        for task in Path(f"/proc/{p}/task").glob("*/children"):
+            try:
+                todo += [int(c) for c in task.read_text().split()]
+            except OSError:
+                continue
+    return out
+
+
 def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """CPU time of ``pid`` and its live descendants."""
+    total = 0
+    for p in _descendants(pid):
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 def _state(tick_log: Path) -> str:
@@ -97,10 +125,19 @@ def _percentile(values: list[float], q: float) -> float:
     return sorted(values)[min(len(values) - 1, int(q * len(values)))] if values else math.nan
 
 
-def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, Any]:
+def measure(
+    seconds: float,
+    mode: str = "default",
+    keys: str = "",
+    src: str | None = None,
+    driver: str = "pymavlink",
+    profile: Path | None = None,
+) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
-    vehicle; secure: mutual TLS, access control and MAVLink signing with ``keys``)."""
+    vehicle; secure: mutual TLS, access control and MAVLink signing with ``keys``), or any
+    other label (the default setup). ``src``: run the companion of that checkout;
+    ``driver``: the autopilot driver; ``profile``: write a cProfile of the companion there."""
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
     signing = f'signing: {{key: "{keys}/vehicle{{id}}.mavlink.key"}}\n' if secure else ""
@@ -110,6 +147,8 @@ def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, 
     )
     autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
+    if driver != "pymavlink":
+        autopilot = f"autopilot: {{driver: {driver}}}\n"
     (tmp / "companion.yaml").write_text(
         f"swarm: {SWARM}\nauto_start: true\nformation_altitude: 8\n"
         f"law: {{radius: {RADIUS}, comm_range: 200, v_max: 4, a_max: 3, safety_distance: 1}}\n"
@@ -128,13 +167,18 @@ def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, 
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     tick_log.unlink(missing_ok=True)
     extra = ["--keys", keys, "--vehicles", str(N_FAKE + 1)] if secure else []
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src
+    prof = ["-m", "cProfile", "-o", str(profile)] if profile else PROFILE
     try:
         comp = subprocess.Popen(
-            [py, *PROFILE, "-m", "swarm_tools.cli", "companion", "--config",
+            [py, *prof, "-m", "swarm_tools.cli", "companion", "--config",
              str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
              "udpin:127.0.0.1:36540", "--zenoh-listen", "tcp/127.0.0.1:47700", "--tick-log",
              str(tick_log), *extra],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            cwd=src)  # fmt: skip
         procs.append(comp)
         feeder_keys = keys if secure else ""
         per_vehicle = mode != "default"
@@ -170,6 +214,8 @@ def measure(seconds: float, mode: str = "default", keys: str = "") -> dict[str, 
     dur = [float(r.get("dur_ms", math.nan)) for r in recs]
     return {
         "mode": mode,
+        "src": src or ".",
+        "driver": driver,
         "state": state,
         "neighbours_median": sorted(used)[len(used) // 2] if used else 0,
         "ticks": len(lines) - n0,
@@ -188,6 +234,24 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] companion CPU: {r['cpu_pct_core']:.2f} % of one core", flush=True)
 
 
+def _against_baseline(seconds: float, rounds: int, baseline: str) -> list[dict[str, Any]]:
+    """This tree's companion and the baseline's, taking turns; the ratio printed."""
+    results = []
+    src = str(Path(baseline).resolve())
+    for _ in range(rounds):
+        for mode, where in (("current", None), ("baseline", src)):
+            results.append(measure(seconds, mode, src=where))
+            _print(results[-1])
+    cpu = {
+        m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m in ("current", "baseline")
+    }
+    for mode, values in cpu.items():
+        print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in values)} % of one core")
+    ratio = sum(cpu["current"]) / max(sum(cpu["baseline"]), 1e-9)
+    print(f"current / baseline CPU: {ratio:.2f}")
+    return results
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
@@ -195,10 +259,15 @@ def main() -> None:
         "--secure", action="store_true", help="A/B: plain then TLS + ACL + MAVLink signing"
     )
     ap.add_argument("--rounds", type=int, default=2, help="with --secure: A/B pairs")
+    ap.add_argument("--baseline-src", help="A/B: this tree against the checkout at this path")
+    ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
+    ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
-    if not args.secure:
+    if args.baseline_src:
+        results = _against_baseline(args.seconds, args.rounds, args.baseline_src)
+    elif not args.secure:
         results.append(measure(args.seconds))
         _print(results[-1])
     else:
@@ -213,6 +282,15 @@ def main() -> None:
         for mode in ("plain", "secure"):
             cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
             print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in cpu)} % of one core")
+    if args.mavsdk:
+        results.append(measure(args.seconds, "mavsdk", driver="mavsdk"))
+        _print(results[-1])
+    if args.profile:
+        args.profile.mkdir(parents=True, exist_ok=True)
+        out = args.profile.resolve() / "companion.prof"
+        results.append(measure(args.seconds, "profiled", profile=out))
+        _print(results[-1])
+        print(f"profile: {out}")
     if args.json:
         args.json.write_text(json.dumps({"seconds": args.seconds, "runs": results}, indent=1))
 

@@ -9,9 +9,13 @@ left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
 
     python -m swarm_tools.bench.latency [--events 200] [--out out/bench] [--secure]
 
-``--secure``: an A/B in one run, plain then secure (mutual TLS + access control on the Zenoh
-link between A and B, keys made by :func:`swarm_tools.keys.ensure_keys`, and MAVLink 2
-signing of both autopilot links), written to ``latency.json`` under ``plain`` and ``secure``.
+By default an A/B in one run: periodic ticks only (``early_tick: false``), then early ticks
+on an urgent neighbour state (the default), written to ``latency.json`` under ``periodic``
+and ``early``, each with B's extra-tick rate (early ticks per periodic tick, and per
+second). ``--secure``: instead an A/B, both with early ticks, plain then secure (mutual TLS
++ access control on the Zenoh link between A and B, keys made by
+:func:`swarm_tools.keys.ensure_keys`, and MAVLink 2 signing of both autopilot links),
+written to ``latency.json`` under ``plain`` and ``secure``.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ safety: {max_speed_xy: 5, safety_distance: 3}
 autopilot: {url: "udpin:127.0.0.1:%d", system_id: %d}
 zenoh: {mode: peer, listen: ["tcp/127.0.0.1:%d"], connect: %s, security: %s}
 tick_log: %s
+early_tick: %r
 """
 SWARM = "latency"
 
@@ -50,12 +55,18 @@ def _lines(path: Path) -> list[dict[str, Any]]:
     return [json.loads(x) for x in text[: text.rfind("\n") + 1].splitlines()]
 
 
-def _latencies(events: list[float], ticks: list[dict[str, Any]], threshold: float) -> list[float]:
-    """For each event, first tick after it whose command moved by more than ``threshold``."""
+def _latencies(
+    events: list[float], ticks: list[dict[str, Any]], threshold: float, period: float = 0.05
+) -> list[float]:
+    """For each event, the first tick after it whose command moved by more than
+    ``threshold`` per control period: an early tick steps over less than a period (its
+    command may change by ``a_max·dt`` only), so each tick's change is scaled by
+    ``period / dt`` of that tick."""
     t = np.array([r["t"] for r in ticks])
     end = t + np.array([r.get("dur_ms", 0.0) for r in ticks]) / 1000.0
     cmd = np.array([r["cmd_law"][:2] if r["cmd_law"] else [np.nan, np.nan] for r in ticks])
-    jump = np.r_[0.0, np.hypot(*np.diff(cmd, axis=0).T)]
+    step = np.r_[period, np.clip(np.diff(t), 1e-3, period)]
+    jump = np.r_[0.0, np.hypot(*np.diff(cmd, axis=0).T)] * period / step
     out = []
     for t0 in events:
         after = np.flatnonzero((t > t0) & (jump > threshold))
@@ -64,8 +75,20 @@ def _latencies(events: list[float], ticks: list[dict[str, Any]], threshold: floa
     return out
 
 
-def run(events: int, out: Path, keys: Path | None = None) -> dict[str, Any]:
-    """``keys``: fly secure (Zenoh TLS + access control, MAVLink signing) with these keys."""
+def _extra_ticks(ticks: list[dict[str, Any]], t0: float, t1: float) -> dict[str, float]:
+    """Early ticks between ``t0`` and ``t1``: per periodic tick and per second."""
+    inside = [r for r in ticks if t0 <= r["t"] <= t1]
+    early = sum(1 for r in inside if r.get("early"))
+    periodic = max(len(inside) - early, 1)
+    return {
+        "early_ticks": early, "per_periodic_tick": early / periodic,
+        "per_second": early / max(t1 - t0, 1e-9),
+    }  # fmt: skip
+
+
+def run(events: int, out: Path, keys: Path | None = None, early: bool = True) -> dict[str, Any]:
+    """``keys``: fly secure (Zenoh TLS + access control, MAVLink signing) with these keys;
+    ``early``: early ticks on (else periodic ticks only)."""
     out.mkdir(parents=True, exist_ok=True)
     signing = {"key": str(keys / "vehicle{id}.mavlink.key")} if keys else {}
     sim = FleetConfig(
@@ -87,7 +110,8 @@ def run(events: int, out: Path, keys: Path | None = None) -> dict[str, Any]:
                 cfg = out / f"latency_companion{i}.yaml"
                 connect = json.dumps([f"tcp/127.0.0.1:{ZBASE}"] if i else [])
                 cfg.write_text(
-                    COMPANION % (BASE + 1000 + i, i + 1, ZBASE + i, connect, security, logs[i])
+                    COMPANION
+                    % (BASE + 1000 + i, i + 1, ZBASE + i, connect, security, logs[i], early)
                 )
                 if keys:
                     key = json.dumps(str(mavlink_key_path(keys, i)))
@@ -123,6 +147,7 @@ def run(events: int, out: Path, keys: Path | None = None) -> dict[str, Any]:
             procs.kill_all()
     ticks = _lines(logs[1])
     lat = np.array(_latencies(stamps, ticks, threshold=0.02)) * 1000.0
+    extra = _extra_ticks(ticks, stamps[0] - 0.7, stamps[-1] + 1.0)
     result = {
         "events": events,
         "detected": int(lat.size),
@@ -131,6 +156,8 @@ def run(events: int, out: Path, keys: Path | None = None) -> dict[str, Any]:
             "p99": float(np.percentile(lat, 99)), "max": float(lat.max()),
         },
         "secure": keys is not None,
+        "early_tick": early,
+        "extra_ticks": extra,
         "control_period_ms": 50.0,
         "goal_p99_ms": 55.0,
         "event_stamps": stamps,
@@ -144,7 +171,8 @@ def _print(r: dict[str, Any], label: str = "") -> None:
     print(
         f"{label}pose change at A → setpoint at B: {r['detected']}/{r['events']} events, "
         f"p50 {lat['p50']:.1f} ms, p90 {lat['p90']:.1f} ms, p99 {lat['p99']:.1f} ms, "
-        f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms)",
+        f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms); early ticks "
+        f"{r['extra_ticks']['per_periodic_tick']:.3f} per periodic tick",
         flush=True,
     )
 
@@ -158,9 +186,13 @@ def main() -> None:
     )
     args = p.parse_args()
     if not args.secure:
-        r = run(args.events, args.out)
-        _print(r)
-        (args.out / "latency.json").write_text(json.dumps(r, indent=1))
+        both = {
+            "periodic": run(args.events, args.out, early=False),
+            "early": run(args.events, args.out),
+        }
+        for label, r in both.items():
+            _print(r, f"[{label}] ")
+        (args.out / "latency.json").write_text(json.dumps(both, indent=1))
         return
     from swarm_tools.keys import ensure_keys
 
