@@ -11,6 +11,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/swarm warmup  # the compiled kernels into the disk cache: a first start ticks at once
 	touch $(STAMP)
 
 # 10 simulated PX4s, one companion process each, over MAVLink and Zenoh; report in out/demo.
@@ -40,6 +41,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.sim_capacity
 	$(BIN)/python -m swarm_tools.bench.companion_cpu
 	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.start_time --json $(OUT)/bench/start_time.json
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench

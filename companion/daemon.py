@@ -37,7 +37,6 @@ from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.flight import flight_step, heard_from, progress_held
-from companion.law.distributed import compile_law
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.states import FLYING, Command, Inputs, State, next_state
@@ -50,6 +49,7 @@ from companion.safety import Action, OwnState, SafetyFilter
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
 from companion.urgency import early_tick_at, urgency
+from companion.warmup import warm_up
 from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
@@ -340,7 +340,7 @@ class Companion:
     # ----------------------------------------------------------------------- loop
     def run(self, stop: threading.Event) -> None:
         """Tick at the configured rate until ``stop``; never die on a failed tick."""
-        compile_law(self.cfg.law, self.dt)  # the first flying tick must not wait for it
+        warm_up(self.cfg)  # the first flying tick must not wait for a compilation
         next_tick = self.clock()
         errors = 0
         early: str | None = None

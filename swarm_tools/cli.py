@@ -43,6 +43,18 @@ def _companion(args: argparse.Namespace) -> int:
     return main(args)
 
 
+def _warmup(args: argparse.Namespace) -> int:
+    from companion.config import CompanionConfig
+    from companion.law import jit
+    from companion.warmup import warm_up
+    from swarm_common.config import load_model
+
+    cfg = load_model(args.config, CompanionConfig) if args.config else CompanionConfig()
+    seconds = warm_up(cfg)
+    print(f"swarm warmup: compiled kernels ready in {seconds:.1f} s ({jit.cache_dir()})")
+    return 0
+
+
 def _cmd(args: argparse.Namespace) -> int:
     from swarm_tools.operator import main
 
@@ -112,6 +124,10 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("companion", help="one vehicle's companion daemon (MAVLink + Zenoh)")
     companion_arguments(c)
     c.set_defaults(func=_companion)
+
+    w = sub.add_parser("warmup", help="compile the companion's kernels into the disk cache")
+    w.add_argument("--config", help="YAML companion file (defaults built in)")
+    w.set_defaults(func=_warmup)
 
     from swarm_tools.operator import add_arguments as cmd_arguments
 

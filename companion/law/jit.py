@@ -35,6 +35,11 @@ def _cache_dir() -> Path:
 numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
 
 
+def cache_dir() -> str:
+    """Where the compiled law is cached for this version of its sources."""
+    return str(numba.config.CACHE_DIR)  # type: ignore[attr-defined]
+
+
 def kernel(func: F) -> F:
     """Compile ``func`` to machine code (cached on disk; callable from Python too)."""
     compiled: Any = numba.njit(cache=True, fastmath=False, nogil=True)(func)
