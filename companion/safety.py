@@ -17,7 +17,7 @@ from enum import Enum
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from companion.law.separation import separation_guard, stale_margin
+from companion.law.separation import separation_guard
 from companion.law.speed import clamp_speed, limit_acceleration
 from swarm_common.config import FramePoint
 
@@ -146,11 +146,8 @@ class SafetyFilter:
         self._untrusted_since = None
 
         v = self._geofence(v, own, reasons)
-        margins = np.array(
-            [
-                cfg.safety_distance + stale_margin(float(a), cfg.max_accel, cfg.max_speed_xy)
-                for a in neighbour_ages
-            ]
+        margins = cfg.safety_distance + stale_margins(
+            np.asarray(neighbour_ages, dtype=float), cfg.max_accel, cfg.max_speed_xy
         )
         offsets = np.asarray(neighbour_offsets, dtype=float).reshape(-1, 3)[:, :2]
         if obstacles is not None and len(obstacles.offsets):
@@ -218,6 +215,14 @@ class SafetyFilter:
                 toward, n = poly.mean(axis=0) - p, float(np.hypot(*(poly.mean(axis=0) - p)))
             return inside, toward / max(n, 1e-9), dist
         return True, None, math.inf
+
+
+def stale_margins(ages: np.ndarray, a_max: float, v_max: float) -> np.ndarray:
+    """:func:`~companion.law.separation.stale_margin` of every age at once (one numpy
+    expression instead of a kernel call per neighbour)."""
+    with np.errstate(invalid="ignore"):
+        grown = np.minimum(2.0 * v_max, a_max * ages) * ages
+    return np.where(ages > 0.0, grown, 0.0)
 
 
 def _area(poly: np.ndarray) -> float:
