@@ -329,3 +329,22 @@ def test_watcher_rejects_a_malformed_key_and_bad_statuses() -> None:
         assert w.acknowledged(sent) == set()
         with pytest.raises(ValueError):
             w.send("takeoff")
+
+
+def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> None:
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))
+    bus.session.put(keys.state(3), b"x")  # counted once, in the take
+    deadline = time.monotonic() + 5.0
+    polled: list[StateMsg] = []
+    while not polled and time.monotonic() < deadline:
+        time.sleep(0.02)
+        polled = bus.poll_states()
+    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)]
+    assert bus.poll_states() == []  # nothing new since
+    bus.session.put(keys.state(2), codec.encode(_state(2, 2)))
+    inbox = _take_until(bus, lambda i: bool(i.states))
+    assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]  # the newest per sender
+    assert inbox.rejects == {"reject_size": 1}
+    assert bus.take().states == []
