@@ -22,23 +22,20 @@ from companion.neighbours import Entry
 
 
 def heard_from(entries: list[Entry], now: float) -> Heard:
-    """The table's entries as one ego's (1, K) view."""
+    """The table's entries as one ego's (1, K) view (one pass over the entries)."""
     k = len(entries)
-
-    def row(values: list, dtype: type, *shape: int) -> np.ndarray:
-        return np.array(values, dtype=dtype).reshape(1, k, *shape)
-
+    msgs = [e.msg for e in entries]
+    rows = np.array(
+        [(*e.msg.pos[:2], *e.msg.vel[:2], e.received, e.msg.s, e.msg.speed) for e in entries],
+        dtype=np.float64,
+    ).reshape(1, k, 7)
+    ints = np.array([(m.vehicle, m.phase) for m in msgs], dtype=np.int64).reshape(1, k, 2)
     return Heard(
-        pos=row([e.msg.pos[:2] for e in entries], np.float64, 2),
-        vel=row([e.msg.vel[:2] for e in entries], np.float64, 2),
-        ids=row([e.msg.vehicle for e in entries], np.int64),
-        valid=np.ones((1, k), dtype=bool),
-        age=np.maximum(0.0, now - row([e.received for e in entries], np.float64)),
-        phase=row([e.msg.phase for e in entries], np.int64),
-        s=row([e.msg.s for e in entries], np.float64),
-        speed=row([e.msg.speed for e in entries], np.float64),
-        formed=row([e.msg.formed for e in entries], bool),
-    )
+        pos=rows[..., 0:2].copy(), vel=rows[..., 2:4].copy(), ids=ints[..., 0].copy(),
+        valid=np.ones((1, k), dtype=bool), age=np.maximum(0.0, now - rows[..., 4]),
+        phase=ints[..., 1].copy(), s=rows[..., 5].copy(), speed=rows[..., 6].copy(),
+        formed=np.array([m.formed for m in msgs], dtype=bool).reshape(1, k),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

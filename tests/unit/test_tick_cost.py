@@ -29,3 +29,26 @@ def test_a_tick_record_is_written_as_asdict_would(tmp_path: Path) -> None:
     log.write(rec)
     log.close()
     assert json.loads((tmp_path / "t.jsonl").read_text()) == asdict(rec)
+
+
+def test_heard_from_in_one_pass_equals_field_by_field() -> None:
+    from companion.bus.codec import FORMED, StateMsg
+    from companion.flight import heard_from
+    from companion.neighbours import Entry
+
+    def entry(v: int) -> Entry:
+        pos, vel = (float(v), -float(v), -8.0), (0.5, v / 10, 0.0)
+        msg = StateMsg(v, 1, 1, 0.0, pos, vel, 3.0 * v, 0.2, 0, v % 3, FORMED * (v % 2))
+        return Entry(msg, 10.0 - v / 100)
+
+    entries = [entry(v) for v in range(1, 6)]
+    h = heard_from(entries, 10.0)
+    assert h.pos.shape == (1, 5, 2) and h.pos[0].tolist() == [list(e.msg.pos[:2]) for e in entries]
+    assert h.vel[0].tolist() == [list(e.msg.vel[:2]) for e in entries]
+    assert h.ids[0].tolist() == [1, 2, 3, 4, 5] and h.ids.dtype == np.int64
+    assert h.age[0].tolist() == pytest.approx([10.0 - e.received for e in entries])
+    assert h.phase[0].tolist() == [e.msg.phase for e in entries]
+    assert h.s[0].tolist() == [e.msg.s for e in entries] and h.speed[0].tolist() == [0.2] * 5
+    assert h.formed[0].tolist() == [e.msg.formed for e in entries] and h.valid.all()
+    empty = heard_from([], 10.0)
+    assert empty.pos.shape == (1, 0, 2) and empty.ids.shape == (1, 0)
