@@ -7,8 +7,9 @@
     publish  our state (and, twice a second, our status)
     record   one tick record
 
-Between two periodic ticks the daemon waits on the autopilot link and looks at the bus: a
-neighbour state that departs from its prediction or comes within the separation influence
+Between two periodic ticks the daemon sleeps in ``select`` on the autopilot link and on the
+bus's wake-up descriptor (readable only once a state has arrived): a neighbour state that
+departs from its prediction or comes within the separation influence
 distance runs one early tick, on its true elapsed time (:mod:`companion.urgency` bounds
 them: at most one per period).
 
@@ -58,7 +59,6 @@ OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a 
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
 CLIMB_HOLD_GAIN = 0.5  # 1/s: horizontal speed back to where the climb began, per metre
-BUS_POLL = 0.004  # s between two looks at the bus while waiting (law states, early ticks on)
 MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
 _LAW_STATES = FLYING - {State.CLIMB}
 
@@ -371,12 +371,13 @@ class Companion:
 
     def _between_ticks(self, deadline: float, stop: threading.Event) -> str | None:
         """Wait for the next periodic tick on the autopilot link, publishing a surprising
-        pose at once (see :mod:`companion.publisher`); in a law state, look at the bus
-        every ``BUS_POLL`` s too. Returns why an early tick is due now (None: the periodic
-        tick is)."""
-        ap = self.autopilot
-        fd = ap.fileno()
-        watch = self.cfg.early_tick and self.state in _LAW_STATES and not self._last_early
+        pose at once (see :mod:`companion.publisher`); in a law state, on the bus's wake-up
+        descriptor too, looking only at the states that arrived. No polling: ``select``
+        sleeps until a message, a state or the deadline. Returns why an early tick is due
+        now (None: the periodic tick is)."""
+        ap_fd = self.autopilot.fileno()
+        bus_fd = self.bus.wake_fd() if self.cfg.early_tick else None
+        watch = bus_fd is not None and self.state in _LAW_STATES and not self._last_early
         early_at, why = math.inf, None
         while not stop.is_set():
             now = self.clock()
@@ -385,20 +386,21 @@ class Companion:
             left = min(deadline, early_at) - now
             if left <= 0:
                 return None
-            wait = min(left, BUS_POLL if watch else 0.1)
+            fds = [fd for fd in (ap_fd, bus_fd if watch else None) if fd is not None]
+            wait = min(left, 0.1)  # the stop event is looked at every 0.1 s at least
             readable: list[int] = []
-            if fd is None:  # the driver owns its sockets: just wait
+            if not fds:  # the driver owns its sockets and the bus cannot wake us: just wait
                 stop.wait(wait)
             else:
                 try:
-                    readable, _, _ = select.select([fd], [], [], wait)
+                    readable, _, _ = select.select(fds, [], [], wait)
                 except (OSError, ValueError):  # the link was closed under us: the tick reopens
                     stop.wait(left)
                     return None
             try:
-                if readable:
+                if ap_fd is not None and ap_fd in readable:
                     self._telemetry_between_ticks()
-                if watch:
+                if watch and bus_fd in readable:
                     why = self._urgent()
                     if why is not None:
                         watch = False  # one early tick per period at most

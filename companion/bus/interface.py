@@ -52,6 +52,11 @@ class Bus(Protocol):
         kept for the next :meth:`take` as well: the daemon looks at them between ticks."""
         ...
 
+    def wake_fd(self) -> int | None:
+        """A file descriptor readable while states wait for :meth:`poll_states` (None: the
+        bus cannot wake the daemon, which then looks at it only at its ticks)."""
+        ...
+
     def publish_state(self, msg: StateMsg) -> None:
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
         ...

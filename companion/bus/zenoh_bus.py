@@ -4,9 +4,10 @@ per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
-session); states go through a large ring drained each tick, and the newest valid one per
-key is kept by :meth:`SwarmBus.take` (a ring of one would keep one sample per subscriber,
-not per key);
+session); states are copied by their callback into a bounded ring drained each tick, and the
+newest valid one per key is kept by :meth:`SwarmBus.take`; the first state after a drain
+writes one byte to a pipe (:meth:`SwarmBus.wake_fd`), so the daemon sleeps in ``select``
+between ticks and wakes only when a state arrives;
 every handle is kept and undeclared before the session closes (no hang at exit);
 the session is opened after any fork (the daemon never forks); a short lease makes a
 silent peer disappear in seconds.
@@ -14,10 +15,12 @@ silent peer disappear in seconds.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import os
 import threading
-from collections import Counter
+from collections import Counter, deque
 from typing import Any
 
 import zenoh
@@ -38,7 +41,7 @@ from swarm_common.identities import vehicle_cn
 
 log = logging.getLogger("companion")
 
-STATE_RING = 4096  # samples buffered in Zenoh between two takes
+STATE_RING = 4096  # samples buffered between two drains (the oldest go first)
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
 MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
 _OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
@@ -81,6 +84,11 @@ class SwarmBus:
         self._pending: dict[int, StateMsg] = {}  # decoded since the last take, per sender
         self._rejects: Counter[str] = Counter()  # counted since the last take
         self._budget = MAX_DECODES_PER_TAKE
+        self._arrived: deque[tuple[str, bytes]] = deque(maxlen=STATE_RING)  # not yet drained
+        self._wake_r, self._wake_w = os.pipe()  # one byte while _arrived has samples
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self._woken = False
         self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
@@ -93,12 +101,9 @@ class SwarmBus:
             s.declare_subscriber(keys.cmd(vehicle), self._on_command),
             s.liveliness().declare_subscriber(keys.every("alive"), self._on_alive, history=True),
         ]
-        # States arrive at 20 Hz from every vehicle: a ring buffered in Zenoh (Rust) and drained
-        # by the tick costs no Python thread wake-up per sample; a ring, unlike a FIFO, can
-        # never block Zenoh's receive path, and the newest per key is what take() keeps.
-        self._state_sub = s.declare_subscriber(
-            keys.every("state"), zenoh.handlers.RingChannel(STATE_RING)
-        )
+        # States arrive at 20 Hz from every vehicle: the callback copies one into a bounded
+        # ring (never blocking Zenoh's receive path) and wakes the daemon once per drain.
+        self._state_sub = s.declare_subscriber(keys.every("state"), self._on_state)
         self._token = s.liveliness().declare_token(keys.alive(vehicle))
 
     # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
@@ -109,6 +114,17 @@ class SwarmBus:
                 self._commands_dropped += 1
                 return
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
+
+    def _on_state(self, sample: Any) -> None:
+        zbytes = sample.payload  # longer than any state: counted, never copied
+        data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
+        key = str(sample.key_expr)
+        with self._lock:
+            self._arrived.append((key, data))
+            if not self._woken:
+                self._woken = True
+                with contextlib.suppress(OSError):  # closed: the daemon is leaving
+                    os.write(self._wake_w, b"\x01")
 
     def _on_alive(self, sample: Any) -> None:
         change = self.keys.presence(sample)
@@ -137,20 +153,24 @@ class SwarmBus:
     def publish_status(self, status: Status) -> None:
         self._status.put(status.to_json())
 
+    def wake_fd(self) -> int:
+        """Readable while states wait for :meth:`poll_states` (one byte however many)."""
+        return self._wake_r
+
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
-        each payload is decoded once. Cheap when nothing arrived (one ``try_recv``)."""
+        each payload is decoded once. Cheap when nothing arrived."""
+        with self._lock:
+            if not self._woken:
+                return []
+            drained, self._arrived = self._arrived, deque(maxlen=STATE_RING)
+            self._woken = False
+            with contextlib.suppress(BlockingIOError):
+                os.read(self._wake_r, 64)
         arrived: dict[str, list[bytes]] = {}
-        for _ in range(2 * STATE_RING):  # bounded drain
-            sample = self._state_sub.try_recv()
-            if sample is None:
-                break
-            zbytes = sample.payload  # longer than any state: counted, never copied
-            data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
-            arrived.setdefault(str(sample.key_expr), []).append(data)
-        if not arrived:
-            return []
+        for key, data in drained:
+            arrived.setdefault(key, []).append(data)
         fresh: list[StateMsg] = []
         pending, rejects = self._pending, self._rejects
         for key, samples in arrived.items():
@@ -180,7 +200,7 @@ class SwarmBus:
     def take(self) -> Inbox:
         """What arrived since the last call, decoded: the newest valid state per sender
         (not our own), commands in arrival order, who is alive, who left; the rest counted.
-        Bounded work: at most ``2 * STATE_RING`` samples drained per drain,
+        Bounded work: at most ``STATE_RING`` samples kept between two drains,
         ``MAX_DECODES_PER_TAKE`` decodes between two takes (then one per key),
         ``MAX_STATES_PER_TAKE`` senders."""
         self.poll_states()
@@ -212,4 +232,10 @@ class SwarmBus:
         self._token.undeclare()
         self._pub.undeclare()
         self._status.undeclare()
-        self.session.close()
+        try:
+            self.session.close()
+        finally:
+            with self._lock:
+                self._woken = True  # a late callback writes nothing to a closed (reused) fd
+            os.close(self._wake_r)
+            os.close(self._wake_w)

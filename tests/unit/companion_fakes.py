@@ -4,6 +4,8 @@ a bus and a clock that a test sets by hand (no sockets, no threads)."""
 from __future__ import annotations
 
 import math
+import os
+import select
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -114,10 +116,25 @@ class FakeBus:
     statuses: list[Status] = field(default_factory=list)
     closed: bool = False
     arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
+    _wake: tuple[int, int] | None = None  # a real pipe, as the Zenoh bus's
+
+    def arrive(self, *msgs: StateMsg) -> None:
+        """States arriving between ticks: the wake-up descriptor becomes readable."""
+        self.arriving += msgs
+        self.wake_fd()
+        assert self._wake is not None
+        os.write(self._wake[1], b"\x01")
+
+    def wake_fd(self) -> int:
+        if self._wake is None:
+            self._wake = os.pipe()
+        return self._wake[0]
 
     def poll_states(self) -> list[StateMsg]:
         """What arrived, for a look between ticks; it is in the next take too."""
         fresh, self.arriving = self.arriving, []
+        if self._wake is not None and select.select([self._wake[0]], [], [], 0)[0]:
+            os.read(self._wake[0], 64)
         if fresh:
             inbox = self.inboxes.pop(0) if self.inboxes else Inbox(alive=self.alive)
             self.inboxes.insert(0, replace(inbox, states=[*inbox.states, *fresh]))
@@ -136,6 +153,10 @@ class FakeBus:
 
     def close(self) -> None:
         self.closed = True
+        if self._wake is not None:
+            os.close(self._wake[0])
+            os.close(self._wake[1])
+            self._wake = None
 
 
 def companion(cfg: CompanionConfig | None = None, vehicle: int = 0) -> Companion:

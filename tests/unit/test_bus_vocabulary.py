@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import select
 import time
 from collections.abc import Callable, Iterator
 from types import SimpleNamespace
@@ -338,10 +339,11 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
     bus.session.put(keys.state(3), b"x")  # counted once, in the take
     deadline = time.monotonic() + 5.0
     polled: list[StateMsg] = []
-    while not polled and time.monotonic() < deadline:
-        time.sleep(0.02)
+    while not polled and time.monotonic() < deadline:  # the wake-up says a state arrived
+        assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
         polled = bus.poll_states()
     assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)]
+    assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []  # drained: asleep again
     assert bus.poll_states() == []  # nothing new since
     bus.session.put(keys.state(2), codec.encode(_state(2, 2)))
     inbox = _take_until(bus, lambda i: bool(i.states))

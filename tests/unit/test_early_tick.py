@@ -97,7 +97,7 @@ def test_an_urgent_state_between_ticks_calls_an_early_tick_on_its_true_dt(
     c, ap, bus = _flying()
     last = c.last_tick_at
     ap.clock.t = last + 0.02
-    bus.arriving = [_msg(21.0, stamp=ap.clock.t, seq=2)]  # 1 m from its prediction
+    bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=2))  # 1 m from its prediction
     why = c._between_ticks(last + c.dt, _stop_after(2.0))
     assert why == "departed"
     steps: list[float] = []
@@ -117,23 +117,40 @@ def test_an_urgent_state_between_ticks_calls_an_early_tick_on_its_true_dt(
     assert steps == pytest.approx([0.02, c.dt - 0.02, c.dt])
 
 
+def test_between_ticks_the_bus_is_looked_at_only_when_a_state_arrives() -> None:
+    c, ap, bus = _flying()
+    polls: list[int] = []
+    real = bus.poll_states
+
+    def poll() -> list[StateMsg]:
+        polls.append(1)
+        return real()
+
+    bus.poll_states = poll  # type: ignore[method-assign]
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.3)) is None
+    assert polls == []  # no state, no look (the clock stands still: only the stop ends it)
+    bus.arrive(_msg(20.0, stamp=ap.clock.t, seq=2))  # where it was predicted: not urgent
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.3)) is None
+    assert polls == [1]  # one wake-up, one look, then asleep again
+
+
 def test_no_second_early_tick_in_a_period_nor_when_disabled() -> None:
     c, ap, bus = _flying()
     ap.clock.t = c.last_tick_at + 0.02
     c.tick("departed")
-    bus.arriving = [_msg(30.0, stamp=ap.clock.t, seq=3)]
+    bus.arrive(_msg(30.0, stamp=ap.clock.t, seq=3))
     assert c._between_ticks(c.last_tick_at + 0.03, _stop_after(0.1)) is None
     c, ap, bus = _flying()
     c.cfg = c.cfg.model_copy(update={"early_tick": False})
     ap.clock.t = c.last_tick_at + 0.02
-    bus.arriving = [_msg(21.0, stamp=ap.clock.t, seq=2)]
+    bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=2))
     assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.1)) is None
 
 
 def test_the_early_tick_is_counted_and_recorded() -> None:
     c, ap, bus = _flying()
     ap.clock.t = c.last_tick_at + 0.02
-    bus.arriving = [_msg(21.0, stamp=ap.clock.t, seq=2)]
+    bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=2))
     stop = threading.Event()
     seen: list[str | None] = []
     real_tick = c.tick
