@@ -63,6 +63,16 @@ class Limits:
     ring_margin: float = 0.5  # fraction of R a vehicle in transit may be off its circle
 
     @cached_property
+    def fast(self) -> float:
+        """m/s: faster than this, a vehicle's state is refused."""
+        return max(self.v_max * self.speed_factor + 1.0, self.vehicle_speed)
+
+    @cached_property
+    def centre_fast(self) -> float:
+        """m/s: a centre speed above this is not believed."""
+        return self.transit_speed * self.speed_factor + 0.5
+
+    @cached_property
     def bounds(self) -> tuple[float, float, float, float]:
         """The operating area (north low, high, east low, high), computed once."""
         return self.area()
@@ -87,10 +97,13 @@ def check(
     msg: StateMsg, held: Held | None, newest_boot: int | None, now: float, limits: Limits
 ) -> Verdict:
     """What can be believed of ``msg``, received at ``now``."""
-    refused = _refused(msg, held, newest_boot, now, limits)
+    if held is not None and held.msg.boot != msg.boot:
+        held = None  # another boot: nothing to compare with
+    elapsed = _elapsed(msg, held, now) if held is not None else (0.0, 0.0)
+    refused = _refused(msg, held, newest_boot, elapsed, limits)
     if refused is not None:
         return Verdict(refused=refused)
-    return Verdict(distrusted=_progress_distrusted(msg, held, now, limits))
+    return Verdict(distrusted=_progress_distrusted(msg, held, elapsed[1], limits))
 
 
 def _elapsed(msg: StateMsg, held: Held, now: float) -> tuple[float, float]:
@@ -102,35 +115,40 @@ def _elapsed(msg: StateMsg, held: Held, now: float) -> tuple[float, float]:
 
 
 def _refused(
-    msg: StateMsg, held: Held | None, newest_boot: int | None, now: float, limits: Limits
+    msg: StateMsg,
+    held: Held | None,
+    newest_boot: int | None,
+    elapsed: tuple[float, float],
+    limits: Limits,
 ) -> str | None:
     if newest_boot is not None and serial_newer(newest_boot, msg.boot):
         return "old_boot"
-    fast = max(limits.v_max * limits.speed_factor + 1.0, limits.vehicle_speed)
+    fast = limits.fast
     if math.hypot(msg.vel[0], msg.vel[1]) > fast or abs(msg.vel[2]) > fast:
         return "too_fast"
     n_lo, n_hi, e_lo, e_hi = limits.bounds
     if not (n_lo <= msg.pos[0] <= n_hi and e_lo <= msg.pos[1] <= e_hi):
         return "outside_area"
-    if held is None or held.msg.boot != msg.boot:
+    if held is None:  # nothing (of this boot) to compare with
         return None
     last = held.msg
     if not serial_newer(msg.seq, last.seq):
         return "replayed"
-    since, elapsed = _elapsed(msg, held, now)
+    since, sent_apart = elapsed
     if (msg.seq - last.seq) % (1 << 32) > (since + 1.0) * MAX_PUBLISH_HZ:
         return "sequence_jump"
     if math.hypot(msg.pos[0] - last.pos[0], msg.pos[1] - last.pos[1]) > (
-        fast * elapsed + limits.jump_margin
+        fast * sent_apart + limits.jump_margin
     ):
         return "position_jump"
     return None
 
 
 def _progress_distrusted(
-    msg: StateMsg, held: Held | None, now: float, limits: Limits
+    msg: StateMsg, held: Held | None, elapsed: float, limits: Limits
 ) -> str | None:
-    centre_fast = limits.transit_speed * limits.speed_factor + 0.5
+    """``held``: the last accepted state of the same boot (None: none)."""
+    centre_fast = limits.centre_fast
     if msg.speed > centre_fast:
         return "centre_too_fast"
     if msg.s > limits.path.length + limits.arc_margin:
@@ -140,8 +158,6 @@ def _progress_distrusted(
         off = abs(math.hypot(msg.pos[0] - centre[0], msg.pos[1] - centre[1]) - limits.radius)
         if off > limits.ring_margin * limits.radius + limits.jump_margin:
             return "off_its_circle"
-    if held is not None and held.msg.boot == msg.boot:
-        _, elapsed = _elapsed(msg, held, now)
-        if msg.s > held.msg.s + centre_fast * elapsed + limits.arc_margin:
-            return "progress_jump"
+    if held is not None and msg.s > held.msg.s + centre_fast * elapsed + limits.arc_margin:
+        return "progress_jump"
     return None
