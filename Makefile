@@ -11,6 +11,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/swarm warmup  # the compiled kernels into the disk cache: a first start ticks at once
 	touch $(STAMP)
 
 # 10 simulated PX4s, one companion process each, over MAVLink and Zenoh; report in out/demo.
@@ -41,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.companion_cpu
 	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --sizes 10 25 50 100 244 --packed 0 50 --out $(OUT)/bench/fleet_scale
+	$(BIN)/python -m swarm_tools.bench.start_time --json $(OUT)/bench/start_time.json
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.leader --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench

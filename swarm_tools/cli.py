@@ -20,6 +20,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("sim", "sim_bridge.cli", "simulated MAVLink autopilots (PX4 or ArduPilot), a fleet"),
     ("companion", "companion.cli", "one vehicle's companion daemon (MAVLink + Zenoh)"),
     ("packed", "companion.packed_cli", "rehearsals: several vehicles' companions in one process"),
+    ("warmup", "companion.warmup", "compile the companion's kernels into the disk cache"),
     ("cmd", "swarm_tools.operator", "send an operator command to the swarm over Zenoh"),
     ("fleet", "swarm_tools.fleet.cli", "fly a simulated fleet: simulator + companions + report"),
     ("report", "swarm_tools.fleet.report_cli", "metrics, plots and animation of a flight"),

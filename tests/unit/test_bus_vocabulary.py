@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import select
 import time
 from collections.abc import Callable, Iterator
 from types import SimpleNamespace
@@ -178,7 +179,7 @@ def _status(**kw: object) -> Status:
     base: dict[str, object] = dict(
         vehicle=2, state="transit", reason="formed", phase=1, s=12.25, formed=True,
         neighbours=3, last_command="start", last_command_id="17f", overruns=4, ticks=900,
-        rejects={"reject_key": 2, "reject_size": 1},
+        early_ticks=7, rejects={"reject_key": 2, "reject_size": 1},
     )  # fmt: skip
     base.update(kw)
     return Status(**base)  # type: ignore[arg-type]
@@ -193,8 +194,8 @@ def test_status_round_trip() -> None:
         assert Status.from_json(st_.to_json()) == st_
     assert set(json.loads(_status().to_json())) == {
         "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
-        "last_command_id", "rejects", "overruns", "ticks", "progress_held", "obstacles",
-        "role", "leader", "hop",
+        "last_command_id", "rejects", "overruns", "ticks", "early_ticks", "progress_held",
+        "obstacles", "role", "leader", "hop",
     }  # fmt: skip
 
 
@@ -340,3 +341,23 @@ def test_watcher_rejects_a_malformed_key_and_bad_statuses() -> None:
         assert w.acknowledged(sent) == set()
         with pytest.raises(ValueError):
             w.send("takeoff")
+
+
+def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> None:
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)
+    bus.session.put(keys.state(3), b"x")  # counted once, in the take
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # last: all arrived once polled
+    deadline = time.monotonic() + 5.0
+    polled: list[StateMsg] = []
+    while not polled and time.monotonic() < deadline:  # the wake-up says a state arrived
+        assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+        polled = bus.poll_states()
+    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)]
+    assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []  # drained: asleep again
+    assert bus.poll_states() == []  # nothing new since
+    bus.session.put(keys.state(2), codec.encode(_state(2, 2)))
+    inbox = _take_until(bus, lambda i: bool(i.states))
+    assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]  # the newest per sender
+    assert inbox.rejects == {"reject_size": 1}
+    assert bus.take().states == []
