@@ -21,7 +21,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         required=True,
         help="this vehicle's id in the swarm (0..243)",
     )
-    p.add_argument("--mavlink", help="autopilot URL, e.g. udpin:127.0.0.1:14540 (default 14540+id)")
+    p.add_argument(
+        "--mavlink",
+        help="autopilot URL, e.g. udpin:127.0.0.1:14540 (default: the config's "
+        "autopilot.url with --config, else udpin:127.0.0.1:14540+id)",
+    )
+    p.add_argument(
+        "--system-id", type=cli_number(1, 255, integer=True),
+        help="the autopilot's MAVLink system id (default: the config's, else vehicle id + 1)",
+    )  # fmt: skip
     p.add_argument(
         "--zenoh-listen", action="append", help="Zenoh endpoint to listen on (repeatable)"
     )
@@ -44,6 +52,8 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
     data["autopilot"]["url"] = args.mavlink or (
         cfg.autopilot.url if args.config else f"udpin:127.0.0.1:{14540 + args.vehicle_id}"
     )
+    if args.system_id is not None:
+        data["autopilot"]["system_id"] = args.system_id
     if args.zenoh_listen:
         data["zenoh"]["listen"] = args.zenoh_listen
     if args.zenoh_connect:

@@ -22,6 +22,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("packed", "companion.packed_cli", "rehearsals: several vehicles' companions in one process"),
     ("cmd", "swarm_tools.operator", "send an operator command to the swarm over Zenoh"),
     ("fleet", "swarm_tools.fleet.cli", "fly a simulated fleet: simulator + companions + report"),
+    ("record", "swarm_tools.record", "record a swarm flying without `swarm fleet`"),
     ("report", "swarm_tools.fleet.report_cli", "metrics, plots and animation of a flight"),
     ("replay", "swarm_tools.replay", "play per-vehicle tlogs back as MAVLink to a port"),
     ("monitor", "swarm_tools.monitor", "live view of the swarm over Zenoh (--web: a map)"),

@@ -1,4 +1,7 @@
-"""``swarm fleet --config FILE [--out DIR]``: fly a simulated swarm, record it, report on it.
+"""``swarm fleet --config FILE [--out DIR]``: fly a swarm, record it, report on it.
+
+The autopilots are simulated (the launcher starts ``swarm sim``) or, with ``autopilots:
+external`` in the fleet file, someone else's (real or SITL, per-vehicle URLs and ids).
 
 Exit status: 0 when every vehicle arrived (companions restarted in flight included) and
 the report finds the circle formed; 1 when the mission failed: a vehicle was given up on,
@@ -104,7 +107,8 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     printer = _Printer()
-    print(f"fleet: {cfg.vehicles} {cfg.persona} vehicles, output in {out}", file=sys.stderr)
+    kind = "external autopilots" if cfg.external else f"{cfg.persona} vehicles"
+    print(f"fleet: {cfg.vehicles} {kind}, output in {out}", file=sys.stderr)
     result = Flight(cfg, out, printer, printer.say).run(stop)
     printer.done()
     codes = ", ".join(f"{k} {v}" for k, v in sorted(result.exit_codes.items()))

@@ -3,12 +3,15 @@
 One origin serves the simulator and every companion, so the shared swarm frame is the
 same on both sides. Per-vehicle settings (MAVLink URL, Zenoh endpoints, logs) are filled
 in by the launcher; everything else in ``companion`` is the file every companion reads.
+With ``autopilots: external`` no simulator is started: vehicle i's companion dials
+``urls[i]`` (else ``companion.autopilot.url``) and expects system id ``system_ids[i]``
+(else ``companion.autopilot.system_id``): real autopilots or SITL started by someone else.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -111,6 +114,15 @@ class FleetRunConfig(_Section):
     packed: int = Field(
         0, ge=0, le=244, description="rehearsal: K companions per process (0: a process each)"
     )
+    autopilots: Literal["sim", "external"] = Field(
+        "sim", description="sim: the launcher starts the simulator; external: it starts none"
+    )
+    urls: list[Annotated[str, Field(min_length=1, max_length=256)]] | None = Field(
+        None, description="external: vehicle i's autopilot URL; None: companion.autopilot.url"
+    )
+    system_ids: list[Annotated[int, Field(ge=1, le=255)]] | None = Field(
+        None, description="external: vehicle i's autopilot system id; None: the template's"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -132,6 +144,24 @@ class FleetRunConfig(_Section):
                     sim["persona"] = persona
                 data = {**data, "sim": sim, "companion": comp}
         return data
+
+    @model_validator(mode="after")
+    def _external_lists(self) -> FleetRunConfig:
+        if self.autopilots == "sim" and (self.urls is not None or self.system_ids is not None):
+            raise ValueError("urls and system_ids are for autopilots: external")
+        for key, given in (("urls", self.urls), ("system_ids", self.system_ids)):
+            if given is not None and len(given) != self.vehicles:
+                raise ValueError(f"{key} has {len(given)} entries for {self.vehicles} vehicles")
+        if self.autopilots == "external" and self.urls is None and self.vehicles > 1:
+            raise ValueError("autopilots: external with several vehicles needs urls, one each")
+        if self.system_ids is not None and len(set(self.system_ids)) != len(self.system_ids):
+            raise ValueError(f"system_ids repeat one: {self.system_ids}")
+        return self
+
+    @property
+    def external(self) -> bool:
+        """Whether the autopilots are someone else's (no simulator is started)."""
+        return self.autopilots == "external"
 
     @model_validator(mode="after")
     def _signing_driver(self) -> FleetRunConfig:
@@ -171,9 +201,16 @@ class FleetRunConfig(_Section):
         data = self.companion.model_dump()
         if tlog is not None:
             data["autopilot"]["tlog"] = tlog
-        ports = self.sim.ports
-        data["autopilot"]["url"] = f"udpin:{ports.api_host(vehicle)}:{ports.api_remote + vehicle}"
-        data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot
+        if self.external:  # the template's URL and id stand unless given per vehicle
+            if self.urls is not None:
+                data["autopilot"]["url"] = self.urls[vehicle]
+            if self.system_ids is not None:
+                data["autopilot"]["system_id"] = self.system_ids[vehicle]
+        else:
+            ports = self.sim.ports
+            url = f"udpin:{ports.api_host(vehicle)}:{ports.api_remote + vehicle}"
+            data["autopilot"]["url"] = url
+            data["autopilot"]["system_id"] = vehicle + 1  # never another vehicle's autopilot
         data["auto_start"] = self.start == "auto"
         data["tick_log"] = tick_log
         if self.mavlink_signing:
@@ -205,6 +242,12 @@ class FleetRunConfig(_Section):
         out: list[tuple[str, str, int, str]] = []
         if self.zenoh.topology == "router":
             out.append(("tcp", self.zenoh.host, self.zenoh.base_port, "Zenoh router"))
+        if self.external:
+            for i in range(n):
+                bound = listened_port(self.companion_config(i, None).autopilot.url)
+                if bound is not None:
+                    out.append(("udp", *bound, f"companion{i} MAVLink"))
+            return out + self._zenoh_ports()
         for i in range(n):
             out.append(("udp", p.bind, p.api_local + i, f"simulator, vehicle {i} API link"))
             if p.gcs_local is not None:
@@ -215,14 +258,29 @@ class FleetRunConfig(_Section):
             out.append(("udp", "127.0.0.1", self.sim.control_port, "simulator control"))
         for i in range(n):
             out.append(("udp", p.api_host(i), p.api_remote + i, f"companion{i} MAVLink"))
-            if self.zenoh.topology == "peer":
-                port = self.zenoh.base_port + 1 + i
-                host = self.zenoh.peer_host(i)
-                out.append(("tcp", host, port, f"companion{i} Zenoh listen"))
-        return out
+        return out + self._zenoh_ports()
+
+    def _zenoh_ports(self) -> list[tuple[str, str, int, str]]:
+        if self.zenoh.topology != "peer":
+            return []
+        return [
+            ("tcp", self.zenoh.peer_host(i), self.zenoh.base_port + 1 + i,
+             f"companion{i} Zenoh listen")
+            for i in range(self.vehicles)
+        ]  # fmt: skip
 
     def observer_endpoints(self) -> list[str]:
         """Where an operator station (recorder, monitor, launcher) connects."""
         if self.zenoh.topology == "router":
             return [self.zenoh.router_endpoint()]
         return [self.zenoh.peer_endpoint(i) for i in range(self.vehicles)]
+
+
+def listened_port(url: str) -> tuple[str, int] | None:
+    """``(host, port)`` a pymavlink URL binds (``udpin:H:P``, ``udp:H:P``); None otherwise
+    (``udpout``, ``tcp``, a serial device: nothing of ours is bound)."""
+    kind, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind not in ("udpin", "udp") or not port.isdigit() or not host:
+        return None
+    return host, int(port)

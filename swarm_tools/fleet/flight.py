@@ -1,11 +1,11 @@
-"""One simulated flight: start everything, start the mission, watch it, stop everything.
+"""One flight: start everything, start the mission, watch it, stop everything.
 
 Order: compile the law once (the companions then load it from the disk cache); start the
-Zenoh router (if asked), the simulator and one companion per vehicle (or, packed for a
-rehearsal, K per process: :mod:`companion.packed`), all as fresh processes; only then
-open the launcher's own Zenoh session (recorder and progress), so that nothing is ever
-forked from a process holding one. Stop: companions first (each
-leaves its vehicle holding), then the simulator and the router.
+Zenoh router (if asked), the simulator (unless the autopilots are external) and one
+companion per vehicle (or, packed for a rehearsal, K per process: :mod:`companion.packed`),
+all as fresh processes; only then open the launcher's own Zenoh session (recorder and
+progress), so that nothing is ever forked from a process holding one. Stop: companions
+first (each leaves its vehicle holding), then the simulator and the router.
 
 Faults: before the mission starts, any child that ends stops the flight at once (its
 name, exit status and last log lines are the reason). Once it has started, a companion
@@ -109,8 +109,9 @@ def _start_children(
         )
         if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
             raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
-    sim_file = _dump(configs / "sim.yaml", cfg.sim_config(keys).model_dump(mode="json"))
-    procs.start("sim", ["sim", "--config", sim_file], wrap("sim"))
+    if not cfg.external:  # external autopilots are someone else's to start
+        sim_file = _dump(configs / "sim.yaml", cfg.sim_config(keys).model_dump(mode="json"))
+        procs.start("sim", ["sim", "--config", sim_file], wrap("sim"))
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
         tlog = None

@@ -144,15 +144,22 @@ def test_qgc_connection_sequence(persona: str) -> None:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
-        if persona == "ardupilot":
-            gcs.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
+        rx = ap.counters["rx"]
+        gcs.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
+        if persona == "ardupilot":  # its own message: handled, not ignored
+            assert wait_for(lambda: ap.counters["rx"] > rx, 2.0)
+            assert ap.counters["ignored_not_this_autopilot"] == 0
         else:  # PX4 has no REQUEST_DATA_STREAM: ignored, and counted
-            gcs.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
             assert wait_for(lambda: ap.counters["ignored_not_this_autopilot"] >= 1, 2.0)
 
-        # Sequence numbers count up by one on a clean link, whatever the message.
+        # Sequence numbers count up by one on a clean link, whatever the message, on each
+        # link by itself (the GCS link's are its own, not the API link's).
         heard, missing = _seq_gaps(gcs, 1.5)
         assert heard > 20 and missing == 0
+        with client(base + 2000) as gcs_link:
+            assert recv(gcs_link, "HEARTBEAT", 3.0) is not None
+            heard, missing = _seq_gaps(gcs_link, 1.0)
+            assert heard > 10 and missing == 0
 
         # AUTOPILOT_VERSION: a current release of each, MISSION_INT advertised.
         assert command(gcs, 1, mav.MAV_CMD_REQUEST_MESSAGE, 148) == mav.MAV_RESULT_ACCEPTED
@@ -176,8 +183,22 @@ def test_qgc_connection_sequence(persona: str) -> None:
             version, low, high = struct.unpack("<HHH", payload[:6])
             assert (version, low, high) == (200, 100, 200)
 
-        # Parameters: the autopilot's own names, each with its own type.
+        # Parameters: the autopilot's own names, each with its own type, among them those
+        # QGC, MAVProxy and MAVSDK read on connecting.
         params = _params(gcs)
+        assert len(params) >= 35, sorted(params)
+        int8, int16 = mav.MAV_PARAM_TYPE_INT8, mav.MAV_PARAM_TYPE_INT16
+        int32, real32 = mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_REAL32
+        read_at_connection = (
+            {"COM_RC_IN_MODE": int32, "CAL_ACC0_ID": int32, "CAL_GYRO0_ID": int32,
+             "CAL_MAG0_ID": int32, "BAT1_N_CELLS": int32, "BAT1_V_CHARGED": real32}
+            if persona == "px4"
+            else {"ARMING_CHECK": int32, "BATT_CAPACITY": int32, "SYSID_MYGCS": int16,
+                  "FLTMODE1": int8, "FRAME_TYPE": int8, "COMPASS_DEV_ID": int32,
+                  "INS_ACC_ID": int32, "BATT_LOW_VOLT": real32}
+        )  # fmt: skip
+        for name, ptype in read_at_connection.items():
+            assert name in params and params[name].param_type == ptype, name
         if persona == "px4":
             assert "SYSID_THISMAV" not in params and "MAV_SYS_ID" in params
             auto = params["SYS_AUTOSTART"]
@@ -221,6 +242,17 @@ def test_qgc_connection_sequence(persona: str) -> None:
         assert ack is not None and ack.type == mav.MAV_MISSION_ACCEPTED
         assert _download(gcs, mav.MAV_MISSION_TYPE_MISSION) == []
         assert _download(gcs, mav.MAV_MISSION_TYPE_FENCE) == plans[mav.MAV_MISSION_TYPE_FENCE]
+        for mtype in (mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY):  # each by itself
+            others = [
+                t for t in (mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY) if t > mtype
+            ]
+            drain(gcs)
+            gcs.mav.mission_clear_all_send(1, 1, mtype)
+            ack = recv(gcs, "MISSION_ACK", 1.0, lambda m, t=mtype: m.mission_type == t)
+            assert ack is not None and ack.type == mav.MAV_MISSION_ACCEPTED
+            assert _download(gcs, mtype) == []
+            for other in others:
+                assert _download(gcs, other) == plans[other]
 
         # Telemetry a ground station shows: VFR_HUD, GPS accuracy, attitude rates.
         hud = recv(gcs, "VFR_HUD", 2.0)

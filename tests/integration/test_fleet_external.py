@@ -1,0 +1,112 @@
+"""`swarm fleet` with external autopilots (a `swarm sim` started by the test, as SITL or real
+autopilots would be), recorded beside it by `swarm record`."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.integration import ux_checks
+from tests.integration.sim_helpers import wait_for
+
+pytestmark = pytest.mark.integration
+
+SIM_LOCAL, SIM_REMOTE, ZENOH = 41400, 41440, 42400  # this file's ports (brief ap2's range)
+
+SIM = f"""
+vehicles: 2
+persona: px4
+homes: {{layout: grid, spacing: 6}}
+ready_after: 1
+tap: {{capacity: 0}}
+ports: {{api_local: {SIM_LOCAL}, api_remote: {SIM_REMOTE}, gcs_local: null}}
+"""
+
+FLEET = f"""
+name: external
+vehicles: 2
+autopilots: external
+urls: ["udpin:127.0.0.1:{SIM_REMOTE}", "udpin:127.0.0.1:{SIM_REMOTE + 1}"]
+system_ids: [1, 2]
+mavlink_signing: false
+companion:
+  swarm: extern
+  formation_altitude: 5
+  climb_speed: 2.5
+  law: {{radius: 6, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
+  mission:
+    path: {{kind: line, start: [3, 3], end: [18, 3], spacing: 5}}
+    transit_speed: 3.0
+  safety: {{max_speed_xy: 5, safety_distance: 3}}
+zenoh: {{topology: peer, base_port: {ZENOH}, keys: KEYS}}
+time_limit: 90
+linger: 1
+animation: false
+thresholds: {{formed_gap_cv: 0.03, formed_radius_rms: 0.05, dwell: 2}}
+"""
+
+SWARM = [sys.executable, "-m", "swarm_tools.cli"]
+
+
+def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        proc.wait(15)
+
+
+def test_fleet_flies_external_autopilots_and_swarm_record_records_it(tmp_path: Path) -> None:
+    sim_cfg, fleet_cfg = tmp_path / "sim.yaml", tmp_path / "fleet.yaml"
+    sim_cfg.write_text(SIM)
+    fleet_cfg.write_text(FLEET.replace("KEYS", str(tmp_path / "keys")))
+    out, rec = tmp_path / "out", tmp_path / "rec"
+    with open(tmp_path / "sim.log", "wb") as sim_log:
+        sim = subprocess.Popen([*SWARM, "sim", "--config", str(sim_cfg)], stdout=sim_log,
+                               stderr=subprocess.STDOUT)  # fmt: skip
+    fleet = subprocess.Popen([*SWARM, "fleet", "--config", str(fleet_cfg), "--out", str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
+    record: subprocess.Popen[bytes] | None = None
+    try:
+        states = out / "recording" / "states.csv"
+        assert wait_for(lambda: states.exists() and ",climb" in states.read_text(), 90.0)
+        record = subprocess.Popen(
+            [*SWARM, "record", "--config", str(fleet_cfg), "--out", str(rec), "--rate", "5"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+        output, _ = fleet.communicate(timeout=150)
+        text = output.decode(errors="replace")
+        assert fleet.returncode == 0, text[-3000:]
+        assert "2 external autopilots" in text and "all 2 vehicles arrived" in text, text
+        # The autopilots were not the launcher's: it started no simulator and stopped none.
+        assert sim.poll() is None, (tmp_path / "sim.log").read_text()[-2000:]
+        assert not (out / "logs" / "sim.log").exists()
+        assert not (out / "configs" / "sim.yaml").exists()
+        for i in range(2):
+            comp = yaml.safe_load((out / "configs" / f"companion{i}.yaml").read_text())
+            ap = comp["autopilot"]
+            assert (ap["url"], ap["system_id"]) == (f"udpin:127.0.0.1:{SIM_REMOTE + i}", i + 1)
+        m = json.loads((out / "report" / "metrics.json").read_text())
+        assert m["formed"] and m["arrived"] and m["vehicles"] == 2
+        ux_checks.check_tlogs(out / "tlogs", 2)
+        record.send_signal(signal.SIGINT)
+        rec_out, _ = record.communicate(timeout=30)
+        assert record.returncode == 0, rec_out.decode(errors="replace")
+    finally:
+        for proc in (fleet, record):
+            if proc is not None:
+                _stop(proc)
+        _stop(sim, signal.SIGINT)
+    # `swarm record`'s folder is a recording like the fleet's, with both vehicles flying.
+    got = np.genfromtxt(rec / "states.csv", delimiter=",", names=True, dtype=None,
+                        encoding="utf-8")  # fmt: skip
+    assert set(np.unique(got["vehicle"])) == {0, 1}
+    assert {"transit", "arrived"} <= set(np.unique(got["state"]))
+    meta = json.loads((rec / "meta.json").read_text())
+    assert meta["swarm"] == "extern" and meta["vehicles"] == 2 and "ended_t" in meta
+    assert sim.returncode == 0
