@@ -158,6 +158,8 @@ def test_qgc_connection_sequence(persona: str) -> None:
         assert heard > 20 and missing == 0
         with client(base + 2000) as gcs_link:
             assert recv(gcs_link, "HEARTBEAT", 3.0) is not None
+            if persona == "ardupilot":  # ArduCopter streams on a link only when asked
+                gcs_link.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
             heard, missing = _seq_gaps(gcs_link, 1.0)
             assert heard > 10 and missing == 0
 
