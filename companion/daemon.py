@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from companion.actuator import Actuator
-from companion.autopilot.interface import Autopilot, Request
+from companion.autopilot.interface import Autopilot, FlightMode, Request
 from companion.bus.codec import ARMED
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
@@ -38,13 +38,22 @@ from companion.mission.avoidance import obstacle_plan, with_map
 from companion.mission.leader import LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
-from companion.mission.states import FLYING, Command, Inputs, State, next_state
+from companion.mission.resume import SafetyResume
+from companion.mission.states import (
+    FLYING,
+    SAFETY_HOLD,
+    SAFETY_RESUME,
+    Command,
+    Inputs,
+    State,
+    next_state,
+)
 from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
 from companion.observe import CommandGate, in_air, own_state, take_in
 from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher
-from companion.safety import Action, OwnState, SafetyFilter
+from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
 from companion.wallclock import wall_clock
@@ -61,6 +70,7 @@ STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was froz
 CLIMB_HOLD_GAIN = 1.5
 CLIMB_HOLD_MAX = 1.5
 _LAW_STATES = FLYING - {State.CLIMB}
+_HOLDING_FOR_US = frozenset({FlightMode.HOLD, FlightMode.OFFBOARD})  # nobody else took it
 
 
 @dataclass
@@ -116,6 +126,7 @@ class Companion:
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
         self.safety = SafetyFilter(cfg.safety)
+        self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
         self.commands = CommandGate(wall_clock)
@@ -167,7 +178,14 @@ class Companion:
         if self.state in FLYING and own is not None and ap.connected:
             plan = self._plan(own, heard.alive, now)
         was = self.state
-        inputs = self._inputs(own, plan, heard.command, now)
+        safety_held = self.state is State.HOLD and self.reason == SAFETY_HOLD
+        clear = self.resume.due(
+            safety_held,
+            ap.connected and ap.telemetry.mode in _HOLDING_FOR_US,
+            safety_held and own is not None and self._trusted(own, heard.alive, now),
+            now,
+        )
+        inputs = self._inputs(own, plan, heard.command, now, clear)
         self.was_armed = ap.telemetry.armed
         new, why = next_state(was, inputs)
         # Act.
@@ -177,6 +195,10 @@ class Companion:
             self.state, self.reason, self.entered_at = new, why or "", now
             self.offboard_seen = False
             self.climb_from = own.pos[:2].copy() if own is not None else None
+            if new in FLYING and was not in FLYING:  # a resume starts the filter afresh
+                self.safety.reset()
+            if why == SAFETY_RESUME:
+                self.counters["safety_resumed"] += 1
             # A pilot or a failsafe that took the vehicle keeps it: our hold is not asked for.
             if not (new is State.HOLD and inputs.autopilot_took_over):
                 self.actuator.enter(new)
@@ -238,9 +260,16 @@ class Companion:
             used=[e.msg.vehicle for e in members],
         )  # fmt: skip
 
+    def _trusted(self, own: OwnState, alive: frozenset[int], now: float) -> bool:
+        """The safety filter would trust this tick's data (asked while holding)."""
+        around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
+        expect = around.n_live > 1
+        return not untrusted_because(self.cfg.safety, own, len(around.members), expect)
+
     def _inputs(
-        self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None, now: float
-    ) -> Inputs:
+        self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None,
+        now: float, safety_clear: bool = False,
+    ) -> Inputs:  # fmt: skip
         ap = self.autopilot
         t = ap.telemetry
         alt = -float(own.pos[2]) if own is not None else 0.0
@@ -255,6 +284,7 @@ class Companion:
             formed=self._phase >= Phase.TRANSIT,
             arrived=self._phase >= Phase.ARRIVED,
             safety_hold=plan is not None and plan.action is Action.HOLD,
+            safety_clear=safety_clear,
             autopilot_took_over=left_offboard,
             swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
             disarmed=self.was_armed and not t.armed,

@@ -66,6 +66,10 @@ class SafetyConfig(BaseModel):
     safety_distance: float = Field(3.0, ge=0)
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
     hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
+    resume_after: float | None = Field(
+        3.0, gt=0, description="s of trustworthy data before a safety hold resumes by itself "
+        "(null: never, the operator's start resumes it)",
+    )  # fmt: skip
     vertical_clearance: float = Field(
         5.0, gt=0, description="m: others further above or below than this are not in the way"
     )
@@ -130,11 +134,7 @@ class SafetyFilter:
         if not np.isfinite(v).all():
             v[:] = 0.0
             reasons.append("non-finite command")
-        untrusted = []
-        if own.age > cfg.own_stale_after or not np.isfinite(own.pos).all():
-            untrusted.append("own telemetry stale")
-        if expect_neighbours and len(neighbour_offsets) == 0:
-            untrusted.append("no fresh neighbour")
+        untrusted = untrusted_because(cfg, own, len(neighbour_offsets), expect_neighbours)
         if untrusted:
             since = self._untrusted_since if self._untrusted_since is not None else now
             self._untrusted_since = since
@@ -172,6 +172,10 @@ class SafetyFilter:
         if (vx, vy, vz) != (v[0], v[1], v[2]) and "caps" not in reasons:
             reasons.append("caps")
         return self._out(now, SafetyResult(np.array([vx, vy, vz]), Action.FLY, reasons))
+
+    def reset(self) -> None:
+        """Forget an earlier spell of untrustworthy data (a resume starts afresh)."""
+        self._untrusted_since = None
 
     def _out(self, now: float, result: SafetyResult) -> SafetyResult:
         self._last = (now, float(result.velocity[0]), float(result.velocity[1]))
@@ -218,6 +222,18 @@ class SafetyFilter:
                 toward, n = poly.mean(axis=0) - p, float(np.hypot(*(poly.mean(axis=0) - p)))
             return inside, toward / max(n, 1e-9), dist
         return True, None, math.inf
+
+
+def untrusted_because(
+    cfg: SafetyConfig, own: OwnState, fresh_neighbours: int, expect_neighbours: bool
+) -> list[str]:
+    """Why this tick's data cannot be trusted to fly on (empty: it can)."""
+    untrusted = []
+    if own.age > cfg.own_stale_after or not np.isfinite(own.pos).all():
+        untrusted.append("own telemetry stale")
+    if expect_neighbours and fresh_neighbours == 0:
+        untrusted.append("no fresh neighbour")
+    return untrusted
 
 
 def _area(poly: np.ndarray) -> float:

@@ -5,13 +5,17 @@ around the first path point → transit along the path → arrived → hold or l
 configured. Operator commands (start, hold, land, return) work in every state; a lost
 autopilot link goes back to connect; untrustworthy data ends in hold; a vehicle disarmed
 in flight is landed (out of the ring); a restarted daemon whose vehicle is in the air
-rejoins a flying swarm, and holds otherwise.
+rejoins a flying swarm, and holds otherwise; a safety hold resumes by itself once its
+cause is gone (:mod:`companion.mission.resume` decides when).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+
+SAFETY_HOLD = "safety: data not trustworthy"
+SAFETY_RESUME = "safety: data trustworthy again (resume)"
 
 
 class State(Enum):
@@ -48,6 +52,7 @@ class Inputs:
     formed: bool  # the law says the neighbourhood is formed (and transit began)
     arrived: bool  # progress reached the path's end
     safety_hold: bool  # the safety filter asks for the autopilot's hold
+    safety_clear: bool = False  # a safety hold's cause has been gone long enough to resume
     autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
     swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
     disarmed: bool = False  # armed at the last report, not now (not "not armed yet")
@@ -75,7 +80,7 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
     if i.autopilot_took_over and state in FLYING:
         return State.HOLD, "autopilot left offboard (its own failsafe or a pilot)"
     if i.safety_hold and state in FLYING:
-        return State.HOLD, "safety: data not trustworthy"
+        return State.HOLD, SAFETY_HOLD
     if state is State.CONNECT:
         return (State.WAIT_READY, "autopilot heartbeat") if i.link_up else (state, None)
     if state is State.WAIT_READY:
@@ -98,6 +103,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
         return State.LAND, "arrived: landing as configured"
     if state is State.HOLD and i.command is Command.START and i.in_air:
         return State.FORM, "operator: start (resume)"
+    if state is State.HOLD and i.safety_clear and i.in_air and i.armed:
+        return State.FORM, SAFETY_RESUME
     if state in (State.HOLD, State.LAND, State.RETURN) and not i.in_air and not i.armed:
         return State.LANDED, "on the ground, disarmed"
     return state, None

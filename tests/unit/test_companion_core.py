@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg, decode, encode
-from companion.mission.states import Command, Inputs, State, next_state
+from companion.mission.resume import SafetyResume
+from companion.mission.states import SAFETY_RESUME, Command, Inputs, State, next_state
 from companion.neighbours import NeighbourTable
 from companion.safety import Action, Geofence, OwnState, SafetyConfig, SafetyFilter
 
@@ -264,3 +265,24 @@ def test_mavsdk_urls_from_pymavlink_strings() -> None:
     assert mavsdk_url("/dev/ttyACM0,921600") == "serial:///dev/ttyACM0:921600"
     with pytest.raises(ValueError, match="cannot express"):
         mavsdk_url("bogus")
+
+
+def test_a_cleared_safety_hold_resumes_into_form_only_in_the_air() -> None:
+    air = dict(in_air=True, armed=True)
+    s, why = next_state(State.HOLD, _inputs(safety_clear=True, **air))
+    assert s is State.FORM and why == SAFETY_RESUME
+    assert next_state(State.HOLD, _inputs(safety_clear=True))[0] is State.LANDED
+    clear_land = _inputs(safety_clear=True, command=Command.LAND, **air)
+    assert next_state(State.HOLD, clear_land)[0] is State.LAND  # the operator first
+
+
+def test_safety_resume_waits_for_an_unbroken_spell_of_trust() -> None:
+    r = SafetyResume(3.0)
+    assert not r.due(True, True, True, 10.0)
+    assert not r.due(True, True, True, 12.9)
+    assert not r.due(True, True, False, 13.0)  # a break: start again
+    assert not r.due(True, True, True, 13.1)
+    assert r.due(True, True, True, 16.1)
+    assert not r.due(True, False, True, 16.2)  # the autopilot no longer holds for us
+    assert not r.due(False, True, True, 100.0)  # not a safety hold
+    assert not SafetyResume(None).due(True, True, True, 1e9)

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import itertools
+import math
 import time
 
+import pytest
+
 from companion.autopilot.interface import FlightMode, LandedState, Request
+from companion.bus.codec import ARMED, IN_RING, StateMsg
 from companion.bus.interface import Inbox, OperatorCommand
+from companion.config import CompanionConfig
 from companion.daemon import Companion
-from companion.mission.states import Command, State
+from companion.mission.states import SAFETY_HOLD, SAFETY_RESUME, Command, State
 from tests.unit.companion_fakes import FakeAutopilot, FakeBus, companion
 
 
@@ -183,3 +188,89 @@ def test_expired_and_replayed_commands_move_nothing() -> None:
     assert c.state is State.FORM
     _tick(c, Inbox(commands=[hold], alive=bus.alive))  # the same hold, replayed
     assert c.state is State.FORM and c.counters["reject_command_replayed"] == 1
+
+
+def _neighbour(seq: int, flags: int = ARMED | IN_RING) -> StateMsg:
+    """Vehicle 1's state, 6 m north of us at the formation altitude, flying the ring."""
+    return StateMsg(1, 7, seq, 0.0, (6.0, 0.0, -10.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags)
+
+
+def _safety_hold(c: Companion) -> None:
+    """In FORM with vehicle 1 present but never heard: the safety filter's hold."""
+    _, bus = _parts(c)
+    bus.alive = frozenset({0, 1})
+    _to_form(c)
+    for _ in range(100):
+        _tick(c)
+        if c.state is State.HOLD:
+            break
+    assert c.state is State.HOLD and c.reason == SAFETY_HOLD
+
+
+def _hear_neighbour(c: Companion, seconds: float, first_seq: int = 1) -> float:
+    """Tick with vehicle 1's fresh state each tick; the seconds until we left hold (or inf)."""
+    _, bus = _parts(c)
+    for k in range(round(seconds / 0.05)):
+        _tick(c, Inbox(states=[_neighbour(first_seq + k)], alive=bus.alive))
+        if c.state is not State.HOLD:
+            return (k + 1) * 0.05
+    return math.inf
+
+
+def test_a_safety_hold_resumes_once_fresh_neighbours_were_heard_for_resume_after() -> None:
+    c = companion()
+    ap, _ = _parts(c)
+    _safety_hold(c)
+    assert ap.telemetry.mode is FlightMode.HOLD
+    for _ in range(40):  # still nobody heard: the hold stays
+        _tick(c)
+    assert c.state is State.HOLD
+    took = _hear_neighbour(c, 10.0)
+    after = c.cfg.safety.resume_after
+    assert after is not None and after <= took <= after + 0.1
+    assert c.state is State.FORM and c.reason == SAFETY_RESUME
+    assert c.counters["safety_resumed"] == 1
+    n_requests = len(ap.requests)
+    _tick(c, Inbox(states=[_neighbour(1000)], alive=frozenset({0, 1})))
+    assert ap.requests[n_requests:] == [Request.OFFBOARD] and ap.telemetry.in_offboard
+
+
+def test_a_break_in_the_fresh_data_starts_the_wait_again() -> None:
+    c = companion()
+    _safety_hold(c)
+    assert _hear_neighbour(c, 2.0) == math.inf
+    for _ in range(30):  # 1.5 s without vehicle 1: its state goes stale
+        _tick(c)
+    assert c.state is State.HOLD
+    took = _hear_neighbour(c, 10.0, first_seq=100)
+    assert c.cfg.safety.resume_after is not None and took >= c.cfg.safety.resume_after
+
+
+def test_an_operator_hold_never_resumes_by_itself() -> None:
+    c = companion()
+    _, bus = _parts(c)
+    bus.alive = frozenset({0, 1})
+    _to_form(c)
+    _tick(c, _command(Command.HOLD, bus.alive))
+    assert c.state is State.HOLD
+    assert _hear_neighbour(c, 10.0) == math.inf
+
+
+@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.RETURN, FlightMode.MANUAL])
+def test_a_safety_hold_taken_over_by_a_failsafe_or_a_pilot_stays(mode: FlightMode) -> None:
+    c = companion()
+    ap, _ = _parts(c)
+    _safety_hold(c)
+    ap.telemetry.mode = mode
+    assert _hear_neighbour(c, 10.0) == math.inf
+    assert c.counters["safety_resumed"] == 0
+
+
+def test_resume_after_null_keeps_a_safety_hold_for_the_operator() -> None:
+    cfg = CompanionConfig.model_validate({"safety": {"resume_after": None}})
+    c = companion(cfg)
+    _, bus = _parts(c)
+    _safety_hold(c)
+    assert _hear_neighbour(c, 10.0) == math.inf
+    _tick(c, _command(Command.START, bus.alive))
+    assert c.state is State.FORM and c.reason == "operator: start (resume)"
