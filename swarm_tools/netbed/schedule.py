@@ -1,8 +1,9 @@
 """When the scenario's impairments happen during a flight: a partition into two halves some
 seconds after the swarm enters transit, then the heal. Stepped by the launcher's progress
-callback (once a second); the events are kept with their monotonic times. A vehicle that
-held during the partition waits for its operator: ``resume_after`` s after the heal the
-operator says ``start`` (a vehicle in transit or arrived ignores it), as one would."""
+callback (once a second); the events are kept with their monotonic times. A vehicle whose
+safety filter held it during the partition resumes by itself once its data are fresh again
+(``safety.resume_after``); ``resume_after`` (default: never) has the operator say ``start``
+that many s after the heal as well (a vehicle in transit or arrived ignores it)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ class Scenario:
     partition_for: float = 10.0  # s
     clock_offsets: dict[int, float] = field(default_factory=dict)  # vehicle -> s
     seed: int = 0
-    resume_after: float | None = 2.0  # s after the heal the operator says 'start' (None: not)
+    resume_after: float | None = None  # s after the heal the operator says 'start' (None: not)
 
 
 def halves(plan: Plan, vehicles: int) -> tuple[list[str], list[str]]:

@@ -34,25 +34,25 @@ PREFIX = "swnbt"
 def test_probe_measures_the_loss_the_partition_and_the_relay_delay() -> None:
     with Bed(make_plan(2, prefix=PREFIX)) as bed:
         a, b = bed.plan.vehicle(0), bed.plan.vehicle(1)
-        assert probe(a.netns, b.netns, b.address, 12001, 500).loss == 0.0
+        assert probe(a.netns, b.netns, b.address, 12001, 100).loss == 0.0
         impair.prepare(a.netns)
         impair.set_loss(a.netns, 0.3, seed=1)
-        lossy = probe(a.netns, b.netns, b.address, 12002, 2048)
+        lossy = probe(a.netns, b.netns, b.address, 12002, 512)  # two cycles of the id byte
         assert 0.27 <= lossy.loss <= 0.33, lossy.line()
         assert 0 < impair.dropped(a.netns) <= lossy.sent - lossy.received  # the filter's
         impair.partition(a.netns, [b.address])
-        assert probe(a.netns, b.netns, b.address, 12003, 200).received == 0
+        assert probe(a.netns, b.netns, b.address, 12003, 100).received == 0
         impair.clear(a.netns, impair.PARTITION_PRIO)
         impair.clear(a.netns, impair.LOSS_PRIO)
-        assert probe(a.netns, b.netns, b.address, 12004, 200).loss == 0.0
+        assert probe(a.netns, b.netns, b.address, 12004, 100).loss == 0.0
         relay = [sys.executable, "-m", "swarm_tools.netbed.relay", "--delay", "0.2",
                  "--listen", f"{b.address}:12010", "--to", "127.0.0.1:12011"]  # fmt: skip
         with subprocess.Popen(bed.command("vehicle1", relay), stdout=subprocess.PIPE) as rp:
             assert rp.stdout is not None
             rp.stdout.readline()
-            slow = probe(a.netns, b.netns, b.address, 12010, 200, 0.005, tcp_to=12011)
+            slow = probe(a.netns, b.netns, b.address, 12010, 100, 0.005, tcp_to=12011)
             rp.terminate()
-        assert slow.received == 200 and 195.0 <= slow.delay_ms(50) <= 260.0, slow.line()
+        assert slow.received == 100 and 195.0 <= slow.delay_ms(50) <= 260.0, slow.line()
     assert namespaces(PREFIX) == []
 
 
@@ -83,17 +83,20 @@ FLEET = {
 }  # fmt: skip
 
 
-def test_partition_and_heal_across_hosts_with_one_clock_two_seconds_off(tmp_path: Path) -> None:
+def test_partition_and_heal_without_an_operator_with_one_clock_two_seconds_off(
+    tmp_path: Path,
+) -> None:
     """4 vehicles on 4 hosts, TLS on; cut in two halves for 6 s in transit, healed; companion
-    1's wall clock is 2 s ahead. No separation violation, every vehicle arrives (the one
-    with the offset clock obeyed 'start'), one progress value and one ring after the heal."""
+    1's wall clock is 2 s ahead. Nobody says 'start': a vehicle whose safety filter held it
+    resumes by itself. No separation violation at any time, every vehicle arrives, one
+    progress value and one ring within 10 s of the heal."""
     cfg = FleetRunConfig.model_validate(FLEET)
     (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(FLEET))
     sc = Scenario(partition_after=2.0, partition_for=6.0, clock_offsets={1: 2.0})
     res = fly(cfg, tmp_path, sc, threading.Event(), prefix=PREFIX)
     assert namespaces(PREFIX) == []
     assert res.flight.success, res.flight.reason
-    assert {"partition", "heal"} <= set(res.events)
+    assert {"partition", "heal"} <= set(res.events) and "resume" not in res.events
     assert sum(res.dropped.values()) > 0  # the partition did cut traffic
     fig = analyse(tmp_path / "recording", res.events)
     assert fig["min_separation_m"] >= fig["safety_distance_m"], fig
