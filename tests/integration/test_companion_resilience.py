@@ -142,7 +142,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             stop_all(procs)
 
 
-def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
+def test_neighbours_gone_silent_end_in_hold_and_heard_again_resume(tmp_path: Path) -> None:
     base, zbase = 34500, 47500
     cfg_file = tmp_path / "companion.yaml"
     # A long lease: the others stay "alive" while silent, so only staleness can tell.
@@ -180,6 +180,13 @@ def test_neighbours_gone_silent_end_in_hold(tmp_path: Path) -> None:
             assert stops and all("no fresh neighbour" in r["reasons"] for r in stops)
             assert stops[0]["cmd_out"] == [0.0, 0.0, 0.0]  # zero velocity first, then hold
             assert "safety: data not trustworthy" in (tmp_path / "c0.log").read_text()
+            for p in procs[1:]:
+                p.send_signal(signal.SIGCONT)
+            # Heard again: the safety hold resumes by itself (safety.resume_after), no operator.
+            flying = ("form", "transit", "arrived")
+            assert wait_for(lambda: _states(logs)[0] in flying, 20.0), _states(logs)
+            assert "data trustworthy again" in (tmp_path / "c0.log").read_text()
+            assert wait_for(lambda: ap0.mode.value == "offboard", 10.0)
         finally:
             for p in procs[1:]:
                 if p.poll() is None:
