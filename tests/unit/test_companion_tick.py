@@ -242,8 +242,9 @@ def test_a_break_in_the_fresh_data_starts_the_wait_again() -> None:
     for _ in range(30):  # 1.5 s without vehicle 1: its state goes stale
         _tick(c)
     assert c.state is State.HOLD
-    took = _hear_neighbour(c, 10.0, first_seq=100)
-    assert c.cfg.safety.resume_after is not None and took >= c.cfg.safety.resume_after
+    took = _hear_neighbour(c, 10.0, first_seq=100)  # the full wait, from the new start
+    after = c.cfg.safety.resume_after
+    assert after is not None and after <= took <= after + 0.1
 
 
 def test_an_operator_hold_never_resumes_by_itself() -> None:
