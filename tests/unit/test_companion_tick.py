@@ -238,7 +238,7 @@ def test_a_safety_hold_resumes_once_fresh_neighbours_were_heard_for_resume_after
 def test_a_break_in_the_fresh_data_starts_the_wait_again() -> None:
     c = companion()
     _safety_hold(c)
-    assert _hear_neighbour(c, 2.0) == math.inf
+    assert _hear_neighbour(c, 1.5) == math.inf  # fresh until 2.5 s: short of resume_after
     for _ in range(30):  # 1.5 s without vehicle 1: its state goes stale
         _tick(c)
     assert c.state is State.HOLD
