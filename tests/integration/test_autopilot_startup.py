@@ -89,7 +89,7 @@ def _states(logs: list[Path]) -> list[str]:
 
 @pytest.mark.parametrize("driver", ["pymavlink", "mavsdk"])
 def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_path: Path) -> None:
-    """One companion flies a simulated ArduCopter that has a GPS fix 2 s before its
+    """One companion flies a simulated ArduCopter that has a GPS fix 6 s before its
     position estimate: it arms only once the pre-arm bit is healthy (never refused),
     logs what the autopilot says, and climbs to the formation altitude in GUIDED."""
     base, zbase = (40200, 42600) if driver == "pymavlink" else (40300, 42650)
@@ -101,7 +101,7 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
         text += "autopilot: {driver: mavsdk}\n"
     cfg_file.write_text(text)
     fleet = fleet_config(
-        base, vehicles=1, persona="ardupilot", ready_after=5.0, ports={"gcs_local": None}
+        base, vehicles=1, persona="ardupilot", ready_after=10.0, ports={"gcs_local": None}
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
         ap = ft.fleet.vehicles[0].autopilot
