@@ -237,6 +237,8 @@ class PX4(Persona):
         use_acc = (mask & ACC_BITS) != ACC_BITS
         if not (use_pos or use_vel or use_acc):
             return None
+        if use_acc and not finite(msg.afx, msg.afy, msg.afz):
+            return None  # NaN in a used field is rejected (the acceleration is not flown)
         pos = vel = None
         if use_pos:
             if frame == mav.MAV_FRAME_BODY_NED or not finite(msg.x, msg.y, msg.z):

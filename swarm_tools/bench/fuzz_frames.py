@@ -6,7 +6,8 @@ campaign (:mod:`swarm_tools.bench.fuzz_live`). Kinds (:data:`KINDS`):
 * ``random``: random bytes (some starting with a MAVLink 1 or 2 magic byte);
 * ``mutated``: a valid frame with bytes flipped, **CRC recomputed** so the parser decodes
   the mutated fields and hands them to the handlers;
-* ``bad_length``: a valid frame whose length byte is wrong or that is cut short / padded;
+* ``bad_length``: a valid frame whose length byte is wrong or that is cut short, or one
+  aimed at another system (or carrying no target) followed by trailing bytes;
 * ``bad_crc``: a valid frame with its checksum changed;
 * ``extreme``: valid messages whose floats are NaN, ±inf or ±3e38 and ints at their limits;
 * ``wrong_sysid``: valid commands and setpoints aimed at (or sent from) a system that is
@@ -165,10 +166,16 @@ def _extreme(rng: random.Random, sysid: int) -> mav.MAVLink_message:
     """A message whose every float is non-finite or huge: only commands that need a finite
     param1 (never LAND, RTL or TAKEOFF: they take none, or NaN as "the default")."""
     x = [rng.choice(EXTREME_FLOATS) for _ in range(11)]
-    # A setpoint with one NaN or inf (the rest may be huge: a real PX4 flies toward a finite
-    # 3e38, clamped, so a setpoint that is finite throughout would be obeyed).
+    # A setpoint with a NaN or inf in each of its groups (position, velocity, acceleration;
+    # the rest may be huge): a real PX4 flies toward a finite 3e38, clamped, so a group that
+    # the mask uses and that is finite throughout would be obeyed.
     sp = [rng.choice(EXTREME_FLOATS) for _ in range(11)]
-    sp[rng.randrange(6)] = rng.choice(EXTREME_FLOATS[:3])
+    for group in (0, 3, 6):
+        sp[group + rng.randrange(3)] = rng.choice(EXTREME_FLOATS[:3])
+    g = [rng.choice(EXTREME_FLOATS) for _ in range(9)]  # the global one: alt, vel, acc, yaw
+    g[0] = rng.choice(EXTREME_FLOATS[:3])
+    for group in (1, 4):
+        g[group + rng.randrange(3)] = rng.choice(EXTREME_FLOATS[:3])
     options: list[Callable[[], mav.MAVLink_message]] = [
         lambda: mav.MAVLink_set_position_target_local_ned_message(
             0, sysid, 1, mav.MAV_FRAME_LOCAL_NED, rng.randrange(65536), *sp
@@ -181,7 +188,7 @@ def _extreme(rng: random.Random, sysid: int) -> mav.MAVLink_message:
             rng.randrange(65536),
             2**31 - 1,
             -(2**31),
-            *x[:9],
+            *g,
         ),
         lambda: mav.MAVLink_command_long_message(
             sysid, 1, rng.choice((176, 400, 511, 512, 246)), 0, math.nan, *x[:6]
@@ -235,7 +242,10 @@ def frame(rng: random.Random, kind: str, sysid: int, key: bytes | None = None) -
             buf[1] = rng.randrange(256)
         elif choice == 1:
             del buf[rng.randrange(1, len(buf)) :]
-        else:
+        else:  # trailing bytes: the frame before them still parses, so aim it elsewhere
+            if hasattr(msg, "target_system"):
+                msg.target_system = rng.choice([x for x in (ATTACKER_SYSID, 255) if x != sysid])
+                buf = bytearray(msg.pack(enc))
             buf += rng.randbytes(rng.randrange(1, 40))
         return bytes(buf)
     if kind == "mutated":  # flip bytes in header or payload, keep a valid checksum

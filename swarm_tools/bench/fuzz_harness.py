@@ -75,16 +75,16 @@ class DriverHarness:
 
 
 class SimHarness:
-    """A simulated autopilot (system 1) with an api and a gcs link; ``signing`` optional.
+    """A simulated autopilot (system ``sysid``) with an api and a gcs link; ``key``: signing.
 
     On the ground it is never ready (so never armed); ``airborne``: a PX4 flying offboard
     at 5 m, kept there by a hover setpoint every tick (as its companion would)."""
 
     def __init__(self, ardupilot: bool = False, key: bytes | None = None,
-                 airborne: bool = False) -> None:  # fmt: skip
+                 airborne: bool = False, sysid: int = 1) -> None:  # fmt: skip
         persona = ArduPilot() if ardupilot else PX4()
         ready = 1.0 if airborne else 1e6
-        self.ap = Autopilot(1, persona, HOME, SimAutopilotSettings(ready_after=ready), 0.0)
+        self.ap = Autopilot(sysid, persona, HOME, SimAutopilotSettings(ready_after=ready), 0.0)
         for name in ("api", "gcs"):
             self.ap.add_link(name, telemetry.Streams({}, 50.0), lambda m: None)
         self.signing = VehicleSigning(key)

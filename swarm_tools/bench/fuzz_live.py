@@ -52,16 +52,22 @@ POOL = 20_000  # distinct frames per target system; the campaign cycles through 
 
 
 # ------------------------------------------------------------------------ the fuzzer
+def frame_pools(systems: list[int], per_target: int, kinds: list[str],
+                seed: int) -> dict[int, list[tuple[str, bytes]]]:  # fmt: skip
+    """The (kind, frame) pool of each target system, as the fuzzer cycles through them."""
+    rng = random.Random(seed)
+    size = min(POOL, max(per_target, 1))
+    pools: dict[int, list[tuple[str, bytes]]] = {}
+    for sysid in dict.fromkeys(systems):
+        pools[sysid] = [(k := kinds[j % len(kinds)], frame(rng, k, sysid)) for j in range(size)]
+    return pools
+
+
 def fuzzer_main(targets: list[list[Any]], frames: int, rate: float, kinds: list[str],
                 seed: int) -> dict[str, Any]:  # fmt: skip
     """Send ``frames`` frames at ``rate``/s to ``targets`` ([label, port, sysid] each) in
     turn, from four source sockets; what was sent per kind and per label."""
-    rng = random.Random(seed)
-    pools: dict[int, list[tuple[str, bytes]]] = {}
-    for _, _, sysid in targets:
-        if sysid not in pools:
-            size = min(POOL, max(frames // len(targets), 1))
-            pools[sysid] = [(k := kinds[j % len(kinds)], frame(rng, k, sysid)) for j in range(size)]
+    pools = frame_pools([sysid for _, _, sysid in targets], frames // len(targets), kinds, seed)
     socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(4)]
     sent: Counter[str] = Counter()
     per_target: Counter[str] = Counter()

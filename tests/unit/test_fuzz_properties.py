@@ -26,7 +26,7 @@ from swarm_common.config import ConfigError, load_model, model_from_mapping
 from swarm_common.mavlink_signing import datagram_parser, new_signing
 from swarm_tools.bench import fuzz_frames
 from swarm_tools.bench.fuzz_harness import DriverHarness, SimHarness
-from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS
+from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, frame_pools
 from swarm_tools.fleet.config import FleetRunConfig
 
 FUZZ = settings(
@@ -231,3 +231,17 @@ def test_a_flood_from_many_source_ports_does_not_multiply_what_the_sim_sends() -
     finally:
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def test_the_live_campaigns_unsigned_frames_are_never_flown() -> None:
+    """Finding: an extreme setpoint used a finite group (its NaN was in an ignored one), and
+    a padded bad_length frame was a valid command to the right system: the short live
+    campaign's pools (signing off) must give no accepted setpoint, command or mode."""
+    pools = frame_pools([1, 2, 3] * 3, 12_000 // 9, list(UNSIGNED_KINDS), 1)
+    for sysid, pool in pools.items():
+        h = SimHarness(airborne=True, sysid=sysid)
+        mode, taken = h.ap.mode, h.ap.counters["setpoint_accepted"]
+        for _, data in pool:
+            h.feed(data)
+        assert h.ap.mode == mode and h.ap.counters["ack_0"] == 0
+        assert h.ap.counters["setpoint_accepted"] - taken == len(pool)  # the harness's hovers
