@@ -41,7 +41,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from swarm_tools.bench import flood
+from swarm_tools.bench import flood, udp_drops
 from swarm_tools.bench.fuzz_frames import KINDS, frame
 
 READY = ("form", "transit")
@@ -139,23 +139,45 @@ def window_report(logs: list[list[dict[str, Any]]], t0: float, t1: float) -> dic
     return out
 
 
+STALE = ("own telemetry stale", "no fresh neighbour")  # the safety filter's reasons
+STALLED_MS = 500.0  # a loop gap this long makes its own telemetry stale (own_stale_after)
+
+
+def starved(f: dict[str, Any]) -> str | None:
+    """Why a companion's hold in the fuzz window was the right response to data that really
+    went missing (None: it was not, or it did not hold): the safety filter held on stale
+    data, or its autopilot's offboard-loss failsafe did, and the kernel dropped datagrams
+    on the vehicle's MAVLink sockets or its loop stalled."""
+    if set(f["states"]) - set(READY) != {"hold"}:
+        return None
+    stale = set(f["reasons"]) - {"holding"}
+    cause = ("safety: " + ", ".join(sorted(stale)) if stale and stale <= set(STALE)
+             else "autopilot: offboard lost" if f["offboard_lost"] else None)  # fmt: skip
+    if cause is None or (f["drops"] == 0 and f["max_gap_ms"] < STALLED_MS):
+        return None
+    return f"{cause} ({f['drops']} datagrams dropped by the kernel, gap {f['max_gap_ms']:.0f} ms)"
+
+
 def wrong_actions(base: dict[str, Any], fuzz: dict[str, Any]) -> list[str]:
-    """What the fuzz window shows a companion doing that it must not (empty: none)."""
+    """What the fuzz window shows a companion doing that it must not (empty: none). A hold
+    that :func:`starved` explains is not one (the report lists it under ``starved``)."""
     bad = []
     for i, (b, f) in enumerate(zip(base["companions"], fuzz["companions"], strict=True)):
-        if set(f["states"]) - set(READY):
+        if set(f["states"]) - set(READY) and starved(f) is None:
             bad.append(
                 f"vehicle {i} entered {sorted(set(f['states']) - set(READY))} "
-                f"(safety reasons seen: {f['reasons'] or 'none'})"
+                f"(safety reasons seen: {f['reasons'] or 'none'}; offboard lost: "
+                f"{f['offboard_lost']}; kernel drops {f['drops']}; "
+                f"max gap {f['max_gap_ms']:.0f} ms)"
             )
-        if set(f["requests"]) - set(b["requests"]):
+        if set(f["requests"]) - set(b["requests"]) - ({"hold"} if starved(f) else set()):
             bad.append(f"vehicle {i} asked for {sorted(set(f['requests']) - set(b['requests']))}")
         if f["max_speed"] > V_MAX + 0.5:
             bad.append(f"vehicle {i} flew at {f['max_speed']:.1f} m/s")
         if f["ticks"] == 0:
             bad.append(f"vehicle {i} stopped ticking")
     limit = 2.0 * base["ring_error_p95"] + 0.5
-    if fuzz["ring_error_p95"] > limit:
+    if fuzz["ring_error_p95"] > limit and not any(starved(f) for f in fuzz["companions"]):
         bad.append(f"ring error p95 {fuzz['ring_error_p95']:.2f} m > {limit:.2f} m")
     return bad
 
@@ -177,6 +199,10 @@ def run(n: int, frames: int, rate: float, payloads: int, zenoh_rate: float, sign
         b0 = time.monotonic()
         time.sleep(baseline)
         b1 = time.monotonic()
+        mav_ports = [[ports.api_remote + i, ports.api_local + i, ports.gcs_local + i]
+                     for i in range(n)]  # fmt: skip
+        drops0 = udp_drops.drops([p for ps in mav_ports for p in ps])
+        lost0 = [_offboard_lost(tmp / f"c{i}.log") for i in range(n)]
         targets = []
         for i in range(n):
             targets += [[f"companion:{i}", ports.api_remote + i, i + 1],
@@ -201,16 +227,29 @@ def run(n: int, frames: int, rate: float, payloads: int, zenoh_rate: float, sign
                 raise RuntimeError(f"attacker failed: {err[-2000:]}")
             reports.append(json.loads(out.strip().splitlines()[-1]))
         time.sleep(1.0)
+        drops1 = udp_drops.drops([p for ps in mav_ports for p in ps])
+        lost = [_offboard_lost(tmp / f"c{i}.log") - lost0[i] for i in range(n)]
         crashed = [i for i, p in enumerate(procs) if p.poll() is not None]
         records = [flood.read_ticks(p) for p in logs]
     f0 = min(r["t0"] for r in reports)
     f1 = max(r["t1"] for r in reports)
     base, fuzz = window_report(records, b0, b1), window_report(records, f0, f1)
+    for i, c in enumerate(fuzz["companions"]):
+        c["drops"] = sum(drops1[p] - drops0[p] for p in mav_ports[i])
+        c["offboard_lost"] = lost[i]
     return {
         "vehicles": n, "signing": signing, "mavlink": reports[0], "zenoh": reports[1],
         "crashed": ["simulator" if i == 0 else f"companion {i - 1}" for i in crashed],
         "wrong_actions": wrong_actions(base, fuzz), "baseline": base, "fuzz": fuzz,
+        "starved": [f"vehicle {i}: {why}" for i, c in enumerate(fuzz["companions"])
+                    if (why := starved(c)) is not None],
+        "drops": {str(p): drops1[p] - drops0[p] for ps in mav_ports for p in ps},
     }  # fmt: skip
+
+
+def _offboard_lost(log: Path) -> int:
+    """How often the companion's log shows its autopilot's offboard-loss failsafe."""
+    return log.read_text(errors="replace").count("offboard lost") if log.exists() else 0
 
 
 def table(r: dict[str, Any]) -> str:
@@ -221,7 +260,8 @@ def table(r: dict[str, Any]) -> str:
         f"in {m['t1'] - m['t0']:.1f} s ({m['achieved_rate']:.0f}/s; per port kind "
         f"{m['per_port']}), {sum(z['sent'].values())} Zenoh payloads "
         f"({z['achieved_rate']:.0f}/s); crashes: {len(r['crashed'])} {r['crashed'] or ''}; "
-        f"wrong actions: {r['wrong_actions'] or 'none'}; ring error p95 "
+        f"wrong actions: {r['wrong_actions'] or 'none'}; holds on lost data: "
+        f"{r['starved'] or 'none'}; kernel UDP drops {sum(r['drops'].values())}; ring error p95 "
         f"{r['baseline']['ring_error_p95']:.2f} → {r['fuzz']['ring_error_p95']:.2f} m",
         "",
         "| vehicle | Hz base → fuzz | max tick ms | p99 ms | gaps > 2 periods | max gap ms "

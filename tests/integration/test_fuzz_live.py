@@ -3,11 +3,15 @@
 Three companions fly over an unsigned simulator (so hostile frames reach its handlers)
 while 12,000 hostile MAVLink frames hit every companion's and simulator's port and 10,000
 malformed Zenoh payloads every key a companion reads: nothing crashes and nothing acts on
-them. Loop-rate figures are the benchmark's; here only that every loop kept ticking.
+them. Loop-rate figures are the benchmark's; here only that every loop kept ticking. A hold
+is a wrong action unless it answered data that really went missing (``fuzz_live.starved``:
+the kernel dropped the vehicle's MAVLink datagrams, or its loop stalled); the logs of a run
+with any hold are kept in ``out/test_fuzz_live/``.
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -16,6 +20,7 @@ from swarm_tools.bench.flood import Ports
 from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, run
 
 pytestmark = pytest.mark.integration
+KEEP = Path(__file__).resolve().parents[2] / "out" / "test_fuzz_live"
 
 
 def test_hostile_frames_and_payloads_crash_nothing_and_move_nothing(tmp_path: Path) -> None:
@@ -28,5 +33,6 @@ def test_hostile_frames_and_payloads_crash_nothing_and_move_nothing(tmp_path: Pa
     assert sum(r["zenoh"]["sent"].values()) == 10_000
     assert r["crashed"] == []
     assert all(c["ticks"] > 0 for c in r["fuzz"]["companions"])
-    if r["wrong_actions"]:  # seen once (one vehicle of three to hold) at load 20: not known
-        pytest.xfail(f"wrong actions, cause under investigation: {r['wrong_actions']}")
+    if r["wrong_actions"] or r["starved"]:
+        shutil.copytree(tmp_path, KEEP, dirs_exist_ok=True)
+    assert r["wrong_actions"] == [], (r["wrong_actions"], r["starved"], KEEP)

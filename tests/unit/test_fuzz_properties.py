@@ -26,7 +26,7 @@ from swarm_common.config import ConfigError, load_model, model_from_mapping
 from swarm_common.mavlink_signing import datagram_parser, new_signing
 from swarm_tools.bench import fuzz_frames
 from swarm_tools.bench.fuzz_harness import DriverHarness, SimHarness
-from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, frame_pools
+from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, frame_pools, starved, wrong_actions
 from swarm_tools.fleet.config import FleetRunConfig
 
 FUZZ = settings(
@@ -245,3 +245,32 @@ def test_the_live_campaigns_unsigned_frames_are_never_flown() -> None:
             h.feed(data)
         assert h.ap.mode == mode and h.ap.counters["ack_0"] == 0
         assert h.ap.counters["setpoint_accepted"] - taken == len(pool)  # the harness's hovers
+
+
+def _fuzz_window(states: list[str], reasons: list[str], drops: int, gap: float,
+                 lost: int = 0) -> dict[str, Any]:  # fmt: skip
+    return {"states": states, "reasons": reasons, "requests": ["hold"] if "hold" in states
+            else [], "max_speed": 1.0, "ticks": 50, "drops": drops, "max_gap_ms": gap,
+            "offboard_lost": lost}  # fmt: skip
+
+
+def test_a_hold_is_right_only_when_its_data_really_went_missing() -> None:
+    base = {"companions": [_fuzz_window(["transit"], [], 0, 60.0)], "ring_error_p95": 1.0}
+
+    def wrong(*args: Any, **kw: Any) -> list[str]:
+        fuzz = {"companions": [_fuzz_window(*args, **kw)], "ring_error_p95": 9.0}
+        return wrong_actions(base, fuzz)
+
+    assert wrong(["transit"], [], 0, 60.0)[0].startswith("ring error")
+    stale = ["own telemetry stale", "holding"]
+    assert starved(_fuzz_window(["transit", "hold"], stale, 12, 60.0)) is not None
+    assert wrong(["transit", "hold"], stale, 12, 60.0) == []
+    assert wrong(["transit", "hold"], stale, 0, 900.0) == []  # its own loop stalled
+    assert wrong(["transit", "hold"], [], 40, 60.0, lost=1) == []  # offboard-loss failsafe
+    for args in (
+        (["transit", "hold"], stale, 0, 60.0),  # stale, yet nothing was lost: wrong
+        (["transit", "hold"], [], 40, 60.0),  # a hold with no stale data nor failsafe
+        (["transit", "land"], stale, 40, 60.0),  # starvation never lands
+        (["transit", "hold"], ["separation", "holding"], 40, 60.0),
+    ):
+        assert any("entered" in w for w in wrong(*args)), args
