@@ -147,7 +147,8 @@ def starved(f: dict[str, Any]) -> str | None:
     """Why a companion's hold in the fuzz window was the right response to data that really
     went missing (None: it was not, or it did not hold): the safety filter held on stale
     data, or its autopilot's offboard-loss failsafe did, and the kernel dropped datagrams
-    on the vehicle's MAVLink sockets or its loop stalled."""
+    on the sockets its MAVLink traffic crosses (the companion's, the simulator's API) or
+    its loop stalled."""
     if set(f["states"]) - set(READY) != {"hold"}:
         return None
     stale = set(f["reasons"]) - {"holding"}
@@ -235,7 +236,8 @@ def run(n: int, frames: int, rate: float, payloads: int, zenoh_rate: float, sign
     f1 = max(r["t1"] for r in reports)
     base, fuzz = window_report(records, b0, b1), window_report(records, f0, f1)
     for i, c in enumerate(fuzz["companions"]):
-        c["drops"] = sum(drops1[p] - drops0[p] for p in mav_ports[i])
+        # the links its own traffic crosses (the GCS port carries none of it here)
+        c["drops"] = sum(drops1[p] - drops0[p] for p in mav_ports[i][:2])
         c["offboard_lost"] = lost[i]
     return {
         "vehicles": n, "signing": signing, "mavlink": reports[0], "zenoh": reports[1],
