@@ -171,8 +171,11 @@ def wrong_actions(base: dict[str, Any], fuzz: dict[str, Any]) -> list[str]:
                 f"{f['offboard_lost']}; kernel drops {f['drops']}; "
                 f"max gap {f['max_gap_ms']:.0f} ms)"
             )
-        if set(f["requests"]) - set(b["requests"]) - ({"hold"} if starved(f) else set()):
-            bad.append(f"vehicle {i} asked for {sorted(set(f['requests']) - set(b['requests']))}")
+        # the formation's own transitions (form → transit) may fall in the window
+        allowed = set(b["requests"]) | {f"enter {x}" for x in READY}
+        extra = set(f["requests"]) - allowed - ({"hold", "enter hold"} if starved(f) else set())
+        if extra:
+            bad.append(f"vehicle {i} asked for {sorted(extra)}")
         if f["max_speed"] > V_MAX + 0.5:
             bad.append(f"vehicle {i} flew at {f['max_speed']:.1f} m/s")
         if f["ticks"] == 0:

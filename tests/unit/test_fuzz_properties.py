@@ -262,6 +262,11 @@ def test_a_hold_is_right_only_when_its_data_really_went_missing() -> None:
         return wrong_actions(base, fuzz)
 
     assert wrong(["transit"], [], 0, 60.0)[0].startswith("ring error")
+    moved_on = _fuzz_window(["form", "transit"], [], 0, 60.0)
+    moved_on["requests"] = ["enter transit"]  # the formation's own step, seen in a run
+    assert wrong_actions(base, {"companions": [moved_on], "ring_error_p95": 1.0}) == []
+    moved_on["requests"] = ["land"]
+    assert wrong_actions(base, {"companions": [moved_on], "ring_error_p95": 1.0})
     stale = ["own telemetry stale", "holding"]
     assert starved(_fuzz_window(["transit", "hold"], stale, 12, 60.0)) is not None
     assert wrong(["transit", "hold"], stale, 12, 60.0) == []
