@@ -309,8 +309,15 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     rank, gaps, unheard, certain = ranks_with_unheard(order, ccw, n)
     chord = 2.0 * R * math.sin(math.pi / max(n, 2))
 
-    # 3. Guidance to the slot, and feed-forward of the centre's motion.
-    slot_bearing = ring_rotation(ego_bearing, ego_radius, bearings, radii, rank, certain, n, R)
+    # 3. Guidance to the slot, and feed-forward of the centre's motion. The neighbours'
+    # slots are relayed only when some vehicles are unheard (a full view needs no relay).
+    slots = np.full(m, math.nan)
+    if unheard.sum() > 0:
+        for j in range(m):
+            slots[j] = inp.nbr_slot[b, idx[j]]
+    slot_bearing = ring_rotation(
+        ego_bearing, ego_radius, bearings, radii, slots, rank, certain, n, R
+    )
     sx = cx + R * math.cos(slot_bearing)
     sy = cy + R * math.sin(slot_bearing)
     fgx, fgy = p.guidance_gain * (sx - ex), p.guidance_gain * (sy - ey)

@@ -66,6 +66,7 @@ class TickInputs(NamedTuple):
     nbr_id: IntArray  # (B, K)
     nbr_valid: BoolArray  # (B, K)
     nbr_age: FloatArray  # (B, K) seconds
+    nbr_slot: FloatArray  # (B, K) each neighbour's published slot bearing, rad (NaN: none)
     centre: FloatArray  # (B, 2)
     centre_vel: FloatArray  # (B, 2)
     n_live: IntArray  # (B,)
@@ -144,6 +145,7 @@ _INPUTS = {
     "nbr_id": "asc(nbrs.ids, i8)",
     "nbr_valid": "asc(nbrs.valid, b1)",
     "nbr_age": "zeros(nbrs.valid.shape) if nbrs.age is None else asc(nbrs.age, f8)",
+    "nbr_slot": "full(nbrs.valid.shape, nan) if nbrs.slot is None else asc(nbrs.slot, f8)",
     "centre": "asc(target.centre, f8)",
     "centre_vel": "asc(target.centre_vel, f8)",
     "n_live": "asc(target.n_live, i8)",

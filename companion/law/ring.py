@@ -26,6 +26,7 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 TWO_PI = 2.0 * math.pi
+RELAY_WEIGHT = 16.0  # a relayed slot against a bearing (see ring_rotation)
 
 
 @kernel
@@ -112,6 +113,7 @@ def ring_rotation(
     ego_radius: float,
     bearings: FloatArray,
     radii: FloatArray,
+    slots: FloatArray,
     rank: IntArray,
     certain: BoolArray,
     n_slots: int,
@@ -125,6 +127,11 @@ def ring_rotation(
     centre has none), over the vehicles whose rank is certain. Vehicles hearing the same
     ring compute mutually consistent slots, so the order is kept and no two vehicles aim for
     one slot.
+
+    ``slots`` (NaN: none) are the slot bearings the neighbours published: each implies the
+    rotation ``slot_j − 2π·rank_j/n`` too, with weight 1. Relayed so, a rotation spreads
+    over the ring by messages (a consensus, a few ticks across) instead of by the vehicles'
+    motion, so vehicles hearing only overlapping arcs agree on one ring.
     """
     spacing = TWO_PI / n_slots
     w = min(1.0, ego_radius / radius)
@@ -137,6 +144,10 @@ def ring_rotation(
         implied = bearings[j] - spacing * rank[j]
         c += w * math.cos(implied)
         s += w * math.sin(implied)
+        if math.isfinite(slots[j]):
+            relayed = slots[j] - spacing * rank[j]
+            c += RELAY_WEIGHT * math.cos(relayed)
+            s += RELAY_WEIGHT * math.sin(relayed)
     if math.hypot(c, s) < 1e-9:
         return ego_bearing
     return math.atan2(s, c)

@@ -41,6 +41,8 @@ class Neighbours:
     communication range or holds a non-finite number. ``age`` (B, K) is how old each state
     is, in seconds (positions already extrapolated by the caller); the separation guard
     widens its margin by how far the neighbour may have strayed since. None means fresh.
+    ``slot`` (B, K) is the bearing of each neighbour's own slot about the centre, as it
+    published it (NaN or None: not known); the law relays it under partial hearing.
     """
 
     pos: FloatArray
@@ -48,6 +50,7 @@ class Neighbours:
     ids: IntArray
     valid: BoolArray
     age: FloatArray | None = None
+    slot: FloatArray | None = None
 
 
 @dataclass(frozen=True)

@@ -136,12 +136,14 @@ def with_map(
     obstacles: Obstacles, plan: ObstaclePlan | None, pos: FloatArray, safety_distance: float
 ) -> Obstacles:
     """The safety filter's obstacles plus the map's pieces near ``pos`` (north, east), each
-    kept at its own margin (the filter adds ``safety_distance`` to every extra margin)."""
+    kept at exactly its own margin, as the law keeps it (the filter adds ``safety_distance``
+    to every extra margin, so a piece's extra margin is its margin less that, even below
+    zero: a filter stricter than the law would hold a vehicle the law slides along it)."""
     if plan is None:
         return obstacles
     offsets, margins = plan.map.nearest(np.asarray(pos[:2], dtype=float))
     near = np.hypot(offsets[:, 0], offsets[:, 1]) - margins < plan.spec.follow_distance * 4
     return Obstacles(
         np.concatenate([obstacles.offsets.reshape(-1, 2), offsets[near]]),
-        np.concatenate([obstacles.margins, np.maximum(margins[near] - safety_distance, 0.0)]),
+        np.concatenate([obstacles.margins, margins[near] - safety_distance]),
     )

@@ -76,6 +76,7 @@ class Heard:
     speed: FloatArray  # (B, K) the sender's centre speed along the path
     formed: BoolArray  # (B, K)
     lead: HeardLead | None = None  # leader mode: each slot's leader view (None: none heard)
+    slot: FloatArray | None = None  # (B, K) each one's slot bearing, rad (None/NaN: unknown)
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,7 @@ class Memory:
     s: FloatArray  # arc length of the centre, for the instant of the next tick
     speed: FloatArray  # the centre's speed along the path, m/s
     lead: LeadMemory | None = None  # leader mode only
+    slot: FloatArray | None = None  # bearing of the own slot about the centre, rad (published)
 
     @classmethod
     def initial(cls, batch: int, lead: LeadMemory | None = None) -> Memory:
@@ -102,9 +104,11 @@ class Memory:
     def select(self, index: IntArray) -> Memory:
         """The memory of a subset of egos."""
         lead = None if self.lead is None else self.lead.select(index)
+        slot = None if self.slot is None else self.slot[index]
         return Memory(
-            self.law.select(index), self.phase[index], self.s[index], self.speed[index], lead
-        )
+            self.law.select(index), self.phase[index], self.s[index], self.speed[index], lead,
+            slot,
+        )  # fmt: skip
 
     def put(self, index: IntArray, part: Memory) -> Memory:
         """A copy with the egos at ``index`` replaced by ``part``."""
@@ -123,9 +127,13 @@ class Memory:
         lead = None
         if self.lead is not None and part.lead is not None:
             lead = self.lead.put(index, part.lead)
+        slot = part.slot
+        if part.slot is not None:
+            mine = np.full(len(self.s), np.nan) if self.slot is None else self.slot
+            slot = put(mine, part.slot)
         return Memory(
             law, put(self.phase, part.phase), put(self.s, part.s), put(self.speed, part.speed),
-            lead,
+            lead, slot,
         )  # fmt: skip
 
 
@@ -177,12 +185,13 @@ def vehicle_step(
         )  # fmt: skip
     path = transit.path
     centre_vel = path.tangent(memory.s) * memory.speed[:, None]
+    centre = path.point(memory.s)
     plan = transit.obstacles
     out = distributed_step(
         egos,
-        Neighbours(pos, heard.vel, heard.ids, heard.valid, age),
+        Neighbours(pos, heard.vel, heard.ids, heard.valid, age, heard.slot),
         RingTarget(
-            path.point(memory.s), centre_vel, n_live,
+            centre, centre_vel, n_live,
             None if plan is None else plan.radius.at(memory.s),
         ),
         memory.law,
@@ -212,7 +221,9 @@ def vehicle_step(
         dt,
         path.length,
     )
-    return StepResult(velocity, Memory(out.state, phase, s, speed), out)
+    return StepResult(
+        velocity, Memory(out.state, phase, s, speed, None, _bearing(out, centre)), out
+    )
 
 
 def _leader_step(
@@ -289,6 +300,13 @@ def _leader_step(
     new_lead = LeadMemory(roles.leader, roles.age, roles.hop, next_centre, next_vel, known)
     memory_out = Memory(out.state, phase.astype(np.int64), s, speed, new_lead)
     return StepResult(velocity, memory_out, out)
+
+
+def _bearing(out: LawOutput, centre: FloatArray) -> FloatArray:
+    """Each ego's slot bearing about the centre it flew around: what it publishes for the
+    ring relay (:func:`companion.law.ring.ring_rotation`)."""
+    rel = out.slot - centre
+    return np.arctan2(rel[:, 1], rel[:, 0])
 
 
 def _slot_of(heard: Heard, wanted: IntArray) -> IntArray:

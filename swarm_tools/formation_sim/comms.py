@@ -40,6 +40,7 @@ class Published:
     centre: FloatArray | None = None
     centre_vel: FloatArray | None = None
     known: BoolArray | None = None
+    slot: FloatArray | None = None  # each sender's slot bearing (ring relay), rad
 
 
 class Network:

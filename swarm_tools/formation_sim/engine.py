@@ -190,6 +190,7 @@ def _dense_heard(
         speed=heard.speed[idx],
         formed=heard.formed[idx],
         lead=_heard_lead(heard, idx),
+        slot=None if heard.slot is None else heard.slot[idx],
     ), valid.sum(axis=1) + 1
 
 
@@ -285,7 +286,7 @@ def _run_distributed(
 def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
     """What every vehicle publishes this step (copies: the memory moves on)."""
     lead = memory.lead
-    return Published(
+    state = Published(
         pos.copy(), vel.copy(), memory.phase.copy(), memory.s.copy(), memory.speed.copy(),
         memory.law.formed.copy(),
         *(() if lead is None else (
@@ -293,6 +294,9 @@ def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
             lead.centre_vel.copy(), lead.known.copy(),
         )),
     )  # fmt: skip
+    if memory.slot is not None:
+        state.slot = memory.slot.copy()
+    return state
 
 
 def _heard_lead(heard: Published, idx: NDArray[np.int64]) -> HeardLead | None:

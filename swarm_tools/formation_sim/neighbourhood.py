@@ -102,6 +102,7 @@ def local_heard(
         s=pick(state.s, 0.0),
         speed=pick(state.speed, 0.0),
         formed=pick(state.formed, False),
+        slot=None if state.slot is None else pick(state.slot, np.nan),
     )
     n_live = (int(fresh.sum()) - fresh[ego_ids].astype(np.int64) + 1).astype(np.int64)
     return heard, n_live

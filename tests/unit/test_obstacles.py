@@ -17,7 +17,7 @@ from companion.mission.obstacles import (
 from companion.mission.path import line_path
 from companion.mission.spec import MissionSpec
 from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
-from companion.safety import Obstacles
+from companion.safety import Obstacles, OwnState, SafetyConfig, SafetyFilter
 
 PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
 SQUARE = PolygonObstacle(points=[(0, 0), (10, 0), (10, 10), (0, 10)], margin=2.0)
@@ -125,6 +125,24 @@ def test_safety_filter_gets_the_map_near_us_only() -> None:
     assert near.offsets[0] == pytest.approx([20.0, 0.0])
     assert near.margins[0] == pytest.approx(5.0)  # 10 m margin less the filter's 5 m
     assert with_map(base, None, np.zeros(3), 5.0) is base
+
+
+def test_safety_filter_keeps_a_small_margin_as_the_law_does() -> None:
+    """A margin below the filter's safety distance: the filter keeps the map's margin (the
+    law's), not the larger safety distance, so it does not hold what the law slides past."""
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    small = CircleObstacle(centre=(100.0, 0.0), radius=20.0, margin=2.0)
+    plan = obstacle_plan(path, [small], AvoidanceSpec(), 150.0)
+    base = Obstacles(np.zeros((0, 2)), np.zeros(0))
+    near = with_map(base, plan, np.array([76.0, 0.0, -10.0]), 5.0)
+    assert 5.0 + near.margins[0] == pytest.approx(2.0)
+    # At 4 m from the edge (2 m outside the margin) the filter lets it move on along the edge.
+    cfg = SafetyConfig(safety_distance=5.0)
+    own = OwnState(np.array([76.0, 0.0, -10.0]), np.array([0.5, 1.0, 0.0]), 0.0)
+    res = SafetyFilter(cfg).filter(
+        np.array([0.5, 1.0, 0.0]), own, np.zeros((0, 3)), np.zeros(0), False, 0.0, 0.1, near
+    )
+    assert res.velocity[0] == pytest.approx(0.5)  # 0.5 m/s toward it: within its bound
 
 
 def test_vehicle_step_aims_at_the_planned_radius() -> None:

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from companion.law import DistributedParams, distributed_step
-from companion.law.ring import counter_clockwise_order, ranks_with_unheard, wrap_angle
+from companion.law.ring import (
+    counter_clockwise_order,
+    ranks_with_unheard,
+    ring_rotation,
+    wrap_angle,
+)
 from tests.unit.swarm_views import ring, swarm_views
 
 P = DistributedParams(radius=100.0, comm_range=1e4, safety_distance=1.0)
@@ -88,3 +94,28 @@ def test_wrap_angle() -> None:
     np.testing.assert_allclose(
         wrap_angle(np.array([3 * np.pi, -np.pi / 2, 0.0])), [np.pi, -np.pi / 2, 0.0]
     )
+
+
+def _arc_rotation(slots: np.ndarray) -> float:
+    """The ego at 0 rad hears two vehicles at 0.2 and 0.4 rad (ranks 1, 2, certain) of a
+    ring of 10 slots (spacing 0.628 rad): its slot from their bearings and ``slots``."""
+    bearings = np.array([0.2, 0.4])
+    return ring_rotation(
+        0.0, 100.0, bearings, np.full(2, 100.0), slots, np.array([1, 2]),
+        np.ones(2, dtype=bool), 10, 100.0,
+    )  # fmt: skip
+
+
+def test_without_relayed_slots_the_rotation_comes_from_bearings() -> None:
+    spacing = 2 * np.pi / 10
+    expected = np.angle(1 + np.exp(1j * (0.2 - spacing)) + np.exp(1j * (0.4 - 2 * spacing)))
+    assert _arc_rotation(np.full(2, np.nan)) == pytest.approx(expected)
+
+
+def test_relayed_slots_pull_the_slot_to_the_ring_they_agree_on() -> None:
+    # Both neighbours' slots put the ego's slot at −1.0 rad: the relayed slots dominate.
+    spacing = 2 * np.pi / 10
+    slots = np.array([-1.0 + spacing, -1.0 + 2 * spacing])
+    without = _arc_rotation(np.full(2, np.nan))
+    got = _arc_rotation(slots)
+    assert abs(got - (-1.0)) < 0.1 < abs(without - (-1.0))
