@@ -99,6 +99,10 @@ class SilentVehicles(_Section):
     coast: float = Field(1.0, ge=0, le=30, description="s it may fly on at its last velocity")
     drift: float = Field(0.3, ge=0, le=10, description="m/s its position uncertainty grows")
     max_margin: float = Field(15.0, ge=0, le=500, description="m: the uncertainty's cap")
+    keep_slot: float = Field(
+        10.0, ge=0, le=600,
+        description="s a silent ring member still counts in the ring (its slot kept empty)",
+    )  # fmt: skip
 
 
 class CompanionConfig(_Section):

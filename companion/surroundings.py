@@ -6,6 +6,10 @@ the safety filter keeps us clear of.
 - An **obstacle** is every other vehicle we know of: a present vehicle that has been out of
   the formation for longer (holding, landing, disarmed), and every silent one, a ghost
   (:mod:`companion.ghosts`). Those far above or below us are not in the way.
+- A ghost that flew the formation when last heard still counts in the ring for
+  ``silent_vehicles.keep_slot`` s: the law keeps its slot empty (an unheard member). A
+  partition makes each half silent to the other; were their slots given up at once, both
+  halves would re-space into the same places, each blind to the other.
 """
 
 from __future__ import annotations
@@ -64,5 +68,10 @@ def surroundings(
     near = [q for q in points if abs(q[2] - float(own.pos[2])) < cfg.safety.vertical_clearance]
     offsets = np.array([[q[0] - own.pos[0], q[1] - own.pos[1]] for q in near]).reshape(-1, 2)
     margins = np.array([q[3] for q in near], dtype=float)
-    n_live = len(present - out) + 1
+    keep = cfg.silent_vehicles.keep_slot
+    kept = sum(
+        1 for g in table.ghosts
+        if g.msg.vehicle not in present and g.msg.in_ring and now - g.since < keep
+    )  # fmt: skip
+    n_live = len(present - out) + 1 + kept
     return Surroundings(members, n_live, Obstacles(offsets, margins), sorted(out) + ghost_ids)

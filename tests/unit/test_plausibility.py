@@ -130,3 +130,26 @@ def test_silent_vehicles_become_bounded_ghosts_until_heard_again() -> None:
     assert table.fresh() == [] and len(table.ghosts) == MAX_GHOSTS
     assert table.admit(_msg(vehicle=MAX_GHOSTS + 10, seq=2, stamp=20.0)) is None
     assert MAX_GHOSTS + 10 not in table.ghosts.ids()  # heard again: a neighbour, not a ghost
+
+
+def test_a_silent_ring_member_keeps_its_slot_for_a_while() -> None:
+    """A partition: vehicles 3 and 4 fall silent (and leave the presence set). The one that
+    flew the formation still counts in the ring for keep_slot s, so we do not re-space into
+    its place; one that was holding does not count."""
+    from companion.bus.codec import IN_RING
+    from companion.config import CompanionConfig
+    from companion.safety import OwnState
+    from companion.surroundings import surroundings
+
+    table, clock = _table()
+    table.admit(_msg(vehicle=3, flags=IN_RING))
+    table.admit(_msg(vehicle=4, pos=(-15.0, 5.0, -10.0)))  # holding: not in the ring
+    cfg = CompanionConfig()
+    own = OwnState(np.array([0.0, 0.0, -10.0]), np.zeros(3), 0.0)
+    clock.t += 2.0
+    table.fresh()  # both stale: ghosts now
+    around = surroundings(table, frozenset({0}), own, 0, cfg, clock.t)
+    assert around.n_live == 2 and sorted(around.obstacle_ids) == [3, 4]
+    clock.t += cfg.silent_vehicles.keep_slot
+    around = surroundings(table, frozenset({0}), own, 0, cfg, clock.t)
+    assert around.n_live == 1  # given up: the ring re-spaces without it
