@@ -185,12 +185,17 @@ STALL_SPEED = 0.1  # m/s: progress slower than this, over a second, is a stall
 STALL_WINDOW_S = 1.0
 
 
-def _stalled(tr: Trajectory) -> np.ndarray:
-    """Per step: the swarm's progress (median arc length of the live vehicles) moves on
-    slower than :data:`STALL_SPEED` over the :data:`STALL_WINDOW_S` that follows."""
+def _progress(tr: Trajectory) -> np.ndarray:
+    """Per step: the swarm's progress, the median arc length of the live vehicles (m)."""
     s = np.where(tr.alive, tr.s, np.nan)
     any_alive = np.asarray(tr.alive.any(axis=1))
-    progress = np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1)
+    return np.asarray(np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1))
+
+
+def _stalled(tr: Trajectory) -> np.ndarray:
+    """Per step: the swarm's progress moves on slower than :data:`STALL_SPEED` over the
+    :data:`STALL_WINDOW_S` that follows."""
+    progress = _progress(tr)
     w = max(1, round(STALL_WINDOW_S / tr.dt))
     ahead = np.concatenate([progress[w:], np.full(w, np.inf)])  # the end is not a stall
     return np.asarray(ahead - progress < STALL_SPEED * w * tr.dt)
@@ -198,9 +203,7 @@ def _stalled(tr: Trajectory) -> np.ndarray:
 
 def waypoint_times(tr: Trajectory) -> list[float]:
     """Seconds at which the swarm (median progress of live vehicles) reached each waypoint."""
-    s = np.where(tr.alive, tr.s, np.nan)
-    any_alive = np.asarray(tr.alive.any(axis=1))
-    progress = np.nanmedian(np.where(any_alive[:, None], s, 0.0), axis=1)
+    progress = _progress(tr)
     times = []
     for length in tr.path.cumulative:
         hit = np.flatnonzero(progress >= length - 1e-6)
