@@ -34,7 +34,7 @@ integration: $(STAMP)
 	$(BIN)/pytest tests/integration -q
 
 test: lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q --durations=30
 
 bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.law_speed

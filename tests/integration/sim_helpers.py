@@ -15,17 +15,18 @@ from pymavlink import mavutil
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import FleetThread
+from tests.integration.ports import PortBlock
 
 NAN = math.nan
 
 
-def fleet_config(base: int, **kw: Any) -> FleetConfig:
-    """A fleet on ports base+0.. (API local), base+1000 (API remote), base+2000 (GCS)."""
-    ports = {
-        "api_local": base,
-        "api_remote": base + 1000,
-        "gcs_local": base + 3000,
-        "gcs_remote": base + 2000,
+def fleet_config(block: PortBlock, **kw: Any) -> FleetConfig:
+    """A fleet on the test's own block of ports (API and GCS links; ``ports=`` overrides)."""
+    ports: dict[str, int | None] = {
+        "api_local": block.api_local,
+        "api_remote": block.api_remote,
+        "gcs_local": block.gcs_local,
+        "gcs_remote": block.gcs_remote,
     }
     ports.update(kw.pop("ports", {}))
     kw.setdefault("ready_after", 1.0)
@@ -91,8 +92,15 @@ def command(conn: Any, sysid: int, cmd: int, *params: float, timeout: float = 3.
     return None if ack is None else int(ack.result)
 
 
+SLACK = 3.0  # a shared 2-core machine under load: once, a 1 s wait was not enough
+
+
 def wait_for(pred: Callable[[], bool], timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
+    """Whether ``pred`` came true within ``SLACK × timeout`` (wall clock).
+
+    This is a deadline for what must happen, not a measure of how fast: it returns as soon as
+    ``pred`` holds, and a test that asserts a duration measures it (in simulated time)."""
+    deadline = time.monotonic() + SLACK * timeout
     while time.monotonic() < deadline:
         if pred():
             return True

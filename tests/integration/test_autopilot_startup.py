@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import client, drain, fleet_config, recv, running, wait_for
 from tests.integration.test_companion_fleet import COMPANION, launch, stop_all
 
@@ -50,13 +51,12 @@ def _arm_with_text(gcs: Any) -> tuple[int | None, str | None]:
     ],
 )
 def test_gps_fix_first_then_the_estimate_arming_refused_until_then(
-    persona: str, refused: int, words: str
+    persona: str, refused: int, words: str, ports: PortBlock
 ) -> None:
-    base = 40100 if persona == "ardupilot" else 40150
     cfg = fleet_config(
-        base, vehicles=1, persona=persona, ready_after=4.0, ports={"gcs_local": None}
+        ports, vehicles=1, persona=persona, ready_after=4.0, ports={"gcs_local": None}
     )
-    with running(cfg) as ft, client(base + 1000) as gcs:
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         if persona == "ardupilot":  # it streams only what is asked for
@@ -88,11 +88,12 @@ def _states(logs: list[Path]) -> list[str]:
 
 
 @pytest.mark.parametrize("driver", ["pymavlink", "mavsdk"])
-def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_path: Path) -> None:
+def test_both_drivers_wait_for_ardupilots_estimate_then_fly(
+    driver: str, tmp_path: Path, ports: PortBlock
+) -> None:
     """One companion flies a simulated ArduCopter that has a GPS fix 6 s before its
     position estimate: it arms only once the pre-arm bit is healthy (never refused),
     logs what the autopilot says, and climbs to the formation altitude in GUIDED."""
-    base, zbase = (40200, 42600) if driver == "pymavlink" else (40300, 42650)
     cfg_file = tmp_path / "companion.yaml"
     text = COMPANION.replace("swarm: itest", f"swarm: start{driver}").replace(
         "formation_altitude: 8", "formation_altitude: 5"
@@ -101,11 +102,11 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
         text += "autopilot: {driver: mavsdk}\n"
     cfg_file.write_text(text)
     fleet = fleet_config(
-        base, vehicles=1, persona="ardupilot", ready_after=10.0, ports={"gcs_local": None}
+        ports, vehicles=1, persona="ardupilot", ready_after=10.0, ports={"gcs_local": None}
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
         ap = ft.fleet.vehicles[0].autopilot
-        procs, logs = launch(1, base, zbase, cfg_file, tmp_path, files, secure=False)
+        procs, logs = launch(1, ports, cfg_file, tmp_path, files, secure=False)
         try:
             up = ("wait_ready", "ready", "climb")  # the companion is up and listening
             assert wait_for(lambda: _states(logs)[0] in up, 20.0), _states(logs)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tests.integration.test_companion_fleet import _ned_of_home, _states, launch, stop_all
 
@@ -87,16 +88,16 @@ def _restart(i: int, procs: list, args: list[list[str]], tmp_path: Path, stack) 
     procs[i] = subprocess.Popen(args[i], stdout=subprocess.DEVNULL, stderr=err)
 
 
-def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(tmp_path: Path) -> None:
-    base, zbase = 35100, 47800
+def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION)
-    fleet = fleet_config(
-        base, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
+    fleet = fleet_config(ports, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None}, params={"COM_OBL_RC_ACT": 5},  # offboard lost: hold
     )  # fmt: skip
     with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, stack)
+        procs, logs = launch(N, ports, cfg_file, tmp_path, stack)
         args = [list(p.args) for p in procs]
         stack.callback(lambda: stop_all(procs))
         with Separation(ft) as sep:
@@ -128,17 +129,17 @@ def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(tmp_path: 
         assert "rejoining the swarm" in (tmp_path / "c2.restart.log").read_text()
 
 
-def test_vehicle_disarmed_in_flight_is_reported_and_avoided(tmp_path: Path) -> None:
-    base, zbase = 35300, 47900
+def test_vehicle_disarmed_in_flight_is_reported_and_avoided(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION.replace("swarm: ftest", "swarm: dtest"))
     n = 4
-    fleet = fleet_config(
-        base, vehicles=n, persona="px4", homes={"layout": "grid", "spacing": 6},
+    fleet = fleet_config(ports, vehicles=n, persona="px4", homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None},
     )  # fmt: skip
     with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(n, base, zbase, cfg_file, tmp_path, stack)
+        procs, logs = launch(n, ports, cfg_file, tmp_path, stack)
         stack.callback(lambda: stop_all(procs))
         with Separation(ft) as sep:
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)

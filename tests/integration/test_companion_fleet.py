@@ -16,6 +16,7 @@ from pymavlink import mavutil
 
 from swarm_tools.analysis.metrics import snapshot
 from swarm_tools.keys import ensure_keys
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
@@ -50,8 +51,7 @@ def _states(logs: list[Path]) -> list[str]:
 
 def launch(
     n: int,
-    base: int,
-    zbase: int,
+    ports: PortBlock,
     cfg_file: Path,
     tmp_path: Path,
     files: contextlib.ExitStack,
@@ -76,16 +76,19 @@ def launch(
             "--vehicle-id",
             str(i),
             "--mavlink",
-            f"udpin:127.0.0.1:{base + 1000 + i}",
+            f"udpin:127.0.0.1:{ports.api_remote + i}",
             "--zenoh-listen",
-            f"tcp/127.0.0.1:{zbase + i}",
+            f"tcp/127.0.0.1:{ports.zenoh + i}",
             "--tick-log",
             str(logs[i]),
             "--tlog",
             str(tmp_path / f"vehicle{i}.tlog"),
         ]
         args += [
-            a for j in range(n) if j != i for a in ("--zenoh-connect", f"tcp/127.0.0.1:{zbase + j}")
+            a
+            for j in range(n)
+            if j != i
+            for a in ("--zenoh-connect", f"tcp/127.0.0.1:{ports.zenoh + j}")
         ]
         if secure:
             args += ["--keys", str(keys), "--vehicles", str(n)]
@@ -106,19 +109,20 @@ def stop_all(procs: list[subprocess.Popen[bytes]]) -> None:
             p.wait(5)
 
 
-def test_five_companions_form_the_circle_and_start_transit(tmp_path: Path) -> None:
-    base, zbase = 34100, 47300
+def test_five_companions_form_the_circle_and_start_transit(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION)
     fleet = fleet_config(
-        base,
+        ports,
         vehicles=N,
         persona="px4",
         homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None},
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, files)
+        procs, logs = launch(N, ports, cfg_file, tmp_path, files)
         try:
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
             _check_offboard_entry(ft.fleet.tap)
@@ -144,12 +148,11 @@ def _check_ring_then_stop_holding(ft, procs: list[subprocess.Popen[bytes]]) -> N
     assert wait_for(lambda: all(ap.mode.value == "hold" for ap in aps), 5.0)
 
 
-def test_three_companions_fly_arducopter(tmp_path: Path) -> None:
-    base, zbase = 34200, 47350
+def test_three_companions_fly_arducopter(tmp_path: Path, ports: PortBlock) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: aptest"))
     fleet = fleet_config(
-        base,
+        ports,
         vehicles=3,
         persona="ardupilot",
         ready_after=2.0,
@@ -157,7 +160,7 @@ def test_three_companions_fly_arducopter(tmp_path: Path) -> None:
         ports={"gcs_local": None},
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(3, base, zbase, cfg_file, tmp_path, files)
+        procs, logs = launch(3, ports, cfg_file, tmp_path, files)
         try:
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
             got = ft.fleet.tap.records(vehicle=0, direction="in", msg_type="COMMAND_LONG")
@@ -219,20 +222,18 @@ def _check_offboard_entry(tap) -> None:
     assert len(recent) / 5.0 >= 15.0
 
 
-def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path) -> None:
+def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path, ports: PortBlock) -> None:
     """The same five-vehicle case through MAVSDK's plugins instead of our pymavlink link."""
-    base, zbase = 35400, 47900
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(
         COMPANION.replace("swarm: itest", "swarm: sdktest")
         + "autopilot: {driver: mavsdk, yaw: velocity}\n"
     )
-    fleet = fleet_config(
-        base, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
+    fleet = fleet_config(ports, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None},
     )  # fmt: skip
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, files)
+        procs, logs = launch(N, ports, cfg_file, tmp_path, files)
         try:
             states_ok = wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0)
             assert states_ok, _states(logs)

@@ -14,6 +14,7 @@ from companion.autopilot.interface import Request
 from companion.autopilot.mavlink_driver import MavlinkDriver
 from companion.config import AutopilotConfig
 from sim_bridge.modes import FlightMode as SimMode
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
@@ -27,8 +28,8 @@ WANTED = {
 }  # fmt: skip
 
 
-def _driver(base: int, policy: str) -> MavlinkDriver:
-    cfg = AutopilotConfig(url=f"udpin:127.0.0.1:{base + 1000}", on_companion_loss=policy)
+def _driver(ports: PortBlock, policy: str) -> MavlinkDriver:
+    cfg = AutopilotConfig(url=f"udpin:127.0.0.1:{ports.api_remote}", on_companion_loss=policy)
     d = MavlinkDriver(cfg, vehicle=0)
     d.open()
     return d
@@ -45,12 +46,12 @@ def _poll_until(d: MavlinkDriver, cond: Callable[[], bool], timeout: float) -> b
     return False
 
 
-@pytest.mark.parametrize(("persona", "base"), [("px4", 37100), ("ardupilot", 37200)])
-def test_parameters_are_set_and_confirmed_before_ready(persona: str, base: int) -> None:
-    cfg = fleet_config(base, vehicles=1, persona=persona, ready_after=0.5)
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_parameters_are_set_and_confirmed_before_ready(persona: str, ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona, ready_after=0.5)
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
-        d = _driver(base, "land")
+        d = _driver(ports, "land")
         try:
             assert _poll_until(d, lambda: d.telemetry.ready, 10.0), d.telemetry.not_ready_because
             got = ft.call(lambda: dict(ap.params))
@@ -61,15 +62,14 @@ def test_parameters_are_set_and_confirmed_before_ready(persona: str, base: int) 
             d.close()
 
 
-def test_readiness_is_refused_until_the_autopilot_takes_them() -> None:
+def test_readiness_is_refused_until_the_autopilot_takes_them(ports: PortBlock) -> None:
     """An autopilot without COM_OBL_RC_ACT (no PARAM_VALUE comes back): never ready, and
     said why; once it has the parameter, the next round sets it and the vehicle may arm."""
-    base = 37300
-    cfg = fleet_config(base, vehicles=1, persona="px4", ready_after=0.5)
+    cfg = fleet_config(ports, vehicles=1, persona="px4", ready_after=0.5)
     with running(cfg) as ft:
         params = ft.fleet.vehicles[0].autopilot.params
         ft.call(lambda: params.pop("COM_OBL_RC_ACT"))
-        d = _driver(base, "land")
+        d = _driver(ports, "land")
         try:
             refused = "did not take COM_OBL_RC_ACT = 4 (no PARAM_VALUE)"
             assert _poll_until(d, lambda: refused in d.telemetry.not_ready_because, 10.0), (
@@ -113,12 +113,12 @@ def _fly_then_die(ft, d: MavlinkDriver, persona: str) -> None:
     d.close()
 
 
-@pytest.mark.parametrize(("persona", "base"), [("px4", 37400), ("ardupilot", 37500)])
-def test_a_killed_companion_leaves_its_vehicle_landing(persona: str, base: int) -> None:
-    cfg = fleet_config(base, vehicles=1, persona=persona, ready_after=0.5)
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_a_killed_companion_leaves_its_vehicle_landing(persona: str, ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona, ready_after=0.5)
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
-        d = _driver(base, "land")
+        d = _driver(ports, "land")
         _fly_then_die(ft, d, persona)
         died = ft.call(ft.fleet.sim_time)
         assert wait_for(lambda: ap.mode == SimMode.LAND, 8.0), ap.mode
@@ -131,12 +131,11 @@ def test_a_killed_companion_leaves_its_vehicle_landing(persona: str, base: int) 
         assert wait_for(lambda: ap.state.on_ground, 20.0)
 
 
-def test_hold_policy_keeps_a_px4_hovering() -> None:
-    base = 37600
-    cfg = fleet_config(base, vehicles=1, persona="px4", ready_after=0.5)
+def test_hold_policy_keeps_a_px4_hovering(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4", ready_after=0.5)
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
-        d = _driver(base, "hold")
+        d = _driver(ports, "hold")
         _fly_then_die(ft, d, "px4")
         assert wait_for(lambda: ap.mode == SimMode.HOLD, 5.0), ap.mode
         time.sleep(2.0)

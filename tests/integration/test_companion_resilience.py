@@ -22,6 +22,7 @@ from companion.bus.security import ZenohSecurity
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
 from swarm_tools.analysis.metrics import snapshot
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tests.integration.test_companion_fleet import (
     COMPANION,
@@ -45,12 +46,11 @@ def _swarm_xy(ft) -> np.ndarray:
     )
 
 
-def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
-    base, zbase = 34300, 47400
+def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path, ports: PortBlock) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION.replace("swarm: itest", "swarm: rtest") + HOLD_ON_LOSS)
     fleet = fleet_config(
-        base,
+        ports,
         vehicles=N,
         persona="px4",
         homes={"layout": "grid", "spacing": 6},
@@ -58,7 +58,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
         params={"COM_OBL_RC_ACT": 5},
     )
     with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(N, base, zbase, cfg_file, tmp_path, stack, secure=False)
+        procs, logs = launch(N, ports, cfg_file, tmp_path, stack, secure=False)
         try:
             assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
                 _states(logs)
@@ -67,7 +67,7 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             # 1. Bad payloads on the state keys: rejected, counted, and the flight goes on.
             status: dict[int, dict] = {}
             lock = threading.Lock()
-            plain = ZenohConfig(connect=[f"tcp/127.0.0.1:{zbase}"], security=PLAIN)
+            plain = ZenohConfig(connect=[f"tcp/127.0.0.1:{ports.zenoh}"], security=PLAIN)
             session = zenoh.open(zenoh_config(plain, "operator", "rtest"))
             stack.callback(session.close)
 
@@ -142,8 +142,9 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path) -> None:
             stop_all(procs)
 
 
-def test_neighbours_gone_silent_end_in_hold_and_heard_again_resume(tmp_path: Path) -> None:
-    base, zbase = 34500, 47500
+def test_neighbours_gone_silent_end_in_hold_and_heard_again_resume(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     cfg_file = tmp_path / "companion.yaml"
     # A long lease: the others stay "alive" while silent, so only staleness can tell.
     cfg_file.write_text(
@@ -153,7 +154,7 @@ def test_neighbours_gone_silent_end_in_hold_and_heard_again_resume(tmp_path: Pat
         + HOLD_ON_LOSS
     )
     fleet = fleet_config(
-        base,
+        ports,
         vehicles=3,
         persona="px4",
         homes={"layout": "grid", "spacing": 6},
@@ -161,7 +162,7 @@ def test_neighbours_gone_silent_end_in_hold_and_heard_again_resume(tmp_path: Pat
         params={"COM_OBL_RC_ACT": 5},
     )
     with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(3, base, zbase, cfg_file, tmp_path, stack)
+        procs, logs = launch(3, ports, cfg_file, tmp_path, stack)
         try:
             assert wait_for(lambda: all(s in ("form", "transit") for s in _states(logs)), 60.0), (
                 _states(logs)

@@ -17,6 +17,7 @@ import pytest
 
 from swarm_tools import monitor
 from tests.integration import ux_checks
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -51,13 +52,13 @@ thresholds:
 """
 
 
-def _write(tmp_path: Path, base: int, zenoh: int, topology: str, swarm: str) -> Path:
+def _write(tmp_path: Path, ports: PortBlock, topology: str, swarm: str) -> Path:
     cfg = tmp_path / "fleet_itest.yaml"
     cfg.write_text(
         FLEET.format(
-            api_local=base,
-            api_remote=base + 1000,
-            zenoh=zenoh,
+            api_local=ports.api_local,
+            api_remote=ports.api_remote,
+            zenoh=ports.zenoh,
             topology=topology,
             swarm=swarm,
             keys=tmp_path / "keys",
@@ -110,9 +111,10 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
         proc.wait(10)
 
 
-def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(tmp_path: Path) -> None:
-    base, zenoh = 35100, 47800
-    cfg = _write(tmp_path, base, zenoh, "router", "fleetr")
+def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(
+    tmp_path: Path, ports: PortBlock
+) -> None:
+    cfg = _write(tmp_path, ports, "router", "fleetr")
     out = tmp_path / "out"
     proc = _launch(cfg, out)
     try:
@@ -138,17 +140,18 @@ def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(tmp_pat
     assert {"climb", "form", "transit", "arrived"} <= set(np.unique(states["state"]))
     # One tlog per companion, read by pymavlink and its tools, and played back.
     ux_checks.check_tlogs(out / "tlogs", 4)
-    ux_checks.check_replay(out / "tlogs", 43150, 4)
+    ux_checks.check_replay(out / "tlogs", ports.spare(0), 4)
     # Nothing left behind: no child process, every port free again.
     assert _ours(tmp_path) == []
-    assert _free(socket.SOCK_STREAM, zenoh)
-    assert all(_free(socket.SOCK_DGRAM, base + i) for i in range(4))
-    assert all(_free(socket.SOCK_DGRAM, base + 1000 + i) for i in range(4))
+    assert _free(socket.SOCK_STREAM, ports.zenoh)
+    assert all(_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
+    assert all(_free(socket.SOCK_DGRAM, ports.api_remote + i) for i in range(4))
 
 
-def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path: Path) -> None:
-    base, zenoh = 35200, 47850
-    cfg = _write(tmp_path, base, zenoh, "peer", "fleets")
+def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(
+    tmp_path: Path, ports: PortBlock
+) -> None:
+    cfg = _write(tmp_path, ports, "peer", "fleets")
     out = tmp_path / "out"
     proc = _launch(cfg, out)
     try:
@@ -170,26 +173,25 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
             cell = dict(zip(monitor.NAMES, r, strict=True))
             assert cell["up"] == "yes" and float(cell["rate[Hz]"]) > 1.0, view.stdout
             assert cell["state"] != "-" and float(cell["age[s]"]) < 1.0, view.stdout
-        no_browser = _web_monitor(cfg, tmp_path)
+        no_browser = _web_monitor(cfg, tmp_path, ports.spare(1))
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
     finally:
         _stop(proc)
     assert proc.returncode == 130, output.decode(errors="replace")[-3000:]
     assert _ours(tmp_path) == []
-    assert all(_free(socket.SOCK_STREAM, zenoh + 1 + i) for i in range(4))
-    assert all(_free(socket.SOCK_DGRAM, base + i) for i in range(4))
+    assert all(_free(socket.SOCK_STREAM, ports.zenoh + 1 + i) for i in range(4))
+    assert all(_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
     # What was recorded before the signal is still reported.
     assert (out / "report" / "metrics.json").exists()
     if no_browser:
         pytest.skip(no_browser)
 
 
-def _web_monitor(cfg: Path, tmp_path: Path) -> str | None:
+def _web_monitor(cfg: Path, tmp_path: Path, port: int) -> str | None:
     """``swarm monitor --web`` beside a flying fleet: every vehicle on the page that headless
     Chromium renders, a screenshot with a drawing, and an operator command acknowledged.
     Returns why the browser part was skipped (None when it ran)."""
-    port = 43100
     web = subprocess.Popen(
         [sys.executable, "-m", "swarm_tools.cli", "monitor", "--config", str(cfg), "--web",
          "--port", str(port)],

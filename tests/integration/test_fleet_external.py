@@ -14,26 +14,25 @@ import pytest
 import yaml
 
 from tests.integration import ux_checks
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
 
-SIM_LOCAL, SIM_REMOTE, ZENOH = 41400, 41440, 42400  # this file's ports (brief ap2's range)
-
-SIM = f"""
+SIM = """
 vehicles: 2
 persona: px4
 homes: {{layout: grid, spacing: 6}}
 ready_after: 1
 tap: {{capacity: 0}}
-ports: {{api_local: {SIM_LOCAL}, api_remote: {SIM_REMOTE}, gcs_local: null}}
+ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
 """
 
-FLEET = f"""
+FLEET = """
 name: external
 vehicles: 2
 autopilots: external
-urls: ["udpin:127.0.0.1:{SIM_REMOTE}", "udpin:127.0.0.1:{SIM_REMOTE + 1}"]
+urls: ["udpin:127.0.0.1:{api_remote}", "udpin:127.0.0.1:{api_remote_1}"]
 system_ids: [1, 2]
 mavlink_signing: false
 companion:
@@ -45,7 +44,7 @@ companion:
     path: {{kind: line, start: [3, 3], end: [18, 3], spacing: 5}}
     transit_speed: 3.0
   safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: peer, base_port: {ZENOH}, keys: KEYS}}
+zenoh: {{topology: peer, base_port: {zenoh}, keys: {keys}}}
 time_limit: 90
 linger: 1
 animation: false
@@ -61,10 +60,19 @@ def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
         proc.wait(15)
 
 
-def test_fleet_flies_external_autopilots_and_swarm_record_records_it(tmp_path: Path) -> None:
+def test_fleet_flies_external_autopilots_and_swarm_record_records_it(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     sim_cfg, fleet_cfg = tmp_path / "sim.yaml", tmp_path / "fleet.yaml"
-    sim_cfg.write_text(SIM)
-    fleet_cfg.write_text(FLEET.replace("KEYS", str(tmp_path / "keys")))
+    sim_cfg.write_text(SIM.format(api_local=ports.api_local, api_remote=ports.api_remote))
+    fleet_cfg.write_text(
+        FLEET.format(
+            api_remote=ports.api_remote,
+            api_remote_1=ports.api_remote + 1,
+            zenoh=ports.zenoh,
+            keys=tmp_path / "keys",
+        )
+    )
     out, rec = tmp_path / "out", tmp_path / "rec"
     with open(tmp_path / "sim.log", "wb") as sim_log:
         sim = subprocess.Popen([*SWARM, "sim", "--config", str(sim_cfg)], stdout=sim_log,
@@ -90,7 +98,10 @@ def test_fleet_flies_external_autopilots_and_swarm_record_records_it(tmp_path: P
         for i in range(2):
             comp = yaml.safe_load((out / "configs" / f"companion{i}.yaml").read_text())
             ap = comp["autopilot"]
-            assert (ap["url"], ap["system_id"]) == (f"udpin:127.0.0.1:{SIM_REMOTE + i}", i + 1)
+            assert (ap["url"], ap["system_id"]) == (
+                f"udpin:127.0.0.1:{ports.api_remote + i}",
+                i + 1,
+            )
         m = json.loads((out / "report" / "metrics.json").read_text())
         assert m["formed"] and m["arrived"] and m["vehicles"] == 2
         ux_checks.check_tlogs(out / "tlogs", 2)

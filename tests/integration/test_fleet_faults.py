@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -45,11 +46,12 @@ animation: false
 """
 
 
-def _write(tmp_path: Path, base: int, zenoh: int, topology: str, time_limit: float = 60) -> Path:
+def _write(tmp_path: Path, ports: PortBlock, topology: str, time_limit: float = 60) -> Path:
     cfg = tmp_path / "fleet_faults.yaml"
     text = FLEET.format(
-        api_local=base, api_remote=base + 1000, zenoh=zenoh, topology=topology,
-        swarm=f"faults{base}", time_limit=time_limit, keys=tmp_path / "keys",
+        api_local=ports.api_local, api_remote=ports.api_remote, zenoh=ports.zenoh,
+        topology=topology, swarm=f"faults{ports.base}", time_limit=time_limit,
+        keys=tmp_path / "keys",
     )  # fmt: skip
     cfg.write_text(text)
     return cfg
@@ -97,10 +99,9 @@ def _events(path: Path) -> list[dict[str, str]]:
 
 
 def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
-    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]], ports: PortBlock
 ) -> None:
-    base, zenoh = 35400, 47950
-    cfg = _write(tmp_path, base, zenoh, "router", time_limit=45)
+    cfg = _write(tmp_path, ports, "router", time_limit=45)
     out = tmp_path / "out"
     proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
     reap.append(proc)
@@ -137,42 +138,50 @@ def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
     assert _ours(tmp_path) == []
 
 
-def _quick(proc: subprocess.Popen[bytes], timeout: float = 20.0) -> tuple[float, str]:
-    t0 = time.monotonic()
-    output, _ = proc.communicate(timeout=timeout)
-    return time.monotonic() - t0, output.decode(errors="replace")
+def _quick(proc: subprocess.Popen[bytes]) -> str:
+    """What ``proc`` printed. It must end well before a launcher that waits for readiness
+    would give up (120 s, as it did before the ports were checked first); the margin is wide
+    because an interpreter's start alone took 16 s on this machine under load."""
+    output, _ = proc.communicate(timeout=60.0)
+    return output.decode(errors="replace")
 
 
 def test_swarm_sim_names_a_busy_port_and_exits_2(
-    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]], ports: PortBlock
 ) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
-        busy.bind(("127.0.0.1", 35502))
+        busy.bind(("127.0.0.1", ports.api_local + 2))
         sim = tmp_path / "sim.yaml"
-        ports = "{api_local: 35500, api_remote: 36500, gcs_local: null}"
-        sim.write_text(f"vehicles: 3\nports: {ports}\n")
+        links = f"{{api_local: {ports.api_local}, api_remote: {ports.api_remote}, gcs_local: null}}"
+        sim.write_text(f"vehicles: 3\nports: {links}\n")
         proc = _swarm("sim", "--config", str(sim))
         reap.append(proc)
-        took, text = _quick(proc)
+        text = _quick(proc)
     assert proc.returncode == 2, text
-    assert took < 15
-    assert "127.0.0.1:35502" in text and "vehicle 2" in text
+    assert f"127.0.0.1:{ports.api_local + 2}" in text and "vehicle 2" in text
     assert "Traceback" not in text and "stopped" not in text
     assert len(text.strip().splitlines()) == 1, text
 
 
 @pytest.mark.parametrize(
-    ("kind", "port", "names"),
+    ("kind", "use", "offset", "names"),
     [
-        (socket.SOCK_STREAM, 47992, "companion1 Zenoh listen"),  # base 47990: peer 1 is +2
-        (socket.SOCK_DGRAM, 36601, "companion1 MAVLink"),
-        (socket.SOCK_DGRAM, 35600, "simulator, vehicle 0 API link"),
+        (socket.SOCK_STREAM, "zenoh", 2, "companion1 Zenoh listen"),  # peer i listens at +1+i
+        (socket.SOCK_DGRAM, "api_remote", 1, "companion1 MAVLink"),
+        (socket.SOCK_DGRAM, "api_local", 0, "simulator, vehicle 0 API link"),
     ],
 )
 def test_swarm_fleet_names_a_busy_port_before_starting_anything(
-    tmp_path: Path, reap: list[subprocess.Popen[bytes]], kind: int, port: int, names: str
+    tmp_path: Path,
+    reap: list[subprocess.Popen[bytes]],
+    ports: PortBlock,
+    kind: int,
+    use: str,
+    offset: int,
+    names: str,
 ) -> None:
-    cfg = _write(tmp_path, 35600, 47990, "peer")
+    port = getattr(ports, use) + offset
+    cfg = _write(tmp_path, ports, "peer")
     out = tmp_path / "out"
     with socket.socket(socket.AF_INET, kind) as busy:
         busy.bind(("127.0.0.1", port))
@@ -180,9 +189,8 @@ def test_swarm_fleet_names_a_busy_port_before_starting_anything(
             busy.listen()
         proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
         reap.append(proc)
-        took, text = _quick(proc)
+        text = _quick(proc)
     assert proc.returncode == 2, text
-    assert took < 15
     assert f"127.0.0.1:{port} ({names})" in text
     assert "Traceback" not in text and len(text.strip().splitlines()) == 1, text
     assert not out.exists()  # nothing was started

@@ -17,11 +17,10 @@ import numpy as np
 import pytest
 
 from swarm_tools import monitor
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
-
-BASE, ZENOH = 22100, 22600  # this helper's range: 22000-24999
 
 FLEET = """
 name: leader
@@ -92,11 +91,16 @@ def _roles(cfg: Path) -> dict[str, str]:
 
 
 def test_the_leader_is_killed_in_transit_and_the_swarm_elects_another_and_arrives(
-    tmp_path: Path, reap: list[subprocess.Popen[bytes]]
+    tmp_path: Path, reap: list[subprocess.Popen[bytes]], ports: PortBlock
 ) -> None:
     cfg = tmp_path / "fleet_leader.yaml"
     cfg.write_text(
-        FLEET.format(api_local=BASE, api_remote=BASE + 1000, zenoh=ZENOH, keys=tmp_path / "k")
+        FLEET.format(
+            api_local=ports.api_local,
+            api_remote=ports.api_remote,
+            zenoh=ports.zenoh,
+            keys=tmp_path / "k",
+        )
     )
     out = tmp_path / "out"
     proc = subprocess.Popen(

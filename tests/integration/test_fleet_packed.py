@@ -12,15 +12,16 @@ from typing import Any
 
 import pytest
 
+from tests.integration.ports import PortBlock, take
 from tests.integration.test_fleet import _ours, _stop, _write
 
 pytestmark = pytest.mark.integration
 
 
-def _fly(tmp_path: Path, base: int, zenoh: int, packed: int) -> tuple[dict[str, Any], Path]:
+def _fly(tmp_path: Path, ports: PortBlock, packed: int) -> tuple[dict[str, Any], Path]:
     folder = tmp_path / f"packed{packed}"
     folder.mkdir()
-    cfg = _write(folder, base, zenoh, "peer", f"pack{packed}")
+    cfg = _write(folder, ports, "peer", f"pack{packed}")
     out = folder / "out"
     cmd = [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg)]
     proc = subprocess.Popen(
@@ -39,8 +40,8 @@ def _fly(tmp_path: Path, base: int, zenoh: int, packed: int) -> tuple[dict[str, 
 
 
 def test_a_packed_fleet_flies_the_mission_as_separate_processes_do(tmp_path: Path) -> None:
-    apart, _ = _fly(tmp_path, 51100, 53100, packed=0)
-    packed, logs = _fly(tmp_path, 51200, 53200, packed=4)
+    apart, _ = _fly(tmp_path, take(), packed=0)
+    packed, logs = _fly(tmp_path, take(), packed=4)
     # One process hosted all four companions.
     assert sorted(p.name for p in logs.glob("*.log")) == ["pack0.log", "sim.log"]
     assert "packed: 4 companions" in (logs / "pack0.log").read_text()

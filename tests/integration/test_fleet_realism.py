@@ -11,6 +11,7 @@ import pytest
 from swarm_common.config import load_model
 from swarm_tools.bench.realism_flights import fly, realism_config
 from swarm_tools.fleet.config import FleetRunConfig
+from tests.integration.ports import PortBlock
 from tests.integration.test_fleet import _write
 
 pytestmark = pytest.mark.integration
@@ -21,10 +22,9 @@ TRACKING_NOISE = 0.3  # m/s: the top of what PX4 SIH was measured to show (0.1-0
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_noisy_flight_keeps_its_distance_and_never_stalls_on_a_good_ring(
-    tmp_path: Path, seed: int
+    tmp_path: Path, seed: int, ports: PortBlock
 ) -> None:
-    base = 38100 + 100 * seed
-    cfg_file = _write(tmp_path, base, base + 800, "peer", f"realism{seed}")
+    cfg_file = _write(tmp_path, ports, "peer", f"realism{seed}")
     base_cfg = load_model(str(cfg_file), FleetRunConfig)
     cfg = realism_config(base_cfg, seed, f"realism{seed}", tracking_noise=TRACKING_NOISE)
     row = fly(cfg, tmp_path / "run")

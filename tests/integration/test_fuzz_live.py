@@ -18,14 +18,20 @@ import pytest
 
 from swarm_tools.bench.flood import Ports
 from swarm_tools.bench.fuzz_live import UNSIGNED_KINDS, run
+from tests.integration.ports import PortBlock
 
 pytestmark = pytest.mark.integration
 KEEP = Path(__file__).resolve().parents[2] / "out" / "test_fuzz_live"
 
 
-def test_hostile_frames_and_payloads_crash_nothing_and_move_nothing(tmp_path: Path) -> None:
-    ports = Ports(14000, 14040, 14160, gcs_local=14080, gcs_remote=14120)
-    r = run(3, 12_000, 4_000.0, 10_000, 4_000.0, False, ports, tmp_path, baseline=4.0,
+def test_hostile_frames_and_payloads_crash_nothing_and_move_nothing(
+    tmp_path: Path, ports: PortBlock
+) -> None:
+    links = Ports(
+        ports.api_local, ports.api_remote, ports.zenoh, gcs_local=ports.gcs_local,
+        gcs_remote=ports.gcs_remote,
+    )  # fmt: skip
+    r = run(3, 12_000, 4_000.0, 10_000, 4_000.0, False, links, tmp_path, baseline=4.0,
             timeout=60.0)  # fmt: skip
     assert sum(r["mavlink"]["sent"].values()) == 12_000
     assert set(r["mavlink"]["sent"]) == set(UNSIGNED_KINDS)

@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sim_bridge.autopilot import Autopilot
 from swarm_common.mavlink_signing import carried_signature
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
     client,
     command,
@@ -50,12 +51,11 @@ def _unsign(conn: Any) -> None:
 
 
 def test_unsigned_arm_disarm_and_mode_are_refused_and_signed_ones_accepted(
-    tmp_path: Path,
+    tmp_path: Path, ports: PortBlock
 ) -> None:
-    base = 36100
     pattern, keys = _keys(tmp_path, 1)
-    cfg = fleet_config(base, vehicles=1, persona="px4", signing={"key": pattern})
-    with running(cfg) as ft, client(base + 1000) as api, client(base + 2000) as gcs:
+    cfg = fleet_config(ports, vehicles=1, persona="px4", signing={"key": pattern})
+    with running(cfg) as ft, client(ports.api_remote) as api, client(ports.gcs_remote) as gcs:
         ap: Autopilot = ft.fleet.vehicles[0].autopilot
         hb = recv(api, "HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1)
         assert hb is not None and carried_signature(hb)  # the simulator signs what it sends
@@ -88,15 +88,16 @@ def test_unsigned_arm_disarm_and_mode_are_refused_and_signed_ones_accepted(
         assert not ap.armed
 
 
-def test_unsigned_links_and_the_allow_list_are_the_exceptions(tmp_path: Path) -> None:
+def test_unsigned_links_and_the_allow_list_are_the_exceptions(
+    tmp_path: Path, ports: PortBlock
+) -> None:
     """ArduPilot: RADIO_STATUS unsigned anywhere; a link where signing is not required
     (here the GCS link, like its USB channel 0) takes unsigned commands."""
-    base = 36200
     pattern, _ = _keys(tmp_path, 1)
     cfg = fleet_config(
-        base, vehicles=1, persona="ardupilot", signing={"key": pattern, "unsigned_links": ["gcs"]}
+        ports, vehicles=1, persona="ardupilot", signing={"key": pattern, "unsigned_links": ["gcs"]}
     )
-    with running(cfg) as ft, client(base + 1000) as api, client(base + 2000) as gcs:
+    with running(cfg) as ft, client(ports.api_remote) as api, client(ports.gcs_remote) as gcs:
         ap: Autopilot = ft.fleet.vehicles[0].autopilot
         assert wait_for(lambda: ap.ready, 5.0)
         assert recv(api, "HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1) is not None
@@ -110,11 +111,12 @@ def test_unsigned_links_and_the_allow_list_are_the_exceptions(tmp_path: Path) ->
         assert command(gcs, 1, SET_MESSAGE_INTERVAL, 33, 1e5) == mav.MAV_RESULT_ACCEPTED
 
 
-def test_setup_signing_sets_the_key_not_while_armed_and_a_signed_zero_key_clears_it() -> None:
-    base = 36300
+def test_setup_signing_sets_the_key_not_while_armed_and_a_signed_zero_key_clears_it(
+    ports: PortBlock,
+) -> None:
     key = bytes(range(100, 132))
-    cfg = fleet_config(base, vehicles=1, persona="px4", ports={"gcs_local": None})
-    with running(cfg) as ft, client(base + 1000) as api:
+    cfg = fleet_config(ports, vehicles=1, persona="px4", ports={"gcs_local": None})
+    with running(cfg) as ft, client(ports.api_remote) as api:
         ap: Autopilot = ft.fleet.vehicles[0].autopilot
         assert wait_for(lambda: ap.ready, 5.0)
         assert recv(api, "HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1) is not None
@@ -139,17 +141,16 @@ def test_setup_signing_sets_the_key_not_while_armed_and_a_signed_zero_key_clears
         assert command(api, 1, ARM, 1) == mav.MAV_RESULT_ACCEPTED
 
 
-def test_signed_companions_fly(tmp_path: Path) -> None:
-    n, base, zbase = 3, 36400, 48100
+def test_signed_companions_fly(tmp_path: Path, ports: PortBlock) -> None:
+    n = 3
     pattern, _ = _keys(tmp_path, n)
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION + f"autopilot: {{signing_key: '{pattern}'}}\n")
-    fleet = fleet_config(
-        base, vehicles=n, persona="px4", homes={"layout": "grid", "spacing": 6},
+    fleet = fleet_config(ports, vehicles=n, persona="px4", homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None}, signing={"key": pattern},
     )  # fmt: skip
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(n, base, zbase, cfg_file, tmp_path, files)
+        procs, logs = launch(n, ports, cfg_file, tmp_path, files)
         try:
             assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
             for v in ft.fleet.vehicles:

@@ -14,6 +14,7 @@ from companion.bus.security import ZenohSecurity
 from companion.bus.vocabulary import encode_command
 from companion.mission.states import Command
 from swarm_tools.fleet.watcher import SwarmWatcher
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 from tests.integration.test_companion_fleet import COMPANION, _states, launch, stop_all
 
@@ -30,8 +31,7 @@ def _cmd(*args: str, zport: int, keys: Path | None) -> subprocess.CompletedProce
     )  # fmt: skip
 
 
-def test_start_then_hold_one_vehicle(tmp_path: Path) -> None:
-    base, zbase = 34700, 47600
+def test_start_then_hold_one_vehicle(tmp_path: Path, ports: PortBlock) -> None:
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(
         COMPANION.replace("swarm: itest", "swarm: optest").replace(
@@ -39,34 +39,34 @@ def test_start_then_hold_one_vehicle(tmp_path: Path) -> None:
         )
     )
     fleet = fleet_config(
-        base,
+        ports,
         vehicles=2,
         persona="px4",
         homes={"layout": "grid", "spacing": 6},
         ports={"gcs_local": None},
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(2, base, zbase, cfg_file, tmp_path, files)
+        procs, logs = launch(2, ports, cfg_file, tmp_path, files)
         try:
             assert wait_for(lambda: _states(logs) == ["ready", "ready"], 30.0), _states(logs)
             keys = tmp_path / "keys"  # made by launch(): the companions fly secure
-            stranger = _cmd("start", zport=zbase, keys=None)  # no certificate: not even heard
+            stranger = _cmd("start", zport=ports.zenoh, keys=None)  # no certificate: not even heard
             assert stranger.returncode == 1 and "no vehicle alive" in stranger.stdout
             assert _states(logs) == ["ready", "ready"]
-            started = _cmd("start", zport=zbase, keys=keys)
+            started = _cmd("start", zport=ports.zenoh, keys=keys)
             assert started.returncode == 0, started.stdout + started.stderr
             assert "vehicle 0: acknowledged" in started.stdout
             assert "vehicle 1: acknowledged" in started.stdout
             assert wait_for(
                 lambda: all(s in ("climb", "form", "transit") for s in _states(logs)), 20.0
             )
-            held = _cmd("hold", "--vehicle", "1", zport=zbase, keys=keys)
+            held = _cmd("hold", "--vehicle", "1", zport=ports.zenoh, keys=keys)
             assert held.returncode == 0, held.stdout + held.stderr
             assert "vehicle 1: acknowledged" in held.stdout and "vehicle 0" not in held.stdout
             assert wait_for(lambda: _states(logs)[1] == "hold", 5.0)
             assert wait_for(lambda: ft.fleet.vehicles[1].autopilot.mode.value == "hold", 5.0)
             assert _states(logs)[0] != "hold"
-            _expired_and_replayed_commands_are_refused(zbase, keys, logs)
+            _expired_and_replayed_commands_are_refused(ports.zenoh, keys, logs)
         finally:
             stop_all(procs)
 

@@ -9,6 +9,7 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
     client,
     command,
@@ -40,35 +41,37 @@ def _airborne(ft, gcs, height: float = 5.0) -> None:
     stream_velocity(gcs, 1, (0, 0, -3.0), 8.0, until=lambda: ap.state.pos[2] < -height)
 
 
-def test_runtime_faults_through_the_control_port() -> None:
-    base = 32100
-    cfg = fleet_config(base, vehicles=1, persona="px4", control_port=base + 500)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_runtime_faults_through_the_control_port(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4", control_port=ports.control)
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         _airborne(ft, gcs)
         # Telemetry freeze: heartbeats go on, position stops.
-        assert _control(base + 500, {"vehicle": 0, "fault": "telemetry_freeze", "on": True})["ok"]
+        assert _control(ports.control, {"vehicle": 0, "fault": "telemetry_freeze", "on": True})[
+            "ok"
+        ]
         recv(gcs, "HEARTBEAT", 2.0)  # drain what was in flight
         assert recv(gcs, "LOCAL_POSITION_NED", 1.0) is None
         assert recv(gcs, "HEARTBEAT", 2.0) is not None
-        assert _control(base + 500, {"vehicle": 0, "fault": "telemetry_freeze", "on": False})["ok"]
+        assert _control(ports.control, {"vehicle": 0, "fault": "telemetry_freeze", "on": False})[
+            "ok"
+        ]
         assert recv(gcs, "LOCAL_POSITION_NED", 2.0) is not None
         # GPS loss in the air: failsafe to LAND, health bit cleared.
-        assert _control(base + 500, {"vehicle": 0, "fault": "gps_loss"})["ok"]
+        assert _control(ports.control, {"vehicle": 0, "fault": "gps_loss"})["ok"]
         hb = recv(gcs, "HEARTBEAT", 3.0, lambda m: m.custom_mode == 100925440)
         assert hb is not None and hb.system_status == mav.MAV_STATE_CRITICAL
         st = recv(gcs, "SYS_STATUS", 2.0)
         assert not st.onboard_control_sensors_health & mav.MAV_SYS_STATUS_SENSOR_GPS
         assert wait_for(lambda: ap.state.on_ground, 15.0)
-        status = _control(base + 500, {"status": True})
+        status = _control(ports.control, {"status": True})
         assert status["ok"] and status["mode"] == ["land"]
-        assert _control(base + 500, {"vehicle": 0, "fault": "no_such_fault"})["ok"] is False
+        assert _control(ports.control, {"vehicle": 0, "fault": "no_such_fault"})["ok"] is False
 
 
-def test_motor_failure_makes_it_fall_and_disarm() -> None:
-    base = 32200
-    cfg = fleet_config(base, vehicles=1, persona="ardupilot", ready_after=1.0)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_motor_failure_makes_it_fall_and_disarm(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="ardupilot", ready_after=1.0)
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
@@ -83,10 +86,9 @@ def test_motor_failure_makes_it_fall_and_disarm() -> None:
         assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_FAILED  # cannot re-arm with a dead motor
 
 
-def test_scheduled_reboot_and_link_loss() -> None:
-    base = 32300
+def test_scheduled_reboot_and_link_loss(ports: PortBlock) -> None:
     cfg = fleet_config(
-        base,
+        ports,
         vehicles=1,
         persona="px4",
         reboot_time=2.0,
@@ -95,7 +97,7 @@ def test_scheduled_reboot_and_link_loss() -> None:
             {"vehicle": 0, "kind": "link_loss", "at": 6.0, "duration": 1.5, "value": 1.0},
         ],
     )
-    with running(cfg) as ft, client(base + 1000) as gcs:
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         heard = []
         while ft.call(ft.fleet.sim_time) < 9.0:
             if recv(gcs, "HEARTBEAT", 0.5) is not None:
@@ -112,10 +114,9 @@ def test_scheduled_reboot_and_link_loss() -> None:
         assert wait_for(lambda: ap.ready, 5.0)  # ready again, after ready_after from the reboot
 
 
-def test_wire_tap_records_every_message_with_rates() -> None:
-    base = 32400
-    cfg = fleet_config(base, vehicles=1, persona="px4")
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_wire_tap_records_every_message_with_rates(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         start = ft.call(ft.fleet.sim_time)
         sent = stream_velocity(gcs, 1, (0, 0, 0), 3.0, count=True)

@@ -16,6 +16,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 from pymavlink.generator.mavcrc import x25crc
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
     client,
     command,
@@ -137,10 +138,9 @@ def _seq_gaps(gcs: Any, seconds: float) -> tuple[int, int]:
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
-def test_qgc_connection_sequence(persona: str) -> None:
-    base = 36100 if persona == "px4" else 36200
-    cfg = fleet_config(base, vehicles=1, persona=persona)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_qgc_connection_sequence(persona: str, ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona)
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
@@ -156,7 +156,7 @@ def test_qgc_connection_sequence(persona: str) -> None:
         # link by itself (the GCS link's are its own, not the API link's).
         heard, missing = _seq_gaps(gcs, 1.5)
         assert heard > 20 and missing == 0
-        with client(base + 2000) as gcs_link:
+        with client(ports.gcs_remote) as gcs_link:
             assert recv(gcs_link, "HEARTBEAT", 3.0) is not None
             if persona == "ardupilot":  # ArduCopter streams on a link only when asked
                 gcs_link.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
@@ -283,10 +283,9 @@ def test_qgc_connection_sequence(persona: str) -> None:
         ft.call(lambda: ft.fleet.inject(0, "gps_loss", False))
 
 
-def test_ardupilot_set_mode_4_is_guided_not_takeoff() -> None:
-    base = 36300
-    cfg = fleet_config(base, vehicles=1, persona="ardupilot")
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_ardupilot_set_mode_4_is_guided_not_takeoff(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="ardupilot")
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
@@ -299,10 +298,9 @@ def test_ardupilot_set_mode_4_is_guided_not_takeoff() -> None:
         assert ap.mode.value == "offboard"
 
 
-def test_lost_messages_show_as_sequence_gaps() -> None:
-    base = 36400
-    cfg = fleet_config(base, vehicles=1, persona="px4")
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_lost_messages_show_as_sequence_gaps(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         ft.call(lambda: ft.fleet.inject(0, "link_loss", True, 0.3))
         heard, missing = _seq_gaps(gcs, 2.0)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
@@ -72,18 +73,17 @@ class _Console:
         return "\n".join(line for _, line in self.lines)[-3000:]
 
 
-@pytest.mark.parametrize(("persona", "base"), [("px4", 41600), ("ardupilot", 41610)])
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
 def test_mavproxy_headless_no_loss_params_and_mission(
-    persona: str, base: int, tmp_path: Path
+    persona: str, ports: PortBlock, tmp_path: Path
 ) -> None:
     exe = _mavproxy()
     if exe is None:
         pytest.skip("mavproxy.py not installed (pip install '.[test]')")
-    ports = {"api_remote": base + 40, "gcs_local": base + 100, "gcs_remote": base + 140}
     (tmp_path / "mission.txt").write_text(MISSION)
-    with running(fleet_config(base, vehicles=1, persona=persona, ports=ports)):
+    with running(fleet_config(ports, vehicles=1, persona=persona)):
         proc = subprocess.Popen(
-            [exe, f"--master=udpin:127.0.0.1:{ports['gcs_remote']}", "--no-state"],
+            [exe, f"--master=udpin:127.0.0.1:{ports.gcs_remote}", "--no-state"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, cwd=tmp_path,
         )  # fmt: skip

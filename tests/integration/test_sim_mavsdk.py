@@ -10,20 +10,22 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw
 from mavsdk.plugins.telemetry import Telemetry
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
-def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(persona: str) -> None:
-    base = 31100 if persona == "px4" else 31200
-    cfg = fleet_config(base, vehicles=1, persona=persona, ports={"gcs_local": None})
+def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
+    persona: str, ports: PortBlock
+) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona, ports={"gcs_local": None})
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
-            sdk.add_any_connection(f"udpin://127.0.0.1:{base + 1000}")
+            sdk.add_any_connection(f"udpin://127.0.0.1:{ports.api_remote}")
             system = sdk.first_autopilot(10.0)
             assert system is not None
             tel, act, off = Telemetry(system), Action(system), Offboard(system)

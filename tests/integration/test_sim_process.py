@@ -13,6 +13,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, recv, running
 
 pytestmark = pytest.mark.integration
@@ -28,13 +29,15 @@ def _port_free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_swarm_sim_prints_ready_and_shuts_down_cleanly(tmp_path: Path, sig: int) -> None:
-    base = 33100 if sig == signal.SIGTERM else 33200
+def test_swarm_sim_prints_ready_and_shuts_down_cleanly(
+    tmp_path: Path, sig: int, ports: PortBlock
+) -> None:
+    p = ports
     cfg = tmp_path / "fleet.yaml"
     cfg.write_text(
         f"vehicles: 3\npersona: px4\nready_after: 0.5\n"
-        f"ports: {{api_local: {base}, api_remote: {base + 1000}, gcs_local: {base + 3000}, "
-        f"gcs_remote: {base + 2000}, tcp: {base + 4000}}}\n"
+        f"ports: {{api_local: {p.api_local}, api_remote: {p.api_remote}, gcs_local: {p.gcs_local}, "
+        f"gcs_remote: {p.gcs_remote}, tcp: {p.tcp}}}\n"
     )
     proc = subprocess.Popen(
         [sys.executable, "-m", "swarm_tools.cli", "sim", "--config", str(cfg)],
@@ -51,7 +54,7 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(tmp_path: Path, sig: int)
             if "ready" in line or not line:
                 break
         assert any("all 3 vehicle(s) ready" in ln for ln in lines), lines
-        assert not _port_free(base)  # bound while running
+        assert not _port_free(p.api_local)  # bound while running
         proc.send_signal(sig)
         out, _ = proc.communicate(timeout=15)
         assert proc.returncode == 0, out
@@ -60,18 +63,17 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(tmp_path: Path, sig: int)
         if proc.poll() is None:
             proc.kill()
             proc.wait(5)
-    for port in (base, base + 1, base + 2, base + 3000, base + 3002):
+    for port in (p.api_local, p.api_local + 2, p.gcs_local, p.gcs_local + 2):
         assert _port_free(port), port
-    for port in (base + 4000, base + 4020):
+    for port in (p.tcp, p.tcp + 20):
         assert _port_free(port, socket.SOCK_STREAM), port
 
 
-def test_ardupilot_tcp_endpoint_streams_only_when_asked() -> None:
-    base = 33300
-    cfg = fleet_config(base, vehicles=2, persona="ardupilot", ports={"tcp": base + 4000})
+def test_ardupilot_tcp_endpoint_streams_only_when_asked(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=2, persona="ardupilot", ports={"tcp": ports.tcp})
     with running(cfg) as ft:
         conn = mavutil.mavlink_connection(
-            f"tcp:127.0.0.1:{base + 4010}",
+            f"tcp:127.0.0.1:{ports.tcp + 10}",
             source_system=245,
             source_component=190,
             dialect="ardupilotmega",

@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarm_common.geodesy import geodetic_to_ned
+from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
     NAN,
     client,
@@ -29,10 +30,9 @@ def _local(conn, sysid: int):
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
-def test_pymavlink_flight_follows_velocity_setpoints(persona: str) -> None:
-    base = 30100 if persona == "px4" else 30200
-    cfg = fleet_config(base, vehicles=1, persona=persona)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_pymavlink_flight_follows_velocity_setpoints(persona: str, ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona)
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         if persona == "ardupilot":  # streams only once asked, like a real ArduCopter
             gcs.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 20, 1)
@@ -72,12 +72,13 @@ def test_pymavlink_flight_follows_velocity_setpoints(persona: str) -> None:
 
 
 @pytest.mark.parametrize(("persona", "refused"), [("px4", 1), ("ardupilot", 4)])
-def test_exact_results_of_refused_commands_while_booting(persona: str, refused: int) -> None:
-    base = 30300 if persona == "px4" else 30400
+def test_exact_results_of_refused_commands_while_booting(
+    persona: str, refused: int, ports: PortBlock
+) -> None:
     cfg = fleet_config(
-        base, vehicles=1, persona=persona, ready_after=60.0
+        ports, vehicles=1, persona=persona, ready_after=60.0
     )  # not ready in this test
-    with running(cfg), client(base + 1000) as gcs:
+    with running(cfg), client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert command(gcs, 1, 400, 1) == refused  # arming checks fail: no GPS fix yet
         mode = (1, 6, 0) if persona == "px4" else (1, 4, 0)
@@ -88,10 +89,9 @@ def test_exact_results_of_refused_commands_while_booting(persona: str, refused: 
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
-def test_exact_results_of_refused_commands_once_ready(persona: str) -> None:
-    base = 30450 if persona == "px4" else 30470
-    cfg = fleet_config(base, vehicles=1, persona=persona, ready_after=0.5)
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_exact_results_of_refused_commands_once_ready(persona: str, ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona=persona, ready_after=0.5)
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ft.fleet.vehicles[0].autopilot.ready, 5.0)
         if persona == "px4":
@@ -104,10 +104,9 @@ def test_exact_results_of_refused_commands_once_ready(persona: str) -> None:
         assert command(gcs, 1, 400, 0) == mav.MAV_RESULT_ACCEPTED  # disarm on the ground
 
 
-def test_px4_offboard_loss_failsafe_after_com_of_loss_t() -> None:
-    base = 30500
-    cfg = fleet_config(base, vehicles=1, persona="px4", params={"COM_OBL_RC_ACT": 5})
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_px4_offboard_loss_failsafe_after_com_of_loss_t(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4", params={"COM_OBL_RC_ACT": 5})
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
@@ -129,10 +128,9 @@ def test_px4_offboard_loss_failsafe_after_com_of_loss_t() -> None:
         assert ap.counters["offboard_loss_failsafe"] == 1
 
 
-def test_ardupilot_guid_timeout_zeroes_velocity() -> None:
-    base = 30600
-    cfg = fleet_config(base, vehicles=1, persona="ardupilot", params={"GUID_TIMEOUT": 1.0})
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_ardupilot_guid_timeout_zeroes_velocity(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="ardupilot", params={"GUID_TIMEOUT": 1.0})
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None  # a udpin client sends to whom it heard
         assert wait_for(lambda: ap.ready, 5.0)
@@ -150,10 +148,9 @@ def test_ardupilot_guid_timeout_zeroes_velocity() -> None:
         assert ap.counters["guided_timeout"] == 1
 
 
-def test_only_the_addressed_vehicle_acts_when_two_share_a_link() -> None:
-    base = 30700
-    cfg = fleet_config(base, vehicles=2, persona="px4")
-    with running(cfg) as ft, client(base + 2000) as gcs:  # the GCS port hears both vehicles
+def test_only_the_addressed_vehicle_acts_when_two_share_a_link(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=2, persona="px4")
+    with running(cfg) as ft, client(ports.gcs_remote) as gcs:  # the GCS port hears both vehicles
         heard = set()
         for _ in range(40):
             hb = recv(gcs, "HEARTBEAT", 1.0)
@@ -172,10 +169,9 @@ def test_only_the_addressed_vehicle_acts_when_two_share_a_link() -> None:
         assert not v1.armed  # received the command, and ignored it
 
 
-def test_gcs_port_sees_every_vehicle_heartbeat_and_position() -> None:
-    base = 30800
-    cfg = fleet_config(base, vehicles=4, persona="px4", homes={"layout": "circle", "radius": 10})
-    with running(cfg), client(base + 2000) as gcs:
+def test_gcs_port_sees_every_vehicle_heartbeat_and_position(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=4, persona="px4", homes={"layout": "circle", "radius": 10})
+    with running(cfg), client(ports.gcs_remote) as gcs:
         seen_hb, seen_pos = set(), {}
         for _ in range(200):
             m = recv(gcs, ["HEARTBEAT", "GLOBAL_POSITION_INT"], 1.0)
@@ -192,10 +188,9 @@ def test_gcs_port_sees_every_vehicle_heartbeat_and_position() -> None:
         assert len(set(seen_pos.values())) == 4  # distinct homes
 
 
-def test_bad_input_is_counted_and_never_moves_a_vehicle() -> None:
-    base = 30900
-    cfg = fleet_config(base, vehicles=1, persona="px4")
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_bad_input_is_counted_and_never_moves_a_vehicle(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
@@ -203,7 +198,7 @@ def test_bad_input_is_counted_and_never_moves_a_vehicle() -> None:
         assert command(gcs, 1, 176, 1, 6, 0) == mav.MAV_RESULT_ACCEPTED
         assert command(gcs, 1, 400, 1) == mav.MAV_RESULT_ACCEPTED
         raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        target = ("127.0.0.1", base)
+        target = ("127.0.0.1", ports.api_local)
         try:
             good = mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav.MAVLink(None, 245, 190))
             bad_crc = bytearray(good)
@@ -231,10 +226,9 @@ def test_bad_input_is_counted_and_never_moves_a_vehicle() -> None:
         assert abs(ap.state.pos).max() < 1e-9
 
 
-def test_global_int_position_target_and_command_int() -> None:
-    base = 31000
-    cfg = fleet_config(base, vehicles=1, persona="px4")
-    with running(cfg) as ft, client(base + 1000) as gcs:
+def test_global_int_position_target_and_command_int(ports: PortBlock) -> None:
+    cfg = fleet_config(ports, vehicles=1, persona="px4")
+    with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         assert wait_for(lambda: ap.ready, 5.0)
