@@ -17,6 +17,10 @@ from swarm_common.config import cli_number
 from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.security_args import security_arguments, security_from_args
 
+# How long an operator waits for every addressed vehicle's acknowledgement (a loaded
+# companion computer or a lossy link can take a few seconds).
+ACK_TIMEOUT_S = 5.0
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("command", choices=[c.value for c in Command])
@@ -30,8 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timeout",
         type=cli_number(0, 600, above=True),
-        default=3.0,
-        help="seconds to wait for acknowledgements",
+        default=ACK_TIMEOUT_S,
+        help=f"seconds to wait for acknowledgements (default {ACK_TIMEOUT_S:g})",
     )
 
 

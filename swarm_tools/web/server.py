@@ -21,7 +21,7 @@ from typing import Any
 
 from companion.mission.states import Command
 from swarm_tools.fleet.watcher import SwarmWatcher
-from swarm_tools.operator import send_and_wait
+from swarm_tools.operator import ACK_TIMEOUT_S, send_and_wait
 from swarm_tools.web.snapshot import Scene, snapshot
 
 MAX_BODY = 1024
@@ -135,7 +135,7 @@ def serve(
     rate: float,
     stop: threading.Event,
     on_listening: Any = print,
-    command_timeout: float = 3.0,
+    command_timeout: float = ACK_TIMEOUT_S,
 ) -> None:
     """Serve on 127.0.0.1:``port`` (0: any free one) until ``stop`` is set."""
     state = MonitorState(watcher, scene, rate)

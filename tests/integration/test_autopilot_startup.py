@@ -106,29 +106,42 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
         ap = ft.fleet.vehicles[0].autopilot
+        settings = ap.flight.settings
+        # The estimate waits until the companion has heard it settling (a companion's start
+        # took 16 s on a loaded machine: a fixed 10 s would have been over before it listened).
+        ft.call(lambda: setattr(settings, "ready_after", 1e9))
         procs, logs = launch(1, ports, cfg_file, tmp_path, files, secure=False)
+
+        def settling() -> list[Any]:
+            """SYS_STATUS sent to the companion: GPS fixed and healthy, pre-arm bit not."""
+            told = ft.call(
+                lambda: ft.fleet.tap.records(vehicle=0, direction="out", msg_type="SYS_STATUS")
+            )
+            return [
+                r for r in told
+                if r.msg.onboard_control_sensors_health & GPS
+                and not r.msg.onboard_control_sensors_health & PREARM
+            ]  # fmt: skip
+
         try:
             up = ("wait_ready", "ready", "climb")  # the companion is up and listening
             assert wait_for(lambda: _states(logs)[0] in up, 20.0), _states(logs)
+            assert wait_for(lambda: len(settling()) >= 3, 20.0)
             ft.call(lambda: ap.statustext("PreArm: Need Position Estimate", 2))
+            ready_at = ft.call(ft.fleet.sim_time) + 2.0
+            ft.call(lambda: setattr(settings, "ready_after", ready_at - ap.flight.boot_time))
             # Alone, it forms no ring: FORM is reached at the formation altitude.
             flying = ("form", "transit")
             assert wait_for(lambda: _states(logs)[0] in flying, 60.0), _states(logs)
             assert -ap.state.pos[2] > 4.0
-            ready_at = ft.fleet.vehicles[0].autopilot.flight.settings.ready_after
             arms = ft.fleet.tap.records(vehicle=0, direction="in", msg_type="COMMAND_LONG")
             arms = [r for r in arms if r.msg.command == 400 and r.msg.param1 == 1]
             assert arms and arms[0].sim_time >= ready_at  # not before the estimate
             acks = ft.fleet.tap.records(vehicle=0, direction="out", msg_type="COMMAND_ACK")
             assert all(r.msg.result == 0 for r in acks if r.msg.command == 400)  # never refused
             # It was told: the GPS fixed and healthy, the pre-arm bit not, for a while.
-            told = ft.fleet.tap.records(vehicle=0, direction="out", msg_type="SYS_STATUS")
-            settling = [
-                r for r in told
-                if r.msg.onboard_control_sensors_health & GPS
-                and not r.msg.onboard_control_sensors_health & PREARM
-            ]  # fmt: skip
-            assert settling and settling[-1].sim_time < ready_at <= arms[0].sim_time
+            told = settling()
+            assert told and told[-1].sim_time < ready_at <= arms[0].sim_time
             assert ap.persona.custom_mode(ap.mode) == 4  # GUIDED (its take-off, or after)
         finally:
             stop_all(procs)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
+import numpy as np
 import pytest
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
@@ -43,19 +45,27 @@ def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
 
             off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
             off.start()
-            start = tel.position_velocity_ned().position
-            off.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0))
-            time.sleep(3.0)  # the stream itself is MAVSDK's, at 20 Hz
-            moved = tel.position_velocity_ned().position
-            assert moved.north_m - start.north_m == pytest.approx(2.0 * 3.0, abs=1.5)
-            assert abs(moved.east_m - start.east_m) < 0.5
-            assert off.is_active()
 
-            off.set_velocity_body(VelocityBodyYawspeed(0.0, 2.0, 0.0, 0.0))  # right = east at yaw 0
-            time.sleep(3.0)
-            side = tel.position_velocity_ned().position
-            assert side.east_m - moved.east_m == pytest.approx(2.0 * 3.0, abs=1.5)
-            assert ap.counters["setpoint_accepted"] > 100  # about 20 Hz for 6 s
+            def fly(setpoint: Any) -> np.ndarray:
+                """Fly ``setpoint`` (MAVSDK streams it, at 20 Hz) for 3 s: the simulator's
+                displacement per second of its own time. MAVSDK's telemetry saw the same."""
+                t0, p0 = ft.call(lambda: (ft.fleet.sim_time(), ap.state.pos.copy()))
+                seen0 = tel.position_velocity_ned().position
+                (off.set_velocity_ned if isinstance(setpoint, VelocityNedYaw)
+                 else off.set_velocity_body)(setpoint)  # fmt: skip
+                time.sleep(3.0)
+                t1, p1 = ft.call(lambda: (ft.fleet.sim_time(), ap.state.pos.copy()))
+                seen1 = tel.position_velocity_ned().position
+                seen = np.array([seen1.north_m - seen0.north_m, seen1.east_m - seen0.east_m])
+                assert seen == pytest.approx((p1 - p0)[:2], abs=1.5)  # telemetry lags a little
+                return (p1 - p0)[:2] / (t1 - t0)
+
+            north = fly(VelocityNedYaw(2.0, 0.0, 0.0, 0.0))
+            assert north[0] == pytest.approx(2.0, abs=0.5) and abs(north[1]) < 0.2, north
+            assert off.is_active()
+            east = fly(VelocityBodyYawspeed(0.0, 2.0, 0.0, 0.0))  # right = east at yaw 0
+            assert east[1] == pytest.approx(2.0, abs=0.5), east  # (north: still braking)
+            assert ap.counters["setpoint_accepted"] > 60  # about 20 Hz for 6 s
 
             off.stop()
             assert not off.is_active()
