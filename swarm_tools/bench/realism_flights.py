@@ -7,7 +7,11 @@ stall and the longest on a good ring (gap CV within the transit threshold), form
 arrival times. A flight passes when every vehicle arrived, nothing came closer than the
 safety distance, and no stall on a good ring lasted longer than ``--max-stall`` s.
 
-    python -m swarm_tools.bench.realism_flights [--flights 20] [--out out/bench/realism]
+    python -m swarm_tools.bench.realism_flights [--flights 20] [--first 1] [--out DIR]
+    python -m swarm_tools.bench.realism_flights --merge DIR1 DIR2 ...   # chunks, one summary
+
+On a shared machine the 20 flights can be flown in chunks (``--first 11 --flights 10``,
+each into its own ``--out``) and summarised together with ``--merge``.
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
         "arrived": m["arrived"],
         "closest_airborne_m": closest.distance_m,
         "closest_state": closest.state,
+        "closest_pair": list(closest.pair),
+        "closest_t_s": closest.t,
         "time_to_form_s": m["time_to_form_s"],
         "arrival_time_s": m["arrival_time_s"],
         "transit_gap_cv_max": m["transit_gap_cv_max"],
@@ -61,16 +67,44 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
     }
 
 
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Percentiles of the benchmark's figures over ``rows``, and how many passed."""
+    summary: dict[str, Any] = {
+        key: percentile_summary([float(r[key]) for r in rows], key == "closest_airborne_m")
+        for key in ("closest_airborne_m", "time_to_form_s", "arrival_time_s",
+                    "transit_stall_max_s", "transit_stall_good_ring_max_s", "transit_gap_cv_max")
+    }  # fmt: skip
+    summary["passed"] = sum(r["passes"] for r in rows)
+    summary["flights"] = len(rows)
+    summary["failed_seeds"] = [r["seed"] for r in rows if not r["passes"]]
+    return summary
+
+
+def merge(folders: list[Path]) -> dict[str, Any]:
+    """The flights of several chunks' ``realism_flights.json``, summarised together."""
+    rows = [
+        row
+        for folder in folders
+        for row in json.loads((folder / "realism_flights.json").read_text())["flights"]
+    ]
+    return {"flights": rows, "summary": summarise(rows)}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--flights", type=int, default=20)
+    p.add_argument("--first", type=int, default=1, help="the first flight's realism seed")
+    p.add_argument("--merge", type=Path, nargs="+", help="summarise these chunks' folders")
     p.add_argument("--config", default="config/fleet_demo.yaml")
     p.add_argument("--max-stall", type=float, default=5.0, help="s, on a good ring")
     p.add_argument("--out", type=Path, default=Path("out/bench/realism"))
     args = p.parse_args()
+    if args.merge:
+        print(json.dumps(jsonable(merge(args.merge)["summary"]), indent=1))
+        return
     base = load_model(args.config, FleetRunConfig)
     rows = []
-    for seed in range(1, args.flights + 1):
+    for seed in range(args.first, args.first + args.flights):
         row = fly(realism_config(base, seed, f"realism{seed}"), args.out / f"seed{seed}")
         row["seed"] = seed
         row["passes"] = bool(
@@ -80,7 +114,8 @@ def main() -> None:
         rows.append(row)
         print(
             f"seed {seed:2d}: {'PASS' if row['passes'] else 'FAIL'} closest "
-            f"{row['closest_airborne_m']:.2f} m ({row['closest_state']}) form "
+            f"{row['closest_airborne_m']:.2f} m ({row['closest_state']}, pair "
+            f"{row['closest_pair']}) form "
             f"{row['time_to_form_s']:.1f} s arrive {row['arrival_time_s']:.1f} s stall "
             f"{row['transit_stall_max_s']:.1f} s (good ring "
             f"{row['transit_stall_good_ring_max_s']:.1f} s) gap CV max "
@@ -88,13 +123,7 @@ def main() -> None:
             f"{row['loop_overrun_percent']:.2f} %",
             flush=True,
         )
-    summary: dict[str, Any] = {
-        key: percentile_summary([float(r[key]) for r in rows], key == "closest_airborne_m")
-        for key in ("closest_airborne_m", "time_to_form_s", "arrival_time_s",
-                    "transit_stall_max_s", "transit_stall_good_ring_max_s", "transit_gap_cv_max")
-    }  # fmt: skip
-    summary["passed"] = sum(r["passes"] for r in rows)
-    summary["flights"] = len(rows)
+    summary = summarise(rows)
     print(json.dumps(jsonable(summary), indent=1))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "realism_flights.json").write_text(
