@@ -40,6 +40,7 @@ from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.flight import flight_step, heard_from, lead_info, progress_held, role_of
 from companion.mission.avoidance import obstacle_plan, with_map
+from companion.mission.climb import climb_hold
 from companion.mission.leader import LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
@@ -71,11 +72,6 @@ log = logging.getLogger("companion")
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
-# Horizontal hold while climbing: speed back to where the climb began, per metre (1/s), and
-# at most (m/s). A take-off drift d m/s leaves d / gain metres: 0.3 m for PX4's measured
-# 0.46 m/s (2.3 m in 5 s); at 0.5 /s it left 0.9 m, and two vehicles 4 m apart came to 2.8 m.
-CLIMB_HOLD_GAIN = 1.5
-CLIMB_HOLD_MAX = 1.5
 MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
 _LAW_STATES = FLYING - {State.CLIMB}
 _HOLDING_FOR_US = frozenset({FlightMode.HOLD, FlightMode.OFFBOARD})  # nobody else took it
@@ -244,11 +240,12 @@ class Companion:
         if self.state is State.CLIMB:
             entry = self.autopilot.profile.entry_step(self.autopilot.telemetry)
             hold = self.climb_from if self.climb_from is not None else own.pos[:2]
-            vn, ve = np.clip(
-                CLIMB_HOLD_GAIN * (hold - own.pos[:2]), -CLIMB_HOLD_MAX, CLIMB_HOLD_MAX
-            )
+            vn, ve = climb_hold(hold, own.pos)
             cmd = np.array([vn, ve, vd])
-            res = self.safety.filter(cmd, own, offsets, heard.age[0], False, now, dt, obstacles)
+            res = self.safety.filter(
+                cmd, own, offsets, heard.age[0], False, now, dt, obstacles,
+                extra_margin=self.cfg.safety.climb_margin,
+            )  # fmt: skip
             return Plan(
                 velocity=res.velocity.tolist() if entry.stream else None, request=entry.request,
                 value=self.cfg.formation_altitude, action=res.action, cmd_law=cmd.tolist(),

@@ -70,6 +70,10 @@ class SafetyConfig(BaseModel):
         3.0, gt=0, description="s of trustworthy data before a safety hold resumes by itself "
         "(null: never, the operator's start resumes it)",
     )  # fmt: skip
+    climb_margin: float = Field(
+        0.5, ge=0, description="m kept beyond the safety distance while climbing (take-off "
+        "drift and tracking error the commanded velocity does not show)",
+    )  # fmt: skip
     vertical_clearance: float = Field(
         5.0, gt=0, description="m: others further above or below than this are not in the way"
     )
@@ -124,9 +128,11 @@ class SafetyFilter:
         now: float,
         dt: float,
         obstacles: Obstacles | None = None,
+        extra_margin: float = 0.0,
     ) -> SafetyResult:
         """The velocity to send (and the action) for this tick. ``obstacles`` are kept
-        clear of like neighbours, each at its own distance, but never expected."""
+        clear of like neighbours, each at its own distance, but never expected;
+        ``extra_margin`` m is kept beyond every distance (the climb's ``climb_margin``)."""
         cfg = self.cfg
         base = self.base_velocity(own.vel, now, dt)
         reasons: list[str] = []
@@ -146,13 +152,14 @@ class SafetyFilter:
         self._untrusted_since = None
 
         v = self._geofence(v, own, reasons)
-        margins = cfg.safety_distance + stale_margins(
+        reach = cfg.safety_distance + max(extra_margin, 0.0)
+        margins = reach + stale_margins(
             np.asarray(neighbour_ages, dtype=float), cfg.max_accel, cfg.max_speed_xy
         )
         offsets = np.asarray(neighbour_offsets, dtype=float).reshape(-1, 3)[:, :2]
         if obstacles is not None and len(obstacles.offsets):
             offsets = np.concatenate([offsets, obstacles.offsets])
-            margins = np.concatenate([margins, cfg.safety_distance + obstacles.margins])
+            margins = np.concatenate([margins, reach + obstacles.margins])
         if len(offsets):
             offsets = np.ascontiguousarray(offsets, dtype=float)
             gx, gy, changed = separation_guard(
