@@ -31,6 +31,8 @@ from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.flight import Flight
 from swarm_tools.fleet.recording import load
 
+LINK_LOST = "autopilot link lost"  # the daemon's reason, in events.csv
+
 
 def realism_config(base: FleetRunConfig, seed: int, name: str, **realism: float) -> FleetRunConfig:
     """``base`` with realism on (seeded, ``realism`` overriding the persona's numbers) and
@@ -48,7 +50,8 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
     """One flight and what the benchmark reads of it."""
     result = Flight(cfg, folder, lambda *_: None).run(threading.Event())
     m = report.build(folder / "recording", folder / "report", animate=False)
-    closest = closest_airborne(load(folder / "recording"))
+    rec = load(folder / "recording")
+    closest = closest_airborne(rec)
     safety = float(cfg.companion.law.safety_distance)
     return {
         "success": result.success,
@@ -62,6 +65,8 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
         "transit_gap_cv_max": m["transit_gap_cv_max"],
         "transit_stall_max_s": m["transit_stall_max_s"],
         "transit_stall_good_ring_max_s": m["transit_stall_good_ring_max_s"],
+        # A loaded machine can starve the simulator: every companion then loses its link.
+        "link_losses": int(sum(str(r) == LINK_LOST for r in rec.events["reason"])),
         "loop_overrun_percent": 100.0 * m["loop_overruns"] / max(1, m["loop_ticks"]),
         "safe": closest.distance_m >= safety,
     }
@@ -120,7 +125,7 @@ def main() -> None:
             f"{row['transit_stall_max_s']:.1f} s (good ring "
             f"{row['transit_stall_good_ring_max_s']:.1f} s) gap CV max "
             f"{row['transit_gap_cv_max']:.3f} overruns "
-            f"{row['loop_overrun_percent']:.2f} %",
+            f"{row['loop_overrun_percent']:.2f} % link losses {row['link_losses']}",
             flush=True,
         )
     summary = summarise(rows)
