@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import threading
 from pathlib import Path
 from typing import Any
@@ -72,10 +73,15 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
     }
 
 
+def _number(value: float | None) -> float:
+    """A figure of a row; None (a NaN as the JSON file keeps it) is NaN again."""
+    return math.nan if value is None else float(value)
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Percentiles of the benchmark's figures over ``rows``, and how many passed."""
     summary: dict[str, Any] = {
-        key: percentile_summary([float(r[key]) for r in rows], key == "closest_airborne_m")
+        key: percentile_summary([_number(r[key]) for r in rows], key == "closest_airborne_m")
         for key in ("closest_airborne_m", "time_to_form_s", "arrival_time_s",
                     "transit_stall_max_s", "transit_stall_good_ring_max_s", "transit_gap_cv_max")
     }  # fmt: skip
