@@ -36,7 +36,7 @@ companion:
   climb_speed: 2.0
   law: {{radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
   mission:
-    path: {{kind: line, start: [3, 3], end: [33, 3], spacing: 10}}
+    path: {{kind: line, start: [3, 3], end: [{end}, 3], spacing: 10}}
     transit_speed: 2.0
   safety: {{max_speed_xy: 5, safety_distance: 3}}
 zenoh: {{topology: {topology}, base_port: {zenoh}, keys: {keys}}}
@@ -52,13 +52,15 @@ thresholds:
 """
 
 
-def _write(tmp_path: Path, ports: PortBlock, topology: str, swarm: str) -> Path:
+def _write(tmp_path: Path, ports: PortBlock, topology: str, swarm: str, end: float = 33) -> Path:
+    """The fleet file; ``end``: where the 10 m-spaced line path ends (north, m)."""
     cfg = tmp_path / "fleet_itest.yaml"
     cfg.write_text(
         FLEET.format(
             api_local=ports.api_local,
             api_remote=ports.api_remote,
             zenoh=ports.zenoh,
+            end=end,
             topology=topology,
             swarm=swarm,
             keys=tmp_path / "keys",
@@ -151,7 +153,7 @@ def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(
 def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(
     tmp_path: Path, ports: PortBlock
 ) -> None:
-    cfg = _write(tmp_path, ports, "peer", "fleets")
+    cfg = _write(tmp_path, ports, "peer", "fleets", end=93)  # still flying when signalled
     out = tmp_path / "out"
     proc = _launch(cfg, out)
     try:
@@ -202,6 +204,13 @@ def _web_monitor(cfg: Path, tmp_path: Path, port: int) -> str | None:
         state = ux_checks.wait_for_page(url, 4, 30.0)
         assert {v["id"] for v in state["vehicles"]} == {0, 1, 2, 3}
         assert state["target"] is not None and len(state["path"]) >= 2
+        # The operator's command first, while the swarm still flies: on a loaded machine the
+        # browser's render once took longer than the rest of the mission.
+        req = urllib.request.Request(
+            url + "command", data=b'{"command": "hold", "vehicle": 3}', method="POST"
+        )
+        answer = json.loads(urllib.request.urlopen(req, timeout=30).read())
+        assert answer["acknowledged"] == [3], answer
         skipped = None
         if ux_checks.chromium() is None:
             skipped = "Chromium is not installed (apt-get install -y chromium): page not rendered"
@@ -212,11 +221,6 @@ def _web_monitor(cfg: Path, tmp_path: Path, port: int) -> str | None:
                 assert f'<g data-vehicle="{vid}"' in dom, dom[-3000:]
             assert 'id="ring"' in dom and 'id="path"' in dom, dom[-3000:]
             ux_checks.assert_not_blank(shot)
-        req = urllib.request.Request(
-            url + "command", data=b'{"command": "hold", "vehicle": 3}', method="POST"
-        )
-        answer = json.loads(urllib.request.urlopen(req, timeout=10).read())
-        assert answer["acknowledged"] == [3], answer
         return skipped
     finally:
         web.send_signal(signal.SIGINT)
