@@ -57,7 +57,7 @@ from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
 from companion.observe import CommandGate, in_air, own_state, take_in
 from companion.plausibility import Limits
-from companion.publisher import Progress, StatePublisher
+from companion.publisher import Progress, StatePublisher, autopilot_status
 from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
@@ -366,6 +366,7 @@ class Companion:
             overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
             progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
+            **autopilot_status(self.autopilot, self.clock()),
         )  # fmt: skip
 
     def _record(

@@ -2,15 +2,16 @@
 
 Between ticks the daemon watches the autopilot link; a pose that departs from what was
 last published (beyond what its velocity predicts) is published at once, so neighbours
-hear a surprise without waiting for our next tick.
+hear a surprise without waiting for our next tick. :func:`autopilot_status` is the
+autopilot's share of our status (mode, link, battery, GPS).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from companion.autopilot.interface import Telemetry
+from companion.autopilot.interface import Autopilot, Telemetry
 from companion.bus import codec
 from companion.bus.codec import LeadInfo, StateMsg
 from companion.safety import OwnState
@@ -92,3 +93,24 @@ class StatePublisher:
             math.hypot(dn, de) > SURPRISE_M
             or math.hypot(t.vel[0] - last.vn, t.vel[1] - last.ve) > SURPRISE_MPS
         )
+
+
+def _known(x: float, digits: int) -> float | None:
+    return round(x, digits) if math.isfinite(x) else None
+
+
+def autopilot_status(autopilot: Autopilot, now: float) -> dict[str, Any]:
+    """The autopilot's share of our :class:`~companion.bus.vocabulary.Status`: its mode,
+    link health (up, s since its heartbeat), battery (V, %) and GPS (fix type, satellites);
+    None for what it has not told us."""
+    t = autopilot.telemetry
+    age = now - t.heartbeat_at
+    return {
+        "mode": t.mode.value,
+        "autopilot_link": autopilot.connected,
+        "autopilot_age": _known(max(0.0, age), 2),
+        "battery_v": _known(t.battery_v, 2),
+        "battery_pct": _known(t.battery_pct, 1),
+        "gps_fix": t.gps_fix if t.gps_fix >= 0 else None,
+        "gps_sats": t.gps_sats if t.gps_sats >= 0 else None,
+    }

@@ -2,14 +2,16 @@
 
 Per vehicle, units in the headers: whether its liveliness token is up; the daemon's state
 and the reason it entered it, from its status; armed and in offboard, from the flags of its
-state messages; position, altitude (m) and horizontal speed (m/s); the rate (Hz) and age (s)
+state messages; from its status, the autopilot as the daemon hears it: flight mode, link
+(``ok``/``lost``) and s since its heartbeat, battery (V, % remaining), GPS fix type and
+satellites; position, altitude (m) and horizontal speed (m/s); the rate (Hz) and age (s)
 of its state messages (the health of its Zenoh link); neighbours; progress (m along the
 path / the path's length, and the phase); in leader mode its role (``L`` the leader,
 ``F<hop>`` a follower and its hop index); the vehicles it keeps clear of as obstacles;
 rejected messages and loop overruns; and, under its row while it lasts, ``progress held:
 <why>``. For the swarm: spacing (gap CV), radius error and minimum separation.
-``--once`` prints one table and exits. Battery and GPS are not shown: no daemon publishes
-them (the autopilot drivers do not read them).
+``--once`` prints one table and exits. A daemon older than these autopilot fields shows
+``-`` in them (and ``lost``).
 
 ``--web [--port P]`` serves the same view as a live map on 127.0.0.1 instead
 (:mod:`swarm_tools.web`): positions, the ring and its target, the path, the geofence,
@@ -79,7 +81,9 @@ class SwarmView(Protocol):
 # Every column is one whitespace-free token (``-`` when unknown), the header's too, so
 # ``line.split(maxsplit=len(COLUMNS) - 1)`` parses a row; the last column is free text.
 COLUMNS = (  # (name, width): a positive width right-aligns (numbers), a negative one left
-    ("id", 3), ("up", -3), ("state", -10), ("armed", -5), ("offbd", -5), ("north[m]", 8),
+    ("id", 3), ("up", -3), ("state", -10), ("armed", -5), ("offbd", -5), ("mode", -8),
+    ("ap", -4), ("ap_age[s]", 9), ("batt[V]", 7), ("batt[%]", 7), ("gps", -6), ("sats", 4),
+    ("north[m]", 8),
     ("east[m]", 8), ("alt[m]", 6), ("speed[m/s]", 10), ("rate[Hz]", 8), ("age[s]", 6),
     ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("role", -6),
     ("obstacles", -9), ("rej", 4), ("ovr", 4),
@@ -120,6 +124,29 @@ def _yes(flags: int, bit: int) -> str:
     return "yes" if flags & bit else "no"
 
 
+GPS_FIX = {  # GPS_FIX_TYPE as one short token
+    0: "none", 1: "nofix", 2: "2d", 3: "3d", 4: "dgps", 5: "rtkflt", 6: "rtkfix",
+    7: "static", 8: "ppp",
+}  # fmt: skip
+
+
+def autopilot_cells(st: Status | None) -> list[str]:
+    """The autopilot's cells as its daemon reports them: mode, link (``ok``/``lost``), s since
+    its heartbeat, battery (V, %), GPS fix and satellites; ``-`` for what is not known."""
+    if st is None:
+        return ["-"] * 7
+
+    def num(x: float | int | None, fmt: str) -> str:
+        return "-" if x is None else format(x, fmt)
+
+    fix = "-" if st.gps_fix is None else GPS_FIX.get(st.gps_fix, str(st.gps_fix))
+    return [
+        _token(st.mode) if st.mode else "-", "ok" if st.autopilot_link else "lost",
+        num(st.autopilot_age, ".1f"), num(st.battery_v, ".1f"), num(st.battery_pct, ".0f"),
+        fix, num(st.gps_sats, "d"),
+    ]  # fmt: skip
+
+
 def _phase(phase: int) -> str:
     try:
         return Phase(phase).name.lower()
@@ -144,14 +171,14 @@ def vehicle_lines(
     length = f"{path_length:.1f}" if path_length is not None else dash
     if heard is not None:
         m = heard.msg
+        cells += [_yes(m.flags, ARMED), _yes(m.flags, OFFBOARD), *autopilot_cells(st)]
         cells += [
-            _yes(m.flags, ARMED), _yes(m.flags, OFFBOARD), f"{m.pos[0]:.1f}", f"{m.pos[1]:.1f}",
-            f"{-m.pos[2]:.1f}", f"{math.hypot(*m.vel[:2]):.1f}", f"{rate:.1f}",
-            f"{max(0.0, now - heard.received):.2f}",
+            f"{m.pos[0]:.1f}", f"{m.pos[1]:.1f}", f"{-m.pos[2]:.1f}",
+            f"{math.hypot(*m.vel[:2]):.1f}", f"{rate:.1f}", f"{max(0.0, now - heard.received):.2f}",
         ]  # fmt: skip
         s, phase = m.s, m.phase
     else:
-        cells += [dash] * 6 + [f"{rate:.1f}", dash]
+        cells += [dash] * 2 + autopilot_cells(st) + [dash] * 4 + [f"{rate:.1f}", dash]
         s, phase = (st.s, st.phase) if st is not None else (math.nan, -1)
     cells.append(str(st.neighbours) if st is not None else dash)
     cells.append(f"{s:.1f}/{length}" if math.isfinite(s) else dash)

@@ -83,6 +83,10 @@ class Telemetry:
     landed: LandedState = LandedState.UNDEFINED
     ready: bool = False  # the autopilot's own verdict: it would arm now
     not_ready_because: str = "no heartbeat yet"  # why not, in the autopilot's words if given
+    battery_v: float = math.nan  # V, the whole pack
+    battery_pct: float = math.nan  # % of charge remaining
+    gps_fix: int = -1  # GPS_FIX_TYPE (0 no GPS, 1 no fix, 3 3D fix, 6 RTK fixed); -1 unknown
+    gps_sats: int = -1  # satellites visible; -1 unknown
 
     @property
     def in_offboard(self) -> bool:

@@ -56,6 +56,27 @@ SIGNING_LINK_ID = 1  # ours, in the signature of every frame we send
 __all__ = ["MavlinkDriver", "yaw_for"]
 
 
+def battery_from_sys_status(t: Telemetry, millivolts: int, remaining: int) -> None:
+    """SYS_STATUS's battery: voltage in mV (UINT16_MAX: unknown), remaining % (-1: unknown)."""
+    if millivolts != 0xFFFF:
+        t.battery_v = millivolts / 1000.0
+    if 0 <= remaining <= 100:
+        t.battery_pct = float(remaining)
+
+
+def battery_from_status(t: Telemetry, battery: int, cells_mv: list[int], remaining: int) -> None:
+    """BATTERY_STATUS of the first battery: the sum of its known cell voltages (mV; UINT16_MAX
+    unused; UINT16_MAX - 1 in the first cell: the pack's voltage is beyond 65.5 V), remaining
+    % (-1: unknown). Other batteries are not shown."""
+    if battery != 0:
+        return
+    known = [mv for mv in cells_mv if mv < 0xFFFE]
+    if known:
+        t.battery_v = sum(known) / 1000.0
+    if 0 <= remaining <= 100:
+        t.battery_pct = float(remaining)
+
+
 def _landed(value: int) -> LandedState:
     try:
         return LandedState(value)
@@ -304,8 +325,13 @@ class MavlinkDriver:
         elif kind == "SYS_STATUS":
             self._sensors_health = int(msg.onboard_control_sensors_health)
             self._sys_status_seen = True
+            battery_from_sys_status(t, int(msg.voltage_battery), int(msg.battery_remaining))
+        elif kind == "BATTERY_STATUS":
+            battery_from_status(t, int(msg.id), list(msg.voltages), int(msg.battery_remaining))
         elif kind == "GPS_RAW_INT":
             self._gps_fix = int(msg.fix_type)
+            t.gps_fix = self._gps_fix
+            t.gps_sats = -1 if msg.satellites_visible == 255 else int(msg.satellites_visible)
         elif kind == "EXTENDED_SYS_STATE":
             t.landed = _landed(int(msg.landed_state))
         elif kind == "HOME_POSITION":

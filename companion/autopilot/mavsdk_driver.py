@@ -222,10 +222,11 @@ class MavsdkDriver:
         t.armed = bool(tel.armed())
         t.landed = LandedState(int(tel.landed_state()))  # MAVSDK's numbering is MAVLink's
         t.mode = _MODE.get(tel.flight_mode(), FlightMode.OTHER)
+        gps, battery = tel.gps_info(), tel.battery()
+        t.gps_fix, t.gps_sats = int(gps.fix_type), int(gps.num_satellites)
+        t.battery_v, t.battery_pct = float(battery.voltage_v), float(battery.remaining_percent)
         h = tel.health()
-        health = Health(
-            True, bool(h.is_armable), bool(h.is_global_position_ok), int(tel.gps_info().fix_type)
-        )
+        health = Health(True, bool(h.is_armable), bool(h.is_global_position_ok), t.gps_fix)
         t.ready, why = self._profile.readiness(health)
         with self._lock:
             t.not_ready_because = self.texts.explain(t.ready, why)

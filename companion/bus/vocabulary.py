@@ -171,6 +171,14 @@ class Status:
     role: str = ""  # leader mode: "leader" or "follower"; "" in path mode
     leader: int | None = None  # leader mode: whom we take for the leader (None: nobody)
     hop: int | None = None  # leader mode: hop index from the leader (None: no fresh leader)
+    # The autopilot as the daemon hears it (None: not known; older daemons send none of it).
+    mode: str = ""  # its flight mode (``companion.autopilot.interface.FlightMode`` value)
+    autopilot_link: bool = False  # a heartbeat within the link timeout
+    autopilot_age: float | None = None  # s since its last heartbeat
+    battery_v: float | None = None  # V
+    battery_pct: float | None = None  # % of charge remaining
+    gps_fix: int | None = None  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 2 2D, 3 3D, 4 DGPS, 5/6 RTK
+    gps_sats: int | None = None  # satellites visible
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -210,6 +218,9 @@ class Status:
             and all(_is_int(v) for v in d.get("obstacles", []))
             and isinstance(d.get("role", ""), str)
             and all(d.get(k) is None or _is_int(d.get(k)) for k in ("leader", "hop"))
+            and isinstance(d.get("mode", ""), str)
+            and isinstance(d.get("autopilot_link", False), bool)
+            and all(d.get(k) is None or _is_int(d.get(k)) for k in _AUTOPILOT_COUNTS)
         )
         if not ok:
             raise FormatError("shape")
@@ -222,10 +233,22 @@ class Status:
             early_ticks=d.get("early_ticks", 0),
             progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
             role=d.get("role", ""), leader=d.get("leader"), hop=d.get("hop"),
+            mode=d.get("mode", ""), autopilot_link=d.get("autopilot_link", False),
+            autopilot_age=_real(d.get("autopilot_age")), battery_v=_real(d.get("battery_v")),
+            battery_pct=_real(d.get("battery_pct")), gps_fix=d.get("gps_fix"),
+            gps_sats=d.get("gps_sats"),
         )  # fmt: skip
 
 
 _COUNTS = ("phase", "neighbours", "overruns", "ticks", "early_ticks")
+_AUTOPILOT_COUNTS = ("gps_fix", "gps_sats")
+
+
+def _real(x: object) -> float | None:
+    """A finite number as a float; None for anything else (absent, null, a string, NaN)."""
+    if isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x):
+        return float(x)
+    return None
 
 
 def _is_int(x: object) -> bool:

@@ -50,9 +50,11 @@ def _vehicle(vid: int, view: SwarmView, alive: bool, rate: float, now: float) ->
             obstacles=list(st.obstacles), held=(st.progress_held or "")[:200],
             rejects=sum(st.rejects.values()), overruns=st.overruns,
         )  # fmt: skip
-        for extra in ("mode", "battery", "gps", "link"):  # when the daemon publishes them
-            if hasattr(st, extra):
-                v[extra] = getattr(st, extra)
+        v.update(
+            mode=st.mode or None, autopilot_link=st.autopilot_link,
+            autopilot_age_s=st.autopilot_age, battery_v=st.battery_v,
+            battery_pct=st.battery_pct, gps_fix=st.gps_fix, gps_sats=st.gps_sats,
+        )  # fmt: skip
     return v
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import time
@@ -16,6 +17,7 @@ from companion.autopilot.interface import CommandResult, FlightMode, Request
 from companion.autopilot.mavlink_driver import MavlinkDriver
 from companion.autopilot.profiles import Px4Profile, UnknownProfile
 from companion.config import AutopilotConfig
+from companion.publisher import autopilot_status
 
 
 def _free_port() -> int:
@@ -170,3 +172,47 @@ def test_ardupilot_is_ready_only_from_its_prearm_bit_and_says_why_not() -> None:
     finally:
         ap.close()
         d.close()
+
+
+def test_battery_and_gps_are_read_from_the_autopilots_telemetry() -> None:
+    port = _free_port()
+    d = MavlinkDriver(AutopilotConfig(url=f"udpin:127.0.0.1:{port}"))
+    d.open()
+    ap = _FakeAutopilot(port)
+    try:
+        ap.heartbeat(mav.MAV_AUTOPILOT_PX4, 0)
+        assert _poll_until(d, lambda: d.profile.name == "px4")
+        t = d.telemetry
+        assert math.isnan(t.battery_v) and (t.gps_fix, t.gps_sats) == (-1, -1)
+        # SYS_STATUS: 15.84 V, 63 %.
+        ap.send(mav.MAVLink_sys_status_message(0, 0, 0, 0, 15840, 900, 63, 0, 0, 0, 0, 0, 0))
+        ap.send(mav.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 70, 110, 0, 0, 11))
+        assert _poll_until(d, lambda: t.gps_sats == 11 and t.battery_pct == 63.0)
+        assert (t.battery_v, t.gps_fix) == (15.84, 3)
+        # BATTERY_STATUS of battery 0: four cells of 3.9 V, 58 %; of battery 1: ignored.
+        cells = [3900] * 4 + [65535] * 6
+        ap.send(mav.MAVLink_battery_status_message(1, 0, 0, 0, cells, 0, 0, 0, 10))
+        ap.send(mav.MAVLink_battery_status_message(0, 0, 0, 0, cells, 0, 0, 0, 58))
+        assert _poll_until(d, lambda: t.battery_pct == 58.0)
+        assert t.battery_v == pytest.approx(15.6)
+        # Unknown values keep what was known: UINT16_MAX volts, -1 %, 255 satellites.
+        ap.send(mav.MAVLink_sys_status_message(0, 0, 0, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0))
+        ap.send(mav.MAVLink_gps_raw_int_message(0, 1, 0, 0, 0, 70, 110, 0, 0, 255))
+        assert _poll_until(d, lambda: t.gps_fix == 1)
+        assert (t.battery_v, t.battery_pct, t.gps_sats) == (pytest.approx(15.6), 58.0, -1)
+        status = autopilot_status(d, time.monotonic())
+        assert status["mode"] == "other" and status["autopilot_link"] is True
+        assert status["autopilot_age"] is not None and 0.0 <= status["autopilot_age"] < 2.0
+        assert (status["battery_v"], status["battery_pct"]) == (15.6, 58.0)
+        assert (status["gps_fix"], status["gps_sats"]) == (1, None)
+    finally:
+        ap.close()
+        d.close()
+
+
+def test_autopilot_status_before_any_heartbeat_is_unknown() -> None:
+    d = MavlinkDriver(AutopilotConfig(url="udpin:127.0.0.1:9"))
+    assert autopilot_status(d, time.monotonic()) == {
+        "mode": "unknown", "autopilot_link": False, "autopilot_age": None, "battery_v": None,
+        "battery_pct": None, "gps_fix": None, "gps_sats": None,
+    }  # fmt: skip

@@ -190,13 +190,48 @@ def test_status_round_trip() -> None:
         _status(),
         _status(last_command=None, last_command_id=None, rejects={}),
         _status(role="follower", leader=3, hop=2),
+        _status(
+            mode="offboard",
+            autopilot_link=True,
+            autopilot_age=0.25,
+            battery_v=15.9,
+            battery_pct=68.0,
+            gps_fix=3,
+            gps_sats=12,
+        ),
     ):
         assert Status.from_json(st_.to_json()) == st_
     assert set(json.loads(_status().to_json())) == {
         "vehicle", "state", "reason", "phase", "s", "formed", "neighbours", "last_command",
         "last_command_id", "rejects", "overruns", "ticks", "early_ticks", "progress_held",
-        "obstacles", "role", "leader", "hop",
+        "obstacles", "role", "leader", "hop", "mode", "autopilot_link", "autopilot_age",
+        "battery_v", "battery_pct", "gps_fix", "gps_sats",
     }  # fmt: skip
+
+
+def test_a_status_of_an_older_daemon_has_the_autopilot_unknown() -> None:
+    old = {k: v for k, v in _status(battery_v=15.0).to_dict().items()}
+    for new_field in ("mode", "autopilot_link", "autopilot_age", "battery_v", "battery_pct",
+                      "gps_fix", "gps_sats"):  # fmt: skip
+        del old[new_field]
+    got = Status.from_json(json.dumps(old).encode())
+    assert got == _status() and got.battery_v is None and got.gps_sats is None
+    assert (got.mode, got.autopilot_link) == ("", False)
+
+
+def test_autopilot_numbers_that_are_not_finite_are_unknown() -> None:
+    body = {**_status().to_dict(), "battery_v": "15 V", "battery_pct": None}
+    got = Status.from_json(json.dumps(body).encode())
+    assert (got.battery_v, got.battery_pct) == (None, None)
+    got = Status.from_json(json.dumps({**body, "autopilot_age": float("inf")}).encode())
+    assert got.autopilot_age is None
+
+
+def test_status_autopilot_fields_of_the_wrong_type_are_rejected() -> None:
+    for bad in ({"mode": 3}, {"autopilot_link": 1}, {"gps_fix": 3.0}, {"gps_sats": "12"}):
+        d = {**_status().to_dict(), **bad}
+        with pytest.raises(FormatError):
+            Status.from_json(json.dumps(d).encode())
 
 
 def test_status_role_of_the_wrong_type_is_rejected() -> None:

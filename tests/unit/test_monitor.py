@@ -51,7 +51,15 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
         rejects={"reject_size": 2, "reject_key": 1}, overruns=4,
         progress_held="successor 2 not formed", obstacles=(2, 5),
     )  # fmt: skip
-    w.statuses[3] = Status(3, "wait_ready", reason="", phase=0, s=0.0)
+    w.statuses[3] = Status(
+        3, "wait_ready", reason="", phase=0, s=0.0, mode="hold", autopilot_link=False,
+        autopilot_age=7.25, battery_v=14.2, battery_pct=7.6, gps_fix=1, gps_sats=0,
+    )  # fmt: skip
+    w.statuses[1] = Status(
+        **{**w.statuses[1].to_dict(), "mode": "offboard", "autopilot_link": True,
+           "autopilot_age": 0.04, "battery_v": 15.96, "battery_pct": 71.0, "gps_fix": 3,
+           "gps_sats": 12},
+    )  # fmt: skip
     path = line_path((0.0, 0.0), (40.0, 0.0), 10.0)
     text = render(w, path, 20.0, {1: 10.04, 2: 0.0}, now=NOW)
     header, rows, under = _parse(text)
@@ -67,6 +75,10 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
     assert (one["s/path[m]"], one["phase"]) == ("12.0/40.0", "transit")
     assert (one["obstacles"], one["rej"], one["ovr"], one["nbrs"]) == ("2,5", "3", "4", "2")
     assert under[1] == [f"{HELD} successor 2 not formed"]
+    assert (one["mode"], one["ap"], one["ap_age[s]"]) == ("offboard", "ok", "0.0")
+    assert (one["batt[V]"], one["batt[%]"], one["gps"], one["sats"]) == ("16.0", "71", "3d", "12")
+    for unit in ("ap_age[s]", "batt[V]", "batt[%]"):
+        assert unit in header
     # Heard but without a status, and its token gone: the link columns still tell.
     two = rows[2]
     assert (two["up"], two["state"], two["armed"], two["offbd"]) == ("no", "-", "no", "no")
@@ -78,6 +90,12 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
         "wait_ready", "-", "-", "-",
     )  # fmt: skip
     assert (three["s/path[m]"], three["phase"], three["obstacles"]) == ("0.0/40.0", "form", "-")
+    assert (three["mode"], three["ap"], three["ap_age[s]"]) == ("hold", "lost", "7.2")
+    assert (three["batt[V]"], three["batt[%]"], three["gps"], three["sats"]) == (
+        "14.2", "8", "nofix", "0",
+    )  # fmt: skip
+    # Heard, without a status: nothing is known of its autopilot.
+    assert [two[k] for k in ("mode", "ap", "batt[V]", "gps", "sats")] == ["-"] * 5
 
 
 def test_render_without_a_path_or_vehicles() -> None:

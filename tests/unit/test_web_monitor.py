@@ -52,7 +52,19 @@ def _watcher() -> FakeWatcher:
     w.latest[1] = Heard(_msg(1, -10.0, 0.0), NOW - 5.0)
     w.alive = {0, 1, 2}
     w.statuses = {
-        0: Status(0, "transit", reason="formed", obstacles=(1,)),
+        0: Status(
+            0,
+            "transit",
+            reason="formed",
+            obstacles=(1,),
+            mode="offboard",
+            autopilot_link=True,
+            autopilot_age=0.1,
+            battery_v=15.2,
+            battery_pct=43.0,
+            gps_fix=3,
+            gps_sats=11,
+        ),
         1: Status(1, "hold", reason="<script>alert(1)</script>"),
         2: Status(2, "wait_ready"),
     }
@@ -67,6 +79,11 @@ def test_snapshot_has_every_vehicle_the_ring_target_path_and_obstacles() -> None
     assert (v0["north"], v0["east"], v0["alt"], v0["speed"]) == (10.0, 0.0, 9.5, 5.0)
     assert v0["armed"] and v0["offboard"] and v0["formed"] and v0["fresh"]
     assert (v0["state"], v0["rate_hz"], v0["obstacles"]) == ("transit", 10.0, [1])
+    assert (v0["mode"], v0["autopilot_link"], v0["autopilot_age_s"]) == ("offboard", True, 0.1)
+    assert (v0["battery_v"], v0["battery_pct"], v0["gps_fix"], v0["gps_sats"]) == (
+        15.2, 43.0, 3, 11,
+    )  # fmt: skip
+    assert v1["mode"] is None and v1["battery_v"] is None and v1["autopilot_link"] is False
     assert not v1["fresh"] and v1["age_s"] == 5.0
     assert "north" not in v2 and v2["state"] == "wait_ready"
     assert s["target"] == [12.0, 0.0]  # the path point at the median progress
