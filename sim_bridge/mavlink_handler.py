@@ -13,7 +13,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sim_bridge import ftp, telemetry
+from sim_bridge import ftp, param_file, telemetry
 from sim_bridge.flight import Flight
 from sim_bridge.mavlink import Message, mav
 from sim_bridge.missions import Missions
@@ -23,6 +23,7 @@ from swarm_common.geodesy import geodetic_to_ned
 
 COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
 FORCE_DISARM = 21196  # ARM_DISARM param 2: disarm even in the air
+PARAM_FILE = "@PARAM/param.pck"  # ArduPilot's parameters over FTP (sim_bridge.param_file)
 
 
 @dataclass
@@ -47,6 +48,7 @@ class MavlinkHandler:
         self.missions = Missions()  # kept across reboots, as in a real autopilot's storage
         self.param_specs = flight.persona.all_params()
         self.text_id = 0  # the last STATUSTEXT chunk-sequence id used
+        self.ftp: dict[str, ftp.FtpServer] = {}  # per link: its FTP session
 
     # --------------------------------------------------------------------------- sending
     def add_link(
@@ -318,16 +320,29 @@ class MavlinkHandler:
     def _on_ftp(self, msg: Message, link: str, now: float) -> None:
         if msg.target_network != 0 or not self._for_us(msg):
             return
-        payload = ftp.reply(msg.payload)
-        if payload is None:
+        server = self.ftp.setdefault(link, ftp.FtpServer(self._file))
+        payloads = server.replies(msg.payload)
+        if not payloads:
             self.counters["ftp_ignored"] += 1
-            return
-        self._send(
-            self.encoder.file_transfer_protocol_encode(
-                0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload)
-            ),
-            link,
-        )
+        for payload in payloads:
+            self._send(
+                self.encoder.file_transfer_protocol_encode(
+                    0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload)
+                ),
+                link,
+            )
+
+    def _file(self, path: str) -> bytes | None:
+        """What FTP reads at ``path``: the persona's parameter file, if it has one."""
+        name, _, query = path.partition("?")
+        if name != PARAM_FILE or not self.flight.persona.param_file:
+            return None
+        values = self.flight.params
+        kinds = {k: spec.kind for k, spec in self.param_specs.items()}
+        defaults = None
+        if "withdefaults=1" in query.split("&"):
+            defaults = {k: spec.default for k, spec in self.param_specs.items()}
+        return param_file.encode(values, kinds, defaults)
 
     def _on_timesync(self, msg: Message, link: str, now: float) -> None:
         if msg.tc1 == 0:

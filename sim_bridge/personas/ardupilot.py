@@ -87,6 +87,7 @@ class ArduPilot(Persona):
     offboard_entry_holds = True  # GUIDED starts by holding position
     disarms_on_touchdown = True  # in LAND
     sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV",)
+    param_file = True  # AP_Filesystem_Param: @PARAM/param.pck, what MAVProxy fetches first
     # Not measured on ArduCopter SITL: PX4 SIH's numbers, assumed.
     realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # ArduCopter V4.5.7 (the current 4.5 release); SITL reports no board ids.

@@ -170,6 +170,11 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(tmp_path:
             cell = dict(zip(monitor.NAMES, r, strict=True))
             assert cell["up"] == "yes" and float(cell["rate[Hz]"]) > 1.0, view.stdout
             assert cell["state"] != "-" and float(cell["age[s]"]) < 1.0, view.stdout
+            # The autopilot as its daemon hears it: a 4S pack, a 3D fix, a live link.
+            assert 14.0 <= float(cell["batt[V]"]) <= 16.8, view.stdout
+            assert 0 < float(cell["batt[%]"]) <= 100, view.stdout
+            assert (cell["gps"], cell["ap"]) == ("3d", "ok") and int(cell["sats"]) > 5, view.stdout
+            assert cell["mode"] != "-" and float(cell["ap_age[s]"]) < 2.0, view.stdout
         no_browser = _web_monitor(cfg, tmp_path)
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
@@ -199,6 +204,7 @@ def _web_monitor(cfg: Path, tmp_path: Path) -> str | None:
     try:
         state = ux_checks.wait_for_page(url, 4, 30.0)
         assert {v["id"] for v in state["vehicles"]} == {0, 1, 2, 3}
+        assert all(v["battery_v"] and v["gps_fix"] == 3 for v in state["vehicles"]), state
         assert state["target"] is not None and len(state["path"]) >= 2
         skipped = None
         if ux_checks.chromium() is None:

@@ -92,7 +92,7 @@ def test_mavproxy_headless_no_loss_params_and_mission(
             seen = console.wait(r"Detected vehicle 1:1", 30.0)
             got = console.wait(r"Received \d+ parameters", 15.0)
             print(f"MAVProxy {persona}: parameters {got - seen:.2f} s after the vehicle")
-            assert got - seen < 6.0, console.text()  # loose: the figure goes to the docs
+            assert got - seen < 2.0, console.text()
             console.send("wp load mission.txt")
             console.wait(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 10.0)
             asked = time.monotonic()

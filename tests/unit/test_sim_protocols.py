@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import struct
 
+import pytest
 from pymavlink.generator.mavcrc import x25crc
 
-from sim_bridge import ftp
+from sim_bridge import ftp, param_file
 from sim_bridge.mavlink import PROTOCOL_VERSION_CRC_EXTRA, ProtocolVersion, mav
 from sim_bridge.missions import RETRIES, RETRY_S, Missions
+from sim_bridge.personas.ardupilot import ArduPilot
 
 ENC = mav.MAVLink(None, srcSystem=1, srcComponent=1)
 
@@ -100,3 +102,62 @@ def test_mission_download_legacy_and_clear_all() -> None:
     clear = mav.MAVLink_mission_clear_all_message(1, 1, mav.MAV_MISSION_TYPE_ALL)
     (ack,) = m.handle(_from_gcs(clear), "a", ENC, 2)
     assert ack.type == mav.MAV_MISSION_ACCEPTED and all(p == [] for p in m.plans.values())
+
+
+def _ftp(seq: int, opcode: int, data: bytes = b"", size: int | None = None, at: int = 0) -> bytes:
+    n = len(data) if size is None else size
+    return struct.pack("<HBBBBBBI", seq, 0, opcode, n, 0, 0, 0, at) + data
+
+
+def test_ftp_serves_ardupilots_parameter_file_as_mavproxy_reads_it() -> None:
+    param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")  # a test dependency
+
+    persona = ArduPilot()
+    specs = persona.all_params()
+    values = persona.initial_params(3)
+    values["RTL_ALT"] = 2500  # changed: its default travels beside it
+    kinds = {k: s.kind for k, s in specs.items()}
+    data = param_file.encode(values, kinds, {k: s.default for k, s in specs.items()})
+    server = ftp.FtpServer(lambda path: data if path.startswith("@PARAM/param.pck") else None)
+    name = b"@PARAM/param.pck?withdefaults=1"
+    (opened,) = server.replies(_ftp(1, ftp.OPEN_FILE_RO, name))
+    assert ftp.decode(opened) == (2, ftp.ACK, ftp.OPEN_FILE_RO, 4, struct.pack("<I", len(data)))
+    got = b""
+    while True:  # burst after burst, as MAVProxy asks, until the end of the file
+        asked = _ftp(2, ftp.BURST_READ_FILE, size=239, at=len(got))
+        burst = [ftp.decode(r) for r in server.replies(asked)]
+        if burst[0][1] == ftp.NAK:
+            assert burst[0][4] == bytes([ftp.END_OF_FILE])
+            break
+        got += b"".join(b[4] for b in burst)
+    assert got == data
+    decoded = param_ftp.ftp_param_decode(got)
+    assert decoded is not None and decoded.defaults is not None
+    params = {n.decode(): v for n, v, _ in decoded.params}
+    assert set(params) == set(values) and params["SYSID_THISMAV"] == 3
+    assert all(abs(params[k] - v) < 1e-5 * max(1.0, abs(v)) for k, v in values.items())
+    defaults = {n.decode(): v for n, v, _ in decoded.defaults}
+    assert (params["RTL_ALT"], defaults["RTL_ALT"]) == (2500, specs["RTL_ALT"].default)
+    (read,) = server.replies(_ftp(3, ftp.READ_FILE, size=10, at=6))
+    assert ftp.decode(read)[1:] == (ftp.ACK, ftp.READ_FILE, 10, data[6:16])
+    assert ftp.decode(server.replies(_ftp(4, ftp.TERMINATE_SESSION))[0])[1] == ftp.ACK
+    (closed,) = server.replies(_ftp(5, ftp.READ_FILE, size=10))
+    assert ftp.decode(closed)[4] == bytes([ftp.INVALID_SESSION])
+    (other,) = server.replies(_ftp(6, ftp.OPEN_FILE_RO, b"@SYS/threads.txt"))
+    assert ftp.decode(other)[4] == bytes([ftp.FILE_NOT_FOUND])
+
+
+def test_parameter_file_names_share_prefixes_and_types_fit() -> None:
+    param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")  # a test dependency
+
+    values = {"RTL_ALT_FINAL": 0.0, "RTL_ALT": 1500.0, "RTL": 7.0, "A" * 20: 1.5, "B": -3.0}
+    kinds = {"RTL_ALT": mav.MAV_PARAM_TYPE_INT32, "RTL": mav.MAV_PARAM_TYPE_UINT8,
+             "B": mav.MAV_PARAM_TYPE_INT8}  # fmt: skip
+    data = param_file.encode(values, kinds)
+    assert struct.unpack_from("<HHH", data) == (param_file.MAGIC, 5, 5)
+    decoded = param_ftp.ftp_param_decode(data)
+    assert decoded is not None and decoded.defaults is None
+    assert [(n.decode(), v, t) for n, v, t in decoded.params] == [
+        ("RTL_ALT_FINAL", 0.0, 4), ("RTL_ALT", 1500, 3), ("RTL", 7, 2), ("A" * 16, 1.5, 4),
+        ("B", -3, 1),
+    ]  # fmt: skip
