@@ -6,7 +6,9 @@ total count), then per parameter one byte of type (low nibble: 1 int8, 2 int16, 
 4 float; high nibble: flags, bit 0 "a default follows"), one byte of name lengths (high
 nibble: the new part's length − 1; low nibble: characters shared with the previous
 name), the new part of the name, the value (little-endian) and, with defaults, the
-default when it differs from the value.
+default when it differs from the value. Zero bytes pad the file so that no entry straddles
+a :data:`BLOCK` (the FTP read size), as ArduPilot and PX4 pad it; readers skip them.
+PX4 serves the same file since PX4-Autopilot#28435 (main, August 2026).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from sim_bridge.mavlink import mav
 
 MAGIC, MAGIC_DEFAULTS = 0x671B, 0x671C
 MAX_NAME = 16
+BLOCK = 239  # an FTP read's most data bytes
 _INT8, _INT16, _INT32, _FLOAT = 1, 2, 3, 4
 _FORMAT = {_INT8: "<b", _INT16: "<h", _INT32: "<i", _FLOAT: "<f"}
 _PACKED_TYPE = {  # MAV_PARAM_TYPE → the file's type (unsigned ones in the next wider type)
@@ -57,9 +60,13 @@ def encode(
         default = None if defaults is None else defaults.get(name)
         flags = 1 if default is not None and packed(default) != packed(value) else 0
         common = _common(last, raw)
-        out += bytes([kind | flags << 4, (len(raw) - common - 1) << 4 | common])
-        out += raw[common:] + packed(value)
+        entry = bytes([kind | flags << 4, (len(raw) - common - 1) << 4 | common])
+        entry += raw[common:] + packed(value)
         if flags and default is not None:
-            out += packed(default)
+            entry += packed(default)
+        room = BLOCK - len(out) % BLOCK
+        if len(entry) > room:
+            out += bytes(room)  # to the next block: no entry straddles two reads
+        out += entry
         last = raw
     return bytes(out)

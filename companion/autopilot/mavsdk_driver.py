@@ -4,7 +4,8 @@ interface as the pymavlink driver, selected with ``autopilot.driver: mavsdk``.
 MAVSDK owns the MAVLink connection, its own heartbeat and the 20 Hz setpoint stream.
 Requests are started with the plugins' ``*_async`` calls, so none blocks a tick; their
 outcome (an ``ActionResult`` or ``OffboardResult``) is kept as a :class:`CommandResult`.
-Own position is taken from MAVSDK's position subscription, so its age is known. The
+Own position is taken from MAVSDK's position subscription, so its age is known; with
+``autopilot.tlog`` the link is logged (:mod:`~companion.autopilot.mavsdk_tlog`). The
 profile (from ``System.autopilot_type()``) decides readiness, which streams to ask for and
 which requests to refuse; MAVSDK itself knows each autopilot's mode numbers.
 """
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.enums import ForwardingOption
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
 from mavsdk.plugins.param import Param, ParamError
@@ -35,6 +37,7 @@ from companion.autopilot.interface import (
     Request,
     Telemetry,
 )
+from companion.autopilot.mavsdk_tlog import MavsdkTlog
 from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_named
 from companion.autopilot.profiles.base import (
     MSG_ATTITUDE,
@@ -134,6 +137,7 @@ class MavsdkDriver:
         self._failsafe_done = False
         self._failsafe_why = "configuring failsafe"
         self._failsafe_retry_at = -math.inf
+        self._tlog: MavsdkTlog | None = None  # with ``autopilot.tlog``
         self.texts = AutopilotTexts(f"autopilot {self.cfg.system_id or '?'}")  # its STATUSTEXTs
 
     @property
@@ -149,7 +153,13 @@ class MavsdkDriver:
         config.system_id = self.cfg.system_id or 1
         config.component_id = self.cfg.component_id
         self._sdk = Mavsdk(config)
-        self._sdk.add_any_connection(url)
+        if self.cfg.tlog:
+            self._sdk.add_any_connection_with_forwarding(url, ForwardingOption.ON)
+            self._tlog = MavsdkTlog(self._sdk, self.cfg.tlog)
+            if self.cfg.system_id is not None:
+                self._tlog.claim(self.cfg.system_id)
+        else:
+            self._sdk.add_any_connection(url)
 
     def close(self) -> None:
         if self._failsafe_thread is not None:
@@ -157,6 +167,9 @@ class MavsdkDriver:
             self._failsafe_thread = None
         if self._sdk is not None:
             self._sdk.destroy()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
         self._sdk = self._system = self._tel = self._action = self._offboard = None
         self._param, self._failsafe_done = None, False
         self._profile, self._kind, self._streams_requested = UNIDENTIFIED, None, False
@@ -176,6 +189,8 @@ class MavsdkDriver:
                 self._tel.subscribe_position(self._on_position)
                 self._tel.subscribe_status_text(self._on_status_text)
                 self.texts.name = f"autopilot {system.get_system_id()}"
+                if self._tlog is not None:
+                    self._tlog.claim(system.get_system_id())
                 return
 
     def _on_position(self, _position: Any, _user: Any) -> None:  # MAVSDK's thread
@@ -231,6 +246,8 @@ class MavsdkDriver:
         with self._lock:
             t.not_ready_because = self.texts.explain(t.ready, why)
         self._configure_failsafe()
+        if self._tlog is not None:
+            self._tlog.flush()  # a tlog is for after a crash: keep it on disk
         if t.ready and not self._failsafe_done:
             t.ready = False  # never armed with the companion-loss behaviour unknown
             with self._lock:

@@ -85,7 +85,7 @@ class Persona(ABC):
     params: ClassVar[dict[str, Param]]
     listed_params: ClassVar[dict[str, Param]]
     sysid_params: ClassVar[tuple[str, ...]]  # parameters that hold the system id
-    # Its parameters as a file over MAVLink FTP (ArduPilot's @PARAM/param.pck; PX4: none).
+    # Its parameters as a file over MAVLink FTP (@PARAM/param.pck, sim_bridge.param_file).
     param_file: ClassVar[bool] = False
     # Message types this autopilot does not handle (e.g. PX4: REQUEST_DATA_STREAM).
     ignored_messages: ClassVar[frozenset[str]] = frozenset()

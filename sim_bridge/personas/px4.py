@@ -104,6 +104,7 @@ class PX4(Persona):
     # error is what made formed tests stall there (0.1–0.3 m/s).
     realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # PX4 v1.15.4 (the current 1.15 release); SITL reports no board ids.
+    param_file = True  # @PARAM/param.pck over FTP, as PX4 main serves it (PX4-Autopilot#28435)
     firmware: ClassVar[Firmware] = Firmware((1, 15, 4), (1, 15, 4), b"\0" * 8, 0, 0)
     ignored_messages: ClassVar[frozenset[str]] = frozenset({"REQUEST_DATA_STREAM"})
     params: ClassVar[dict[str, Param]] = {

@@ -114,10 +114,8 @@ def _start_children(
         procs.start("sim", ["sim", "--config", sim_file], wrap("sim"))
     for i in range(cfg.vehicles):
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
-        tlog = None
-        if cfg.companion.autopilot.driver == "pymavlink":  # MAVSDK keeps no tlog
-            (out / "tlogs").mkdir(parents=True, exist_ok=True)
-            tlog = str((out / "tlogs" / f"vehicle{i}.tlog").resolve())
+        (out / "tlogs").mkdir(parents=True, exist_ok=True)
+        tlog = str((out / "tlogs" / f"vehicle{i}.tlog").resolve())
         data = cfg.companion_config(i, tick_log, keys, tlog).model_dump(mode="json")
         _dump(configs / f"companion{i}.yaml", data)
     pattern = str(configs / "companion{id}.yaml")

@@ -214,9 +214,17 @@ def test_qgc_connection_sequence(persona: str) -> None:
             assert params["FORMAT_VERSION"].param_value == 120.0  # C cast
             assert params["GUID_TIMEOUT"].param_type == mav.MAV_PARAM_TYPE_REAL32
 
-        # MAVProxy's FTP parameter download gets a NAK at once, and falls back.
+        # MAVProxy's (and QGC's) FTP parameter download: the packed file, opened and read.
         seq, op, req, data = _ftp(gcs, 4, 7, b"@PARAM/param.pck?withdefaults=1\0")
-        assert (seq, op, req, data) == (8, 129, 4, bytes([10]))  # NAK FileNotFound
+        assert (seq, op, req, len(data)) == (8, 128, 4, 4)  # ACK with the file's size
+        size = struct.unpack("<I", data)[0]
+        seq, op, req, data = _ftp(gcs, 5, 8)  # ReadFile at 0 (size 0: a whole block)
+        assert (op, req, len(data)) == (128, 5, min(size, 239))
+        magic, count, total = struct.unpack_from("<HHH", data)
+        assert magic == 0x671C and count == total == len(params)  # with defaults
+        assert _ftp(gcs, 1, 9)[1] == 128  # TerminateSession: ACK
+        seq, op, req, data = _ftp(gcs, 4, 10, b"@SYS/threads.txt\0")
+        assert (seq, op, req, data) == (11, 129, 4, bytes([10]))  # NAK FileNotFound
         seq, op, req, data = _ftp(gcs, 99, 8)
         assert (op, req, data) == (129, 99, bytes([7]))  # NAK UnknownCommand
         assert _ftp(gcs, 2, 9)[1] == 128  # ResetSessions: ACK

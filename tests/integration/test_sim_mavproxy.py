@@ -2,8 +2,10 @@
 
 MAVProxy listens on the GCS link like QGC on 14550, with its commands on stdin (a pipe, so
 no terminal is needed) and ``--no-state`` (no logs written): it must see no loss on a clean
-link, fetch the parameters (the time is printed for docs/sim_bridge.md, not asserted
-tightly), upload a mission with ``wp load`` and list it back with ``wp list``.
+link, fetch the parameters in under 2 s (MAVProxy reads @PARAM/param.pck over FTP first;
+both personas serve it, so this is one FTP download one second after the vehicle, by
+MAVProxy's own 1 Hz fetch check; the time is printed for docs/sim_bridge.md), upload a
+mission with ``wp load`` and list it back with ``wp list``.
 """
 
 from __future__ import annotations
@@ -90,6 +92,7 @@ def test_mavproxy_headless_no_loss_params_and_mission(
         console = _Console(proc)
         try:
             seen = console.wait(r"Detected vehicle 1:1", 30.0)
+            console.send("set streamrate 5")  # ArduPilot streams nothing unasked
             got = console.wait(r"Received \d+ parameters", 15.0)
             print(f"MAVProxy {persona}: parameters {got - seen:.2f} s after the vehicle")
             assert got - seen < 2.0, console.text()
