@@ -55,7 +55,7 @@ class AutopilotConfig(_Section):
     command_timeout: float = Field(0.5, gt=0)
     command_retries: int = Field(3, ge=0, le=100)
     link_timeout: float = Field(3.0, gt=0, description="s without a heartbeat → link lost")
-    tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog) of the link, both ways")
+    tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog), both ways")
     on_companion_loss: Literal["hold", "land"] = Field(
         "land",
         description="what the autopilot is set up to do, before arming, when this companion "
