@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from tests.integration.sim_helpers import client, drain, fleet_config, recv, running, wait_for
@@ -97,8 +98,8 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
     text = COMPANION.replace("swarm: itest", f"swarm: start{driver}").replace(
         "formation_altitude: 8", "formation_altitude: 5"
     )
-    if driver == "mavsdk":
-        text += "autopilot: {driver: mavsdk}\n"
+    tlog = tmp_path / "vehicle0.tlog"
+    text += f"autopilot: {{driver: {driver}, tlog: {tlog}}}\n"
     cfg_file.write_text(text)
     fleet = fleet_config(
         base, vehicles=1, persona="ardupilot", ready_after=10.0, ports={"gcs_local": None}
@@ -133,3 +134,10 @@ def test_both_drivers_wait_for_ardupilots_estimate_then_fly(driver: str, tmp_pat
             stop_all(procs)
         log = (tmp_path / "c0.log").read_text()
         assert "says: PreArm: Need Position Estimate" in log, log[-2000:]
+        # Either driver's tlog has both directions: the autopilot's and our arm command.
+        got: set[tuple[int, str]] = set()
+        tl = mavutil.mavlink_connection(str(tlog))
+        while (m := tl.recv_match()) is not None:
+            arm = m.get_type() == "COMMAND_LONG" and m.command == 400
+            got.add((m.get_srcComponent(), "arm" if arm else m.get_type()))
+        assert {(1, "HEARTBEAT"), (1, "SYS_STATUS"), (191, "HEARTBEAT"), (191, "arm")} <= got
