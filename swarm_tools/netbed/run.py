@@ -1,9 +1,9 @@
 """One flight on the test bed: build the hosts, impair the links, fly, always clean up.
 
-The launcher itself (recorder, progress, operator commands) runs on the ``operator`` host;
-every child is started on its own host by :class:`~swarm_tools.netbed.wrap.HostWrap`. The
-fleet's :class:`~swarm_tools.fleet.flight.Flight` does the flying; the scenario's
-:class:`~swarm_tools.netbed.schedule.Timeline` is stepped from its progress callback.
+The launcher itself (recorder, progress, operator commands, the scenario's timeline) is a
+process of its own on the ``operator`` host (:mod:`swarm_tools.netbed.launch`); this
+process never changes namespace. Every child is started on its own host by
+:class:`~swarm_tools.netbed.wrap.HostWrap`.
 ``netbed.json`` in the output folder holds the scenario, its events (s on the recording's
 clock) and the packets each host's filters dropped.
 """
@@ -19,36 +19,15 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from swarm_tools.fleet.config import FleetRunConfig
-from swarm_tools.fleet.flight import Flight, FlightResult, keys_dir
+from swarm_tools.fleet.flight import FlightResult, keys_dir
 from swarm_tools.fleet.processes import Processes
-from swarm_tools.fleet.progress import SwarmSummary
-from swarm_tools.fleet.recording import Recorder
-from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.netbed import impair
 from swarm_tools.netbed.bed import Bed
 from swarm_tools.netbed.fleet import BedFleetConfig, on_bed
-from swarm_tools.netbed.netns import entered
+from swarm_tools.netbed.launch import Show, launch
 from swarm_tools.netbed.plan import DEFAULT_PREFIX, Plan, make_plan
-from swarm_tools.netbed.schedule import Scenario, Timeline
+from swarm_tools.netbed.schedule import Scenario
 from swarm_tools.netbed.wrap import HostWrap
-
-Show = Callable[[SwarmSummary, float, float | None], None]
-
-
-class BedFlight(Flight):
-    """The fleet's flight, keeping its recorder (for the recording's clock) and giving the
-    timeline the operator's command sender."""
-
-    recorder: Recorder | None = None
-    timeline: Timeline | None = None
-
-    def _mission(
-        self, watcher: SwarmWatcher, recorder: Recorder, stop: threading.Event
-    ) -> FlightResult:
-        self.recorder = recorder
-        if self.timeline is not None:
-            self.timeline.send = watcher.send
-        return super()._mission(watcher, recorder, stop)
 
 
 @dataclass
@@ -90,28 +69,19 @@ def fly(
     out.mkdir(parents=True, exist_ok=True)
     bed_cfg = on_bed(cfg, plan, str((out / "keys").resolve()), relayed=sc.delay > 0)
     keys_dir(bed_cfg, out)  # the certificates name every host's address
-    timeline = Timeline(sc, plan, cfg.vehicles)
-
-    def on_progress(summary: SwarmSummary, elapsed: float, remaining: float | None) -> None:
-        timeline.step(summary)
-        show(summary, elapsed, remaining)
-
     relays: Processes | None = None
-    flight = BedFlight(bed_cfg, out, on_progress, say, HostWrap(plan, sc.clock_offsets))
-    flight.timeline = timeline
     with Bed(plan):
         try:
             _impair(plan, cfg, sc)
             if sc.delay > 0:
                 relays = _relays(bed_cfg, plan, out, sc.delay)
-            with entered(plan.host("operator").netns):
-                result = flight.run(stop)
+            job = {"fleet": bed_cfg.model_dump(mode="json"), "scenario": asdict(sc),
+                   "prefix": prefix, "routers": routers, "out": str(out.resolve())}  # fmt: skip
+            result, events = launch(plan, job, stop, show, say)
             dropped = {h.name: impair.dropped(h.netns) for h in plan.hosts}
         finally:
             if relays is not None:
                 relays.stop(list(relays.children))
-    t0 = flight.recorder.t0 if flight.recorder is not None else 0.0
-    events = {what: round(t - t0, 3) for what, t in timeline.events}
     outcome = {"success": result.success, "reason": result.reason}
     record: dict[str, Any] = {
         "scenario": asdict(sc), "events": events, "dropped": dropped, "result": outcome

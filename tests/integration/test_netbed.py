@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+import zenoh
 
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.netbed import impair
@@ -83,6 +84,13 @@ FLEET = {
 }  # fmt: skip
 
 
+def _loopback_only() -> zenoh.Config:
+    c = zenoh.Config()
+    c.insert_json5("listen/endpoints", '["tcp/127.0.0.1:12999"]')  # PORTS
+    c.insert_json5("scouting/multicast/enabled", "false")
+    return c
+
+
 @pytest.mark.skipif(
     not os.environ.get("SWARM_NETBED_FLIGHT"),
     reason="opt-in (SWARM_NETBED_FLIGHT=1): flaky in the gate. Of the last four runs, one came "
@@ -99,7 +107,12 @@ def test_partition_and_heal_without_an_operator_with_one_clock_two_seconds_off(
     cfg = FleetRunConfig.model_validate(FLEET)
     (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(FLEET))
     sc = Scenario(partition_after=2.0, partition_for=6.0, clock_offsets={1: 2.0})
+    home = os.readlink("/proc/thread-self/ns/net")
+    # What an earlier test in this process does: Zenoh's runtime threads now exist here, in
+    # this namespace (a launcher session opened in the operator's would use them).
+    zenoh.open(_loopback_only()).close()
     res = fly(cfg, tmp_path, sc, threading.Event(), prefix=PREFIX)
+    assert os.readlink("/proc/thread-self/ns/net") == home
     assert namespaces(PREFIX) == []
     assert res.flight.success, res.flight.reason
     assert {"partition", "heal"} <= set(res.events) and "resume" not in res.events

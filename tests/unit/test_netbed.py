@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
+from dataclasses import asdict
 
 import numpy as np
 import pytest
 
 from companion.wallclock import offset_from
+from swarm_tools.fleet.flight import FlightResult
 from swarm_tools.fleet.progress import SwarmSummary
+from swarm_tools.fleet.supervisor import Fault
 from swarm_tools.netbed import impair
 from swarm_tools.netbed.analyse import agreement_after, progress_spread
+from swarm_tools.netbed.launch import _relay, result_from, scenario_from, summary_json
 from swarm_tools.netbed.plan import address, make_plan
 from swarm_tools.netbed.schedule import Scenario, Timeline, halves
 from swarm_tools.netbed.wrap import HostWrap
@@ -91,3 +96,20 @@ def test_agreement_is_timed_from_the_heal() -> None:
     gap = np.full(len(t), 0.01)
     assert agreement_after(t, spread, gap, since=4.0) == pytest.approx(2.0, abs=0.11)
     assert np.isnan(agreement_after(t, spread, np.full(len(t), 0.5), since=4.0))
+
+
+def test_the_launcher_process_messages_and_result_round_trip() -> None:
+    sc = Scenario(loss=0.3, partition_after=2.0, clock_offsets={1: 2.0}, seed=4)
+    assert scenario_from(json.loads(json.dumps(asdict(sc)))) == sc
+    fault = Fault(1.5, 2, "died", "exit 1")
+    res = FlightResult(False, "why", exit_codes={"sim": 0}, faults=[fault], lost=[2])
+    back = result_from(json.loads(json.dumps(asdict(res))))
+    assert back.faults == [fault] and back.lost == [2] and back.reason == "why"
+    summary = SwarmSummary(4, 4, Counter({"transit": 3, "hold": 1}), 2, 5, 30.0, 0.01, 0.02, 6.0)
+    shown: list[tuple[SwarmSummary, float, float | None]] = []
+    said: list[str] = []
+    line = json.dumps({"progress": summary_json(summary), "elapsed": 3.0, "remaining": None})
+    for text in (line, json.dumps({"say": "fleet: companion2 ended"}), "not json\n"):
+        _relay(text, lambda s, e, r: shown.append((s, e, r)), said.append)
+    assert shown == [(summary, 3.0, None)]
+    assert said == ["fleet: companion2 ended", "not json"]
