@@ -11,6 +11,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
+import os
+import select
 import socket
 import struct
 import subprocess
@@ -86,24 +89,31 @@ def receive_tcp(port: int, idle: float) -> dict[str, list[float]]:
     return {"seqs": seqs, "delays_ms": delays}
 
 
-def receive(port: int, idle: float) -> dict[str, list[float]]:
-    """Datagrams until none came for ``idle`` s: their sequence numbers and delays."""
+def receive(port: int, idle: float, until: int | None = None) -> dict[str, list[float]]:
+    """Datagrams until ``idle`` s after the file descriptor ``until`` (the sender's end: the
+    probe closes this receiver's stdin) reached its end; without it, until none came for
+    ``idle`` s. Their sequence numbers and delays. A slow sender start loses nothing."""
     seqs: list[float] = []
     delays: list[float] = []
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("0.0.0.0", port))
         print("ready", flush=True)
-        s.settimeout(idle)
-        try:
-            while True:
+        watch: list[int] = [s.fileno()] if until is None else [s.fileno(), until]
+        end = None if until is None else math.inf  # monotonic s: stop then
+        while True:
+            wait = idle if end is None else min(end - time.monotonic(), 60.0)
+            ready, _, _ = select.select(watch, [], [], max(0.0, wait))
+            if not ready and (end is None or time.monotonic() >= end):
+                break
+            if until is not None and until in ready and not os.read(until, 1):
+                watch, end = [s.fileno()], time.monotonic() + idle
+            if s.fileno() in ready:
                 data = s.recv(2048)
                 now = time.monotonic()
                 if len(data) >= struct.calcsize(_FMT):
                     k, at = struct.unpack_from(_FMT, data)
                     seqs.append(k)
                     delays.append((now - at) * 1000.0)
-        except TimeoutError:
-            pass
     return {"seqs": seqs, "delays_ms": delays}
 
 
@@ -125,12 +135,16 @@ def probe(
     rx_port = tcp_to if tcp_to is not None else port
     with subprocess.Popen(
         in_netns(dst_netns, [*me, f"recv{tcp}", "--port", str(rx_port), "--idle", f"{idle}"]),
-        stdout=subprocess.PIPE, text=True,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
     ) as rx:  # fmt: skip
-        assert rx.stdout is not None
+        assert rx.stdout is not None and rx.stdin is not None
         rx.stdout.readline()  # "ready"
         args = [f"send{tcp}", "--host", dst, "--port", str(port), "--count", str(count)]
-        subprocess.run(in_netns(src_netns, [*me, *args, "--interval", f"{interval}"]), check=True)
+        try:
+            subprocess.run(in_netns(src_netns, [*me, *args, "--interval", f"{interval}"]),
+                           check=True)  # fmt: skip
+        finally:
+            rx.stdin.close()  # the UDP receiver's signal: the sender is done
         got = json.loads(rx.stdout.read() or "{}")
     seqs = set(got.get("seqs", []))
     return ProbeResult(count, len(seqs), list(got.get("delays_ms", [])))
@@ -144,14 +158,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, default=1000)
     p.add_argument("--interval", type=float, default=0.001)
     p.add_argument("--idle", type=float, default=1.0)
+    p.add_argument("--no-stdin", action="store_true", help="recv: end when idle, not at EOF")
     a = p.parse_args(argv)
     if a.role == "send":
         send(a.host, a.port, a.count, a.interval)
     elif a.role == "send-tcp":
         send_tcp(a.host, a.port, a.count, a.interval)
     else:
-        rx = receive_tcp if a.role == "recv-tcp" else receive
-        print(json.dumps(rx(a.port, a.idle)))
+        if a.role == "recv-tcp":
+            got = receive_tcp(a.port, a.idle)
+        else:
+            got = receive(a.port, a.idle, None if a.no_stdin else sys.stdin.fileno())
+        print(json.dumps(got))
     return 0
 
 
