@@ -57,7 +57,7 @@ def test_wrap_puts_each_child_on_its_host_with_its_clock_offset() -> None:
     wrap = HostWrap(plan, {1: 2.0})
     assert wrap("companion0") == ["ip", "netns", "exec", "swnb-vehicle0"]
     assert wrap("companion1")[-1] == "SWARM_WALL_CLOCK_OFFSET=2"
-    assert wrap("sim") == ["ip", "netns", "exec", "swnb-sim", "nice", "-n", "-10"]
+    assert wrap("sim") == ["ip", "netns", "exec", "swnb-sim"]
 
 
 @pytest.mark.parametrize(
