@@ -48,7 +48,16 @@ def one(cfg: FleetRunConfig, out: FsPath, sc: Scenario) -> dict[str, Any]:
     except (OSError, ValueError, KeyError) as err:
         row["report"] = str(err)
     row["dropped"] = sum(max(0, v) for v in res.dropped.values())
+    row["link_losses"] = link_losses(out / "logs")
     return row
+
+
+def link_losses(logs: FsPath) -> int:
+    """How often a companion lost its autopilot link (the wire the bed never impairs)."""
+    return sum(
+        f.read_text(errors="replace").count("(autopilot link lost)")
+        for f in logs.glob("companion*.log")
+    )
 
 
 def _f(x: Any, digits: int = 2) -> str:
@@ -60,7 +69,7 @@ def _f(x: Any, digits: int = 2) -> str:
 def table(rows: dict[str, dict[str, Any]]) -> str:
     cols = [("success", 0), ("formed", 0), ("time_to_form_s", 1), ("arrival_time_s", 1),
             ("transit_gap_cv_max", 3), ("transit_gap_cv_p95", 3), ("min_separation_m", 2),
-            ("agreement_after_heal_s", 1), ("dropped", 0)]  # fmt: skip
+            ("agreement_after_heal_s", 1), ("dropped", 0), ("link_losses", 0)]  # fmt: skip
     head = "| scenario | " + " | ".join(c for c, _ in cols) + " |"
     lines = [head, "|" + "---|" * (len(cols) + 1)]
     for name, r in rows.items():
