@@ -24,6 +24,7 @@ from swarm_tools.netbed.plan import make_plan
 from swarm_tools.netbed.probe import probe
 from swarm_tools.netbed.run import fly
 from swarm_tools.netbed.schedule import Scenario
+from tests.integration.ports import PortBlock
 
 pytestmark = pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None or shutil.which("tc") is None,
@@ -85,9 +86,9 @@ FLEET = {
 }  # fmt: skip
 
 
-def _loopback_only() -> zenoh.Config:
+def _loopback_only(port: int) -> zenoh.Config:
     c = zenoh.Config()
-    c.insert_json5("listen/endpoints", '["tcp/127.0.0.1:12999"]')  # PORTS
+    c.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
     c.insert_json5("scouting/multicast/enabled", "false")
     return c
 
@@ -98,7 +99,7 @@ def _loopback_only() -> zenoh.Config:
     "over the gate's 60 s budget for it",
 )
 def test_partition_and_heal_without_an_operator_with_one_clock_two_seconds_off(
-    tmp_path: Path,
+    tmp_path: Path, ports: PortBlock
 ) -> None:
     """4 vehicles on 4 hosts, TLS on; cut in two halves for 6 s in transit, healed; companion
     1's wall clock is 2 s ahead. Nobody says 'start': a vehicle whose safety filter held it
@@ -110,7 +111,7 @@ def test_partition_and_heal_without_an_operator_with_one_clock_two_seconds_off(
     home = os.readlink("/proc/thread-self/ns/net")
     # What an earlier test in this process does: Zenoh's runtime threads now exist here, in
     # this namespace (a launcher session opened in the operator's would use them).
-    zenoh.open(_loopback_only()).close()
+    zenoh.open(_loopback_only(ports.zenoh)).close()
     res = fly(cfg, tmp_path, sc, threading.Event(), prefix=PREFIX)
     assert os.readlink("/proc/thread-self/ns/net") == home
     assert namespaces(PREFIX) == []
