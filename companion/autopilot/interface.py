@@ -78,6 +78,7 @@ class Telemetry:
     alt: float = math.nan  # m AMSL
     vel: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # NED m/s
     heartbeat_at: float = -math.inf
+    heard_at: float = -math.inf  # when anything of the autopilot's last arrived (the link)
     armed: bool = False
     mode: FlightMode = FlightMode.UNKNOWN
     landed: LandedState = LandedState.UNDEFINED

@@ -107,7 +107,7 @@ class MavlinkDriver:
     Trust: only HEARTBEATs of the autopilot's system id (see :func:`autopilot_system_id`),
     component 1, are believed; over UDP the source address that first sent one is pinned
     (:class:`~companion.autopilot.udp_link.PinnedUdp`): every other source is dropped
-    unparsed and nothing is sent to it; after ``link_timeout`` without a heartbeat the pin
+    unparsed and nothing is sent to it; after ``link_timeout`` without a message the pin
     is let go, so a restarted autopilot is found again. With ``signing_key``, every frame
     sent is signed and every unsigned or badly signed frame is dropped (counted).
     """
@@ -205,7 +205,10 @@ class MavlinkDriver:
 
     @property
     def connected(self) -> bool:
-        return self.clock() - self.telemetry.heartbeat_at < self.cfg.link_timeout
+        """Anything of the autopilot's heard within ``link_timeout``: a stream that flows
+        while a heartbeat or two is late (a starved simulator's were 3.4 s apart while its
+        positions never paused 1.3 s) is a live link."""
+        return self.clock() - self.telemetry.heard_at < self.cfg.link_timeout
 
     # ---------------------------------------------------------------------- polling
     def poll(self) -> None:
@@ -307,7 +310,7 @@ class MavlinkDriver:
                 self._profile = profile_for(self._kind)
                 self.failsafe = None  # another autopilot: its own parameters
             t = self.telemetry
-            t.heartbeat_at = now
+            t.heartbeat_at = t.heard_at = now
             t.armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
             self._custom_mode, self._base_mode = int(msg.custom_mode), int(msg.base_mode)
             t.mode = self._profile.flight_mode(self._base_mode, self._custom_mode)
@@ -318,6 +321,7 @@ class MavlinkDriver:
             self.counters["before_pin"] += 1
             return
         t = self.telemetry
+        t.heard_at = now
         if kind == "GLOBAL_POSITION_INT":
             t.lat, t.lon, t.alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
             t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
