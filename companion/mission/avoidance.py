@@ -5,11 +5,12 @@ Per ego, once the law has chosen a velocity:
 1. **Ring radius** (before the law): the centre's arc length gives the planned radius
    (:func:`companion.mission.obstacles.ring_radius_plan`), so every vehicle, knowing the
    same map and hearing the same progress, shrinks the ring alike ahead of a gate.
-2. **Boundary following**: near an obstacle's margin, the part of the velocity heading
-   into it is turned along its boundary, to the side the velocity already leans to
-   (counter-clockwise when it heads straight in), so a vehicle whose slot lies beyond a
-   small obstacle slides around it instead of stopping behind it (the paper's left- or
-   right-hand rule, chosen per vehicle, no leader needed).
+2. **Boundary following**: near an obstacle's margin that lies in the straight way to the
+   vehicle's slot, the part of the velocity heading into it is turned along its boundary,
+   to the side the velocity already leans to (counter-clockwise when it heads straight
+   in), so a vehicle whose slot lies beyond a small obstacle slides around it instead of
+   stopping behind it (the paper's left- or right-hand rule, chosen per vehicle, no
+   leader needed). A slot in plain view is flown to straight.
 3. **Guard**: the law's separation guard again, with every piece of every obstacle near
    enough to matter as one more neighbour, at its margin. Convex pieces and the guard's
    half bound keep every vehicle outside every margin; the neighbours stay in the same
@@ -92,10 +93,17 @@ def avoid_obstacles(
     plan: ObstaclePlan,
     params: DistributedParams,
     dt: float,
+    slot: FloatArray | None = None,
 ) -> tuple[FloatArray, BoolArray]:
     """Steps 2 and 3 for every ego (B): the velocity (B, 2) and whether it changed (B,).
 
-    ``nbr_pos`` (B, K, 2) are the neighbours where the law saw them (extrapolated).
+    ``nbr_pos`` (B, K, 2) are the neighbours where the law saw them (extrapolated);
+    ``slot`` (B, 2) where each ego heads (its slot, looking ahead along the centre's
+    motion): only the pieces in the straight way to it are followed around (None or NaN:
+    every near piece). A slot in plain view next to a
+    margin is flown to straight, the guard alone keeping the margin; turning that approach
+    aside held the vehicle off its slot and its ring unformed (the 10-vehicle fleet of a
+    15 m ring stalled at the first path point, its slot 4 m from a margin).
     """
     a_max = math.inf if params.a_max is None else params.a_max
     v_max = params.v_max
@@ -111,9 +119,13 @@ def avoid_obstacles(
         if not near.any():
             continue
         offsets, margins = offsets[near], margins[near]
-        vx, vy = follow_boundary(
-            float(out[b, 0]), float(out[b, 1]), offsets, margins, plan.spec.follow_distance
-        )
+        vx, vy = float(out[b, 0]), float(out[b, 1])
+        follow = near.copy()
+        if slot is not None and np.isfinite(slot[b]).all():
+            follow &= plan.map.blocks(pos[b], slot[b])
+        if follow.any():
+            f = follow[near]
+            vx, vy = follow_boundary(vx, vy, offsets[f], margins[f], plan.spec.follow_distance)
         rel = nbr_pos[b] - pos[b]
         usable = nbr_valid[b] & np.isfinite(rel).all(axis=1)
         usable &= np.hypot(rel[:, 0], rel[:, 1]) <= comm

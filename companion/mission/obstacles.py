@@ -133,6 +133,20 @@ class ObstacleMap:
         seg = self.seg_a + t[:, None] * ab - pos
         return np.concatenate([disc, seg]), np.concatenate([self.disc_margin, self.seg_margin])
 
+    def blocks(self, a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+        """Per piece, in :meth:`nearest`'s order (M,): whether the straight segment from
+        ``a`` to ``b`` (2,) comes within the piece's margin."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        disc = _point_segment(self.disc_centre, a, b) < self.disc_radius + self.disc_margin
+        d = np.minimum(
+            np.minimum(_point_segment(self.seg_a, a, b), _point_segment(self.seg_b, a, b)),
+            np.minimum(
+                _to_segments(a, self.seg_a, self.seg_b), _to_segments(b, self.seg_a, self.seg_b)
+            ),
+        )
+        seg = (d < self.seg_margin) | _crossing(a, b, self.seg_a, self.seg_b)
+        return np.concatenate([disc, seg])
+
     def clearance(self, points: FloatArray) -> FloatArray:
         """Signed distance of points (P, 2) from the nearest margin edge: < 0 inside one."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -179,6 +193,38 @@ class ObstacleMap:
             renumber[self.seg_owner[keep_s]].astype(np.int64),
             tuple(p for p, k in zip(self.poly_inside, keep_p, strict=True) if k),
         )  # fmt: skip
+
+
+def _point_segment(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """Distance of points (P, 2) from the one segment a→b."""
+    ab = b - a
+    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    foot = a + t[:, None] * ab - points
+    return np.asarray(np.hypot(foot[:, 0], foot[:, 1]))
+
+
+def _to_segments(point: FloatArray, sa: FloatArray, sb: FloatArray) -> FloatArray:
+    """Distance of one point (2,) from each segment sa→sb (S, 2)."""
+    ab = sb - sa
+    t = np.clip(
+        np.einsum("ij,ij->i", point - sa, ab) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0
+    )
+    foot = sa + t[:, None] * ab - point
+    return np.asarray(np.hypot(foot[:, 0], foot[:, 1]))
+
+
+def _crossing(a: FloatArray, b: FloatArray, sa: FloatArray, sb: FloatArray) -> NDArray[np.bool_]:
+    """Whether segment a→b properly crosses each segment sa→sb (S, 2)."""
+
+    def side(p: FloatArray, q: FloatArray, r: FloatArray) -> FloatArray:
+        return np.asarray(
+            (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+        )
+
+    d1, d2 = side(sa, sb, a), side(sa, sb, b)
+    d3, d4 = side(a, b, sa), side(a, b, sb)
+    return np.asarray((d1 * d2 < 0) & (d3 * d4 < 0))
 
 
 def _inside(points: FloatArray, poly: FloatArray) -> NDArray[np.bool_]:

@@ -200,7 +200,13 @@ def vehicle_step(
     )  # fmt: skip
     velocity = out.velocity
     if plan is not None:
-        velocity, _ = avoid_obstacles(egos.pos, velocity, pos, heard.valid, age, plan, params, dt)
+        # Where the slot will be once the follow distance is crossed at full speed: a
+        # slot about to pass over an obstacle is followed around early, one at rest in
+        # plain view next to a margin is flown to straight.
+        ahead = out.slot + centre_vel * (plan.spec.follow_distance / params.v_max)
+        velocity, _ = avoid_obstacles(
+            egos.pos, velocity, pos, heard.valid, age, plan, params, dt, slot=ahead
+        )
     phase, s, speed = advance_progress(
         ProgressInputs(
             phase=memory.phase,

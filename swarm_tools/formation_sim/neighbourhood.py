@@ -65,7 +65,7 @@ def slots(
     rows = np.concatenate([rows, np.repeat(np.arange(B), extra.size)])
     cols = np.concatenate([cols, np.tile(extra, B)])
     key = np.sort(rows * n + cols)
-    key = key[np.concatenate([[True], key[1:] != key[:-1]])]  # the extras may repeat a pair
+    key = key[np.concatenate([[True], key[1:] != key[:-1]])[: key.size]]  # extras may repeat
     rows, cols = key // n, key % n
     keep = cols != ego_ids[rows]
     rows, cols = rows[keep], cols[keep]

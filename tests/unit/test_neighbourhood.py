@@ -87,3 +87,10 @@ def test_the_index_flies_the_all_pairs_run_bit_for_bit() -> None:
     assert (a.phase[-1] >= Phase.TRANSIT).any()  # progress was exercised too
     for got, want in ((a.pos, b.pos), (a.vel, b.vel), (a.s, b.s), (a.phase, b.phase)):
         assert np.array_equal(got, want)
+
+
+def test_slots_with_nobody_fresh_yet() -> None:
+    """The first step with a comms delay: nothing heard yet, no extras (it raised)."""
+    at = np.array([[0.0, 0.0], [5.0, 0.0]])
+    ids = slots(at, np.array([0, 1]), at, np.zeros(2, dtype=bool), 20.0, np.zeros(0, np.int64))
+    assert ids.shape == (2, 0)

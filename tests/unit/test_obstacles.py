@@ -15,9 +15,12 @@ from companion.mission.obstacles import (
     PolygonObstacle,
 )
 from companion.mission.path import line_path
+from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
 from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from companion.safety import Obstacles, OwnState, SafetyConfig, SafetyFilter
+from swarm_tools.formation_sim import engine
+from swarm_tools.formation_sim.config import FormationSimConfig
 
 PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
 SQUARE = PolygonObstacle(points=[(0, 0), (10, 0), (10, 10), (0, 10)], margin=2.0)
@@ -164,3 +167,66 @@ def test_vehicle_step_aims_at_the_planned_radius() -> None:
         )  # fmt: skip
         slot = res.law.slot[0]
         assert np.hypot(slot[0] - 500.0, slot[1]) == pytest.approx(want)
+
+
+def test_blocks_names_the_pieces_in_the_straight_way() -> None:
+    omap = ObstacleMap.build([DISC, SQUARE])  # pieces: the disc, then the square's 4 edges
+    through = omap.blocks(np.array([50.0, 0.0]), np.array([150.0, 0.0]))
+    assert through[0] and not through[1:].any()
+    beside = omap.blocks(np.array([50.0, 31.0]), np.array([150.0, 31.0]))  # 1 m outside
+    assert not beside.any()
+    across = omap.blocks(np.array([5.0, -5.0]), np.array([5.0, 15.0]))  # crosses the square
+    assert not across[0] and across[1] and across[3] and not across[2] and not across[4]
+    grazing = omap.blocks(np.array([11.5, -5.0]), np.array([11.5, 15.0]))  # 1.5 m off x = 10
+    assert grazing[1:4].all() and not grazing[4]  # the x = 10 edge and its corners; margin 2
+    clear = omap.blocks(np.array([12.5, -5.0]), np.array([12.5, 15.0]))
+    assert not clear.any()
+
+
+def test_a_slot_in_plain_view_by_a_margin_is_flown_to_straight() -> None:
+    """The 10-vehicle fleet's stall: a slot 4 m outside a margin, within the follow
+    distance. Turning the approach aside kept the vehicle off its slot and the ring
+    unformed; only a slot behind the obstacle is followed around to."""
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, [DISC], AvoidanceSpec(), 150.0)
+    assert plan is not None
+    pos = np.array([[62.0, 3.0]])  # 8 m outside the margin, inside the follow distance
+    law = np.array([[1.6, -1.2]])  # toward the slot at (66, 0), 4 m outside the margin
+    none = np.zeros((1, 0, 2)), np.zeros((1, 0), dtype=bool), np.zeros((1, 0))
+    args = (pos, law, *none, plan, PARAMS, 0.1)
+    vel, changed = avoid_obstacles(*args, slot=np.array([[66.0, 0.0]]))
+    assert not changed[0] and vel[0] == pytest.approx(law[0])
+    behind, changed = avoid_obstacles(*args, slot=np.array([[140.0, 0.0]]))
+    assert changed[0] and behind[0, 0] < law[0, 0]  # turned along the boundary
+    unknown, _ = avoid_obstacles(*args, slot=np.array([[np.nan, np.nan]]))
+    assert unknown[0] == pytest.approx(behind[0])  # no slot: every near piece, as before
+
+
+def test_ten_vehicles_pass_the_fleet_obstacle_as_fast_as_the_free_path() -> None:
+    """The fleet scenario offline (15 m ring, obstacle 4 m outside a slot at the first path
+    point): boundary following of slots in plain view slowed it to 41 s (the daemon's
+    fleet stalled); the obstacle-free path takes 33 s."""
+    cfg = FormationSimConfig.model_validate(
+        {
+            "n": 10, "dt": 0.1, "max_time": 45,
+            "distributed": {"radius": 15, "comm_range": 100, "v_max": 4, "a_max": 3,
+                            "safety_distance": 3},
+            "vehicle_a_max": 3,
+            "comms": {"update_rate": 10, "delay": 0.1, "stale_after": 1.0},
+            "start": {"size": 20, "offset": [-10, -10], "min_spacing": 5},
+            "missions": {"obst": {
+                "path": {"kind": "line", "start": [8, 3], "end": [58, 3], "spacing": 10},
+                "transit_speed": 2.0,
+                "obstacles": [{"kind": "circle", "centre": [36, 3], "radius": 1.5, "margin": 2}],
+            }},
+            "thresholds": {"formed_gap_cv": 0.05, "formed_radius_rms": 0.05, "dwell": 2},
+        }
+    )  # fmt: skip
+    tr = engine.run(cfg, "obst", cfg.missions["obst"], 0)
+    assert tr.obstacles is not None
+    arrived = (tr.phase == Phase.ARRIVED).all(axis=1)
+    assert arrived.any() and tr.time[np.argmax(arrived)] <= 36.0
+    assert tr.obstacles.map.clearance(tr.pos.reshape(-1, 2)).min() >= 0.0
+    gaps = tr.pos[:, :, None, :] - tr.pos[:, None, :, :]
+    dist = np.hypot(gaps[..., 0], gaps[..., 1]) + np.eye(10) * 1e9
+    assert dist.min() >= 3.0
