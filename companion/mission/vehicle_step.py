@@ -20,7 +20,8 @@ separation guard widens its margin by ``age``.
 
 With obstacles (:attr:`Transit.obstacles`), the ring radius follows the plan at the
 centre's arc length, and :func:`companion.mission.avoidance.avoid_obstacles` has the last
-word on the law's velocity.
+word on the law's velocity; in leader mode too (a follower reads the plan at the arc
+length it copies from its parents).
 """
 
 from __future__ import annotations
@@ -198,15 +199,7 @@ def vehicle_step(
         params,
         dt,
     )  # fmt: skip
-    velocity = out.velocity
-    if plan is not None:
-        # Where the slot will be once the follow distance is crossed at full speed: a
-        # slot about to pass over an obstacle is followed around early, one at rest in
-        # plain view next to a margin is flown to straight.
-        ahead = out.slot + centre_vel * (plan.spec.follow_distance / params.v_max)
-        velocity, _ = avoid_obstacles(
-            egos.pos, velocity, pos, heard.valid, age, plan, params, dt, slot=ahead
-        )
+    velocity = _avoid(egos, out, centre_vel, pos, heard, plan, params, dt)
     phase, s, speed = advance_progress(
         ProgressInputs(
             phase=memory.phase,
@@ -270,10 +263,11 @@ def _leader_step(
         path.tangent(memory.s) * memory.speed[:, None],
         np.where(lm.known[:, None], lm.centre_vel, fol.centre_vel),
     )
+    plan = transit.obstacles  # the map as in path mode, its radius at the s we hold
     out = distributed_step(
         egos,
         Neighbours(pos, heard.vel, heard.ids, heard.valid, heard.age),
-        RingTarget(centre, centre_vel, n_live),
+        RingTarget(centre, centre_vel, n_live, None if plan is None else plan.radius.at(memory.s)),
         memory.law,
         params,
         dt,
@@ -302,10 +296,34 @@ def _leader_step(
         path.tangent(s) * speed[:, None],
         np.where(has[:, None], fol.centre_vel, reckoned_vel),
     )
-    velocity = np.where(known[:, None], out.velocity, 0.0)  # no centre yet: hover
+    velocity = _avoid(egos, out, centre_vel, pos, heard, plan, params, dt)
+    velocity = np.where(known[:, None], velocity, 0.0)  # no centre yet: hover
     new_lead = LeadMemory(roles.leader, roles.age, roles.hop, next_centre, next_vel, known)
     memory_out = Memory(out.state, phase.astype(np.int64), s, speed, new_lead)
     return StepResult(velocity, memory_out, out)
+
+
+def _avoid(
+    egos: Egos,
+    out: LawOutput,
+    centre_vel: FloatArray,
+    pos: FloatArray,
+    heard: Heard,
+    plan: ObstaclePlan | None,
+    params: DistributedParams,
+    dt: float,
+) -> FloatArray:
+    """The law's velocity kept clear of the map (path and leader mode alike). The slot is
+    looked ahead to where it will be once the follow distance is crossed at full speed: a
+    slot about to pass over an obstacle is followed around early, one at rest in plain
+    view next to a margin is flown to straight."""
+    if plan is None:
+        return out.velocity
+    ahead = out.slot + centre_vel * (plan.spec.follow_distance / params.v_max)
+    velocity, _ = avoid_obstacles(
+        egos.pos, out.velocity, pos, heard.valid, heard.age, plan, params, dt, slot=ahead
+    )
+    return velocity
 
 
 def _bearing(out: LawOutput, centre: FloatArray) -> FloatArray:

@@ -8,6 +8,7 @@ from pydantic import ValidationError
 
 from companion.law import DistributedParams, Egos
 from companion.mission.avoidance import avoid_obstacles, obstacle_plan, with_map
+from companion.mission.leader import LeaderRule, LeadMemory
 from companion.mission.obstacles import (
     AvoidanceSpec,
     CircleObstacle,
@@ -17,7 +18,13 @@ from companion.mission.obstacles import (
 from companion.mission.path import line_path
 from companion.mission.progress import Phase
 from companion.mission.spec import MissionSpec
-from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
+from companion.mission.vehicle_step import (
+    Heard,
+    Memory,
+    StepResult,
+    Transit,
+    vehicle_step,
+)
 from companion.safety import Obstacles, OwnState, SafetyConfig, SafetyFilter
 from swarm_tools.formation_sim import engine
 from swarm_tools.formation_sim.config import FormationSimConfig
@@ -230,3 +237,35 @@ def test_ten_vehicles_pass_the_fleet_obstacle_as_fast_as_the_free_path() -> None
     gaps = tr.pos[:, :, None, :] - tr.pos[:, None, :, :]
     dist = np.hypot(gaps[..., 0], gaps[..., 1]) + np.eye(10) * 1e9
     assert dist.min() >= 3.0
+
+
+def test_leader_mode_uses_the_obstacle_plan() -> None:
+    """Leader mode flies the same map: on the path the leader's step is path mode's, ring
+    radius plan and boundary following included (one code path)."""
+    path = line_path((0.0, 0.0), (1000.0, 0.0), 10.0)
+    plan = obstacle_plan(path, [*_gate(110.0), DISC], AvoidanceSpec(), 150.0)
+    rule = LeaderRule(0, None, 2.0)
+    empty = np.zeros((1, 0))
+    heard = Heard(
+        pos=np.zeros((1, 0, 2)), vel=np.zeros((1, 0, 2)), ids=empty.astype(np.int64),
+        valid=empty.astype(bool), age=empty, phase=empty.astype(np.int64), s=empty,
+        speed=empty, formed=empty.astype(bool),
+    )  # fmt: skip
+    base = Memory.initial(1, LeadMemory.initial(np.array([0]), rule))
+
+    def step(s: float, at: tuple[float, float], leader: bool) -> StepResult:
+        memory = Memory(
+            base.law, base.phase, np.array([s]), np.array([0.0]), base.lead if leader else None
+        )
+        return vehicle_step(
+            Egos(np.array([at]), np.zeros((1, 2)), np.array([0])), heard, np.array([1]),
+            memory, Transit(path, 2.0, 0.5, plan), PARAMS, 1.0, s_lead=0.0, extrapolate=True,
+            rule=rule if leader else None,
+        )  # fmt: skip
+
+    gate = step(500.0, (500.0, 60.0), True)
+    assert np.hypot(*(gate.law.slot[0] - [500.0, 0.0])) == pytest.approx(90.0)
+    for s, at in ((500.0, (500.0, 60.0)), (0.0, (62.0, 3.0))):  # at the gate; by the disc
+        leader, path_mode = step(s, at, True), step(s, at, False)
+        assert leader.memory.lead is not None and leader.memory.lead.leader[0] == 0
+        assert leader.velocity == pytest.approx(path_mode.velocity)
