@@ -16,4 +16,14 @@ missions:
     transit_speed: 2.0
     guidance: leader
     leader: {id: 0, candidates: null, lost_after: 2.0}
+  # The same with obstacles of a known map (mission.obstacles, as in path mode): a small one
+  # on the line, passed over vehicle by vehicle, and one beside it that shrinks the ring.
+  line_obstacles:
+    path: {kind: line, start: [0, 0], end: [150, 0], spacing: 15}
+    transit_speed: 2.0
+    guidance: leader
+    leader: {id: 0, candidates: null, lost_after: 2.0}
+    obstacles:
+      - {kind: circle, centre: [75, 0], radius: 2, margin: 2}
+      - {kind: circle, centre: [100, 35], radius: 5, margin: 3}
 thresholds: {formed_gap_cv: 0.02, formed_radius_rms: 0.01, dwell: 3}
