@@ -149,6 +149,7 @@ class Companion:
         self._held_why: str | None = None
         self.obstacle_ids: list[int] = []
         self.was_armed = False  # at the last tick
+        self.flying_when_link_lost = False  # a link loss in flight: resumed on its return
         self.last_tick_at = clock()
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
@@ -207,6 +208,8 @@ class Companion:
         if new is not was:
             log.info("%s: %s → %s (%s)", self.name, was.value, new.value, why)
             self.state, self.reason, self.entered_at = new, why or "", now
+            if new is State.CONNECT or was is State.WAIT_READY:
+                self.flying_when_link_lost = new is State.CONNECT and was in FLYING
             self.offboard_seen = False
             self.climb_from = own.pos[:2].copy() if own is not None else None
             if new in FLYING and was not in FLYING:  # a resume starts the filter afresh
@@ -301,6 +304,7 @@ class Companion:
             autopilot_took_over=left_offboard,
             swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
             disarmed=self.was_armed and not t.armed,
+            lost_link_in_flight=self.flying_when_link_lost and t.mode in _HOLDING_FOR_US,
             command=command.command if command is not None else None,
             auto_start=self.cfg.auto_start, land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip

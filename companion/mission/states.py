@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 SAFETY_HOLD = "safety: data not trustworthy"
+LINK_RESUME = "in the air after a link loss, held for us: resuming"
 SAFETY_RESUME = "safety: data trustworthy again (resume)"
 
 
@@ -55,6 +56,8 @@ class Inputs:
     safety_clear: bool = False  # a safety hold's cause has been gone long enough to resume
     autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
     swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
+    lost_link_in_flight: bool = False  # this process flew it when the link went, and the
+    # autopilot holds it for us since (its offboard-loss hold): the link's return resumes
     disarmed: bool = False  # armed at the last report, not now (not "not armed yet")
     command: Command | None = None
     auto_start: bool = False
@@ -86,6 +89,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
     if state is State.WAIT_READY:
         if i.in_air and i.armed and i.swarm_flying:
             return State.FORM, "in the air on connect: rejoining the swarm"
+        if i.in_air and i.armed and i.lost_link_in_flight:
+            return State.FORM, LINK_RESUME
         if i.in_air:
             return State.HOLD, "already in the air on connect"
         return (State.READY, "autopilot ready to arm") if i.autopilot_ready else (state, None)

@@ -238,6 +238,8 @@ def test_a_restart_in_the_air_rejoins_a_flying_swarm_and_holds_otherwise() -> No
     s, why = next_state(State.WAIT_READY, _inputs(swarm_flying=True, **air))
     assert s is State.FORM and why is not None and "rejoin" in why
     assert next_state(State.WAIT_READY, _inputs(swarm_flying=False, **air))[0] is State.HOLD
+    s, why = next_state(State.WAIT_READY, _inputs(lost_link_in_flight=True, **air))
+    assert s is State.FORM and why is not None and "link loss" in why
 
 
 def test_struct_layout_is_documented_size() -> None:

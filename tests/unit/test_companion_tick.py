@@ -134,6 +134,43 @@ def test_link_loss_reconnects_in_the_same_tick() -> None:
     assert c.state is State.CONNECT and ap.opened == opened + 1
 
 
+def test_a_link_lost_in_flight_resumes_on_its_return_while_the_autopilot_holds() -> None:
+    """Every companion of a fleet once lost its link at once (a starved simulator): each went
+    to hold on its return, and nothing resumed the swarm. The one that flew resumes."""
+    c = companion()
+    ap, _ = _parts(c)
+    _to_form(c)
+    ap.link_up = False
+    _tick(c)
+    assert c.state is State.CONNECT
+    ap.telemetry.mode = FlightMode.HOLD  # its offboard-loss failsafe
+    ap.link_up = True
+    for _ in range(5):
+        _tick(c)
+        if c.state is State.FORM:
+            break
+    assert c.state is State.FORM and "link loss" in c.reason
+    _tick(c)
+    assert ap.requests[-1] is Request.OFFBOARD
+
+
+def test_a_link_lost_while_held_or_taken_by_a_pilot_does_not_resume() -> None:
+    for held_first, mode in ((True, FlightMode.HOLD), (False, FlightMode.MANUAL)):
+        c = companion()
+        ap, bus = _parts(c)
+        _to_form(c)
+        if held_first:
+            _tick(c, _command(Command.HOLD, bus.alive))
+            assert c.state is State.HOLD
+        ap.link_up = False
+        _tick(c)
+        ap.telemetry.mode = mode
+        ap.link_up = True
+        for _ in range(5):
+            _tick(c)
+        assert c.state is State.HOLD and "already in the air" in c.reason, (held_first, c.reason)
+
+
 def test_autopilot_leaving_offboard_ends_in_hold_after_the_grace() -> None:
     c = companion()
     ap, _ = _parts(c)

@@ -313,3 +313,25 @@ def test_the_pinned_link_is_a_pinned_udp_for_udp_urls_only() -> None:
         assert isinstance(d.conn, PinnedUdp) and d.conn.destination_addr == ("127.0.0.1", 9)  # type: ignore[attr-defined]
     finally:
         d.close()
+
+
+def test_the_link_lives_while_the_autopilots_streams_flow_without_heartbeats() -> None:
+    """A starved simulator's heartbeats came 3.4 s apart while its positions flowed: any
+    message of the pinned autopilot keeps the link, silence loses it."""
+    now = [0.0]
+    d = MavlinkDriver(AutopilotConfig(url="udpin:127.0.0.1:0"), vehicle=0, clock=lambda: now[0])
+    d.open()
+    ap = _Autopilot(int(d.conn.port.getsockname()[1]), 1)
+    try:
+        ap.heartbeat()
+        assert _poll_until(d, lambda: d.connected)
+        for k in range(1, 9):  # 4 s of positions, no heartbeat: more than link_timeout (3 s)
+            now[0] = 0.5 * k
+            ap.position(47.0, 8.0 + k * 1e-6)
+            assert _poll_until(d, lambda k=k: abs(d.telemetry.lon - 8.0 - k * 1e-6) < 2e-7)
+            assert d.connected, now[0]
+        now[0] += 3.0  # then nothing at all
+        d.poll()
+        assert not d.connected
+    finally:
+        ap.close(), d.close()
