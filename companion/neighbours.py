@@ -19,12 +19,23 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from companion.bus.codec import FORMED, StateMsg
 from companion.ghosts import Ghosts
 from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
+
+MAX_REMEMBERED = 1024  # ids remembered past their state (boots, out-of-ring times): bounded
+
+
+def trim(table: dict[int, Any], keep: dict[int, Any]) -> None:
+    """Forget the oldest-entered ids of ``table`` not in ``keep`` until at most
+    :data:`MAX_REMEMBERED` remain (a flood of made-up ids in plain mode cannot grow it)."""
+    excess = len(table) - MAX_REMEMBERED
+    if excess > 0:
+        for vid in [v for v in table if v not in keep][:excess]:
+            del table[vid]
 
 
 class Entry(NamedTuple):
@@ -85,10 +96,16 @@ class NeighbourTable:
             self._out_since.pop(vid, None)
         else:
             self._out_since.setdefault(vid, now)
+            trim(self._out_since, self._latest)
+        trim(self._newest_boot, self._latest)
         if self.ghosts.discard(vid):
             self.counters["ghost_heard_again"] += 1
         self.counters["accepted"] += 1
         return None
+
+    def remembered(self) -> int:
+        """How many ids are remembered past their state (the larger of the two tables)."""
+        return max(len(self._newest_boot), len(self._out_since))
 
     def entry(self, vehicle: int) -> Entry | None:
         """The latest kept state of ``vehicle`` (stale or not), if any."""

@@ -31,16 +31,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> FleetConfig:
+    """The fleet file with the command line over it. The wire tap keeps no records in memory:
+    nothing outside this process can read them, and at ~0.7 kB a record its default capacity
+    grew the simulator by ~170 MB (the soak); ``--tap-file`` (or ``tap.file``) still writes them."""
     cfg = load_model(args.config, FleetConfig) if args.config else FleetConfig()
     over: dict[str, Any] = {}
     for key in ("vehicles", "persona", "speed", "ready_after", "control_port"):
         value = getattr(args, key)
         if value is not None:
             over[key] = value
-    if args.tap_file:
-        over["tap"] = {**cfg.tap.model_dump(), "file": args.tap_file}
-    if not over:
-        return cfg
+    over["tap"] = {"capacity": 0, "file": args.tap_file or cfg.tap.file}
     return model_from_mapping({**cfg.model_dump(), **over}, FleetConfig, "command line")
 
 
