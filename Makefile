@@ -53,6 +53,8 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.fuzz_live --out $(OUT)/bench
 	$(BIN)/python -m pip install --quiet -e '.[fuzz]'
 	$(BIN)/python -m swarm_tools.bench.fuzz_coverage --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.memory sim
+	$(BIN)/python -m swarm_tools.bench.memory companion
 	$(BIN)/python -m swarm_tools.bench.soak --minutes 30 --out $(OUT)/bench
 
 # Headless Chromium for the web monitor's browser test (Debian's package; skipped without it).

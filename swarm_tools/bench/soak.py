@@ -1,6 +1,6 @@
 """Soak: a 10-vehicle flight for ``--minutes`` with a fault every minute.
 
-    python -m swarm_tools.bench.soak --minutes 30 [--vehicles 10] [--out out/bench]
+    python -m swarm_tools.bench.soak --minutes 30 [--vehicles 10] [--out out/bench] [--keep DIR]
 
 A simulator and one companion per vehicle (:func:`flood.fleet`) fly a line long enough for
 the whole soak (0.5 m/s along 1.2 km: 40 min). Each minute, 20 s in, one fault in turn on
@@ -15,13 +15,16 @@ the next vehicle:
 A network partition needs namespaces or a filter (issue 12 §1), so it is not among them.
 Three times a minute the RSS and open file descriptors of every process are sampled. Per fault: the
 time until every companion is again in a formation state and ticking (recovered). Per
-minute: the ring's p95 radius error (|distance from the centroid − radius|, the drift).
-The report is a table per minute and, per process, RSS and fds first → last sample.
+minute: the ring's p95 radius error (|distance from the centroid − radius|, the drift), the
+vehicle farthest off it, and the spread of the vehicles' progress values (max − min of the
+last ``s`` each logged). The report is a table per minute and, per process, RSS and fds
+first → last sample. ``--keep DIR``: the tick logs and process logs stay there.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -34,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_tools.bench import flood
-from swarm_tools.bench.fuzz_live import READY, _p95, ring_errors
+from swarm_tools.bench.fuzz_live import RADIUS, READY, _p95, _window, ring_errors
 
 FAULTS = ("kill", "freeze", "loss", "telemetry")
 COMPANION = flood.COMPANION.replace("end: [400, 0]", "end: [1200, 0]")
@@ -66,6 +69,33 @@ def recovered(logs: list[Path]) -> bool:
         if not ticks or ticks[-1]["state"] not in READY or now - ticks[-1]["t"] > 1.0:
             return False
     return True
+
+
+def worst_and_spread(records: list[list[dict[str, Any]]], t0: float, t1: float
+                     ) -> tuple[int | None, float, float]:  # fmt: skip
+    """In [t0, t1]: the vehicle whose mean |distance from the centroid − radius| is largest,
+    that mean (m), and the spread of the last progress values (max − min, m)."""
+    err: dict[int, list[float]] = {}
+    bins: dict[int, dict[int, list[float]]] = {}
+    last_s = []
+    for v, recs in enumerate(records):
+        inside = _window(recs, t0, t1)
+        if inside:
+            last_s.append(float(inside[-1]["s"]))
+        for r in inside:
+            if r.get("own"):
+                bins.setdefault(round(r["t"] * 10), {})[v] = r["own"][:2]
+    for by_vehicle in bins.values():
+        if len(by_vehicle) < len(records):
+            continue
+        cn = sum(p[0] for p in by_vehicle.values()) / len(by_vehicle)
+        ce = sum(p[1] for p in by_vehicle.values()) / len(by_vehicle)
+        for v, p in by_vehicle.items():
+            err.setdefault(v, []).append(abs(((p[0] - cn) ** 2 + (p[1] - ce) ** 2) ** 0.5 - RADIUS))
+    means = {v: sum(e) / len(e) for v, e in err.items()}
+    worst = max(means, key=means.__getitem__) if means else None
+    spread = max(last_s) - min(last_s) if last_s else float("nan")
+    return worst, (means[worst] if worst is not None else float("nan")), spread
 
 
 def inject(kind: str, v: int, procs: list[subprocess.Popen[bytes]], tmp: Path) -> None:
@@ -131,21 +161,25 @@ def soak(minutes: float, n: int, tmp: Path, timeout: float = 180.0) -> dict[str,
             take()
             records = [flood.read_ticks(p) for p in logs]
             crashed = [i - 1 for i, p in enumerate(procs) if i and p.poll() is not None]
+            worst, worst_m, spread = worst_and_spread(records, m0 + 45.0, m0 + 60.0)
             rows.append({"minute": minute + 1, "fault": kind, "vehicle": v,
                          "recovered_s": rec, "crashed": crashed,
                          "ring_p95_m": _p95(ring_errors(records, m0 + 45.0, m0 + 60.0)),
+                         "worst": worst, "worst_m": worst_m, "s_spread_m": spread,
                          "states": sorted({flood._state(p) for p in logs})})  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
     return {"vehicles": n, "minutes": minutes, "rows": rows, "samples": samples}
 
 
 def table(r: dict[str, Any]) -> str:
-    lines = ["| minute | fault | vehicle | recovered after s | ring p95 m (last 15 s) | states |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| minute | fault | vehicle | recovered after s | ring p95 m (last 15 s) "
+             "| farthest off (mean m) | progress spread m | states |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for row in r["rows"]:
         rec = "never" if row["recovered_s"] is None else f"{row['recovered_s']:.1f}"
         lines.append(f"| {row['minute']} | {row['fault']} | {row['vehicle']} | {rec} "
-                     f"| {row['ring_p95_m']:.2f} | {', '.join(row['states'])} |")  # fmt: skip
+                     f"| {row['ring_p95_m']:.2f} | {row['worst']} ({row['worst_m']:.2f}) "
+                     f"| {row['s_spread_m']:.2f} | {', '.join(row['states'])} |")  # fmt: skip
     lines += ["", "| process | RSS MB first → last | fds first → last |", "|---|---|---|"]
     for name, xs in r["samples"].items():
         lines.append(f"| {name} | {xs[0][1]:.0f} → {xs[-1][1]:.0f} | {xs[0][2]} → {xs[-1][2]} |")
@@ -157,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=30.0)
     p.add_argument("--vehicles", type=int, default=10, choices=range(2, 11))
     p.add_argument("--out", help="folder for soak.json")
+    p.add_argument("--keep", help="folder for the tick logs and process logs (default: a temp dir)")
     args = p.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
+    with contextlib.ExitStack() as stack:
+        tmp = args.keep or stack.enter_context(tempfile.TemporaryDirectory())
         r = soak(args.minutes, args.vehicles, Path(tmp))
     print(table(r))
     ok = all(row["recovered_s"] is not None for row in r["rows"])
