@@ -6,9 +6,10 @@
 
 ``sim``: a simulator with ``--vehicles`` PX4s, each with a client (a heartbeat at 1 Hz and a
 velocity setpoint at 20 Hz, reading everything sent back), like the soak's companions but
-without their cost. ``companion``: one companion flying a one-vehicle swarm against a
-simulator. The traced process runs under :mod:`swarm_tools.bench.memtrace`; the report is its
-RSS and traced memory per sample and the allocation sites that grew most. With
+without their cost. ``companion``: one companion (of two) flying against a simulator. The
+traced process runs under :mod:`swarm_tools.bench.memtrace`; the report is its RSS and
+traced memory per sample (RSS includes tracemalloc's own snapshots: the traced figure is
+the one to read) and the allocation sites that grew most. With
 ``--baseline-src`` a second simulator from that checkout runs beside it (other ports), A/B.
 """
 
@@ -127,19 +128,28 @@ def run_sim(n: int, seconds: float, every: float, tmp: Path, extra: str,
 
 
 def run_companion(seconds: float, every: float, tmp: Path) -> Path:
-    (tmp / "fleet.yaml").write_text(fleet_yaml(1, "tap: {capacity: 0}\n"))
+    """Companion 0 traced, flying a two-vehicle swarm (one vehicle alone never leaves
+    form) with companion 1 untraced. A snapshot stops the traced process for seconds: the
+    simulator's offboard-loss timeout is raised so that this pause is not a failsafe."""
+    (tmp / "fleet.yaml").write_text(fleet_yaml(2, "params: {COM_OF_LOSS_T: 60}\n"))
     cfg = flood.COMPANION.replace("end: [400, 0]", "end: [1200, 0]")
     (tmp / "companion.yaml").write_text(cfg.format(swarm="memory", altitude=8.0))
     out = tmp / "companion_trace.json"
-    comp = traced(out, every, [
-        "swarm_tools.cli", "companion", "--config", str(tmp / "companion.yaml"),
-        "--vehicle-id", "0", "--mavlink", f"udpin:127.0.0.1:{API_REMOTE}",
-        "--zenoh-listen", f"tcp/127.0.0.1:{ZENOH}", "--tick-log", str(tmp / "tick0.jsonl"),
-    ])  # fmt: skip
+    cmds = []
+    for i in range(2):
+        cmds.append(["swarm_tools.cli", "companion", "--config", str(tmp / "companion.yaml"),
+                     "--vehicle-id", str(i), "--mavlink", f"udpin:127.0.0.1:{API_REMOTE + i}",
+                     "--zenoh-listen", f"tcp/127.0.0.1:{ZENOH + i}",
+                     "--zenoh-connect", f"tcp/127.0.0.1:{ZENOH + 1 - i}",
+                     "--tick-log", str(tmp / f"tick{i}.jsonl")])  # fmt: skip
     sim = [*PY, "swarm_tools.cli", "sim", "--config", str(tmp / "fleet.yaml")]
-    with started(sim, tmp / "sim.log"), started(comp, tmp / "companion.log"):
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(started(sim, tmp / "sim.log"))
+        stack.enter_context(started(traced(out, every, cmds[0]), tmp / "companion0.log"))
+        stack.enter_context(started([*PY, *cmds[1]], tmp / "companion1.log"))
         time.sleep(seconds + 2.0)
-    print(f"companion state at the end: {flood._state(tmp / 'tick0.jsonl')}", flush=True)
+    states = [flood._state(tmp / f"tick{i}.jsonl") for i in range(2)]
+    print(f"companion states at the end: {states}", flush=True)
     return out
 
 
