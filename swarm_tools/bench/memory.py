@@ -8,8 +8,8 @@
 velocity setpoint at 20 Hz, reading everything sent back), like the soak's companions but
 without their cost. ``companion``: one companion (of two) flying against a simulator. The
 traced process runs under :mod:`swarm_tools.bench.memtrace`; the report is its RSS and
-traced memory per sample (RSS includes tracemalloc's own snapshots: the traced figure is
-the one to read) and the allocation sites that grew most. With
+traced memory per sample (RSS includes tracemalloc's own tables, about twice the traced
+memory) and the allocation sites that grew most. With
 ``--baseline-src`` a second simulator from that checkout runs beside it (other ports), A/B.
 """
 
@@ -129,9 +129,8 @@ def run_sim(n: int, seconds: float, every: float, tmp: Path, extra: str,
 
 def run_companion(seconds: float, every: float, tmp: Path) -> Path:
     """Companion 0 traced, flying a two-vehicle swarm (one vehicle alone never leaves
-    form) with companion 1 untraced. A snapshot stops the traced process for seconds: the
-    simulator's offboard-loss timeout is raised so that this pause is not a failsafe."""
-    (tmp / "fleet.yaml").write_text(fleet_yaml(2, "params: {COM_OF_LOSS_T: 60}\n"))
+    form) with companion 1 untraced."""
+    (tmp / "fleet.yaml").write_text(fleet_yaml(2))
     cfg = flood.COMPANION.replace("end: [400, 0]", "end: [1200, 0]")
     (tmp / "companion.yaml").write_text(cfg.format(swarm="memory", altitude=8.0))
     out = tmp / "companion_trace.json"

@@ -5,13 +5,16 @@
 The module runs as ``__main__`` with the arguments after ``--``; every ``--every`` seconds a
 thread takes a snapshot and rewrites ``--out`` (JSON): per sample the time, RSS, traced
 bytes, and the allocation sites (file:line) that grew most since the first sample (taken
-``--every`` seconds in, once the program has started).
+``--every`` seconds in, once the program has started). Snapshots are taken in a forked
+child: the program runs on meanwhile and its RSS does not hold them.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import os
 import runpy
 import sys
 import threading
@@ -31,30 +34,57 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def growth(first: tracemalloc.Snapshot, now: tracemalloc.Snapshot) -> list[dict[str, Any]]:
+Sites = dict[str, tuple[int, int]]  # file:line → (bytes, blocks)
+
+
+def growth(first: Sites, now: Sites) -> list[dict[str, Any]]:
     """The :data:`TOP` sites whose traced size grew most from ``first`` to ``now``."""
-    stats = now.compare_to(first, "lineno")
-    stats.sort(key=lambda s: s.size_diff, reverse=True)
+    grew = sorted(now, key=lambda k: now[k][0] - first.get(k, (0, 0))[0], reverse=True)
     return [
-        {"site": str(s.traceback[0]), "kb": round(s.size / 1024, 1),
-         "grew_kb": round(s.size_diff / 1024, 1), "count": s.count}
-        for s in stats[:TOP]
+        {"site": k, "kb": round(now[k][0] / 1024, 1),
+         "grew_kb": round((now[k][0] - first.get(k, (0, 0))[0]) / 1024, 1), "count": now[k][1]}
+        for k in grew[:TOP]
     ]  # fmt: skip
+
+
+def sites_in_child() -> Sites:
+    """Traced bytes per allocation site, from a snapshot taken in a forked child, so that the
+    traced program is not stopped for the seconds a snapshot takes (a companion would miss
+    its setpoints). The child imports and loads nothing (a lock another thread held at the
+    fork would hang it) and answers through a pipe."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: only this thread exists; answer and leave at once
+        try:
+            os.close(r)
+            gc.disable()  # a collection here would touch (copy) every page of the parent's
+            snap = tracemalloc.take_snapshot()
+            tracemalloc.stop()  # the child's own work is not the program's
+            stats = snap.statistics("lineno")
+            out = {str(x.traceback[0]): (x.size, x.count) for x in stats}
+            os.write(w, json.dumps(out).encode())
+        finally:
+            os._exit(0)
+    os.close(w)
+    with os.fdopen(r, "rb") as f:
+        data = f.read()
+    os.waitpid(pid, 0)
+    return {k: (v[0], v[1]) for k, v in json.loads(data).items()} if data else {}
 
 
 def sampler(out: Path, every: float) -> None:
     """Sample forever (a daemon thread), rewriting ``out`` after each sample."""
     t0 = time.monotonic()
-    time.sleep(every)  # the reference is taken once the program has started
-    first = tracemalloc.take_snapshot()
+    first: Sites | None = None
     samples: list[dict[str, Any]] = []
     while True:
-        snap = first if not samples else tracemalloc.take_snapshot()
-        samples.append({"t": round(time.monotonic() - t0, 1), "rss_mb": round(rss_mb(), 1),
-                        "traced_mb": round(tracemalloc.get_traced_memory()[0] / 2**20, 2),
-                        "top": growth(first, snap)})  # fmt: skip
+        time.sleep(every)  # the reference is taken once the program has started
+        rss, traced = rss_mb(), tracemalloc.get_traced_memory()[0] / 2**20
+        now = sites_in_child()
+        first = now if first is None else first
+        samples.append({"t": round(time.monotonic() - t0, 1), "rss_mb": round(rss, 1),
+                        "traced_mb": round(traced, 2), "top": growth(first, now)})  # fmt: skip
         out.write_text(json.dumps(samples, indent=1))
-        time.sleep(every)
 
 
 def main(argv: list[str] | None = None) -> int:
