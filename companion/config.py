@@ -54,7 +54,7 @@ class AutopilotConfig(_Section):
     component_id: int = Field(191, ge=1, le=255, description="ours: MAV_COMP_ID_ONBOARD_COMPUTER")
     command_timeout: float = Field(0.5, gt=0)
     command_retries: int = Field(3, ge=0, le=100)
-    link_timeout: float = Field(3.0, gt=0, description="s without a message from the autopilot → link lost")
+    link_timeout: float = Field(3.0, gt=0, description="s without any autopilot message: lost")
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog), both ways")
     on_companion_loss: Literal["hold", "land"] = Field(
         "land",
