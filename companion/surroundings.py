@@ -1,8 +1,12 @@
 """Who is around us this tick: the ring members the law spaces us among, and the obstacles
 the safety filter keeps us clear of.
 
-- A **member** is a vehicle present on the bus (it holds a presence token) whose fresh
-  state says it flies the formation, or stopped doing so less than ``ring_grace`` ago.
+- A **member** is a vehicle present on the bus whose fresh state says it flies the
+  formation, or stopped doing so less than ``ring_grace`` ago. Present: it holds a presence
+  token, or its states are fresh (younger than ``stale_after``). A token tells of a leave at
+  once (a killed companion's transport closes); fresh states tell of a presence the tokens
+  missed: after a 5 s freeze, two companions' fresh in-ring states once stayed obstacles to
+  each other for good, their tokens lost with the expired links, and the ring stood still.
 - An **obstacle** is every other vehicle we know of: a present vehicle that has been out of
   the formation for longer (holding, landing, disarmed), and every silent one, a ghost
   (:mod:`companion.ghosts`). Those far above or below us are not in the way.
@@ -46,11 +50,12 @@ def surroundings(
     now: float,
 ) -> Surroundings:
     """Members and obstacles, as defined in the module docstring."""
-    present = alive - {vehicle}
+    fresh = table.fresh()
+    present = (alive | {e.msg.vehicle for e in fresh}) - {vehicle}
     members: list[Entry] = []
     out: set[int] = set()
     points: list[tuple[float, float, float, float]] = []  # north, east, down, extra margin
-    for entry in table.fresh():
+    for entry in fresh:
         vid = entry.msg.vehicle
         if vid in present and table.in_ring(vid, cfg.ring_grace):
             members.append(entry)

@@ -153,3 +153,23 @@ def test_a_silent_ring_member_keeps_its_slot_for_a_while() -> None:
     clock.t += cfg.silent_vehicles.keep_slot
     around = surroundings(table, frozenset({0}), own, 0, cfg, clock.t)
     assert around.n_live == 1  # given up: the ring re-spaces without it
+
+
+def test_fresh_in_ring_states_make_a_member_even_when_its_token_was_missed() -> None:
+    """After a freeze the tokens of two companions were lost with their links while their
+    states flowed again: each stayed an obstacle to the other for good. Fresh states are
+    presence too; a token alone (no state yet) still counts in the ring."""
+    from companion.bus.codec import IN_RING
+    from companion.config import CompanionConfig
+    from companion.safety import OwnState
+    from companion.surroundings import surroundings
+
+    table, clock = _table()
+    table.admit(_msg(vehicle=3, flags=IN_RING))
+    cfg = CompanionConfig()
+    own = OwnState(np.array([0.0, 0.0, -10.0]), np.zeros(3), 0.0)
+    around = surroundings(table, frozenset({0}), own, 0, cfg, clock.t)  # no token of 3
+    assert [e.msg.vehicle for e in around.members] == [3] and around.obstacle_ids == []
+    assert around.n_live == 2
+    around = surroundings(table, frozenset({0, 3, 5}), own, 0, cfg, clock.t)
+    assert around.n_live == 3  # 5: present, not heard yet
