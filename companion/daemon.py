@@ -8,10 +8,11 @@
     record   one tick record
 
 Between two periodic ticks the daemon sleeps in ``select`` on the autopilot link and on the
-bus's wake-up descriptor (readable only once a state has arrived): a neighbour state that
-departs from its prediction or comes within the separation influence
-distance runs one early tick, on its true elapsed time (:mod:`companion.urgency` bounds
-them: at most one per period).
+bus's wake-up descriptor (readable only once a state has arrived), and on that only while
+an early tick could still run (:func:`companion.urgency.watch_window`): a neighbour state
+that departs from its prediction or comes within the separation influence distance runs
+one early tick, on its true elapsed time (:mod:`companion.urgency` bounds them: at most one
+per period).
 
 The autopilot, the bus and the clock are passed in (:mod:`companion.runtime` builds the
 real ones), so a test can run one tick at a time with fakes. No maths lives here: it is in
@@ -61,7 +62,7 @@ from companion.publisher import Progress, StatePublisher
 from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
-from companion.urgency import early_tick_at, urgency
+from companion.urgency import early_tick_at, urgency, watch_window
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
 from swarm_common.geodesy import GeoPoint
@@ -161,6 +162,7 @@ class Companion:
         self._last_early = False  # the tick before was an early one
         self._own_pos: tuple[float, float, float] | None = None  # at the last tick
         self._next_status = -math.inf
+        self._progress_of: tuple[Memory, State, Progress] | None = None
 
     # ----------------------------------------------------------------------- tick
     def tick(self, early: str | None = None) -> None:
@@ -333,6 +335,17 @@ class Companion:
         return int(self.memory.phase[0])
 
     def _progress(self) -> Progress:
+        """Our progress, as published and recorded: made once per memory and state."""
+        key = (self.memory, self.state)
+        if (
+            self._progress_of is None
+            or self._progress_of[0] is not key[0]
+            or (self._progress_of[1] is not key[1])
+        ):
+            self._progress_of = (*key, self._make_progress())
+        return self._progress_of[2]
+
+    def _make_progress(self) -> Progress:
         m = self.memory
         s = float(m.s[0])
         waypoint = int(self.path.waypoint_index(np.array(s)))
@@ -425,12 +438,14 @@ class Companion:
     def _between_ticks(self, deadline: float, stop: threading.Event) -> str | None:
         """Wait for the next periodic tick on the autopilot link, publishing a surprising
         pose at once (see :mod:`companion.publisher`); in a law state, on the bus's wake-up
-        descriptor too, looking only at the states that arrived. No polling: ``select``
+        descriptor too while an early tick could still run, looking only at the states that
+        arrived (those that came before the window, at its start). No polling: ``select``
         sleeps until a message, a state or the deadline. Returns why an early tick is due
         now (None: the periodic tick is)."""
         ap_fd = self.autopilot.fileno()
         bus_fd = self.bus.wake_fd() if self.cfg.early_tick else None
         watch = bus_fd is not None and self.state in _LAW_STATES and not self._last_early
+        opens, closes = watch_window(self.last_tick_at, deadline, self.dt)
         early_at, why = math.inf, None
         while not stop.is_set():
             now = self.clock()
@@ -439,8 +454,12 @@ class Companion:
             left = min(deadline, early_at) - now
             if left <= 0:
                 return None
-            fds = [fd for fd in (ap_fd, bus_fd if watch else None) if fd is not None]
+            watch = watch and now < closes  # too late for an early tick: the periodic one
+            listen = watch and now >= opens  # before the window, states wait for it
+            fds = [fd for fd in (ap_fd, bus_fd if listen else None) if fd is not None]
             wait = min(left, 0.1)  # the stop event is looked at every 0.1 s at least
+            if watch and not listen:
+                wait = min(wait, opens - now)
             readable: list[int] = []
             if not fds:  # the driver owns its sockets and the bus cannot wake us: just wait
                 stop.wait(wait)
@@ -453,7 +472,7 @@ class Companion:
             try:
                 if ap_fd is not None and ap_fd in readable:
                     self._telemetry_between_ticks()
-                if watch and bus_fd in readable:
+                if listen and bus_fd in readable:
                     why = self._urgent()
                     if why is not None:
                         watch = False  # one early tick per period at most

@@ -63,6 +63,14 @@ def urgency(
     return "near" if inside and not was_inside else None
 
 
+def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[float, float]:
+    """When between two ticks an arriving state can still call for an early tick: from
+    ``MIN_SPACING`` after the last tick (one judged sooner would wait for that anyway) to
+    ``MIN_SPACING`` before the next (then the periodic tick comes as soon). Outside it the
+    bus need not be looked at: its states wait for the window, or for the periodic tick."""
+    return last_tick + MIN_SPACING * period, next_tick - MIN_SPACING * period
+
+
 def early_tick_at(
     urgent_at: float, last_tick: float, last_was_early: bool, next_tick: float, period: float
 ) -> float | None:

@@ -46,6 +46,7 @@ MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not dec
 MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
 _OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
+MAX_KEY_IDS = 1024  # state keys whose vehicle id is remembered (parsed once)
 MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 
 
@@ -89,6 +90,7 @@ class SwarmBus:
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self._woken = False
+        self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
         self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
         s = self.session
         self._pub = s.declare_publisher(
@@ -172,9 +174,13 @@ class SwarmBus:
         for key, data in drained:
             arrived.setdefault(key, []).append(data)
         fresh: list[StateMsg] = []
-        pending, rejects = self._pending, self._rejects
+        pending, rejects, ids = self._pending, self._rejects, self._key_ids
         for key, samples in arrived.items():
-            vid = self.keys.vehicle_in(key, "state")
+            vid = ids.get(key, -1)
+            if vid == -1:
+                vid = self.keys.vehicle_in(key, "state")
+                if len(ids) < MAX_KEY_IDS:  # bounded: a flood of keys is parsed each time
+                    ids[key] = vid
             if vid is None:
                 rejects["reject_key"] += 1
                 continue

@@ -18,7 +18,9 @@ each fake vehicle with its own certificate) and MAVLink 2 signing of the autopil
 the companion of the checkout at DIR (e.g. /work/main; the simulator and the feeder stay
 this tree's). ``--mavsdk``: one more leg with the MAVSDK driver; its CPU includes its
 mavsdk_server (every descendant process is counted, for every leg). ``--profile DIR``: this
-tree's companion also runs once under cProfile, its profile written to DIR/companion.prof.
+tree's companion also runs once under cProfile (its main thread's CPU time over the
+measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion.prof. Every
+leg reports its CPU by thread too (``threads_pct_core``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -115,6 +118,31 @@ def _cpu_seconds(pid: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
+def _threads(pid: int) -> dict[str, float]:
+    """CPU seconds of ``pid``'s threads (and its descendants'), by kind: ``main`` (the
+    daemon's loop), ``python`` (its other Python threads: Zenoh's callback thread), Zenoh's
+    runtime threads by name without their number (``rx``, ``tx``, ``net``, ``acc``, ``app``),
+    and a child process by its command name."""
+    out: dict[str, float] = {}
+    tck = os.sysconf("SC_CLK_TCK")
+    for p in _descendants(pid):
+        for task in Path(f"/proc/{p}").glob("task/*"):
+            try:
+                head, tail = task.joinpath("stat").read_text().rsplit(")", 1)
+            except OSError:
+                continue
+            fields = tail.split()
+            comm = head.split("(", 1)[1]
+            if p != pid:
+                kind = f"child:{comm}"
+            elif task.name == str(pid):
+                kind = "main"
+            else:
+                kind = comm.rstrip("0123456789").rstrip("-") or comm
+            out[kind] = out.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / tck
+    return out
+
+
 def _state(tick_log: Path) -> str:
     text = tick_log.read_text() if tick_log.exists() else ""
     lines = text[: text.rfind("\n") + 1].splitlines()
@@ -170,7 +198,8 @@ def measure(
     env = dict(os.environ)
     if src:
         env["PYTHONPATH"] = src
-    prof = ["-m", "cProfile", "-o", str(profile)] if profile else PROFILE
+    # The profile covers the measurement window only, in the main thread's CPU time.
+    prof = ["-m", "swarm_tools.bench.profiled", str(profile)] if profile else PROFILE
     try:
         comp = subprocess.Popen(
             [py, *prof, "-m", "swarm_tools.cli", "companion", "--config",
@@ -196,10 +225,15 @@ def measure(
             time.sleep(0.5)
         state = _state(tick_log)
         time.sleep(3.0)
-        c0, w0 = _cpu_seconds(comp.pid), time.monotonic()
+        if profile:
+            comp.send_signal(signal.SIGUSR1)
+        c0, t0, w0 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
         n0 = len(tick_log.read_text().splitlines())
         time.sleep(seconds)
-        c1, w1 = _cpu_seconds(comp.pid), time.monotonic()
+        c1, t1, w1 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
+        if profile:
+            comp.send_signal(signal.SIGUSR2)
+            time.sleep(1.0)  # the profile is written
         lines = tick_log.read_text().splitlines()
     finally:
         for p in reversed(procs):
@@ -223,6 +257,9 @@ def measure(
         "tick_ms_p50": _percentile(dur, 0.5),
         "tick_ms_p90": _percentile(dur, 0.9),
         "cpu_pct_core": 100 * (c1 - c0) / (w1 - w0),
+        "threads_pct_core": {
+            k: round(100 * (v - t0.get(k, 0.0)) / (w1 - w0), 2) for k, v in sorted(t1.items())
+        },
     }
 
 
@@ -232,6 +269,8 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] ticks: {r['ticks']} ({r['rate_hz']:.1f} Hz), tick duration p50 "
           f"{r['tick_ms_p50']:.2f} ms, p90 {r['tick_ms_p90']:.2f} ms")  # fmt: skip
     print(f"[{r['mode']}] companion CPU: {r['cpu_pct_core']:.2f} % of one core", flush=True)
+    by = ", ".join(f"{k} {v:.2f}" for k, v in r["threads_pct_core"].items() if v > 0)
+    print(f"[{r['mode']}] by thread (% of one core): {by}", flush=True)
 
 
 def _against_baseline(seconds: float, rounds: int, baseline: str) -> list[dict[str, Any]]:

@@ -13,7 +13,7 @@ from companion.bus.interface import Inbox
 from companion.daemon import Companion
 from companion.mission.states import State
 from companion.neighbours import Entry
-from companion.urgency import MIN_SPACING, departed, early_tick_at, urgency
+from companion.urgency import MIN_SPACING, departed, early_tick_at, urgency, watch_window
 from tests.unit.companion_fakes import FakeAutopilot, FakeBus, companion
 from tests.unit.test_companion_tick import _to_form
 
@@ -129,9 +129,41 @@ def test_between_ticks_the_bus_is_looked_at_only_when_a_state_arrives() -> None:
     bus.poll_states = poll  # type: ignore[method-assign]
     assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.3)) is None
     assert polls == []  # no state, no look (the clock stands still: only the stop ends it)
+    ap.clock.t = c.last_tick_at + 0.02  # within the window where an early tick can run
     bus.arrive(_msg(20.0, stamp=ap.clock.t, seq=2))  # where it was predicted: not urgent
     assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.3)) is None
     assert polls == [1]  # one wake-up, one look, then asleep again
+
+
+def _counted_polls(bus: FakeBus) -> list[int]:
+    polls: list[int] = []
+    real = bus.poll_states
+
+    def poll() -> list[StateMsg]:
+        polls.append(1)
+        return real()
+
+    bus.poll_states = poll  # type: ignore[method-assign]
+    return polls
+
+
+def test_the_bus_is_not_looked_at_outside_the_early_tick_window() -> None:
+    c, ap, bus = _flying()
+    polls = _counted_polls(bus)
+    opens, closes = watch_window(c.last_tick_at, c.last_tick_at + c.dt, c.dt)
+    assert c.last_tick_at < opens < closes < c.last_tick_at + c.dt
+    bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=2))  # urgent, but right after the tick
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.2)) is None
+    assert polls == []  # it waits for the window (the clock stands still before it)
+    ap.clock.t = opens
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.2)) == "departed"
+    assert polls == [1]  # judged at the window's start, where its early tick would run
+    c, ap, bus = _flying()
+    polls = _counted_polls(bus)
+    ap.clock.t = c.last_tick_at + c.dt * (1 - MIN_SPACING / 2)  # after the window closed
+    bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=2))  # too late: the periodic tick takes it
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.2)) is None
+    assert polls == []
 
 
 def test_no_second_early_tick_in_a_period_nor_when_disabled() -> None:
