@@ -1,7 +1,7 @@
 """CPU of one companion at 20 Hz with 25 neighbours (issue 4 §8).
 
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
-        [--baseline-src /work/main [--rounds 2]] [--mavsdk] [--profile DIR]
+        [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -14,10 +14,11 @@ mesh); the secure leg adds mutual TLS and access control (keys made by
 :func:`swarm_tools.keys.ensure_keys`, the companion started with ``--keys DIR --vehicles 25``,
 each fake vehicle with its own certificate) and MAVLink 2 signing of the autopilot link.
 
-``--baseline-src DIR``: an A/B in one run, ``--rounds`` times: this tree's companion, then
-the companion of the checkout at DIR (e.g. /work/main; the simulator and the feeder stay
-this tree's). ``--mavsdk``: one more leg with the MAVSDK driver; its CPU includes its
-mavsdk_server (every descendant process is counted, for every leg). ``--profile DIR``: this
+``--baseline-src DIR`` (repeatable): an A/B in one run, ``--rounds`` times: this tree's
+companion, then the companion of the checkout at each DIR in turn (e.g. /work/main; the
+simulator and the feeder stay this tree's). ``--mavsdk``: one more leg with the MAVSDK
+driver; its CPU includes its mavsdk_server (every descendant process is counted, for every
+leg). ``--profile DIR``: this
 tree's companion also runs once under cProfile (its main thread's CPU time over the
 measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion.prof. Every
 leg reports its CPU by thread too (``threads_pct_core``).
@@ -273,21 +274,23 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] by thread (% of one core): {by}", flush=True)
 
 
-def _against_baseline(seconds: float, rounds: int, baseline: str) -> list[dict[str, Any]]:
-    """This tree's companion and the baseline's, taking turns; the ratio printed."""
+def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list[dict[str, Any]]:
+    """This tree's companion and each baseline's, taking turns; the ratios printed. The
+    first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…"""
     results = []
-    src = str(Path(baseline).resolve())
+    legs: list[tuple[str, str | None]] = [("current", None)]
+    for k, where in enumerate(baselines):
+        legs.append(("baseline" if k == 0 else f"baseline{k + 1}", str(Path(where).resolve())))
     for _ in range(rounds):
-        for mode, where in (("current", None), ("baseline", src)):
-            results.append(measure(seconds, mode, src=where))
+        for mode, src in legs:
+            results.append(measure(seconds, mode, src=src))
             _print(results[-1])
-    cpu = {
-        m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m in ("current", "baseline")
-    }
-    for mode, values in cpu.items():
-        print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in values)} % of one core")
-    ratio = sum(cpu["current"]) / max(sum(cpu["baseline"]), 1e-9)
-    print(f"current / baseline CPU: {ratio:.2f}")
+    cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m, _ in legs}
+    for (mode, src), values in zip(legs, cpu.values(), strict=True):
+        print(f"{mode} ({src or '.'}): CPU {', '.join(f'{c:.2f}' for c in values)} % of one core")
+    for mode, _ in legs[1:]:
+        ratio = sum(cpu["current"]) / max(sum(cpu[mode]), 1e-9)
+        print(f"current / {mode} CPU: {ratio:.2f}")
     return results
 
 
@@ -298,7 +301,10 @@ def main() -> None:
         "--secure", action="store_true", help="A/B: plain then TLS + ACL + MAVLink signing"
     )
     ap.add_argument("--rounds", type=int, default=2, help="with --secure: A/B pairs")
-    ap.add_argument("--baseline-src", help="A/B: this tree against the checkout at this path")
+    ap.add_argument(
+        "--baseline-src", action="append", default=[],
+        help="A/B: this tree against the checkout at this path (repeat for more)",
+    )  # fmt: skip
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
