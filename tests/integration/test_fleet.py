@@ -4,7 +4,6 @@ a report meeting the formation thresholds, and nothing left behind, normally or 
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -18,6 +17,7 @@ import pytest
 from swarm_tools import monitor
 from tests.integration import ux_checks
 from tests.integration.ports import PortBlock
+from tests.integration.processes import ours, port_free, stop
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -69,48 +69,11 @@ def _write(tmp_path: Path, ports: PortBlock, topology: str, swarm: str, end: flo
     return cfg
 
 
-def _ours(tmp_path: Path) -> list[int]:
-    """Live processes whose command line names this test's folder (the launcher's children)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            state = next(
-                line for line in (entry / "status").read_text().splitlines()
-                if line.startswith("State:")
-            )  # fmt: skip
-        except (OSError, StopIteration):
-            continue
-        if str(tmp_path) in cmdline and "Z (zombie)" not in state:
-            found.append(int(entry.name))
-    return found
-
-
-def _free(kind: int, port: int) -> bool:
-    """Nobody holds the port (closed connections in TIME_WAIT do not count, as for a server
-    restarting on it with SO_REUSEADDR)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def _launch(cfg: Path, out: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg), "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait(10)
 
 
 def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(
@@ -122,7 +85,7 @@ def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(
     try:
         output, _ = proc.communicate(timeout=240)
     finally:
-        _stop(proc)
+        stop(proc)
     text = output.decode(errors="replace")
     assert proc.returncode == 0, text[-3000:]
     assert "all 4 vehicles arrived" in text
@@ -144,10 +107,10 @@ def test_fleet_through_a_router_flies_records_reports_and_leaves_nothing(
     ux_checks.check_tlogs(out / "tlogs", 4)
     ux_checks.check_replay(out / "tlogs", ports.spare(0), 4)
     # Nothing left behind: no child process, every port free again.
-    assert _ours(tmp_path) == []
-    assert _free(socket.SOCK_STREAM, ports.zenoh)
-    assert all(_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
-    assert all(_free(socket.SOCK_DGRAM, ports.api_remote + i) for i in range(4))
+    assert ours(tmp_path) == []
+    assert port_free(socket.SOCK_STREAM, ports.zenoh)
+    assert all(port_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
+    assert all(port_free(socket.SOCK_DGRAM, ports.api_remote + i) for i in range(4))
 
 
 def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(
@@ -159,7 +122,7 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(
     try:
         states = out / "recording" / "states.csv"
         assert wait_for(lambda: states.exists() and ",climb" in states.read_text(), 90.0)
-        assert len(set(_ours(tmp_path)) - {proc.pid}) == 5  # simulator and four companions
+        assert len(set(ours(tmp_path)) - {proc.pid}) == 5  # simulator and four companions
         view = subprocess.run(
             [sys.executable, "-m", "swarm_tools.cli", "monitor", "--config", str(cfg), "--once",
              "--wait", "2"],
@@ -184,11 +147,11 @@ def test_fleet_on_a_signal_stops_everything_and_monitor_sees_the_swarm(
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=60)
     finally:
-        _stop(proc)
+        stop(proc)
     assert proc.returncode == 130, output.decode(errors="replace")[-3000:]
-    assert _ours(tmp_path) == []
-    assert all(_free(socket.SOCK_STREAM, ports.zenoh + 1 + i) for i in range(4))
-    assert all(_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
+    assert ours(tmp_path) == []
+    assert all(port_free(socket.SOCK_STREAM, ports.zenoh + 1 + i) for i in range(4))
+    assert all(port_free(socket.SOCK_DGRAM, ports.api_local + i) for i in range(4))
     # What was recorded before the signal is still reported.
     assert (out / "report" / "metrics.json").exists()
     if no_browser:

@@ -15,6 +15,7 @@ import yaml
 
 from tests.integration import ux_checks
 from tests.integration.ports import PortBlock
+from tests.integration.processes import stop
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -52,12 +53,6 @@ thresholds: {{formed_gap_cv: 0.03, formed_radius_rms: 0.05, dwell: 2}}
 """
 
 SWARM = [sys.executable, "-m", "swarm_tools.cli"]
-
-
-def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        proc.wait(15)
 
 
 def test_fleet_flies_external_autopilots_and_swarm_record_records_it(
@@ -111,8 +106,8 @@ def test_fleet_flies_external_autopilots_and_swarm_record_records_it(
     finally:
         for proc in (fleet, record):
             if proc is not None:
-                _stop(proc)
-        _stop(sim, signal.SIGINT)
+                stop(proc)
+        stop(sim, signal.SIGINT)
     # `swarm record`'s folder is a recording like the fleet's, with both vehicles flying.
     got = np.genfromtxt(rec / "states.csv", delimiter=",", names=True, dtype=None,
                         encoding="utf-8")  # fmt: skip

@@ -9,14 +9,13 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.integration.ports import PortBlock
+from tests.integration.processes import ours, swarm
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -57,42 +56,6 @@ def _write(tmp_path: Path, ports: PortBlock, topology: str, time_limit: float = 
     return cfg
 
 
-def _ours(tmp_path: Path, needle: str = "") -> list[int]:
-    """Live processes whose command line names this test's folder (and ``needle``)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            zombie = "Z (zombie)" in (entry / "status").read_text()
-        except OSError:
-            continue
-        if str(tmp_path) in cmdline and needle in cmdline and not zombie:
-            found.append(int(entry.name))
-    return found
-
-
-@pytest.fixture
-def reap(tmp_path: Path) -> Iterator[list[subprocess.Popen[bytes]]]:
-    """Processes to stop whatever happens; and any child of theirs left (there should be none)."""
-    procs: list[subprocess.Popen[bytes]] = []
-    yield procs
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait(10)
-    for pid in _ours(tmp_path):
-        os.kill(pid, signal.SIGKILL)
-
-
-def _swarm(*args: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "swarm_tools.cli", *args],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-
-
 def _events(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -103,11 +66,11 @@ def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
 ) -> None:
     cfg = _write(tmp_path, ports, "router", time_limit=45)
     out = tmp_path / "out"
-    proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
+    proc = swarm("fleet", "--config", str(cfg), "--out", str(out))
     reap.append(proc)
     states = out / "recording" / "states.csv"
     assert wait_for(lambda: states.exists() and ",form" in states.read_text(), 90.0)
-    victims = _ours(tmp_path, "--vehicle-id 1")
+    victims = ours(tmp_path, "--vehicle-id 1")
     assert len(victims) == 1, victims
     os.kill(victims[0], signal.SIGKILL)
     events = out / "recording" / "events.csv"
@@ -117,7 +80,7 @@ def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
         return {("1", "died"), ("1", "restarted")} <= kinds
 
     assert wait_for(restarted, 10.0)
-    new = _ours(tmp_path, "--vehicle-id 1")
+    new = ours(tmp_path, "--vehicle-id 1")
     assert len(new) == 1 and new[0] != victims[0]
     time.sleep(3.0)  # it rejoins the flying swarm; then it dies a second time
     os.kill(new[0], signal.SIGKILL)
@@ -135,7 +98,7 @@ def test_a_companion_killed_twice_in_flight_rejoins_and_the_mission_completes(
     report = (out / "report" / "report.md").read_text()
     assert "## Faults" in report and "| 1 | died | killed by SIGKILL (-9)" in report
     assert "| 1 | restarted |" in report
-    assert _ours(tmp_path) == []
+    assert ours(tmp_path) == []
 
 
 def _quick(proc: subprocess.Popen[bytes]) -> str:
@@ -154,7 +117,7 @@ def test_swarm_sim_names_a_busy_port_and_exits_2(
         sim = tmp_path / "sim.yaml"
         links = f"{{api_local: {ports.api_local}, api_remote: {ports.api_remote}, gcs_local: null}}"
         sim.write_text(f"vehicles: 3\nports: {links}\n")
-        proc = _swarm("sim", "--config", str(sim))
+        proc = swarm("sim", "--config", str(sim))
         reap.append(proc)
         text = _quick(proc)
     assert proc.returncode == 2, text
@@ -187,7 +150,7 @@ def test_swarm_fleet_names_a_busy_port_before_starting_anything(
         busy.bind(("127.0.0.1", port))
         if kind == socket.SOCK_STREAM:
             busy.listen()
-        proc = _swarm("fleet", "--config", str(cfg), "--out", str(out))
+        proc = swarm("fleet", "--config", str(cfg), "--out", str(out))
         reap.append(proc)
         text = _quick(proc)
     assert proc.returncode == 2, text

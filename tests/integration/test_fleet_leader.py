@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ import pytest
 
 from swarm_tools import monitor
 from tests.integration.ports import PortBlock
+from tests.integration.processes import ours
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
@@ -50,33 +50,6 @@ time_limit: 70
 linger: 1
 animation: false
 """
-
-
-def _ours(tmp_path: Path, needle: str = "") -> list[int]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            zombie = "Z (zombie)" in (entry / "status").read_text()
-        except OSError:
-            continue
-        if str(tmp_path) in cmdline and needle in cmdline and not zombie:
-            found.append(int(entry.name))
-    return found
-
-
-@pytest.fixture
-def reap(tmp_path: Path) -> Iterator[list[subprocess.Popen[bytes]]]:
-    procs: list[subprocess.Popen[bytes]] = []
-    yield procs
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait(10)
-    for pid in _ours(tmp_path):
-        os.kill(pid, signal.SIGKILL)
 
 
 def _roles(cfg: Path) -> dict[str, str]:
@@ -113,7 +86,7 @@ def test_the_leader_is_killed_in_transit_and_the_swarm_elects_another_and_arrive
     assert wait_for(lambda: states.exists() and ",transit" in states.read_text(), 120.0)
     before = _roles(cfg)
     assert before.get("0") == "L" and before.get("1", "").startswith("F"), before
-    victims = _ours(tmp_path, "--vehicle-id 0")
+    victims = ours(tmp_path, "--vehicle-id 0")
     assert len(victims) == 1, victims
     os.kill(victims[0], signal.SIGKILL)
     assert wait_for(lambda: _roles(cfg).get("1") == "L", 30.0)

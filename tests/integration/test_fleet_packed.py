@@ -13,7 +13,8 @@ from typing import Any
 import pytest
 
 from tests.integration.ports import PortBlock, take
-from tests.integration.test_fleet import _ours, _stop, _write
+from tests.integration.processes import ours, stop
+from tests.integration.test_fleet import _write
 
 pytestmark = pytest.mark.integration
 
@@ -31,11 +32,11 @@ def _fly(tmp_path: Path, ports: PortBlock, packed: int) -> tuple[dict[str, Any],
     try:
         output, _ = proc.communicate(timeout=200)
     finally:
-        _stop(proc)
+        stop(proc)
     text = output.decode(errors="replace")
     assert proc.returncode == 0, text[-3000:]
     assert "all 4 vehicles arrived" in text
-    assert _ours(folder) == []
+    assert ours(folder) == []
     return json.loads((out / "report" / "metrics.json").read_text()), out / "logs"
 
 

@@ -14,18 +14,10 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from tests.integration.ports import PortBlock
+from tests.integration.processes import port_free
 from tests.integration.sim_helpers import fleet_config, recv, running
 
 pytestmark = pytest.mark.integration
-
-
-def _port_free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
-    with socket.socket(socket.AF_INET, kind) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        return True
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -54,7 +46,7 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(
             if "ready" in line or not line:
                 break
         assert any("all 3 vehicle(s) ready" in ln for ln in lines), lines
-        assert not _port_free(p.api_local)  # bound while running
+        assert not port_free(socket.SOCK_DGRAM, p.api_local)  # bound while running
         proc.send_signal(sig)
         out, _ = proc.communicate(timeout=15)
         assert proc.returncode == 0, out
@@ -64,9 +56,9 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(
             proc.kill()
             proc.wait(5)
     for port in (p.api_local, p.api_local + 2, p.gcs_local, p.gcs_local + 2):
-        assert _port_free(port), port
+        assert port_free(socket.SOCK_DGRAM, port), port
     for port in (p.tcp, p.tcp + 20):
-        assert _port_free(port, socket.SOCK_STREAM), port
+        assert port_free(socket.SOCK_STREAM, port), port
 
 
 def test_ardupilot_tcp_endpoint_streams_only_when_asked(ports: PortBlock) -> None:
