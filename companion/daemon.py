@@ -337,14 +337,10 @@ class Companion:
 
     def _progress(self) -> Progress:
         """Our progress, as published and recorded: made once per memory and state."""
-        key = (self.memory, self.state)
-        if (
-            self._progress_of is None
-            or self._progress_of[0] is not key[0]
-            or (self._progress_of[1] is not key[1])
-        ):
-            self._progress_of = (*key, self._make_progress())
-        return self._progress_of[2]
+        cached = self._progress_of
+        if cached is None or cached[0] is not self.memory or cached[1] is not self.state:
+            cached = self._progress_of = (self.memory, self.state, self._make_progress())
+        return cached[2]
 
     def _make_progress(self) -> Progress:
         m = self.memory
