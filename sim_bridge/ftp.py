@@ -94,12 +94,6 @@ class FtpServer:
         return [answer(NAK, bytes([UNKNOWN_COMMAND]))]
 
 
-def reply(request: bytes | list[int]) -> bytes | None:
-    """The one reply payload of a server without files; None where there is no reply."""
-    out = FtpServer().replies(request)
-    return out[0] if out else None
-
-
 def decode(payload: bytes | list[int]) -> tuple[int, int, int, int, bytes]:
     """(seq_number, opcode, req_opcode, size, data) of a payload, for tests and logs."""
     raw = bytes(payload)

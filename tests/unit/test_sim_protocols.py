@@ -44,8 +44,8 @@ def test_protocol_version_crc_extra_follows_from_its_definition() -> None:
 def test_ftp_answers_every_request_with_a_nak_or_ack() -> None:
     def ask(opcode: int, seq: int = 5) -> tuple[int, int, int, int, bytes]:
         req = struct.pack("<HBBBBBBI", seq, 0, opcode, 0, 0, 0, 0, 0)
-        reply = ftp.reply(req)
-        assert reply is not None and len(reply) == ftp.PAYLOAD_LEN
+        (reply,) = ftp.FtpServer().replies(req)  # a server without files
+        assert len(reply) == ftp.PAYLOAD_LEN
         return ftp.decode(reply)
 
     assert ask(ftp.OPEN_FILE_RO) == (6, ftp.NAK, ftp.OPEN_FILE_RO, 1, bytes([ftp.FILE_NOT_FOUND]))
@@ -53,8 +53,8 @@ def test_ftp_answers_every_request_with_a_nak_or_ack() -> None:
     assert ask(ftp.READ_FILE)[4] == bytes([ftp.INVALID_SESSION])
     assert ask(200)[4] == bytes([ftp.UNKNOWN_COMMAND])
     assert ask(ftp.RESET_SESSIONS, 0xFFFF)[:4] == (0, ftp.ACK, ftp.RESET_SESSIONS, 0)
-    assert ftp.reply(b"\x01\x02") is None  # too short: ignored
-    assert ftp.reply(struct.pack("<HBBBBBBI", 1, 0, ftp.NAK, 0, 0, 0, 0, 0)) is None
+    assert ftp.FtpServer().replies(b"\x01\x02") == []  # too short: ignored
+    assert ftp.FtpServer().replies(struct.pack("<HBBBBBBI", 1, 0, ftp.NAK, 0, 0, 0, 0, 0)) == []
 
 
 def test_mission_upload_in_order_with_retries_and_limits() -> None:
