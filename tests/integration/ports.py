@@ -13,6 +13,8 @@ import itertools
 import socket
 from dataclasses import dataclass
 
+from tests.integration.processes import port_free
+
 FIRST, LAST = 15000, 32600  # 88 blocks; tests/integration/test_netbed.py uses 12000-12999
 BLOCK = 200
 MAX_VEHICLES = 25
@@ -67,18 +69,6 @@ class PortBlock:
         return self.base + 190 + k
 
 
-def _free(port: int) -> bool:
-    for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
-        with socket.socket(socket.AF_INET, kind) as s:
-            if kind == socket.SOCK_STREAM:
-                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                return False
-    return True
-
-
 _bases = itertools.cycle(range(FIRST, LAST - BLOCK + 1, BLOCK))
 
 
@@ -86,6 +76,10 @@ def take() -> PortBlock:
     """The next block whose every port is free now (the blocks cycle when all were used)."""
     for _ in range((LAST - FIRST) // BLOCK):
         block = PortBlock(next(_bases))
-        if all(_free(block.base + k) for k in range(BLOCK)):
+        if all(
+            port_free(kind, block.base + k)
+            for k in range(BLOCK)
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM)
+        ):
             return block
     raise RuntimeError(f"no free block of {BLOCK} ports in {FIRST}-{LAST} on 127.0.0.1")
