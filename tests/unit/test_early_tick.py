@@ -119,14 +119,7 @@ def test_an_urgent_state_between_ticks_calls_an_early_tick_on_its_true_dt(
 
 def test_between_ticks_the_bus_is_looked_at_only_when_a_state_arrives() -> None:
     c, ap, bus = _flying()
-    polls: list[int] = []
-    real = bus.poll_states
-
-    def poll() -> list[StateMsg]:
-        polls.append(1)
-        return real()
-
-    bus.poll_states = poll  # type: ignore[method-assign]
+    polls = _counted_polls(bus)
     assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(0.3)) is None
     assert polls == []  # no state, no look (the clock stands still: only the stop ends it)
     ap.clock.t = c.last_tick_at + 0.02  # within the window where an early tick can run
