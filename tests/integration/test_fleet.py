@@ -16,57 +16,34 @@ import pytest
 
 from swarm_tools import monitor
 from tests.integration import ux_checks
+from tests.integration.fleet_files import fleet_file
 from tests.integration.ports import PortBlock
 from tests.integration.processes import ours, port_free, stop
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
 
-FLEET = """
-name: itest
-vehicles: 4
-persona: px4
-sim:
-  homes: {{layout: grid, spacing: 6}}
-  ready_after: 1
-  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
-companion:
-  swarm: {swarm}
-  formation_altitude: 6
-  climb_speed: 2.0
-  law: {{radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
-  mission:
-    path: {{kind: line, start: [3, 3], end: [{end}, 3], spacing: 10}}
-    transit_speed: 2.0
-  safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: {topology}, base_port: {zenoh}, keys: {keys}}}
-time_limit: 90
-linger: 1
-animation: false
-thresholds:
-  formed_gap_cv: 0.03
-  formed_radius_rms: 0.05
-  dwell: 2
-  transit_gap_cv: 0.08
-  transit_centroid: 0.1
-"""
-
 
 def _write(tmp_path: Path, ports: PortBlock, topology: str, swarm: str, end: float = 33) -> Path:
     """The fleet file; ``end``: where the 10 m-spaced line path ends (north, m)."""
-    cfg = tmp_path / "fleet_itest.yaml"
-    cfg.write_text(
-        FLEET.format(
-            api_local=ports.api_local,
-            api_remote=ports.api_remote,
-            zenoh=ports.zenoh,
-            end=end,
-            topology=topology,
-            swarm=swarm,
-            keys=tmp_path / "keys",
-        )
+    return fleet_file(
+        tmp_path,
+        ports,
+        swarm,
+        companion={
+            "formation_altitude": 6,
+            "climb_speed": 2.0,
+            "mission": {"path": {"end": [end, 3]}},
+        },
+        zenoh={"topology": topology},
+        thresholds={
+            "formed_gap_cv": 0.03,
+            "formed_radius_rms": 0.05,
+            "dwell": 2,
+            "transit_gap_cv": 0.08,
+            "transit_centroid": 0.1,
+        },
     )
-    return cfg
 
 
 def _launch(cfg: Path, out: Path) -> subprocess.Popen[bytes]:

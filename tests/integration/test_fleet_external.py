@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from tests.integration import ux_checks
+from tests.integration.fleet_files import DROP, fleet_file
 from tests.integration.ports import PortBlock
 from tests.integration.processes import stop
 from tests.integration.sim_helpers import wait_for
@@ -29,44 +30,30 @@ tap: {{capacity: 0}}
 ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
 """
 
-FLEET = """
-name: external
-vehicles: 2
-autopilots: external
-urls: ["udpin:127.0.0.1:{api_remote}", "udpin:127.0.0.1:{api_remote_1}"]
-system_ids: [1, 2]
-mavlink_signing: false
-companion:
-  swarm: extern
-  formation_altitude: 5
-  climb_speed: 2.5
-  law: {{radius: 6, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
-  mission:
-    path: {{kind: line, start: [3, 3], end: [18, 3], spacing: 5}}
-    transit_speed: 3.0
-  safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: peer, base_port: {zenoh}, keys: {keys}}}
-time_limit: 90
-linger: 1
-animation: false
-thresholds: {{formed_gap_cv: 0.03, formed_radius_rms: 0.05, dwell: 2}}
-"""
-
 SWARM = [sys.executable, "-m", "swarm_tools.cli"]
 
 
 def test_fleet_flies_external_autopilots_and_swarm_record_records_it(
     tmp_path: Path, ports: PortBlock
 ) -> None:
-    sim_cfg, fleet_cfg = tmp_path / "sim.yaml", tmp_path / "fleet.yaml"
+    sim_cfg = tmp_path / "sim.yaml"
     sim_cfg.write_text(SIM.format(api_local=ports.api_local, api_remote=ports.api_remote))
-    fleet_cfg.write_text(
-        FLEET.format(
-            api_remote=ports.api_remote,
-            api_remote_1=ports.api_remote + 1,
-            zenoh=ports.zenoh,
-            keys=tmp_path / "keys",
-        )
+    fleet_cfg = fleet_file(
+        tmp_path,
+        ports,
+        "external",
+        vehicles=2,
+        sim=DROP,
+        autopilots="external",
+        urls=[f"udpin:127.0.0.1:{ports.api_remote + i}" for i in range(2)],
+        system_ids=[1, 2],
+        mavlink_signing=False,
+        companion={
+            "swarm": "extern",
+            "law": {"radius": 6},
+            "mission": {"path": {"end": [18, 3], "spacing": 5}, "transit_speed": 3.0},
+        },
+        thresholds={"formed_gap_cv": 0.03, "formed_radius_rms": 0.05, "dwell": 2},
     )
     out, rec = tmp_path / "out", tmp_path / "rec"
     with open(tmp_path / "sim.log", "wb") as sim_log:

@@ -14,46 +14,25 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.fleet_files import fleet_file
 from tests.integration.ports import PortBlock
 from tests.integration.processes import ours, swarm
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
 
-FLEET = """
-name: faults
-vehicles: 3
-persona: px4
-sim:
-  homes: {{layout: grid, spacing: 6}}
-  ready_after: 1
-  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
-companion:
-  swarm: {swarm}
-  formation_altitude: 5
-  climb_speed: 2.5
-  law: {{radius: 8, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
-  mission:
-    path: {{kind: line, start: [3, 3], end: [23, 3], spacing: 10}}
-    transit_speed: 2.0
-  safety: {{max_speed_xy: 5, safety_distance: 3}}
-zenoh: {{topology: {topology}, base_port: {zenoh}, keys: {keys}}}
-restart: {{policy: on-failure, max: 3, window: 60, delay: 0.5, max_delay: 2}}
-time_limit: {time_limit}
-linger: 1
-animation: false
-"""
-
 
 def _write(tmp_path: Path, ports: PortBlock, topology: str, time_limit: float = 60) -> Path:
-    cfg = tmp_path / "fleet_faults.yaml"
-    text = FLEET.format(
-        api_local=ports.api_local, api_remote=ports.api_remote, zenoh=ports.zenoh,
-        topology=topology, swarm=f"faults{ports.base}", time_limit=time_limit,
-        keys=tmp_path / "keys",
-    )  # fmt: skip
-    cfg.write_text(text)
-    return cfg
+    return fleet_file(
+        tmp_path,
+        ports,
+        "faults",
+        vehicles=3,
+        companion={"law": {"radius": 8}, "mission": {"path": {"end": [23, 3]}}},
+        zenoh={"topology": topology},
+        restart={"policy": "on-failure", "max": 3, "window": 60, "delay": 0.5, "max_delay": 2},
+        time_limit=time_limit,
+    )
 
 
 def _events(path: Path) -> list[dict[str, str]]:

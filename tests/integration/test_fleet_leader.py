@@ -16,40 +16,33 @@ import numpy as np
 import pytest
 
 from swarm_tools import monitor
+from tests.integration.fleet_files import fleet_file
 from tests.integration.ports import PortBlock
 from tests.integration.processes import ours
 from tests.integration.sim_helpers import wait_for
 
 pytestmark = pytest.mark.integration
 
-FLEET = """
-name: leader
-vehicles: 4
-persona: px4
-sim:
-  homes: {{layout: grid, spacing: 6}}
-  ready_after: 1
-  ports: {{api_local: {api_local}, api_remote: {api_remote}, gcs_local: null}}
-companion:
-  swarm: leader{api_local}
-  formation_altitude: 5
-  climb_speed: 2.5
-  law: {{radius: 12, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}}
-  mission:
-    path: {{kind: line, start: [3, 3], end: [43, 3], spacing: 10}}
-    transit_speed: 2.0
-    guidance: leader
-    leader: {{id: 0, lost_after: 1.5}}
-  safety: {{max_speed_xy: 5, safety_distance: 3}}
-  # The dead leader's vehicle holds where it was (PX4's offboard-loss hold): a small keep-out,
-  # so the ring of three re-forms beside it.
-  silent_vehicles: {{coast: 0.5, drift: 0.05, max_margin: 2}}
-zenoh: {{topology: peer, base_port: {zenoh}, keys: {keys}}}
-restart: {{policy: "no"}}
-time_limit: 70
-linger: 1
-animation: false
-"""
+
+def _write(tmp_path: Path, ports: PortBlock) -> Path:
+    return fleet_file(
+        tmp_path,
+        ports,
+        "leader",
+        companion={
+            "law": {"radius": 12},
+            "mission": {
+                "path": {"end": [43, 3]},
+                "guidance": "leader",
+                "leader": {"id": 0, "lost_after": 1.5},
+            },
+            # The dead leader's vehicle holds where it was (PX4's offboard-loss hold): a small
+            # keep-out, so the ring of three re-forms beside it.
+            "silent_vehicles": {"coast": 0.5, "drift": 0.05, "max_margin": 2},
+        },
+        restart={"policy": "no"},
+        time_limit=70,
+    )
 
 
 def _roles(cfg: Path) -> dict[str, str]:
@@ -66,15 +59,7 @@ def _roles(cfg: Path) -> dict[str, str]:
 def test_the_leader_is_killed_in_transit_and_the_swarm_elects_another_and_arrives(
     tmp_path: Path, reap: list[subprocess.Popen[bytes]], ports: PortBlock
 ) -> None:
-    cfg = tmp_path / "fleet_leader.yaml"
-    cfg.write_text(
-        FLEET.format(
-            api_local=ports.api_local,
-            api_remote=ports.api_remote,
-            zenoh=ports.zenoh,
-            keys=tmp_path / "k",
-        )
-    )
+    cfg = _write(tmp_path, ports)
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "swarm_tools.cli", "fleet", "--config", str(cfg), "--out",
