@@ -29,7 +29,7 @@ def own_state(t: Telemetry, origin: GeoPoint, now: float) -> OwnState | None:
     if not math.isfinite(t.lat + t.lon + t.alt):
         return None
     n, e, d = geodetic_to_ned(t.lat, t.lon, t.alt, origin)
-    return OwnState(np.array([n, e, d]), np.array(t.vel, dtype=float), now - t.received)
+    return OwnState(np.array([n, e, d]), np.array(t.vel, dtype=float), now - t.received, t.lag)
 
 
 def in_air(t: Telemetry, own: OwnState | None) -> bool:

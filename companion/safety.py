@@ -65,6 +65,9 @@ class SafetyConfig(BaseModel):
     max_accel: float = Field(3.0, gt=0, description="m/s², horizontal")
     safety_distance: float = Field(3.0, ge=0)
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
+    own_late_after: float = Field(
+        1.0, gt=0, description="s own telemetry arrives later than the link's usual → stop"
+    )
     hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
     resume_after: float | None = Field(
         3.0, gt=0, description="s of trustworthy data before a safety hold resumes by itself "
@@ -94,6 +97,7 @@ class OwnState:
     pos: np.ndarray  # north, east, down (m, swarm frame; down negative above the origin)
     vel: np.ndarray
     age: float  # s since the telemetry was received
+    lag: float = 0.0  # s it arrived later than usual (see companion.autopilot.report_lag)
 
 
 @dataclass
@@ -243,6 +247,8 @@ def untrusted_because(
     untrusted = []
     if own.age > cfg.own_stale_after or not np.isfinite(own.pos).all():
         untrusted.append("own telemetry stale")
+    elif own.lag > cfg.own_late_after:
+        untrusted.append("own telemetry late")
     if expect_neighbours and fresh_neighbours == 0:
         untrusted.append("no fresh neighbour")
     return untrusted

@@ -68,6 +68,8 @@ class Fleet:
         self.dt = 1.0 / cfg.physics_rate
         self.ticks = 0
         self.overruns = 0
+        self.behind_s = 0.0  # wall time given up catching up: the simulated clock runs slow
+        self._warned_behind = 0.0
         self.tap = WireTap(cfg.tap.capacity, cfg.tap.file)
         self.vehicles: list[SimVehicle] = []
         self._transports: list[asyncio.BaseTransport] = []
@@ -225,7 +227,19 @@ class Fleet:
                 self.overruns += 1
                 if delay < -1.0:  # far behind: do not try to catch up a whole second
                     next_wall = time.monotonic()
+                    self._fell_behind(-delay)
                 await asyncio.sleep(0)
+
+    def _fell_behind(self, seconds: float) -> None:
+        """Count wall time the simulated clock lost; say so at 1 s, then every 10 s more.
+        Autopilots never run slow: a flight flown meanwhile is not a real one."""
+        self.behind_s += seconds
+        if self.behind_s - self._warned_behind >= (10.0 if self._warned_behind else 1.0):
+            self._warned_behind = self.behind_s
+            self.log(
+                f"sim: running {self.behind_s:.1f} s behind real time at t = {self.sim_time():.1f}"
+                " s (the host is too busy for this simulator)"
+            )
 
     def step(self) -> None:
         """One physics step of every vehicle, plus scheduled faults."""

@@ -73,6 +73,7 @@ class Telemetry:
     """The newest of what the autopilot reported, with the monotonic time it arrived."""
 
     received: float = -math.inf  # when the newest position arrived
+    lag: float = 0.0  # s it arrived later than the link's usual latency (its own stamps)
     lat: float = math.nan
     lon: float = math.nan
     alt: float = math.nan  # m AMSL

@@ -33,6 +33,7 @@ from companion.autopilot.interface import (
     Telemetry,
 )
 from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_for
+from companion.autopilot.report_lag import ReportLag
 from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
@@ -137,6 +138,7 @@ class MavlinkDriver:
         self._tlog: Any = None
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
         self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
+        self.report_lag = ReportLag()  # how much later than usual the positions arrive
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -326,6 +328,7 @@ class MavlinkDriver:
             t.lat, t.lon, t.alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
             t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
             t.received = now
+            t.lag = self.report_lag.update(now, msg.time_boot_ms / 1000.0)
         elif kind == "SYS_STATUS":
             self._sensors_health = int(msg.onboard_control_sensors_health)
             self._sys_status_seen = True

@@ -5,7 +5,10 @@ and Zenoh) with ``sim.realism`` enabled and its own realism seed. Per flight: th
 approach of two airborne vehicles in any phase (3-D, climb included), the longest transit
 stall and the longest on a good ring (gap CV within the transit threshold), formation and
 arrival times. A flight passes when every vehicle arrived, nothing came closer than the
-safety distance, and no stall on a good ring lasted longer than ``--max-stall`` s.
+safety distance, and no stall on a good ring lasted longer than ``--max-stall`` s. A flight
+whose simulator ran slower than real time (``--min-pace``, read from the tlogs) is void:
+its vehicles flew in slow motion, which no real autopilot does; fly it again on a quieter
+machine.
 
     python -m swarm_tools.bench.realism_flights [--flights 20] [--first 1] [--out DIR]
     python -m swarm_tools.bench.realism_flights --merge DIR1 DIR2 ...   # chunks, one summary
@@ -27,6 +30,7 @@ from swarm_common.config import load_model
 from swarm_tools.analysis.airborne import closest_airborne
 from swarm_tools.analysis.jsonio import jsonable
 from swarm_tools.analysis.metrics import percentile_summary
+from swarm_tools.analysis.pace import slowest_pace
 from swarm_tools.fleet import report
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.flight import Flight
@@ -69,6 +73,7 @@ def fly(cfg: FleetRunConfig, folder: Path) -> dict[str, Any]:
         # A loaded machine can starve the simulator: every companion then loses its link.
         "link_losses": int(sum(str(r) == LINK_LOST for r in rec.events["reason"])),
         "loop_overrun_percent": 100.0 * m["loop_overruns"] / max(1, m["loop_ticks"]),
+        "autopilot_pace": slowest_pace(folder / "tlogs"),
         "safe": closest.distance_m >= safety,
     }
 
@@ -87,7 +92,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
     summary["passed"] = sum(r["passes"] for r in rows)
     summary["flights"] = len(rows)
-    summary["failed_seeds"] = [r["seed"] for r in rows if not r["passes"]]
+    summary["void_seeds"] = [r["seed"] for r in rows if r.get("void")]
+    summary["failed_seeds"] = [r["seed"] for r in rows if not r["passes"] and not r.get("void")]
     return summary
 
 
@@ -108,6 +114,12 @@ def main() -> None:
     p.add_argument("--merge", type=Path, nargs="+", help="summarise these chunks' folders")
     p.add_argument("--config", default="config/fleet_demo.yaml")
     p.add_argument("--max-stall", type=float, default=5.0, help="s, on a good ring")
+    p.add_argument(
+        "--min-pace",
+        type=float,
+        default=0.97,
+        help="simulated s per wall s below which a flight is void",
+    )
     p.add_argument("--out", type=Path, default=Path("out/bench/realism"))
     args = p.parse_args()
     if args.merge:
@@ -118,13 +130,15 @@ def main() -> None:
     for seed in range(args.first, args.first + args.flights):
         row = fly(realism_config(base, seed, f"realism{seed}"), args.out / f"seed{seed}")
         row["seed"] = seed
+        row["void"] = not row["autopilot_pace"] >= args.min_pace
         row["passes"] = bool(
-            row["success"] and row["safe"]
+            row["success"] and row["safe"] and not row["void"]
             and row["transit_stall_good_ring_max_s"] <= args.max_stall
         )  # fmt: skip
         rows.append(row)
+        verdict = "VOID" if row["void"] else "PASS" if row["passes"] else "FAIL"
         print(
-            f"seed {seed:2d}: {'PASS' if row['passes'] else 'FAIL'} closest "
+            f"seed {seed:2d}: {verdict} (simulator pace {row['autopilot_pace']:.2f}) closest "
             f"{row['closest_airborne_m']:.2f} m ({row['closest_state']}, pair "
             f"{row['closest_pair']}) form "
             f"{row['time_to_form_s']:.1f} s arrive {row['arrival_time_s']:.1f} s stall "

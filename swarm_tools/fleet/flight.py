@@ -58,6 +58,16 @@ def _dump(path: FsPath, data: object) -> str:
     return str(path)
 
 
+def sim_behind(log: FsPath) -> str | None:
+    """The simulator's last word on running behind real time, if it said any."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    said = [line for line in lines if "behind real time" in line]
+    return said[-1].removeprefix("sim: ").strip() if said else None
+
+
 def ended_early(procs: Processes, name: str, code: int, when: str) -> str:
     """``name`` ended ``when``: its exit status and the last lines of its log."""
     tail = "".join(f"\n    {line}" for line in procs.tail(name))
@@ -188,6 +198,8 @@ class Flight:
             result.exit_codes.update(self.procs.stop(["sim", "router"]))
             self.procs.kill_all()
             result.elapsed_s = time.monotonic() - started
+            if (behind := sim_behind(self.procs.log("sim"))) is not None:
+                self.say(f"fleet: warning: the simulator was {behind}; its vehicles flew slowly")
         return result
 
     def _mission(
