@@ -39,6 +39,7 @@ class CircleObstacle(_Spec):
     centre: FramePoint
     radius: float = Field(gt=0, le=1e5, description="m")
     margin: float = Field(10.0, ge=0, le=1e4, description="m kept clear of the edge")
+    sensed: bool = Field(False, description="not on the map: known only once sensed")
 
 
 class PolygonObstacle(_Spec):
@@ -47,6 +48,7 @@ class PolygonObstacle(_Spec):
     kind: Literal["polygon"] = "polygon"
     points: list[FramePoint] = Field(min_length=3, max_length=1000)
     margin: float = Field(10.0, ge=0, le=1e4, description="m kept clear of the edges")
+    sensed: bool = Field(False, description="not on the map: known only once sensed")
 
     @model_validator(mode="after")
     def _area(self) -> PolygonObstacle:

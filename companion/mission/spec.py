@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from companion.mission.leader import NO_LEADER, LeaderRule
 from companion.mission.obstacles import AvoidanceSpec, ObstacleSpec
 from companion.mission.path import Path, line_path, sine_path
+from companion.mission.sensing import MAX_KNOWN, MAX_SENSED_POINTS, Obstacle, SensingSpec
 from swarm_common.config import FramePoint
 
 Point = FramePoint  # metres, each within ±1000 km
@@ -96,10 +97,29 @@ class MissionSpec(_Spec):
         default_factory=list, max_length=1000, description="the known map, swarm frame"
     )
     avoidance: AvoidanceSpec = Field(default_factory=AvoidanceSpec)
+    sensing: SensingSpec | None = Field(
+        None, description="obstacles marked sensed are known only within this range"
+    )
     guidance: Literal["path", "leader"] = Field(
         "path", description="path: every vehicle flies the path; leader: only the leader does"
     )
     leader: LeaderSpec = Field(default_factory=LeaderSpec)
+
+    @model_validator(mode="after")
+    def _sensed(self) -> MissionSpec:
+        sensed = [o for o in self.obstacles if o.sensed]
+        if sensed and self.sensing is None:
+            raise ValueError("obstacles marked sensed need mission.sensing")
+        if len(sensed) > MAX_KNOWN:
+            raise ValueError(f"at most {MAX_KNOWN} sensed obstacles")
+        for o in sensed:
+            if o.kind == "polygon" and len(o.points) > MAX_SENSED_POINTS:
+                raise ValueError(f"a sensed polygon has at most {MAX_SENSED_POINTS} points")
+        return self
+
+    def map_obstacles(self) -> list[Obstacle]:
+        """The known map: every obstacle not marked sensed."""
+        return [o for o in self.obstacles if not o.sensed]
 
     def leader_rule(self) -> LeaderRule | None:
         """The leader rule in leader mode, None in path mode."""

@@ -41,6 +41,7 @@ class Published:
     centre_vel: FloatArray | None = None
     known: BoolArray | None = None
     slot: FloatArray | None = None  # each sender's slot bearing (ring relay), rad
+    sensed: FloatArray | None = None  # (N, O) first sighting of each sensed obstacle, inf: none
 
 
 class Network:

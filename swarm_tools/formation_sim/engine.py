@@ -12,7 +12,7 @@ the swarm runs the appendix algorithm, which needs the global state by construct
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,7 @@ from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from swarm_tools.formation_sim.comms import Network, Published
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.neighbourhood import local_heard
+from swarm_tools.formation_sim.sensing import SimSensing
 
 FloatArray = NDArray[np.float64]
 
@@ -60,6 +61,8 @@ class Trajectory:
     # Paper mode: when the appendix's own test first passed at the first path point (None:
     # never, or not paper mode).
     appendix_converged_s: float | None = None
+    # Sensed obstacles: when each vehicle first knew each (N, O), inf never (None: no sensing).
+    sensed_seen: FloatArray | None = None
 
 
 def random_start(
@@ -208,8 +211,12 @@ def _run_distributed(
     reach = law.comm_range * (1.0 + law.range_tolerance)
     rule = mission.leader_rule()
     memory = Memory.initial(n, None if rule is None else LeadMemory.initial(ids, rule))
-    plan = obstacle_plan(path, mission.obstacles, mission.avoidance, law.radius)
+    plan = obstacle_plan(path, mission.map_obstacles(), mission.avoidance, law.radius)
     transit = Transit(path, mission.transit_speed, mission.transit_accel, plan)
+    sensing = None
+    if mission.sensing is not None:
+        sensing = SimSensing.of(mission, path, n, reach, law.radius)
+        plan = obstacle_plan(path, mission.obstacles, mission.avoidance, law.radius)  # metrics
     alive = np.ones(n, dtype=bool)
     removal_at = np.full(n, np.inf)
     for r in cfg.removals:
@@ -243,10 +250,15 @@ def _run_distributed(
 
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
-        net.publish(k, due, _published(pos, vel, memory))
+        net.publish(k, due, _published(pos, vel, memory, sensing))
         net.receive(k)
+        groups: list[tuple[NDArray[np.int64], Transit]] = []
         if due.any():
-            idx = np.flatnonzero(due)
+            groups = [(np.flatnonzero(due), transit)]
+        if sensing is not None and groups:  # each ego plans on the obstacles it knows
+            sensing.update(t, groups[0][0], pos, net, k, dt, comms.stale_after)
+            groups = [(g, replace(transit, obstacles=p)) for g, p in sensing.groups(groups[0][0])]
+        for idx, known in groups:
             if net.broadcast and not all_pairs and rule is None:  # leader mode: all pairs
                 state, age, fresh = net.sender_view(k, dt, comms.stale_after)
                 heard, n_live = local_heard(
@@ -259,7 +271,7 @@ def _run_distributed(
                 heard,
                 n_live,
                 memory.select(idx),
-                transit,
+                known,
                 law,
                 control_dt,
                 # Published before the sender updates: its s stands for its state instant.
@@ -280,10 +292,14 @@ def _run_distributed(
             alive[:, None], limit_acceleration_rows(want, vel, _limit(cfg.vehicle_a_max), dt), 0.0
         )
         pos = pos + vel * dt
-    return rec.trajectory(cfg, name, seed, path, guard_steps, plan)
+    tr = rec.trajectory(cfg, name, seed, path, guard_steps, plan)
+    tr.sensed_seen = None if sensing is None else sensing.seen
+    return tr
 
 
-def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
+def _published(
+    pos: FloatArray, vel: FloatArray, memory: Memory, sensing: SimSensing | None = None
+) -> Published:
     """What every vehicle publishes this step (copies: the memory moves on)."""
     lead = memory.lead
     state = Published(
@@ -296,6 +312,8 @@ def _published(pos: FloatArray, vel: FloatArray, memory: Memory) -> Published:
     )  # fmt: skip
     if memory.slot is not None:
         state.slot = memory.slot.copy()
+    if sensing is not None:
+        state.sensed = sensing.seen.copy()
     return state
 
 
