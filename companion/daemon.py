@@ -46,6 +46,7 @@ from companion.mission.leader import LeadMemory
 from companion.mission.path import Path
 from companion.mission.progress import Phase
 from companion.mission.resume import SafetyResume
+from companion.mission.sensing import Sensed
 from companion.mission.states import (
     FLYING,
     SAFETY_HOLD,
@@ -61,6 +62,7 @@ from companion.observe import CommandGate, in_air, own_state, take_in
 from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher, autopilot_status
 from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
+from companion.sensed_share import SensedShare
 from companion.surroundings import surroundings
 from companion.tick_log import TickLog, TickRecord
 from companion.urgency import early_tick_at, urgency, watch_window
@@ -125,8 +127,12 @@ class Companion:
         self.counters: Counter[str] = Counter()
         self.path = cfg.mission.path.build()
         self.obstacle_plan = obstacle_plan(
-            self.path, cfg.mission.obstacles, cfg.mission.avoidance, cfg.law.radius
+            self.path, cfg.mission.map_obstacles(), cfg.mission.avoidance, cfg.law.radius
         )
+        self.sensing = None if cfg.mission.sensing is None else SensedShare(
+            cfg.mission, self.path, cfg.law
+        )  # fmt: skip
+        self.wall = wall_clock
         self.table = NeighbourTable(
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
@@ -181,7 +187,8 @@ class Companion:
         self.last_tick_at = now
         # Observe.
         ap.poll()
-        heard = take_in(self.bus.take(), self.table, self.commands)
+        inbox = self.bus.take()
+        heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
         if heard.command is not None:
             self.last_command = heard.command
@@ -190,6 +197,8 @@ class Companion:
                          self.table.ghosts.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.origin, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
+        if self.sensing is not None:
+            self._sense(own, inbox.sensed)
         # Decide.
         plan = None
         if self.state in FLYING and own is not None and ap.connected:
@@ -229,6 +238,25 @@ class Companion:
         # Record.
         if self.tick_log.enabled:
             self.tick_log.write(self._record(now, own, plan, requests, early))
+
+    def _sense(self, own: OwnState | None, shared: dict[int, list[Sensed]]) -> None:
+        """Sensed obstacles: what our sensor sees, what neighbours within Rc share; the
+        obstacle plan follows what we know."""
+        assert self.sensing is not None
+        pos = None if own is None or not np.isfinite(own.pos[:2]).all() else own.pos[:2]
+
+        def distance(vid: int) -> float | None:
+            entry = self.table.entry(vid)
+            if pos is None or entry is None:
+                return None
+            return math.hypot(entry.msg.pos[0] - pos[0], entry.msg.pos[1] - pos[1])
+
+        new = 0 if pos is None else self.sensing.sense(pos, self.wall())
+        new += self.sensing.hear(shared, distance)
+        if new:
+            self.counters["sensed_new"] += new
+            log.info("%s: %d sensed obstacles known", self.name, len(self.sensing.known))
+            self.obstacle_plan = self.sensing.plan()
 
     def _plan(self, own: OwnState, alive: frozenset[int], now: float, dt: float) -> Plan:
         """The flight step for the present state, filtered by the safety filter: the law's
@@ -359,6 +387,12 @@ class Companion:
                 self.bus.publish_state(self.publisher.message(own, t, self._progress(), now))
                 self.publisher.sent(t, now)
             except ValueError:  # a value the wire format cannot carry: skip, never crash
+                self.counters["publish_error"] += 1
+        shared = None if self.sensing is None else self.sensing.outgoing(now)
+        if shared is not None:
+            try:
+                self.bus.publish_sensed(shared)
+            except ValueError:
                 self.counters["publish_error"] += 1
         if now >= self._next_status:
             self._next_status = now + STATUS_PERIOD

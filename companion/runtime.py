@@ -29,7 +29,7 @@ def build_companion(
         autopilot = make_autopilot(cfg.autopilot, clock, vehicle)
         autopilot.open()
         opened.callback(autopilot.close)
-        bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle)
+        bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle, sensed=cfg.mission.sensing is not None)
         opened.callback(bus.close)
         companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log)
         opened.pop_all()  # built: the daemon closes them from now on

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 from companion.bus.codec import StateMsg
+from companion.mission.sensing import Sensed
 from companion.mission.states import Command
 
 if TYPE_CHECKING:  # the vocabulary imports OperatorCommand from here
@@ -38,6 +39,7 @@ class Inbox:
     alive: frozenset[int] = frozenset()  # vehicles holding a presence token now
     left: frozenset[int] = frozenset()  # vehicles whose token went away since last time
     rejects: Counter[str] = field(default_factory=Counter)  # reason → count, this tick
+    sensed: dict[int, list[Sensed]] = field(default_factory=dict)  # sender → what it shares
 
 
 class Bus(Protocol):
@@ -62,5 +64,9 @@ class Bus(Protocol):
         ...
 
     def publish_status(self, status: Status) -> None: ...
+
+    def publish_sensed(self, items: list[Sensed]) -> None:
+        """Share the sensed obstacles we know (raises ValueError if they cannot be carried)."""
+        ...
 
     def close(self) -> None: ...

@@ -4,9 +4,10 @@ certificate common name (keys made by ``swarm keys``).
 Who may do what on ``swarm/<s>/...`` (enforced by every node that holds the rules, on each
 of its links; in a peer mesh every vehicle enforces them, with clients their router does):
 
-* ``vehicle<j>`` may put only ``state/<j>`` and ``status/<j>``, declare only the liveliness
-  token ``alive/<j>``, subscribe to ``state/*``, ``cmd``, ``cmd/<j>`` and the liveliness of
-  ``alive/*``; it is sent only states, ``cmd``, ``cmd/<j>`` and liveliness tokens;
+* ``vehicle<j>`` may put only ``state/<j>``, ``sensed/<j>`` and ``status/<j>``, declare
+  only the liveliness token ``alive/<j>``, subscribe to ``state/*``, ``sensed/*``, ``cmd``,
+  ``cmd/<j>`` and the liveliness of ``alive/*``; it is sent only states, sensed obstacles,
+  ``cmd``, ``cmd/<j>`` and liveliness tokens;
 * ``operator`` / ``operator-<name>`` may put ``cmd`` and ``cmd/*`` and subscribe to
   anything of the swarm (the monitor uses an operator identity);
 * ``router<k>`` may do anything on the swarm's keys (it forwards for the others);
@@ -135,11 +136,12 @@ def acl_rules(
         cn = vehicle_cn(j)
         cmd = [f"{p}/cmd", f"{p}/cmd/{j}"]
         member(cn, [cn], [
-            _rule(f"{cn}-put", "ingress", PUT, [f"{p}/state/{j}", f"{p}/status/{j}"]),
+            _rule(f"{cn}-put", "ingress", PUT, [f"{p}/state/{j}", f"{p}/sensed/{j}",
+                                                f"{p}/status/{j}"]),
             _rule(f"{cn}-token", "ingress", TOKEN, [f"{p}/alive/{j}"]),
-            _rule(f"{cn}-sub", "ingress", SUBSCRIBE, [f"{p}/state/*", *cmd]),
+            _rule(f"{cn}-sub", "ingress", SUBSCRIBE, [f"{p}/state/*", f"{p}/sensed/*", *cmd]),
             _rule(f"{cn}-live", "ingress", LIVELINESS_READ, [f"{p}/alive/*"]),
-            _rule(f"{cn}-hear", "egress", PUT, [f"{p}/state/*", *cmd]),
+            _rule(f"{cn}-hear", "egress", PUT, [f"{p}/state/*", f"{p}/sensed/*", *cmd]),
             _rule(f"{cn}-see", "egress", [*TOKEN, "reply"], [f"{p}/alive/*"]),
             _rule(f"{cn}-asked", "egress", SUBSCRIBE + LIVELINESS_READ, [f"{p}/**"]),
         ])  # fmt: skip

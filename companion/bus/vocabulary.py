@@ -5,6 +5,7 @@ Keys (``<s>`` the swarm name; ``<id>`` a vehicle id, decimal 0–65535 without l
 | key | payload | published by |
 |---|---|---|
 | ``swarm/<s>/state/<id>`` | :mod:`companion.bus.codec` state | each daemon, every tick |
+| ``swarm/<s>/sensed/<id>`` | :mod:`companion.bus.sensed_codec` JSON | each daemon with sensing |
 | ``swarm/<s>/alive/<id>`` | liveliness token | each daemon, while it runs |
 | ``swarm/<s>/cmd`` (all), ``…/cmd/<id>`` | ``{"cmd": "start", "id": "…"}`` | operator |
 | ``swarm/<s>/status/<id>`` | JSON of :class:`Status` | each daemon, 2 Hz |
@@ -28,7 +29,7 @@ import zenoh
 from companion.bus.interface import OperatorCommand
 from companion.mission.states import Command
 
-Kind = Literal["state", "alive", "cmd", "status"]
+Kind = Literal["state", "sensed", "alive", "cmd", "status"]
 MAX_VEHICLE = 65535  # the codec carries the id as a u16
 MAX_COMMAND_BYTES = 1024
 MAX_COMMAND_ID = 64
@@ -82,6 +83,10 @@ class SwarmKeys:
 
     def state(self, vehicle: int) -> str:
         return self.key("state", vehicle)
+
+    def sensed(self, vehicle: int) -> str:
+        """Where ``vehicle`` shares the obstacles it sensed."""
+        return self.key("sensed", vehicle)
 
     def alive(self, vehicle: int) -> str:
         return self.key("alive", vehicle)

@@ -29,6 +29,8 @@ from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.bus.security import secure
+from companion.bus.sensed_codec import MAX_SENSED_BYTES, encode_sensed
+from companion.bus.sensed_inbox import SensedInbox
 from companion.bus.vocabulary import (
     MAX_COMMAND_BYTES,
     FormatError,
@@ -37,6 +39,7 @@ from companion.bus.vocabulary import (
     decode_command,
 )
 from companion.config import ZenohConfig
+from companion.mission.sensing import Sensed
 from swarm_common.identities import vehicle_cn
 
 log = logging.getLogger("companion")
@@ -73,7 +76,7 @@ class SwarmBus:
     """One vehicle's Zenoh session and its declarations (implements
     :class:`companion.bus.interface.Bus`)."""
 
-    def __init__(self, cfg: ZenohConfig, swarm: str, vehicle: int) -> None:
+    def __init__(self, cfg: ZenohConfig, swarm: str, vehicle: int, sensed: bool = False) -> None:
         self.keys = keys = SwarmKeys(swarm)
         self.vehicle = vehicle
         self._lock = threading.Lock()
@@ -107,6 +110,11 @@ class SwarmBus:
         # ring (never blocking Zenoh's receive path) and wakes the daemon once per drain.
         self._state_sub = s.declare_subscriber(keys.every("state"), self._on_state)
         self._token = s.liveliness().declare_token(keys.alive(vehicle))
+        # Sensed obstacles (mission.sensing only): the newest message per sender.
+        self._sensed = SensedInbox(keys, vehicle)
+        self._sensed_pub = s.declare_publisher(keys.sensed(vehicle)) if sensed else None
+        if sensed:
+            self._subs.append(s.declare_subscriber(keys.every("sensed"), self._on_sensed))
 
     # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
     # bounded here, not only in take(): a flood between ticks must not grow it.
@@ -127,6 +135,12 @@ class SwarmBus:
                 self._woken = True
                 with contextlib.suppress(OSError):  # closed: the daemon is leaving
                     os.write(self._wake_w, b"\x01")
+
+    def _on_sensed(self, sample: Any) -> None:
+        zbytes = sample.payload
+        size = len(zbytes)
+        data = zbytes.to_bytes() if size <= MAX_SENSED_BYTES else None  # longer: not copied
+        self._sensed.arrive(str(sample.key_expr), size, data)
 
     def _on_alive(self, sample: Any) -> None:
         change = self.keys.presence(sample)
@@ -154,6 +168,11 @@ class SwarmBus:
 
     def publish_status(self, status: Status) -> None:
         self._status.put(status.to_json())
+
+    def publish_sensed(self, items: list[Sensed]) -> None:
+        """Share what we know of the sensed obstacles (nothing without sensing)."""
+        if self._sensed_pub is not None:
+            self._sensed_pub.put(encode_sensed(self.vehicle, items))
 
     def wake_fd(self) -> int:
         """Readable while states wait for :meth:`poll_states` (one byte however many)."""
@@ -229,13 +248,17 @@ class SwarmBus:
             rejects["reject_excess_commands"] += dropped
         if unkept:
             rejects["reject_excess_presence"] += unkept
-        return Inbox(states, commands, alive, left, rejects)
+        sensed, sensed_rejects = self._sensed.drain()
+        rejects.update(sensed_rejects)
+        return Inbox(states, commands, alive, left, rejects, sensed)
 
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
         self._state_sub.undeclare()
         self._token.undeclare()
+        if self._sensed_pub is not None:
+            self._sensed_pub.undeclare()
         self._pub.undeclare()
         self._status.undeclare()
         try:

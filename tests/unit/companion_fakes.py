@@ -24,6 +24,7 @@ from companion.bus.interface import Inbox
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.daemon import Companion
+from companion.mission.sensing import Sensed
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic
 
 PX4 = 12  # MAV_AUTOPILOT_PX4
@@ -114,6 +115,7 @@ class FakeBus:
     alive: frozenset[int] = frozenset()
     states: list[StateMsg] = field(default_factory=list)
     statuses: list[Status] = field(default_factory=list)
+    sensed: list[list[Sensed]] = field(default_factory=list)
     closed: bool = False
     arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
     _wake: tuple[int, int] | None = None  # a real pipe, as the Zenoh bus's
@@ -150,6 +152,9 @@ class FakeBus:
 
     def publish_status(self, status: Status) -> None:
         self.statuses.append(status)
+
+    def publish_sensed(self, items: list[Sensed]) -> None:
+        self.sensed.append(list(items))
 
     def close(self) -> None:
         self.closed = True
