@@ -47,6 +47,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.leader --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.flood --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.obstacles --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.obstacles --variant sensed --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.partial_hearing --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.netbed --out $(OUT)/bench/netbed  # root: namespaces
 	$(BIN)/python -m swarm_tools.bench.realism_flights --out $(OUT)/bench/realism

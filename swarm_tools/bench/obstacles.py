@@ -1,12 +1,16 @@
 """Obstacle scenarios over many seeded starts (issue 15 §2), each against its free path.
 
     python -m swarm_tools.bench.obstacles [--seeds 100] [--n 25 50] [--workers 2] [--out DIR]
+        [--variant mapped|sensed]
 
-Every mission of ``config/formation_obstacles.yaml`` runs at each N over the same seeds
-twice: with its obstacles and without them (A/B in one run), so the extra time is paired
-per seed. Hard requirements counted per run: vehicle-steps inside a margin, steps with a
-partitioned communication graph (λ2 = 0, every step) and steps below the safety distance.
-Writes ``obstacles.json`` and ``obstacles.md`` to ``--out`` (default docs/benchmarks).
+Every mission of ``config/formation_obstacles.yaml`` (``--variant sensed``:
+``config/formation_obstacles_sensed.yaml``, the same obstacles off the map) runs at each N
+over the same seeds twice: with its obstacles and without them (A/B in one run), so the
+extra time is paired per seed. Hard requirements counted per run: vehicle-steps inside a
+margin, steps with a partitioned communication graph (λ2 = 0, every step) and steps below
+the safety distance.
+Writes ``obstacles.json`` and ``obstacles.md`` (sensed: ``obstacles_sensed.*``) to ``--out``
+(default docs/benchmarks).
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ from swarm_tools.analysis.jsonio import jsonable
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.runner import run_experiment
 
-BASE = Path(__file__).resolve().parents[2] / "config" / "formation_obstacles.yaml"
+CONFIGS = Path(__file__).resolve().parents[2] / "config"
+BASE = CONFIGS / "formation_obstacles.yaml"
+VARIANTS = {"mapped": BASE, "sensed": CONFIGS / "formation_obstacles_sensed.yaml"}
 
 
 def _chunk(args: tuple[dict[str, Any], int, int]) -> dict[str, list[dict[str, Any]]]:
@@ -55,9 +61,9 @@ def _twin(data: dict[str, Any], name: str) -> str:
     return f"{twins[path]}-free"
 
 
-def run_n(n: int, seeds: int, workers: int) -> dict[str, Any]:
+def run_n(n: int, seeds: int, workers: int, base: Path = BASE) -> dict[str, Any]:
     """Every mission at ``n`` vehicles, with and without its obstacles, paired by seed."""
-    data = {**load_model(BASE, FormationSimConfig).model_dump(), "n": n}
+    data = {**load_model(base, FormationSimConfig).model_dump(), "n": n}
     per = max(1, seeds // (workers * 4))
     jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
     started = time.perf_counter()
@@ -100,7 +106,7 @@ def summary(obst: list[dict[str, Any]], free: list[dict[str, Any]]) -> dict[str,
     }
 
 
-def markdown(result: dict[str, Any], command: str) -> str:
+def markdown(result: dict[str, Any], command: str, title: str = "") -> str:
     cols = [
         ("runs", "runs"), ("arrived", "arrived"), ("margin_violation_steps", "margin viol."),
         ("partitioned_steps", "partitioned"), ("separation_violation_steps", "sep. viol."),
@@ -110,7 +116,7 @@ def markdown(result: dict[str, Any], command: str) -> str:
         ("transit_gap_cv_max_median", "gap CV max (median)"),
     ]  # fmt: skip
     lines = [
-        "# Obstacle scenarios (issue 15 §2)", "", f"Command: `{command}`", "",
+        f"# Obstacle scenarios (issue 15 §2){title}", "", f"Command: `{command}`", "",
         "| N | mission | " + " | ".join(c[1] for c in cols) + " |",
         "|---|---|" + "---|" * len(cols),
     ]  # fmt: skip
@@ -129,16 +135,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n", type=int, nargs="+", default=[25, 50])
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
+    p.add_argument("--variant", choices=sorted(VARIANTS), default="mapped")
     args = p.parse_args(argv)
-    result = {"seeds": args.seeds, "by_n": {}}
+    result = {"seeds": args.seeds, "variant": args.variant, "by_n": {}}
     for n in args.n:
-        result["by_n"][str(n)] = run_n(n, args.seeds, args.workers)
+        result["by_n"][str(n)] = run_n(n, args.seeds, args.workers, VARIANTS[args.variant])
         print(json.dumps(jsonable(result["by_n"][str(n)]), indent=1), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "obstacles.json").write_text(json.dumps(jsonable(result), indent=2))
+    stem = "obstacles" if args.variant == "mapped" else f"obstacles_{args.variant}"
+    (args.out / f"{stem}.json").write_text(json.dumps(jsonable(result), indent=2))
     given = sys.argv[1:] if argv is None else argv
     command = "python -m swarm_tools.bench.obstacles " + " ".join(given)
-    (args.out / "obstacles.md").write_text(markdown(result, command.strip()))
+    title = "" if args.variant == "mapped" else f", {args.variant}"
+    (args.out / f"{stem}.md").write_text(markdown(result, command.strip(), title))
     return 0
 
 
