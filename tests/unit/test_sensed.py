@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from companion.bus.codec import PayloadError
+from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.interface import Inbox
 from companion.bus.sensed_codec import MAX_SENSED_BYTES, decode_sensed, encode_sensed
 from companion.bus.sensed_inbox import MAX_SENSED_SENDERS, SensedInbox
 from companion.bus.vocabulary import SwarmKeys
+from companion.config import CompanionConfig
+from companion.daemon import Companion
 from companion.law import DistributedParams
 from companion.mission.obstacles import CircleObstacle, PolygonObstacle
 from companion.mission.progress import Phase
@@ -29,6 +32,7 @@ from companion.sensed_share import SHARE_PERIOD, SensedShare
 from swarm_tools.formation_sim import engine
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.evaluate import obstacle_metrics
+from tests.unit.companion_fakes import FakeBus, companion
 
 DISC = CircleObstacle(centre=(100.0, 0.0), radius=20.0, margin=10.0, sensed=True)
 SQUARE = PolygonObstacle(points=[(0, 50), (10, 50), (10, 60), (0, 60)], margin=2.0, sensed=True)
@@ -229,3 +233,42 @@ def test_the_sensed_run_is_the_mapped_run_once_known() -> None:
     b = engine.run(base, "obst", base.missions["obst"], 1)
     assert a.sensed_seen is not None and a.sensed_seen.shape == (10, 0)
     assert np.array_equal(a.pos, b.pos)
+
+
+def _daemon() -> Companion:
+    cfg = CompanionConfig.model_validate(
+        {"mission": {
+            "sensing": {"range": 10.0},
+            "obstacles": [{"kind": "circle", "centre": [12, 0], "radius": 2, "margin": 2,
+                           "sensed": True},
+                          {"kind": "circle", "centre": [500, 0], "radius": 2, "sensed": True}],
+        }}
+    )  # fmt: skip
+    return companion(cfg, vehicle=0)
+
+
+def test_the_daemon_senses_plans_and_shares() -> None:
+    c = _daemon()
+    assert c.obstacle_plan is None  # nothing on the map
+    c.tick()
+    assert c.counters["sensed_new"] == 1  # the near one, 8 m from its margin
+    assert c.obstacle_plan is not None and len(c.obstacle_plan.map.disc_radius) == 1
+    bus = c.bus
+    assert isinstance(bus, FakeBus) and [[s.id for s in m] for m in bus.sensed] == [[0]]
+
+
+def test_the_daemon_takes_shared_obstacles_only_from_neighbours_within_rc() -> None:
+    c = _daemon()
+    bus = c.bus
+    assert isinstance(bus, FakeBus)
+    far = DISC.model_copy(update={"centre": (900.0, 0.0)})
+    near = StateMsg(3, 7, 1, 0.0, (10.0, -5.0, -20.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+    bus.inboxes = [
+        Inbox(alive=frozenset({0, 3, 4}), sensed={4: [Sensed(9, far, 1.0)]}),  # 4 unheard
+        Inbox(alive=frozenset({0, 3}), states=[near], sensed={3: [Sensed(9, far, 1.0)]}),
+    ]
+    c.tick()
+    assert c.sensing is not None and c.sensing.known.ids() == frozenset({0})
+    c.tick()
+    assert c.sensing.known.ids() == frozenset({0, 9})
+    assert c.obstacle_plan is not None and len(c.obstacle_plan.map.disc_radius) == 2
