@@ -103,7 +103,16 @@ def summary(obst: list[dict[str, Any]], free: list[dict[str, Any]]) -> dict[str,
         "extra_time_p95_s": float(np.percentile(extra, 95)) if extra else math.nan,
         "extra_time_max_s": float(np.max(extra)) if extra else math.nan,
         "transit_gap_cv_max_median": float(np.median([r["transit_gap_cv_max"] for r in obst])),
+        **_known(obst),
     }
+
+
+def _known(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Sensed obstacles only: when every vehicle knew every one (median, max over runs)."""
+    known = [r["sensed_all_known_s"] for r in runs if "sensed_all_known_s" in r]
+    if not known:
+        return {}
+    return {"all_known_median_s": float(np.median(known)), "all_known_max_s": max(known)}
 
 
 def markdown(result: dict[str, Any], command: str, title: str = "") -> str:
@@ -120,6 +129,11 @@ def markdown(result: dict[str, Any], command: str, title: str = "") -> str:
         "| N | mission | " + " | ".join(c[1] for c in cols) + " |",
         "|---|---|" + "---|" * len(cols),
     ]  # fmt: skip
+    if any("all_known_median_s" in s for per in result["by_n"].values() for s in per.values()
+           if isinstance(s, dict)):  # fmt: skip
+        cols += [("all_known_median_s", "all known s (median)"), ("all_known_max_s", "max")]
+        lines[4] = "| N | mission | " + " | ".join(c[1] for c in cols) + " |"
+        lines[5] = "|---|---|" + "---|" * len(cols)
     for n, per in result["by_n"].items():
         for name, s in per.items():
             if name == "wall_time_s":

@@ -172,6 +172,9 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
     out["time_per_waypoint_max_s"] = float(np.max(steps[1:])) if steps.size > 1 else math.nan
     if tr.obstacles is not None:
         out.update(obstacle_metrics(tr))
+    if tr.sensed_seen is not None and tr.sensed_seen.size:
+        # When the last vehicle came to know the last sensed obstacle (inf: one never did).
+        out["sensed_all_known_s"] = float(tr.sensed_seen.max())
     out["meets_targets"] = bool(
         out["formed"]
         and out["form_ratio"] <= 3.0
