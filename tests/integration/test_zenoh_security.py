@@ -21,6 +21,7 @@ import zenoh
 
 from companion.bus.security import ZenohSecurity, apply, secure, security_entries
 from swarm_tools.keys import ensure_keys
+from tests.integration.ports import PortBlock
 
 pytestmark = pytest.mark.integration
 
@@ -290,3 +291,23 @@ def test_router_enforces_for_its_clients(sec: ZenohSecurity) -> None:
         assert v0.inbox.wait(f"{P}/cmd", resend=lambda: op.put(f"{P}/cmd", b'{"cmd":"hold"}'))
         assert in1.wait(f"{P}/cmd")
         assert c1_subs and c1_tok is not None
+
+
+def test_vehicle_shares_only_its_own_sensed_obstacles(sec: ZenohSecurity, ports: PortBlock) -> None:
+    """``sensed/<j>`` follows the states' model: vehicle 1 is heard on its own key only."""
+    ep0 = f"tls/localhost:{ports.zenoh}"
+    with sessions() as opened:
+        s0 = zenoh.open(secure_config(sec, "vehicle0", listen=[ep0]))
+        opened.append(s0)
+        heard = Inbox()
+        sub = s0.declare_subscriber(f"{P}/sensed/*", heard)
+        s1 = zenoh.open(secure_config(sec, "vehicle1", connect=[ep0]))
+        opened.append(s1)
+
+        def say() -> None:
+            s1.put(f"{P}/sensed/0", b"forged")
+            s1.put(f"{P}/sensed/1", b"own")
+
+        assert heard.wait(f"{P}/sensed/1", resend=say)
+        time.sleep(0.3)
+        assert heard.heard() == {f"{P}/sensed/1"} and sub is not None
