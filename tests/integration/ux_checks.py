@@ -98,13 +98,14 @@ def check_replay(folder: Path, port: int, vehicles: int) -> None:
 
 
 def wait_for_page(url: str, vehicles: int, timeout: float) -> dict:
-    """The monitor's state once every vehicle has a position (else AssertionError)."""
+    """The monitor's state once every vehicle has a position and a status (its daemon's,
+    which comes at its own rate, after the first state), else AssertionError."""
     deadline = time.monotonic() + timeout
     state: dict = {}
     while time.monotonic() < deadline:
         try:
             state = json.loads(urllib.request.urlopen(url + "state.json", timeout=2).read())
-            placed = [v for v in state["vehicles"] if v.get("north") is not None]
+            placed = [v for v in state["vehicles"] if v.get("north") is not None and "state" in v]
             if len(placed) >= vehicles:
                 return state
         except OSError:
