@@ -39,7 +39,14 @@ from companion.bus.codec import ARMED
 from companion.bus.interface import Bus, OperatorCommand
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from companion.flight import flight_step, heard_from, lead_info, progress_held, role_of
+from companion.flight import (
+    flight_step,
+    heard_from,
+    lead_info,
+    progress_held,
+    role_of,
+    slot_info,
+)
 from companion.mission.avoidance import obstacle_plan, with_map
 from companion.mission.climb import climb_hold
 from companion.mission.leader import LeadMemory
@@ -349,8 +356,9 @@ class Companion:
         formed = bool(m.law.formed[0])
         in_ring = self.state in FLYING
         return Progress(
-            s, float(m.speed[0]), waypoint, self._phase, formed, in_ring, lead_info(m, in_ring)
-        )
+            s, float(m.speed[0]), waypoint, self._phase, formed, in_ring, lead_info(m, in_ring),
+            slot_info(m, in_ring),
+        )  # fmt: skip
 
     def _publish(self, own: OwnState | None, now: float) -> None:
         t = self.autopilot.telemetry

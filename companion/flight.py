@@ -8,12 +8,13 @@ publishes right after it updates, so a heard ``s`` leads its state by one period
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from companion.bus.codec import LeadInfo
+from companion.bus.codec import LeadInfo, StateMsg
 from companion.config import CompanionConfig
 from companion.law import Egos
 from companion.law.types import FloatArray
@@ -39,8 +40,15 @@ def heard_from(entries: list[Entry], now: float) -> Heard:
         valid=np.ones((1, k), dtype=bool), age=np.maximum(0.0, now - rows[..., 4]),
         phase=ints[..., 1].copy(), s=rows[..., 5].copy(), speed=rows[..., 6].copy(),
         formed=np.array([m.formed for m in msgs], dtype=bool).reshape(1, k),
-        lead=_heard_lead(entries),
+        lead=_heard_lead(entries), slot=_heard_slot(msgs),
     )  # fmt: skip
+
+
+def _heard_slot(msgs: list[StateMsg]) -> FloatArray | None:
+    """The slot bearings the messages carry (1, K), NaN where one has none; None if none."""
+    if all(m.slot is None for m in msgs):
+        return None
+    return np.array([[math.nan if m.slot is None else m.slot for m in msgs]], dtype=np.float64)
 
 
 def _heard_lead(entries: list[Entry]) -> HeardLead | None:
@@ -70,6 +78,16 @@ def lead_info(memory: Memory, in_ring: bool) -> LeadInfo | None:
         (float(c[0]), float(c[1])), (float(v[0]), float(v[1])), int(lead.leader[0]),
         int(lead.hop[0]), bool(lead.known[0]), float(lead.age[0]),
     )  # fmt: skip
+
+
+def slot_info(memory: Memory, in_ring: bool) -> float | None:
+    """Our slot bearing for the state message (the ring relay, path mode): only while we
+    fly the formation and have a finite one."""
+    slot = memory.slot
+    if slot is None or not in_ring or memory.lead is not None:
+        return None
+    value = float(slot[0])
+    return value if math.isfinite(value) else None
 
 
 def role_of(memory: Memory, vehicle: int) -> tuple[str, int | None, int | None]:

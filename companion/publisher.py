@@ -32,6 +32,7 @@ class Progress(NamedTuple):
     formed: bool
     in_ring: bool  # we fly the formation (not holding, landing or landed)
     lead: LeadInfo | None = None  # leader mode: our leader view (sent as version 3)
+    slot: float | None = None  # path mode: our slot bearing, rad (sent as version 4)
 
 
 class _Published(NamedTuple):
@@ -70,7 +71,7 @@ class StatePublisher:
         return StateMsg(
             self.vehicle, self.boot, self.seq, now, tuple(own.pos.tolist()),
             tuple(own.vel.tolist()), max(progress.s, 0.0), progress.centre_speed,
-            progress.waypoint, progress.phase, flags, progress.lead,
+            progress.waypoint, progress.phase, flags, progress.lead, progress.slot,
         )  # fmt: skip
 
     def sent(self, t: Telemetry, now: float) -> None:

@@ -32,6 +32,14 @@ version is accepted:
 | known | u8 | 1 when it has a centre at all, else 0 |
 | leader age | f32 | s since its freshest news of that leader |
 
+Version 4 (path mode with the ring relay, 60 bytes) is version 2's fields followed by the
+sender's slot bearing, so vehicles hearing only arcs of the ring agree on one rotation
+(:func:`companion.law.ring.ring_rotation`); a sender with no slot yet sends version 2:
+
+| field | type | unit / meaning |
+|---|---|---|
+| slot | f32 | rad in [−π, π], bearing of the sender's own slot about its centre |
+
 Anything else is rejected with a reason the caller counts: never an exception it must
 guard, never a crash.
 """
@@ -44,11 +52,16 @@ from typing import NamedTuple
 
 VERSION = 2
 VERSION_LEAD = 3
+VERSION_SLOT = 4
 KIND_STATE = 1
 _FORMAT = struct.Struct("<BBHIIdffffffffHBB")
 _LEAD = struct.Struct("<ffffHBBf")
+_SLOT = struct.Struct("<f")
 SIZE = _FORMAT.size
 SIZE_LEAD = SIZE + _LEAD.size
+SIZE_SLOT = SIZE + _SLOT.size
+_VERSION_OF_SIZE = {SIZE: VERSION, SIZE_LEAD: VERSION_LEAD, SIZE_SLOT: VERSION_SLOT}
+MAX_SLOT_RAD = math.pi + 1e-6  # π rounded to float32 lies just above math.pi
 NO_LEADER_WIRE = 0xFFFF
 MAX_LEAD_AGE_S = 1e6
 MAX_PAYLOAD = 512  # anything longer is refused before it is looked at
@@ -89,6 +102,7 @@ class StateMsg(NamedTuple):
     phase: int
     flags: int
     lead: LeadInfo | None = None  # version 3 only
+    slot: float | None = None  # version 4 only: the sender's slot bearing, rad
 
     @property
     def formed(self) -> bool:
@@ -108,16 +122,22 @@ class PayloadError(ValueError):
 
 
 def encode(msg: StateMsg) -> bytes:
-    """Pack a state message (raises ValueError on a value outside the wire format)."""
-    lead = msg.lead
+    """Pack a state message (raises ValueError on a value outside the wire format).
+
+    A leader view is sent as version 3, else a slot as version 4 (leader mode has no ring
+    relay: a slot beside a leader view is not sent), else version 2.
+    """
+    lead, slot = msg.lead, msg.slot
+    if lead is None and slot is not None and not abs(slot) <= MAX_SLOT_RAD:
+        raise ValueError(f"slot bearing {slot} outside [-pi, pi]")
+    version = VERSION_LEAD if lead is not None else VERSION if slot is None else VERSION_SLOT
     try:
         head = _FORMAT.pack(
-            VERSION if lead is None else VERSION_LEAD, KIND_STATE, msg.vehicle, msg.boot,
-            msg.seq, msg.stamp, *msg.pos, *msg.vel, msg.s, msg.speed, msg.waypoint, msg.phase,
-            msg.flags,
+            version, KIND_STATE, msg.vehicle, msg.boot, msg.seq, msg.stamp, *msg.pos, *msg.vel,
+            msg.s, msg.speed, msg.waypoint, msg.phase, msg.flags,
         )  # fmt: skip
         if lead is None:
-            return head
+            return head if slot is None else head + _SLOT.pack(slot)
         leader = NO_LEADER_WIRE if lead.leader < 0 else lead.leader
         return head + _LEAD.pack(
             *lead.centre, *lead.centre_vel, leader, lead.hop, int(lead.known), lead.age
@@ -135,11 +155,12 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     """
     if len(payload) > MAX_PAYLOAD:
         raise PayloadError("oversize")
-    if len(payload) not in (SIZE, SIZE_LEAD):
+    expected = _VERSION_OF_SIZE.get(len(payload))
+    if expected is None:
         raise PayloadError("size")
     (version, kind, vehicle, boot, seq, stamp, n, e, d, vn, ve, vd, s, speed, waypoint, phase,
      flags) = _FORMAT.unpack_from(payload)  # fmt: skip
-    if version != (VERSION if len(payload) == SIZE else VERSION_LEAD):
+    if version != expected:
         raise PayloadError("version")
     if kind != KIND_STATE:
         raise PayloadError("kind")
@@ -156,10 +177,20 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     if vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
     lead = _decode_lead(payload) if version == VERSION_LEAD else None
+    slot = _decode_slot(payload) if version == VERSION_SLOT else None
     return StateMsg(
         vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags,
-        lead,
+        lead, slot,
     )  # fmt: skip
+
+
+def _decode_slot(payload: bytes) -> float:
+    (slot,) = _SLOT.unpack_from(payload, SIZE)
+    if not math.isfinite(slot):
+        raise PayloadError("non_finite")
+    if abs(slot) > MAX_SLOT_RAD:
+        raise PayloadError("out_of_range")
+    return float(slot)
 
 
 def _decode_lead(payload: bytes) -> LeadInfo:
