@@ -51,7 +51,13 @@ from companion.law.kernel_io import (
     tick_outputs,
 )
 from companion.law.params import DistributedParams
-from companion.law.ring import TWO_PI, counter_clockwise_order, ranks_with_unheard, ring_rotation
+from companion.law.ring import (
+    TWO_PI,
+    counter_clockwise_order,
+    far_cosine,
+    ranks_with_unheard,
+    ring_rotation,
+)
 from companion.law.separation import repulsion_force, separation_guard, stale_margin
 from companion.law.speed import clamp_speed, force_for_speed, limit_acceleration, saturate
 from companion.law.types import Egos, LawOutput, LawState, Neighbours, RingTarget
@@ -306,7 +312,9 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
     ego_radius = math.hypot(ex - cx, ey - cy)
     order, ccw = counter_clockwise_order(ego_bearing, inp.ego_id[b], bearings, ids)
     n = max(inp.n_live[b], m + 1)
-    rank, gaps, unheard, certain = ranks_with_unheard(order, ccw, n)
+    # Partial hearing only: unheard vehicles lie where the ring is out of reach.
+    far = far_cosine(ego_radius, R, reach) if p.comm_range < 2.0 * R else 2.0
+    rank, gaps, unheard, certain = ranks_with_unheard(order, ccw, n, far)
     chord = 2.0 * R * math.sin(math.pi / max(n, 2))
 
     # 3. Guidance to the slot, and feed-forward of the centre's motion. The neighbours'

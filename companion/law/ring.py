@@ -57,7 +57,7 @@ def counter_clockwise_order(
 
 @kernel
 def ranks_with_unheard(
-    order: IntArray, ccw: FloatArray, n_live: int
+    order: IntArray, ccw: FloatArray, n_live: int, far_cos: float = 2.0
 ) -> tuple[IntArray, FloatArray, IntArray, BoolArray]:
     """Ranks and certainty (by neighbour index), the view's gaps and unheard count per gap.
 
@@ -67,29 +67,45 @@ def ranks_with_unheard(
     share per vehicle, and ranks count them: a vehicle ``r`` slots after the ego has rank r.
     A rank is certain when no gap holding unheard vehicles lies between the ego and that
     vehicle on at least one side (on a ring not yet even, the placement can be wrong).
+
+    ``far_cos`` (see :func:`far_cosine`): only gaps reaching a bearing offset from the ego
+    whose cosine is below it can hold an unheard vehicle (one on the ring there would be out
+    of range), so a ring's near gaps, as wide as its far gap's share, take none by a tie.
+    When no gap reaches so far, and by default (2), every gap can.
     """
     m = order.shape[0]
     gaps = np.empty(m + 1)
+    host = np.empty(m + 1, dtype=np.bool_)
     prev = 0.0
-    for p in range(m):
-        a = ccw[order[p]]
+    for p in range(m + 1):
+        a = ccw[order[p]] if p < m else TWO_PI
         gaps[p] = a - prev
+        lowest = -1.0 if prev <= math.pi <= a else min(math.cos(prev), math.cos(a))
+        host[p] = lowest < far_cos
         prev = a
-    gaps[m] = TWO_PI - prev
+    room = TWO_PI  # the angle open to unheard vehicles
+    if host.all() or not host.any():
+        host[:] = True
+    else:
+        room = 0.0
+        for q in range(m + 1):
+            if host[q]:
+                room += gaps[q]
     unheard = np.zeros(m + 1, dtype=np.int64)
     left = max(n_live - (m + 1), 0)
     # This greedy is D'Hondt's apportionment, which gives every gap at least its lower quota
-    # ⌊left·gap/2π⌋: one fewer than that surely ends in the gap, so placing those first
+    # ⌊left·gap/room⌋: one fewer than that surely ends in the gap, so placing those first
     # changes nothing and leaves O(m) to place one by one (a big swarm heard in part).
-    if left > m + 1:
+    if left > m + 1 and room > 0.0:
         for q in range(m + 1):
-            unheard[q] = max(math.floor(left * gaps[q] / TWO_PI) - 1, 0)
+            if host[q]:
+                unheard[q] = max(math.floor(left * gaps[q] / room) - 1, 0)
         left -= unheard.sum()
     for _ in range(left):
         best = 0
         best_share = -1.0
         for q in range(m + 1):
-            share = gaps[q] / (1 + unheard[q])
+            share = gaps[q] / (1 + unheard[q]) if host[q] else -1.0
             if share > best_share:
                 best_share = share
                 best = q
@@ -105,6 +121,17 @@ def ranks_with_unheard(
         rank[order[p]] = r
         certain[order[p]] = before == 0 or before == total
     return rank, gaps, unheard, certain
+
+
+@kernel
+def far_cosine(ego_radius: float, radius: float, reach: float) -> float:
+    """The cosine of the bearing offset (about the centre) past which a vehicle on the ring
+    of ``radius`` is out of ``reach`` of an ego at ``ego_radius``: for
+    :func:`ranks_with_unheard`. 2 (any offset) when the ring fits within reach or the ego
+    is at the centre."""
+    if reach >= 2.0 * radius or ego_radius <= 0.0:
+        return 2.0
+    return (radius * radius + ego_radius * ego_radius - reach * reach) / (2.0 * radius * ego_radius)
 
 
 @kernel

@@ -8,6 +8,7 @@ import pytest
 from companion.law import DistributedParams, distributed_step
 from companion.law.ring import (
     counter_clockwise_order,
+    far_cosine,
     ranks_with_unheard,
     ring_rotation,
     wrap_angle,
@@ -59,6 +60,30 @@ def test_scattered_unheard_vehicles_keep_the_ranks_right() -> None:
     assert unheard.sum() == 2
     # Vehicle 6 lies between the two unheard ones: its rank rests on where they were put.
     assert list(certain) == [j != 6 for j in heard]
+
+
+def test_far_cosine_is_the_bearing_offset_where_the_ring_leaves_reach() -> None:
+    assert far_cosine(100.0, 100.0, 100.0) == pytest.approx(0.5)  # Rc = R: 60° each side
+    assert far_cosine(100.0, 100.0, 200.0) == 2.0  # the whole ring within reach
+    assert far_cosine(0.0, 100.0, 50.0) == 2.0  # at the centre: no bearing to go by
+    assert far_cosine(100.0, 100.0, 60.0) == pytest.approx(0.82)  # Rc = 0.6R: ±34.9°
+
+
+def test_unheard_vehicles_go_only_where_the_ring_is_out_of_reach() -> None:
+    # A ring of 25 heard at Rc = R from vehicle 0: vehicles 1-4 and 21-24 heard, 16 unheard.
+    # Vehicle 2 sits 1° late, so the gap 1 → 2 is wider than the far gap's share per
+    # vehicle: counted by width alone, one unheard vehicle lands in it, vehicles 2-4 rank
+    # one too high and lose their certainty. Out of reach is only the far side.
+    spacing = 2 * np.pi / 25
+    heard = [1, 2, 3, 4, 21, 22, 23, 24]
+    bearings = spacing * np.array(heard, dtype=float)
+    bearings[1] += np.radians(1.0)
+    order, ccw = counter_clockwise_order(0.0, 0, bearings, np.array(heard))
+    rank, _, unheard, certain = ranks_with_unheard(order, ccw, 25)
+    assert unheard[1] == 1 and not certain[1:4].any()  # by width alone
+    rank, _, unheard, certain = ranks_with_unheard(order, ccw, 25, far_cosine(1.0, 1.0, 1.0))
+    assert list(unheard) == [0, 0, 0, 0, 16, 0, 0, 0, 0]
+    assert list(rank) == heard and certain.all()
 
 
 def test_vehicle_at_the_centre_gets_a_finite_slot() -> None:
