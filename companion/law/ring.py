@@ -7,8 +7,9 @@ successor and a rank for every neighbour, which fixes where each belongs on an e
 spaced ring (see :func:`ring_rotation`).
 
 When the ego hears fewer vehicles than are alive (an arc of the ring, or a ring whose far
-side is out of range), the unheard ones are counted into the gaps they fit, so ranks stay
-right; a neighbour across a gap holding unheard vehicles is not the ego's predecessor or
+side is out of range), the unheard ones are counted into the gaps they fit (below Rc = 2R,
+only gaps where the ring lies out of reach: :func:`far_cosine`), so ranks stay right; a
+neighbour across a gap holding unheard vehicles is not the ego's predecessor or
 successor.
 """
 
