@@ -20,7 +20,8 @@ Per ego, one tick:
    (:mod:`companion.law.separation`). Spring and barrier gains are capped by the control
    period so the sampled loop stays stable even at the paper's 1 s iterations.
 7. Formed test from local information: the radius error of every vehicle in the ego's
-   one-hop view and every angular gap between them, with hysteresis.
+   one-hop view and every angular gap between them, with hysteresis; members the caller
+   marks excused (an obstacle deflects them) are left out, as if unheard.
 
 Pure: no I/O, no clock. The per-ego tick is compiled (:mod:`companion.law.jit`), one small
 kernel per step, its parameters, inputs and outputs typed NamedTuples
@@ -227,6 +228,7 @@ def _formed_test(
     radii: FloatArray,
     gaps: FloatArray,
     unheard: IntArray,
+    excused: BoolArray,
     n: int,
     was_formed: bool,
     noise: FloatArray,
@@ -242,18 +244,32 @@ def _formed_test(
     as it did while formed: a real autopilot's tracking noise keeps the worst gap in a
     view above a tolerance set for a clean model most of the time, which would stall the
     transit on a good ring. The entry tolerance grows to ``formed_noise_margin`` × the
-    measured RMS, never past half the release tolerance."""
+    measured RMS, never past half the release tolerance.
+
+    ``excused`` (m + 1,) by sorted position (0: the ego; ``radii`` by neighbour index):
+    members an obstacle deflects, left out as if unheard, their two gaps read as one (the
+    ring passes the obstacle and re-forms, as the paper's does; a vehicle held off its slot
+    by a margin must not hold the centre where its slot stays in that margin)."""
     m = radii.shape[0]
     radial = abs(ego_radius - R)
-    view_radial = radial
+    view_radial = 0.0 if excused[0] else radial
     for j in range(m):
         view_radial = max(view_radial, abs(radii[j] - R))
     gap_err = math.nan
     if m > 0:
         g = TWO_PI / n
         worst = 0.0
-        for q in range(m + 1):
-            worst = max(worst, abs(gaps[q] / (1 + unheard[q]) - g))
+        start = 0
+        while start <= m and excused[start]:
+            start += 1
+        acc, count = 0.0, 0
+        for i in range(m + 1 if start <= m else 0):
+            q = (start + i) % (m + 1)
+            acc += gaps[q]
+            count += 1 + unheard[q]
+            if not excused[(q + 1) % (m + 1)]:
+                worst = max(worst, abs(acc / count - g))
+                acc, count = 0.0, 0
         gap_err = worst / g
     r_tol = max(p.formed_radius_tol * R, p.formed_radius_floor)
     g_tol = p.formed_gap_tol
@@ -362,9 +378,15 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
         dt,
     )
 
-    # 7. Formed test over the one-hop view, with hysteresis.
+    # 7. Formed test over the one-hop view, with hysteresis, the excused left out.
+    excused = np.empty(m + 1, dtype=np.bool_)
+    excused[0] = inp.ego_excused[b]
+    for q in range(m):
+        excused[q + 1] = inp.nbr_excused[b, idx[order[q]]]
+        if excused[q + 1]:
+            radii[order[q]] = R  # out of the radius test
     radial, gap_err, formed = _formed_test(
-        ego_radius, radii, gaps, unheard, n, inp.formed[b], out.noise[b], p, dt, R
+        ego_radius, radii, gaps, unheard, excused, n, inp.formed[b], out.noise[b], p, dt, R
     )
 
     out.velocity[b, 0], out.velocity[b, 1] = vx, vy

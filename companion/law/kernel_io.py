@@ -61,12 +61,14 @@ class TickInputs(NamedTuple):
     ego_pos: FloatArray  # (B, 2)
     ego_vel: FloatArray  # (B, 2) where the acceleration limit starts from
     ego_id: IntArray  # (B,)
+    ego_excused: BoolArray  # (B,) an obstacle deflects the ego: out of the formed test
     nbr_pos: FloatArray  # (B, K, 2)
     nbr_vel: FloatArray  # (B, K, 2)
     nbr_id: IntArray  # (B, K)
     nbr_valid: BoolArray  # (B, K)
     nbr_age: FloatArray  # (B, K) seconds
     nbr_slot: FloatArray  # (B, K) each neighbour's published slot bearing, rad (NaN: none)
+    nbr_excused: BoolArray  # (B, K) an obstacle deflects it: out of the formed test
     centre: FloatArray  # (B, 2)
     centre_vel: FloatArray  # (B, 2)
     n_live: IntArray  # (B,)
@@ -140,12 +142,14 @@ _INPUTS = {
     "ego_pos": "asc(egos.pos, f8)",
     "ego_vel": "asc(egos.vel, f8)",
     "ego_id": "asc(egos.ids, i8)",
+    "ego_excused": "zeros(egos.ids.shape, b1) if egos.excused is None else asc(egos.excused, b1)",
     "nbr_pos": "asc(nbrs.pos, f8)",
     "nbr_vel": "asc(nbrs.vel, f8)",
     "nbr_id": "asc(nbrs.ids, i8)",
     "nbr_valid": "asc(nbrs.valid, b1)",
     "nbr_age": "zeros(nbrs.valid.shape) if nbrs.age is None else asc(nbrs.age, f8)",
     "nbr_slot": "full(nbrs.valid.shape, nan) if nbrs.slot is None else asc(nbrs.slot, f8)",
+    "nbr_excused": "zeros(nbrs.valid.shape, b1) if nbrs.excused is None else asc(nbrs.excused, b1)",
     "centre": "asc(target.centre, f8)",
     "centre_vel": "asc(target.centre_vel, f8)",
     "n_live": "asc(target.n_live, i8)",

@@ -26,11 +26,14 @@ class Egos:
     slew limit on the setpoint), or the measured velocity when nothing was commanded just
     now. Starting from the measured velocity of an autopilot that tracks with a lag τ
     would cap the real acceleration at a_max·dt/τ (0.5 m/s² for 3 m/s², 20 Hz, 0.3 s).
+    ``excused`` (B,) marks an ego an obstacle is deflecting: the formed test leaves its own
+    radius and spacing out (None: none is).
     """
 
     pos: FloatArray
     vel: FloatArray
     ids: IntArray
+    excused: BoolArray | None = None
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,8 @@ class Neighbours:
     widens its margin by how far the neighbour may have strayed since. None means fresh.
     ``slot`` (B, K) is the bearing of each neighbour's own slot about the centre, as it
     published it (NaN or None: not known); the law relays it under partial hearing.
+    ``excused`` (B, K) marks neighbours an obstacle is deflecting: the formed test leaves
+    their radius and spacing out, as if unheard (None: none is).
     """
 
     pos: FloatArray
@@ -51,6 +56,7 @@ class Neighbours:
     valid: BoolArray
     age: FloatArray | None = None
     slot: FloatArray | None = None
+    excused: BoolArray | None = None
 
 
 @dataclass(frozen=True)

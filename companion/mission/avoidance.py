@@ -11,7 +11,14 @@ Per ego, once the law has chosen a velocity:
    in), so a vehicle whose slot lies beyond a small obstacle slides around it instead of
    stopping behind it (the paper's left- or right-hand rule, chosen per vehicle, no
    leader needed). A slot in plain view is flown to straight.
-3. **Guard**: the law's separation guard again, with every piece of every obstacle near
+3. **Passing** (before the law): a vehicle an obstacle deflects (within the follow
+   distance of a margin and off its slot, or that margin in the way to its looked-ahead
+   slot; within the excuse distance of any margin) is *excused*: every view's formed test
+   leaves its radius and spacing out (:func:`passing`, evaluated alike for the ego and for
+   each neighbour from what it published), so its errors never hold the swarm's progress:
+   the ring passes and re-forms. Without it a fleet stood 22–70 s with a slot inside the
+   margin, its vehicle unable to reach it and every view unformed until the ring rotated.
+4. **Guard**: the law's separation guard again, with every piece of every obstacle near
    enough to matter as one more neighbour, at its margin. Convex pieces and the guard's
    half bound keep every vehicle outside every margin; the neighbours stay in the same
    guard, so the separation guarantee holds as before.
@@ -63,6 +70,43 @@ def obstacle_plan(
     return ObstaclePlan(omap, ring_radius_plan(path.point(s), s, omap, radius, spec), spec)
 
 
+def passing(plan: ObstaclePlan, pos: FloatArray, slot: FloatArray, ahead: FloatArray) -> BoolArray:
+    """Per vehicle at ``pos`` (P, 2) with its ``slot`` (P, 2) and the slot's look-ahead
+    ``ahead`` (P, 2, as in boundary following): whether an obstacle deflects it (step 3).
+    Within the excuse distance of a margin: always; within the follow distance: while the
+    vehicle is off its slot by more than the excuse offset (held back or turned aside, and
+    catching up), or a margin near it lies in the straight way to its looked-ahead slot.
+    Non-finite: False."""
+    pos = np.asarray(pos, dtype=float).reshape(-1, 2)
+    slot = np.asarray(slot, dtype=float).reshape(-1, 2)
+    spec, omap = plan.spec, plan.map
+    ok = np.isfinite(pos).all(axis=1)
+    clear = np.full(len(pos), np.inf)
+    clear[ok] = omap.clearance(pos[ok])
+    out = clear < spec.excuse_distance
+    near = ~out & (clear < spec.follow_distance) & np.isfinite(slot).all(axis=1)
+    off = np.hypot(*(pos - slot).T) > spec.excuse_offset
+    out |= near & off
+    cand = np.flatnonzero(near & ~off)
+    target = slot + np.asarray(ahead, dtype=float).reshape(-1, 2)
+    if cand.size and len(omap.disc_radius):  # discs at once: the segment to the slot
+        a, ab = pos[cand], target[cand] - pos[cand]
+        rel = omap.disc_centre[None] - a[:, None]  # (P, C, 2)
+        length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)[:, None]
+        t = np.clip((rel @ ab[:, :, None])[..., 0] / length2, 0.0, 1.0)
+        miss = rel - t[..., None] * ab[:, None]
+        reach = omap.disc_radius + omap.disc_margin
+        close = np.hypot(rel[..., 0], rel[..., 1]) - reach < spec.follow_distance
+        out[cand] = (close & (np.hypot(miss[..., 0], miss[..., 1]) < reach)).any(axis=1)
+    if len(omap.seg_margin):  # polygons, one vehicle at a time
+        n_disc = len(omap.disc_radius)
+        for p in cand[~out[cand]]:
+            offsets, margins = omap.nearest(pos[p])
+            close = np.hypot(offsets[:, 0], offsets[:, 1]) - margins < spec.follow_distance
+            out[p] = bool((close & omap.blocks(pos[p], target[p]))[n_disc:].any())
+    return out
+
+
 def follow_boundary(
     vx: float, vy: float, offsets: FloatArray, margins: FloatArray, follow: float
 ) -> tuple[float, float]:
@@ -95,7 +139,7 @@ def avoid_obstacles(
     dt: float,
     slot: FloatArray | None = None,
 ) -> tuple[FloatArray, BoolArray]:
-    """Steps 2 and 3 for every ego (B): the velocity (B, 2) and whether it changed (B,).
+    """Steps 2 and 4 for every ego (B): the velocity (B, 2) and whether it changed (B,).
 
     ``nbr_pos`` (B, K, 2) are the neighbours where the law saw them (extrapolated);
     ``slot`` (B, 2) where each ego heads (its slot, looking ahead along the centre's

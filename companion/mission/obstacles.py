@@ -72,6 +72,16 @@ class AvoidanceSpec(_Spec):
     follow_distance: float = Field(
         15.0, gt=0, description="m outside a margin where boundary following starts"
     )
+    excuse_distance: float = Field(
+        5.0,
+        ge=0,
+        description="m outside a margin within which a vehicle's ring errors never hold "
+        "progress (within the follow distance: while it is off its slot or the margin lies "
+        "in its way to it)",
+    )
+    excuse_offset: float = Field(
+        1.0, ge=0, description="m off its slot: a vehicle near a margin counts as deflected"
+    )
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,11 @@ Positions are extrapolated by velocity × ``age`` to this tick when ``extrapolat
 separation guard widens its margin by ``age``.
 
 With obstacles (:attr:`Transit.obstacles`), the ring radius follows the plan at the
-centre's arc length, and :func:`companion.mission.avoidance.avoid_obstacles` has the last
-word on the law's velocity; in leader mode too (a follower reads the plan at the arc
-length it copies from its parents).
+centre's arc length, the vehicles an obstacle deflects are left out of the formed test
+(:func:`companion.mission.avoidance.passing`), and
+:func:`companion.mission.avoidance.avoid_obstacles` has the last word on the law's
+velocity; in leader mode too (a follower reads the plan at the arc length it copies from
+its parents).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from companion.law import (
     RingTarget,
     distributed_step,
 )
-from companion.mission.avoidance import ObstaclePlan, avoid_obstacles
+from companion.mission.avoidance import ObstaclePlan, avoid_obstacles, passing
 from companion.mission.leader import (
     HeardLead,
     LeaderRule,
@@ -188,13 +190,12 @@ def vehicle_step(
     centre_vel = path.tangent(memory.s) * memory.speed[:, None]
     centre = path.point(memory.s)
     plan = transit.obstacles
+    radius = None if plan is None else plan.radius.at(memory.s)
+    egos, excused = _excuse(egos, pos, heard, memory, centre, centre_vel, radius, plan, params)
     out = distributed_step(
         egos,
-        Neighbours(pos, heard.vel, heard.ids, heard.valid, age, heard.slot),
-        RingTarget(
-            centre, centre_vel, n_live,
-            None if plan is None else plan.radius.at(memory.s),
-        ),
+        Neighbours(pos, heard.vel, heard.ids, heard.valid, age, heard.slot, excused),
+        RingTarget(centre, centre_vel, n_live, radius),
         memory.law,
         params,
         dt,
@@ -264,10 +265,12 @@ def _leader_step(
         np.where(lm.known[:, None], lm.centre_vel, fol.centre_vel),
     )
     plan = transit.obstacles  # the map as in path mode, its radius at the s we hold
+    radius = None if plan is None else plan.radius.at(memory.s)
+    egos, excused = _excuse(egos, pos, heard, memory, centre, centre_vel, radius, plan, params)
     out = distributed_step(
         egos,
-        Neighbours(pos, heard.vel, heard.ids, heard.valid, heard.age),
-        RingTarget(centre, centre_vel, n_live, None if plan is None else plan.radius.at(memory.s)),
+        Neighbours(pos, heard.vel, heard.ids, heard.valid, heard.age, None, excused),
+        RingTarget(centre, centre_vel, n_live, radius),
         memory.law,
         params,
         dt,
@@ -301,6 +304,42 @@ def _leader_step(
     new_lead = LeadMemory(roles.leader, roles.age, roles.hop, next_centre, next_vel, known)
     memory_out = Memory(out.state, phase.astype(np.int64), s, speed, new_lead)
     return StepResult(velocity, memory_out, out)
+
+
+def _excuse(
+    egos: Egos,
+    pos: FloatArray,
+    heard: Heard,
+    memory: Memory,
+    centre: FloatArray,
+    centre_vel: FloatArray,
+    radius: FloatArray | None,
+    plan: ObstaclePlan | None,
+    params: DistributedParams,
+) -> tuple[Egos, BoolArray | None]:
+    """The egos marked and the neighbours (B, K) an obstacle deflects
+    (:func:`companion.mission.avoidance.passing`), each judged alike from where it is
+    (``pos``: the neighbours as the law sees them) and its slot as it published it
+    (bearing about the centre; unknown: its own bearing), looked ahead as in :func:`_avoid`.
+    Without a map: the egos as they are and None."""
+    if plan is None or radius is None:
+        return egos, None
+    B, K = heard.valid.shape
+    ahead = centre_vel * (plan.spec.follow_distance / params.v_max)
+    own = np.full(B, np.nan) if memory.slot is None else memory.slot
+    theirs = np.full((B, K), np.nan) if heard.slot is None else heard.slot
+    points = np.concatenate([egos.pos[:, None, :], pos], axis=1)  # (B, 1 + K, 2)
+    rel = points - centre[:, None, :]
+    bearing = np.concatenate([own[:, None], theirs], axis=1)
+    bearing = np.where(np.isfinite(bearing), bearing, np.arctan2(rel[..., 1], rel[..., 0]))
+    slot = centre[:, None, :] + radius[:, None, None] * np.stack(
+        [np.cos(bearing), np.sin(bearing)], axis=-1
+    )
+    ahead = np.broadcast_to(ahead[:, None, :], slot.shape)
+    flat = (a.reshape(-1, 2) for a in (points, slot, ahead))
+    deflected = passing(plan, *flat).reshape(B, 1 + K)
+    marked = Egos(egos.pos, egos.vel, egos.ids, deflected[:, 0])
+    return marked, deflected[:, 1:] & heard.valid
 
 
 def _avoid(
