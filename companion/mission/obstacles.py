@@ -80,7 +80,10 @@ class AvoidanceSpec(_Spec):
         "in its way to it)",
     )
     excuse_offset: float = Field(
-        1.0, ge=0, description="m off its slot: a vehicle near a margin counts as deflected"
+        0.3,
+        ge=0,
+        description="m off its slot: a vehicle near a margin counts as deflected (two such "
+        "neighbours, opposite, stay inside the formed test's release gap on a 15 m ring of 10)",
     )
 
 

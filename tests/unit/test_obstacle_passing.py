@@ -86,7 +86,7 @@ def test_passing_is_near_a_margin_and_deflected() -> None:
     assert at((36.0, 10.0), (36.0, 10.0))  # 3.5 m outside the margin: always excused
     assert not at((36.0, 14.5), (36.0, 14.5))  # 8 m out, on its slot, nothing in the way
     assert at((36.0, 14.5), (33.0, 14.5))  # 8 m out and 3 m off its slot
-    assert not at((36.0, 14.5), (36.5, 14.5))  # off by less than the excuse offset
+    assert not at((36.0, 14.5), (36.2, 14.5))  # off by less than the excuse offset
     assert at((26.0, 3.0), (26.0, 3.0), (20.0, 0.0))  # the disc in the way to its slot ahead
     assert not at((26.0, 3.0), (26.0, 3.0), (0.0, 10.0))
     assert not at((80.0, 40.0), (70.0, 40.0))  # far from every margin
