@@ -28,15 +28,15 @@ def _fleet_file(tmp_path: Path, ports: PortBlock) -> tuple[Path, dict[str, Any]]
         "api_local": ports.api_local, "api_remote": ports.api_remote, "gcs_local": None,
     }  # fmt: skip
     cfg["zenoh"] = {**cfg["zenoh"], "base_port": ports.zenoh, "keys": str(tmp_path / "keys")}
-    # The pass over the disc is not smooth yet (the centre stood 22-56 s while the ring swept
-    # over it): the shipped 150 s limit left 21 s to spare once; the test asks arrival, not speed.
-    cfg.update(linger=1, animation=False, time_limit=240)
+    # The shipped 150 s: since a vehicle an obstacle deflects no longer holds progress the
+    # mission takes ~39 s (it stood 22-70 s over the disc before); the test asks arrival.
+    cfg.update(linger=1, animation=False, time_limit=150)
     path = tmp_path / "fleet_obstacle.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path, cfg
 
 
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(300)
 def test_ten_vehicles_pass_the_obstacle_on_the_line_and_arrive(
     tmp_path: Path, ports: PortBlock, reap: list[Any]
 ) -> None:
@@ -44,7 +44,7 @@ def test_ten_vehicles_pass_the_obstacle_on_the_line_and_arrive(
     out = tmp_path / "out"
     proc = swarm("fleet", "--config", str(path), "--out", str(out))
     reap.append(proc)
-    output, _ = proc.communicate(timeout=360)
+    output, _ = proc.communicate(timeout=240)
     text = output.decode(errors="replace")
     assert "all 10 vehicles arrived" in text, text[-3000:]
     m = json.loads((out / "report" / "metrics.json").read_text())
