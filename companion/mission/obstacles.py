@@ -74,6 +74,19 @@ class AvoidanceSpec(_Spec):
     follow_distance: float = Field(
         15.0, gt=0, description="m outside a margin where boundary following starts"
     )
+    excuse_distance: float = Field(
+        5.0,
+        ge=0,
+        description="m outside a margin within which a vehicle's ring errors never hold "
+        "progress (within the follow distance: while it is off its slot or the margin lies "
+        "in its way to it)",
+    )
+    excuse_offset: float = Field(
+        0.3,
+        ge=0,
+        description="m off its slot: a vehicle near a margin counts as deflected (two such "
+        "neighbours, opposite, stay inside the formed test's release gap on a 15 m ring of 10)",
+    )
 
 
 @dataclass(frozen=True)
