@@ -175,11 +175,15 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
-    command = f"python -m swarm_tools.bench.formation_quality --seeds {args.seeds}"
-    (args.out / "formation_quality.md").write_text(markdown(results, args.seeds, command))
+        _write(args.out, results, args.seeds)  # after every suite: a long run's part survives
     print(f"wrote {args.out / 'formation_quality.md'}")
+
+
+def _write(out: Path, results: dict[str, Any], seeds: int) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
+    command = f"python -m swarm_tools.bench.formation_quality --seeds {seeds}"
+    (out / "formation_quality.md").write_text(markdown(results, seeds, command))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Leader mode (issue 15 §1) over many seeded starts: forming, transit, leader loss.
 
-    python -m swarm_tools.bench.leader [--seeds 100] [--workers 2] [--out DIR]
+    python -m swarm_tools.bench.leader [--seeds 100] [--workers 2] [--only TEXT] [--out DIR]
 
 The paper's case (config/formation_paper.yaml: R = 150 m, Rc = 300 m, 1 s steps) with
 ``guidance: leader`` (vehicle 0 leads, every vehicle may take over), N = 25 on the line and
@@ -9,7 +9,9 @@ then each run is the intact one). Per run: time to form ÷ T*, transit gap CV wh
 is whole and again once the ring of N − 1 has re-formed, and after the loss: the seconds
 until the centre moves on at ≥ 90 % of the transit speed for 5 s (``resume_s``), until the
 ring is back within gap CV 0.05 for 5 s (``reformed_s``), the longest stretch any live
-vehicle's centre stood still (``longest_stop_s``) and who leads.
+vehicle's centre stood still (``longest_stop_s``), how far the live vehicles' centroid
+strayed from the path (÷ R, ``path_err_after_rel``) and who leads. ``--only`` runs the
+columns whose "suite, mission" contains it.
 Writes ``leader.json`` and ``leader.md`` to ``--out`` (default docs/benchmarks).
 """
 
@@ -78,7 +80,9 @@ def loss_metrics(
             run_ = run_ + 1 if st else 0
             longest = max(longest, run_)
     leaders = set(tr.leader[-1][live].tolist()) if tr.leader is not None else set()
+    off = series.path_err[k0:end]
     return {
+        "path_err_after_rel": float(np.nanmax(off)) / tr.radius if off.size else math.nan,
         "resume_s": math.nan if resumed is None else resumed * tr.dt,
         "reformed_s": math.nan if reformed is None else reformed * tr.dt,
         "longest_stop_s": longest * tr.dt,
@@ -119,7 +123,7 @@ def _one(args: tuple[int, str, int]) -> dict[str, Any]:
 
 KEYS = (
     "form_ratio", "transit_gap_cv_max", "transit_gap_cv_after_max", "min_separation_m",
-    "resume_s", "reformed_s", "longest_stop_s",
+    "resume_s", "reformed_s", "longest_stop_s", "path_err_after_rel",
 )  # fmt: skip
 FLAGS = ("formed", "arrived", "one_new_leader")
 
@@ -155,6 +159,7 @@ def markdown(results: dict[str, Any], command: str) -> str:
         ("resume after loss (s), median / worst", "resume_s", "mw"),
         ("ring re-formed, gap CV ≤ 0.05 (s), median / worst", "reformed_s", "mw"),
         ("longest stop of any centre (s), worst", "longest_stop_s", "worst"),
+        ("centroid off the path after the loss ÷ R, median / worst", "path_err_after_rel", "mw"),
         ("one new leader, agreed (fraction)", "one_new_leader_fraction", None),
     ]
     lines = [
@@ -170,7 +175,8 @@ def markdown(results: dict[str, Any], command: str) -> str:
         cells = []
         for s, m in cols:
             v = results[s][m].get(key)
-            if v is None:
+            field = "median" if stat in (None, "mw") else stat
+            if v is None or (isinstance(v, dict) and v.get(field) is None):
                 cells.append("—")
             elif stat == "mw":
                 cells.append(f"{v['median']:.3g} / {v['worst']:.3g}")
@@ -194,14 +200,17 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
+    ap.add_argument("--only", help='run only the columns whose "suite, mission" contains this')
     args = ap.parse_args()
     results: dict[str, Any] = {}
     ctx = mp.get_context("spawn")
     started = time.perf_counter()
     with ctx.Pool(args.workers) as pool:
         for name, suite in suites().items():
-            results[name] = {}
             for mission in suite["missions"]:
+                if args.only and args.only not in f"{name}, {mission}":
+                    continue
+                results.setdefault(name, {})
                 jobs = [(suite["n"], mission, s) for s in range(args.seeds)]
                 runs = pool.map(_one, jobs, chunksize=max(1, args.seeds // (4 * args.workers)))
                 results[name][mission] = summarise(runs)

@@ -197,6 +197,26 @@ def test_the_swarm_elects_a_new_leader_and_goes_on() -> None:
     assert _longest_false(moving) * cfg.dt <= 3.0
 
 
+def test_a_synchronous_swarm_elects_within_lost_after_and_stays_on_a_curved_path() -> None:
+    # The paper's update (1 s steps, no delay: heard in the step it is sent). News of the
+    # dead leader, relayed among followers, must age by a step per relay, or nobody elects
+    # until the hop count runs out (255 s) and the ring flies straight off a curved path.
+    sine = {"kind": "sine", "length": 300.0, "amplitude": 40.0, "wavelength": 150.0}
+    cfg = _swarm(removal=30.0).model_copy(update={"dt": 1.0, "max_time": 200.0})
+    cfg = FormationSimConfig.model_validate(
+        {**cfg.model_dump(), "comms": {}, "vehicle_a_max": None,
+         "missions": {"sine": {**cfg.missions["line"].model_dump(), "path": sine}}}
+    )  # fmt: skip
+    tr = run(cfg, "sine", cfg.missions["sine"], 1)
+    assert tr.leader is not None
+    live = tr.alive[-1]
+    k = round(30.0 / cfg.dt)
+    assert (tr.leader[k - 1] == 0).all()
+    assert (tr.leader[k + 5][live] == 1).all()  # lost_after (2 s) and a relay or two
+    off = [tr.path.distance_to(tr.pos[j][live].mean(axis=0)) for j in range(k, len(tr.time))]
+    assert max(off) < 0.5 * cfg.distributed.radius
+
+
 def test_followers_out_of_the_leaders_range_follow_through_others() -> None:
     cfg = _swarm(removal=None, comm_range=25.0)  # R = 15: the far side is two hops away
     tr = run(cfg, "line", cfg.missions["line"], 1)
