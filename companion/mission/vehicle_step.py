@@ -247,11 +247,13 @@ def _leader_step(
     reach = params.comm_range * (1.0 + params.range_tolerance)
     dist = np.hypot(*(pos - egos.pos[:, None, :]).transpose(2, 0, 1))
     usable = heard.valid & (dist <= reach)
-    # A heard leader view was decided (dt − s_lead) before its state instant: its leader age
-    # is read over that too, as its centre is (without, a synchronous simulator relays news
-    # of a dead leader at a constant age and elects nobody until the hop count runs out).
     lead_age = heard.age + (dt - s_lead)
-    roles = decide_roles(egos.ids, lm, heard.ids, usable, lead_age, hl, rule, dt)
+    # A relayed leader view was decided (dt − s_lead) before its state instant: its age is
+    # read over that too (else a synchronous simulator relays news of a dead leader at a
+    # constant age and elects nobody until the hop count runs out); a leader's own claim
+    # is as fresh as its message.
+    claim_age = np.where(hl.hop == 0, heard.age, lead_age)
+    roles = decide_roles(egos.ids, lm, heard.ids, usable, claim_age, hl, rule, dt)
     fol = follow_parents(roles.parents, hl, lead_age, heard.phase, heard.s, heard.speed)
     path = transit.path
     on_path = roles.leading & ~roles.takeover

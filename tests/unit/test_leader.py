@@ -215,6 +215,14 @@ def test_a_synchronous_swarm_elects_within_lost_after_and_stays_on_a_curved_path
     assert (tr.leader[k + 5][live] == 1).all()  # lost_after (2 s) and a relay or two
     off = [tr.path.distance_to(tr.pos[j][live].mean(axis=0)) for j in range(k, len(tr.time))]
     assert max(off) < 0.5 * cfg.distributed.radius
+    # And a relay's age must not grow so fast that two hops look like a lost leader.
+    far = FormationSimConfig.model_validate(
+        {**cfg.model_dump(), "removals": [],
+         "distributed": {**cfg.distributed.model_dump(), "comm_range": 25.0}}
+    )  # fmt: skip
+    tr = run(far, "sine", far.missions["sine"], 1)
+    assert tr.hop is not None and tr.leader is not None
+    assert tr.hop[-1].max() == 2 and (tr.leader[round(30.0 / cfg.dt) :] == 0).all()
 
 
 def test_followers_out_of_the_leaders_range_follow_through_others() -> None:
