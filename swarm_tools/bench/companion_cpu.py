@@ -2,6 +2,7 @@
 
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
+        [--topology router [--rounds 2] [--router-port 47701]]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -18,7 +19,10 @@ each fake vehicle with its own certificate) and MAVLink 2 signing of the autopil
 companion, then the companion of the checkout at each DIR in turn (e.g. /work/main; the
 simulator and the feeder stay this tree's). ``--mavsdk``: one more leg with the MAVSDK
 driver; its CPU includes its mavsdk_server (every descendant process is counted, for every
-leg). ``--profile DIR``: this
+leg). ``--topology router``: an A/B in one run, ``--rounds`` times: the peer mesh of
+``--secure``'s plain leg (24 links to the companion), then the same 24 fake vehicles and the
+companion all in client mode through one ``swarm router`` (one link each), plain.
+``--profile DIR``: this
 tree's companion also runs once under cProfile (its main thread's CPU time over the
 measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion.prof. Every
 leg reports its CPU by thread too (``threads_pct_core``).
@@ -46,9 +50,12 @@ PROFILE = (
 )
 
 
-def _feeder(endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False) -> None:
+def _feeder(
+    endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False
+) -> None:
     """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
-    one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set."""
+    one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set;
+    ``client``: the sessions in client mode (``endpoint`` a router)."""
     import zenoh
 
     from companion.bus import codec
@@ -65,7 +72,7 @@ def _feeder(endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = F
         sec = ZenohSecurity(mode="tls", keys=keys, roster=list(range(N_FAKE + 1)))
     else:
         sec = ZenohSecurity(mode="plain")
-    cfg = ZenohConfig(connect=[endpoint], security=sec)
+    cfg = ZenohConfig(mode="client" if client else "peer", connect=[endpoint], security=sec)
     ids = [1 + k for k in range(N_FAKE)] if per_vehicle else [100 + k for k in range(N_FAKE)]
     if per_vehicle:
         sessions = [zenoh.open(zenoh_config(cfg, vehicle_cn(v), SWARM)) for v in ids]
@@ -161,12 +168,15 @@ def measure(
     src: str | None = None,
     driver: str = "pymavlink",
     profile: Path | None = None,
+    router_port: int = 0,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
     vehicle; secure: mutual TLS, access control and MAVLink signing with ``keys``), or any
-    other label (the default setup). ``src``: run the companion of that checkout;
-    ``driver``: the autopilot driver; ``profile``: write a cProfile of the companion there."""
+    other label (the default setup). ``router_port``: the companion and the fake vehicles
+    (a session each) in client mode through a ``swarm router`` on that port. ``src``: run
+    the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
+    cProfile of the companion there."""
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
     signing = f'signing: {{key: "{keys}/vehicle{{id}}.mavlink.key"}}\n' if secure else ""
@@ -176,6 +186,9 @@ def measure(
     )
     autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
+    router = f"tcp/127.0.0.1:{router_port}"
+    if router_port:
+        zen = f"zenoh: {{mode: client, connect: [{router}], security: {{mode: plain}}}}\n"
     if driver != "pymavlink":
         autopilot = f"autopilot: {{driver: {driver}}}\n"
     (tmp / "companion.yaml").write_text(
@@ -193,6 +206,25 @@ def measure(
             stderr=subprocess.DEVNULL,
         )
     ]
+    if router_port:
+        procs.append(
+            subprocess.Popen(
+                [
+                    py,
+                    "-m",
+                    "swarm_tools.cli",
+                    "router",
+                    "--listen",
+                    router,
+                    "--insecure",
+                    "--swarm",
+                    SWARM,
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        time.sleep(1.0)
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     tick_log.unlink(missing_ok=True)
     extra = ["--keys", keys, "--vehicles", str(N_FAKE + 1)] if secure else []
@@ -201,23 +233,24 @@ def measure(
         env["PYTHONPATH"] = src
     # The profile covers the measurement window only, in the main thread's CPU time.
     prof = ["-m", "swarm_tools.bench.profiled", str(profile)] if profile else PROFILE
+    zenoh_at = [] if router_port else ["--zenoh-listen", "tcp/127.0.0.1:47700"]
     try:
         comp = subprocess.Popen(
             [py, *prof, "-m", "swarm_tools.cli", "companion", "--config",
              str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
-             "udpin:127.0.0.1:36540", "--zenoh-listen", "tcp/127.0.0.1:47700", "--tick-log",
-             str(tick_log), *extra],
+             "udpin:127.0.0.1:36540", *zenoh_at, "--tick-log", str(tick_log), *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
             cwd=src)  # fmt: skip
         procs.append(comp)
         feeder_keys = keys if secure else ""
         per_vehicle = mode != "default"
+        at = router if router_port else "tcp/127.0.0.1:47700"
         feeder = subprocess.Popen(
             [
                 py,
                 "-c",
-                f"from swarm_tools.bench.companion_cpu import _feeder; "
-                f"_feeder('tcp/127.0.0.1:47700', {seconds + 90}, {feeder_keys!r}, {per_vehicle})",
+                f"from swarm_tools.bench.companion_cpu import _feeder; _feeder({at!r}, "
+                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)})",
             ]
         )
         procs.append(feeder)
@@ -229,9 +262,11 @@ def measure(
         if profile:
             comp.send_signal(signal.SIGUSR1)
         c0, t0, w0 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
+        r0 = _cpu_seconds(procs[1].pid) if router_port else 0.0
         n0 = len(tick_log.read_text().splitlines())
         time.sleep(seconds)
         c1, t1, w1 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
+        r1 = _cpu_seconds(procs[1].pid) if router_port else 0.0
         if profile:
             comp.send_signal(signal.SIGUSR2)
             time.sleep(1.0)  # the profile is written
@@ -258,6 +293,7 @@ def measure(
         "tick_ms_p50": _percentile(dur, 0.5),
         "tick_ms_p90": _percentile(dur, 0.9),
         "cpu_pct_core": 100 * (c1 - c0) / (w1 - w0),
+        "router_cpu_pct_core": 100 * (r1 - r0) / (w1 - w0),
         "threads_pct_core": {
             k: round(100 * (v - t0.get(k, 0.0)) / (w1 - w0), 2) for k, v in sorted(t1.items())
         },
@@ -270,6 +306,8 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] ticks: {r['ticks']} ({r['rate_hz']:.1f} Hz), tick duration p50 "
           f"{r['tick_ms_p50']:.2f} ms, p90 {r['tick_ms_p90']:.2f} ms")  # fmt: skip
     print(f"[{r['mode']}] companion CPU: {r['cpu_pct_core']:.2f} % of one core", flush=True)
+    if r.get("router_cpu_pct_core"):
+        print(f"[{r['mode']}] router CPU: {r['router_cpu_pct_core']:.2f} % of one core")
     by = ", ".join(f"{k} {v:.2f}" for k, v in r["threads_pct_core"].items() if v > 0)
     print(f"[{r['mode']}] by thread (% of one core): {by}", flush=True)
 
@@ -294,6 +332,23 @@ def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list
     return results
 
 
+def _against_router(seconds: float, rounds: int, port: int) -> list[dict[str, Any]]:
+    """The peer mesh (``plain``) and the routed setup (``router``), taking turns; the ratio
+    printed."""
+    results = []
+    for _ in range(rounds):
+        for mode in ("plain", "router"):
+            results.append(measure(seconds, mode, router_port=port if mode == "router" else 0))
+            _print(results[-1])
+    cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m in ("plain", "router")}
+    for mode, values in cpu.items():
+        print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in values)} % of one core")
+    print(
+        f"router / plain (peer mesh) CPU: {sum(cpu['router']) / max(sum(cpu['plain']), 1e-9):.2f}"
+    )
+    return results
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
@@ -305,12 +360,19 @@ def main() -> None:
         "--baseline-src", action="append", default=[],
         help="A/B: this tree against the checkout at this path (repeat for more)",
     )  # fmt: skip
+    ap.add_argument(
+        "--topology", choices=("peer", "router"), default="peer",
+        help="router: A/B of the peer mesh against client mode through one router",
+    )  # fmt: skip
+    ap.add_argument("--router-port", type=int, default=47701, help="with --topology router")
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
-    if args.baseline_src:
+    if args.topology == "router":
+        results = _against_router(args.seconds, args.rounds, args.router_port)
+    elif args.baseline_src:
         results = _against_baseline(args.seconds, args.rounds, args.baseline_src)
     elif not args.secure:
         results.append(measure(args.seconds))
