@@ -35,6 +35,7 @@ import json
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -151,6 +152,17 @@ def _threads(pid: int) -> dict[str, float]:
     return out
 
 
+def _wait_for_port(port: int, timeout: float) -> None:
+    """Until something accepts TCP connections on 127.0.0.1:``port`` (or ``timeout``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            return
+        except OSError:
+            time.sleep(0.2)
+
+
 def _state(tick_log: Path) -> str:
     text = tick_log.read_text() if tick_log.exists() else ""
     lines = text[: text.rfind("\n") + 1].splitlines()
@@ -224,7 +236,7 @@ def measure(
                 stderr=subprocess.DEVNULL,
             )
         )
-        time.sleep(1.0)
+        _wait_for_port(router_port, 30.0)
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     tick_log.unlink(missing_ok=True)
     extra = ["--keys", keys, "--vehicles", str(N_FAKE + 1)] if secure else []
