@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import asyncio
 import random
+import socket
 from collections.abc import Callable
 from typing import Any
 
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.faults import LinkFaults
 from sim_bridge.mavlink import Message, mav
+from sim_bridge.packing import pack_unsigned
 from sim_bridge.signing import VehicleSigning
 from sim_bridge.wiretap import WireTap
 
@@ -65,10 +67,15 @@ def outgoing(
     (each channel counts its own, as a real autopilot's), signed when ``signing`` is on for
     ``link``, and record it in the tap."""
     ap.encoder.seq = seq
-    buf: bytes = msg.pack(ap.encoder) if signing is None else signing.pack(msg, ap.encoder, link)
     if tap.enabled:
+        buf: bytes = (
+            msg.pack(ap.encoder) if signing is None else signing.pack(msg, ap.encoder, link)
+        )
         tap.record(now, vehicle, "out", link, msg)
-    return buf
+        return buf
+    if signing is None or not signing.on:
+        return pack_unsigned(msg, ap.encoder)  # the same bytes, faster
+    return signing.pack(msg, ap.encoder, link)
 
 
 class MavlinkLink(asyncio.DatagramProtocol):
@@ -98,10 +105,13 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.peers: dict[Address, float] = {}
         self.seq = 0  # this channel's MAVLink sequence number
         self.transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None  # the transport's socket, sent on directly
         self.loop = asyncio.get_event_loop()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
+        raw = transport.get_extra_info("socket")
+        self._sock = raw.dup() if raw is not None else None  # non-blocking, as the transport's
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         if addr not in self.peers and len(self.peers) >= MAX_PEERS:
@@ -143,10 +153,27 @@ class MavlinkLink(asyncio.DatagramProtocol):
                 self._sendto(buf, addr)
 
     def _sendto(self, buf: bytes, addr: Address) -> None:
-        if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(buf, addr)
+        """As the transport's ``sendto``, without its overhead while nothing is queued: a
+        send that would block is queued by the transport, an error goes to
+        :meth:`error_received`."""
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        queued = transport.get_write_buffer_size()  # type: ignore[attr-defined]
+        if self._sock is not None and not queued:
+            try:
+                self._sock.sendto(buf, addr)
+                return
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError as exc:
+                self.error_received(exc)
+                return
+        transport.sendto(buf, addr)
 
     def _destinations(self, now: float) -> list[Address]:
+        if not self.peers:
+            return [] if self.remote is None else [self.remote]
         stale = [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT]
         for a in stale:
             del self.peers[a]
@@ -156,6 +183,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         return out
 
     def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
         if self.transport is not None:
             self.transport.close()
             self.transport = None

@@ -53,6 +53,7 @@ class Streams:
         self.phase = phase % 1.0
         self.interval: dict[int, float] = dict(self.defaults)
         self.next_due: dict[int, float] = {}
+        self._earliest = -math.inf  # no stream due before this (−inf: not known)
 
     def set_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: −1 off, 0 default, else µs."""
@@ -68,6 +69,7 @@ class Streams:
         else:
             self.interval[msg_id] = max(interval_us / 1e6, 1.0 / self.max_hz)
         self.next_due.pop(msg_id, None)
+        self._earliest = -math.inf
         return mav.MAV_RESULT_ACCEPTED
 
     def set_rate(self, msg_id: int, hz: float) -> None:
@@ -77,9 +79,12 @@ class Streams:
         else:
             self.interval[msg_id] = max(1.0 / hz, 1.0 / self.max_hz)
         self.next_due.pop(msg_id, None)
+        self._earliest = -math.inf
 
     def due(self, now: float) -> list[int]:
         """Message ids due at ``now``; schedules their next time."""
+        if now + 1e-9 < self._earliest:
+            return []  # what the loop below would find, without it
         out = []
         for msg_id, interval in self.interval.items():
             t = self.next_due.get(msg_id)
@@ -90,6 +95,9 @@ class Streams:
                 # Keep the phase (no drift), but never queue up missed sends.
                 base = now if t is None or now - t > interval else t
                 self.next_due[msg_id] = base + interval
+        due = self.next_due
+        known = due and len(due) == len(self.interval)
+        self._earliest = min(due.values()) if known else -math.inf
         return out
 
 
