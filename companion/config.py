@@ -134,6 +134,9 @@ class CompanionConfig(_Section):
     autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
+    tick_log_every: int = Field(
+        1, ge=1, le=1000, description="write every N-th tick (and every state change, early tick)"
+    )
     log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
 
     @model_validator(mode="after")

@@ -227,7 +227,7 @@ class Companion:
         # Publish.
         self._publish(own, now)
         # Record.
-        if self.tick_log.enabled:
+        if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
 
     def _plan(self, own: OwnState, alive: frozenset[int], now: float, dt: float) -> Plan:

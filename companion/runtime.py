@@ -24,7 +24,7 @@ def build_companion(
     """The daemon for ``vehicle`` with its real parts (raises OSError or ValueError)."""
     with ExitStack() as opened:
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
-        tick_log = TickLog(path or None)
+        tick_log = TickLog(path or None, cfg.tick_log_every)
         opened.callback(tick_log.close)
         autopilot = make_autopilot(cfg.autopilot, clock, vehicle)
         autopilot.open()

@@ -1,4 +1,7 @@
-"""One record per tick: what the daemon saw, decided and sent (JSON lines, flushed)."""
+"""One record per tick: what the daemon saw, decided and sent (JSON lines, flushed).
+
+Sampled with ``every`` > 1 (``tick_log_every`` in the config): every N-th tick is written,
+and every tick that changes the state or runs early, so no transition is lost."""
 
 from __future__ import annotations
 
@@ -31,14 +34,29 @@ class TickRecord:
 
 
 class TickLog:
-    """Appends records to a file ('' or None: no log)."""
+    """Appends records to a file ('' or None: no log), every ``every``-th tick's."""
 
-    def __init__(self, path: str | None) -> None:
+    def __init__(self, path: str | None, every: int = 1) -> None:
         self._file: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
+        self.every = max(1, every)
+        self._count = 0  # ticks since the last one written
+        self._state: str | None = None  # the state of the last tick seen
 
     @property
     def enabled(self) -> bool:
         return self._file is not None
+
+    def due(self, state: str, early: bool = False) -> bool:
+        """Whether this tick (in ``state``; ``early``: run before its period) is written:
+        every ``every``-th, and any that changes the state or runs early. One call a tick."""
+        if self._file is None:
+            return False
+        changed, self._state = state != self._state, state
+        self._count += 1
+        if changed or early or self._count >= self.every:
+            self._count = 0
+            return True
+        return False
 
     def write(self, record: TickRecord) -> None:
         if self._file is not None:
