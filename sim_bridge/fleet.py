@@ -27,7 +27,7 @@ from sim_bridge.config import FleetConfig
 from sim_bridge.faults import FaultSchedule, apply_fault
 from sim_bridge.flight import SimAutopilotSettings
 from sim_bridge.homes import home_offsets
-from sim_bridge.link import MavlinkLink, TcpClientLink
+from sim_bridge.link import MavlinkLink, TcpClientLink, bound_socket
 from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
@@ -177,9 +177,11 @@ class Fleet:
             v.signing,
         )
         try:
-            transport, _ = await loop.create_datagram_endpoint(lambda: link, local_addr=local)
+            sock = bound_socket(local)
         except OSError as err:
             raise BindError("udp", local, f"vehicle {v.index} {name} link", err) from err
+        transport, _ = await loop.create_datagram_endpoint(lambda: link, sock=sock)
+        link.sock = sock  # the transport's; sent on directly
         self._transports.append(transport)
         v.links[name] = link
         return link

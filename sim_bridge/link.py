@@ -78,6 +78,20 @@ def outgoing(
     return signing.pack(msg, ap.encoder, link)
 
 
+def bound_socket(local: Address) -> socket.socket:
+    """A non-blocking UDP socket bound to ``local`` (for ``create_datagram_endpoint(sock=)``
+    and :attr:`MavlinkLink.sock`); raises OSError as binding does."""
+    family, kind, proto, _, addr = socket.getaddrinfo(*local, type=socket.SOCK_DGRAM)[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setblocking(False)
+        sock.bind(addr)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 class MavlinkLink(asyncio.DatagramProtocol):
     """One of a vehicle's MAVLink channels over UDP."""
 
@@ -105,13 +119,13 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.peers: dict[Address, float] = {}
         self.seq = 0  # this channel's MAVLink sequence number
         self.transport: asyncio.DatagramTransport | None = None
-        self._sock: socket.socket | None = None  # the transport's socket, sent on directly
+        # The transport's own socket when the caller made it (:func:`bound_socket`): sent on
+        # directly while the transport has nothing queued. The transport closes it.
+        self.sock: socket.socket | None = None
         self.loop = asyncio.get_event_loop()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
-        raw = transport.get_extra_info("socket")
-        self._sock = raw.dup() if raw is not None else None  # non-blocking, as the transport's
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         if addr not in self.peers and len(self.peers) >= MAX_PEERS:
@@ -160,9 +174,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         if transport is None or transport.is_closing():
             return
         queued = transport.get_write_buffer_size()  # type: ignore[attr-defined]
-        if self._sock is not None and not queued:
+        if self.sock is not None and not queued:
             try:
-                self._sock.sendto(buf, addr)
+                self.sock.sendto(buf, addr)
                 return
             except (BlockingIOError, InterruptedError):
                 pass
@@ -183,9 +197,6 @@ class MavlinkLink(asyncio.DatagramProtocol):
         return out
 
     def close(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
         if self.transport is not None:
             self.transport.close()
             self.transport = None
