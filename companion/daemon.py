@@ -243,7 +243,7 @@ class Companion:
         # Publish.
         self._publish(own, now)
         # Record.
-        if self.tick_log.enabled:
+        if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
 
     def _sense(self, own: OwnState | None, shared: dict[int, list[Sensed]]) -> None:

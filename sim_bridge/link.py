@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import random
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -71,6 +72,20 @@ def outgoing(
     return buf
 
 
+def bound_socket(local: Address) -> socket.socket:
+    """A non-blocking UDP socket bound to ``local`` (for ``create_datagram_endpoint(sock=)``
+    and :attr:`MavlinkLink.sock`); raises OSError as binding does."""
+    family, kind, proto, _, addr = socket.getaddrinfo(*local, type=socket.SOCK_DGRAM)[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setblocking(False)
+        sock.bind(addr)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 class MavlinkLink(asyncio.DatagramProtocol):
     """One of a vehicle's MAVLink channels over UDP."""
 
@@ -98,6 +113,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.peers: dict[Address, float] = {}
         self.seq = 0  # this channel's MAVLink sequence number
         self.transport: asyncio.DatagramTransport | None = None
+        # The transport's own socket when the caller made it (:func:`bound_socket`): sent on
+        # directly while the transport has nothing queued. The transport closes it.
+        self.sock: socket.socket | None = None
         self.loop = asyncio.get_event_loop()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
@@ -143,10 +161,27 @@ class MavlinkLink(asyncio.DatagramProtocol):
                 self._sendto(buf, addr)
 
     def _sendto(self, buf: bytes, addr: Address) -> None:
-        if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(buf, addr)
+        """As the transport's ``sendto``, without its overhead while nothing is queued: a
+        send that would block is queued by the transport, an error goes to
+        :meth:`error_received`."""
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        queued = transport.get_write_buffer_size()  # type: ignore[attr-defined]
+        if self.sock is not None and not queued:
+            try:
+                self.sock.sendto(buf, addr)
+                return
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError as exc:
+                self.error_received(exc)
+                return
+        transport.sendto(buf, addr)
 
     def _destinations(self, now: float) -> list[Address]:
+        if not self.peers:
+            return [] if self.remote is None else [self.remote]
         stale = [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT]
         for a in stale:
             del self.peers[a]
