@@ -1,5 +1,9 @@
 """``swarm router --listen tcp/HOST:PORT``: a Zenoh router (a zenoh-python session in router
 mode; no separate ``zenohd`` binary is needed). Companions in client mode meet through it.
+
+Several routers form a mesh: each lists the others with ``--connect`` and is told how many
+there are (``--routers K``: routers 0..K-1 may route the swarm's keys through it, in tls
+mode); a client that knows every router's endpoint moves to another when its own is lost.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import threading
 import zenoh
 
 from companion.bus.security import SecurityConfigError, ZenohSecurity, secure
+from swarm_common.config import cli_number
 from swarm_common.identities import router_cn
 from swarm_tools.security_args import security_arguments, security_from_args
 
@@ -23,6 +28,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swarm", default="alpha", help="the swarm whose rules the router holds")
     security_arguments(p, roster=True)
     p.add_argument("--router-id", type=int, default=0, help="this router's id (CN router<k>)")
+    p.add_argument(
+        "--routers", type=cli_number(1, 7, integer=True), default=1,
+        help="routers 0..K-1 of the mesh (their CNs are allowed to route)",
+    )  # fmt: skip
 
 
 def router_config(
@@ -44,6 +53,9 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     sec = security_from_args(args)
+    if sec.mode == "tls":
+        ids = sorted({*range(args.routers), args.router_id})
+        sec = sec.model_copy(update={"routers": ids})
     try:
         cfg = router_config(args.listen, args.connect, sec, args.swarm, args.router_id)
     except SecurityConfigError as err:

@@ -28,13 +28,15 @@ class _Section(BaseModel):
 
 
 class ZenohLayout(_Section):
-    """How the companions meet: a full peer mesh, or clients of one Zenoh router process."""
+    """How the companions meet: a full peer mesh, or clients of ``routers`` Zenoh router
+    processes meshed with each other (each client knows every router and fails over)."""
 
     topology: Literal["peer", "router"] = "peer"
     host: str = Field("127.0.0.1", min_length=1, max_length=253)
     base_port: int = Field(
-        7450, ge=1024, le=65000, description="router: this port; peer i: base_port + 1 + i"
-    )
+        7450, ge=1024, le=65000,
+        description="router k: base_port + k; peer i: base_port + 1 + i",
+    )  # fmt: skip
     security: Literal["tls", "plain"] = Field(
         "tls", description="tls: mutual TLS and access control with the fleet's own keys"
     )
@@ -44,9 +46,48 @@ class ZenohLayout(_Section):
     hosts: list[str] | None = Field(
         None, description="peer: vehicle i listens on hosts[i] (one host each); None: host"
     )
+    routers: int = Field(1, ge=1, le=7, description="router: how many routers (meshed)")
+    router_hosts: list[Annotated[str, Field(min_length=1, max_length=253)]] | None = Field(
+        None, description="router k listens on router_hosts[k] (one each); None: host"
+    )
 
-    def router_endpoint(self) -> str:
-        return f"tcp/{self.host}:{self.base_port}"
+    @model_validator(mode="after")
+    def _routers(self) -> ZenohLayout:
+        if self.topology == "peer" and (self.routers != 1 or self.router_hosts is not None):
+            raise ValueError("routers and router_hosts are for topology: router")
+        if self.router_hosts is not None and len(self.router_hosts) != self.routers:
+            raise ValueError(
+                f"router_hosts has {len(self.router_hosts)} entries for {self.routers} routers"
+            )
+        return self
+
+    def router_host(self, router: int = 0) -> str:
+        return self.router_hosts[router] if self.router_hosts else self.host
+
+    def router_endpoint(self, router: int = 0) -> str:
+        return f"tcp/{self.router_host(router)}:{self.base_port + router}"
+
+    def router_endpoints(self, first: int = 0) -> list[str]:
+        """Every router's endpoint, starting at router ``first % routers`` (then in turn):
+        a client tries them in this order, at start and whenever its router is lost."""
+        k = self.routers
+        return [self.router_endpoint((first + j) % k) for j in range(k)]
+
+    def router_ids(self) -> list[int]:
+        """The routers' ids (certificate CN ``router<k>``); none for a peer mesh."""
+        return list(range(self.routers)) if self.topology == "router" else []
+
+    def router_name(self, router: int) -> str:
+        """The launcher's name of router ``router``'s process: ``router`` when there is
+        one, else ``router<k>``."""
+        return "router" if self.routers == 1 else f"router{router}"
+
+    def router_names(self) -> list[str]:
+        return [self.router_name(k) for k in self.router_ids()]
+
+    def all_hosts(self) -> list[str]:
+        """Every address this layout listens on (what the certificates must name)."""
+        return list(dict.fromkeys([self.host, *(self.hosts or []), *(self.router_hosts or [])]))
 
     def peer_host(self, vehicle: int) -> str:
         if self.hosts and vehicle < len(self.hosts):
@@ -186,11 +227,11 @@ class FleetRunConfig(_Section):
 
     def security(self, keys: str) -> ZenohSecurity:
         """The swarm's Zenoh security for this flight's members, with keys in ``keys``."""
-        if self.zenoh.security == "plain":
+        z = self.zenoh
+        if z.security == "plain":
             return ZenohSecurity(mode="plain")
-        routers = [0] if self.zenoh.topology == "router" else []
         return ZenohSecurity(
-            mode="tls", keys=keys, roster=list(range(self.vehicles)), routers=routers
+            mode="tls", keys=keys, roster=list(range(self.vehicles)), routers=z.router_ids()
         )
 
     def companion_config(
@@ -217,7 +258,8 @@ class FleetRunConfig(_Section):
             data["autopilot"]["signing_key"] = str(mavlink_key_path(keys, vehicle))
         z = self.zenoh
         if z.topology == "router":
-            zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": [z.router_endpoint()]}
+            connect = z.router_endpoints(first=vehicle)  # spread over the routers, all known
+            zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": connect}
         else:  # a full mesh: each peer dials every one started before it
             zen = {
                 "mode": "peer",
@@ -240,8 +282,9 @@ class FleetRunConfig(_Section):
         """Every port a child of this flight binds: ``(protocol, host, port, who)``."""
         p, n = self.sim.ports, self.vehicles
         out: list[tuple[str, str, int, str]] = []
-        if self.zenoh.topology == "router":
-            out.append(("tcp", self.zenoh.host, self.zenoh.base_port, "Zenoh router"))
+        for k in self.zenoh.router_ids():
+            z = self.zenoh
+            out.append(("tcp", z.router_host(k), z.base_port + k, f"Zenoh {z.router_name(k)}"))
         if self.external:
             for i in range(n):
                 bound = listened_port(self.companion_config(i, None).autopilot.url)
@@ -272,7 +315,7 @@ class FleetRunConfig(_Section):
     def observer_endpoints(self) -> list[str]:
         """Where an operator station (recorder, monitor, launcher) connects."""
         if self.zenoh.topology == "router":
-            return [self.zenoh.router_endpoint()]
+            return self.zenoh.router_endpoints()
         return [self.zenoh.peer_endpoint(i) for i in range(self.vehicles)]
 
 

@@ -1,17 +1,19 @@
 """One flight: start everything, start the mission, watch it, stop everything.
 
 Order: compile the law once (the companions then load it from the disk cache); start the
-Zenoh router (if asked), the simulator (unless the autopilots are external) and one
-companion per vehicle (or, packed for a rehearsal, K per process: :mod:`companion.packed`),
-all as fresh processes; only then open the launcher's own Zenoh session (recorder and
-progress), so that nothing is ever forked from a process holding one. Stop: companions
-first (each leaves its vehicle holding), then the simulator and the router.
+Zenoh routers (if asked; several are meshed), the simulator (unless the autopilots are
+external) and one companion per vehicle (or, packed for a rehearsal, K per process:
+:mod:`companion.packed`), all as fresh processes; only then open the launcher's own Zenoh
+session (recorder and progress), so that nothing is ever forked from a process holding
+one. Stop: companions first (each leaves its vehicle holding), then the simulator and the
+routers.
 
 Faults: before the mission starts, any child that ends stops the flight at once (its
 name, exit status and last log lines are the reason). Once it has started, a companion
 that ends is restarted by the :class:`Supervisor`'s policy, or given up on and reported;
 the flight then ends when every vehicle it still has arrived. The simulator or the
-router ending is always fatal: every vehicle depends on them.
+only router ending is always fatal: every vehicle depends on them. Of several routers, one
+ending is noted and the clients it had move to the others; the last one ending is fatal.
 """
 
 from __future__ import annotations
@@ -83,9 +85,8 @@ def keys_dir(cfg: FleetRunConfig, out: FsPath) -> str:
     """The flight's keys: made (or completed) before anything starts, in tls mode."""
     keys = cfg.keys_dir()
     if cfg.zenoh.security == "tls" or cfg.mavlink_signing:
-        routers = [0] if cfg.zenoh.topology == "router" else []
         ensure_keys(keys, cfg.companion.swarm, list(range(cfg.vehicles)), ["operator"],
-                    routers, [cfg.zenoh.host, *(cfg.zenoh.hosts or [])])  # fmt: skip
+                    cfg.zenoh.router_ids(), cfg.zenoh.all_hosts())  # fmt: skip
     return str(keys.resolve())
 
 
@@ -96,19 +97,31 @@ def _no_wrap(name: str) -> list[str]:
     return []
 
 
+def router_args(cfg: FleetRunConfig, router: int, keys: str) -> list[str]:
+    """``swarm router`` arguments of router ``router``: it listens on its endpoint and
+    dials every other router (a full mesh; Zenoh keeps one link per pair)."""
+    z = cfg.zenoh
+    flags = ["--insecure"] if z.security == "plain" else ["--keys", keys]
+    flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
+    flags += ["--router-id", str(router), "--routers", str(z.routers)]
+    others = [a for k in z.router_ids() if k != router for a in ("--connect", z.router_endpoint(k))]
+    return ["router", "--listen", z.router_endpoint(router), *others, *flags]
+
+
+def _start_routers(cfg: FleetRunConfig, procs: Processes, keys: str, wrap: Wrap) -> None:
+    z = cfg.zenoh
+    for k in z.router_ids():
+        procs.start(z.router_name(k), router_args(cfg, k, keys), wrap(z.router_name(k)))
+    for k in z.router_ids():
+        if not _wait_for_port(procs, z.router_name(k), z.router_endpoint(k), 15.0):
+            raise RuntimeError(f"the Zenoh router did not listen on {z.router_endpoint(k)}")
+
+
 def _start_children(
     cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: str, wrap: Wrap = _no_wrap
 ) -> None:
     configs = out / "configs"
-    if cfg.zenoh.topology == "router":
-        sec = cfg.security(keys)
-        flags = ["--insecure"] if sec.mode == "plain" else ["--keys", keys]
-        flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
-        procs.start(
-            "router", ["router", "--listen", cfg.zenoh.router_endpoint(), *flags], wrap("router")
-        )
-        if not _wait_for_port(procs, "router", cfg.zenoh.router_endpoint(), 15.0):
-            raise RuntimeError(f"the Zenoh router did not listen on {cfg.zenoh.router_endpoint()}")
+    _start_routers(cfg, procs, keys, wrap)
     if not cfg.external:  # external autopilots are someone else's to start
         sim_file = _dump(configs / "sim.yaml", cfg.sim_config(keys).model_dump(mode="json"))
         procs.start("sim", ["sim", "--config", sim_file], wrap("sim"))
@@ -149,6 +162,7 @@ class Flight:
         self.procs = Processes(out / "logs")
         self.supervisor = Supervisor(cfg.restart)
         self.faults: list[Fault] = []
+        self.routers_lost: set[str] = set()  # of several routers, those that ended in flight
 
     def run(self, stop: threading.Event) -> FlightResult:
         cfg = self.cfg
@@ -185,7 +199,7 @@ class Flight:
                 recorder.close()
             if watcher is not None:
                 watcher.close()
-            result.exit_codes.update(self.procs.stop(["sim", "router"]))
+            result.exit_codes.update(self.procs.stop(["sim", *cfg.zenoh.router_names()]))
             self.procs.kill_all()
             result.elapsed_s = time.monotonic() - started
         return result
@@ -256,6 +270,8 @@ class Flight:
                 return ended_early(self.procs, name, code, "during start-up")
             if name.startswith("pack"):
                 return ended_early(self.procs, name, code, "in flight; a pack is never restarted")
+            if name in self.cfg.zenoh.router_names() and self._router_lost(name, code, now):
+                continue
             if vehicle is None:
                 return ended_early(self.procs, name, code, "in flight; every vehicle needs it")
             if not self.supervisor.handled(vehicle):
@@ -264,6 +280,20 @@ class Flight:
             self.procs.restart(f"companion{vehicle}")
             self._note([self.supervisor.restarted(vehicle, now)], recorder)
         return None
+
+    def _router_lost(self, name: str, code: int, now: float) -> bool:
+        """One of several routers ended in flight: noted, and the flight goes on through the
+        others while any is left (True); the last one (or the only one) is fatal (False)."""
+        if name in self.routers_lost:
+            return True
+        gone = {name, *self.routers_lost}
+        left = [r for r in self.cfg.zenoh.router_names() if r not in gone]
+        if not left:
+            return False
+        self.routers_lost.add(name)
+        self.say(f"fleet: {name} ended in flight ({describe_exit(code)}); "
+                 f"the swarm goes on through {', '.join(left)}")  # fmt: skip
+        return True
 
     def _note(self, faults: list[Fault], recorder: Recorder | None) -> None:
         for f in faults:
