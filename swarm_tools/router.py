@@ -32,17 +32,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--routers", type=cli_number(1, 7, integer=True), default=1,
         help="routers 0..K-1 of the mesh (their CNs are allowed to route)",
     )  # fmt: skip
+    p.add_argument(
+        "--lease-ms", type=cli_number(500, 60000, integer=True), default=10000,
+        help="a lost router is noticed by its clients and the other routers after this",
+    )  # fmt: skip
 
 
 def router_config(
-    listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0
-) -> zenoh.Config:
-    """A router's config; in tls mode it holds the swarm's rules for its clients."""
+    listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0,
+    lease_ms: int = 10000,
+) -> zenoh.Config:  # fmt: skip
+    """A router's config; in tls mode it holds the swarm's rules for its clients. Its
+    ``lease_ms`` is what its clients wait before they give it up and move on."""
     c = zenoh.Config()
     c.insert_json5("mode", '"router"')
     c.insert_json5("listen/endpoints", json.dumps(listen))
     c.insert_json5("connect/endpoints", json.dumps(connect))
     c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("transport/link/tx/lease", str(lease_ms))
     if not secure(c, sec, router_cn(router), swarm):
         print("router: Zenoh security is OFF (--insecure)", file=sys.stderr, flush=True)
     return c
@@ -57,7 +64,9 @@ def main(args: argparse.Namespace) -> int:
         ids = sorted({*range(args.routers), args.router_id})
         sec = sec.model_copy(update={"routers": ids})
     try:
-        cfg = router_config(args.listen, args.connect, sec, args.swarm, args.router_id)
+        cfg = router_config(
+            args.listen, args.connect, sec, args.swarm, args.router_id, args.lease_ms
+        )
     except SecurityConfigError as err:
         print(f"swarm router: {err}", file=sys.stderr)
         return 2

@@ -4,11 +4,12 @@
 
 * a: 30 % loss per direction and 200 ms one-way delay on every link between the swarm's hosts
 * b: a partition into two halves for 10 s, 5 s into transit, then the heal
+* c: the fleet as clients of two meshed routers on their own hosts; 5 s into transit the
+  host of router 1 is lost (its link down): its clients move to router 0
 * d: companion 0's wall clock 2 s ahead
 * base: the same flight unimpaired, for the ratios
 
-(c), the host of one router lost, needs several routers per fleet, which ``swarm fleet``
-does not have (one router or a peer mesh): not measured. Writes ``DIR/netbed.md`` and
+Writes ``DIR/netbed.md`` and
 ``DIR/netbed.json``; each flight's recording and report are in ``DIR/<scenario>``.
 """
 
@@ -33,8 +34,19 @@ SCENARIOS = {
     "base": Scenario(),
     "a": Scenario(loss=0.3, delay=0.2),
     "b": Scenario(partition_after=5.0, partition_for=10.0),
+    "c": Scenario(router_lost_after=5.0, router_lost=1),
     "d": Scenario(clock_offsets={0: 2.0}),
 }
+ROUTERS = {"c": 2}  # scenarios flown as clients of that many routers (else the file's layout)
+
+
+def layout(cfg: FleetRunConfig, name: str) -> FleetRunConfig:
+    """``cfg`` as scenario ``name`` flies it: clients of ``ROUTERS[name]`` routers, if any."""
+    if name not in ROUTERS:
+        return cfg
+    zen = {**cfg.zenoh.model_dump(), "topology": "router", "routers": ROUTERS[name],
+           "hosts": None}  # fmt: skip
+    return model_from_mapping({**cfg.model_dump(), "zenoh": zen}, FleetRunConfig, name)
 
 
 def one(cfg: FleetRunConfig, out: FsPath, sc: Scenario) -> dict[str, Any]:
@@ -69,7 +81,8 @@ def _f(x: Any, digits: int = 2) -> str:
 def table(rows: dict[str, dict[str, Any]]) -> str:
     cols = [("success", 0), ("formed", 0), ("time_to_form_s", 1), ("arrival_time_s", 1),
             ("transit_gap_cv_max", 3), ("transit_gap_cv_p95", 3), ("min_separation_m", 2),
-            ("agreement_after_heal_s", 1), ("dropped", 0), ("link_losses", 0)]  # fmt: skip
+            ("agreement_after_heal_s", 1), ("split_s", 1), ("reconnect_s", 1), ("dropped", 0),
+            ("link_losses", 0)]  # fmt: skip
     head = "| scenario | " + " | ".join(c for c, _ in cols) + " |"
     lines = [head, "|" + "---|" * (len(cols) + 1)]
     for name, r in rows.items():
@@ -81,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m swarm_tools.bench.netbed")
     p.add_argument("--config", default="config/fleet_demo.yaml")
     p.add_argument("--vehicles", type=int)
-    p.add_argument("--only", default="base,a,b,d", help="comma-separated scenario names")
+    p.add_argument("--only", default="base,a,b,c,d", help="comma-separated scenario names")
     p.add_argument("--out", default="out/bench/netbed")
     a = p.parse_args(argv)
     cfg = load_model(a.config, FleetRunConfig)
@@ -92,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     out = FsPath(a.out)
     rows: dict[str, dict[str, Any]] = {}
     for name in a.only.split(","):
-        rows[name] = one(cfg, out / name, SCENARIOS[name])
+        rows[name] = one(layout(cfg, name), out / name, SCENARIOS[name])
         print(f"{name}: {json.dumps(rows[name], default=str)}", file=sys.stderr, flush=True)
     (out / "netbed.json").write_text(json.dumps(rows, indent=2, default=str))
     (out / "netbed.md").write_text(table(rows))

@@ -33,15 +33,16 @@ class BedFleetConfig(FleetRunConfig):
 def on_bed(cfg: FleetRunConfig, plan: Plan, keys: str, relayed: bool = False) -> BedFleetConfig:
     """``cfg`` with the bed's addresses: the simulator binds its host's address and sends
     vehicle i's API link to vehicle i's host; peer i listens on its host (``relayed``:
-    behind its relay); a router runs on host ``router0``. No GCS link (no GCS host)."""
+    behind its relay); router k runs on host ``router<k>``. No GCS link (no GCS host)."""
     data = cfg.model_dump(mode="json")
     addrs = [plan.vehicle(i).address for i in range(cfg.vehicles)]
     sim = data["sim"]
     sim["ports"] = {**sim["ports"], "bind": plan.host("sim").address, "hosts": addrs,
                     "gcs_local": None}  # fmt: skip
     zen = data["zenoh"]
-    if zen["topology"] == "router":
+    if zen["topology"] == "router":  # router k on host router<k>
         zen["host"] = plan.host("router0").address
+        zen["router_hosts"] = [plan.host(f"router{k}").address for k in range(zen["routers"])]
     else:
         zen["hosts"] = addrs
     zen["keys"] = keys

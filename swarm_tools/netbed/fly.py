@@ -4,7 +4,9 @@ Each companion on its own network namespace, the simulator on another, the launc
 ``operator`` host, all joined by a bridge (root required). ``--loss`` and ``--delay``
 impair every link between the swarm's hosts, ``--partition-after`` cuts the swarm in two
 halves once it is in transit (``--partition-for`` s), ``--clock-offset V:S`` runs companion
-V with its wall clock S s off. ``--cleanup`` only removes a crashed run's namespaces.
+V with its wall clock S s off. ``--routers K`` flies the companions as clients of K meshed
+routers, each on its own host, and ``--lose-router-after S`` takes router ``--lose-router``'s
+host off the network S s into transit. ``--cleanup`` only removes a crashed run's namespaces.
 Exit status: 0 when the flight succeeded and the report finds the circle formed, 1 if not,
 2 on a bad fleet file or when not root, 130 when interrupted.
 """
@@ -19,7 +21,7 @@ import sys
 import threading
 from pathlib import Path as FsPath
 
-from swarm_common.config import load_model, model_from_mapping
+from swarm_common.config import ConfigError, load_model, model_from_mapping
 from swarm_tools.fleet.cli import _Printer
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.netbed.bed import cleanup
@@ -45,6 +47,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--resume-after", type=float, help="s after the heal: operator's start")
     p.add_argument("--no-resume", action="store_true", help="no 'start' after the heal (default)")
     p.add_argument("--clock-offset", type=_offset, action="append", default=[], help="V:S")
+    p.add_argument("--routers", type=int, help="clients of K meshed routers (topology router)")
+    p.add_argument("--lose-router-after", type=float, help="s after transit begins")
+    p.add_argument("--lose-router", type=int, default=1, help="which router's host is lost")
     p.add_argument("--seed", type=int, default=0, help="of the loss pattern")
     p.add_argument("--prefix", default=DEFAULT_PREFIX, help="namespace name prefix")
     p.add_argument("--no-animation", action="store_true")
@@ -57,7 +62,22 @@ def scenario(args: argparse.Namespace) -> Scenario:
         loss=args.loss, delay=args.delay, partition_after=args.partition_after,
         partition_for=args.partition_for, clock_offsets=dict(args.clock_offset), seed=args.seed,
         resume_after=None if args.no_resume else args.resume_after,
+        router_lost_after=args.lose_router_after, router_lost=args.lose_router,
     )  # fmt: skip
+
+
+def fleet_file(args: argparse.Namespace) -> FleetRunConfig:
+    """The fleet file with the command line's overrides (:class:`ConfigError` if bad)."""
+    cfg = load_model(args.config, FleetRunConfig)
+    over: dict[str, object] = {}
+    if args.vehicles is not None:
+        over["vehicles"] = args.vehicles
+    if args.routers is not None:
+        zen = {**cfg.zenoh.model_dump(), "topology": "router", "routers": args.routers}
+        over["zenoh"] = {**zen, "hosts": None}
+    if not over:
+        return cfg
+    return model_from_mapping({**cfg.model_dump(), **over}, FleetRunConfig, "command line")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,10 +95,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.config:
         print("netbed: --config is required", file=sys.stderr)
         return 2
-    cfg = load_model(args.config, FleetRunConfig)
-    if args.vehicles is not None:
-        data = {**cfg.model_dump(), "vehicles": args.vehicles}
-        cfg = model_from_mapping(data, FleetRunConfig, "command line")
+    try:
+        cfg = fleet_file(args)
+    except ConfigError as err:
+        print(f"netbed: {err}", file=sys.stderr)
+        return 2
     out, stop = FsPath(args.out), threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     printer = _Printer()

@@ -82,3 +82,9 @@ def dropped(netns: str) -> int:
     out = run(in_netns(netns, ["tc", "-s", "qdisc", "show", "dev", "eth0"]), check=False)
     found = re.search(r"qdisc clsact .*?\(dropped (\d+)", out, re.S)
     return int(found.group(1)) if found else 0
+
+
+def host_down(netns: str) -> None:
+    """The host is lost: its only link to the others goes down (its processes live on,
+    unreachable, as on a host whose radio died); the bed's removal takes it away."""
+    run(in_netns(netns, ["ip", "link", "set", "eth0", "down"]))

@@ -64,7 +64,9 @@ def fly(
     """Fly ``cfg`` on a fresh bed with scenario ``sc``; the bed is gone when this returns."""
     if sc.delay > 0 and cfg.zenoh.topology != "peer":
         raise ValueError("delay (the relays) needs zenoh.topology peer")
-    routers = 1 if cfg.zenoh.topology == "router" else 0
+    routers = len(cfg.zenoh.router_ids())
+    if sc.router_lost_after is not None and not 0 <= sc.router_lost < routers:
+        raise ValueError(f"router {sc.router_lost} to lose: the fleet has {routers} routers")
     plan = make_plan(cfg.vehicles, routers, prefix)
     out.mkdir(parents=True, exist_ok=True)
     bed_cfg = on_bed(cfg, plan, str((out / "keys").resolve()), relayed=sc.delay > 0)

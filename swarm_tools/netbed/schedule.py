@@ -1,9 +1,11 @@
 """When the scenario's impairments happen during a flight: a partition into two halves some
-seconds after the swarm enters transit, then the heal. Stepped by the launcher's progress
-callback (once a second); the events are kept with their monotonic times. A vehicle whose
-safety filter held it during the partition resumes by itself once its data are fresh again
-(``safety.resume_after``); ``resume_after`` (default: never) has the operator say ``start``
-that many s after the heal as well (a vehicle in transit or arrived ignores it)."""
+seconds after the swarm enters transit, then the heal; or one router's host lost (its link
+down for the rest of the flight: its clients must move to another router). Stepped by the
+launcher's progress callback (once a second); the events are kept with their monotonic
+times. A vehicle whose safety filter held it during the partition resumes by itself once
+its data are fresh again (``safety.resume_after``); ``resume_after`` (default: never) has
+the operator say ``start`` that many s after the heal as well (a vehicle in transit or
+arrived ignores it)."""
 
 from __future__ import annotations
 
@@ -27,6 +29,8 @@ class Scenario:
     clock_offsets: dict[int, float] = field(default_factory=dict)  # vehicle -> s
     seed: int = 0
     resume_after: float | None = None  # s after the heal the operator says 'start' (None: not)
+    router_lost_after: float | None = None  # s after the first vehicle is in transit
+    router_lost: int = 1  # which router's host is lost (router 0 also serves the launcher)
 
 
 def halves(plan: Plan, vehicles: int) -> tuple[list[str], list[str]]:
@@ -36,7 +40,8 @@ def halves(plan: Plan, vehicles: int) -> tuple[list[str], list[str]]:
 
 
 class Timeline:
-    """Applies the partition and the heal at their times; ``events``: (what, monotonic t)."""
+    """Applies the partition and the heal, or the router loss, at their times; ``events``:
+    (what, monotonic t)."""
 
     def __init__(
         self, scenario: Scenario, plan: Plan, vehicles: int,
@@ -55,7 +60,13 @@ class Timeline:
         if self._transit_at is None and summary.states.get("transit"):
             self._transit_at = now
             self.events.append(("transit", now))
-        if sc.partition_after is None or self._transit_at is None:
+        if self._transit_at is None:
+            return
+        lose = sc.router_lost_after
+        if lose is not None and not self.has("router_lost") and now >= self._transit_at + lose:
+            impair.host_down(self.plan.host(f"router{sc.router_lost}").netns)
+            self.events.append(("router_lost", self.clock()))
+        if sc.partition_after is None:
             return
         if not self.has("partition") and now >= self._transit_at + sc.partition_after:
             self._cut()

@@ -8,7 +8,8 @@ from swarm_tools.netbed.plan import Plan
 
 
 class HostWrap:
-    """``companion<i>`` on ``vehicle<i>``, ``sim`` on ``sim``, ``router`` on ``router0``;
+    """``companion<i>`` on ``vehicle<i>``, ``sim`` on ``sim``, ``router`` (the only one) on
+    ``router0``, ``router<k>`` on ``router<k>``;
     ``clock_offsets``: companion i's wall clock shifted by that many seconds."""
 
     def __init__(self, plan: Plan, clock_offsets: dict[int, float] | None = None) -> None:

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from companion.wallclock import offset_from
+from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.flight import FlightResult
 from swarm_tools.fleet.progress import SwarmSummary
 from swarm_tools.fleet.supervisor import Fault
 from swarm_tools.netbed import impair
-from swarm_tools.netbed.analyse import agreement_after, progress_spread
+from swarm_tools.netbed.analyse import agreement_after, progress_spread, split_after
+from swarm_tools.netbed.fleet import on_bed
 from swarm_tools.netbed.launch import _relay, result_from, scenario_from, summary_json
 from swarm_tools.netbed.plan import address, make_plan
 from swarm_tools.netbed.schedule import Scenario, Timeline, halves
@@ -113,3 +115,45 @@ def test_the_launcher_process_messages_and_result_round_trip() -> None:
         _relay(text, lambda s, e, r: shown.append((s, e, r)), said.append)
     assert shown == [(summary, 3.0, None)]
     assert said == ["fleet: companion2 ended", "not json"]
+
+
+def test_a_router_fleet_on_the_bed_puts_router_k_on_its_own_host() -> None:
+    plan = make_plan(4, routers=2)
+    cfg = FleetRunConfig.model_validate(
+        {"vehicles": 4, "zenoh": {"topology": "router", "routers": 2, "base_port": 9000}}
+    )
+    bed = on_bed(cfg, plan, "/keys")
+    r0, r1 = plan.host("router0").address, plan.host("router1").address
+    assert bed.zenoh.router_hosts == [r0, r1]
+    assert bed.companion_config(1, None).zenoh.connect == [f"tcp/{r1}:9001", f"tcp/{r0}:9000"]
+    wrap = HostWrap(plan)
+    assert wrap("router1") == ["ip", "netns", "exec", "swnb-router1"]
+    assert wrap("router") == ["ip", "netns", "exec", "swnb-router0"]  # the only one
+
+
+def test_timeline_loses_the_router_host_once_after_transit(monkeypatch: pytest.MonkeyPatch) -> None:
+    downs: list[str] = []
+    monkeypatch.setattr(impair, "host_down", downs.append)  # ip needs root: recorded here
+    now = [0.0]
+    sc = Scenario(router_lost_after=3.0, router_lost=1)
+    tl = Timeline(sc, make_plan(4, routers=2), 4, clock=lambda: now[0])
+    tl.step(_summary(transit=4))
+    now[0] = 2.9
+    tl.step(_summary(transit=4))
+    assert downs == []
+    for now[0] in (3.0, 4.0, 9.0):
+        tl.step(_summary(transit=4))
+    assert downs == ["swnb-router1"] and tl.events == [("transit", 0.0), ("router_lost", 3.0)]
+    assert scenario_from(json.loads(json.dumps(asdict(sc)))) == sc
+
+
+def test_split_and_reconnect_are_timed_from_the_loss() -> None:
+    t = np.arange(0.0, 20.0, 0.1)
+    alive = np.ones((len(t), 4), dtype=bool)
+    alive[(t >= 6.0) & (t < 8.5), 1] = False  # vehicle 1 unheard for 2.5 s
+    alive[(t >= 6.5) & (t < 8.0), 3] = False
+    split, back = split_after(t, alive, since=5.0)
+    assert split == pytest.approx(2.5, abs=0.11) and back == pytest.approx(3.5, abs=0.11)
+    assert split_after(t, np.ones_like(alive), since=5.0) == (0.0, pytest.approx(0.0, abs=0.11))
+    alive[t >= 6.0, 1] = False  # never back
+    assert np.isnan(split_after(t, alive, since=5.0)[1])
