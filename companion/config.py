@@ -35,6 +35,10 @@ class ZenohConfig(_Section):
     connect: list[Endpoint] = Field(default_factory=list)
     multicast_scouting: bool = False
     lease_ms: int = Field(2000, ge=500, le=60000, description="a silent peer is noticed after this")
+    open_timeout_ms: int = Field(
+        10000, ge=500, le=60000,
+        description="an endpoint that does not answer is given up after this (then the next)",
+    )  # fmt: skip
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
 
 

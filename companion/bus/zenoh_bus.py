@@ -61,6 +61,7 @@ def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config
     c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     c.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+    c.insert_json5("transport/unicast/open_timeout", str(cfg.open_timeout_ms))
     if not secure(c, cfg.security, common_name, swarm):
         log.warning(
             "%s: Zenoh security is OFF (zenoh.security.mode: plain): anyone who reaches "

@@ -121,3 +121,30 @@ def test_partition_and_heal_without_an_operator_with_one_clock_two_seconds_off(
     fig = analyse(tmp_path / "recording", res.events)
     assert fig["min_separation_m"] >= fig["safety_distance_m"], fig
     assert fig["agreement_after_heal_s"] <= 10.0, fig
+
+
+@pytest.mark.skipif(
+    not os.environ.get("SWARM_NETBED_FLIGHT"),
+    reason="opt-in (SWARM_NETBED_FLIGHT=1): a bed flight takes about a minute or more on the "
+    "shared machine, over the gate's budget for it",
+)
+def test_the_host_of_one_of_two_routers_lost_in_transit_the_swarm_continues(
+    tmp_path: Path,
+) -> None:
+    """4 vehicles on 4 hosts as TLS clients of two meshed routers, each router on a host of
+    its own; 2 s into transit router 1's host loses its link for good. Vehicles 1 and 3 (its
+    clients) move to router 0: every vehicle arrives, nobody closer than the safety distance,
+    every vehicle heard again and one progress value and one ring within 10 s of the loss."""
+    data = {**FLEET, "zenoh": {"topology": "router", "routers": 2, "base_port": 12450}}
+    cfg = FleetRunConfig.model_validate(data)
+    res = fly(cfg, tmp_path, Scenario(router_lost_after=2.0, router_lost=1), threading.Event(),
+              prefix=PREFIX)  # fmt: skip
+    assert namespaces(PREFIX) == []
+    assert res.flight.success, res.flight.reason
+    assert "router_lost" in res.events
+    fig = analyse(tmp_path / "recording", res.events)
+    assert fig["min_separation_m"] >= fig["safety_distance_m"], fig
+    assert fig["reconnect_s"] <= 10.0, fig
+    assert fig["agreement_after_loss_s"] <= 10.0, fig
+    routers = [(tmp_path / "logs" / f"router{k}.log").read_text() for k in range(2)]
+    assert all("listening on" in r for r in routers)  # both ran, on their own hosts

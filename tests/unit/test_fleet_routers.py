@@ -87,3 +87,13 @@ def test_a_bad_router_layout_names_file_key_and_expectation(
         load_model(f, FleetRunConfig)
     text = str(err.value)
     assert str(f) in text and key in text and words in text, text
+
+
+def test_with_several_routers_a_dead_endpoint_is_given_up_within_one_lease() -> None:
+    assert _cfg(routers=2).companion_config(0, None).zenoh.open_timeout_ms == 2000
+    assert _cfg().companion_config(0, None).zenoh.open_timeout_ms == 10000  # Zenoh's default
+    own = FleetRunConfig.model_validate({
+        "vehicles": 2, "zenoh": {"topology": "router", "routers": 2},
+        "companion": {"zenoh": {"open_timeout_ms": 5000}},
+    })  # fmt: skip
+    assert own.companion_config(1, None).zenoh.open_timeout_ms == 5000  # the file's own
