@@ -11,7 +11,7 @@ import yaml
 
 from swarm_common.config import ConfigError, load_model
 from swarm_tools.fleet.config import FleetRunConfig
-from swarm_tools.fleet.flight import router_args
+from swarm_tools.fleet.flight import Flight, router_args
 
 HOSTS = ["10.77.0.121", "10.77.0.122", "10.77.0.123"]
 
@@ -97,3 +97,17 @@ def test_with_several_routers_a_dead_endpoint_is_given_up_within_one_lease() -> 
         "companion": {"zenoh": {"open_timeout_ms": 5000}},
     })  # fmt: skip
     assert own.companion_config(1, None).zenoh.open_timeout_ms == 5000  # the file's own
+
+
+def test_one_of_several_routers_ending_in_flight_is_survived_the_last_is_not(
+    tmp_path: Path,
+) -> None:
+    said: list[str] = []
+    flight = Flight(_cfg(routers=2), tmp_path, lambda s, e, r: None, said.append)
+    assert flight._router_lost("router1", -9, 1.0)
+    assert flight._router_lost("router1", -9, 2.0)  # seen again: still survived, said once
+    assert said == ["fleet: router1 ended in flight (killed by SIGKILL (-9)); "
+                    "the swarm goes on through router0"]  # fmt: skip
+    assert not flight._router_lost("router0", 1, 3.0)  # none left: fatal
+    only = Flight(_cfg(), tmp_path / "one", lambda s, e, r: None)
+    assert not only._router_lost("router", 1, 1.0)
