@@ -260,11 +260,10 @@ class FleetRunConfig(_Section):
         if z.topology == "router":
             connect = z.router_endpoints(first=vehicle)  # spread over the routers, all known
             zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": connect}
-            template = self.companion.zenoh
-            if z.routers > 1 and "open_timeout_ms" not in template.model_fields_set:
-                # A lost router's host answers nothing: give it up within one lease, then
-                # try the next router (Zenoh's 10 s default held a client off that long).
-                zen["open_timeout_ms"] = template.lease_ms
+            t = self.companion.zenoh
+            if z.routers > 1:  # a lost router's host answers nothing: give it up within a
+                # lease, then try the next (Zenoh's 10 s default held clients off that long)
+                zen["open_timeout_ms"] = min(t.open_timeout_ms, t.lease_ms)
         else:  # a full mesh: each peer dials every one started before it
             zen = {
                 "mode": "peer",

@@ -92,11 +92,13 @@ def test_a_bad_router_layout_names_file_key_and_expectation(
 def test_with_several_routers_a_dead_endpoint_is_given_up_within_one_lease() -> None:
     assert _cfg(routers=2).companion_config(0, None).zenoh.open_timeout_ms == 2000
     assert _cfg().companion_config(0, None).zenoh.open_timeout_ms == 10000  # Zenoh's default
-    own = FleetRunConfig.model_validate({
-        "vehicles": 2, "zenoh": {"topology": "router", "routers": 2},
-        "companion": {"zenoh": {"open_timeout_ms": 5000}},
-    })  # fmt: skip
-    assert own.companion_config(1, None).zenoh.open_timeout_ms == 5000  # the file's own
+    for given, used in ((1000, 1000), (5000, 2000)):
+        own = FleetRunConfig.model_validate({
+            "vehicles": 2, "zenoh": {"topology": "router", "routers": 2},
+            "companion": {"zenoh": {"open_timeout_ms": given}},
+        })  # fmt: skip
+        again = FleetRunConfig.model_validate(own.model_dump())  # as the test bed rebuilds it
+        assert again.companion_config(1, None).zenoh.open_timeout_ms == used
 
 
 def test_one_of_several_routers_ending_in_flight_is_survived_the_last_is_not(
