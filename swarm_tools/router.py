@@ -1,5 +1,9 @@
 """``swarm router --listen tcp/HOST:PORT``: a Zenoh router (a zenoh-python session in router
 mode; no separate ``zenohd`` binary is needed). Companions in client mode meet through it.
+
+Several routers form a mesh: each lists the others with ``--connect`` and is told how many
+there are (``--routers K``: routers 0..K-1 may route the swarm's keys through it, in tls
+mode); a client that knows every router's endpoint moves to another when its own is lost.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import threading
 import zenoh
 
 from companion.bus.security import SecurityConfigError, ZenohSecurity, secure
+from swarm_common.config import cli_number
 from swarm_common.identities import router_cn
 from swarm_tools.security_args import security_arguments, security_from_args
 
@@ -23,17 +28,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swarm", default="alpha", help="the swarm whose rules the router holds")
     security_arguments(p, roster=True)
     p.add_argument("--router-id", type=int, default=0, help="this router's id (CN router<k>)")
+    p.add_argument(
+        "--routers", type=cli_number(1, 7, integer=True), default=1,
+        help="routers 0..K-1 of the mesh (their CNs are allowed to route)",
+    )  # fmt: skip
+    p.add_argument(
+        "--lease-ms", type=cli_number(500, 60000, integer=True), default=10000,
+        help="a lost router is noticed by its clients and the other routers after this",
+    )  # fmt: skip
 
 
 def router_config(
-    listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0
-) -> zenoh.Config:
-    """A router's config; in tls mode it holds the swarm's rules for its clients."""
+    listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0,
+    lease_ms: int = 10000,
+) -> zenoh.Config:  # fmt: skip
+    """A router's config; in tls mode it holds the swarm's rules for its clients. Its
+    ``lease_ms`` is what its clients wait before they give it up and move on."""
     c = zenoh.Config()
     c.insert_json5("mode", '"router"')
     c.insert_json5("listen/endpoints", json.dumps(listen))
     c.insert_json5("connect/endpoints", json.dumps(connect))
     c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("transport/link/tx/lease", str(lease_ms))
     if not secure(c, sec, router_cn(router), swarm):
         print("router: Zenoh security is OFF (--insecure)", file=sys.stderr, flush=True)
     return c
@@ -44,8 +60,13 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     sec = security_from_args(args)
+    if sec.mode == "tls":
+        ids = sorted({*range(args.routers), args.router_id})
+        sec = sec.model_copy(update={"routers": ids})
     try:
-        cfg = router_config(args.listen, args.connect, sec, args.swarm, args.router_id)
+        cfg = router_config(
+            args.listen, args.connect, sec, args.swarm, args.router_id, args.lease_ms
+        )
     except SecurityConfigError as err:
         print(f"swarm router: {err}", file=sys.stderr)
         return 2
