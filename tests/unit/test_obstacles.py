@@ -27,7 +27,7 @@ from companion.mission.vehicle_step import (
 )
 from companion.safety import Obstacles, OwnState, SafetyConfig, SafetyFilter
 from swarm_tools.formation_sim import engine
-from swarm_tools.formation_sim.config import FormationSimConfig
+from tests.unit.obstacle_scenarios import fleet_obstacle_offline
 
 PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
 SQUARE = PolygonObstacle(points=[(0, 0), (10, 0), (10, 10), (0, 10)], margin=2.0)
@@ -213,22 +213,7 @@ def test_ten_vehicles_pass_the_fleet_obstacle_as_fast_as_the_free_path() -> None
     """The fleet scenario offline (15 m ring, obstacle 4 m outside a slot at the first path
     point): boundary following of slots in plain view slowed it to 41 s (the daemon's
     fleet stalled); the obstacle-free path takes 33 s."""
-    cfg = FormationSimConfig.model_validate(
-        {
-            "n": 10, "dt": 0.1, "max_time": 45,
-            "distributed": {"radius": 15, "comm_range": 100, "v_max": 4, "a_max": 3,
-                            "safety_distance": 3},
-            "vehicle_a_max": 3,
-            "comms": {"update_rate": 10, "delay": 0.1, "stale_after": 1.0},
-            "start": {"size": 20, "offset": [-10, -10], "min_spacing": 5},
-            "missions": {"obst": {
-                "path": {"kind": "line", "start": [8, 3], "end": [58, 3], "spacing": 10},
-                "transit_speed": 2.0,
-                "obstacles": [{"kind": "circle", "centre": [36, 3], "radius": 1.5, "margin": 2}],
-            }},
-            "thresholds": {"formed_gap_cv": 0.05, "formed_radius_rms": 0.05, "dwell": 2},
-        }
-    )  # fmt: skip
+    cfg = fleet_obstacle_offline(45)
     tr = engine.run(cfg, "obst", cfg.missions["obst"], 0)
     assert tr.obstacles is not None
     arrived = (tr.phase == Phase.ARRIVED).all(axis=1)

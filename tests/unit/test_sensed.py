@@ -33,6 +33,8 @@ from swarm_tools.formation_sim import engine
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.evaluate import obstacle_metrics
 from tests.unit.companion_fakes import FakeBus, companion
+from tests.unit.obstacle_scenarios import DISC as FLEET_DISC
+from tests.unit.obstacle_scenarios import fleet_obstacle_offline
 
 DISC = CircleObstacle(centre=(100.0, 0.0), radius=20.0, margin=10.0, sensed=True)
 SQUARE = PolygonObstacle(points=[(0, 50), (10, 50), (10, 60), (0, 60)], margin=2.0, sensed=True)
@@ -185,24 +187,9 @@ def test_share_takes_from_senders_within_rc_and_shares_on() -> None:
 def _ring_past_a_sensed_obstacle(sensed: bool) -> FormationSimConfig:
     """The fleet scenario offline (10 vehicles, 15 m ring): the obstacle on the line is
     sensed from 4 m of its margin only, less than the ring's diameter."""
-    return FormationSimConfig.model_validate(
-        {
-            "n": 10, "dt": 0.1, "max_time": 60,
-            "distributed": {"radius": 15, "comm_range": 100, "v_max": 4, "a_max": 3,
-                            "safety_distance": 3},
-            "vehicle_a_max": 3,
-            "comms": {"update_rate": 10, "delay": 0.1, "stale_after": 1.0},
-            "start": {"size": 20, "offset": [-10, -10], "min_spacing": 5},
-            "missions": {"obst": {
-                "path": {"kind": "line", "start": [8, 3], "end": [58, 3], "spacing": 10},
-                "transit_speed": 2.0,
-                "sensing": {"range": 4.0},
-                "obstacles": [{"kind": "circle", "centre": [36, 3], "radius": 1.5, "margin": 2,
-                               "sensed": sensed}],
-            }},
-            "thresholds": {"formed_gap_cv": 0.05, "formed_radius_rms": 0.05, "dwell": 2},
-        }
-    )  # fmt: skip
+    return fleet_obstacle_offline(
+        60, sensing={"range": 4.0}, obstacles=[{**FLEET_DISC, "sensed": sensed}]
+    )
 
 
 def test_a_ring_passes_a_sensed_obstacle_keeping_every_hard_requirement() -> None:
