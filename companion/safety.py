@@ -66,7 +66,7 @@ class SafetyConfig(BaseModel):
     safety_distance: float = Field(3.0, ge=0)
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
     own_late_after: float = Field(
-        1.0, gt=0, description="s own telemetry arrives later than the link's usual → stop"
+        1.5, gt=0, description="s own telemetry arrives later than the link's usual → stop"
     )
     hold_after: float = Field(2.0, gt=0, description="s of stop → autopilot hold")
     resume_after: float | None = Field(

@@ -6,8 +6,9 @@ latency floor, and the excess over it is how much later than usual this report a
 A link that queues (a starved process, a saturated radio) or an autopilot whose clock runs
 slow (a starved simulator) shows as a growing excess, which makes the report stale however
 recently it arrived. The floor may rise by :data:`FLOOR_RISE` s per s, far more than two
-crystals drift apart (about 1e-4): a clock 2 % slow, or a queue growing slower than that,
-is forgotten as it goes, and a step in latency fades at that rate.
+crystals drift apart (about 1e-4): a clock 10 % slow, or a queue growing slower than that,
+is forgotten as it goes, and a step in latency fades at that rate (a simulator that once
+gave up a second it could not catch up is on time again within 10 s).
 Stamps that do not advance (an autopilot that leaves them 0) give no estimate: lag 0.
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-FLOOR_RISE = 0.02  # s per s the latency floor may rise by itself
+FLOOR_RISE = 0.1  # s per s the latency floor may rise by itself
 REBOOT_STEP_S = 1.0  # a stamp this far behind the last one: the autopilot rebooted
 
 

@@ -50,8 +50,20 @@ def test_a_queue_that_builds_and_drains_is_seen_and_then_forgotten() -> None:
     lag = ReportLag()
     for k in range(100):
         lag.update(0.05 * k, 0.05 * k)
-    assert lag.update(5.0 + 1.2, 5.0) > 1.15  # held back 1.2 s in a queue
+    assert lag.update(5.0 + 1.2, 5.0) > 1.0  # held back 1.2 s in a queue
     assert lag.update(6.3, 6.3) < 1e-9  # on time again
+
+
+def test_a_simulator_that_once_gives_up_a_second_is_never_late_enough_to_stop() -> None:
+    # Found in the realism benchmark: one 1 s stall the simulator could not catch up, after
+    # which its stamps stay 1 s behind ours. A floor that rose 0.02 s/s held every companion
+    # "late" for a minute; the swarm went to hold.
+    lag = ReportLag()
+    arrivals = [0.05 * k for k in range(520)] + [27.0 + 0.05 * k for k in range(400)]
+    stamps = [0.05 * k for k in range(520)] + [26.0 + 0.05 * k for k in range(400)]
+    lags = _feed(lag, arrivals, stamps)
+    assert max(lags) < SafetyConfig().own_late_after
+    assert lags[520 + 200] < 1e-9  # 10 s later: on time again
 
 
 def test_crystal_drift_over_an_hour_stays_negligible() -> None:
@@ -76,9 +88,9 @@ def test_own_telemetry_that_arrives_late_stops_the_vehicle() -> None:
     t = Telemetry(lat=47.0, lon=8.0, alt=500.0, vel=(0.0, 0.0, 0.0), received=20.0)
     lag = ReportLag()
     lag.update(10.0, 3.0)
-    t.lag = lag.update(20.0, 11.5)  # 1.5 s later than the link's floor
+    t.lag = lag.update(20.0, 10.0)  # 3 s later than at first, the floor risen 1 s since
     own = own_state(t, origin, now=20.0)
-    assert own is not None and own.age == 0.0 and 1.2 < own.lag < 1.5
+    assert own is not None and own.age == 0.0 and abs(own.lag - 2.0) < 1e-9
     assert untrusted_because(SafetyConfig(), own, 3, True) == ["own telemetry late"]
     on_time = own_state(
         Telemetry(lat=47.0, lon=8.0, alt=500.0, received=20.0), GeoPoint(47.0, 8.0, 490.0), 20.0
