@@ -223,7 +223,9 @@ def _is_current(ident: Identity, ca: x509.Certificate, hosts: Sequence[str]) -> 
 
 
 def create_mavlink_key(keys_dir: str | Path, vehicle: int) -> Path:
+    """A new random MAVLink signing key for ``vehicle`` (its folder made, owner-only)."""
     path = mavlink_key_path(keys_dir, vehicle)
+    _prepare_dir(path.parent)
     _write(path, (secrets.token_bytes(32).hex() + "\n").encode(), 0o600)
     return path
 

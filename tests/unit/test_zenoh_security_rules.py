@@ -21,7 +21,13 @@ from companion.bus.security import (
     secure_endpoints,
     security_entries,
 )
-from swarm_tools.keys import KeysError, create_ca, ensure_keys, read_mavlink_key
+from swarm_tools.keys import (
+    KeysError,
+    create_ca,
+    create_mavlink_key,
+    ensure_keys,
+    read_mavlink_key,
+)
 
 P = "swarm/alpha"
 
@@ -230,3 +236,10 @@ def test_secure_converts_a_built_zenoh_config(tmp_path: Path) -> None:
     bad.insert_json5("listen/endpoints", '["udp/127.0.0.1:7447"]')
     with pytest.raises(SecurityConfigError):
         secure(bad, sec, "vehicle0", "alpha")
+
+
+def test_a_mavlink_key_is_created_in_a_folder_that_did_not_exist(tmp_path: Path) -> None:
+    path = create_mavlink_key(tmp_path / "new" / "mavkeys", 3)
+    assert len(bytes.fromhex(path.read_text().strip())) == 32
+    assert path.stat().st_mode & 0o777 == 0o600
+    assert path.parent.stat().st_mode & 0o777 == 0o700
