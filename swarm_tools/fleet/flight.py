@@ -129,6 +129,13 @@ def _start_routers(cfg: FleetRunConfig, procs: Processes, keys: str, wrap: Wrap)
             raise RuntimeError(f"the Zenoh router did not listen on {z.router_endpoint(k)}")
 
 
+# Companions run this much lower in priority than the simulator when the launcher starts
+# one: the simulator stands in for autopilots on hardware of their own, which no companion
+# can starve. Starved, it fell behind real time by a second in an unimpaired 10-vehicle
+# flight on a 2-core host, and the ring lost its shape as the vehicles lagged their commands.
+COMPANION_NICE = 5
+
+
 def _start_children(
     cfg: FleetRunConfig, out: FsPath, procs: Processes, keys: str, wrap: Wrap = _no_wrap
 ) -> None:
@@ -144,13 +151,19 @@ def _start_children(
         data = cfg.companion_config(i, tick_log, keys, tlog).model_dump(mode="json")
         _dump(configs / f"companion{i}.yaml", data)
     pattern = str(configs / "companion{id}.yaml")
+    nice = 0 if cfg.external else COMPANION_NICE
     for name, vehicles in cfg.companion_hosts().items():
         ids = [a for v in vehicles for a in ("--vehicle-id", str(v))]
         if cfg.packed:
-            procs.start(name, ["packed", "--config", pattern, *ids], wrap(name))
+            args = ["packed", "--config", pattern, *ids]
         else:
-            one = pattern.replace("{id}", name.removeprefix("companion"))
-            procs.start(name, ["companion", "--config", one, *ids], wrap(name))
+            args = [
+                "companion",
+                "--config",
+                pattern.replace("{id}", name.removeprefix("companion")),
+                *ids,
+            ]
+        procs.start(name, args, wrap(name), nice=nice)
 
 
 class Flight:

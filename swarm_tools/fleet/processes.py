@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path as FsPath
 
 _PR_SET_PDEATHSIG = 1
@@ -23,6 +25,19 @@ _PR_SET_PDEATHSIG = 1
 def _die_with_parent() -> None:  # runs in the child between fork and exec
     with contextlib.suppress(OSError, AttributeError):  # not Linux: the orderly stop applies
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def _before_exec(nice: int) -> Callable[[], None]:
+    """What a child runs between fork and exec: die with the launcher, then lower its priority."""
+
+    def run() -> None:
+        if sys.platform == "linux":
+            _die_with_parent()
+        if nice:
+            with contextlib.suppress(OSError):
+                os.nice(nice)
+
+    return run
 
 
 SWARM = [sys.executable, "-P", "-m", "swarm_tools.cli"]
@@ -38,16 +53,19 @@ class Processes:
         self.children: dict[str, subprocess.Popen[bytes]] = {}
         self.args: dict[str, list[str]] = {}
         self.wraps: dict[str, list[str]] = {}  # a prefix per child (``ip netns exec NS``)
+        self.nice: dict[str, int] = {}  # niceness added to a child's (0: the launcher's)
 
     def log(self, name: str) -> FsPath:
         return self.logs / f"{name}.log"
 
     def start(
-        self, name: str, args: list[str], wrap: list[str] | None = None
+        self, name: str, args: list[str], wrap: list[str] | None = None, nice: int = 0
     ) -> subprocess.Popen[bytes]:
-        """Start ``name``: ``wrap`` (e.g. ``ip netns exec NS``, kept for restarts) + command."""
+        """Start ``name``: ``wrap`` (e.g. ``ip netns exec NS``) + command, ``nice`` lower in
+        priority than the launcher; both are kept for restarts."""
         self.args[name] = args
         self.wraps[name] = list(wrap or [])
+        self.nice[name] = nice
         return self._spawn(name, "wb")
 
     def restart(self, name: str) -> subprocess.Popen[bytes]:
@@ -62,7 +80,7 @@ class Processes:
             proc = subprocess.Popen(
                 command, stdin=subprocess.DEVNULL,
                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+                preexec_fn=_before_exec(self.nice.get(name, 0)),
             )  # fmt: skip
         self.children[name] = proc
         return proc

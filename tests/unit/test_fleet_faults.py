@@ -7,6 +7,7 @@ import configparser
 import json
 import math
 import socket
+import os
 import sys
 import time
 from pathlib import Path
@@ -132,6 +133,19 @@ def _python(tmp_path: Path) -> Processes:
 
 def _wait_ended(procs: Processes, name: str) -> None:
     procs.children[name].wait(10)
+
+
+def test_a_child_started_nicer_stays_so_when_restarted(tmp_path: Path) -> None:
+    ours = os.nice(0)
+    if ours > 19 - 5:
+        pytest.skip(f"this test runs at niceness {ours}: a child cannot be 5 nicer")
+    procs = _python(tmp_path)
+    script = "import os; print('nice', os.nice(0))"
+    procs.start("companion0", [script], nice=5)
+    _wait_ended(procs, "companion0")
+    procs.restart("companion0")
+    _wait_ended(procs, "companion0")
+    assert procs.log("companion0").read_text().count(f"nice {ours + 5}") == 2
 
 
 def test_a_child_ending_during_start_up_stops_the_flight_with_its_log(tmp_path: Path) -> None:
