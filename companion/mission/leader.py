@@ -21,6 +21,10 @@ Per step, the same rule on every vehicle:
   is a candidate (it carries the path) and hears no live candidate with a lower id; the
   lowest id among the live candidates thus ends up leading (the higher claims step down).
   The new leader takes over from the furthest progress it has heard.
+* **Pace.** In transit the leader moves ``s`` on at the transit speed × :func:`ring_pace`
+  while its ring is not formed (a lost vehicle, a new leader): slower the worse the ring's
+  worst gap (10 % per empty slot), down to ``min_pace``, so the swarm re-forms on the move
+  instead of standing still.
 * **Gap.** Without parents a vehicle dead-reckons its centre at its last velocity, and
   brakes it only once the swarm has been leaderless for ``2 × lost_after``.
 
@@ -40,6 +44,10 @@ BoolArray = NDArray[np.bool_]
 
 NO_LEADER = -1
 NO_HOP = 255  # hop index of a vehicle that has no fresh leader (fits the wire's u8)
+# The leader's slow-down per empty slot's worth of worst gap while its ring re-forms: one
+# lost vehicle costs 10 % of the transit speed (measured: slower re-forms no faster, see
+# docs/benchmarks/leader.md), a wider hole more, down to LeaderRule.min_pace.
+PACE_PER_SLOT = 0.1
 
 
 @dataclass(frozen=True)
@@ -49,6 +57,7 @@ class LeaderRule:
     leader: int  # the configured first leader, NO_LEADER to elect one from the start
     candidates: frozenset[int] | None  # ids that carry the path (None: every vehicle)
     lost_after: float  # seconds without news of the leader before electing
+    min_pace: float = 0.5  # the leader's least speed ÷ transit speed while its ring re-forms
 
     def is_candidate(self, ids: IntArray) -> BoolArray:
         if self.candidates is None:
@@ -222,6 +231,15 @@ def follow_parents(
     return Follow(
         has, centre, centre_vel, phase.astype(np.int64), pick(s_ahead, 0.0), pick(nbr_speed, 0.0)
     )
+
+
+def ring_pace(gap_error: FloatArray, min_pace: float) -> FloatArray:
+    """The leader's target speed ÷ transit speed while its ring is not formed, from the
+    law's worst relative gap error in its view (1: a slot empty; NaN: none heard): less by
+    ``PACE_PER_SLOT`` per empty slot's worth of error, never below ``min_pace``."""
+    error = np.nan_to_num(np.maximum(gap_error, 0.0), nan=np.inf)
+    pace = np.clip(1.0 - PACE_PER_SLOT * error, min_pace, 1.0)
+    return np.asarray(pace, dtype=np.float64)
 
 
 def dead_reckon(

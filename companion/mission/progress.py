@@ -3,11 +3,12 @@
 Each vehicle carries its own phase, arc length ``s`` along the path and centre speed, and
 publishes phase, ``s`` and that speed. Per tick it moves its own ``s`` on at a speed that
 ramps toward the transit speed, at a bounded acceleration, while its neighbourhood is
-formed (itself and both angular neighbours report formed) and back toward zero while it is
-not, so the centre never jumps; then it adopts the ``s`` of the vehicle furthest ahead,
-extrapolated by that vehicle's speed × its age (:mod:`companion.mission.vehicle_step`
-defines that age), together with that speed (so the swarm moves as one, and every
-vehicle's feed-forward is the speed its centre really moves at).
+formed (itself and both angular neighbours report formed) and back toward zero (or a
+given pace, the leader in leader mode) while it is not, so the centre never jumps; then
+it adopts the ``s`` of the vehicle furthest ahead, extrapolated by that vehicle's speed
+× its age (:mod:`companion.mission.vehicle_step` defines that age), together with that
+speed (so the swarm moves as one, and every vehicle's feed-forward is the speed its centre
+really moves at).
 Extrapolating, instead of stepping on from what is heard, keeps vehicles that tick
 out of phase from relaying one another's steps: ten companions each adding a step to
 the last one heard would otherwise move the centre ten times too fast. A vehicle starts
@@ -54,6 +55,9 @@ class ProgressInputs:
     nbr_valid: BoolArray
     pred: IntArray  # index into K of the angular predecessor, −1 if none
     succ: IntArray
+    # In transit, the target speed ÷ transit speed while the neighbourhood is not formed
+    # (B,); None: 0, the centre stops until it is (leader mode: companion.mission.leader).
+    pace: FloatArray | None = None
 
 
 def advance_progress(
@@ -79,7 +83,9 @@ def advance_progress(
     moving = phase >= Phase.TRANSIT
     # Brake so as to stop at the end of the path, not overshoot it: v ≤ √(2·a·distance left).
     braking = np.sqrt(2.0 * transit_accel * np.maximum(path_length - inp.s, 0.0))
-    want = np.where(moving & hood_formed, np.minimum(transit_speed, braking), 0.0)
+    pace = np.zeros(B) if inp.pace is None else inp.pace
+    want = np.minimum(transit_speed * np.where(hood_formed, 1.0, pace), braking)
+    want = np.where(moving, want, 0.0)
     step = np.clip(want - inp.speed, -transit_accel * dt, transit_accel * dt)
     speed = np.where(moving, np.maximum(inp.speed + step, 0.0), 0.0)
     s = np.where(moving, inp.s + speed * dt, inp.s)

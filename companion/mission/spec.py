@@ -81,10 +81,14 @@ class LeaderSpec(_Spec):
         None, description="ids that carry the path and may be elected (null: every vehicle)"
     )
     lost_after: float = Field(2.0, gt=0, le=60, description="s without news of the leader")
+    min_pace: float = Field(
+        0.5, ge=0, le=1, description="the leader's least speed ÷ transit speed while re-forming"
+    )
 
     def rule(self) -> LeaderRule:
         cands = None if self.candidates is None else frozenset(self.candidates)
-        return LeaderRule(NO_LEADER if self.id is None else self.id, cands, self.lost_after)
+        first = NO_LEADER if self.id is None else self.id
+        return LeaderRule(first, cands, self.lost_after, self.min_pace)
 
 
 class MissionSpec(_Spec):

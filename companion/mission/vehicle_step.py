@@ -50,6 +50,7 @@ from companion.mission.leader import (
     dead_reckon,
     decide_roles,
     follow_parents,
+    ring_pace,
 )
 from companion.mission.path import Path
 from companion.mission.progress import Phase, ProgressInputs, advance_progress
@@ -280,13 +281,15 @@ def _leader_step(
         params,
         dt,
     )
-    # The leader: progress as in path mode, adopting others' progress only on takeover.
+    # The leader: progress as in path mode, adopting others' progress only on takeover, and
+    # slowing down by how badly its ring is formed instead of stopping (ring_pace).
     phase, s, speed = advance_progress(
         ProgressInputs(
             phase=memory.phase, s=memory.s, speed=memory.speed, formed=out.state.formed,
             nbr_phase=heard.phase, nbr_s=heard.s, nbr_speed=heard.speed, nbr_age=lead_age,
             nbr_formed=heard.formed, nbr_valid=heard.valid & roles.takeover[:, None],
             pred=_slot_of(heard, out.pred_id), succ=_slot_of(heard, out.succ_id),
+            pace=ring_pace(out.gap_error, rule.min_pace),
         ),
         transit.speed, transit.accel, dt, path.length,
     )  # fmt: skip

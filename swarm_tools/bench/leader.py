@@ -1,17 +1,20 @@
 """Leader mode (issue 15 §1) over many seeded starts: forming, transit, leader loss.
 
     python -m swarm_tools.bench.leader [--seeds 100] [--workers 2] [--only TEXT] [--out DIR]
+        [--min-pace F]
 
 The paper's case (config/formation_paper.yaml: R = 150 m, Rc = 300 m, 1 s steps) with
 ``guidance: leader`` (vehicle 0 leads, every vehicle may take over), N = 25 on the line and
 the sine path and N = 50 on the line; the leader is removed 200 s in (in transit; up to
 then each run is the intact one). Per run: time to form ÷ T*, transit gap CV while the ring
 is whole and again once the ring of N − 1 has re-formed, and after the loss: the seconds
-until the centre moves on at ≥ 90 % of the transit speed for 5 s (``resume_s``), until the
-ring is back within gap CV 0.05 for 5 s (``reformed_s``), the longest stretch any live
+until the centre moves on at ≥ 90 % of the transit speed for 5 s (``resume_s``; the
+vehicles' centroid along the path likewise, ``centroid_resume_s``), until the ring is
+back within gap CV 0.05 for 5 s (``reformed_s``), the longest stretch any live
 vehicle's centre stood still (``longest_stop_s``), how far the live vehicles' centroid
 strayed from the path (÷ R, ``path_err_after_rel``) and who leads. ``--only`` runs the
-columns whose "suite, mission" contains it.
+columns whose "suite, mission" contains it; ``--min-pace`` sets ``mission.leader.min_pace``
+(default: the config's, 0.5; it bounds how far a ring with a wide hole slows down).
 Writes ``leader.json`` and ``leader.md`` to ``--out`` (default docs/benchmarks).
 """
 
@@ -50,9 +53,13 @@ def suites() -> dict[str, dict[str, Any]]:
     }
 
 
-def _config(n: int, loss: bool, mission: str, seed: int) -> FormationSimConfig:
+def _config(
+    n: int, loss: bool, mission: str, seed: int, min_pace: float | None = None
+) -> FormationSimConfig:
     data = load_model(BASE, FormationSimConfig).model_dump()
     m = {**data["missions"][mission], "guidance": "leader"}
+    if min_pace is not None:
+        m["leader"] = {**m["leader"], "min_pace": min_pace}
     data.update(n=n, missions={mission: m}, seed=seed, seeds=1)
     data["removals"] = [{"vehicle": 0, "at": LOSS_AT}] if loss else []
     return FormationSimConfig.model_validate(data)
@@ -71,6 +78,11 @@ def loss_metrics(
     speed = np.diff(s) / tr.dt
     moving = speed[k0:end] >= 0.9 * transit_speed
     resumed = first_held(moving, min(hold, max(1, moving.size)))
+    # The same test on what the vehicles do: their centroid's velocity along the path.
+    centroid = tr.pos[:, live].mean(axis=1)
+    along = np.einsum("kd,kd->k", np.diff(centroid, axis=0) / tr.dt, tr.path.tangent(s[:-1]))
+    flying = along[k0:end] >= 0.9 * transit_speed
+    flown = first_held(flying, min(hold, max(1, flying.size)))
     reformed = first_held(series.gap_cv[k0:end] <= 0.05, hold)
     still = np.diff(tr.s[k0:end][:, live], axis=0) <= 1e-9
     longest = 0
@@ -84,6 +96,7 @@ def loss_metrics(
     return {
         "path_err_after_rel": float(np.nanmax(off)) / tr.radius if off.size else math.nan,
         "resume_s": math.nan if resumed is None else resumed * tr.dt,
+        "centroid_resume_s": math.nan if flown is None else flown * tr.dt,
         "reformed_s": math.nan if reformed is None else reformed * tr.dt,
         "longest_stop_s": longest * tr.dt,
         "one_new_leader": len(leaders) == 1 and 0 not in leaders,
@@ -91,10 +104,10 @@ def loss_metrics(
     }
 
 
-def _one(args: tuple[int, str, int]) -> dict[str, Any]:
-    n, mission, seed = args
+def _one(args: tuple[int, str, int, float | None]) -> dict[str, Any]:
+    n, mission, seed, min_pace = args
     loss = True
-    cfg = _config(n, loss, mission, seed)
+    cfg = _config(n, loss, mission, seed, min_pace)
     tr = run(cfg, mission, cfg.missions[mission], seed)
     tstar = bottleneck_time(tr.pos[0], tr.path.waypoints[0], tr.radius, tr.v_max)
     series = step_series(tr)
@@ -123,7 +136,7 @@ def _one(args: tuple[int, str, int]) -> dict[str, Any]:
 
 KEYS = (
     "form_ratio", "transit_gap_cv_max", "transit_gap_cv_after_max", "min_separation_m",
-    "resume_s", "reformed_s", "longest_stop_s", "path_err_after_rel",
+    "resume_s", "centroid_resume_s", "reformed_s", "longest_stop_s", "path_err_after_rel",
 )  # fmt: skip
 FLAGS = ("formed", "arrived", "one_new_leader")
 
@@ -157,6 +170,7 @@ def markdown(results: dict[str, Any], command: str) -> str:
         ("arrived (fraction)", "arrived_fraction", None),
         ("resumed within 10 s of the loss (fraction)", "resume_within_10s_fraction", None),
         ("resume after loss (s), median / worst", "resume_s", "mw"),
+        ("vehicles' centroid resumed (s), median / worst", "centroid_resume_s", "mw"),
         ("ring re-formed, gap CV ≤ 0.05 (s), median / worst", "reformed_s", "mw"),
         ("longest stop of any centre (s), worst", "longest_stop_s", "worst"),
         ("centroid off the path after the loss ÷ R, median / worst", "path_err_after_rel", "mw"),
@@ -188,10 +202,12 @@ def markdown(results: dict[str, Any], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(results: dict[str, Any], out: Path, seeds: int) -> None:
+def _write(results: dict[str, Any], out: Path, seeds: int, min_pace: float | None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "leader.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m swarm_tools.bench.leader --seeds {seeds}"
+    if min_pace is not None:
+        command += f" --min-pace {min_pace:g}"
     (out / "leader.md").write_text(markdown(results, command))
 
 
@@ -200,6 +216,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
+    ap.add_argument("--min-pace", type=float, help="mission.leader.min_pace (default: config)")
     ap.add_argument("--only", help='run only the columns whose "suite, mission" contains this')
     args = ap.parse_args()
     results: dict[str, Any] = {}
@@ -211,11 +228,12 @@ def main() -> None:
                 if args.only and args.only not in f"{name}, {mission}":
                     continue
                 results.setdefault(name, {})
-                jobs = [(suite["n"], mission, s) for s in range(args.seeds)]
+                jobs = [(suite["n"], mission, s, args.min_pace) for s in range(args.seeds)]
                 runs = pool.map(_one, jobs, chunksize=max(1, args.seeds // (4 * args.workers)))
                 results[name][mission] = summarise(runs)
                 print(f"{name}, {mission}: {json.dumps(jsonable(results[name][mission]))}")
-                _write(results, args.out, args.seeds)  # after every column: partial runs count
+                # After every column: partial runs count.
+                _write(results, args.out, args.seeds, args.min_pace)
     print(f"wrote {args.out / 'leader.md'} in {time.perf_counter() - started:.0f} s")
 
 

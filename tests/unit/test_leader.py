@@ -18,9 +18,10 @@ from companion.mission.leader import (
     LeaderRule,
     LeadMemory,
     decide_roles,
+    ring_pace,
 )
 from companion.mission.path import line_path
-from companion.mission.progress import Phase
+from companion.mission.progress import Phase, ProgressInputs, advance_progress
 from companion.mission.spec import MissionSpec
 from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from companion.neighbours import Entry
@@ -161,8 +162,82 @@ def test_a_follower_never_looks_at_the_path() -> None:
     assert a.memory.lead.hop.tolist() == [1] and a.memory.s[0] == pytest.approx(30.2)
 
 
+# ------------------------------------------------------------------------- pace
+def test_the_leaders_pace_falls_with_the_worst_gap_down_to_its_floor() -> None:
+    gap = np.array([0.0, 0.3, 1.0, 3.0, 8.0, np.nan])
+    assert ring_pace(gap, 0.5).tolist() == pytest.approx([1.0, 0.97, 0.9, 0.7, 0.5, 0.5])
+    assert ring_pace(gap, 0.0).tolist() == pytest.approx([1.0, 0.97, 0.9, 0.7, 0.2, 0.0])
+
+
+def _unformed_transit(pace: np.ndarray | None) -> ProgressInputs:
+    return ProgressInputs(
+        phase=np.array([Phase.TRANSIT]), s=np.array([50.0]), speed=np.array([2.0]),
+        formed=np.array([False]), nbr_phase=np.full((1, 1), int(Phase.TRANSIT)),
+        nbr_s=np.array([[40.0]]), nbr_speed=np.array([[2.0]]), nbr_age=np.zeros((1, 1)),
+        nbr_formed=np.array([[False]]), nbr_valid=np.ones((1, 1), dtype=bool),
+        pred=np.array([0]), succ=np.array([0]), pace=pace,
+    )  # fmt: skip
+
+
+def test_an_unformed_ring_slows_to_its_pace_in_transit_instead_of_stopping() -> None:
+    speeds = {}
+    for name, pace in (("stop", None), ("graded", np.array([0.6]))):
+        inp = _unformed_transit(pace)
+        for _ in range(40):  # 4 s at 0.1 s: past any ramp at 0.5 m/s²
+            _, s, speed = advance_progress(inp, 2.0, 0.5, 0.1, 1000.0)
+            inp = ProgressInputs(**{**inp.__dict__, "s": s, "speed": speed})
+        speeds[name] = float(speed[0])
+    assert speeds["stop"] == 0.0  # path mode, and leader mode at min_pace 0
+    assert speeds["graded"] == pytest.approx(1.2)
+
+
+def test_the_pace_floor_is_configured_per_mission() -> None:
+    spec = MissionSpec.model_validate({"guidance": "leader", "leader": {"min_pace": 0.8}})
+    rule = spec.leader_rule()
+    assert rule is not None and rule.min_pace == 0.8
+    assert MissionSpec(guidance="leader").leader.rule().min_pace == 0.5
+    with pytest.raises(ValueError):
+        MissionSpec.model_validate({"leader": {"min_pace": 1.5}})
+
+
+def test_a_new_leader_with_a_hole_in_its_ring_paces_by_its_worst_gap() -> None:
+    # Vehicle 1 leads (it took over), in transit at 1 m/s; its ring of 7 sits on 8 slots
+    # with vehicle 0's slot empty: not formed, worst gap 3/4 too wide.
+    path = line_path((0.0, 0.0), (500.0, 0.0), 10.0)
+    centre = path.point(np.array([50.0]))[0]
+    ang = 2 * np.pi * np.arange(1, 8) / 8
+    ring = centre + 15.0 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    k = 6
+    heard = Heard(
+        pos=ring[None, 1:], vel=np.tile([1.0, 0.0], (1, k, 1)), ids=np.arange(2, 8)[None],
+        valid=np.ones((1, k), dtype=bool), age=np.full((1, k), 0.1),
+        phase=np.full((1, k), int(Phase.TRANSIT)), s=np.full((1, k), 50.0),
+        speed=np.full((1, k), 1.0), formed=np.zeros((1, k), dtype=bool),
+        lead=_claims([1] * k, [0.1] * k, [1] * k),
+    )  # fmt: skip
+    lead = LeadMemory(np.array([1]), np.zeros(1), np.zeros(1, dtype=np.int64),
+                      centre[None], np.array([[1.0, 0.0]]), np.ones(1, dtype=bool))  # fmt: skip
+    memory = Memory.initial(1, lead)
+    memory = Memory(memory.law, np.array([int(Phase.TRANSIT)]), np.array([50.0]),
+                    np.array([1.0]), lead)  # fmt: skip
+    params = DistributedParams(radius=15.0, comm_range=100.0, safety_distance=2.0)
+    for min_pace in (0.0, 0.5, 1.0):  # a hole of one: the floor does not matter
+        rule = LeaderRule(leader=0, candidates=None, lost_after=2.0, min_pace=min_pace)
+        out = vehicle_step(
+            Egos(ring[:1], np.array([[1.0, 0.0]]), np.array([1])), heard, np.array([7]),
+            memory, Transit(path, 2.0, 0.5), params, 0.1, s_lead=0.0, extrapolate=True,
+            rule=rule,
+        )  # fmt: skip
+        assert not out.law.state.formed[0] and out.law.gap_error[0] == pytest.approx(0.75, abs=0.02)
+        want = 2.0 * ring_pace(out.law.gap_error, min_pace)[0]
+        assert out.memory.speed[0] == pytest.approx(1.0 + np.clip(want - 1.0, -0.05, 0.05))
+        assert out.memory.speed[0] == pytest.approx(1.05)  # on toward 2 × (1 − 0.1 × 0.75)
+
+
 # --------------------------------------------------------------- offline swarm
-def _swarm(removal: float | None, comm_range: float = 100.0) -> FormationSimConfig:
+def _swarm(
+    removal: float | None, comm_range: float = 100.0, min_pace: float = 0.5
+) -> FormationSimConfig:
     return FormationSimConfig(
         n=8, dt=0.1, max_time=140.0, vehicle_a_max=3.0,
         distributed=DistributedParams(radius=15.0, comm_range=comm_range, safety_distance=2.0),
@@ -171,13 +246,13 @@ def _swarm(removal: float | None, comm_range: float = 100.0) -> FormationSimConf
         removals=[] if removal is None else [{"vehicle": 0, "at": removal}],
         missions={"line": MissionSpec(
             path={"kind": "line", "start": (0.0, 0.0), "end": (200.0, 0.0), "spacing": 10.0},
-            transit_speed=2.0, guidance="leader",
+            transit_speed=2.0, guidance="leader", leader={"min_pace": min_pace},
         )},
     )  # fmt: skip
 
 
-def test_the_swarm_elects_a_new_leader_and_goes_on() -> None:
-    cfg = _swarm(removal=40.0)
+def test_the_swarm_elects_a_new_leader_and_goes_on(min_pace: float = 0.5) -> None:
+    cfg = _swarm(removal=40.0, min_pace=min_pace)
     tr = run(cfg, "line", cfg.missions["line"], 1)
     assert tr.leader is not None
     t_loss = round(40.0 / cfg.dt)
@@ -195,6 +270,11 @@ def test_the_swarm_elects_a_new_leader_and_goes_on() -> None:
     assert end > after
     moving = np.diff(tr.s[t_loss:end, live], axis=0) > 0
     assert _longest_false(moving) * cfg.dt <= 3.0
+    # Paced, not stop-and-wait: until it brakes for the end, the new leader's centre never
+    # drops below min_pace × the transit speed while its ring of 7 re-forms.
+    brake = end - round(2.0 / 0.5 / cfg.dt)  # 2 m/s at 0.5 m/s²
+    speed1 = np.diff(s1[t_loss:brake]) / cfg.dt
+    assert speed1.min() >= min_pace * 2.0 - 1e-6, speed1.min()
 
 
 def test_a_synchronous_swarm_elects_within_lost_after_and_stays_on_a_curved_path() -> None:
