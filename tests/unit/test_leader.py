@@ -270,8 +270,9 @@ def test_the_swarm_elects_a_new_leader_and_goes_on(min_pace: float = 0.5) -> Non
     assert end > after
     moving = np.diff(tr.s[t_loss:end, live], axis=0) > 0
     assert _longest_false(moving) * cfg.dt <= 3.0
-    # Paced, not stop-and-wait: until it brakes for the end, the new leader's centre never
-    # drops below min_pace × the transit speed while its ring of 7 re-forms.
+    # Until it brakes for the end, the new leader's centre never drops below min_pace × the
+    # transit speed (a ring of 8 re-forms fast enough that the old stop-and-wait passed this
+    # too; the hole test above is the one that fails without the pace).
     brake = end - round(2.0 / 0.5 / cfg.dt)  # 2 m/s at 0.5 m/s²
     speed1 = np.diff(s1[t_loss:brake]) / cfg.dt
     assert speed1.min() >= min_pace * 2.0 - 1e-6, speed1.min()
