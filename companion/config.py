@@ -152,6 +152,12 @@ class CompanionConfig(_Section):
                 f"formation_altitude {self.formation_altitude:g} m is outside the geofence's "
                 f"{fence.min_alt:g}..{fence.max_alt:g} m"
             )
+        if self.law.response_lag != self.safety.response_lag:
+            raise ValueError(
+                f"law.response_lag {self.law.response_lag:g} s and safety.response_lag "
+                f"{self.safety.response_lag:g} s differ: the law's separation guard and the "
+                "safety filter's must allow for the same autopilot"
+            )
         if self.mission.transit_speed >= self.law.v_max:
             raise ValueError(
                 f"mission.transit_speed {self.mission.transit_speed:g} m/s must be below "

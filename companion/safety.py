@@ -64,6 +64,10 @@ class SafetyConfig(BaseModel):
     max_descent: float = Field(1.0, gt=0)
     max_accel: float = Field(3.0, gt=0, description="m/s², horizontal")
     safety_distance: float = Field(3.0, ge=0)
+    response_lag: float = Field(
+        0.3, ge=0, le=2, description="τ, s: the autopilot's velocity tracking time constant "
+        "the separation guard allows for (PX4 ≈ 0.3 s; the same as law.response_lag)",
+    )  # fmt: skip
     own_stale_after: float = Field(0.5, gt=0, description="s without own telemetry → stop")
     own_late_after: float = Field(
         1.5, gt=0, description="s own telemetry arrives later than the link's usual → stop"
@@ -167,8 +171,9 @@ class SafetyFilter:
         if len(offsets):
             offsets = np.ascontiguousarray(offsets, dtype=float)
             gx, gy, changed = separation_guard(
-                float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy
-            )
+                float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy,
+                cfg.response_lag, min(max(own.age, 0.0), cfg.own_stale_after),
+            )  # fmt: skip
             if changed:
                 v[0], v[1] = gx, gy
                 reasons.append("separation")

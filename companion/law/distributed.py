@@ -225,7 +225,9 @@ def _command(
     margins = np.empty(m)
     for j in range(m):
         margins[j] = d_safe + stale_margin(ages[idx[j]], a_max, v_max)
-    return separation_guard(vx, vy, offsets, margins, a_max, dt, v_max)
+    return separation_guard(
+        vx, vy, offsets, margins, a_max, dt, v_max, p.response_lag, p.report_age
+    )
 
 
 @inline_kernel

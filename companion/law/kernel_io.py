@@ -40,6 +40,8 @@ class KernelParams(NamedTuple):
     v_max: float
     a_max: float  # inf: no limit
     safety_distance: float
+    response_lag: float
+    report_age: float
     guidance_gain: float
     topology_gain: float
     repulsion_gain: float
@@ -105,6 +107,8 @@ def kernel_params(params: DistributedParams) -> KernelParams:
         v_max=params.v_max,
         a_max=math.inf if params.a_max is None else params.a_max,
         safety_distance=params.safety_distance,
+        response_lag=params.response_lag,
+        report_age=params.report_age,
         guidance_gain=params.guidance_gain,
         topology_gain=params.topology_gain,
         repulsion_gain=params.repulsion_gain,

@@ -32,6 +32,14 @@ class DistributedParams(_Frozen):
     v_max: float = Field(5.0, gt=0, description="horizontal speed limit, m/s")
     a_max: float | None = Field(None, gt=0, description="horizontal acceleration limit, m/s²")
     safety_distance: float = Field(5.0, ge=0, description="minimum separation, metres")
+    response_lag: float = Field(
+        0.3, ge=0, le=2, description="τ, s: the autopilot's velocity tracking time constant "
+        "the separation guard allows for (PX4 ≈ 0.3 s)",
+    )  # fmt: skip
+    report_age: float = Field(
+        0.05, ge=0, le=1, description="s: how old the own state the law sees is (the guard "
+        "allows for it beside the period)",
+    )  # fmt: skip
     guidance_rate: float = Field(1.0, gt=0, description="1/s: convergence rate to the slot")
     topology_rate: float = Field(1.0, ge=0, description="1/s: spacing spring to pred/succ")
     repulsion_gain: float = Field(5.0, ge=0, description="barrier force at half the influence")

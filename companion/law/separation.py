@@ -1,11 +1,23 @@
 """Separation: a barrier repulsion force, and a velocity guard that enforces the minimum.
 
 The guard is what guarantees separation. Each vehicle takes half of the responsibility for
-each pair: it limits its own speed toward a neighbour to
-``min((D − d_s)/(2·dt), sqrt(a_max·(D − d_s)))``. If both obey, the gap cannot close below
-``d_s`` in one control period, and each can always brake in time at ``a_max``. Inside
-``d_s`` the bound turns negative: the vehicle must move away. The daemon's safety filter
-uses the same guard as its separation override.
+each pair: it bounds its own speed toward a neighbour by a function of the margin
+``m = D − d_s`` such that two vehicles that both obey it stop before ``d_s``, under this
+model of the vehicle (docs/law.md, "Separation guard", derives it):
+
+* the autopilot tracks a velocity setpoint to first order, ``v̇ = (c − v)/τ`` (``lag``,
+  PX4 ≈ 0.3 s), its acceleration capped at ``a_max`` (``inf``: no cap);
+* the setpoint is held for one control period ``dt``, computed from a state ``age``
+  seconds old, so it acts up to ``L = age + dt`` after the state it was computed from.
+
+Without delay the pair keeps ``v ≤ V(m)`` for ever, with ``V(m) = m/(4τ)`` up to the knee
+``m = 8·a_max·τ²`` and ``√(a_max·m − 4·a_max²·τ²)`` beyond, if each commands at most
+``C(m) = V(m) − τ·dV²/dm``: ``m/(8τ)`` then ``V(m) − a_max·τ``. Over the delay the pair
+closes at most ``2·L·V(m)``, so the bound is ``C(m − 2·L·V(m))``, and never more than
+``m/(2·dt)`` (one period cannot cross ``d_s``). With ``τ = 0`` it is the braking curve
+``√(a_max·m)`` on the margin less the delay's closing. Inside ``d_s`` the bound turns
+negative: the vehicle must move away. The daemon's safety filter uses the same guard as
+its separation override.
 
 Neighbours are given as offsets (M, 2) from the ego, already filtered to the valid ones.
 """
@@ -59,12 +71,46 @@ def repulsion_force(
 
 
 @kernel
-def _bound(d: float, safety_distance: float, a_max: float, dt: float, v_max: float) -> float:
+def lag_speed(margin: float, a_max: float, lag: float) -> float:
+    """``V(m)``: the largest speed toward a neighbour at ``margin`` from which both of a pair,
+    commanding at most :func:`lag_command`, still stop within it (inf: no limit)."""
+    if margin <= 0.0:
+        return 0.0
+    if lag <= 0.0:
+        return math.sqrt(a_max * margin)
+    knee = 8.0 * a_max * lag * lag
+    if margin <= knee:
+        return margin / (4.0 * lag)
+    return math.sqrt(a_max * margin - 4.0 * a_max * a_max * lag * lag)
+
+
+@kernel
+def lag_command(margin: float, a_max: float, lag: float) -> float:
+    """``C(m)``: the largest setpoint toward a neighbour at ``margin`` that keeps the actual
+    speed below :func:`lag_speed` (negative inside: back off; inf: no limit)."""
+    if lag > 0.0 and margin <= 8.0 * a_max * lag * lag:
+        return margin / (8.0 * lag)
+    if margin <= 0.0:
+        return 0.0
+    return lag_speed(margin, a_max, lag) - a_max * lag
+
+
+@kernel
+def _bound(
+    d: float,
+    safety_distance: float,
+    a_max: float,
+    dt: float,
+    v_max: float,
+    lag: float,
+    age: float,
+) -> float:
     """Largest speed toward a neighbour at distance ``d`` that keeps this vehicle's half."""
     margin = d - safety_distance
     bound = margin / (2.0 * dt)
-    if margin > 0.0 and math.isfinite(a_max):
-        bound = min(bound, math.sqrt(a_max * margin))
+    if margin > 0.0 and (lag > 0.0 or math.isfinite(a_max)):
+        closing = 2.0 * (max(age, 0.0) + dt) * lag_speed(margin, a_max, lag)
+        bound = min(bound, lag_command(margin - closing, a_max, lag))
     return max(bound, -v_max)
 
 
@@ -96,6 +142,8 @@ def separation_guard(
     a_max: float,
     dt: float,
     v_max: float,
+    lag: float,
+    age: float,
 ) -> tuple[float, float, bool]:
     """The velocity closest to (vx, vy) that keeps every pair's half bound: (vx, vy, changed).
 
@@ -104,7 +152,8 @@ def separation_guard(
     ``v_max`` can bind. The closest feasible velocity is the wanted one, its projection onto
     one boundary line, or the crossing of two, so all of those are tried and the nearest
     feasible one kept; if none is (squeezed inside d_s from opposite sides), the one with
-    the smallest violation. ``a_max = inf`` drops the braking bound.
+    the smallest violation. ``a_max = inf`` drops the braking bound; ``lag`` (τ, s) and
+    ``age`` (s) are the autopilot's lag and the ego state's age (module docstring).
     """
     m = offsets.shape[0]
     nx = np.empty(m)
@@ -115,7 +164,7 @@ def separation_guard(
         d = math.hypot(offsets[j, 0], offsets[j, 1])
         if d <= 1e-9:
             continue
-        b = _bound(d, safety_distance[j], a_max, dt, v_max)
+        b = _bound(d, safety_distance[j], a_max, dt, v_max, lag, age)
         if b >= v_max:
             continue  # cannot bind: no command is faster than v_max
         nx[k], ny[k], bound[k] = offsets[j, 0] / d, offsets[j, 1] / d, b

@@ -181,7 +181,7 @@ def avoid_obstacles(
             vx, vy,
             np.ascontiguousarray(np.concatenate([rel[usable], offsets])),
             np.ascontiguousarray(np.concatenate([np.array(nbr_margin, dtype=float), margins])),
-            a_max, dt, v_max,
+            a_max, dt, v_max, params.response_lag, params.report_age,
         )  # fmt: skip
         changed[b] = (gx, gy) != (out[b, 0], out[b, 1])
         out[b] = gx, gy

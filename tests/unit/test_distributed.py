@@ -59,14 +59,17 @@ def test_repulsion_points_away_and_grows_as_the_gap_closes() -> None:
 
 def test_guard_limits_the_closing_speed_to_half_the_margin() -> None:
     offsets = np.array([[8.0, 0.0]])  # neighbour 8 m ahead, safety 5 m
-    vx, vy, changed = separation_guard(5.0, 1.0, offsets, np.array([5.0]), math.inf, 1.0, 5.0)
+    d_s = np.array([5.0])
+    vx, vy, changed = separation_guard(5.0, 1.0, offsets, d_s, math.inf, 1.0, 5.0, 0.0, 0.0)
     assert changed
     assert (vx, vy) == pytest.approx((3.0 / 2.0, 1.0))  # closing (8 − 5)/(2·dt); sideways kept
-    vx, _, _ = separation_guard(5.0, 0.0, offsets, np.array([5.0]), 2.0, 0.1, 5.0)
-    assert vx == pytest.approx(math.sqrt(2.0 * 3.0))  # the braking bound with a_max
-    vx, _, changed = separation_guard(-1.0, 0.0, offsets, np.array([5.0]), 2.0, 0.1, 5.0)
+    vx, _, _ = separation_guard(5.0, 0.0, offsets, d_s, 2.0, 0.1, 5.0, 0.0, 0.0)
+    # The braking bound with a_max, on the margin less what the pair closes in one period.
+    assert vx == pytest.approx(math.sqrt(2.0 * (3.0 - 2.0 * 0.1 * math.sqrt(2.0 * 3.0))))
+    vx, _, changed = separation_guard(-1.0, 0.0, offsets, d_s, 2.0, 0.1, 5.0, 0.3, 0.05)
     assert (vx, changed) == (-1.0, False)  # moving away is never limited
-    vx, _, _ = separation_guard(0.0, 0.0, np.array([[4.0, 0.0]]), np.array([5.0]), 2.0, 0.5, 5.0)
+    inside = np.array([[4.0, 0.0]])
+    vx, _, _ = separation_guard(0.0, 0.0, inside, d_s, 2.0, 0.5, 5.0, 0.3, 0.05)
     assert vx == pytest.approx(-1.0)  # inside the safety distance: must back off
 
 
@@ -211,6 +214,8 @@ def test_guard_holds_every_bound_when_squeezed_from_several_sides() -> None:
             math.inf,
             1.0,
             5.0,
+            0.0,
+            0.0,
         )
         closing = offsets @ np.array([vx, vy]) / 6.0
         assert (closing <= (6.0 - 5.0) / 2.0 + 1e-9).all()
