@@ -84,11 +84,17 @@ def advance_progress(
     speed = np.where(moving, np.maximum(inp.speed + step, 0.0), 0.0)
     s = np.where(moving, inp.s + speed * dt, inp.s)
     if inp.nbr_s.shape[1]:
-        heard = np.where(in_transit, inp.nbr_s + inp.nbr_speed * inp.nbr_age, -np.inf)
+        # A heard speed is the sender's decision ``nbr_age`` ago; it may have braked since
+        # (at most transit_accel, as we do). Carried at that speed, everyone's stale speed
+        # lies ahead of everyone's own braking and the centre never slows: read each at
+        # the least it can be now, as our own step would move it.
+        age = np.maximum(inp.nbr_age, 0.0)
+        least = np.maximum(inp.nbr_speed - transit_accel * age, 0.0)
+        heard = np.where(in_transit, inp.nbr_s + least * age, -np.inf)
         lead = np.argmax(heard, axis=1)
         ahead = moving & (heard[rows, lead] > s)
         s = np.where(ahead, heard[rows, lead], s)
-        speed = np.where(ahead, inp.nbr_speed[rows, lead], speed)
+        speed = np.where(ahead, np.maximum(least[rows, lead], speed), speed)
     s = np.minimum(s, path_length)
     arrived = moving & (s >= path_length - 1e-3)
     phase = np.where(arrived, Phase.ARRIVED, phase)

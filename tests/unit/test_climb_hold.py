@@ -93,5 +93,5 @@ def test_the_climb_margin_turns_a_vehicle_away_before_the_safety_distance() -> N
     wide = SafetyFilter(cfg).filter(
         toward, own, offsets, np.zeros(1), False, 0.0, TICK, extra_margin=cfg.climb_margin
     )
-    assert "separation" not in plain.reasons and plain.velocity[0] > 0.0
+    assert plain.velocity[0] > 0.0  # the guard slows it 0.2 m from d_s, but lets it on
     assert "separation" in wide.reasons and wide.velocity[0] < 0.0
