@@ -5,9 +5,12 @@ publishes phase, ``s`` and that speed. Per tick it moves its own ``s`` on at a s
 ramps toward the transit speed, at a bounded acceleration, while its neighbourhood is
 formed (itself and both angular neighbours report formed) and back toward zero while it is
 not, so the centre never jumps; then it adopts the ``s`` of the vehicle furthest ahead,
-extrapolated by that vehicle's speed × its age (:mod:`companion.mission.vehicle_step`
-defines that age), together with that speed (so the swarm moves as one, and every
-vehicle's feed-forward is the speed its centre really moves at).
+extrapolated over its age (:mod:`companion.mission.vehicle_step` defines that age) at the
+least speed it can have now (its heard speed less ``transit_accel`` × age: it may have
+braked since, as we do), together with that speed (so the swarm moves as one, and every
+vehicle's feed-forward is the speed its centre really moves at). Carried at the heard
+speed itself, a stale speed always lay ahead of everyone's own braking and the centre
+never slowed (docs/law.md, "Mission progress").
 Extrapolating, instead of stepping on from what is heard, keeps vehicles that tick
 out of phase from relaying one another's steps: ten companions each adding a step to
 the last one heard would otherwise move the centre ten times too fast. A vehicle starts
