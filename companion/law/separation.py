@@ -10,13 +10,14 @@ model of the vehicle (docs/law.md, "Separation guard", derives it):
 * the setpoint is held for one control period ``dt``, computed from a state ``age``
   seconds old, so it acts up to ``L = age + dt`` after the state it was computed from.
 
-Without delay the pair keeps ``v ≤ V(m)`` for ever, with ``V(m) = m/(4τ)`` up to the knee
-``m = 8·a_max·τ²`` and ``√(a_max·m − 4·a_max²·τ²)`` beyond, if each commands at most
-``C(m) = V(m) − τ·dV²/dm``: ``m/(8τ)`` then ``V(m) − a_max·τ``. Over the delay the pair
-closes at most ``2·L·V(m)``, so the bound is ``C(m − 2·L·V(m))``, and never more than
-``m/(2·dt)`` (one period cannot cross ``d_s``). With ``τ = 0`` it is the braking curve
-``√(a_max·m)`` on the margin less the delay's closing. Inside ``d_s`` the bound turns
-negative: the vehicle must move away. The daemon's safety filter uses the same guard as
+Each commands at most ``C`` of the margin less what the pair may close over the delay,
+``C(m − 2·L·V(m))``, where the pair's actual speed keeps below the curve ``V(m) = m/κ``
+up to the knee ``m = a_max·κ²/2`` and ``√(a_max·m − a_max²·κ²/4)`` beyond, and
+``C = V − τ·dV²/dm`` keeps it there (``κ`` from :func:`lag_slope`; ``4τ`` without delay);
+never more than ``m/(2·dt)``. With ``τ = 0`` the setpoint acts at once and is not delayed
+by its hold (``L = age``); with ``τ = 0`` and ``age = 0`` it is the former bound
+``min(m/(2·dt), √(a_max·m))``. Inside ``d_s`` the bound turns negative: the vehicle must
+move away. The daemon's safety filter uses the same guard as
 its separation override.
 
 Neighbours are given as offsets (M, 2) from the ego, already filtered to the valid ones.
@@ -71,28 +72,30 @@ def repulsion_force(
 
 
 @kernel
-def lag_speed(margin: float, a_max: float, lag: float) -> float:
-    """``V(m)``: the largest speed toward a neighbour at ``margin`` from which both of a pair,
-    commanding at most :func:`lag_command`, still stop within it (inf: no limit)."""
-    if margin <= 0.0:
-        return 0.0
-    if lag <= 0.0:
-        return math.sqrt(a_max * margin)
-    knee = 8.0 * a_max * lag * lag
-    if margin <= knee:
-        return margin / (4.0 * lag)
-    return math.sqrt(a_max * margin - 4.0 * a_max * a_max * lag * lag)
+def lag_slope(lag: float, delay: float) -> float:
+    """``κ``: the guard's invariant curve starts as ``V = m/κ``; the ``κ`` that allows the
+    fastest approach with lag τ and delay L, ``2(L + τ) + 2·√(L² − L·τ + τ²)``."""
+    return 2.0 * (delay + lag) + 2.0 * math.sqrt(delay * delay - delay * lag + lag * lag)
 
 
 @kernel
-def lag_command(margin: float, a_max: float, lag: float) -> float:
-    """``C(m)``: the largest setpoint toward a neighbour at ``margin`` that keeps the actual
-    speed below :func:`lag_speed` (negative inside: back off; inf: no limit)."""
-    if lag > 0.0 and margin <= 8.0 * a_max * lag * lag:
-        return margin / (8.0 * lag)
+def lag_speed(margin: float, a_max: float, kappa: float) -> float:
+    """``V(m)``: the largest actual speed toward a neighbour at ``margin`` the pair keeps to:
+    ``m/κ`` up to the knee ``a_max·κ²/2``, ``√(a_max·m − a_max²·κ²/4)`` beyond."""
     if margin <= 0.0:
         return 0.0
-    return lag_speed(margin, a_max, lag) - a_max * lag
+    if margin <= 0.5 * a_max * kappa * kappa:
+        return margin / kappa
+    return math.sqrt(a_max * margin - 0.25 * a_max * a_max * kappa * kappa)
+
+
+@kernel
+def lag_command(margin: float, a_max: float, lag: float, kappa: float) -> float:
+    """``C(m) = V − τ·dV²/dm``: the largest setpoint that keeps the actual speed below
+    :func:`lag_speed` (negative below zero: back off)."""
+    if margin <= 0.5 * a_max * kappa * kappa:
+        return margin * (kappa - 2.0 * lag) / (kappa * kappa)
+    return lag_speed(margin, a_max, kappa) - a_max * lag
 
 
 @kernel
@@ -108,9 +111,15 @@ def _bound(
     """Largest speed toward a neighbour at distance ``d`` that keeps this vehicle's half."""
     margin = d - safety_distance
     bound = margin / (2.0 * dt)
-    if margin > 0.0 and (lag > 0.0 or math.isfinite(a_max)):
-        closing = 2.0 * (max(age, 0.0) + dt) * lag_speed(margin, a_max, lag)
-        bound = min(bound, lag_command(margin - closing, a_max, lag))
+    age = max(age, 0.0)
+    if margin > 0.0 and lag <= 0.0 and age <= 0.0:
+        if math.isfinite(a_max):  # an instant autopilot: the braking curve
+            bound = min(bound, math.sqrt(a_max * margin))
+    elif margin > 0.0:
+        delay = age + (dt if lag > 0.0 else 0.0)
+        kappa = lag_slope(lag, delay)
+        closing = 2.0 * delay * lag_speed(margin, a_max, kappa)
+        bound = min(bound, lag_command(margin - closing, a_max, lag, kappa))
     return max(bound, -v_max)
 
 

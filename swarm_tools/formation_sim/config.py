@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -95,6 +95,20 @@ class FormationSimConfig(_Section):
         description="paper mode runs at least this many steps (or until the path ends)",
     )  # fmt: skip
     form_only: bool = Field(False, description="stop each run once formed (no transit)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _law_knows_the_vehicle(cls, data: Any) -> Any:
+        """Unless set, the law's guard allows for the simulated vehicle's lag and, the own
+        state being exact offline, for no report age."""
+        if not isinstance(data, dict):
+            return data
+        law = data.get("distributed", {})
+        if isinstance(law, dict):
+            tau = data.get("vehicle_tau", 0.0)
+            law = {"response_lag": tau, "report_age": 0.0, **law}
+            data = {**data, "distributed": law}
+        return data
 
     @model_validator(mode="after")
     def _consistent(self) -> FormationSimConfig:

@@ -137,13 +137,16 @@ def test_safety_stops_then_holds_on_stale_data() -> None:
 
 
 def test_safety_separation_override() -> None:
-    f = SafetyFilter(SafetyConfig(safety_distance=3.0, max_accel=100.0))
-    out = f.filter(
-        np.array([5.0, 0.0, 0.0]), _own(), np.array([[3.2, 0.0, 0.0]]), np.zeros(1), True, 0.0, 0.05
-    )
-    assert (
-        out.velocity[0] == pytest.approx((3.2 - 3.0) / (2 * 0.05)) and "separation" in out.reasons
-    )
+    def closing(lag: float) -> tuple[float, list[str]]:
+        f = SafetyFilter(SafetyConfig(safety_distance=3.0, max_accel=100.0, response_lag=lag))
+        near = np.array([[3.2, 0.0, 0.0]])
+        out = f.filter(np.array([5.0, 0.0, 0.0]), _own(), near, np.zeros(1), True, 0.0, 0.05)
+        return float(out.velocity[0]), out.reasons
+
+    instant, reasons = closing(0.0)  # an instant autopilot: half the margin per period
+    assert instant == pytest.approx((3.2 - 3.0) / (2 * 0.05)) and "separation" in reasons
+    lagging, reasons = closing(0.3)  # the autopilot's lag: slower still (docs/law.md)
+    assert 0.0 < lagging < instant / 10 and "separation" in reasons
 
 
 def test_geofence_altitude_band_and_cylinder() -> None:

@@ -64,8 +64,7 @@ def test_guard_limits_the_closing_speed_to_half_the_margin() -> None:
     assert changed
     assert (vx, vy) == pytest.approx((3.0 / 2.0, 1.0))  # closing (8 − 5)/(2·dt); sideways kept
     vx, _, _ = separation_guard(5.0, 0.0, offsets, d_s, 2.0, 0.1, 5.0, 0.0, 0.0)
-    # The braking bound with a_max, on the margin less what the pair closes in one period.
-    assert vx == pytest.approx(math.sqrt(2.0 * (3.0 - 2.0 * 0.1 * math.sqrt(2.0 * 3.0))))
+    assert vx == pytest.approx(math.sqrt(2.0 * 3.0))  # the braking bound with a_max
     vx, _, changed = separation_guard(-1.0, 0.0, offsets, d_s, 2.0, 0.1, 5.0, 0.3, 0.05)
     assert (vx, changed) == (-1.0, False)  # moving away is never limited
     inside = np.array([[4.0, 0.0]])

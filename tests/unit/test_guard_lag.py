@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 
 from companion.config import CompanionConfig
-from companion.law.separation import _bound, lag_command, lag_speed, separation_guard
+from companion.law.separation import (
+    _bound,
+    lag_command,
+    lag_slope,
+    lag_speed,
+    separation_guard,
+)
 from swarm_common.config import ConfigError, load_model
 
 D_S = 5.0
@@ -89,13 +95,22 @@ def test_an_instant_autopilot_with_the_old_bound_stays_outside() -> None:
     assert _closest(_old_bound, 1e-3, 50.0, 40.0) >= D_S - 0.1
 
 
-def test_the_bound_is_continuous_and_reduces_to_the_braking_curve_without_lag() -> None:
-    knee = 8.0 * A_MAX * 0.3**2
-    assert lag_command(knee - 1e-9, A_MAX, 0.3) == pytest.approx(lag_command(knee, A_MAX, 0.3))
-    assert lag_speed(knee - 1e-9, A_MAX, 0.3) == pytest.approx(lag_speed(knee + 1e-9, A_MAX, 0.3))
-    assert lag_command(7.0, A_MAX, 0.0) == pytest.approx(math.sqrt(A_MAX * 7.0))
-    assert lag_command(7.0, math.inf, 0.3) == pytest.approx(7.0 / (8.0 * 0.3))
-    assert _bound(8.0, D_S, math.inf, 1.0, V_MAX, 0.0, 0.0) == pytest.approx(1.5)  # m/(2·dt)
+def test_the_bound_is_continuous_and_reduces_to_the_former_one_without_lag() -> None:
+    for tau, delay in ((0.3, 0.0), (0.3, 0.1), (0.3, 1.05), (0.0, 0.05)):
+        kappa = lag_slope(tau, delay)
+        knee = 0.5 * A_MAX * kappa**2
+        below, above = knee - 1e-9, knee + 1e-9
+        assert lag_speed(below, A_MAX, kappa) == pytest.approx(lag_speed(above, A_MAX, kappa))
+        assert lag_command(below, A_MAX, tau, kappa) == pytest.approx(
+            lag_command(above, A_MAX, tau, kappa)
+        )
+    assert lag_slope(0.3, 0.0) == pytest.approx(4 * 0.3)  # C = m/(8τ) without delay
+    assert lag_command(7.0, math.inf, 0.3, 1.2) == pytest.approx(7.0 / (8.0 * 0.3))
+    # No lag and a fresh state: the former bound, exactly.
+    assert _bound(8.0, D_S, math.inf, 1.0, V_MAX, 0.0, 0.0) == 1.5  # m/(2·dt)
+    assert _bound(8.0, D_S, 2.0, 0.1, V_MAX, 0.0, 0.0) == pytest.approx(math.sqrt(6.0))
+    # At 1 s steps the bound stays positive outside d_s (the delay exceeds 2τ).
+    assert 0.0 < _bound(8.0, D_S, math.inf, 1.0, V_MAX, 0.3, 0.05) < 1.5
 
 
 def test_the_compiled_guard_computes_what_the_python_one_does() -> None:

@@ -187,11 +187,14 @@ def test_daemon_tick_matches_the_old_daemon_glue(extrapolate: bool, heard_phase:
     assert moved == (heard_phase == Phase.TRANSIT)  # the progress path was exercised
 
 
-@pytest.mark.parametrize(("s_lead", "expected"), [(0.0, 10.0 + 2.0 * 0.6), (0.1, 10.0 + 2.0 * 0.5)])
+@pytest.mark.parametrize(("s_lead", "over"), [(0.0, 0.6), (0.1, 0.5)])
 def test_a_heard_s_is_carried_to_the_instant_the_computed_s_stands_for(
-    s_lead: float, expected: float
+    s_lead: float, over: float
 ) -> None:
-    """Heard s stands for its state instant + s_lead; the computed s for this tick + dt."""
+    """Heard s stands for its state instant + s_lead; the computed s for this tick + dt. It is
+    carried over that time at the least speed the sender can have now (2 − 0.5·over)."""
+    least = 2.0 - 0.5 * over
+    expected = 10.0 + least * over
     heard = Heard(
         pos=np.array([[[150.0, 0.0]]]),
         vel=np.zeros((1, 1, 2)),
@@ -216,7 +219,7 @@ def test_a_heard_s_is_carried_to_the_instant_the_computed_s_stands_for(
     )
     assert res.memory.phase[0] == Phase.TRANSIT
     assert res.memory.s[0] == pytest.approx(expected)
-    assert res.memory.speed[0] == 2.0
+    assert res.memory.speed[0] == pytest.approx(least)
 
 
 def test_an_unheard_or_invalid_link_maps_to_no_slot() -> None:
