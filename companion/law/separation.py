@@ -1,11 +1,24 @@
 """Separation: a barrier repulsion force, and a velocity guard that enforces the minimum.
 
 The guard is what guarantees separation. Each vehicle takes half of the responsibility for
-each pair: it limits its own speed toward a neighbour to
-``min((D − d_s)/(2·dt), sqrt(a_max·(D − d_s)))``. If both obey, the gap cannot close below
-``d_s`` in one control period, and each can always brake in time at ``a_max``. Inside
-``d_s`` the bound turns negative: the vehicle must move away. The daemon's safety filter
-uses the same guard as its separation override.
+each pair: it bounds its own speed toward a neighbour by a function of the margin
+``m = D − d_s`` such that two vehicles that both obey it stop before ``d_s``, under this
+model of the vehicle (docs/law.md, "Separation guard", derives it):
+
+* the autopilot tracks a velocity setpoint to first order, ``v̇ = (c − v)/τ`` (``lag``,
+  PX4 ≈ 0.3 s), its acceleration capped at ``a_max`` (``inf``: no cap);
+* the setpoint is held for one control period ``dt``, computed from a state ``age``
+  seconds old, so it acts up to ``L = age + dt`` after the state it was computed from.
+
+Each commands at most ``C`` of the margin less what the pair may close over the delay,
+``C(m − 2·L·V(m))``, where the pair's actual speed keeps below the curve ``V(m) = m/κ``
+up to the knee ``m = a_max·κ²/2`` and ``√(a_max·m − a_max²·κ²/4)`` beyond, and
+``C = V − τ·dV²/dm`` keeps it there (``κ`` from :func:`lag_slope`; ``4τ`` without delay);
+never more than ``m/(2·dt)``. With ``τ = 0`` the setpoint acts at once and is not delayed
+by its hold (``L = age``); with ``τ = 0`` and ``age = 0`` it is the former bound
+``min(m/(2·dt), √(a_max·m))``. Inside ``d_s`` the bound turns negative: the vehicle must
+move away. The daemon's safety filter uses the same guard as
+its separation override.
 
 Neighbours are given as offsets (M, 2) from the ego, already filtered to the valid ones.
 """
@@ -59,12 +72,54 @@ def repulsion_force(
 
 
 @kernel
-def _bound(d: float, safety_distance: float, a_max: float, dt: float, v_max: float) -> float:
+def lag_slope(lag: float, delay: float) -> float:
+    """``κ``: the guard's invariant curve starts as ``V = m/κ``; the ``κ`` that allows the
+    fastest approach with lag τ and delay L, ``2(L + τ) + 2·√(L² − L·τ + τ²)``."""
+    return 2.0 * (delay + lag) + 2.0 * math.sqrt(delay * delay - delay * lag + lag * lag)
+
+
+@kernel
+def lag_speed(margin: float, a_max: float, kappa: float) -> float:
+    """``V(m)``: the largest actual speed toward a neighbour at ``margin`` the pair keeps to:
+    ``m/κ`` up to the knee ``a_max·κ²/2``, ``√(a_max·m − a_max²·κ²/4)`` beyond."""
+    if margin <= 0.0:
+        return 0.0
+    if margin <= 0.5 * a_max * kappa * kappa:
+        return margin / kappa
+    return math.sqrt(a_max * margin - 0.25 * a_max * a_max * kappa * kappa)
+
+
+@kernel
+def lag_command(margin: float, a_max: float, lag: float, kappa: float) -> float:
+    """``C(m) = V − τ·dV²/dm``: the largest setpoint that keeps the actual speed below
+    :func:`lag_speed` (negative below zero: back off)."""
+    if margin <= 0.5 * a_max * kappa * kappa:
+        return margin * (kappa - 2.0 * lag) / (kappa * kappa)
+    return lag_speed(margin, a_max, kappa) - a_max * lag
+
+
+@kernel
+def _bound(
+    d: float,
+    safety_distance: float,
+    a_max: float,
+    dt: float,
+    v_max: float,
+    lag: float,
+    age: float,
+) -> float:
     """Largest speed toward a neighbour at distance ``d`` that keeps this vehicle's half."""
     margin = d - safety_distance
     bound = margin / (2.0 * dt)
-    if margin > 0.0 and math.isfinite(a_max):
-        bound = min(bound, math.sqrt(a_max * margin))
+    age = max(age, 0.0)
+    if margin > 0.0 and lag <= 0.0 and age <= 0.0:
+        if math.isfinite(a_max):  # an instant autopilot: the braking curve
+            bound = min(bound, math.sqrt(a_max * margin))
+    elif margin > 0.0:
+        delay = age + (dt if lag > 0.0 else 0.0)
+        kappa = lag_slope(lag, delay)
+        closing = 2.0 * delay * lag_speed(margin, a_max, kappa)
+        bound = min(bound, lag_command(margin - closing, a_max, lag, kappa))
     return max(bound, -v_max)
 
 
@@ -96,6 +151,8 @@ def separation_guard(
     a_max: float,
     dt: float,
     v_max: float,
+    lag: float,
+    age: float,
 ) -> tuple[float, float, bool]:
     """The velocity closest to (vx, vy) that keeps every pair's half bound: (vx, vy, changed).
 
@@ -104,7 +161,8 @@ def separation_guard(
     ``v_max`` can bind. The closest feasible velocity is the wanted one, its projection onto
     one boundary line, or the crossing of two, so all of those are tried and the nearest
     feasible one kept; if none is (squeezed inside d_s from opposite sides), the one with
-    the smallest violation. ``a_max = inf`` drops the braking bound.
+    the smallest violation. ``a_max = inf`` drops the braking bound; ``lag`` (τ, s) and
+    ``age`` (s) are the autopilot's lag and the ego state's age (module docstring).
     """
     m = offsets.shape[0]
     nx = np.empty(m)
@@ -115,7 +173,7 @@ def separation_guard(
         d = math.hypot(offsets[j, 0], offsets[j, 1])
         if d <= 1e-9:
             continue
-        b = _bound(d, safety_distance[j], a_max, dt, v_max)
+        b = _bound(d, safety_distance[j], a_max, dt, v_max, lag, age)
         if b >= v_max:
             continue  # cannot bind: no command is faster than v_max
         nx[k], ny[k], bound[k] = offsets[j, 0] / d, offsets[j, 1] / d, b

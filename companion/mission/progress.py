@@ -5,10 +5,13 @@ publishes phase, ``s`` and that speed. Per tick it moves its own ``s`` on at a s
 ramps toward the transit speed, at a bounded acceleration, while its neighbourhood is
 formed (itself and both angular neighbours report formed) and back toward zero (or a
 given pace, the leader in leader mode) while it is not, so the centre never jumps; then
-it adopts the ``s`` of the vehicle furthest ahead, extrapolated by that vehicle's speed
-× its age (:mod:`companion.mission.vehicle_step` defines that age), together with that
-speed (so the swarm moves as one, and every vehicle's feed-forward is the speed its centre
-really moves at).
+it adopts the ``s`` of the vehicle furthest ahead, extrapolated over its age
+(:mod:`companion.mission.vehicle_step` defines that age) at the least speed it can have
+now (its heard speed less ``transit_accel`` × age: it may have braked since, as we do),
+together with that speed (so the swarm moves as one, and every vehicle's feed-forward is
+the speed its centre really moves at). Carried at the heard speed itself, a stale speed
+always lay ahead of everyone's own braking and the centre never slowed (docs/law.md,
+"Mission progress").
 Extrapolating, instead of stepping on from what is heard, keeps vehicles that tick
 out of phase from relaying one another's steps: ten companions each adding a step to
 the last one heard would otherwise move the centre ten times too fast. A vehicle starts
@@ -90,11 +93,17 @@ def advance_progress(
     speed = np.where(moving, np.maximum(inp.speed + step, 0.0), 0.0)
     s = np.where(moving, inp.s + speed * dt, inp.s)
     if inp.nbr_s.shape[1]:
-        heard = np.where(in_transit, inp.nbr_s + inp.nbr_speed * inp.nbr_age, -np.inf)
+        # A heard speed is the sender's decision ``nbr_age`` ago; it may have braked since
+        # (at most transit_accel, as we do). Carried at that speed, everyone's stale speed
+        # lies ahead of everyone's own braking and the centre never slows: read each at
+        # the least it can be now, as our own step would move it.
+        age = np.maximum(inp.nbr_age, 0.0)
+        least = np.maximum(inp.nbr_speed - transit_accel * age, 0.0)
+        heard = np.where(in_transit, inp.nbr_s + least * age, -np.inf)
         lead = np.argmax(heard, axis=1)
         ahead = moving & (heard[rows, lead] > s)
         s = np.where(ahead, heard[rows, lead], s)
-        speed = np.where(ahead, inp.nbr_speed[rows, lead], speed)
+        speed = np.where(ahead, np.maximum(least[rows, lead], speed), speed)
     s = np.minimum(s, path_length)
     arrived = moving & (s >= path_length - 1e-3)
     phase = np.where(arrived, Phase.ARRIVED, phase)
