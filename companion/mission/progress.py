@@ -99,7 +99,9 @@ def advance_progress(
         # the least it can be now, as our own step would move it.
         age = np.maximum(inp.nbr_age, 0.0)
         least = np.maximum(inp.nbr_speed - transit_accel * age, 0.0)
-        heard = np.where(in_transit, inp.nbr_s + least * age, -np.inf)
+        # The least distance it can have gone since: braking from its heard speed.
+        gone = 0.5 * (inp.nbr_speed + least) * np.minimum(age, inp.nbr_speed / transit_accel)
+        heard = np.where(in_transit, inp.nbr_s + gone, -np.inf)
         lead = np.argmax(heard, axis=1)
         ahead = moving & (heard[rows, lead] > s)
         s = np.where(ahead, heard[rows, lead], s)

@@ -104,10 +104,12 @@ class FormationSimConfig(_Section):
         if not isinstance(data, dict):
             return data
         law = data.get("distributed", {})
-        if isinstance(law, dict):
-            tau = data.get("vehicle_tau", 0.0)
-            law = {"response_lag": tau, "report_age": 0.0, **law}
-            data = {**data, "distributed": law}
+        known = {"response_lag": data.get("vehicle_tau", 0.0), "report_age": 0.0}
+        if isinstance(law, DistributedParams):  # given as a model: fill what it left unset
+            unset = {k: v for k, v in known.items() if k not in law.model_fields_set}
+            data = {**data, "distributed": law.model_copy(update=unset)}
+        elif isinstance(law, dict):
+            data = {**data, "distributed": {**known, **law}}
         return data
 
     @model_validator(mode="after")

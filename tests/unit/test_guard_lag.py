@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from companion.config import CompanionConfig
+from companion.law.params import DistributedParams
 from companion.law.separation import (
     _bound,
     lag_command,
@@ -24,6 +25,7 @@ from companion.law.separation import (
     separation_guard,
 )
 from swarm_common.config import ConfigError, load_model
+from swarm_tools.formation_sim.config import FormationSimConfig
 
 D_S = 5.0
 V_MAX = 5.0
@@ -151,3 +153,12 @@ def test_law_and_safety_filter_must_allow_for_the_same_lag(tmp_path) -> None:  #
     assert "response_lag" in str(err.value) and str(path) in str(err.value)
     path.write_text("law: {response_lag: 0.5}\nsafety: {response_lag: 0.5}\n")
     assert load_model(path, CompanionConfig).safety.response_lag == 0.5
+
+
+def test_offline_the_guard_allows_for_the_simulated_lag_unless_the_law_sets_its_own() -> None:
+    for law in ({"radius": 15.0}, DistributedParams(radius=15.0)):  # a mapping or a model
+        cfg = FormationSimConfig(distributed=law, vehicle_tau=0.2)  # type: ignore[arg-type]
+        assert (cfg.distributed.response_lag, cfg.distributed.report_age) == (0.2, 0.0)
+    own = DistributedParams(radius=15.0, response_lag=0.5)
+    cfg = FormationSimConfig(distributed=own, vehicle_tau=0.2)
+    assert (cfg.distributed.response_lag, cfg.distributed.report_age) == (0.5, 0.0)
