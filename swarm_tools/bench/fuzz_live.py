@@ -100,8 +100,9 @@ def _window(records: list[dict[str, Any]], t0: float, t1: float) -> list[dict[st
     return [r for r in records if t0 <= r["t"] <= t1]
 
 
-def ring_errors(logs: list[list[dict[str, Any]]], t0: float, t1: float) -> list[float]:
-    """|distance from the swarm's centroid − radius| of every vehicle, in 100 ms bins
+def ring_errors(logs: list[list[dict[str, Any]]], t0: float, t1: float,
+                radius: float = RADIUS) -> list[float]:  # fmt: skip
+    """|distance from the swarm's centroid − ``radius``| of every vehicle, in 100 ms bins
     where every vehicle logged its position."""
     bins: dict[int, dict[int, list[float]]] = defaultdict(dict)
     for v, records in enumerate(logs):
@@ -115,7 +116,7 @@ def ring_errors(logs: list[list[dict[str, Any]]], t0: float, t1: float) -> list[
         pts = list(by_vehicle.values())
         cn = sum(p[0] for p in pts) / len(pts)
         ce = sum(p[1] for p in pts) / len(pts)
-        out += [abs(math.hypot(p[0] - cn, p[1] - ce) - RADIUS) for p in pts]
+        out += [abs(math.hypot(p[0] - cn, p[1] - ce) - radius) for p in pts]
     return out
 
 

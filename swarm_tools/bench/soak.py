@@ -1,6 +1,10 @@
 """Soak: a 10-vehicle flight for ``--minutes`` with a fault every minute.
 
     python -m swarm_tools.bench.soak --minutes 30 [--vehicles 10] [--out out/bench] [--keep DIR]
+    python -m swarm_tools.bench.soak --bed --minutes 30 [--prefix P] [--faults K,...]  (root)
+
+``--bed``: the same soak on the multi-host test bed, with partitions
+(:mod:`swarm_tools.bench.soak_bed`); the rest of this docstring is the loopback soak.
 
 A simulator and one companion per vehicle (:func:`flood.fleet`) fly a line long enough for
 the whole soak (0.5 m/s along 1.2 km: 40 min). Each minute, 20 s in, one fault in turn on
@@ -71,8 +75,8 @@ def recovered(logs: list[Path]) -> bool:
     return True
 
 
-def worst_and_spread(records: list[list[dict[str, Any]]], t0: float, t1: float
-                     ) -> tuple[int | None, float, float]:  # fmt: skip
+def worst_and_spread(records: list[list[dict[str, Any]]], t0: float, t1: float,
+                     radius: float = RADIUS) -> tuple[int | None, float, float]:  # fmt: skip
     """In [t0, t1]: the vehicle whose mean |distance from the centroid − radius| is largest,
     that mean (m), and the spread of the last progress values (max − min, m)."""
     err: dict[int, list[float]] = {}
@@ -91,7 +95,7 @@ def worst_and_spread(records: list[list[dict[str, Any]]], t0: float, t1: float
         cn = sum(p[0] for p in by_vehicle.values()) / len(by_vehicle)
         ce = sum(p[1] for p in by_vehicle.values()) / len(by_vehicle)
         for v, p in by_vehicle.items():
-            err.setdefault(v, []).append(abs(((p[0] - cn) ** 2 + (p[1] - ce) ** 2) ** 0.5 - RADIUS))
+            err.setdefault(v, []).append(abs(((p[0] - cn) ** 2 + (p[1] - ce) ** 2) ** 0.5 - radius))
     means = {v: sum(e) / len(e) for v, e in err.items()}
     worst = max(means, key=means.__getitem__) if means else None
     spread = max(last_s) - min(last_s) if last_s else float("nan")
@@ -192,7 +196,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vehicles", type=int, default=10, choices=range(2, 11))
     p.add_argument("--out", help="folder for soak.json")
     p.add_argument("--keep", help="folder for the tick logs and process logs (default: a temp dir)")
+    p.add_argument("--bed", action="store_true", help="on the multi-host test bed (root)")
+    p.add_argument("--prefix", default="swnbs", help="--bed: namespace name prefix")
+    p.add_argument("--faults", default="kill,freeze,loss,partition", help="--bed: kinds in turn")
+    p.add_argument("--config", default="config/fleet_demo.yaml", help="--bed: the fleet file")
     args = p.parse_args(argv)
+    if args.bed:
+        from swarm_tools.bench import soak_bed
+
+        return soak_bed.main(args.minutes, args.vehicles, args.out, args.config, args.prefix,
+                             args.faults)  # fmt: skip
     with contextlib.ExitStack() as stack:
         tmp = args.keep or stack.enter_context(tempfile.TemporaryDirectory())
         r = soak(args.minutes, args.vehicles, Path(tmp))

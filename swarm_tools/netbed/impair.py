@@ -15,7 +15,9 @@ what is sent to a device that is down; the ``clsact`` qdisc counts it).
   sent without a connected socket carry identification 0 (a SYN-ACK, a reset), so a drop
   set holding 0 would drop every retransmission of a handshake (handshakes are not
   impaired). Only traffic to the swarm's hosts (:data:`~swarm_tools.netbed.plan.SWARM_NET`)
-  is impaired: not the vehicle's wire to its autopilot, not the operator.
+  is impaired: not the vehicle's wire to its autopilot, not the operator. ``incoming``:
+  the same on the host's ``eth0`` ingress for what it receives from the swarm's hosts (one
+  host's loss in both directions, as the soak's loss burst needs).
 """
 
 from __future__ import annotations
@@ -38,11 +40,13 @@ def loss_values(p: float, seed: int = 0) -> list[int]:
     return sorted(random.Random(seed).sample(range(1, 256), min(255, round(256 * p))))
 
 
-def loss_lines(p: float, seed: int = 0) -> list[str]:
-    """The ``tc -batch`` lines that drop ``p`` of what a host sends to the swarm's hosts."""
+def loss_lines(p: float, seed: int = 0, incoming: bool = False) -> list[str]:
+    """The ``tc -batch`` lines that drop ``p`` of what a host sends to the swarm's hosts
+    (``incoming``: of what it receives from them)."""
+    hook, match = ("ingress", "src") if incoming else ("egress", "dst")
     return [
-        f"filter add dev eth0 egress protocol ip prio {LOSS_PRIO} u32 match ip dst {SWARM_NET} "
-        f"match u8 {v:#04x} 0xff at 5 {_REDIRECT}"
+        f"filter add dev eth0 {hook} protocol ip prio {LOSS_PRIO} u32 match ip {match} "
+        f"{SWARM_NET} match u8 {v:#04x} 0xff at 5 {_REDIRECT}"
         for v in loss_values(p, seed)
     ]
 
@@ -61,9 +65,13 @@ def prepare(netns: str) -> None:
     run(in_netns(netns, ["tc", "qdisc", "replace", "dev", "eth0", "clsact"]))
 
 
-def set_loss(netns: str, p: float, seed: int = 0) -> None:
+def set_loss(netns: str, p: float, seed: int = 0, incoming: bool = False) -> None:
+    """Loss ``p`` on what the host sends (and, ``incoming``, receives) to the swarm's hosts."""
     clear(netns, LOSS_PRIO)
-    tc_batch(netns, loss_lines(p, seed))
+    lines = loss_lines(p, seed)
+    if incoming:
+        lines += loss_lines(p, seed + 1, incoming=True)
+    tc_batch(netns, lines)
 
 
 def partition(netns: str, unreachable: list[str]) -> None:
@@ -72,9 +80,10 @@ def partition(netns: str, unreachable: list[str]) -> None:
 
 
 def clear(netns: str, prio: int) -> None:
-    """Remove the filters of priority ``prio`` (none there: nothing happens)."""
-    cmd = ["tc", "filter", "del", "dev", "eth0", "egress", "protocol", "ip", "prio", str(prio)]
-    run(in_netns(netns, cmd), check=False)
+    """Remove the filters of priority ``prio``, both ways (none there: nothing happens)."""
+    for hook in ("egress", "ingress"):
+        cmd = ["tc", "filter", "del", "dev", "eth0", hook, "protocol", "ip", "prio", str(prio)]
+        run(in_netns(netns, cmd), check=False)
 
 
 def dropped(netns: str) -> int:

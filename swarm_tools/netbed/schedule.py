@@ -69,7 +69,7 @@ class Timeline:
         if sc.partition_after is None:
             return
         if not self.has("partition") and now >= self._transit_at + sc.partition_after:
-            self._cut()
+            self.cut()
             self.events.append(("partition", self.clock()))
         elif self.has("partition") and not self.has("heal"):
             cut_at = dict(self.events)["partition"]
@@ -86,7 +86,8 @@ class Timeline:
             return False
         return now >= dict(self.events)["heal"] + after
 
-    def _cut(self) -> None:
+    def cut(self) -> None:
+        """Partition the vehicles into the two :func:`halves` (until :meth:`heal`)."""
         a, b = halves(self.plan, self.vehicles)
         for mine, theirs in ((a, b), (b, a)):
             far = [self.plan.host(h).address for h in theirs]
