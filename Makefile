@@ -57,6 +57,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.memory sim
 	$(BIN)/python -m swarm_tools.bench.memory companion
 	$(BIN)/python -m swarm_tools.bench.soak --minutes 30 --out $(OUT)/bench
+	$(BIN)/python -m swarm_tools.bench.soak --bed --minutes 30 --out $(OUT)/bench/soak_bed  # root: namespaces
 
 # Headless Chromium for the web monitor's browser test (Debian's package; skipped without it).
 browser:
