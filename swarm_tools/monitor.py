@@ -9,13 +9,16 @@ of its state messages (the health of its Zenoh link); neighbours; progress (m al
 path / the path's length, and the phase); in leader mode its role (``L`` the leader,
 ``F<hop>`` a follower and its hop index); the vehicles it keeps clear of as obstacles;
 rejected messages and loop overruns; and, under its row while it lasts, ``progress held:
-<why>``. For the swarm: spacing (gap CV), radius error and minimum separation.
+<why>``. For the swarm: spacing (gap CV), radius error and minimum separation. Under
+the table, with ``--config``, the map's obstacles; and every sensed obstacle the vehicles
+shared on ``swarm/<s>/sensed/<id>``: its shape, the vehicle first heard sharing it, how
+long ago it was seen, and which vehicles know it.
 ``--once`` prints one table and exits. A daemon older than these autopilot fields shows
 ``-`` in them (and ``lost``).
 
 ``--web [--port P]`` serves the same view as a live map on 127.0.0.1 instead
 (:mod:`swarm_tools.web`): positions, the ring and its target, the path, the geofence,
-obstacles, the table, and operator commands sent as the operator identity.
+the map's and the sensed obstacles, the table, and operator commands sent as the operator identity.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 from companion.bus.codec import ARMED, OFFBOARD
@@ -37,6 +41,7 @@ from swarm_common.config import cli_number, load_model
 from swarm_common.logs import setup_logging
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.fleet.progress import summarise
+from swarm_tools.fleet.sensed import SensedObstacle, describe, geometry
 from swarm_tools.fleet.watcher import Heard, SwarmWatcher
 from swarm_tools.security_args import security_arguments, security_from_args
 from swarm_tools.web.snapshot import Scene
@@ -200,14 +205,45 @@ def vehicle_lines(
     return lines
 
 
+def _ids(vehicles: Sequence[int]) -> str:
+    """``0-3,7`` for [0, 1, 2, 3, 7]."""
+    runs: list[list[int]] = []
+    for v in sorted(vehicles):
+        if runs and v == runs[-1][1] + 1:
+            runs[-1][1] = v
+        else:
+            runs.append([v, v])
+    return ",".join(str(a) if a == b else f"{a}-{b}" for a, b in runs) or "none"
+
+
+def obstacle_lines(
+    map_obstacles: Sequence[dict[str, Any]], sensed: Sequence[SensedObstacle], wall: float
+) -> list[str]:
+    """One line per map obstacle and per sensed one (who shared it first, seen how long
+    before the UNIX time ``wall``, who knows it)."""
+    lines = [f"map obstacle {o['id']}: {describe(o)}" for o in map_obstacles]
+    for o in sensed:
+        ago = wall - o.seen
+        when = f"seen {ago:.1f} s ago" if math.isfinite(ago) else "seen ?"
+        lines.append(
+            f"sensed obstacle {o.id}: {describe(geometry(o.spec))}; first shared by vehicle "
+            f"{o.first_by}, {when}; known to {len(o.known_by)}: {_ids(list(o.known_by))}"
+        )
+    return lines
+
+
 def render(
     watcher: SwarmView,
     path: Path | None,
     radius: float,
     rates: dict[int, float],
     now: float | None = None,
+    map_obstacles: Sequence[dict[str, Any]] = (),
+    sensed: Sequence[SensedObstacle] = (),
+    wall: float | None = None,
 ) -> str:
-    """The whole view as text: the swarm's summary line, a header, one row per vehicle."""
+    """The whole view as text: the swarm's summary line, a header, one row per vehicle,
+    then the obstacles (:func:`obstacle_lines`; ``wall``: UNIX time, default now)."""
     now = time.monotonic() if now is None else now
     alive, statuses = watcher.alive, watcher.statuses
     as_dicts = {v: st.to_dict() for v, st in statuses.items()}
@@ -219,7 +255,8 @@ def render(
             vid, watcher.latest.get(vid), statuses.get(vid), vid in alive,
             rates.get(vid, 0.0), length, now,
         )  # fmt: skip
-    return "\n".join(lines)
+    extra = obstacle_lines(map_obstacles, sensed, time.time() if wall is None else wall)
+    return "\n".join([*lines, *(["", *extra] if extra else [])])
 
 
 def _scene(args: argparse.Namespace) -> tuple[Any, Scene, ZenohSecurity, list[str], bool]:
@@ -238,7 +275,10 @@ def _scene(args: argparse.Namespace) -> tuple[Any, Scene, ZenohSecurity, list[st
         shape = {"centre": list(fence.centre), "radius": fence.radius}
     elif fence.polygon is not None:
         shape = {"polygon": [list(p) for p in fence.polygon]}
-    scene = Scene(comp.swarm, comp.law.radius, comp.mission.path.build(), shape)
+    obstacles = [
+        {"id": i, **geometry(o)} for i, o in enumerate(comp.mission.obstacles) if not o.sensed
+    ]
+    scene = Scene(comp.swarm, comp.law.radius, comp.mission.path.build(), shape, obstacles)
     keys_given = args.keys or args.insecure
     sec = security_from_args(args) if keys_given else cfg.security(str(cfg.keys_dir()))
     client = client or cfg.zenoh.topology == "router"
@@ -273,7 +313,9 @@ def main(args: argparse.Namespace) -> int:
             now = time.monotonic()
             rates = {v: c / max(now - last, 1e-3) for v, c in counts.items()}
             counts, last = {}, now
-            text = render(watcher, scene.path, scene.radius, rates)
+            text = render(
+                watcher, scene.path, scene.radius, rates, None, scene.obstacles, watcher.sensed
+            )
             print(("\x1b[H\x1b[2J" if tty else "") + text, flush=True)
             if now >= end:
                 return 0

@@ -10,9 +10,13 @@ Files (all read directly by pandas or numpy):
 * ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state, and
   each fault of its process seen by the launcher (``state`` ``died``, ``restarted`` or
   ``gave_up``; ``reason`` e.g. ``killed by SIGKILL (-9); restart in 1 s``);
+* ``sensed.csv``: ``t, vehicle, obstacle, seen``: the first time each vehicle was heard
+  sharing each sensed obstacle on ``swarm/<s>/sensed/<id>`` (``seen``: the sighting's UNIX
+  time it carried); only a header without sensing;
 * ``meta.json``: swarm, vehicles, radius, v_max, comm_range, safety_distance, mission
   (path spec), thresholds, start time (UTC) and, at the end, when the flight ended
-  (``ended_t``, before the daemons were stopped) and each vehicle's last status.
+  (``ended_t``, before the daemons were stopped), each vehicle's last status and the sensed
+  obstacles heard (``sensed_obstacles``: geometry, who shared one first, who knew it).
 
 ``pandas.read_csv("states.csv")`` or
 ``numpy.genfromtxt("states.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")``.
@@ -51,6 +55,7 @@ STATE_COLUMNS = [
 ]
 
 
+SENSED_COLUMNS = ["t", "vehicle", "obstacle", "seen"]
 FAULT_STATES = ("died", "restarted", "gave_up")  # events.csv states written by the launcher
 
 
@@ -66,10 +71,13 @@ class Recorder:
         self.rows = 0
         self._states: IO[str] = open(folder / "states.csv", "w", newline="")  # noqa: SIM115
         self._events: IO[str] = open(folder / "events.csv", "w", newline="")  # noqa: SIM115
+        self._sensed: IO[str] = open(folder / "sensed.csv", "w", newline="")  # noqa: SIM115
         self._state_csv = csv.writer(self._states)
         self._event_csv = csv.writer(self._events)
         self._state_csv.writerow(STATE_COLUMNS)
         self._event_csv.writerow(["t", "vehicle", "state", "reason"])
+        self._sensed_csv = csv.writer(self._sensed)
+        self._sensed_csv.writerow(SENSED_COLUMNS)
         self._written_seq: dict[int, int] = {}
         self._last_state: dict[int, str] = {}
         self._write_meta()
@@ -97,8 +105,12 @@ class Recorder:
                 m.waypoint, m.phase, m.flags, self._last_state.get(vid, ""),
             ])  # fmt: skip
             self.rows += 1
+        for e in self.watcher.sensed_learnt():
+            t_e = round(max(0.0, e.t - self.t0), 3)
+            self._sensed_csv.writerow([t_e, e.vehicle, e.obstacle, round(e.seen, 3)])
         self._states.flush()
         self._events.flush()
+        self._sensed.flush()
 
     def fault(self, t: float, vehicle: int, kind: str, detail: str) -> None:
         """A launcher event about ``vehicle``'s process, at monotonic time ``t``."""
@@ -114,15 +126,21 @@ class Recorder:
         """The flight is over (before the daemons are stopped): reports end here."""
         self.meta["ended_t"] = round(time.monotonic() - self.t0, 3)
         self.meta["final_status"] = self._final_status()
+        self.meta["sensed_obstacles"] = self._sensed_obstacles()
 
     def _final_status(self) -> dict[str, dict[str, Any]]:
         return {str(k): st.to_dict() for k, st in sorted(self.watcher.statuses.items())}
 
+    def _sensed_obstacles(self) -> list[dict[str, Any]]:
+        return [o.to_json(time.time()) for o in self.watcher.sensed]
+
     def close(self) -> None:
         self.meta.setdefault("final_status", self._final_status())
+        self.meta.setdefault("sensed_obstacles", self._sensed_obstacles())
         self._write_meta({"rows": self.rows})
         self._states.close()
         self._events.close()
+        self._sensed.close()
 
 
 def meta_for(
@@ -149,6 +167,7 @@ class Recording:
     states: np.ndarray
     events: np.ndarray
     meta: dict[str, Any]
+    sensed: np.ndarray | None = None  # sensed.csv's rows (None: a recording without it)
 
     @property
     def mission(self) -> MissionSpec:
@@ -166,7 +185,9 @@ def load(folder: FsPath) -> Recording:
     events = _read_csv(folder / "events.csv")
     if states.size == 0:
         raise ValueError(f"{folder / 'states.csv'}: no state was recorded")
-    return Recording(states, events, meta)
+    sensed_csv = folder / "sensed.csv"
+    sensed = _read_csv(sensed_csv) if sensed_csv.exists() else None
+    return Recording(states, events, meta, sensed)
 
 
 def _read_csv(path: FsPath) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 The recording is resampled onto a regular grid from the moment the first vehicle starts
 forming, and turned into the offline simulator's :class:`Trajectory`, so the fleet's
-flights are measured and drawn by exactly the same code as the simulator's runs.
+flights are measured and drawn by exactly the same code as the simulator's runs: the
+mission's obstacles (the map's and the sensed ones) drawn and measured, and when each
+vehicle came to know each sensed obstacle (``sensed.csv``) in its ``sensed_seen``.
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from companion.mission.avoidance import obstacle_plan
 from swarm_tools.analysis.assignment import bottleneck_time
 from swarm_tools.analysis.jsonio import jsonable
 from swarm_tools.fleet.recording import FAULT_STATES, Recording, load
+from swarm_tools.fleet.sensed import describe
 from swarm_tools.formation_sim import plots
 from swarm_tools.formation_sim.engine import Trajectory
 from swarm_tools.formation_sim.evaluate import evaluate, step_series
@@ -47,16 +51,52 @@ def trajectory(rec: Recording, dt: float = 0.1) -> tuple[Trajectory, float]:
         pos[:, j] = np.where(heard[:, None], np.c_[rows["north"][kk], rows["east"][kk]], np.nan)
         vel[:, j] = np.c_[rows["v_north"][kk], rows["v_east"][kk]] * heard[:, None]
         phase[:, j], s[:, j] = rows["phase"][kk], rows["s"][kk]
-    path = rec.mission.path.build()
+    mission = rec.mission
+    path = mission.path.build()
+    plan = obstacle_plan(path, list(mission.obstacles), mission.avoidance, rec.meta["radius_m"])
     progress = np.array([np.median(s[k][alive[k]]) if alive[k].any() else 0.0 for k in range(T)])
     m = rec.meta
     tr = Trajectory(
         mode="distributed", mission=rec.mission.path.kind, seed=0, dt=dt,
         radius=m["radius_m"], v_max=m["v_max_mps"], safety_distance=m["safety_distance_m"],
         comm_range=m["comm_range_m"], path=path, time=grid - t0, pos=pos, vel=vel, alive=alive,
-        phase=phase, s=s, ref_centre=path.point(progress), guard_steps=0,
+        phase=phase, s=s, ref_centre=path.point(progress), guard_steps=0, obstacles=plan,
+        sensed_seen=sensed_seen(rec, ids, t0),
     )  # fmt: skip
     return tr, t0
+
+
+def _sensed_rows(rec: Recording) -> np.ndarray | None:
+    rows = rec.sensed
+    if rows is None or rows.size == 0 or rows.dtype.names is None:
+        return None
+    return rows
+
+
+def sensed_ids(rec: Recording) -> list[int]:
+    """The sensed obstacles of the flight: the mission's marked ``sensed`` and any heard."""
+    ids = {i for i, o in enumerate(rec.mission.obstacles) if o.sensed}
+    rows = _sensed_rows(rec)
+    if rows is not None:
+        ids |= {int(x) for x in rows["obstacle"]}
+    return sorted(ids)
+
+
+def sensed_seen(rec: Recording, ids: np.ndarray, t0: float) -> np.ndarray | None:
+    """(N, O): s from ``t0`` when each vehicle was first heard sharing each sensed obstacle
+    (in :func:`sensed_ids` order; inf: never); None for a flight without sensed obstacles."""
+    obstacles = sensed_ids(rec)
+    if not obstacles:
+        return None
+    out = np.full((len(ids), len(obstacles)), np.inf)
+    rows = _sensed_rows(rec)
+    col = {o: j for j, o in enumerate(obstacles)}
+    row = {int(v): i for i, v in enumerate(ids)}
+    for r in [] if rows is None else rows:
+        i, j = row.get(int(r["vehicle"])), col[int(r["obstacle"])]
+        if i is not None:
+            out[i, j] = min(out[i, j], float(r["t"]) - t0)
+    return out
 
 
 def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
@@ -77,6 +117,7 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
         faults=faults(rec),
+        sensed_obstacles=sensed_table(rec, tr, t0),
     )
     kinds = [(f["kind"], f["vehicle"]) for f in metrics["faults"]]
     metrics.update(
@@ -110,6 +151,59 @@ def faults(rec: Recording) -> list[dict[str, Any]]:
          "detail": str(r["reason"]) if "reason" in ev.dtype.names else ""}
         for r in rows
     ]  # fmt: skip
+
+
+def sensed_table(rec: Recording, tr: Trajectory, t0: float) -> list[dict[str, Any]]:
+    """Per sensed obstacle: who shared it first and when (s from forming), when the last
+    vehicle came to know it (NaN: one never did) and how many of the flight's knew it."""
+    if tr.sensed_seen is None:
+        return []
+    heard = {int(o["id"]): o for o in rec.meta.get("sensed_obstacles", [])}
+    out = []
+    for j, oid in enumerate(sensed_ids(rec)):
+        col = tr.sensed_seen[:, j]
+        known = np.isfinite(col)
+        first = int(np.argmin(col)) if known.any() else None
+        vehicles = np.unique(rec.states["vehicle"])
+        out.append({
+            "id": oid,
+            "first_by": None if first is None else int(vehicles[first]),
+            "first_known_s": float(col.min()) if known.any() else math.nan,
+            "all_known_s": float(col.max()) if known.all() else math.nan,
+            "known_by": int(known.sum()),
+            "vehicles": len(col),
+            "geometry": heard.get(oid) or _mission_geometry(rec, oid),
+        })  # fmt: skip
+    return out
+
+
+def _mission_geometry(rec: Recording, oid: int) -> dict[str, Any] | None:
+    obstacles = rec.mission.obstacles
+    if 0 <= oid < len(obstacles):
+        return obstacles[oid].model_dump(mode="json", exclude={"sensed"})
+    return None
+
+
+def _sensed_section(rows: list[dict[str, Any]]) -> list[str]:
+    if not rows:
+        return []
+    return [
+        "## Sensed obstacles",
+        "",
+        "Obstacles off the map, as the vehicles shared them on `swarm/<s>/sensed/<id>` (times "
+        "in s since forming began; drawn in the maps with the map's obstacles).",
+        "",
+        "| id | obstacle | first shared by | at | known to | all knew at |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {r['id']} | {describe(r['geometry'])} | "
+            f"{'-' if r['first_by'] is None else 'vehicle ' + str(r['first_by'])} | "
+            f"{_fmt(r['first_known_s'], ' s', 1)} | {r['known_by']} of {r['vehicles']} | "
+            f"{_fmt(r['all_known_s'], ' s', 1)} |"
+            for r in rows
+        ),
+        "",
+    ]
 
 
 def _faults_section(found: list[dict[str, Any]]) -> list[str]:
@@ -173,6 +267,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         *(f"| {k} | {v} |" for k, v in rows),
         "",
         *_faults_section(m.get("faults", [])),
+        *_sensed_section(m.get("sensed_obstacles", [])),
         *(f"![{name}]({name})" for name in figures),
         "",
     ]

@@ -1,4 +1,5 @@
-"""An operator station's view of the swarm over Zenoh: who is alive, states, statuses.
+"""An operator station's view of the swarm over Zenoh: who is alive, states, statuses and
+the obstacles the vehicles sensed (:class:`~swarm_tools.fleet.sensed.SensedLedger`).
 
 Used by the recorder, the launcher's progress line, ``swarm monitor`` and ``swarm cmd``.
 Keys and formats are those of :mod:`companion.bus.vocabulary`. Like the companion's bus,
@@ -19,10 +20,12 @@ import zenoh
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.security import ZenohSecurity, own_common_name
+from companion.bus.sensed_codec import decode_sensed
 from companion.bus.vocabulary import FormatError, Status, SwarmKeys, encode_command
 from companion.bus.zenoh_bus import zenoh_config
 from companion.config import ZenohConfig
 from companion.mission.states import Command
+from swarm_tools.fleet.sensed import Learnt, SensedLedger, SensedObstacle
 
 
 @dataclass(frozen=True)
@@ -37,7 +40,8 @@ COMMAND_TTL = 10.0  # s an operator command may be obeyed after it was sent
 
 
 class SwarmWatcher:
-    """Subscribes to ``swarm/<swarm>/{state,status,alive}/*``; sends operator commands."""
+    """Subscribes to ``swarm/<swarm>/{state,status,sensed,alive}/*``; sends operator
+    commands."""
 
     def __init__(
         self,
@@ -55,6 +59,7 @@ class SwarmWatcher:
         self._lock = threading.Lock()
         self._status: dict[int, Status] = {}
         self._alive: set[int] = set()
+        self._sensed = SensedLedger()
         sec = security or ZenohSecurity(mode="plain")
         zcfg = ZenohConfig(mode=mode, connect=connect, security=sec)
         self.session = zenoh.open(zenoh_config(zcfg, own_common_name("operator", operator), swarm))
@@ -62,6 +67,7 @@ class SwarmWatcher:
         self._states = s.declare_subscriber(keys.every("state"), zenoh.handlers.RingChannel(65536))
         self._subs = [
             s.declare_subscriber(keys.every("status"), self._on_status),
+            s.declare_subscriber(keys.every("sensed"), self._on_sensed),
             s.liveliness().declare_subscriber(keys.every("alive"), self._on_alive, history=True),
         ]
 
@@ -77,6 +83,20 @@ class SwarmWatcher:
                 self.counters[f"reject_{reason}"] += 1
             else:
                 self._status[status.vehicle] = status
+
+    def _on_sensed(self, sample: Any) -> None:
+        vid = self.keys.vehicle_in(str(sample.key_expr), "sensed")
+        try:
+            if vid is None:
+                raise PayloadError("key")
+            items = decode_sensed(sample.payload.to_bytes(), vid)
+        except PayloadError as err:
+            with self._lock:
+                self.counters[f"reject_sensed_{err.reason}"] += 1
+            return
+        now = time.monotonic()
+        with self._lock:
+            self._sensed.heard(vid, items, now)
 
     def _on_alive(self, sample: Any) -> None:
         change = self.keys.presence(sample)
@@ -121,6 +141,17 @@ class SwarmWatcher:
         """The newest valid status of each vehicle heard."""
         with self._lock:
             return dict(self._status)
+
+    @property
+    def sensed(self) -> list[SensedObstacle]:
+        """Every sensed obstacle the vehicles shared, by id."""
+        with self._lock:
+            return self._sensed.obstacles()
+
+    def sensed_learnt(self) -> list[Learnt]:
+        """Each vehicle's first share of each obstacle since the last call."""
+        with self._lock:
+            return self._sensed.drain()
 
     @property
     def status(self) -> dict[int, dict[str, Any]]:

@@ -57,15 +57,19 @@ class MonitorState:
     def __init__(self, watcher: SwarmWatcher, scene: Scene, rate: float) -> None:
         self.watcher, self.scene, self.rate = watcher, scene, rate
         self._lock = threading.Lock()
-        self._json = to_json(snapshot(watcher, scene, {}, time.monotonic()))
+        self._json = to_json(self._snapshot({}))
 
     @property
     def json(self) -> bytes:
         with self._lock:
             return self._json
 
+    def _snapshot(self, rates: dict[int, float]) -> dict[str, Any]:
+        w = self.watcher
+        return snapshot(w, self.scene, rates, time.monotonic(), w.sensed, time.time())
+
     def refresh(self, rates: dict[int, float]) -> None:
-        data = to_json(snapshot(self.watcher, self.scene, rates, time.monotonic()))
+        data = to_json(self._snapshot(rates))
         with self._lock:
             self._json = data
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -11,6 +12,7 @@ import numpy as np
 from companion.bus.codec import ARMED, FORMED, OFFBOARD
 from companion.mission.path import Path
 from swarm_tools.fleet.progress import summarise
+from swarm_tools.fleet.sensed import SensedObstacle
 
 if TYPE_CHECKING:  # the monitor imports this module
     from swarm_tools.monitor import SwarmView
@@ -20,12 +22,14 @@ FRESH_S = 1.0  # a vehicle's state older than this is shown as stale
 
 @dataclass(frozen=True)
 class Scene:
-    """What does not change during a flight: the path, the ring's radius, the geofence."""
+    """What does not change during a flight: the path, the ring's radius, the geofence, the
+    map's obstacles (``{"id": index in mission.obstacles, **geometry}``)."""
 
     swarm: str
     radius: float
     path: Path | None = None
     fence: dict[str, Any] = field(default_factory=dict)  # centre+radius or polygon, m
+    obstacles: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _finite(x: float, digits: int = 2) -> float | None:
@@ -58,8 +62,17 @@ def _vehicle(vid: int, view: SwarmView, alive: bool, rate: float, now: float) ->
     return v
 
 
-def snapshot(view: SwarmView, scene: Scene, rates: dict[int, float], now: float) -> dict[str, Any]:
-    """The page's whole state: vehicles, the ring and its target, path, fence, summary."""
+def snapshot(
+    view: SwarmView,
+    scene: Scene,
+    rates: dict[int, float],
+    now: float,
+    sensed: Sequence[SensedObstacle] = (),
+    wall: float = math.nan,
+) -> dict[str, Any]:
+    """The page's whole state: vehicles, the ring and its target, path, fence, the map's
+    obstacles, the ``sensed`` ones (who shared each first, when, who knows it; ages from
+    the UNIX time ``wall``), summary. ``obstacles``: the vehicles some vehicle keeps clear of."""
     alive, statuses = view.alive, view.statuses
     ids = sorted(set(view.latest) | set(statuses) | alive)
     summary = summarise(
@@ -81,6 +94,8 @@ def snapshot(view: SwarmView, scene: Scene, rates: dict[int, float], now: float)
         "path": [] if scene.path is None else np.round(scene.path.waypoints, 2).tolist(),
         "fence": scene.fence,
         "obstacles": obstacles,
+        "map_obstacles": scene.obstacles,
+        "sensed_obstacles": [o.to_json(wall) for o in sensed],
         "summary": {
             "alive": summary.alive,
             "fresh": summary.fresh,
