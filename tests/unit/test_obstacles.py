@@ -27,6 +27,7 @@ from companion.mission.vehicle_step import (
 )
 from companion.safety import Obstacles, OwnState, SafetyConfig, SafetyFilter
 from swarm_tools.formation_sim import engine
+from tests.unit.obstacle_scenarios import DISC as FLEET_DISC
 from tests.unit.obstacle_scenarios import fleet_obstacle_offline
 
 PARAMS = DistributedParams(radius=150.0, comm_range=300.0, v_max=5.0, safety_distance=5.0)
@@ -222,6 +223,19 @@ def test_ten_vehicles_pass_the_fleet_obstacle_as_fast_as_the_free_path() -> None
     gaps = tr.pos[:, :, None, :] - tr.pos[:, None, :, :]
     dist = np.hypot(gaps[..., 0], gaps[..., 1]) + np.eye(10) * 1e9
     assert dist.min() >= 3.0
+
+
+def test_ten_vehicles_sense_the_fleet_obstacle_and_pass_it_as_fast() -> None:
+    """The fleet test's sensed variant offline (the disc off the map, sensed within 8 m):
+    every vehicle comes to know it before it matters, and the pass is the known map's."""
+    sensed = [{**FLEET_DISC, "sensed": True}]
+    cfg = fleet_obstacle_offline(45, obstacles=sensed, sensing={"range": 8})
+    tr = engine.run(cfg, "obst", cfg.missions["obst"], 0)
+    assert tr.obstacles is not None and tr.sensed_seen is not None
+    assert np.isfinite(tr.sensed_seen).all() and tr.sensed_seen.min() > 0.0  # learnt in flight
+    arrived = (tr.phase == Phase.ARRIVED).all(axis=1)
+    assert arrived.any() and tr.time[np.argmax(arrived)] <= 36.0
+    assert tr.obstacles.map.clearance(tr.pos.reshape(-1, 2)).min() >= 0.0
 
 
 def test_leader_mode_uses_the_obstacle_plan() -> None:
