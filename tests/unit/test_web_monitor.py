@@ -12,8 +12,10 @@ import pytest
 
 from companion.bus.codec import ARMED, FORMED, OFFBOARD, StateMsg
 from companion.bus.vocabulary import Status
+from companion.mission.obstacles import CircleObstacle
 from companion.mission.path import line_path
 from companion.mission.states import Command
+from swarm_tools.fleet.sensed import SensedObstacle
 from swarm_tools.fleet.watcher import Heard
 from swarm_tools.web.server import MonitorState, handler, parse_command, to_json
 from swarm_tools.web.snapshot import Scene, snapshot
@@ -27,6 +29,7 @@ class FakeWatcher:
     alive: set[int] = field(default_factory=set)
     statuses: dict[int, Status] = field(default_factory=dict)
     sent: list[tuple[Command, int | None]] = field(default_factory=list)
+    sensed: list[SensedObstacle] = field(default_factory=list)
 
     def poll(self) -> list[Heard]:
         return []
@@ -117,6 +120,8 @@ def test_server_serves_the_page_the_state_and_commands() -> None:
     from http.server import ThreadingHTTPServer
 
     w = _watcher()
+    disc = CircleObstacle(centre=(5.0, 0.0), radius=1.0, sensed=True)
+    w.sensed = [SensedObstacle(4, disc, 990.0, 1, 0.0, frozenset({0, 1}))]
     state = MonitorState(w, Scene("alpha", 10.0), 10.0)  # type: ignore[arg-type]
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler(state, 1.0))
     threading.Thread(target=httpd.serve_forever, args=(0.05,), daemon=True).start()
@@ -127,6 +132,8 @@ def test_server_serves_the_page_the_state_and_commands() -> None:
         assert "<script>alert" not in page
         state_json = json.loads(urllib.request.urlopen(base + "/state.json", timeout=5).read())
         assert [v["id"] for v in state_json["vehicles"]] == [0, 1, 2]
+        (sensed,) = state_json["sensed_obstacles"]  # the watcher's, who shared it first
+        assert (sensed["id"], sensed["first_by"], sensed["known_by"]) == (4, 1, [0, 1])
         req = urllib.request.Request(
             base + "/command", data=b'{"command": "hold", "vehicle": 2}', method="POST"
         )
