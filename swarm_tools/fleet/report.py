@@ -129,7 +129,7 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
     who = f"flight of swarm {rec.meta.get('swarm', '?')}"  # a flight has no seed
     figures = [
         plots.formation_figure(tr, metrics["time_to_form_s"], out, who),
-        plots.trajectories_figure(tr, out, who),
+        plots.trajectories_figure(tr, out, who, sensed_notes(metrics["sensed_obstacles"])),
         plots.waypoint_figure({tr.mission: metrics["waypoint_times_s"]}, tr.mode, out, who),
         plots.shape_figure(tr, series.gap_cv, series.radius_rel, out, rec.thresholds, who),
     ]
@@ -182,6 +182,21 @@ def _mission_geometry(rec: Recording, oid: int) -> dict[str, Any] | None:
     if 0 <= oid < len(obstacles):
         return obstacles[oid].model_dump(mode="json", exclude={"sensed"})
     return None
+
+
+def sensed_notes(rows: list[dict[str, Any]]) -> list[tuple[tuple[float, float], str]]:
+    """Map labels for the sensed obstacles: "sensed 1: vehicle 3 at 9.5 s, all at 9.9 s"."""
+    out = []
+    for r in rows:
+        g = r["geometry"] or {}
+        at = g.get("centre") or (g.get("points") or [None])[0]
+        if at is None or r["first_by"] is None:
+            continue
+        text = f"sensed {r['id']}: vehicle {r['first_by']} at {r['first_known_s']:.1f} s"
+        if math.isfinite(r["all_known_s"]):
+            text += f", all at {r['all_known_s']:.1f} s"
+        out.append(((float(at[0]), float(at[1])), text))
+    return out
 
 
 def _sensed_section(rows: list[dict[str, Any]]) -> list[str]:

@@ -8,6 +8,7 @@ title: a simulated run (``distributed mode, seed 3``) or a flight (``flight of s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -96,8 +97,14 @@ def formation_figure(
     return _save(fig, out / "formation.png")
 
 
-def trajectories_figure(tr: Trajectory, out: FsPath, subject: str | None = None) -> FsPath:
-    """Figs. 4, 6 and 7: every vehicle's track along the path, with the start and end rings."""
+def trajectories_figure(
+    tr: Trajectory,
+    out: FsPath,
+    subject: str | None = None,
+    notes: Sequence[tuple[tuple[float, float], str]] = (),
+) -> FsPath:
+    """Figs. 4, 6 and 7: every vehicle's track along the path, with the start and end rings;
+    ``notes``: text at (north, east) points (a flight's sensed obstacles: who, when)."""
     flat = tr.pos.reshape(-1, 2)
     span = np.nan_to_num(np.nanmax(flat, axis=0) - np.nanmin(flat, axis=0), nan=1.0) + 1e-9
     fig, ax = plt.subplots(figsize=_map_size(span, 9.0, legend=3.0))
@@ -113,6 +120,9 @@ def trajectories_figure(tr: Trajectory, out: FsPath, subject: str | None = None)
     if tr.obstacles is not None:
         draw_obstacles(ax, tr)
         _snapshots(ax, tr)
+    for (north, east), text in notes:
+        ax.annotate(text, (east, north), xytext=(6, -12), textcoords="offset points",
+                    fontsize=7, color="tab:brown")  # fmt: skip
     _map_axes(ax)
     ax.set_title(f"{_subject(tr, subject)} on the {tr.mission} path: tracks, one per vehicle")
     _legend_outside(ax)

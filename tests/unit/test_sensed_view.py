@@ -184,6 +184,8 @@ def test_the_flight_report_says_who_sensed_what_and_when_all_knew(tmp_path: Path
     assert "## Sensed obstacles" in text
     assert "| 1 | disc at (36, 3), r 1.5 m, margin 2 m | " in text
     assert "vehicle 3" in text and "2 of 2" in text
+    ((at, note),) = report.sensed_notes([row])
+    assert at == (36.0, 3.0) and note.startswith("sensed 1: vehicle 3 at ") and ", all at " in note
 
 
 def test_a_flight_in_which_one_never_learnt_reports_nan(tmp_path: Path) -> None:
