@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import signal
 import sys
 from typing import Any
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import BindError, Fleet
+from sim_bridge.sharded import ShardedFleet, WorkerFailedError
+from sim_bridge.shards import auto_workers, plan_shards
 from swarm_common.config import cli_number, load_model, model_from_mapping
 from swarm_common.logs import setup_logging
 from swarm_common.mavlink_signing import SigningKeyError
@@ -28,6 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="UDP port for run-time fault injection",
     )  # fmt: skip
     p.add_argument("--tap-file", help="write every message in and out as JSON lines here")
+    p.add_argument(
+        "--workers", type=cli_number(1, 16, integer=True),
+        help="processes sharing the vehicles (default: 1 up to 150 vehicles, else one per CPU)",
+    )  # fmt: skip
 
 
 def config_from_args(args: argparse.Namespace) -> FleetConfig:
@@ -36,7 +43,7 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
     grew the simulator by ~170 MB (the soak); ``--tap-file`` (or ``tap.file``) still writes them."""
     cfg = load_model(args.config, FleetConfig) if args.config else FleetConfig()
     over: dict[str, Any] = {}
-    for key in ("vehicles", "persona", "speed", "ready_after", "control_port"):
+    for key in ("vehicles", "persona", "speed", "ready_after", "control_port", "workers"):
         value = getattr(args, key)
         if value is not None:
             over[key] = value
@@ -44,10 +51,19 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
     return model_from_mapping({**cfg.model_dump(), **over}, FleetConfig, "command line")
 
 
+def workers_for(cfg: FleetConfig) -> int:
+    """The workers asked for, else :func:`sim_bridge.shards.auto_workers` for this host."""
+    return cfg.workers or auto_workers(cfg.vehicles, os.cpu_count() or 1)
+
+
 async def serve(cfg: FleetConfig) -> None:
     """Run until a signal; every socket is closed before returning. Raises
-    :class:`BindError` (nothing left bound) when a port is taken."""
-    fleet = Fleet(cfg)
+    :class:`BindError` (nothing left bound) when a port is taken, :class:`WorkerFailedError`
+    when a worker cannot start or ends on its own."""
+    workers = workers_for(cfg)
+    fleet: Fleet | ShardedFleet = (
+        ShardedFleet(cfg, plan_shards(cfg.vehicles, workers)) if workers > 1 else Fleet(cfg)
+    )
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -62,11 +78,13 @@ async def serve(cfg: FleetConfig) -> None:
     finally:
         await fleet.close()
         print("sim: stopped; all sockets closed", flush=True)
+    if isinstance(fleet, ShardedFleet) and fleet.failed is not None:
+        raise WorkerFailedError(1, fleet.failed)
 
 
 def main(args: argparse.Namespace) -> int:
     """Exit status 0 after a signal; 2 (one line on stderr) when a port cannot be bound or
-    a signing key cannot be used."""
+    a signing key cannot be used; 1 when a worker ended on its own."""
     cfg = config_from_args(args)
     setup_logging(args, cfg.log_level)
     try:
@@ -77,4 +95,7 @@ def main(args: argparse.Namespace) -> int:
     except SigningKeyError as err:
         print(f"swarm sim: {err}", file=sys.stderr, flush=True)
         return 2
+    except WorkerFailedError as err:
+        print(f"swarm sim: {err}", file=sys.stderr, flush=True)
+        return err.code
     return 0

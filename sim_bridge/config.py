@@ -140,6 +140,9 @@ class FleetConfig(_Section):
     tap: Tap = Field(default_factory=Tap)
     signing: Signing = Field(default_factory=Signing)
     control_port: int | None = Field(None, ge=1, le=65535, description="UDP JSON control, loopback")
+    workers: int | None = Field(
+        None, ge=1, le=16, description="simulator processes sharing the fleet; None: automatic"
+    )
     max_speed_xy: float = Field(12.0, gt=0)
     max_accel_xy: float = Field(5.0, gt=0)
     max_climb: float = Field(3.0, gt=0)

@@ -62,19 +62,30 @@ class SimVehicle:
 class Fleet:
     """Build with a config, ``await start()``, then ``await run(stop_event)``."""
 
-    def __init__(self, cfg: FleetConfig, log: Callable[[str], None] = print) -> None:
+    def __init__(
+        self,
+        cfg: FleetConfig,
+        log: Callable[[str], None] = print,
+        shard: range | None = None,
+        line_buffered_tap: bool = False,
+    ) -> None:
+        """``shard``: the global vehicle indices this fleet hosts (a simulator worker's
+        slice, :mod:`sim_bridge.shards`); all of them when None."""
         self.cfg = cfg
         self.log = log
+        self.shard = range(cfg.vehicles) if shard is None else shard
+        # Called with (behind_s, sim_time) instead of logging "running X s behind".
+        self.behind_hook: Callable[[float, float], None] | None = None
         self.dt = 1.0 / cfg.physics_rate
         self.ticks = 0
         self.overruns = 0
         self.behind_s = 0.0  # wall time given up catching up: the simulated clock runs slow
         self._warned_behind = 0.0
-        self.tap = WireTap(cfg.tap.capacity, cfg.tap.file)
+        self.tap = WireTap(cfg.tap.capacity, cfg.tap.file, line_buffered_tap)
         self.vehicles: list[SimVehicle] = []
         self._transports: list[asyncio.BaseTransport] = []
         self._servers: list[asyncio.AbstractServer] = []
-        self._faults = FaultSchedule(cfg.faults)
+        self._faults = FaultSchedule(f for f in cfg.faults if f.vehicle in self.shard)
         self.all_ready_at: float | None = None
         self._origins: np.ndarray | None = None
 
@@ -91,7 +102,8 @@ class Fleet:
         )  # fmt: skip
         loop = asyncio.get_running_loop()
         offsets = home_offsets(cfg.homes, cfg.vehicles)
-        for i, (north, east) in enumerate(offsets):
+        for i in self.shard:
+            north, east = offsets[i]
             persona = PERSONAS[cfg.persona_of(i)]()
             ready_after = persona.ready_after if cfg.ready_after is None else cfg.ready_after
             settings = SimAutopilotSettings(
@@ -146,9 +158,9 @@ class Fleet:
             self._transports.append(transport)
         if cfg.ports.tcp is not None:
             self.log(f"sim: vehicle i also serves tcp {cfg.ports.bind}:{cfg.ports.tcp}+10·i")
-        personas = sorted({cfg.persona_of(i) for i in range(cfg.vehicles)})
+        personas = sorted({cfg.persona_of(i) for i in self.shard})
         self.log(
-            f"sim: {cfg.vehicles} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
+            f"sim: {len(self.shard)} vehicle(s) ({', '.join(personas)}); vehicle i binds udp "
             f"{cfg.ports.bind}:{cfg.ports.api_local}+i, sends to {cfg.ports.host}:"
             f"{cfg.ports.api_remote}+i"
             + (
@@ -238,6 +250,9 @@ class Fleet:
         self.behind_s += seconds
         if self.behind_s - self._warned_behind >= (10.0 if self._warned_behind else 1.0):
             self._warned_behind = self.behind_s
+            if self.behind_hook is not None:
+                self.behind_hook(self.behind_s, self.sim_time())
+                return
             self.log(
                 f"sim: running {self.behind_s:.1f} s behind real time at t = {self.sim_time():.1f}"
                 " s (the host is too busy for this simulator)"
@@ -272,8 +287,12 @@ class Fleet:
             self.inject(s.vehicle, s.kind, s.on, s.value)
 
     def inject(self, vehicle: int, kind: str, on: bool, value: float | None = None) -> None:
-        """Switch a fault on or off (at run time, from tests or the control port)."""
-        apply_fault(self.vehicles[vehicle].autopilot, kind, on, value, self.sim_time())
+        """Switch a fault of global vehicle index ``vehicle`` on or off (at run time, from
+        tests or the control port); ValueError if this fleet does not host it."""
+        if vehicle not in self.shard:
+            raise ValueError(f"vehicle {vehicle} does not exist")
+        ap = self.vehicles[vehicle - self.shard.start].autopilot
+        apply_fault(ap, kind, on, value, self.sim_time())
         self.log(f"sim: vehicle {vehicle}: fault {kind} {'on' if on else 'off'}")
 
     def status(self) -> dict[str, Any]:
@@ -281,7 +300,7 @@ class Fleet:
             "t": self.sim_time(), "ready": [v.autopilot.ready for v in self.vehicles],
             "armed": [v.autopilot.armed for v in self.vehicles],
             "mode": [v.autopilot.mode.value for v in self.vehicles],
-            "overruns": self.overruns,
+            "overruns": self.overruns, "ticks": self.ticks, "behind_s": self.behind_s,
         }  # fmt: skip
 
     async def close(self) -> None:
@@ -307,24 +326,24 @@ class _ControlProtocol(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         try:
-            req = json.loads(data.decode())
-            if req.get("status"):
-                reply: dict[str, Any] = {"ok": True, **self.fleet.status()}
-            else:
-                targets = (
-                    range(len(self.fleet.vehicles))
-                    if req["vehicle"] == "all"
-                    else [int(req["vehicle"])]
-                )
-                for i in targets:
-                    self.fleet.inject(
-                        i, str(req["fault"]), bool(req.get("on", True)), req.get("value")
-                    )
-                reply = {"ok": True}
+            reply = control_request(self.fleet, json.loads(data.decode()))
         except Exception as exc:  # a bad request is answered, never fatal
             reply = {"ok": False, "error": str(exc)}
         if self.transport is not None:
             self.transport.sendto(json.dumps(reply).encode(), addr)
+
+
+def control_request(fleet: Fleet, req: Any) -> dict[str, Any]:
+    """Answer one control request (see :class:`_ControlProtocol`); bad input is answered."""
+    try:
+        if req.get("status"):
+            return {"ok": True, **fleet.status()}
+        targets = fleet.shard if req["vehicle"] == "all" else [int(req["vehicle"])]
+        for i in targets:
+            fleet.inject(i, str(req["fault"]), bool(req.get("on", True)), req.get("value"))
+        return {"ok": True}
+    except Exception as exc:
+        return {"ok": False, "error": str(exc)}
 
 
 class FleetThread:

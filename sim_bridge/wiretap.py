@@ -29,10 +29,17 @@ class TapRecord:
 class WireTap:
     """A bounded in-memory record (newest kept) and, optionally, a JSON-lines file."""
 
-    def __init__(self, capacity: int = 200_000, path: str | Path | None = None) -> None:
+    def __init__(
+        self, capacity: int = 200_000, path: str | Path | None = None, line_buffered: bool = False
+    ) -> None:
+        """``line_buffered``: one write per record, so several processes appending to one
+        file (simulator workers) never split a line."""
         self.capacity = capacity
         self._records: deque[TapRecord] = deque(maxlen=max(capacity, 1))
-        self._file: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
+        buffering = 1 if line_buffered else -1
+        self._file: IO[str] | None = (
+            open(path, "a", encoding="utf-8", buffering=buffering) if path else None  # noqa: SIM115
+        )
 
     @property
     def enabled(self) -> bool:

@@ -1,6 +1,7 @@
 """How many vehicles one simulator process keeps in real time (issue 3 §7).
 
     python -m swarm_tools.bench.sim_capacity [--sizes 50,100,200,300] [--seconds 10]
+        [--workers 1,2]
 
 Each fleet runs the PX4 persona at 50 Hz physics with its default telemetry (the API link's
 onboard rates and the GCS link's normal rates), wire tap off, for ``--seconds`` of wall
@@ -8,6 +9,11 @@ time. A separate sink process listens on every API port and on the GCS port and 
 what arrives, so the simulator pays the real cost of sending. Reported per size: the ratio
 of simulated to wall time, the share of physics steps that started late, the simulator's
 CPU (fraction of one core) and CPU per vehicle, and messages sent per second.
+
+``--workers 1,2`` runs every size once per worker count, side by side (A/B in one run):
+1 is today's single process, K > 1 the fleet sharded over K worker processes
+(:mod:`sim_bridge.sharded`), its CPU summed over the workers and the parent, its
+simulated ÷ wall time the slowest worker's.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ from typing import Any
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import Fleet
+from sim_bridge.sharded import ShardedFleet
+from sim_bridge.shards import plan_shards
 
 BASE = 40000
 
@@ -73,7 +81,28 @@ async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
     }
 
 
-def run_size(n: int, seconds: float) -> dict[str, float]:
+async def _measure_sharded(cfg: FleetConfig, seconds: float, workers: int) -> dict[str, Any]:
+    fleet = ShardedFleet(cfg, plan_shards(cfg.vehicles, workers), log=lambda s: None)
+    await fleet.start()
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    await asyncio.sleep(seconds)
+    await fleet.close()
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    st = list(fleet.stats.values())
+    if len(st) != workers:
+        raise RuntimeError(f"only {len(st)} of {workers} workers reported")
+    cores = (cpu + sum(s["cpu_s"] for s in st)) / wall
+    return {
+        "sim_over_wall": min(s["sim_time"] / s["wall_s"] for s in st),
+        "late_step_fraction": sum(s["overruns"] for s in st) / max(sum(s["ticks"] for s in st), 1),
+        "cpu_cores": cores,
+        "cpu_per_vehicle_pct_core": 100 * cores / cfg.vehicles,
+        "worker_late_fractions": [s["overruns"] / max(s["ticks"], 1) for s in st],
+        "worker_cores": [s["cpu_s"] / s["wall_s"] for s in st],
+    }
+
+
+def run_size(n: int, seconds: float, workers: int = 1) -> dict[str, Any]:
     api_remote = [BASE + 1000 + i for i in range(n)]
     gcs_remote = BASE + 3999
     stop = mp.get_context("spawn").Event()
@@ -89,7 +118,10 @@ def run_size(n: int, seconds: float) -> dict[str, float]:
             ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": BASE + 5000,
                    "gcs_remote": gcs_remote},
         )  # fmt: skip
-        result = asyncio.run(_measure(cfg, seconds))
+        if workers > 1:
+            result: dict[str, Any] = asyncio.run(_measure_sharded(cfg, seconds, workers))
+        else:
+            result = dict(asyncio.run(_measure(cfg, seconds)))
     finally:
         stop.set()
         sink.join(10)
@@ -97,6 +129,7 @@ def run_size(n: int, seconds: float) -> dict[str, float]:
             sink.kill()
     result["messages_per_s"] = counts.value / seconds
     result["vehicles"] = n
+    result["workers"] = workers
     return result
 
 
@@ -105,17 +138,19 @@ def main() -> None:
     ap.add_argument("--sizes", default="50,100,200,300")
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--workers", default="1", help="worker counts to compare, e.g. 1,2")
     args = ap.parse_args()
     rows = []
     print(
-        f"{'vehicles':>8} {'sim/wall':>9} {'late steps':>10} {'CPU (cores)':>11} "
+        f"{'vehicles':>8} {'workers':>7} {'sim/wall':>9} {'late steps':>10} {'CPU (cores)':>11} "
         f"{'CPU/vehicle':>12} {'msgs/s':>9}"
     )
-    for n in (int(x) for x in args.sizes.split(",")):
-        r = run_size(n, args.seconds)
+    counts = [int(x) for x in args.workers.split(",")]
+    for n, k in ((int(x), k) for x in args.sizes.split(",") for k in counts):
+        r = run_size(n, args.seconds, k)
         rows.append(r)
         print(
-            f"{n:>8} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "
+            f"{n:>8} {k:>7} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "
             f"{r['cpu_cores']:>11.2f} {r['cpu_per_vehicle_pct_core']:>10.2f} % "
             f"{r['messages_per_s']:>9.0f}",
             flush=True,
