@@ -4,7 +4,8 @@ Each worker (:mod:`sim_bridge.worker`) hosts a slice of the vehicles with their 
 so a MAVLink client cannot tell. The parent owns the control port and relays each request
 to the worker hosting the vehicle (``status`` to all, merged), merges the workers'
 "running behind" reports (per worker and in total), and watches them: a worker that ends
-while the fleet runs is reported and stops the fleet (:attr:`ShardedFleet.failed`).
+while the fleet runs stops the fleet; one that failed (non-zero status) is reported in
+:attr:`ShardedFleet.failed`, one stopped by a signal (status 0) is not.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class ShardedFleet:
         self._replies: dict[int, asyncio.Future[dict[str, Any]]] = {}
         self._ids = itertools.count()
         self._closing = False
+        self._ended = False  # a worker ended on its own
         self._stop: asyncio.Event | None = None
         self._control: asyncio.DatagramTransport | None = None
 
@@ -90,8 +92,9 @@ class ShardedFleet:
     async def run(self, stop: asyncio.Event) -> None:
         """Until ``stop`` is set or a worker ends on its own."""
         self._stop = stop
-        if self.failed is None:
-            await stop.wait()
+        if self._ended:
+            stop.set()
+        await stop.wait()
 
     def _on_worker(self, w: int) -> None:
         conn = self._conns[w]
@@ -131,6 +134,12 @@ class ShardedFleet:
         proc.join(0)
         self._on_worker(s.worker)  # what it said last
         if self._closing:
+            return
+        self._ended = True
+        if proc.exitcode == 0:  # stopped by a signal of its own (SIGTERM to the group)
+            self.log(f"sim: worker {s.label} was stopped; stopping the fleet")
+            if self._stop is not None:
+                self._stop.set()
             return
         why = f"sim: worker {s.label} ended (exit status {proc.exitcode}); stopping the fleet"
         self.log(why)
