@@ -44,7 +44,7 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
     cfg = load_model(args.config, FleetConfig) if args.config else FleetConfig()
     over: dict[str, Any] = {}
     for key in ("vehicles", "persona", "speed", "ready_after", "control_port", "workers"):
-        value = getattr(args, key)
+        value = getattr(args, key, None)
         if value is not None:
             over[key] = value
     over["tap"] = {"capacity": 0, "file": args.tap_file or cfg.tap.file}
