@@ -38,9 +38,15 @@ class ShardedFleet:
     """``await start()``, ``await run(stop)``, ``await close()``, as :class:`Fleet`."""
 
     def __init__(
-        self, cfg: FleetConfig, shards: list[Shard], log: Callable[[str], None] = print
+        self,
+        cfg: FleetConfig,
+        shards: list[Shard],
+        log: Callable[[str], None] = print,
+        worker_logs: bool = True,
     ) -> None:
+        """``worker_logs``: the workers print their own lines (prefixed) to stdout."""
         self.cfg, self.shards, self.log = cfg, shards, log
+        self.worker_logs = worker_logs
         self.failed: str | None = None  # why the fleet stopped on its own
         self.stats: dict[int, dict[str, float]] = {}
         self.behind: dict[int, float] = {s.worker: 0.0 for s in shards}
@@ -72,7 +78,10 @@ class ShardedFleet:
         for s in self.shards:
             here, there = ctx.Pipe()
             proc = ctx.Process(
-                target=worker_main, args=(self.cfg, s, there), name=f"sim-{s.label}", daemon=True
+                target=worker_main,
+                args=(self.cfg, s, there, self.worker_logs),
+                name=f"sim-{s.label}",
+                daemon=True,
             )
             proc.start()
             there.close()
@@ -131,7 +140,7 @@ class ShardedFleet:
     def _on_exit(self, s: Shard) -> None:
         proc = self._procs[s.worker]
         asyncio.get_running_loop().remove_reader(proc.sentinel)
-        proc.join(0)
+        proc.join(2)  # the sentinel closes at exit, a moment before it can be reaped
         self._on_worker(s.worker)  # what it said last
         if self._closing:
             return

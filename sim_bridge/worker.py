@@ -25,10 +25,11 @@ from sim_bridge.shards import Shard
 from swarm_common.mavlink_signing import SigningKeyError
 
 
-def worker_main(cfg: FleetConfig, shard: Shard, conn: Connection) -> None:
-    """Process entry point; exit status 0 after a stop, 2 when the slice cannot start."""
+def worker_main(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool = True) -> None:
+    """Process entry point; exit status 0 after a stop, 2 when the slice cannot start.
+    ``logs``: print the fleet's lines, prefixed with the worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.exit(asyncio.run(_serve(cfg, shard, conn)))
+    sys.exit(asyncio.run(_serve(cfg, shard, conn, logs)))
 
 
 def _prefixed(label: str, line: str) -> str:
@@ -36,11 +37,16 @@ def _prefixed(label: str, line: str) -> str:
     return f"sim {label}: {line.removeprefix('sim: ')}"
 
 
-async def _serve(cfg: FleetConfig, shard: Shard, conn: Connection) -> int:
+async def _serve(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool) -> int:
     w = shard.worker
+
+    def log(line: str) -> None:
+        if logs:
+            print(_prefixed(shard.label, line), flush=True)
+
     fleet = Fleet(
         cfg.model_copy(update={"control_port": None}),
-        log=lambda s: print(_prefixed(shard.label, s), flush=True),
+        log=log,
         shard=shard.vehicles,
         line_buffered_tap=True,
     )

@@ -82,7 +82,7 @@ async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
 
 
 async def _measure_sharded(cfg: FleetConfig, seconds: float, workers: int) -> dict[str, Any]:
-    fleet = ShardedFleet(cfg, plan_shards(cfg.vehicles, workers), log=lambda s: None)
+    fleet = ShardedFleet(cfg, plan_shards(cfg.vehicles, workers), lambda s: None, False)
     await fleet.start()
     cpu0, wall0 = time.process_time(), time.monotonic()
     await asyncio.sleep(seconds)
