@@ -36,20 +36,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--lease-ms", type=cli_number(500, 60000, integer=True), default=10000,
         help="a lost router is noticed by its clients and the other routers after this",
     )  # fmt: skip
+    p.add_argument(
+        "--open-timeout-ms", type=cli_number(500, 60000, integer=True), default=10000,
+        help="a router that does not answer is given up after this (while the dial is pending,"
+        " new clients' first messages wait)",
+    )  # fmt: skip
 
 
 def router_config(
     listen: list[str], connect: list[str], sec: ZenohSecurity, swarm: str, router: int = 0,
-    lease_ms: int = 10000,
+    lease_ms: int = 10000, open_timeout_ms: int = 10000,
 ) -> zenoh.Config:  # fmt: skip
     """A router's config; in tls mode it holds the swarm's rules for its clients. Its
-    ``lease_ms`` is what its clients wait before they give it up and move on."""
+    ``lease_ms`` is what its clients wait before they give it up and move on; its
+    ``open_timeout_ms`` bounds a dial to another router (measured: while a dial to a lost
+    router was pending, a client that moved here was not routed, docs/reliability.md (c))."""
     c = zenoh.Config()
     c.insert_json5("mode", '"router"')
     c.insert_json5("listen/endpoints", json.dumps(listen))
     c.insert_json5("connect/endpoints", json.dumps(connect))
     c.insert_json5("scouting/multicast/enabled", "false")
     c.insert_json5("transport/link/tx/lease", str(lease_ms))
+    c.insert_json5("transport/unicast/open_timeout", str(open_timeout_ms))
     if not secure(c, sec, router_cn(router), swarm):
         print("router: Zenoh security is OFF (--insecure)", file=sys.stderr, flush=True)
     return c
@@ -65,7 +73,13 @@ def main(args: argparse.Namespace) -> int:
         sec = sec.model_copy(update={"routers": ids})
     try:
         cfg = router_config(
-            args.listen, args.connect, sec, args.swarm, args.router_id, args.lease_ms
+            args.listen,
+            args.connect,
+            sec,
+            args.swarm,
+            args.router_id,
+            args.lease_ms,
+            args.open_timeout_ms,
         )
     except SecurityConfigError as err:
         print(f"swarm router: {err}", file=sys.stderr)

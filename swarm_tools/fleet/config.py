@@ -234,6 +234,16 @@ class FleetRunConfig(_Section):
             mode="tls", keys=keys, roster=list(range(self.vehicles)), routers=z.router_ids()
         )
 
+    def dial_timeout_ms(self) -> int:
+        """How long a companion or router dials an endpoint that answers nothing: with
+        several routers at most one lease (a lost router's host answers nothing; Zenoh's
+        10 s default held its clients off, and the routers' own re-dial held up the clients
+        that moved, that long: docs/reliability.md (c)), else ``open_timeout_ms``."""
+        t = self.companion.zenoh
+        if self.zenoh.topology == "router" and self.zenoh.routers > 1:
+            return min(t.open_timeout_ms, t.lease_ms)
+        return t.open_timeout_ms
+
     def companion_config(
         self, vehicle: int, tick_log: str | None, keys: str = "keys", tlog: str | None = None
     ) -> CompanionConfig:
@@ -260,10 +270,7 @@ class FleetRunConfig(_Section):
         if z.topology == "router":
             connect = z.router_endpoints(first=vehicle)  # spread over the routers, all known
             zen: dict[str, Any] = {"mode": "client", "listen": [], "connect": connect}
-            t = self.companion.zenoh
-            if z.routers > 1:  # a lost router's host answers nothing: give it up within a
-                # lease, then try the next (Zenoh's 10 s default held clients off that long)
-                zen["open_timeout_ms"] = min(t.open_timeout_ms, t.lease_ms)
+            zen["open_timeout_ms"] = self.dial_timeout_ms()
         else:  # a full mesh: each peer dials every one started before it
             zen = {
                 "mode": "peer",

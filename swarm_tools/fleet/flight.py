@@ -110,12 +110,14 @@ def _no_wrap(name: str) -> list[str]:
 def router_args(cfg: FleetRunConfig, router: int, keys: str) -> list[str]:
     """``swarm router`` arguments of router ``router``: it listens on its endpoint and
     dials every other router (a full mesh; Zenoh keeps one link per pair); its lease is the
-    companions' (a lost router is noticed as fast as a lost neighbour)."""
+    companions' (a lost router is noticed as fast as a lost neighbour), and so is its dial
+    timeout (while it re-dials a lost router, clients that moved to it wait)."""
     z = cfg.zenoh
     flags = ["--insecure"] if z.security == "plain" else ["--keys", keys]
     flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
     flags += ["--router-id", str(router), "--routers", str(z.routers)]
     flags += ["--lease-ms", str(cfg.companion.zenoh.lease_ms)]  # as the companions' own
+    flags += ["--open-timeout-ms", str(cfg.dial_timeout_ms())]  # a lost router: re-dial short
     others = [a for k in z.router_ids() if k != router for a in ("--connect", z.router_endpoint(k))]
     return ["router", "--listen", z.router_endpoint(router), *others, *flags]
 

@@ -113,3 +113,13 @@ def test_one_of_several_routers_ending_in_flight_is_survived_the_last_is_not(
     assert not flight._router_lost("router0", 1, 3.0)  # none left: fatal
     only = Flight(_cfg(), tmp_path / "one", lambda s, e, r: None)
     assert not only._router_lost("router", 1, 1.0)
+
+
+def test_routers_redial_a_lost_router_within_one_lease() -> None:
+    """While the surviving router re-dials a lost one, the clients that moved to it wait
+    (measured: 8 s of Zenoh's 10 s default, docs/reliability.md (c)): it dials as short."""
+    args = router_args(_cfg(routers=2), 0, "/k")
+    assert args[args.index("--open-timeout-ms") + 1] == "2000"
+    assert args[args.index("--lease-ms") + 1] == "2000"
+    one = router_args(_cfg(), 0, "/k")
+    assert one[one.index("--open-timeout-ms") + 1] == "10000"  # dials nobody: as before
