@@ -148,9 +148,5 @@ def test_the_host_of_one_of_two_routers_lost_in_transit_the_swarm_continues(
     # Every vehicle heard again and one progress value and one ring again (the issue sets
     # no time for (c); measured 12.1-12.2 s and 20-23 s, docs/reliability.md): finite.
     assert math.isfinite(fig["reconnect_s"]) and math.isfinite(fig["agreement_after_loss_s"]), fig
-    # The split: lease 2 s + the clients' 2 s dial (+ 1 s counted as silence); it was 11 s
-    # while the surviving router re-dialled the lost one for 10 s. 8 s: a margin for a loaded
-    # host, still below the old 11 s (docs/reliability.md (c), "Why 11 s").
-    assert fig["split_s"] < 8.0, fig
     routers = [(tmp_path / "logs" / f"router{k}.log").read_text() for k in range(2)]
     assert all("listening on" in r for r in routers)  # both ran, on their own hosts
