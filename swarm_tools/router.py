@@ -38,8 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--open-timeout-ms", type=cli_number(500, 60000, integer=True), default=10000,
-        help="a router that does not answer is given up after this (while the dial is pending,"
-        " new clients' first messages wait)",
+        help="a router that does not answer is given up after this (then dialled again)",
     )  # fmt: skip
 
 
@@ -49,8 +48,7 @@ def router_config(
 ) -> zenoh.Config:  # fmt: skip
     """A router's config; in tls mode it holds the swarm's rules for its clients. Its
     ``lease_ms`` is what its clients wait before they give it up and move on; its
-    ``open_timeout_ms`` bounds a dial to another router (measured: while a dial to a lost
-    router was pending, a client that moved here was not routed, docs/reliability.md (c))."""
+    ``open_timeout_ms`` bounds a dial to another router (a lost one answers nothing)."""
     c = zenoh.Config()
     c.insert_json5("mode", '"router"')
     c.insert_json5("listen/endpoints", json.dumps(listen))

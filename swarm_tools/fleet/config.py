@@ -237,8 +237,7 @@ class FleetRunConfig(_Section):
     def dial_timeout_ms(self) -> int:
         """How long a companion or router dials an endpoint that answers nothing: with
         several routers at most one lease (a lost router's host answers nothing; Zenoh's
-        10 s default held its clients off, and the routers' own re-dial held up the clients
-        that moved, that long: docs/reliability.md (c)), else ``open_timeout_ms``."""
+        10 s default would hold a client off that long), else ``open_timeout_ms``."""
         t = self.companion.zenoh
         if self.zenoh.topology == "router" and self.zenoh.routers > 1:
             return min(t.open_timeout_ms, t.lease_ms)

@@ -111,7 +111,7 @@ def router_args(cfg: FleetRunConfig, router: int, keys: str) -> list[str]:
     """``swarm router`` arguments of router ``router``: it listens on its endpoint and
     dials every other router (a full mesh; Zenoh keeps one link per pair); its lease is the
     companions' (a lost router is noticed as fast as a lost neighbour), and so is its dial
-    timeout (while it re-dials a lost router, clients that moved to it wait)."""
+    timeout (a lost router is re-dialled within a lease)."""
     z = cfg.zenoh
     flags = ["--insecure"] if z.security == "plain" else ["--keys", keys]
     flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]

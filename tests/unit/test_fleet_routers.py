@@ -116,8 +116,7 @@ def test_one_of_several_routers_ending_in_flight_is_survived_the_last_is_not(
 
 
 def test_routers_redial_a_lost_router_within_one_lease() -> None:
-    """While the surviving router re-dials a lost one, the clients that moved to it wait
-    (measured: 8 s of Zenoh's 10 s default, docs/reliability.md (c)): it dials as short."""
+    """The routers dial a lost router as short as the companions do (not Zenoh's 10 s)."""
     args = router_args(_cfg(routers=2), 0, "/k")
     assert args[args.index("--open-timeout-ms") + 1] == "2000"
     assert args[args.index("--lease-ms") + 1] == "2000"
