@@ -6,8 +6,8 @@ from __future__ import annotations
 import configparser
 import json
 import math
-import socket
 import os
+import socket
 import sys
 import time
 from pathlib import Path
