@@ -28,6 +28,7 @@ BoolArray = NDArray[np.bool_]
 
 TWO_PI = 2.0 * math.pi
 RELAY_WEIGHT = 16.0  # a relayed slot against a bearing (see ring_rotation)
+RELAY_TOLERANCE = 1.0  # spacings a relayed slot may lie from where the ego sees its sender
 
 
 @kernel
@@ -157,9 +158,15 @@ def ring_rotation(
     one slot.
 
     ``slots`` (NaN: none) are the slot bearings the neighbours published: each implies the
-    rotation ``slot_j − 2π·rank_j/n`` too, with weight 1. Relayed so, a rotation spreads
-    over the ring by messages (a consensus, a few ticks across) instead of by the vehicles'
-    motion, so vehicles hearing only overlapping arcs agree on one ring.
+    rotation ``slot_j − 2π·rank_j/n`` too, with weight ``RELAY_WEIGHT``. Relayed so, a
+    rotation spreads over the ring by messages (a consensus, a few ticks across) instead of
+    by the vehicles' motion, so vehicles hearing only overlapping arcs agree on one ring.
+
+    A relayed slot is cross-checked against what the ego sees: it is used only when its
+    sender is at least half the radius out (its bearing means something) and the slot lies
+    within ``RELAY_TOLERANCE`` spacings of that bearing. So one faulty or stale member
+    relaying garbage or a wrong constant moves no neighbour's slot by more than a spacing's
+    share, and only while it sits near the slot it claims.
     """
     spacing = TWO_PI / n_slots
     w = min(1.0, ego_radius / radius)
@@ -172,13 +179,22 @@ def ring_rotation(
         implied = bearings[j] - spacing * rank[j]
         c += w * math.cos(implied)
         s += w * math.sin(implied)
-        if math.isfinite(slots[j]):
+        if math.isfinite(slots[j]) and _plausible(slots[j], bearings[j], radii[j], radius, spacing):
             relayed = slots[j] - spacing * rank[j]
             c += RELAY_WEIGHT * math.cos(relayed)
             s += RELAY_WEIGHT * math.sin(relayed)
     if math.hypot(c, s) < 1e-9:
         return ego_bearing
     return math.atan2(s, c)
+
+
+@kernel
+def _plausible(slot: float, bearing: float, r: float, radius: float, spacing: float) -> bool:
+    """Whether a relayed slot agrees with its sender's bearing as the ego sees it."""
+    if r < 0.5 * radius:
+        return False
+    off = abs((slot - bearing + math.pi) % TWO_PI - math.pi)
+    return off <= RELAY_TOLERANCE * spacing
 
 
 def wrap_angle(angle: FloatArray | float) -> FloatArray:
