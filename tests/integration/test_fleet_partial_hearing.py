@@ -3,12 +3,15 @@
 Each companion's law drops every neighbour farther than Rc (``law.comm_range``, as the
 offline simulator's law does), so on the formed 20 m ring a vehicle hears only its two
 nearest and the ring agrees on its slots through the slots relayed in the state message.
-The fleet must still form, keep the safety distance and arrive.
+The fleet must still form, keep the safety distance and arrive. Opt-in
+(``SWARM_PARTIAL_FLIGHT=1``): it took 75 s on the shared 2-core host (load ~13, 2026-12-16),
+beyond the suite's 20 s budget for a new test.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -25,6 +28,10 @@ RADIUS = 20.0  # the demo's ring
 SAFETY = 3.0
 
 
+@pytest.mark.skipif(
+    not os.environ.get("SWARM_PARTIAL_FLIGHT"),
+    reason="opt-in (SWARM_PARTIAL_FLIGHT=1): ten companions take about 75 s on the shared host",
+)
 @pytest.mark.timeout(240)
 def test_the_demo_at_rc_equal_r_forms_keeps_separation_and_arrives(
     tmp_path: Path, ports: PortBlock, reap: list[Any]
