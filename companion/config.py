@@ -117,6 +117,11 @@ class CompanionConfig(_Section):
     auto_start: bool = Field(False, description="climb and form without waiting for 'start'")
     on_arrival: Literal["hold", "land"] = "hold"
     stale_after: float = Field(1.0, gt=0, description="s until a silent neighbour is dropped")
+    rejoin_listen: float = Field(
+        5.0, ge=0, le=60,
+        description="s a restarted daemon whose vehicle is in the air listens for a flying "
+        "swarm to rejoin before it holds",
+    )  # fmt: skip
     extrapolate: bool = True
     early_tick: bool = Field(
         True, description="an urgent neighbour state runs one early tick (≤ 1 per period)"

@@ -163,6 +163,7 @@ class Companion:
         self._held_why: str | None = None
         self.obstacle_ids: list[int] = []
         self.was_armed = False  # at the last tick
+        self.first_wait = True  # this process has not left WAIT_READY yet (a restart listens)
         self.flying_when_link_lost = False  # a link loss in flight: resumed on its return
         self.last_tick_at = clock()
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
@@ -228,6 +229,7 @@ class Companion:
             self.state, self.reason, self.entered_at = new, why or "", now
             if new is State.CONNECT or was is State.WAIT_READY:
                 self.flying_when_link_lost = new is State.CONNECT and was in FLYING
+            self.first_wait = self.first_wait and was is not State.WAIT_READY
             self.offboard_seen = False
             self.climb_from = own.pos[:2].copy() if own is not None else None
             if new in FLYING and was not in FLYING:  # a resume starts the filter afresh
@@ -340,6 +342,8 @@ class Companion:
             safety_clear=safety_clear,
             autopilot_took_over=left_offboard,
             swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
+            listening=self.first_wait and self.state is State.WAIT_READY
+            and now - self.entered_at < self.cfg.rejoin_listen,
             disarmed=self.was_armed and not t.armed,
             lost_link_in_flight=self.flying_when_link_lost and t.mode in _HOLDING_FOR_US,
             command=command.command if command is not None else None,

@@ -5,8 +5,9 @@ around the first path point → transit along the path → arrived → hold or l
 configured. Operator commands (start, hold, land, return) work in every state; a lost
 autopilot link goes back to connect; untrustworthy data ends in hold; a vehicle disarmed
 in flight is landed (out of the ring); a restarted daemon whose vehicle is in the air
-rejoins a flying swarm, and holds otherwise; a safety hold resumes by itself once its
-cause is gone (:mod:`companion.mission.resume` decides when).
+rejoins a flying swarm (heard within ``rejoin_listen`` s), and holds otherwise; a safety
+hold resumes by itself once its cause is gone (:mod:`companion.mission.resume` decides
+when).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class Inputs:
     safety_clear: bool = False  # a safety hold's cause has been gone long enough to resume
     autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
     swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
+    listening: bool = False  # a fresh process, in the air: still listening for a flying swarm
     lost_link_in_flight: bool = False  # this process flew it when the link went, and the
     # autopilot holds it for us since (its offboard-loss hold): the link's return resumes
     disarmed: bool = False  # armed at the last report, not now (not "not armed yet")
@@ -91,6 +93,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
             return State.FORM, "in the air on connect: rejoining the swarm"
         if i.in_air and i.armed and i.lost_link_in_flight:
             return State.FORM, LINK_RESUME
+        if i.in_air and i.listening:  # its links may not be up yet: give them time
+            return state, None
         if i.in_air:
             return State.HOLD, "already in the air on connect"
         return (State.READY, "autopilot ready to arm") if i.autopilot_ready else (state, None)

@@ -241,6 +241,12 @@ def test_a_restart_in_the_air_rejoins_a_flying_swarm_and_holds_otherwise() -> No
     s, why = next_state(State.WAIT_READY, _inputs(swarm_flying=True, **air))
     assert s is State.FORM and why is not None and "rejoin" in why
     assert next_state(State.WAIT_READY, _inputs(swarm_flying=False, **air))[0] is State.HOLD
+    # Restarted, its Zenoh links not up yet: it listens first (a netbed soak's restarted
+    # companion held 47 ms after its autopilot's first heartbeat, before it heard anyone).
+    listen = _inputs(swarm_flying=False, listening=True, **air)
+    assert next_state(State.WAIT_READY, listen) == (State.WAIT_READY, None)
+    heard = _inputs(swarm_flying=True, listening=True, **air)
+    assert next_state(State.WAIT_READY, heard)[0] is State.FORM
     s, why = next_state(State.WAIT_READY, _inputs(lost_link_in_flight=True, **air))
     assert s is State.FORM and why is not None and "link loss" in why
 

@@ -312,3 +312,30 @@ def test_resume_after_null_keeps_a_safety_hold_for_the_operator() -> None:
     assert _hear_neighbour(c, 10.0) == math.inf
     _tick(c, _command(Command.START, bus.alive))
     assert c.state is State.FORM and c.reason == "operator: start (resume)"
+
+
+def _restarted_in_the_air() -> Companion:
+    c = companion()
+    ap, _ = _parts(c)
+    ap.telemetry.armed = True
+    ap.telemetry.landed = LandedState.IN_AIR
+    ap.place(0.0, 0.0, -c.cfg.formation_altitude)
+    _tick(c)
+    assert c.state is State.WAIT_READY
+    return c
+
+
+def test_a_restart_in_the_air_listens_for_the_swarm_before_it_holds() -> None:
+    c = _restarted_in_the_air()
+    listen = c.cfg.rejoin_listen
+    for _ in range(round(0.9 * listen / 0.05)):  # nobody heard yet: its links may be coming up
+        _tick(c)
+    assert c.state is State.WAIT_READY
+    for _ in range(round(0.2 * listen / 0.05)):
+        _tick(c)
+    assert c.state is State.HOLD and "already in the air" in c.reason
+    c = _restarted_in_the_air()
+    for _ in range(round(0.5 * listen / 0.05)):
+        _tick(c)
+    _tick(c, Inbox(states=[_neighbour(1)], alive=frozenset({0, 1})))  # heard within the window
+    assert c.state is State.FORM and "rejoining" in c.reason
