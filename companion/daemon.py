@@ -70,7 +70,7 @@ from companion.plausibility import Limits
 from companion.publisher import Progress, StatePublisher, autopilot_status
 from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.sensed_share import SensedShare
-from companion.surroundings import surroundings
+from companion.surroundings import Surroundings, surroundings
 from companion.tick_log import TickLog, TickRecord
 from companion.urgency import early_tick_at, urgency, watch_window
 from companion.wallclock import wall_clock
@@ -109,6 +109,13 @@ def neighbour_limits(cfg: CompanionConfig, path: Path) -> Limits:
         area_margin=c.area_margin, speed_factor=c.speed_factor, jump_margin=c.jump_margin,
         arc_margin=c.arc_margin, ring_margin=c.ring_margin,
     )  # fmt: skip
+
+
+def _deaf(around: Surroundings) -> bool:
+    """Others are there (ring members, heard or not) but no fresh state of anyone is: our
+    picture of the swarm cannot be trusted. Any fresh state counts, a member's or not: when
+    every vehicle held at once (a simulator stall), none was a member and none resumed."""
+    return around.n_live > 1 and around.heard == 0
 
 
 class Companion:
@@ -307,8 +314,7 @@ class Companion:
         self.progress_held = None if held is None else str(held)
         self.obstacle_ids = around.obstacle_ids
         cmd = np.array([step.velocity[0], step.velocity[1], vd])
-        expect = around.n_live > 1
-        res = self.safety.filter(cmd, own, offsets, heard.age[0], expect, now, dt, obstacles)
+        res = self.safety.filter(cmd, own, offsets, heard.age[0], _deaf(around), now, dt, obstacles)
         return Plan(
             velocity=None if res.action is Action.HOLD else res.velocity.tolist(),
             action=res.action, cmd_law=cmd.tolist(), reasons=res.reasons,
@@ -318,8 +324,7 @@ class Companion:
     def _trusted(self, own: OwnState, alive: frozenset[int], now: float) -> bool:
         """The safety filter would trust this tick's data (asked while holding)."""
         around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
-        expect = around.n_live > 1
-        return not untrusted_because(self.cfg.safety, own, len(around.members), expect)
+        return not untrusted_because(self.cfg.safety, own, around.heard, _deaf(around))
 
     def _inputs(
         self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None,

@@ -34,6 +34,7 @@ class Surroundings:
     n_live: int  # vehicles in the ring, us included (members we have not heard yet count)
     obstacles: Obstacles
     obstacle_ids: list[int] = field(default_factory=list)
+    heard: int = 0  # others whose state is fresh, members or not
 
 
 def ghost_model(cfg: CompanionConfig) -> GhostModel:
@@ -79,4 +80,5 @@ def surroundings(
         if g.msg.vehicle not in present and g.msg.in_ring and now - g.since < keep
     )  # fmt: skip
     n_live = len(present - out) + 1 + kept
-    return Surroundings(members, n_live, Obstacles(offsets, margins), sorted(out) + ghost_ids)
+    obstacles = Obstacles(offsets, margins)
+    return Surroundings(members, n_live, obstacles, sorted(out) + ghost_ids, len(fresh))

@@ -21,6 +21,7 @@ from swarm_common.mavlink_signing import (
     carried_signature,
     datagram_parser,
     install,
+    keep_current,
     new_signing,
     now_timestamp,
     read_key,
@@ -135,7 +136,9 @@ class VehicleSigning:
         """``msg`` packed by ``encoder`` (its ids and sequence) and signed as link ``link``
         signs (not at all when signing is off)."""
         saved = encoder.signing
-        encoder.signing = self.link(link)
+        encoder.signing = state = self.link(link)
+        if state.sign_outgoing:
+            keep_current(state)
         try:
             return bytes(msg.pack(encoder))
         finally:

@@ -68,6 +68,15 @@ def now_timestamp() -> int:
     return int(max(time.time() - EPOCH_2015, 0.0) * 100_000)
 
 
+def keep_current(signing: Any) -> None:
+    """Move an outgoing signing timestamp up to the clock (never back). pymavlink only adds 1
+    per frame, so a sender's stamps fall behind real time by about a second a second; a
+    receiver that starts a new stream (a restarted companion) then takes every frame for a
+    replay from more than ``NEW_STREAM_SLACK`` ago and refuses it, for good. MAVLink's
+    signing timestamps are meant to follow the clock."""
+    signing.timestamp = max(signing.timestamp, now_timestamp())
+
+
 def new_signing(key: bytes | None, link_id: int, sign_outgoing: bool = True) -> Any:
     """A pymavlink ``MAVLinkSigning`` for one link (``key`` None: signing off)."""
     s = mav.MAVLinkSigning()

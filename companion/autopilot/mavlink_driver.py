@@ -38,7 +38,13 @@ from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
-from swarm_common.mavlink_signing import carried_signature, install, read_key, refused_signature
+from swarm_common.mavlink_signing import (
+    carried_signature,
+    install,
+    keep_current,
+    read_key,
+    refused_signature,
+)
 
 VELOCITY_ONLY = 0x0DC7  # ignore position, acceleration, yaw and yaw rate
 YAW_IGNORE = 0x0400
@@ -218,6 +224,9 @@ class MavlinkDriver:
         if self.conn is None:
             self.open()
         now = self.clock()
+        signing = getattr(self.conn.mav, "signing", None)
+        if signing is not None and signing.sign_outgoing:
+            keep_current(signing)  # our stamps follow the clock (a restarted autopilot)
         if isinstance(self.conn, PinnedUdp):
             self.conn.refill()
             if self.conn.peer is not None and not self.connected:

@@ -244,11 +244,13 @@ def _safety_hold(c: Companion) -> None:
     assert c.state is State.HOLD and c.reason == SAFETY_HOLD
 
 
-def _hear_neighbour(c: Companion, seconds: float, first_seq: int = 1) -> float:
+def _hear_neighbour(
+    c: Companion, seconds: float, first_seq: int = 1, flags: int = ARMED | IN_RING
+) -> float:
     """Tick with vehicle 1's fresh state each tick; the seconds until we left hold (or inf)."""
     _, bus = _parts(c)
     for k in range(round(seconds / 0.05)):
-        _tick(c, Inbox(states=[_neighbour(first_seq + k)], alive=bus.alive))
+        _tick(c, Inbox(states=[_neighbour(first_seq + k, flags)], alive=bus.alive))
         if c.state is not State.HOLD:
             return (k + 1) * 0.05
     return math.inf
@@ -270,6 +272,22 @@ def test_a_safety_hold_resumes_once_fresh_neighbours_were_heard_for_resume_after
     n_requests = len(ap.requests)
     _tick(c, Inbox(states=[_neighbour(1000)], alive=frozenset({0, 1})))
     assert ap.requests[n_requests:] == [Request.OFFBOARD] and ap.telemetry.in_offboard
+
+
+def test_a_swarm_held_all_at_once_resumes_though_nobody_flies_the_ring() -> None:
+    # A simulator stall held every vehicle at once; a restarted companion with no autopilot
+    # link yet held a presence token but sent no state. Counting only ring members as
+    # "heard", nobody ever resumed (the 30-minute netbed soak, minute 5).
+    c = companion(CompanionConfig(ring_grace=0.5))
+    _, bus = _parts(c)
+    _safety_hold(c)
+    bus.alive = frozenset({0, 1, 2})  # 2: present, silent
+    for k in range(20):  # 1: fresh but holding, out of the ring for longer than ring_grace
+        _tick(c, Inbox(states=[_neighbour(1 + k, ARMED)], alive=bus.alive))
+    took = _hear_neighbour(c, 10.0, first_seq=100, flags=ARMED)
+    after = c.cfg.safety.resume_after
+    assert after is not None and took <= after + 0.1  # heard all along: at most the wait
+    assert c.state is State.FORM and c.reason == SAFETY_RESUME
 
 
 def test_a_break_in_the_fresh_data_starts_the_wait_again() -> None:
