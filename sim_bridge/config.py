@@ -149,6 +149,9 @@ class FleetConfig(_Section):
     max_descent: float = Field(1.5, gt=0)
     noise_pos: float = Field(0.0, ge=0)
     noise_vel: float = Field(0.0, ge=0)
+    battery_minutes: float = Field(
+        25.0, gt=0, le=1440, description="minutes of hover on a full charge (then: battery low)"
+    )
     realism: Realism = Field(default_factory=Realism)
     log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
     seed: int = Field(0, ge=0)

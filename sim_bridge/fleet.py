@@ -99,6 +99,7 @@ class Fleet:
         limits = VehicleLimits(
             max_speed_xy=cfg.max_speed_xy, max_accel_xy=cfg.max_accel_xy, max_climb=cfg.max_climb,
             max_descent=cfg.max_descent, noise_pos=cfg.noise_pos, noise_vel=cfg.noise_vel,
+            battery_capacity_s=60.0 * cfg.battery_minutes,
         )  # fmt: skip
         loop = asyncio.get_running_loop()
         offsets = home_offsets(cfg.homes, cfg.vehicles)

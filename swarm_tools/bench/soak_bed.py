@@ -68,6 +68,7 @@ def long_fleet(cfg: FleetRunConfig, minutes: float, vehicles: int) -> FleetRunCo
     fence["centre"] = [x0 + length / 2.0, y0]
     fence["radius"] = length / 2.0 + radius + 60.0
     data["sim"]["control_port"] = CONTROL_PORT
+    data["sim"]["battery_minutes"] = minutes + 30.0  # a 25-min pack ended the first 30-min soak
     over = {"vehicles": vehicles, "animation": False, "time_limit": 60.0 * (minutes + 15.0)}
     return model_from_mapping({**data, **over}, FleetRunConfig, "soak")
 

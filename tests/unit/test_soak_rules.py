@@ -7,8 +7,10 @@ from typing import Any
 
 import pytest
 
+from swarm_common.config import load_model
 from swarm_tools.bench import soak_rules
-from swarm_tools.bench.soak_bed import _name
+from swarm_tools.bench.soak_bed import SPEED, _name, long_fleet
+from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.netbed import impair
 
 
@@ -102,3 +104,10 @@ def test_loss_both_ways_keys_on_the_swarm_subnet() -> None:
     assert len(out) == 128
     assert all(" ingress " in x and "match ip src 10.77.0.0/25" in x for x in out)
     assert all(" egress " in x and "match ip dst" in x for x in impair.loss_lines(0.5))
+
+
+def test_the_bed_soak_flies_a_path_and_a_battery_longer_than_itself() -> None:
+    cfg = long_fleet(load_model("config/fleet_demo.yaml", FleetRunConfig), 30.0, 10)
+    assert cfg.sim.battery_minutes > 30.0 + 5.0  # the demo's 25-min pack landed the first run
+    path = cfg.companion.mission.path
+    assert (path.end[0] - path.start[0]) / SPEED / 60.0 >= 30.0
