@@ -81,9 +81,10 @@ def test_largest_heard_progress_is_adopted_and_ends_in_arrival() -> None:
         0.1,
         100.0,
     )
-    # ... extrapolated over its age at the least speed it can have now (it may have braked
-    # at 0.5 m/s² since), which is the speed adopted
-    assert phase[0] == Phase.TRANSIT and s[0] == pytest.approx(40.0 + (1.8 - 0.5 * 0.2) * 0.2)
+    # ... carried over its age as far as braking at 0.5 m/s² since would take it (the mean of
+    # its heard speed and the least it can have now), and that least speed is adopted
+    assert phase[0] == Phase.TRANSIT
+    assert s[0] == pytest.approx(40.0 + (1.8 - 0.5 * 0.5 * 0.2) * 0.2)
     assert speed[0] == pytest.approx(1.8 - 0.5 * 0.2)
     phase, s, speed = advance_progress(
         _inputs(phase=np.array([Phase.TRANSIT]), s=np.array([99.9]), speed=np.array([2.0])),

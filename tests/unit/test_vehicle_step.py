@@ -192,9 +192,10 @@ def test_a_heard_s_is_carried_to_the_instant_the_computed_s_stands_for(
     s_lead: float, over: float
 ) -> None:
     """Heard s stands for its state instant + s_lead; the computed s for this tick + dt. It is
-    carried over that time at the least speed the sender can have now (2 − 0.5·over)."""
+    carried over that time as far as the sender braking at 0.5 m/s² would go; the speed is the
+    least it can have now (2 − 0.5·over)."""
     least = 2.0 - 0.5 * over
-    expected = 10.0 + least * over
+    expected = 10.0 + 0.5 * (2.0 + least) * over  # as far as braking from 2 m/s takes it
     heard = Heard(
         pos=np.array([[[150.0, 0.0]]]),
         vel=np.zeros((1, 1, 2)),
