@@ -42,7 +42,10 @@ def _start(tmp_path: Path, p: PortBlock) -> tuple[subprocess.Popen[str], list[st
         lines.append(line)
         if "all 4 vehicle(s) ready" in line or not line:
             break
-    assert any(line.startswith("sim: all 4 vehicle(s) ready") for line in lines), lines
+    if not any(line.startswith("sim: all 4 vehicle(s) ready") for line in lines):
+        proc.kill()  # never leave it behind, even when it did not start
+        proc.wait(5)
+        raise AssertionError(f"the sharded simulator did not get ready: {lines}")
     return proc, lines
 
 
