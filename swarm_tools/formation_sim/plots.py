@@ -208,7 +208,7 @@ def ratio_histogram(ratios: list[float], mode: str, out: FsPath) -> FsPath:
 def _save(fig: plt.Figure, path: FsPath) -> FsPath:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # a legend beside a narrow map stays whole
     plt.close(fig)
     return path
 
