@@ -4,11 +4,15 @@ check that nothing is left behind (no child process, no port held)."""
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO, AnyStr
 
 
 def swarm(*args: str) -> subprocess.Popen[bytes]:
@@ -59,3 +63,22 @@ def port_free(kind: int, port: int) -> bool:
         except OSError:
             return False
     return True
+
+
+def lines_until(stream: IO[AnyStr], done: Callable[[AnyStr], bool], timeout: float) -> list[AnyStr]:
+    """Lines read from a child's pipe until ``done(line)``, the pipe's end, or ``timeout``
+    s: a child that prints nothing cannot hang the test (``readline`` alone would block).
+    The child writes whole lines, so a line that has begun is read to its end."""
+    lines: list[AnyStr] = []
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        ready, _, _ = select.select([stream], [], [], left)
+        if not ready:
+            break
+        line = stream.readline()
+        if not line:
+            break
+        lines.append(line)
+        if done(line):
+            break
+    return lines

@@ -26,6 +26,7 @@ from swarm_tools.netbed.probe import probe
 from swarm_tools.netbed.run import fly
 from swarm_tools.netbed.schedule import Scenario
 from tests.integration.ports import PortBlock
+from tests.integration.processes import lines_until
 
 pytestmark = pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None or shutil.which("tc") is None,
@@ -52,7 +53,7 @@ def test_probe_measures_the_loss_the_partition_and_the_relay_delay() -> None:
                  "--listen", f"{b.address}:12010", "--to", "127.0.0.1:12011"]  # fmt: skip
         with subprocess.Popen(bed.command("vehicle1", relay), stdout=subprocess.PIPE) as rp:
             assert rp.stdout is not None
-            rp.stdout.readline()
+            assert lines_until(rp.stdout, lambda _: True, 10.0), "the relay never started"
             slow = probe(a.netns, b.netns, b.address, 12010, 100, 0.005, tcp_to=12011)
             rp.terminate()
         # At least what was asked; the upper bound only says the relay is not stuck (load).

@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from tests.integration.ports import PortBlock
-from tests.integration.processes import port_free
+from tests.integration.processes import lines_until, port_free
 from tests.integration.sim_helpers import fleet_config, recv, running
 
 pytestmark = pytest.mark.integration
@@ -38,13 +38,8 @@ def test_swarm_sim_prints_ready_and_shuts_down_cleanly(
         text=True,
     )
     try:
-        lines = []
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()  # type: ignore[union-attr]
-            lines.append(line)
-            if "ready" in line or not line:
-                break
+        assert proc.stdout is not None
+        lines = lines_until(proc.stdout, lambda line: "ready" in line, 30.0)
         assert any("all 3 vehicle(s) ready" in ln for ln in lines), lines
         assert not port_free(socket.SOCK_DGRAM, p.api_local)  # bound while running
         proc.send_signal(sig)

@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from tests.integration.ports import PortBlock
-from tests.integration.processes import port_free
+from tests.integration.processes import lines_until, port_free
 from tests.integration.sim_helpers import client, command, recv, send_velocity
 
 pytestmark = pytest.mark.integration
@@ -35,13 +34,8 @@ def _start(tmp_path: Path, p: PortBlock) -> tuple[subprocess.Popen[str], list[st
         [sys.executable, "-m", "swarm_tools.cli", "sim", "--config", str(cfg)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
-    lines: list[str] = []
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()  # type: ignore[union-attr]
-        lines.append(line)
-        if "all 4 vehicle(s) ready" in line or not line:
-            break
+    assert proc.stdout is not None
+    lines = lines_until(proc.stdout, lambda line: "all 4 vehicle(s) ready" in line, 30.0)
     if not any(line.startswith("sim: all 4 vehicle(s) ready") for line in lines):
         proc.kill()  # never leave it behind, even when it did not start
         proc.wait(5)
