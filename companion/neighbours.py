@@ -3,9 +3,9 @@
 Ages are on the receiver's monotonic clock (the sender's stamp is informational), so clock
 differences between machines never make data look fresh. With :class:`Limits`, every
 state is first checked against physics and the mission (:mod:`companion.plausibility`):
-a replay, an earlier boot or an impossible move is refused; impossible progress is
-stripped (the vehicle stays visible, its progress is not adopted). Without limits only
-replays within one boot are refused.
+a replay, a replaced boot (:mod:`companion.boots`) or an impossible move is refused;
+impossible progress is stripped (the vehicle stays visible, its progress is not adopted).
+Without limits only replays and replaced boots are refused.
 
 A vehicle that falls silent (its state goes stale, or its presence token goes away) is not
 forgotten: it becomes a :class:`~companion.ghosts.Ghost`, an obstacle the separation guard
@@ -21,6 +21,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from companion.boots import BootOrder
 from companion.bus.codec import FORMED, StateMsg
 from companion.ghosts import Ghosts
 from companion.mission.progress import Phase
@@ -59,7 +60,7 @@ class NeighbourTable:
         self.limits = limits
         self._latest: dict[int, Entry] = {}
         self._raw: dict[int, Held] = {}  # the last accepted state as it was sent
-        self._newest_boot: dict[int, int] = {}  # outlives staleness: old boots stay refused
+        self.boots = BootOrder()  # outlives staleness: a replaced boot stays refused
         self._out_since: dict[int, float] = {}  # when each out-of-ring vehicle said so first
         self.ghosts = Ghosts()
         self.counters: Counter[str] = Counter()
@@ -71,10 +72,14 @@ class NeighbourTable:
             return "own_echo"
         now = self.clock()
         vid = msg.vehicle
+        old_boot = self.boots.refusal(vid, msg.boot, now)
+        if old_boot is not None:
+            self.counters[old_boot] += 1
+            return old_boot
         raw = self._raw.get(vid) if vid in self._latest else None
         kept = msg
         if self.limits is not None:
-            verdict = check(msg, raw, self._newest_boot.get(vid), now, self.limits)
+            verdict = check(msg, raw, now, self.limits)
             if verdict.refused is not None:
                 self.counters[verdict.refused] += 1
                 return verdict.refused
@@ -83,13 +88,12 @@ class NeighbourTable:
                 kept = msg._replace(phase=int(Phase.FORM), s=0.0, speed=0.0,
                                     flags=msg.flags & ~FORMED)  # fmt: skip
         else:
-            refused = _replay(msg, raw, self._newest_boot.get(vid))
+            refused = _replay(msg, raw)
             if refused is not None:
                 self.counters[refused] += 1
                 return refused
-        newest = self._newest_boot.get(vid)
-        if newest is None or serial_newer(msg.boot, newest):
-            self._newest_boot[vid] = msg.boot
+        if self.boots.heard(vid, msg.boot, now):
+            self.counters["restarted"] += 1
         self._raw[vid] = Held(msg, now)
         self._latest[vid] = Entry(kept, now)
         if msg.in_ring:
@@ -97,7 +101,6 @@ class NeighbourTable:
         else:
             self._out_since.setdefault(vid, now)
             trim(self._out_since, self._latest)
-        trim(self._newest_boot, self._latest)
         if self.ghosts.discard(vid):
             self.counters["ghost_heard_again"] += 1
         self.counters["accepted"] += 1
@@ -105,7 +108,7 @@ class NeighbourTable:
 
     def remembered(self) -> int:
         """How many ids are remembered past their state (the larger of the two tables)."""
-        return max(len(self._newest_boot), len(self._out_since))
+        return max(len(self.boots), len(self._out_since))
 
     def entry(self, vehicle: int) -> Entry | None:
         """The latest kept state of ``vehicle`` (stale or not), if any."""
@@ -135,9 +138,7 @@ class NeighbourTable:
         return list(self._latest.values())
 
 
-def _replay(msg: StateMsg, raw: Held | None, newest_boot: int | None) -> str | None:
-    if newest_boot is not None and serial_newer(newest_boot, msg.boot):
-        return "old_boot"
+def _replay(msg: StateMsg, raw: Held | None) -> str | None:
     if raw is not None and raw.msg.boot == msg.boot and not serial_newer(msg.seq, raw.msg.seq):
         return "replayed"
     return None

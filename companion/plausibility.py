@@ -2,7 +2,8 @@
 even for authenticated peers (a compromised or broken companion is still a vehicle).
 
 A state is refused, with a reason the caller counts, when it
-- comes from an earlier boot than one already heard from that vehicle (a recording),
+- comes from a boot that is not the vehicle's live one (:mod:`companion.boots`, checked
+  by the table first),
 - does not advance the sequence, or jumps it further than the elapsed time allows
   (sequence numbers compare modulo 2³², so a wrap is an advance),
 - flies faster than a vehicle can, or moves further than that speed allows since the last
@@ -93,14 +94,12 @@ class Verdict(NamedTuple):
     distrusted: str | None = None
 
 
-def check(
-    msg: StateMsg, held: Held | None, newest_boot: int | None, now: float, limits: Limits
-) -> Verdict:
+def check(msg: StateMsg, held: Held | None, now: float, limits: Limits) -> Verdict:
     """What can be believed of ``msg``, received at ``now``."""
     if held is not None and held.msg.boot != msg.boot:
         held = None  # another boot: nothing to compare with
     elapsed = _elapsed(msg, held, now) if held is not None else (0.0, 0.0)
-    refused = _refused(msg, held, newest_boot, elapsed, limits)
+    refused = _refused(msg, held, elapsed, limits)
     if refused is not None:
         return Verdict(refused=refused)
     return Verdict(distrusted=_progress_distrusted(msg, held, elapsed[1], limits))
@@ -117,12 +116,9 @@ def _elapsed(msg: StateMsg, held: Held, now: float) -> tuple[float, float]:
 def _refused(
     msg: StateMsg,
     held: Held | None,
-    newest_boot: int | None,
     elapsed: tuple[float, float],
     limits: Limits,
 ) -> str | None:
-    if newest_boot is not None and serial_newer(newest_boot, msg.boot):
-        return "old_boot"
     fast = limits.fast
     if math.hypot(msg.vel[0], msg.vel[1]) > fast or abs(msg.vel[2]) > fast:
         return "too_fast"

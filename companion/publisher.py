@@ -44,9 +44,10 @@ class _Published(NamedTuple):
 
 
 def boot_id() -> int:
-    """This daemon start's boot id: the wall-clock second, so boots are ordered and a
-    recording of an earlier boot is refused (compared modulo 2³², like sequences). A
-    restart takes seconds, so two boots of one vehicle never share a second."""
+    """This daemon start's boot id: the wall-clock second, so a restart normally has a later
+    id (compared modulo 2³², like sequences; how receivers order boots, also when a clock
+    went back: :mod:`companion.boots`). A restart takes seconds, so two boots of one vehicle
+    do not share a second."""
     return int(wall_clock()) & 0xFFFFFFFF
 
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import IO
+
+from companion.diag_file import DiagnosticFile
 
 
 @dataclass
@@ -34,22 +35,23 @@ class TickRecord:
 
 
 class TickLog:
-    """Appends records to a file ('' or None: no log), every ``every``-th tick's."""
+    """Appends records to a file ('' or None: no log), every ``every``-th tick's; a file
+    that fails (a full disk) stops the log, never the flight (:mod:`companion.diag_file`)."""
 
     def __init__(self, path: str | None, every: int = 1) -> None:
-        self._file: IO[str] | None = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
+        self._file = DiagnosticFile(path, "tick log") if path else None
         self.every = max(1, every)
         self._count = 0  # ticks since the last one written
         self._state: str | None = None  # the state of the last tick seen
 
     @property
     def enabled(self) -> bool:
-        return self._file is not None
+        return self._file is not None and self._file.open
 
     def due(self, state: str, early: bool = False) -> bool:
         """Whether this tick (in ``state``; ``early``: run before its period) is written:
         every ``every``-th, and any that changes the state or runs early. One call a tick."""
-        if self._file is None:
+        if not self.enabled:
             return False
         changed, self._state = state != self._state, state
         self._count += 1
@@ -62,7 +64,8 @@ class TickLog:
         if self._file is not None:
             # The record's fields are flat (numbers, strings, lists of them): its own dict
             # serialises as asdict() would, without asdict's deep copy (a tenth of a tick).
-            self._file.write(json.dumps(vars(record), separators=(",", ":")) + "\n")
+            line = json.dumps(vars(record), separators=(",", ":")) + "\n"
+            self._file.write(line.encode())
             self._file.flush()
 
     def close(self) -> None:

@@ -38,6 +38,7 @@ from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
+from companion.diag_file import DiagnosticFile
 from swarm_common.mavlink_signing import (
     carried_signature,
     install,
@@ -141,7 +142,7 @@ class MavlinkDriver:
         self._results: dict[Request, CommandResult] = {}
         self._next_heartbeat = -math.inf
         self._streams_requested = False
-        self._tlog: Any = None
+        self._tlog: DiagnosticFile | None = None
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
         self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
         self.report_lag = ReportLag()  # how much later than usual the positions arrive
@@ -181,7 +182,7 @@ class MavlinkDriver:
         if self.cfg.tlog:
             # pymavlink's UDP link does not write its logfile, so the tlog is kept here: each
             # message in either direction as an 8-byte big-endian µs timestamp and its frame.
-            self._tlog = open(self.cfg.tlog, "ab")  # noqa: SIM115 (closed in close())
+            self._tlog = DiagnosticFile(self.cfg.tlog, "tlog")
             self.conn.mav.set_send_callback(self._log)
         self._streams_requested = False
 

@@ -15,12 +15,14 @@ import os
 import struct
 import threading
 import time
-from typing import Any, BinaryIO
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from mavsdk.enums import ForwardingOption
 from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.diag_file import DiagnosticFile
 
 NOBODY = 250  # the PING's target system and component: no autopilot answers it
 _CLAIM_COMPONENT = 250  # the PING's source component (not the autopilot's own)
@@ -30,7 +32,7 @@ class MavsdkTlog:
     """The tlog of one MAVSDK instance's link (callbacks on MAVSDK's thread)."""
 
     def __init__(self, sdk: Any, path: str) -> None:
-        self._file: BinaryIO | None = open(path, "ab")  # noqa: SIM115 (closed in close())
+        self._file: DiagnosticFile | None = DiagnosticFile(path, "tlog")
         self._lock = threading.Lock()
         self._parser = mav.MAVLink(None)
         self._parser.robust_parsing = True

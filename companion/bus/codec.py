@@ -8,7 +8,7 @@ Wire format, version 2 (little-endian, 56 bytes), on the state key of
 | version | u8 | 2 (1 had no centre speed) |
 | kind | u8 | 1 = state |
 | vehicle | u16 | the sender's id; must equal the id in the key |
-| boot | u32 | wall-clock second the daemon started: ordered, an earlier boot is refused |
+| boot | u32 | wall-clock second the daemon started (receivers order boots: ``boots.py``) |
 | seq | u32 | increases by one per message of that boot |
 | stamp | f64 | sender's clock, seconds (informational: staleness is judged on receipt) |
 | north, east, down | 3 × f32 | m, swarm frame |
