@@ -72,6 +72,13 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
     return model_from_mapping(data, CompanionConfig, "command line")
 
 
+def fly_on_hangup() -> None:
+    """Ignore SIGHUP: a daemon started from a terminal (over ssh, say) flies on when that
+    terminal goes; by default the signal would end it at once, without leaving its vehicle
+    holding. SIGTERM and Ctrl-C stop it, holding."""
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+
 def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)  # a bad file fails here, before anything is imported or opened
     from companion.runtime import build_companion
@@ -80,6 +87,7 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):  # before anything opens: Ctrl-C always works
         signal.signal(sig, lambda *_: stop.set())
+    fly_on_hangup()
     try:
         companion = build_companion(cfg, args.vehicle_id)
     except (OSError, ValueError) as err:
@@ -110,6 +118,7 @@ def packed_main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    fly_on_hangup()
     try:
         companions = build_all(members, build_companion)
     except (OSError, ValueError) as err:

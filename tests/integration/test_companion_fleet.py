@@ -141,6 +141,9 @@ def _check_ring_then_stop_holding(ft, procs: list[subprocess.Popen[bytes]]) -> N
     assert snap.gap_cv < 0.1 and snap.radius_rms_m < 1.5, snap
     assert snap.min_separation_m > 3.0
     assert np.allclose(-pos[:, 2], 8.0, atol=1.0)  # at the formation altitude
+    procs[0].send_signal(signal.SIGHUP)  # its terminal went away: it flies on
+    assert not wait_for(lambda: procs[0].poll() is not None, 1.0)
+    assert aps[0].mode.value == "offboard" and aps[0].armed
     for p in procs:
         p.send_signal(signal.SIGTERM)
     for p in procs:
