@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
@@ -116,6 +117,15 @@ class Tap(_Section):
     file: str | None = Field(None, description="also write JSON lines here")
 
 
+def _distinct_hosts(p: Ports) -> bool:
+    """The vehicles bind one specific address and every peer listens on another."""
+    try:
+        bind, host = ipaddress.ip_address(p.bind), ipaddress.ip_address(p.host)
+    except ValueError:  # a name may resolve to the bound address
+        return False
+    return not (p.hosts or bind.is_unspecified or host.is_unspecified or bind == host)
+
+
 class FleetConfig(_Section):
     """A simulated fleet."""
 
@@ -171,20 +181,25 @@ class FleetConfig(_Section):
 
     def _ports_apart(self) -> None:
         """No two endpoints on one UDP port: with PX4's 14540+i, vehicle 10's API port would
-        be the GCS port 14550, and its client would hear every vehicle."""
+        be the GCS port 14550, and its client would hear every vehicle. The vehicles' own
+        ports (at ``bind``) and their peers' (at ``host``) can share numbers only when the
+        two are different literal addresses of no wildcard (e.g. 127.0.0.1 and 127.0.0.2)."""
         p, n = self.ports, self.vehicles
-        ranges = {"ports.api_local": (p.api_local, n), "ports.api_remote": (p.api_remote, n)}
+        local = {"ports.api_local": (p.api_local, n)}
+        remote = {"ports.api_remote": (p.api_remote, n)}
         if p.gcs_local is not None:
-            ranges["ports.gcs_local"] = (p.gcs_local, n)
-            ranges["ports.gcs_remote"] = (p.gcs_remote, 1)
-        items = list(ranges.items())
-        for i, (a, (a0, an)) in enumerate(items):
-            for b, (b0, bn) in items[i + 1 :]:
-                if a0 < b0 + bn and b0 < a0 + an:
-                    raise ValueError(
-                        f"{a} {a0}..{a0 + an - 1} overlaps {b} {b0}..{b0 + bn - 1} for "
-                        f"{n} vehicles: move one of them"
-                    )
+            local["ports.gcs_local"] = (p.gcs_local, n)
+            remote["ports.gcs_remote"] = (p.gcs_remote, 1)
+        groups = [local, remote] if _distinct_hosts(p) else [{**local, **remote}]
+        for ranges in groups:
+            items = list(ranges.items())
+            for i, (a, (a0, an)) in enumerate(items):
+                for b, (b0, bn) in items[i + 1 :]:
+                    if a0 < b0 + bn and b0 < a0 + an:
+                        raise ValueError(
+                            f"{a} {a0}..{a0 + an - 1} overlaps {b} {b0}..{b0 + bn - 1} for "
+                            f"{n} vehicles: move one of them"
+                        )
 
     @model_validator(mode="after")
     def _ports_fit(self) -> FleetConfig:

@@ -107,9 +107,10 @@ class MavlinkHandler:
                 self._send(msg, name)
         if self.flight.faults.telemetry_frozen:
             return
-        for name, lk in self.links.items():
+        flight, enc = self.flight, self.encoder
+        for lk in self.links.values():  # _emit without its per-message look-ups
             for msg_id in lk.streams.due(now):
-                self._emit(msg_id, name)
+                lk.send(telemetry.BUILDERS[msg_id](flight, enc))
 
     def reboot(self, now: float) -> None:
         """Reboot the flight; the first heartbeat comes when it boots again."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from sim_bridge import framing
 from sim_bridge.mavlink import Encoder, Message, mav
 from swarm_common.mavlink_signing import (
     carried_signature,
@@ -132,11 +133,15 @@ class VehicleSigning:
             state.sign_outgoing = key is not None
             state.timestamp = max(timestamp, now_timestamp())
 
-    def pack(self, msg: Message, encoder: Encoder, link: str) -> bytes:
+    def pack(self, msg: Message, encoder: Encoder, link: str, framed: bool = False) -> bytes:
         """``msg`` packed by ``encoder`` (its ids and sequence) and signed as link ``link``
-        signs (not at all when signing is off)."""
+        signs (not at all when signing is off). ``framed``: an unsigned frame is made by
+        :func:`sim_bridge.framing.frame` (the same bytes, leaving ``msg`` as it was)."""
+        state = self.link(link)
+        if framed and not state.sign_outgoing:
+            return framing.frame(msg, encoder.seq, encoder.srcSystem, encoder.srcComponent)
         saved = encoder.signing
-        encoder.signing = state = self.link(link)
+        encoder.signing = state
         if state.sign_outgoing:
             keep_current(state)
         try:

@@ -1,12 +1,14 @@
 """How many vehicles one simulator process keeps in real time (issue 3 §7).
 
-    python -m swarm_tools.bench.sim_capacity [--sizes 50,100,200,300] [--seconds 10]
-        [--workers 1,2]
+    python -m swarm_tools.bench.sim_capacity [--sizes 50,100,200,244] [--seconds 10]
+        [--workers 1,2] [--base-port 24500]
 
 Each fleet runs the PX4 persona at 50 Hz physics with its default telemetry (the API link's
 onboard rates and the GCS link's normal rates), wire tap off, for ``--seconds`` of wall
 time. A separate sink process listens on every API port and on the GCS port and drains
-what arrives, so the simulator pays the real cost of sending. Reported per size: the ratio
+what arrives, so the simulator pays the real cost of sending. The simulator binds
+127.0.0.1 and the sink 127.0.0.2, both from ``--base-port`` (500 port numbers: 244
+vehicles' API and GCS ports). Reported per size: the ratio
 of simulated to wall time, the share of physics steps that started late, the simulator's
 CPU (fraction of one core) and CPU per vehicle, and messages sent per second.
 
@@ -34,7 +36,8 @@ from sim_bridge.fleet import Fleet
 from sim_bridge.sharded import ShardedFleet
 from sim_bridge.shards import plan_shards
 
-BASE = 40000
+BASE = 24500  # ports BASE..BASE+499 on two loopback addresses
+SIM_ADDR, SINK_ADDR = "127.0.0.1", "127.0.0.2"
 
 
 def _sink(ports: list[int], stop: Any, counts: Any) -> None:
@@ -43,7 +46,7 @@ def _sink(ports: list[int], stop: Any, counts: Any) -> None:
     for port in ports:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        s.bind(("127.0.0.1", port))
+        s.bind((SINK_ADDR, port))
         s.setblocking(False)
         sel.register(s, selectors.EVENT_READ)
         socks.append(s)
@@ -102,9 +105,9 @@ async def _measure_sharded(cfg: FleetConfig, seconds: float, workers: int) -> di
     }
 
 
-def run_size(n: int, seconds: float, workers: int = 1) -> dict[str, Any]:
-    api_remote = [BASE + 1000 + i for i in range(n)]
-    gcs_remote = BASE + 3999
+def run_size(n: int, seconds: float, workers: int = 1, base: int = BASE) -> dict[str, Any]:
+    api_remote = [base + i for i in range(n)]
+    gcs_remote = base + 499
     stop = mp.get_context("spawn").Event()
     counts = mp.get_context("spawn").Value("q", 0)
     sink = mp.get_context("spawn").Process(
@@ -115,8 +118,8 @@ def run_size(n: int, seconds: float, workers: int = 1) -> dict[str, Any]:
     try:
         cfg = FleetConfig(
             vehicles=n, persona="px4", ready_after=0.0, tap={"capacity": 0},
-            ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": BASE + 5000,
-                   "gcs_remote": gcs_remote},
+            ports={"bind": SIM_ADDR, "host": SINK_ADDR, "api_local": base, "api_remote": base,
+                   "gcs_local": base + 250, "gcs_remote": gcs_remote},
         )  # fmt: skip
         if workers > 1:
             result: dict[str, Any] = asyncio.run(_measure_sharded(cfg, seconds, workers))
@@ -135,10 +138,11 @@ def run_size(n: int, seconds: float, workers: int = 1) -> dict[str, Any]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="50,100,200,300")
+    ap.add_argument("--sizes", default="50,100,200,244")
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--workers", default="1", help="worker counts to compare, e.g. 1,2")
+    ap.add_argument("--base-port", type=int, default=BASE, help="ports base..base+499")
     args = ap.parse_args()
     rows = []
     print(
@@ -147,7 +151,7 @@ def main() -> None:
     )
     counts = [int(x) for x in args.workers.split(",")]
     for n, k in ((int(x), k) for x in args.sizes.split(",") for k in counts):
-        r = run_size(n, args.seconds, k)
+        r = run_size(n, args.seconds, k, args.base_port)
         rows.append(r)
         print(
             f"{n:>8} {k:>7} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "

@@ -96,3 +96,21 @@ def test_fleet_ports_may_not_overlap(tmp_path: Path) -> None:
         load_model(f, FleetConfig)
     f.write_text("vehicles: 11\nports: {gcs_local: null}\n")
     assert load_model(f, FleetConfig).vehicles == 11
+
+
+def test_fleet_ports_may_share_numbers_on_two_addresses() -> None:
+    from sim_bridge.config import FleetConfig
+
+    same = {"api_local": 24500, "api_remote": 24500, "gcs_local": 24750, "gcs_remote": 24999}
+    cfg = FleetConfig(vehicles=244, ports={**same, "bind": "127.0.0.1", "host": "127.0.0.2"})
+    assert cfg.ports.api_remote == cfg.ports.api_local
+    for other in (
+        {"bind": "127.0.0.1", "host": "127.0.0.1"},  # one address: the same sockets
+        {"bind": "0.0.0.0", "host": "127.0.0.1"},  # a wildcard binds them all
+        {"bind": "127.0.0.1", "host": "localhost"},  # a name may be the bound address
+        {"bind": "127.0.0.1", "host": "127.0.0.2", "hosts": ["127.0.0.1"]},
+    ):
+        with pytest.raises(ValueError, match=r"ports.api_local 24500\.\.24743 overlaps"):
+            FleetConfig(vehicles=244, ports={**same, **other})
+    with pytest.raises(ValueError, match=r"api_local 24500\.\.24743 overlaps ports.gcs_local"):
+        FleetConfig(vehicles=244, ports={**same, "gcs_local": 24600, "host": "127.0.0.2"})
