@@ -19,7 +19,6 @@ import socket
 from collections.abc import Callable
 from typing import Any
 
-from sim_bridge import framing
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.faults import LinkFaults
 from sim_bridge.mavlink import Message, mav
@@ -66,15 +65,11 @@ def outgoing(
     """Encode ``msg`` with the autopilot's ids and this link's sequence number ``seq``
     (each channel counts its own, as a real autopilot's), signed when ``signing`` is on for
     ``link``, and record it in the tap."""
-    enc = ap.encoder
-    enc.seq = seq
-    if tap.enabled:  # the tap reads what pymavlink's pack leaves on the message (its ids)
-        buf: bytes = msg.pack(enc) if signing is None else signing.pack(msg, enc, link)
+    ap.encoder.seq = seq
+    buf: bytes = msg.pack(ap.encoder) if signing is None else signing.pack(msg, ap.encoder, link)
+    if tap.enabled:
         tap.record(now, vehicle, "out", link, msg)
-        return buf
-    if signing is not None:
-        return signing.pack(msg, enc, link, framed=True)
-    return framing.frame(msg, seq, enc.srcSystem, enc.srcComponent)
+    return buf
 
 
 def bound_socket(local: Address) -> socket.socket:
@@ -153,18 +148,10 @@ class MavlinkLink(asyncio.DatagramProtocol):
         """Encode and send to the remote and every live peer (the autopilot's callback)."""
         if self.transport is None:
             return
-        faults = self.faults
-        if not (self.peers or faults.loss or faults.latency or self.tap.enabled):
-            # The common case, short: no faults, no peers heard, nothing recorded.
-            seq, self.seq = self.seq, (self.seq + 1) % 256
-            buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, 0.0, seq, self.signing)
-            if self.remote is not None:
-                self._sendto(buf, self.remote)
-            return
         now = self.clock()
         buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq, self.signing)
         self.seq = (self.seq + 1) % 256  # a message lost below still used its number
-        if faults.loss and self.rng.random() < faults.loss:
+        if self.faults.loss and self.rng.random() < self.faults.loss:
             self.ap.counters["link_out_dropped"] += 1
             return
         for addr in self._destinations(now):
@@ -180,7 +167,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
         transport = self.transport
         if transport is None or transport.is_closing():
             return
-        if self.sock is not None and not transport.get_write_buffer_size():  # type: ignore[attr-defined]
+        queued = transport.get_write_buffer_size()  # type: ignore[attr-defined]
+        if self.sock is not None and not queued:
             try:
                 self.sock.sendto(buf, addr)
                 return

@@ -107,10 +107,9 @@ class MavlinkHandler:
                 self._send(msg, name)
         if self.flight.faults.telemetry_frozen:
             return
-        flight, enc = self.flight, self.encoder
-        for lk in self.links.values():  # _emit without its per-message look-ups
+        for name, lk in self.links.items():
             for msg_id in lk.streams.due(now):
-                lk.send(telemetry.BUILDERS[msg_id](flight, enc))
+                self._emit(msg_id, name)
 
     def reboot(self, now: float) -> None:
         """Reboot the flight; the first heartbeat comes when it boots again."""

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from sim_bridge import framing
 from sim_bridge.mavlink import Encoder, Message, mav
 from swarm_common.mavlink_signing import (
     carried_signature,
@@ -133,15 +132,11 @@ class VehicleSigning:
             state.sign_outgoing = key is not None
             state.timestamp = max(timestamp, now_timestamp())
 
-    def pack(self, msg: Message, encoder: Encoder, link: str, framed: bool = False) -> bytes:
+    def pack(self, msg: Message, encoder: Encoder, link: str) -> bytes:
         """``msg`` packed by ``encoder`` (its ids and sequence) and signed as link ``link``
-        signs (not at all when signing is off). ``framed``: an unsigned frame is made by
-        :func:`sim_bridge.framing.frame` (the same bytes, leaving ``msg`` as it was)."""
-        state = self.link(link)
-        if framed and not state.sign_outgoing:
-            return framing.frame(msg, encoder.seq, encoder.srcSystem, encoder.srcComponent)
+        signs (not at all when signing is off)."""
         saved = encoder.signing
-        encoder.signing = state
+        encoder.signing = state = self.link(link)
         if state.sign_outgoing:
             keep_current(state)
         try:

@@ -1,5 +1,5 @@
-"""MavlinkLink.send: the short path (no peers, faults or tap) and the full one number and
-frame alike, and a frame is pymavlink's whether or not the tap is on."""
+"""MavlinkLink.send: with and without peers, faults or the tap, frames are numbered and
+made alike, and a frame is pymavlink's whether or not the tap is on."""
 
 from __future__ import annotations
 
