@@ -1,6 +1,7 @@
 """Issue 12 §2 scenarios on the multi-host test bed (root): one flight each, one table.
 
-``python -m swarm_tools.bench.netbed [--config F] [--vehicles N] [--only a,b,d] --out DIR``
+``python -m swarm_tools.bench.netbed [--config F] [--vehicles N] [--only a,b,d] [--prefix P]
+--out DIR``
 
 * a: 30 % loss per direction and 200 ms one-way delay on every link between the swarm's hosts
 * b: a partition into two halves for 10 s, 5 s into transit, then the heal
@@ -24,8 +25,10 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from swarm_common.config import load_model, model_from_mapping
+from swarm_tools.analysis.pace import slowest_pace
 from swarm_tools.fleet import report
 from swarm_tools.fleet.config import FleetRunConfig
+from swarm_tools.fleet.flight import sim_behind
 from swarm_tools.netbed.analyse import analyse
 from swarm_tools.netbed.run import fly
 from swarm_tools.netbed.schedule import Scenario
@@ -49,8 +52,8 @@ def layout(cfg: FleetRunConfig, name: str) -> FleetRunConfig:
     return model_from_mapping({**cfg.model_dump(), "zenoh": zen}, FleetRunConfig, name)
 
 
-def one(cfg: FleetRunConfig, out: FsPath, sc: Scenario) -> dict[str, Any]:
-    res = fly(cfg, out, sc, threading.Event(), prefix="swnbb")
+def one(cfg: FleetRunConfig, out: FsPath, sc: Scenario, prefix: str = "swnbb") -> dict[str, Any]:
+    res = fly(cfg, out, sc, threading.Event(), prefix=prefix)
     row: dict[str, Any] = {"success": res.flight.success, "reason": res.flight.reason}
     try:
         m = report.build(out / "recording", out / "report", animate=False)
@@ -61,6 +64,8 @@ def one(cfg: FleetRunConfig, out: FsPath, sc: Scenario) -> dict[str, Any]:
         row["report"] = str(err)
     row["dropped"] = sum(max(0, v) for v in res.dropped.values())
     row["link_losses"] = link_losses(out / "logs")
+    row["sim_behind"] = sim_behind(out / "logs" / "sim.log")  # its last word, if any
+    row["pace"] = slowest_pace(out / "tlogs")  # the slowest autopilot clock / wall clock
     return row
 
 
@@ -82,7 +87,7 @@ def table(rows: dict[str, dict[str, Any]]) -> str:
     cols = [("success", 0), ("formed", 0), ("time_to_form_s", 1), ("arrival_time_s", 1),
             ("transit_gap_cv_max", 3), ("transit_gap_cv_p95", 3), ("min_separation_m", 2),
             ("agreement_after_heal_s", 1), ("split_s", 1), ("reconnect_s", 1), ("dropped", 0),
-            ("link_losses", 0)]  # fmt: skip
+            ("link_losses", 0), ("pace", 3), ("sim_behind", 0)]  # fmt: skip
     head = "| scenario | " + " | ".join(c for c, _ in cols) + " |"
     lines = [head, "|" + "---|" * (len(cols) + 1)]
     for name, r in rows.items():
@@ -96,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vehicles", type=int)
     p.add_argument("--only", default="base,a,b,c,d", help="comma-separated scenario names")
     p.add_argument("--out", default="out/bench/netbed")
+    p.add_argument("--prefix", default="swnbb", help="namespace name prefix")
     a = p.parse_args(argv)
     cfg = load_model(a.config, FleetRunConfig)
     over: dict[str, Any] = {"animation": False}
@@ -105,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     out = FsPath(a.out)
     rows: dict[str, dict[str, Any]] = {}
     for name in a.only.split(","):
-        rows[name] = one(layout(cfg, name), out / name, SCENARIOS[name])
+        rows[name] = one(layout(cfg, name), out / name, SCENARIOS[name], a.prefix)
         print(f"{name}: {json.dumps(rows[name], default=str)}", file=sys.stderr, flush=True)
     (out / "netbed.json").write_text(json.dumps(rows, indent=2, default=str))
     (out / "netbed.md").write_text(table(rows))

@@ -3,7 +3,7 @@ its own, Zenoh endpoints on the hosts' addresses (TLS on, as the fleet file says
 
 :class:`BedFleetConfig` is the fleet's own :class:`FleetRunConfig` with one setting more:
 ``relayed``, where each companion listens on its host's loopback behind a delaying relay
-(:mod:`swarm_tools.netbed.relay`) that listens on the host's address for it.
+(:mod:`swarm_tools.netbed.hub`, one process for all) that listens on the host's address for it.
 """
 
 from __future__ import annotations

@@ -45,6 +45,7 @@ class ProbeResult:
         return (
             f"sent {self.sent}, received {self.received}, loss {self.loss:.3f}; one-way delay "
             f"p50 {self.delay_ms(50):.2f} ms, p95 {self.delay_ms(95):.2f} ms, "
+            f"p99 {self.delay_ms(99):.2f} ms, "
             f"max {self.delay_ms(100):.2f} ms"
         )
 

@@ -27,7 +27,6 @@ from swarm_tools.netbed.fleet import BedFleetConfig, on_bed
 from swarm_tools.netbed.launch import Show, launch
 from swarm_tools.netbed.plan import DEFAULT_PREFIX, Plan, make_plan
 from swarm_tools.netbed.schedule import Scenario
-from swarm_tools.netbed.wrap import HostWrap
 
 
 @dataclass
@@ -38,11 +37,14 @@ class BedResult:
 
 
 def _relays(cfg: BedFleetConfig, plan: Plan, out: FsPath, delay: float) -> Processes:
-    relays = Processes(out / "logs", [sys.executable, "-P", "-m", "swarm_tools.netbed.relay"])
+    """One relay process (:mod:`swarm_tools.netbed.hub`) for every vehicle's Zenoh link: it
+    listens on vehicle i's address in its namespace, in front of its listener on loopback."""
+    relays = Processes(out / "logs", [sys.executable, "-P", "-m", "swarm_tools.netbed.hub"])
+    links: list[str] = []
     for i in range(cfg.vehicles):
         host, port = plan.vehicle(i), cfg.listen_port(i)
-        args = ["--listen", f"{host.address}:{port}", "--to", f"127.0.0.1:{port}"]
-        relays.start(f"relay{i}", [*args, "--delay", f"{delay}"], HostWrap(plan)(f"companion{i}"))
+        links += ["--link", host.netns, f"{host.address}:{port}", f"127.0.0.1:{port}"]
+    relays.start("relays", [*links, "--delay", f"{delay}"])
     return relays
 
 

@@ -48,9 +48,11 @@ def test_probe_measures_the_loss_the_partition_and_the_relay_delay() -> None:
         impair.clear(a.netns, impair.PARTITION_PRIO)
         impair.clear(a.netns, impair.LOSS_PRIO)
         assert probe(a.netns, b.netns, b.address, 12004, 100).loss == 0.0
-        relay = [sys.executable, "-m", "swarm_tools.netbed.relay", "--delay", "0.2",
-                 "--listen", f"{b.address}:12010", "--to", "127.0.0.1:12011"]  # fmt: skip
-        with subprocess.Popen(bed.command("vehicle1", relay), stdout=subprocess.PIPE) as rp:
+        # The hub (one process for every link, here in this test's namespace) owns its
+        # listener on vehicle 1's address in vehicle 1's namespace.
+        relay = [sys.executable, "-m", "swarm_tools.netbed.hub", "--delay", "0.2",
+                 "--link", b.netns, f"{b.address}:12010", "127.0.0.1:12011"]  # fmt: skip
+        with subprocess.Popen(relay, stdout=subprocess.PIPE) as rp:
             assert rp.stdout is not None
             rp.stdout.readline()
             slow = probe(a.netns, b.netns, b.address, 12010, 100, 0.005, tcp_to=12011)
