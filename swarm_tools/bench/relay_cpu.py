@@ -3,7 +3,7 @@
 ``swarm_tools.netbed.hub``) carrying the same traffic at the same time, with and without loss.
 
 ``python -m swarm_tools.bench.relay_cpu [--vehicles 10] [--seconds 60] [--losses 0,0.3]
-[--delay 0.2] [--tick 0.005] [--rate 20] [--size 200] [--prefix swr] [--out DIR]``
+[--delay 0.2] [--tick 0.005] [--rate 20] [--size 200] [--probes 1] [--prefix swr] [--out DIR]``
 
 On a bed of ``--vehicles`` hosts, every host has a client to every other host through each
 relay set (a full mesh, as Zenoh's peers make), sending a ``--size`` byte record ``--rate``
@@ -96,15 +96,22 @@ def _probe_row(r: ProbeResult) -> dict[str, Any]:
 
 
 def one_loss(
-    plan: Plan, n: int, procs: dict[str, list[Any]], t: Traffic, seconds: float
+    plan: Plan, procs: dict[str, list[Any]], t: Traffic, seconds: float, probes: int = 1
 ) -> dict[str, Any]:
-    """Probes across each relay, then the CPU of each set over ``seconds`` of traffic."""
+    """``probes`` probes of 500 records across each relay (pooled), then the CPU of each set
+    over ``seconds`` of traffic."""
     v0, v1 = plan.vehicle(0), plan.vehicle(1)
     row: dict[str, Any] = {}
-    for name, port in (("old", PROBE_OLD), ("new", PROBE_NEW)):
-        r = probe(v0.netns, v1.netns, v1.address, port, 500, 0.005, tcp_to=PROBE_SINK)
+    pooled: dict[str, ProbeResult] = {}
+    for _ in range(probes):  # alternating, each a fresh connection (a new loss pattern)
+        for name, port in (("old", PROBE_OLD), ("new", PROBE_NEW)):
+            r = probe(v0.netns, v1.netns, v1.address, port, 500, 0.005, tcp_to=PROBE_SINK)
+            print(f"  probe {name}: {r.line()}", file=sys.stderr, flush=True)
+            was = pooled.get(name, ProbeResult(0, 0, []))
+            pooled[name] = ProbeResult(was.sent + r.sent, was.received + r.received,
+                                       was.delays_ms + r.delays_ms)  # fmt: skip
+    for name, r in pooled.items():
         row[f"probe_{name}"] = _probe_row(r)
-        print(f"  probe {name}: {r.line()}", file=sys.stderr, flush=True)
     t.run(3.0, keep=False)  # warm: every connection accepted and flowing
     for rtts in t.rtts.values():
         rtts.clear()
@@ -144,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tick", type=float, default=0.005)
     p.add_argument("--rate", type=float, default=20.0)
     p.add_argument("--size", type=int, default=200)
+    p.add_argument("--probes", type=int, default=1, help="probes of 500 records per relay")
     p.add_argument("--prefix", default="swr")
     p.add_argument("--out", default="out/bench/relay_cpu")
     a = p.parse_args(argv)
@@ -161,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
                 for k in range(n):
                     impair.set_loss(plan.vehicle(k).netns, loss, k)
                 print(f"loss {loss}:", file=sys.stderr, flush=True)
-                rows[f"{loss:g}"] = one_loss(plan, n, procs, t, a.seconds)
+                rows[f"{loss:g}"] = one_loss(plan, procs, t, a.seconds, a.probes)
                 print(json.dumps(rows[f"{loss:g}"]), file=sys.stderr, flush=True)
         finally:
             if t is not None:
@@ -173,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"vehicles": n, "seconds": a.seconds, "delay": a.delay, "tick": a.tick,
-            "rate": a.rate, "size": a.size}  # fmt: skip
+            "rate": a.rate, "size": a.size, "probes": a.probes}  # fmt: skip
     (out / "relay_cpu.json").write_text(json.dumps({"setup": meta, "rows": rows}, indent=2))
     (out / "relay_cpu.md").write_text(table(rows))
     print(table(rows))

@@ -7,6 +7,10 @@ both directions). It runs in the accepting host's namespace in front of a listen
 to loopback, so each link of the mesh passes exactly one relay. Loss stays in the kernel
 (:mod:`swarm_tools.netbed.impair`): TCP then retransmits across the relay as it would over
 a lossy radio. A connection that fails closes its partner; the relay itself goes on.
+
+The bed no longer runs it: ten of them (one per host) cost about five times the CPU of
+:mod:`swarm_tools.netbed.hub`, one process for every link. It stays as the baseline of
+:mod:`swarm_tools.bench.relay_cpu`.
 """
 
 from __future__ import annotations
