@@ -201,6 +201,8 @@ class Hub:
                 self._accept(key.fileobj, key.data)  # type: ignore[arg-type]
                 continue
             side: Side = key.data
+            if side.sock.fileno() < 0:
+                continue  # closed with its partner earlier in this batch
             if mask & selectors.EVENT_WRITE:
                 self._writable(side)
             if mask & selectors.EVENT_READ and side.sock.fileno() >= 0:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import random
 import socket
+import struct
 import threading
 import time
 from collections.abc import Iterator
@@ -142,3 +143,20 @@ def test_a_connection_the_far_end_refuses_closes_its_partner() -> None:
             assert end == b""
     finally:
         hub.close()
+
+
+def test_connections_reset_mid_stream_leave_the_hub_serving(
+    hub_to_server: tuple[Hub, socket.socket],
+) -> None:
+    hub, srv = hub_to_server
+    for _ in range(5):  # each sends, then resets (linger 0) before its bytes are due
+        c = socket.create_connection(hub.addresses[0], timeout=5.0)
+        c.sendall(b"x" * 1000)
+        c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        c.close()
+        srv.accept()[0].close()  # and the far end goes too
+    with socket.create_connection(hub.addresses[0], timeout=5.0) as c:
+        s, _ = srv.accept()
+        with s:
+            c.sendall(b"still")
+            assert _timed_recv(s, 5)[0] == b"still"
