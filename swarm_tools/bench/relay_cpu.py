@@ -47,7 +47,8 @@ def cpu_s(pid: int) -> float:
 
 
 def _start(cmd: list[str]) -> subprocess.Popen[str]:
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    # stderr: the old relay prints a CancelledError per open connection when terminated
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert p.stdout is not None
     p.stdout.readline()  # listening
     return p

@@ -97,6 +97,8 @@ def _name(argv: list[str], mark: str) -> str | None:
     text = " ".join(argv)
     if "swarm_tools.netbed.launch" in text:
         return "launcher"
+    if "swarm_tools.netbed.hub" in text:
+        return "relay hub"
     if "swarm_tools.netbed.relay" in text:
         return f"relay {argv[argv.index('--listen') + 1]}" if "--listen" in argv else "relay"
     for i, a in enumerate(argv):
