@@ -4,6 +4,8 @@ mode; no separate ``zenohd`` binary is needed). Companions in client mode meet t
 Several routers form a mesh: each lists the others with ``--connect`` and is told how many
 there are (``--routers K``: routers 0..K-1 may route the swarm's keys through it, in tls
 mode); a client that knows every router's endpoint moves to another when its own is lost.
+Its links do not linger on close (``--linger-guard-ms``, swarm_common.tcp_linger): a link to
+a lost host would otherwise block one of its Zenoh RX threads 10 s.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import zenoh
 from companion.bus.security import SecurityConfigError, ZenohSecurity, secure
 from swarm_common.config import cli_number
 from swarm_common.identities import router_cn
+from swarm_common.tcp_linger import LingerGuard
 from swarm_tools.security_args import security_arguments, security_from_args
 
 
@@ -39,6 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--open-timeout-ms", type=cli_number(500, 60000, integer=True), default=10000,
         help="a router that does not answer is given up after this (then dialled again)",
+    )  # fmt: skip
+    p.add_argument(
+        "--linger-guard-ms", type=cli_number(0, 5000, integer=True), default=200,
+        help="turn Zenoh's 10 s SO_LINGER off on new links this often (0: keep it); a link "
+        "to a lost host then closes at once instead of blocking a Zenoh thread 10 s",
     )  # fmt: skip
 
 
@@ -82,11 +90,14 @@ def main(args: argparse.Namespace) -> int:
     except SecurityConfigError as err:
         print(f"swarm router: {err}", file=sys.stderr)
         return 2
+    guard = LingerGuard(args.linger_guard_ms / 1000).start() if args.linger_guard_ms else None
     session = zenoh.open(cfg)
     try:
         print(f"router: listening on {', '.join(args.listen)}", flush=True)
         stop.wait()
     finally:
         session.close()
+        if guard is not None:
+            guard.stop()
     print("router: stopped", flush=True)
     return 0

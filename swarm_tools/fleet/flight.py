@@ -107,17 +107,24 @@ def _no_wrap(name: str) -> list[str]:
     return []
 
 
+# How often a router turns Zenoh's 10 s SO_LINGER off on its new links (swarm_common.tcp_linger):
+# a link to a lost host then closes at once, not blocking one of the router's RX threads 10 s
+# (the ~11 s split of issue 12 (c); docs/reliability.md).
+ROUTER_LINGER_GUARD_MS = 200
+
+
 def router_args(cfg: FleetRunConfig, router: int, keys: str) -> list[str]:
     """``swarm router`` arguments of router ``router``: it listens on its endpoint and
     dials every other router (a full mesh; Zenoh keeps one link per pair); its lease is the
     companions' (a lost router is noticed as fast as a lost neighbour), and so is its dial
-    timeout (a lost router is re-dialled within a lease)."""
+    timeout (a lost router is re-dialled within a lease); its links never linger on close."""
     z = cfg.zenoh
     flags = ["--insecure"] if z.security == "plain" else ["--keys", keys]
     flags += ["--vehicles", str(cfg.vehicles), "--swarm", cfg.companion.swarm]
     flags += ["--router-id", str(router), "--routers", str(z.routers)]
     flags += ["--lease-ms", str(cfg.companion.zenoh.lease_ms)]  # as the companions' own
     flags += ["--open-timeout-ms", str(cfg.dial_timeout_ms())]  # a lost router: re-dial short
+    flags += ["--linger-guard-ms", str(ROUTER_LINGER_GUARD_MS)]  # its links close at once
     others = [a for k in z.router_ids() if k != router for a in ("--connect", z.router_endpoint(k))]
     return ["router", "--listen", z.router_endpoint(router), *others, *flags]
 

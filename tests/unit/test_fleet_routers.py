@@ -122,3 +122,10 @@ def test_routers_redial_a_lost_router_within_one_lease() -> None:
     assert args[args.index("--lease-ms") + 1] == "2000"
     one = router_args(_cfg(), 0, "/k")
     assert one[one.index("--open-timeout-ms") + 1] == "10000"  # dials nobody: as before
+
+
+def test_every_router_the_fleet_starts_turns_zenohs_linger_off() -> None:
+    """A link to a lost router's host must close at once (the ~11 s split of issue 12 (c))."""
+    for cfg in (_cfg(routers=2), _cfg()):
+        args = router_args(cfg, 0, "/k")
+        assert int(args[args.index("--linger-guard-ms") + 1]) > 0

@@ -31,3 +31,13 @@ def test_the_cli_defaults_are_zenohs_and_bad_values_are_refused() -> None:
     assert given.open_timeout_ms == 2000
     with pytest.raises(SystemExit):
         p.parse_args(["--listen", "x", "--insecure", "--open-timeout-ms", "100"])
+
+
+def test_the_router_turns_zenohs_linger_off_unless_told_not_to() -> None:
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    base = ["--listen", "x", "--insecure"]
+    assert p.parse_args(base).linger_guard_ms == 200
+    assert p.parse_args([*base, "--linger-guard-ms", "0"]).linger_guard_ms == 0
+    with pytest.raises(SystemExit):
+        p.parse_args([*base, "--linger-guard-ms", "-1"])
