@@ -8,7 +8,7 @@ is lost its link's send buffer never drains, so the Zenoh thread that drops the 
 With linger off ``close()`` returns at once and the kernel still delivers what is left in
 the background (a graceful close stays graceful). A daemon thread clears the option on
 every TCP socket of the process a few times a second; a socket closed before the guard
-saw it keeps Zenoh's linger.
+saw it keeps Zenoh's linger. Linux only (``/proc/self/fd``); elsewhere the guard finds nothing.
 """
 
 from __future__ import annotations
