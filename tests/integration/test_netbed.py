@@ -146,7 +146,13 @@ def test_the_host_of_one_of_two_routers_lost_in_transit_the_swarm_continues(
     fig = analyse(tmp_path / "recording", res.events)
     assert fig["min_separation_m"] >= fig["safety_distance_m"], fig
     # Every vehicle heard again and one progress value and one ring again (the issue sets
-    # no time for (c); measured 12.1-12.2 s and 20-23 s, docs/reliability.md): finite.
+    # no time for (c); measured 4.1 s and 12.5 s with the linger guard, docs/reliability.md).
     assert math.isfinite(fig["reconnect_s"]) and math.isfinite(fig["agreement_after_loss_s"]), fig
+    # The split: lease 2 s + the moved clients' 2 s dial of their lost router (+ 1 s counted
+    # as silence); it was 11 s while closing the link to the lost host blocked the surviving
+    # router's RX threads for Zenoh's 10 s SO_LINGER (now off: swarm router
+    # --linger-guard-ms). Measured 3.1 s on this fleet; 8 s leaves a loaded host a margin and
+    # still fails the old 11 s (docs/reliability.md (c), "Why 11 s").
+    assert fig["split_s"] < 8.0, fig
     routers = [(tmp_path / "logs" / f"router{k}.log").read_text() for k in range(2)]
     assert all("listening on" in r for r in routers)  # both ran, on their own hosts
