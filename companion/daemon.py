@@ -72,7 +72,7 @@ from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.sensed_share import SensedShare
 from companion.surroundings import Surroundings, surroundings
 from companion.tick_log import TickLog, TickRecord
-from companion.urgency import early_tick_at, urgency, watch_window
+from companion.urgency import early_tick_at, next_look, urgency, watch_window
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
 from swarm_common.geodesy import GeoPoint
@@ -488,7 +488,9 @@ class Companion:
         """Wait for the next periodic tick on the autopilot link, publishing a surprising
         pose at once (see :mod:`companion.publisher`); in a law state, on the bus's wake-up
         descriptor too while an early tick could still run, looking only at the states that
-        arrived (those that came before the window, at its start). No polling: ``select``
+        arrived (those that came before the window, at its start; after a look that found
+        nothing urgent, the next waits :data:`~companion.urgency.LOOK_GAP` of a period, so a
+        spread-out swarm's states are judged a few at a time). No polling: ``select``
         sleeps until a message, a state or the deadline. Returns why an early tick is due
         now (None: the periodic tick is)."""
         ap_fd = self.autopilot.fileno()
@@ -496,6 +498,7 @@ class Companion:
         watch = bus_fd is not None and self.state in _LAW_STATES and not self._last_early
         opens, closes = watch_window(self.last_tick_at, deadline, self.dt)
         early_at, why = math.inf, None
+        look_from = opens  # the bus is looked at from then on: the window, then gaps
         while not stop.is_set():
             now = self.clock()
             if now >= early_at:
@@ -504,11 +507,11 @@ class Companion:
             if left <= 0:
                 return None
             watch = watch and now < closes  # too late for an early tick: the periodic one
-            listen = watch and now >= opens  # before the window, states wait for it
+            listen = watch and now >= look_from  # before the window, states wait for it
             fds = [fd for fd in (ap_fd, bus_fd if listen else None) if fd is not None]
             wait = min(left, 0.1)  # the stop event is looked at every 0.1 s at least
             if watch and not listen:
-                wait = min(wait, opens - now)
+                wait = min(wait, look_from - now)
             readable: list[int] = []
             if not fds:  # the driver owns its sockets and the bus cannot wake us: just wait
                 stop.wait(wait)
@@ -530,6 +533,8 @@ class Companion:
                         )
                         early_at = math.inf if at is None else at
                         self.counters[f"urgent_{why}"] += 1
+                    else:  # states arriving soon after wait, and are judged together
+                        look_from = next_look(self.clock(), self.dt)
             except Exception:  # the tick will meet it again, and contain it
                 self.counters["between_ticks_error"] += 1
                 stop.wait(max(0.0, deadline - self.clock()))

@@ -17,6 +17,7 @@ from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
 MAX_PREDICTION_S = 2.0  # a previous state older than this (sender's clock) predicts nothing
 MIN_SPACING = 0.2  # × the period: an early tick never follows a tick sooner than this
+LOOK_GAP = 0.1  # × the period: after a look that found nothing urgent, the next one waits this
 
 
 def departed(msg: StateMsg, prev: StateMsg | None) -> bool:
@@ -69,6 +70,13 @@ def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[flo
     ``MIN_SPACING`` before the next (then the periodic tick comes as soon). Outside it the
     bus need not be looked at: its states wait for the window, or for the periodic tick."""
     return last_tick + MIN_SPACING * period, next_tick - MIN_SPACING * period
+
+
+def next_look(looked_at: float, period: float) -> float:
+    """When the bus may be looked at again after a look at ``looked_at`` that found nothing
+    urgent: states arriving meanwhile wait for it and are judged together, so a period has
+    at most ``(1 - 3 * MIN_SPACING) / LOOK_GAP`` looks (6) however its states are spread."""
+    return looked_at + LOOK_GAP * period
 
 
 def early_tick_at(

@@ -46,9 +46,18 @@ from typing import Any
 N_FAKE = 24
 RADIUS = 15.0
 SWARM = "cpubench"
+PORT_BASE = 36540  # --port-base: the autopilot link, +40 the simulator's, +1 Zenoh (see _ports)
 PROFILE = (
     os.environ.get("COMPANION_PROFILE", "").split() if os.environ.get("COMPANION_PROFILE") else []
 )
+
+
+def _ports(base: int) -> tuple[int, int, int]:
+    """The companion's MAVLink port, the simulator's and the companion's Zenoh listen port
+    for ``--port-base`` (the historical 36540, 36580, 47700 by default)."""
+    if base == PORT_BASE:
+        return 36540, 36580, 47700
+    return base, base + 40, base + 1
 
 
 def _feeder(
@@ -181,6 +190,7 @@ def measure(
     driver: str = "pymavlink",
     profile: Path | None = None,
     router_port: int = 0,
+    port_base: int = PORT_BASE,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -188,13 +198,14 @@ def measure(
     other label (the default setup). ``router_port``: the companion and the fake vehicles
     (a session each) in client mode through a ``swarm router`` on that port. ``src``: run
     the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
-    cProfile of the companion there."""
+    cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`)."""
+    mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
     signing = f'signing: {{key: "{keys}/vehicle{{id}}.mavlink.key"}}\n' if secure else ""
     (tmp / "fleet.yaml").write_text(
         "vehicles: 1\npersona: px4\nready_after: 1\n"
-        "ports: {api_local: 36580, api_remote: 36540, gcs_local: null}\n" + signing
+        f"ports: {{api_local: {sim_port}, api_remote: {mav_port}, gcs_local: null}}\n" + signing
     )
     autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
@@ -245,18 +256,18 @@ def measure(
         env["PYTHONPATH"] = src
     # The profile covers the measurement window only, in the main thread's CPU time.
     prof = ["-m", "swarm_tools.bench.profiled", str(profile)] if profile else PROFILE
-    zenoh_at = [] if router_port else ["--zenoh-listen", "tcp/127.0.0.1:47700"]
+    zenoh_at = [] if router_port else ["--zenoh-listen", f"tcp/127.0.0.1:{zenoh_port}"]
     try:
         comp = subprocess.Popen(
             [py, *prof, "-m", "swarm_tools.cli", "companion", "--config",
              str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
-             "udpin:127.0.0.1:36540", *zenoh_at, "--tick-log", str(tick_log), *extra],
+             f"udpin:127.0.0.1:{mav_port}", *zenoh_at, "--tick-log", str(tick_log), *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
             cwd=src)  # fmt: skip
         procs.append(comp)
         feeder_keys = keys if secure else ""
         per_vehicle = mode != "default"
-        at = router if router_port else "tcp/127.0.0.1:47700"
+        at = router if router_port else f"tcp/127.0.0.1:{zenoh_port}"
         feeder = subprocess.Popen(
             [
                 py,
@@ -324,7 +335,9 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] by thread (% of one core): {by}", flush=True)
 
 
-def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list[dict[str, Any]]:
+def _against_baseline(
+    seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE
+) -> list[dict[str, Any]]:
     """This tree's companion and each baseline's, taking turns; the ratios printed. The
     first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…"""
     results = []
@@ -333,7 +346,7 @@ def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list
         legs.append(("baseline" if k == 0 else f"baseline{k + 1}", str(Path(where).resolve())))
     for _ in range(rounds):
         for mode, src in legs:
-            results.append(measure(seconds, mode, src=src))
+            results.append(measure(seconds, mode, src=src, port_base=port_base))
             _print(results[-1])
     cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m, _ in legs}
     for (mode, src), values in zip(legs, cpu.values(), strict=True):
@@ -377,6 +390,10 @@ def main() -> None:
         help="router: A/B of the peer mesh against client mode through one router",
     )  # fmt: skip
     ap.add_argument("--router-port", type=int, default=47701, help="with --topology router")
+    ap.add_argument(
+        "--port-base", type=int, default=PORT_BASE,
+        help="the autopilot link's port; the simulator's is +40, Zenoh's +1",
+    )  # fmt: skip
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
@@ -385,9 +402,9 @@ def main() -> None:
     if args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
-        results = _against_baseline(args.seconds, args.rounds, args.baseline_src)
+        results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)
     elif not args.secure:
-        results.append(measure(args.seconds))
+        results.append(measure(args.seconds, port_base=args.port_base))
         _print(results[-1])
     else:
         from swarm_tools.keys import ensure_keys
@@ -402,12 +419,12 @@ def main() -> None:
             cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
             print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in cpu)} % of one core")
     if args.mavsdk:
-        results.append(measure(args.seconds, "mavsdk", driver="mavsdk"))
+        results.append(measure(args.seconds, "mavsdk", driver="mavsdk", port_base=args.port_base))
         _print(results[-1])
     if args.profile:
         args.profile.mkdir(parents=True, exist_ok=True)
         out = args.profile.resolve() / "companion.prof"
-        results.append(measure(args.seconds, "profiled", profile=out))
+        results.append(measure(args.seconds, "profiled", profile=out, port_base=args.port_base))
         _print(results[-1])
         print(f"profile: {out}")
     if args.json:

@@ -13,7 +13,15 @@ from companion.bus.interface import Inbox
 from companion.daemon import Companion
 from companion.mission.states import State
 from companion.neighbours import Entry
-from companion.urgency import MIN_SPACING, departed, early_tick_at, urgency, watch_window
+from companion.urgency import (
+    LOOK_GAP,
+    MIN_SPACING,
+    departed,
+    early_tick_at,
+    next_look,
+    urgency,
+    watch_window,
+)
 from tests.unit.companion_fakes import FakeAutopilot, FakeBus, companion
 from tests.unit.test_companion_tick import _to_form
 
@@ -138,6 +146,34 @@ def _counted_polls(bus: FakeBus) -> list[int]:
 
     bus.poll_states = poll  # type: ignore[method-assign]
     return polls
+
+
+def test_after_a_look_that_found_nothing_urgent_the_next_waits_a_gap() -> None:
+    assert next_look(10.0, 0.05) == pytest.approx(10.0 + LOOK_GAP * 0.05)
+    assert (1 - 3 * MIN_SPACING) / LOOK_GAP <= 6  # looks per period at most
+    c, ap, bus = _flying()
+    looked_at: list[float] = []
+    real = bus.poll_states
+
+    def poll() -> list[StateMsg]:
+        looked_at.append(ap.clock.t)
+        fresh = real()
+        if len(looked_at) == 1:  # an urgent state right after a look that found nothing
+            bus.arrive(_msg(21.0, stamp=ap.clock.t, seq=3))
+        return fresh
+
+    bus.poll_states = poll  # type: ignore[method-assign]
+    start = ap.clock.t = c.last_tick_at + 0.02
+    bus.arrive(_msg(20.0, stamp=ap.clock.t, seq=2))  # where it was predicted: not urgent
+    gap = LOOK_GAP * c.dt
+    seen_at: list[list[float]] = []  # what had been looked at when the clock moved on
+    timer = threading.Timer(0.2, lambda: (seen_at.append(list(looked_at)),
+                                          setattr(ap.clock, "t", start + gap)))  # fmt: skip
+    timer.start()
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(2.0)) == "departed"
+    timer.join()
+    assert seen_at == [[start]]  # the clock stood still within the gap: no second look
+    assert looked_at == pytest.approx([start, start + gap])  # judged once the gap is over
 
 
 def test_the_bus_is_not_looked_at_outside_the_early_tick_window() -> None:
