@@ -545,7 +545,7 @@ class Companion:
         """Read the autopilot link; publish at once a pose that departs from the last one."""
         ap = self.autopilot
         seen = ap.telemetry.received
-        ap.poll()
+        ap.receive()  # the rest of the poll's work waits for the tick
         now = self.clock()
         if ap.telemetry.received != seen and self.publisher.surprised(ap.telemetry, now):
             self.counters["early_publish"] += 1

@@ -139,6 +139,10 @@ class Autopilot(Protocol):
         """Take in what arrived, resend late commands, send our heartbeat when due."""
         ...
 
+    def receive(self) -> None:
+        """Only take in what arrived (between two ticks' :meth:`poll`): the telemetry."""
+        ...
+
     def request(self, what: Request, value: float = math.nan) -> None:
         """Start ``what`` (``value``: the take-off height in m); its outcome comes later."""
         ...

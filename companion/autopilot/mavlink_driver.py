@@ -232,11 +232,7 @@ class MavlinkDriver:
             if self.conn.peer is not None and not self.connected:
                 self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
                 self.counters["peer_unpinned"] += 1
-        for _ in range(1000):  # bounded: at most this many messages per tick
-            msg = self.conn.recv_msg()
-            if msg is None:
-                break
-            self._on_message(msg, now)
+        self._drain(now)
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             self.conn.mav.heartbeat_send(
@@ -270,6 +266,22 @@ class MavlinkDriver:
                 )
         if self._tlog is not None:
             self._tlog.flush()  # a tlog is for after a crash: keep it on disk
+
+    def receive(self) -> None:
+        """Only take in what arrived (between ticks): no resends, heartbeat, failsafe set-up
+        or readiness, which the tick's :meth:`poll` does; nothing while the link is closed."""
+        if self.conn is None:
+            return
+        if isinstance(self.conn, PinnedUdp):
+            self.conn.refill()
+        self._drain(self.clock())
+
+    def _drain(self, now: float) -> None:
+        for _ in range(1000):  # bounded: at most this many messages per call
+            msg = self.conn.recv_msg()
+            if msg is None:
+                break
+            self._on_message(msg, now)
 
     def _configure_failsafe(self, now: float) -> None:
         """Set the profile's companion-loss parameters, one PARAM_SET at a time, each until

@@ -212,6 +212,10 @@ class MavsdkDriver:
         return self._system is not None and bool(self._system.is_connected())
 
     # ---------------------------------------------------------------------- polling
+    def receive(self) -> None:
+        """As :meth:`poll` (MAVSDK's cache is read either way)."""
+        self.poll()
+
     def poll(self) -> None:
         """Refresh the telemetry snapshot from MAVSDK's cache (no I/O of our own)."""
         if self._sdk is None:

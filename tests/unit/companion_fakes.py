@@ -75,6 +75,9 @@ class FakeAutopilot:
         if self.link_up:
             self.telemetry.heartbeat_at = self.clock()
 
+    def receive(self) -> None:
+        self.poll()
+
     def request(self, what: Request, value: float = math.nan) -> None:
         self.requests.append(what)
         if what in self.refuse:

@@ -335,3 +335,30 @@ def test_the_link_lives_while_the_autopilots_streams_flow_without_heartbeats() -
         assert not d.connected
     finally:
         ap.close(), d.close()
+
+
+def test_between_ticks_receive_takes_in_telemetry_and_sends_nothing() -> None:
+    d, port = _driver(vehicle=0)
+    ap = _Autopilot(port, 1)
+    try:
+        ap.heartbeat()
+        assert _poll_until(d, lambda: d.connected)
+        _settle(d, 0.05)
+        ap.received()  # what the polls sent (our heartbeat, stream requests)
+        sent = d.counters["commands_sent"]
+        ap.position(47.5, 8.5)
+        deadline = time.monotonic() + 2.0
+        while d.telemetry.lat != pytest.approx(47.5) and time.monotonic() < deadline:
+            d.receive()
+            time.sleep(0.005)
+        assert d.telemetry.lat == pytest.approx(47.5)  # the position is taken in
+        time.sleep(d.cfg.command_timeout + 0.05)  # a poll would resend what waits an ACK
+        d.receive()
+        assert d.counters["commands_sent"] == sent and ap.received() == []  # nothing sent
+        d.poll()
+        assert d.counters["commands_sent"] > sent  # the tick's poll does the resends
+    finally:
+        ap.close(), d.close()
+    closed = MavlinkDriver(AutopilotConfig(url="udpin:127.0.0.1:0"), vehicle=0)
+    closed.receive()  # a closed link is not opened between ticks
+    assert closed.conn is None
