@@ -2,7 +2,7 @@
 
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
-        [--topology router [--rounds 2] [--router-port 47701]]
+        [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -25,7 +25,9 @@ companion all in client mode through one ``swarm router`` (one link each), plain
 ``--profile DIR``: this
 tree's companion also runs once under cProfile (its main thread's CPU time over the
 measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion.prof. Every
-leg reports its CPU by thread too (``threads_pct_core``).
+leg reports its CPU by thread too (``threads_pct_core``). ``--spread``: the fake vehicles
+publish at their own phases of the period (a real fleet) instead of in one burst;
+``--port-base P``: the companion's MAVLink port (the simulator's P + 40, Zenoh P + 1).
 """
 
 from __future__ import annotations
@@ -61,11 +63,14 @@ def _ports(base: int) -> tuple[int, int, int]:
 
 
 def _feeder(
-    endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False
-) -> None:
+    endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False,
+    spread: bool = False,
+) -> None:  # fmt: skip
     """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
     one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set;
-    ``client``: the sessions in client mode (``endpoint`` a router)."""
+    ``client``: the sessions in client mode (``endpoint`` a router). All 24 states in one
+    burst every 50 ms, or with ``spread`` each at its own phase of the period (as a real
+    fleet's vehicles, which tick independently, publish)."""
     import zenoh
 
     from companion.bus import codec
@@ -96,12 +101,15 @@ def _feeder(
     while time.monotonic() - start < seconds:
         seq += 1
         for k, pub in enumerate(pubs):
+            if spread:  # vehicle k publishes at k/24 of the period
+                time.sleep(max(0.0, start + 0.05 * (seq + k / N_FAKE) - time.monotonic()))
             a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
             msg = codec.StateMsg(ids[k], 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
                                  0.0, 0, 0, ring_flags)  # fmt: skip
             pub.put(codec.encode(msg))
-        time.sleep(0.05)
+        if not spread:
+            time.sleep(0.05)
     for t in tokens:
         t.undeclare()
     for p in pubs:
@@ -191,6 +199,7 @@ def measure(
     profile: Path | None = None,
     router_port: int = 0,
     port_base: int = PORT_BASE,
+    spread: bool = False,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -198,7 +207,8 @@ def measure(
     other label (the default setup). ``router_port``: the companion and the fake vehicles
     (a session each) in client mode through a ``swarm router`` on that port. ``src``: run
     the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
-    cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`)."""
+    cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`);
+    ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
@@ -273,7 +283,7 @@ def measure(
                 py,
                 "-c",
                 f"from swarm_tools.bench.companion_cpu import _feeder; _feeder({at!r}, "
-                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)})",
+                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)}, {spread})",
             ]
         )
         procs.append(feeder)
@@ -309,6 +319,7 @@ def measure(
         "mode": mode,
         "src": src or ".",
         "driver": driver,
+        "spread": spread,
         "state": state,
         "neighbours_median": sorted(used)[len(used) // 2] if used else 0,
         "ticks": len(lines) - n0,
@@ -336,8 +347,9 @@ def _print(r: dict[str, Any]) -> None:
 
 
 def _against_baseline(
-    seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE
-) -> list[dict[str, Any]]:
+    seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE,
+    spread: bool = False,
+) -> list[dict[str, Any]]:  # fmt: skip
     """This tree's companion and each baseline's, taking turns; the ratios printed. The
     first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…"""
     results = []
@@ -346,7 +358,7 @@ def _against_baseline(
         legs.append(("baseline" if k == 0 else f"baseline{k + 1}", str(Path(where).resolve())))
     for _ in range(rounds):
         for mode, src in legs:
-            results.append(measure(seconds, mode, src=src, port_base=port_base))
+            results.append(measure(seconds, mode, src=src, port_base=port_base, spread=spread))
             _print(results[-1])
     cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m, _ in legs}
     for (mode, src), values in zip(legs, cpu.values(), strict=True):
@@ -394,17 +406,22 @@ def main() -> None:
         "--port-base", type=int, default=PORT_BASE,
         help="the autopilot link's port; the simulator's is +40, Zenoh's +1",
     )  # fmt: skip
+    ap.add_argument(
+        "--spread", action="store_true",
+        help="the fake vehicles publish at their own phases of the period, not in one burst",
+    )  # fmt: skip
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
+    where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
     if args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
         results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)
     elif not args.secure:
-        results.append(measure(args.seconds, port_base=args.port_base))
+        results.append(measure(args.seconds, port_base=args.port_base, spread=args.spread))
         _print(results[-1])
     else:
         from swarm_tools.keys import ensure_keys
@@ -419,12 +436,12 @@ def main() -> None:
             cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
             print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in cpu)} % of one core")
     if args.mavsdk:
-        results.append(measure(args.seconds, "mavsdk", driver="mavsdk", port_base=args.port_base))
+        results.append(measure(args.seconds, "mavsdk", driver="mavsdk", **where))
         _print(results[-1])
     if args.profile:
         args.profile.mkdir(parents=True, exist_ok=True)
         out = args.profile.resolve() / "companion.prof"
-        results.append(measure(args.seconds, "profiled", profile=out, port_base=args.port_base))
+        results.append(measure(args.seconds, "profiled", profile=out, **where))
         _print(results[-1])
         print(f"profile: {out}")
     if args.json:
