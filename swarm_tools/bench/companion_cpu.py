@@ -3,6 +3,7 @@
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
         [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
+        [--sections DIR]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -28,6 +29,8 @@ measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion
 leg reports its CPU by thread too (``threads_pct_core``). ``--spread``: the fake vehicles
 publish at their own phases of the period (a real fleet) instead of in one burst;
 ``--port-base P``: the companion's MAVLink port (the simulator's P + 40, Zenoh P + 1).
+``--sections DIR``: one more leg of this tree's companion with the CPU of its loop's
+sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.json.
 """
 
 from __future__ import annotations
@@ -200,6 +203,7 @@ def measure(
     router_port: int = 0,
     port_base: int = PORT_BASE,
     spread: bool = False,
+    sections: Path | None = None,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -208,7 +212,8 @@ def measure(
     (a session each) in client mode through a ``swarm router`` on that port. ``src``: run
     the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
     cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`);
-    ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`)."""
+    ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`);
+    ``sections``: write the CPU of the loop's sections there (:mod:`.sections`)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
@@ -266,6 +271,9 @@ def measure(
         env["PYTHONPATH"] = src
     # The profile covers the measurement window only, in the main thread's CPU time.
     prof = ["-m", "swarm_tools.bench.profiled", str(profile)] if profile else PROFILE
+    if sections:
+        prof = ["-m", "swarm_tools.bench.sections", str(sections)]
+    windowed = bool(profile or sections)  # told by signals where the window is
     zenoh_at = [] if router_port else ["--zenoh-listen", f"tcp/127.0.0.1:{zenoh_port}"]
     try:
         comp = subprocess.Popen(
@@ -292,7 +300,7 @@ def measure(
             time.sleep(0.5)
         state = _state(tick_log)
         time.sleep(3.0)
-        if profile:
+        if windowed:
             comp.send_signal(signal.SIGUSR1)
         c0, t0, w0 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
         r0 = _cpu_seconds(procs[1].pid) if router_port else 0.0
@@ -300,7 +308,7 @@ def measure(
         time.sleep(seconds)
         c1, t1, w1 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
         r1 = _cpu_seconds(procs[1].pid) if router_port else 0.0
-        if profile:
+        if windowed:
             comp.send_signal(signal.SIGUSR2)
             time.sleep(1.0)  # the profile is written
         lines = tick_log.read_text().splitlines()
@@ -412,6 +420,7 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
+    ap.add_argument("--sections", type=Path, help="one more leg: CPU by section, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
@@ -444,6 +453,15 @@ def main() -> None:
         results.append(measure(args.seconds, "profiled", profile=out, **where))
         _print(results[-1])
         print(f"profile: {out}")
+    if args.sections:
+        from swarm_tools.bench.sections import table
+
+        args.sections.mkdir(parents=True, exist_ok=True)
+        out = args.sections.resolve() / "sections.json"
+        results.append(measure(args.seconds, "sections", sections=out, **where))
+        _print(results[-1])
+        results[-1]["sections"] = json.loads(out.read_text())
+        print("\n".join(table(results[-1]["sections"])))
     if args.json:
         args.json.write_text(json.dumps({"seconds": args.seconds, "runs": results}, indent=1))
 
