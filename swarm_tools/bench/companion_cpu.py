@@ -2,7 +2,8 @@
 
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
-        [--topology router [--rounds 2] [--router-port 47701]]
+        [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
+        [--sections DIR]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -25,7 +26,11 @@ companion all in client mode through one ``swarm router`` (one link each), plain
 ``--profile DIR``: this
 tree's companion also runs once under cProfile (its main thread's CPU time over the
 measurement window, :mod:`swarm_tools.bench.profiled`), written to DIR/companion.prof. Every
-leg reports its CPU by thread too (``threads_pct_core``).
+leg reports its CPU by thread too (``threads_pct_core``). ``--spread``: the fake vehicles
+publish at their own phases of the period (a real fleet) instead of in one burst;
+``--port-base P``: the companion's MAVLink port (the simulator's P + 40, Zenoh P + 1).
+``--sections DIR``: one more leg of this tree's companion with the CPU of its loop's
+sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.json.
 """
 
 from __future__ import annotations
@@ -46,17 +51,29 @@ from typing import Any
 N_FAKE = 24
 RADIUS = 15.0
 SWARM = "cpubench"
+PORT_BASE = 36540  # --port-base: the autopilot link, +40 the simulator's, +1 Zenoh (see _ports)
 PROFILE = (
     os.environ.get("COMPANION_PROFILE", "").split() if os.environ.get("COMPANION_PROFILE") else []
 )
 
 
+def _ports(base: int) -> tuple[int, int, int]:
+    """The companion's MAVLink port, the simulator's and the companion's Zenoh listen port
+    for ``--port-base`` (the historical 36540, 36580, 47700 by default)."""
+    if base == PORT_BASE:
+        return 36540, 36580, 47700
+    return base, base + 40, base + 1
+
+
 def _feeder(
-    endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False
-) -> None:
+    endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False,
+    spread: bool = False,
+) -> None:  # fmt: skip
     """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
     one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set;
-    ``client``: the sessions in client mode (``endpoint`` a router)."""
+    ``client``: the sessions in client mode (``endpoint`` a router). All 24 states in one
+    burst every 50 ms, or with ``spread`` each at its own phase of the period (as a real
+    fleet's vehicles, which tick independently, publish)."""
     import zenoh
 
     from companion.bus import codec
@@ -87,12 +104,15 @@ def _feeder(
     while time.monotonic() - start < seconds:
         seq += 1
         for k, pub in enumerate(pubs):
+            if spread:  # vehicle k publishes at k/24 of the period
+                time.sleep(max(0.0, start + 0.05 * (seq + k / N_FAKE) - time.monotonic()))
             a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
             msg = codec.StateMsg(ids[k], 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
                                  0.0, 0, 0, ring_flags)  # fmt: skip
             pub.put(codec.encode(msg))
-        time.sleep(0.05)
+        if not spread:
+            time.sleep(0.05)
     for t in tokens:
         t.undeclare()
     for p in pubs:
@@ -181,6 +201,9 @@ def measure(
     driver: str = "pymavlink",
     profile: Path | None = None,
     router_port: int = 0,
+    port_base: int = PORT_BASE,
+    spread: bool = False,
+    sections: Path | None = None,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -188,13 +211,16 @@ def measure(
     other label (the default setup). ``router_port``: the companion and the fake vehicles
     (a session each) in client mode through a ``swarm router`` on that port. ``src``: run
     the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
-    cProfile of the companion there."""
+    cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`);
+    ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`);
+    ``sections``: write the CPU of the loop's sections there (:mod:`.sections`)."""
+    mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
     signing = f'signing: {{key: "{keys}/vehicle{{id}}.mavlink.key"}}\n' if secure else ""
     (tmp / "fleet.yaml").write_text(
         "vehicles: 1\npersona: px4\nready_after: 1\n"
-        "ports: {api_local: 36580, api_remote: 36540, gcs_local: null}\n" + signing
+        f"ports: {{api_local: {sim_port}, api_remote: {mav_port}, gcs_local: null}}\n" + signing
     )
     autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
@@ -245,24 +271,27 @@ def measure(
         env["PYTHONPATH"] = src
     # The profile covers the measurement window only, in the main thread's CPU time.
     prof = ["-m", "swarm_tools.bench.profiled", str(profile)] if profile else PROFILE
-    zenoh_at = [] if router_port else ["--zenoh-listen", "tcp/127.0.0.1:47700"]
+    if sections:
+        prof = ["-m", "swarm_tools.bench.sections", str(sections)]
+    windowed = bool(profile or sections)  # told by signals where the window is
+    zenoh_at = [] if router_port else ["--zenoh-listen", f"tcp/127.0.0.1:{zenoh_port}"]
     try:
         comp = subprocess.Popen(
             [py, *prof, "-m", "swarm_tools.cli", "companion", "--config",
              str(tmp / "companion.yaml"), "--vehicle-id", "0", "--mavlink",
-             "udpin:127.0.0.1:36540", *zenoh_at, "--tick-log", str(tick_log), *extra],
+             f"udpin:127.0.0.1:{mav_port}", *zenoh_at, "--tick-log", str(tick_log), *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
             cwd=src)  # fmt: skip
         procs.append(comp)
         feeder_keys = keys if secure else ""
         per_vehicle = mode != "default"
-        at = router if router_port else "tcp/127.0.0.1:47700"
+        at = router if router_port else f"tcp/127.0.0.1:{zenoh_port}"
         feeder = subprocess.Popen(
             [
                 py,
                 "-c",
                 f"from swarm_tools.bench.companion_cpu import _feeder; _feeder({at!r}, "
-                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)})",
+                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)}, {spread})",
             ]
         )
         procs.append(feeder)
@@ -271,7 +300,7 @@ def measure(
             time.sleep(0.5)
         state = _state(tick_log)
         time.sleep(3.0)
-        if profile:
+        if windowed:
             comp.send_signal(signal.SIGUSR1)
         c0, t0, w0 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
         r0 = _cpu_seconds(procs[1].pid) if router_port else 0.0
@@ -279,7 +308,7 @@ def measure(
         time.sleep(seconds)
         c1, t1, w1 = _cpu_seconds(comp.pid), _threads(comp.pid), time.monotonic()
         r1 = _cpu_seconds(procs[1].pid) if router_port else 0.0
-        if profile:
+        if windowed:
             comp.send_signal(signal.SIGUSR2)
             time.sleep(1.0)  # the profile is written
         lines = tick_log.read_text().splitlines()
@@ -298,6 +327,7 @@ def measure(
         "mode": mode,
         "src": src or ".",
         "driver": driver,
+        "spread": spread,
         "state": state,
         "neighbours_median": sorted(used)[len(used) // 2] if used else 0,
         "ticks": len(lines) - n0,
@@ -324,7 +354,10 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] by thread (% of one core): {by}", flush=True)
 
 
-def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list[dict[str, Any]]:
+def _against_baseline(
+    seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE,
+    spread: bool = False,
+) -> list[dict[str, Any]]:  # fmt: skip
     """This tree's companion and each baseline's, taking turns; the ratios printed. The
     first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…"""
     results = []
@@ -333,7 +366,7 @@ def _against_baseline(seconds: float, rounds: int, baselines: list[str]) -> list
         legs.append(("baseline" if k == 0 else f"baseline{k + 1}", str(Path(where).resolve())))
     for _ in range(rounds):
         for mode, src in legs:
-            results.append(measure(seconds, mode, src=src))
+            results.append(measure(seconds, mode, src=src, port_base=port_base, spread=spread))
             _print(results[-1])
     cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m, _ in legs}
     for (mode, src), values in zip(legs, cpu.values(), strict=True):
@@ -377,17 +410,27 @@ def main() -> None:
         help="router: A/B of the peer mesh against client mode through one router",
     )  # fmt: skip
     ap.add_argument("--router-port", type=int, default=47701, help="with --topology router")
+    ap.add_argument(
+        "--port-base", type=int, default=PORT_BASE,
+        help="the autopilot link's port; the simulator's is +40, Zenoh's +1",
+    )  # fmt: skip
+    ap.add_argument(
+        "--spread", action="store_true",
+        help="the fake vehicles publish at their own phases of the period, not in one burst",
+    )  # fmt: skip
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
+    ap.add_argument("--sections", type=Path, help="one more leg: CPU by section, output here")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
+    where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
     if args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
-        results = _against_baseline(args.seconds, args.rounds, args.baseline_src)
+        results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)
     elif not args.secure:
-        results.append(measure(args.seconds))
+        results.append(measure(args.seconds, port_base=args.port_base, spread=args.spread))
         _print(results[-1])
     else:
         from swarm_tools.keys import ensure_keys
@@ -402,14 +445,23 @@ def main() -> None:
             cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
             print(f"{mode}: CPU {', '.join(f'{c:.2f}' for c in cpu)} % of one core")
     if args.mavsdk:
-        results.append(measure(args.seconds, "mavsdk", driver="mavsdk"))
+        results.append(measure(args.seconds, "mavsdk", driver="mavsdk", **where))
         _print(results[-1])
     if args.profile:
         args.profile.mkdir(parents=True, exist_ok=True)
         out = args.profile.resolve() / "companion.prof"
-        results.append(measure(args.seconds, "profiled", profile=out))
+        results.append(measure(args.seconds, "profiled", profile=out, **where))
         _print(results[-1])
         print(f"profile: {out}")
+    if args.sections:
+        from swarm_tools.bench.sections import table
+
+        args.sections.mkdir(parents=True, exist_ok=True)
+        out = args.sections.resolve() / "sections.json"
+        results.append(measure(args.seconds, "sections", sections=out, **where))
+        _print(results[-1])
+        results[-1]["sections"] = json.loads(out.read_text())
+        print("\n".join(table(results[-1]["sections"])))
     if args.json:
         args.json.write_text(json.dumps({"seconds": args.seconds, "runs": results}, indent=1))
 
