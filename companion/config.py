@@ -40,6 +40,11 @@ class ZenohConfig(_Section):
         description="an endpoint that does not answer is given up after this (then the next)",
     )  # fmt: skip
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
+    reopen_after: float = Field(
+        5.0, ge=0, le=600,
+        description="s a vehicle that holds its presence token may send nothing (while others "
+        "are heard) before the session is re-opened; 0: never (docs/reliability.md)",
+    )  # fmt: skip
 
 
 class AutopilotConfig(_Section):

@@ -36,7 +36,8 @@ import numpy as np
 from companion.actuator import Actuator
 from companion.autopilot.interface import Autopilot, FlightMode, Request
 from companion.bus.codec import ARMED
-from companion.bus.interface import Bus, OperatorCommand
+from companion.bus.interface import Bus, Inbox, OperatorCommand
+from companion.bus.link_watch import LinkWatch
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
 from companion.flight import (
@@ -151,6 +152,7 @@ class Companion:
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
         self.safety = SafetyFilter(cfg.safety)
+        self.link_watch = LinkWatch(vehicle, cfg.zenoh.reopen_after, cfg.stale_after)
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
@@ -205,6 +207,7 @@ class Companion:
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
+        self._watch_link(inbox, now)
         if heard.command is not None:
             self.last_command = heard.command
             if heard.command.command is Command.CLEAR:
@@ -254,6 +257,16 @@ class Companion:
         # Record.
         if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
+
+    def _watch_link(self, inbox: Inbox, now: float) -> None:
+        """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
+        silent = self.link_watch.observe(now, inbox.alive, (m.vehicle for m in inbox.states))
+        if silent:
+            log.warning("%s: vehicles %s hold their presence but sent nothing for %g s while "
+                        "others are heard: re-opening the Zenoh session", self.name,
+                        ", ".join(map(str, silent)), self.link_watch.reopen_after)  # fmt: skip
+            if self.bus.reopen():
+                self.counters["zenoh_reopens"] += 1
 
     def _sense(self, own: OwnState | None, shared: dict[int, list[Sensed]]) -> None:
         """Sensed obstacles: what our sensor sees, what neighbours within Rc share; the
@@ -425,7 +438,7 @@ class Companion:
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
             overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
-            progress_held=self.progress_held,
+            zenoh_reopens=self.counters["zenoh_reopens"], progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
             **autopilot_status(self.autopilot, self.clock()),
         )  # fmt: skip

@@ -69,4 +69,9 @@ class Bus(Protocol):
         """Share the sensed obstacles we know (raises ValueError if they cannot be carried)."""
         ...
 
+    def reopen(self) -> bool:
+        """Start replacing the session with a new one of the same config, everything declared
+        again, without blocking (False: one is under way). Never raises."""
+        ...
+
     def close(self) -> None: ...

@@ -8,7 +8,8 @@ session); states are copied by their callback into a bounded ring drained each t
 newest valid one per key is kept by :meth:`SwarmBus.take`; the first state after a drain
 writes one byte to a pipe (:meth:`SwarmBus.wake_fd`), so the daemon sleeps in ``select``
 between ticks and wakes only when a state arrives;
-every handle is kept and undeclared before the session closes (no hang at exit);
+every handle is kept and undeclared before the session closes (no hang at exit), and
+:meth:`SwarmBus.reopen` does the same before it opens a new session (on its own thread);
 the session is opened after any fork (the daemon never forks); a short lease makes a
 silent peer disappear in seconds.
 """
@@ -18,9 +19,13 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import os
 import threading
+import time
 from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
@@ -51,6 +56,8 @@ _OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be 
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
 MAX_KEY_IDS = 1024  # state keys whose vehicle id is remembered (parsed once)
 MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
+REOPEN_RETRY, MAX_REOPEN_RETRY = 1.0, 30.0  # s between attempts to open a new session
+CLOSE_WAIT = 5.0  # s close() waits for a re-open under way
 
 
 def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config:
@@ -78,11 +85,16 @@ class SwarmBus:
     :class:`companion.bus.interface.Bus`)."""
 
     def __init__(self, cfg: ZenohConfig, swarm: str, vehicle: int, sensed: bool = False) -> None:
-        self.keys = keys = SwarmKeys(swarm)
+        self.keys = SwarmKeys(swarm)
         self.vehicle = vehicle
-        self._lock = threading.Lock()
+        self._cfg, self._swarm, self._sensed_on = cfg, swarm, sensed
+        self._lock = threading.Lock()  # what the callbacks fill
+        self._swap = threading.Lock()  # the declared handles: a publish or a re-open swap
+        self.counters: Counter[str] = Counter()  # re-opens and their failures (under _lock)
         self._alive: set[int] = set()
         self._left: set[int] = set()
+        self._unconfirmed: set[int] = set()  # alive before a re-open, not yet heard since
+        self._confirm_by = math.inf  # then they are taken to have left
         self._commands: list[bytes] = []
         self._commands_dropped = 0
         self._presence_dropped = 0
@@ -95,27 +107,50 @@ class SwarmBus:
         os.set_blocking(self._wake_w, False)
         self._woken = False
         self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
-        self.session = zenoh.open(zenoh_config(cfg, vehicle_cn(vehicle), swarm))
-        s = self.session
-        self._pub = s.declare_publisher(
-            keys.state(vehicle), congestion_control=zenoh.CongestionControl.DROP,
-            express=True, priority=zenoh.Priority.INTERACTIVE_HIGH,
-        )  # fmt: skip
-        self._status = s.declare_publisher(keys.status(vehicle))
-        self._subs = [
-            s.declare_subscriber(keys.cmd(), self._on_command),
-            s.declare_subscriber(keys.cmd(vehicle), self._on_command),
-            s.liveliness().declare_subscriber(keys.every("alive"), self._on_alive, history=True),
-        ]
-        # States arrive at 20 Hz from every vehicle: the callback copies one into a bounded
-        # ring (never blocking Zenoh's receive path) and wakes the daemon once per drain.
-        self._state_sub = s.declare_subscriber(keys.every("state"), self._on_state)
-        self._token = s.liveliness().declare_token(keys.alive(vehicle))
         # Sensed obstacles (mission.sensing only): the newest message per sender.
-        self._sensed = SensedInbox(keys, vehicle)
-        self._sensed_pub = s.declare_publisher(keys.sensed(vehicle)) if sensed else None
-        if sensed:
-            self._subs.append(s.declare_subscriber(keys.every("sensed"), self._on_sensed))
+        self._sensed = SensedInbox(self.keys, vehicle)
+        self._closing = threading.Event()
+        self._reopener: threading.Thread | None = None
+        self.last_reopen_s = math.nan  # how long the last re-open took, to the new session
+        self._d: _Declared | None = self._declare()  # None while re-opening
+
+    def _declare(self) -> _Declared:
+        """Open a session and declare everything on it (closed again if that fails)."""
+        keys, vehicle = self.keys, self.vehicle
+        s = zenoh.open(zenoh_config(self._cfg, vehicle_cn(vehicle), self._swarm))
+        try:
+            pub = s.declare_publisher(
+                keys.state(vehicle), congestion_control=zenoh.CongestionControl.DROP,
+                express=True, priority=zenoh.Priority.INTERACTIVE_HIGH,
+            )  # fmt: skip
+            d = _Declared(s, pub, s.declare_publisher(keys.status(vehicle)))
+            d.subs += [
+                s.declare_subscriber(keys.cmd(), self._on_command),
+                s.declare_subscriber(keys.cmd(vehicle), self._on_command),
+                s.liveliness().declare_subscriber(
+                    keys.every("alive"), self._on_alive, history=True
+                ),
+                # States arrive at 20 Hz from every vehicle: the callback copies one into a
+                # bounded ring (never blocking Zenoh's receive path) and wakes the daemon
+                # once per drain.
+                s.declare_subscriber(keys.every("state"), self._on_state),
+            ]
+            if self._sensed_on:
+                d.sensed_pub = s.declare_publisher(keys.sensed(vehicle))
+                d.subs.append(s.declare_subscriber(keys.every("sensed"), self._on_sensed))
+            d.token = s.liveliness().declare_token(keys.alive(vehicle))
+        except BaseException:
+            s.close()
+            raise
+        return d
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The open session (RuntimeError while it is being re-opened)."""
+        d = self._d
+        if d is None:
+            raise RuntimeError(f"vehicle {self.vehicle}: no Zenoh session (re-opening)")
+        return d.session
 
     # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
     # bounded here, not only in take(): a flood between ticks must not grow it.
@@ -149,6 +184,7 @@ class SwarmBus:
             return
         vid, present = change
         with self._lock:
+            self._unconfirmed.discard(vid)
             if present:
                 if len(self._alive) < MAX_PRESENCE or vid in self._alive:
                     self._alive.add(vid)
@@ -165,15 +201,25 @@ class SwarmBus:
         """Publish our state (raises ValueError if the wire format cannot carry it)."""
         if msg.vehicle != self.vehicle:
             raise ValueError(f"state of vehicle {msg.vehicle} on vehicle {self.vehicle}'s key")
-        self._pub.put(codec.encode(msg))
+        self._put(lambda d: d.pub, codec.encode(msg))
 
     def publish_status(self, status: Status) -> None:
-        self._status.put(status.to_json())
+        self._put(lambda d: d.status, status.to_json())
 
     def publish_sensed(self, items: list[Sensed]) -> None:
         """Share what we know of the sensed obstacles (nothing without sensing)."""
-        if self._sensed_pub is not None:
-            self._sensed_pub.put(encode_sensed(self.vehicle, items))
+        if self._sensed_on:
+            self._put(lambda d: d.sensed_pub, encode_sensed(self.vehicle, items))
+
+    def _put(self, publisher: Callable[[_Declared], Any], payload: bytes) -> None:
+        """Put on one of our publishers; while re-opening, the payload is dropped."""
+        with self._swap:
+            d = self._d
+            if d is not None:
+                publisher(d).put(payload)
+                return
+        with self._lock:
+            self.counters["dropped_reopening"] += 1
 
     def wake_fd(self) -> int:
         """Readable while states wait for :meth:`poll_states` (one byte however many)."""
@@ -237,6 +283,10 @@ class SwarmBus:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0
             unkept, self._presence_dropped = self._presence_dropped, 0
+            if self._unconfirmed and time.monotonic() > self._confirm_by:
+                self._alive -= self._unconfirmed  # not present in the new session
+                self._left |= self._unconfirmed
+                self._unconfirmed = set()
             left, self._left = frozenset(self._left), set()
             alive = frozenset(self._alive)
         commands: list[OperatorCommand] = []
@@ -253,19 +303,102 @@ class SwarmBus:
         rejects.update(sensed_rejects)
         return Inbox(states, commands, alive, left, rejects, sensed)
 
+    def reopen(self) -> bool:
+        """Start re-opening the session on a thread of its own (the daemon never waits):
+        undeclare everything, close the session, open a new one with the same config and
+        declare everything again. Meanwhile publishes are dropped and what arrived but was
+        not taken is dropped; presence is kept until the new session's liveliness history
+        has had ``2 × lease`` to confirm it. An open that fails is logged, counted and tried
+        again (1 s, doubling to 30 s) until it succeeds or the bus closes. False: one is
+        under way, or the bus is closing. Never raises."""
+        with self._swap:
+            if self._closing.is_set() or (self._reopener and self._reopener.is_alive()):
+                return False
+            worker = threading.Thread(
+                target=self._reopen, name=f"zenoh reopen {self.vehicle}", daemon=True
+            )
+            try:
+                worker.start()
+            except RuntimeError:  # no thread to be had: the next back-off tries again
+                log.warning("vehicle %d: no thread to re-open the Zenoh session", self.vehicle)
+                return False
+            self._reopener = worker
+        return True
+
+    def _reopen(self) -> None:
+        started = time.monotonic()
+        with self._swap:
+            old, self._d = self._d, None
+        with self._lock:
+            self._unconfirmed, self._confirm_by = set(self._alive), math.inf
+            self._arrived.clear()
+            self._commands.clear()
+        if old is not None:
+            try:
+                old.close()
+            except Exception as err:  # its handles are gone: a new session is opened anyway
+                log.warning("vehicle %d: closing the old Zenoh session: %s", self.vehicle, err)
+        retry = REOPEN_RETRY
+        while not self._closing.is_set():
+            try:
+                new: _Declared | None = self._declare()
+            except Exception as err:
+                with self._lock:
+                    self.counters["reopen_failed"] += 1
+                log.warning("vehicle %d: re-opening the Zenoh session failed (%s): again in "
+                            "%.0f s", self.vehicle, err, retry)  # fmt: skip
+                self._closing.wait(retry)
+                retry = min(2.0 * retry, MAX_REOPEN_RETRY)
+                continue
+            with self._swap:
+                if not self._closing.is_set():
+                    self._d, new = new, None
+            if new is not None:  # closed meanwhile
+                with contextlib.suppress(Exception):
+                    new.close()
+                return
+            took = time.monotonic() - started
+            with self._lock:
+                self._confirm_by = time.monotonic() + 2.0 * self._cfg.lease_ms / 1000.0
+                self.counters["reopened"] += 1
+            self.last_reopen_s = took
+            log.info("vehicle %d: Zenoh session re-opened in %.3f s", self.vehicle, took)
+            return
+
     def close(self) -> None:
-        for sub in self._subs:
-            sub.undeclare()
-        self._state_sub.undeclare()
-        self._token.undeclare()
-        if self._sensed_pub is not None:
-            self._sensed_pub.undeclare()
-        self._pub.undeclare()
-        self._status.undeclare()
+        self._closing.set()
+        worker = self._reopener
+        if worker is not None:
+            worker.join(CLOSE_WAIT)  # an open under way; if it hangs, it closes its own
+        with self._swap:
+            d, self._d = self._d, None
         try:
-            self.session.close()
+            if d is not None:
+                d.close()
         finally:
             with self._lock:
                 self._woken = True  # a late callback writes nothing to a closed (reused) fd
             os.close(self._wake_r)
             os.close(self._wake_w)
+
+
+@dataclass
+class _Declared:
+    """One session and what is declared on it: undeclared before it closes (no hang)."""
+
+    session: zenoh.Session
+    pub: Any
+    status: Any
+    sensed_pub: Any = None
+    subs: list[Any] = field(default_factory=list)
+    token: Any = None
+
+    def close(self) -> None:
+        try:
+            for sub in self.subs:
+                sub.undeclare()
+            for handle in (self.token, self.sensed_pub, self.pub, self.status):
+                if handle is not None:
+                    handle.undeclare()
+        finally:
+            self.session.close()

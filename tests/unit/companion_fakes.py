@@ -117,6 +117,7 @@ class FakeBus:
     statuses: list[Status] = field(default_factory=list)
     sensed: list[list[Sensed]] = field(default_factory=list)
     closed: bool = False
+    reopens: int = 0  # reopen() calls
     arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
     _wake: tuple[int, int] | None = None  # a real pipe, as the Zenoh bus's
 
@@ -155,6 +156,10 @@ class FakeBus:
 
     def publish_sensed(self, items: list[Sensed]) -> None:
         self.sensed.append(list(items))
+
+    def reopen(self) -> bool:
+        self.reopens += 1
+        return True
 
     def close(self) -> None:
         self.closed = True

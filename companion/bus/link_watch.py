@@ -1,0 +1,77 @@
+"""When to re-open our Zenoh session: a vehicle that is present but silent to us only.
+
+After a partition heals, Zenoh has been seen to leave one side deaf to the other for good
+(eclipse-zenoh/zenoh#2806: that side keeps the other's liveliness token, never gets its
+DELETE, and no data arrives, while data flows the other way). Whatever the cause, a fresh
+session heals it. The signs, per tick (pure: the caller passes the time):
+
+- the vehicle was heard (a state arrived) since it took its token, and still holds it;
+- it has sent no state for ``reopen_after`` s, although a companion with a position
+  publishes one every tick;
+- at least one other vehicle was heard within ``fresh`` s: our own network works.
+
+Not signs: a frozen or killed companion loses its token within the lease (2 s by default,
+less than ``reopen_after``), so it is forgotten here; a companion still connecting holds a
+token but never published, so it was never heard. A vehicle whose token went away stays a
+ghost (:mod:`companion.ghosts`), whatever others hear of it: from one side a lost token
+looks like a dead vehicle, and a re-open per death would make every companion drop its
+links whenever one vehicle dies; if its states come back, the ghost ends.
+
+Re-opens are spaced by a back-off (``backoff`` s, doubling to ``max_backoff``), reset once
+every present vehicle heard before is heard again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+MAX_WATCHED = 1024  # vehicles remembered (a flood of made-up ids in plain mode is bounded)
+
+
+class LinkWatch:
+    """Says when to re-open the session, and names the silent vehicles."""
+
+    def __init__(
+        self,
+        own: int,
+        reopen_after: float,
+        fresh: float,
+        backoff: float = 10.0,
+        max_backoff: float = 160.0,
+    ) -> None:
+        self.own = own
+        self.reopen_after = reopen_after  # 0: never re-open
+        self.fresh = fresh
+        self.first_backoff = backoff
+        self.max_backoff = max_backoff
+        self._heard: dict[int, float] = {}  # vehicle → when its last state arrived
+        self._alive: frozenset[int] = frozenset()  # at the last tick
+        self._backoff = backoff
+        self._next = -math.inf  # no re-open before this
+
+    def observe(self, now: float, alive: frozenset[int], heard: Iterable[int]) -> list[int]:
+        """Take in one tick: who holds a token, whose states arrived. Returns the silent
+        vehicles if the session is to be re-opened now (the back-off starts), else []."""
+        last = self._heard
+        for vid in heard:
+            if vid != self.own and (vid in last or len(last) < MAX_WATCHED):
+                last[vid] = now
+        for vid in self._alive - alive:  # its token went away: heard again first
+            last.pop(vid, None)
+        self._alive = alive
+        for vid in [v for v, t in last.items() if v not in alive and now - t > self.fresh]:
+            del last[vid]  # heard without a token, and silent: nothing to watch
+        if self.reopen_after <= 0:
+            return []
+        watched = [v for v in last if v in alive]
+        silent = sorted(v for v in watched if now - last[v] >= self.reopen_after)
+        if all(now - last[v] < self.fresh for v in watched):
+            self._backoff, self._next = self.first_backoff, -math.inf  # all heard again
+        if not silent or now < self._next:
+            return []
+        if not any(now - t < self.fresh for v, t in last.items() if v not in silent):
+            return []  # nobody heard: our own network, not one link
+        self._next = now + self._backoff
+        self._backoff = min(2.0 * self._backoff, self.max_backoff)
+        return silent
