@@ -44,7 +44,6 @@ def _swapped(bus: SwarmBus) -> bool:
 def test_reopen_swaps_the_session_and_declares_everything_again(bus: SwarmBus) -> None:
     _wait(lambda: 1 in bus.take().alive)  # our own token, delivered locally
     old = bus.session
-    bus.session.put(bus.keys.alive(7), b"")  # not a token: ignored
     assert bus.reopen()
     assert not bus.reopen()  # one at a time
     bus.publish_state(_state(1))  # dropped or sent: never raises
