@@ -119,7 +119,7 @@ def test_a_companion_deaf_to_one_present_vehicle_reopens_once_and_hears_it(
         d.subs[-1] = d.session.declare_subscriber(own.keys.state(2), own._on_state)
         _until(lambda: not fresh(1), 2.0, tick)
         took = _until(lambda: c.counters["zenoh_reopens"] == 1, 5.0, tick)
-        print(f"re-open asked {took:.2f} s after vehicle 1 went stale")
+        print(f"re-open asked {took:.2f} s after 0.2 s without a state of vehicle 1")
         took = _until(lambda: fresh(1), HEARD_AGAIN_WITHIN, tick)
         print(f"vehicle 1 heard again {took:.2f} s after the re-open")
         end = time.monotonic() + 2.0
