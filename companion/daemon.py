@@ -262,8 +262,8 @@ class Companion:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
         silent = self.link_watch.observe(now, inbox.alive, (m.vehicle for m in inbox.states))
         if silent:
-            log.warning("%s: vehicles %s hold their presence but sent nothing for %g s while "
-                        "others are heard: re-opening the Zenoh session", self.name,
+            log.warning("%s: vehicles %s are present but silent to us, or heard without their "
+                        "presence, for %g s: re-opening the Zenoh session", self.name,
                         ", ".join(map(str, silent)), self.link_watch.reopen_after)  # fmt: skip
             if self.bus.reopen():
                 self.counters["zenoh_reopens"] += 1

@@ -10,6 +10,12 @@ session heals it. The signs, per tick (pure: the caller passes the time):
   publishes one every tick;
 - at least one other vehicle was heard within ``fresh`` s: our own network works.
 
+The other side of the same split: a vehicle whose states keep arriving while it holds no
+token for ``reopen_after`` s. Its token reaches us with its states over one transport, so
+states without a token mean our session lost its declarations (in #2806 this is the side
+that re-dialed: it hears the other, the other does not hear it). A re-open heals that side
+too, so the split mends from whichever end notices first.
+
 Not signs: a frozen or killed companion loses its token within the lease (2 s by default,
 less than ``reopen_after``), so it is forgotten here; a companion still connecting holds a
 token but never published, so it was never heard. A vehicle whose token went away stays a
@@ -46,6 +52,7 @@ class LinkWatch:
         self.first_backoff = backoff
         self.max_backoff = max_backoff
         self._heard: dict[int, float] = {}  # vehicle → when its last state arrived
+        self._tokenless: dict[int, float] = {}  # vehicle → since when heard without a token
         self._alive: frozenset[int] = frozenset()  # at the last tick
         self._backoff = backoff
         self._next = -math.inf  # no re-open before this
@@ -62,16 +69,25 @@ class LinkWatch:
         self._alive = alive
         for vid in [v for v, t in last.items() if v not in alive and now - t > self.fresh]:
             del last[vid]  # heard without a token, and silent: nothing to watch
+        tokenless = self._tokenless
+        for vid in [v for v in tokenless if v not in last or v in alive]:
+            del tokenless[vid]
+        for vid in last:
+            if vid not in alive:
+                tokenless.setdefault(vid, now)
         if self.reopen_after <= 0:
             return []
         watched = [v for v in last if v in alive]
         silent = sorted(v for v in watched if now - last[v] >= self.reopen_after)
-        if all(now - last[v] < self.fresh for v in watched):
+        unannounced = sorted(v for v, t in tokenless.items() if now - t >= self.reopen_after)
+        if not tokenless and all(now - last[v] < self.fresh for v in watched):
             self._backoff, self._next = self.first_backoff, -math.inf  # all heard again
-        if not silent or now < self._next:
+        if not (silent or unannounced) or now < self._next:
             return []
-        if not any(now - t < self.fresh for v, t in last.items() if v not in silent):
+        if not unannounced and not any(
+            now - t < self.fresh for v, t in last.items() if v not in silent
+        ):
             return []  # nobody heard: our own network, not one link
         self._next = now + self._backoff
         self._backoff = min(2.0 * self._backoff, self.max_backoff)
-        return silent
+        return sorted(silent + unannounced)

@@ -71,8 +71,22 @@ def test_nobody_heard_means_our_network_not_one_link() -> None:
 
 def test_a_vehicle_heard_without_a_token_counts_as_heard() -> None:
     w = _watch()
-    _fly(w, 0.0, 3.0, {1, 2}, alive=frozenset({0, 1}))
-    assert [s for _, s in _fly(w, 3.0, 9.0, {2}, alive=frozenset({0, 1}))] == [[1]]
+    _fly(w, 0.0, 3.0, {1, 2})
+    assert _fly(w, 3.0, 9.0, {2}, alive=frozenset({0, 1})) == [(7.95, [1])]
+
+
+def test_states_without_a_token_ask_after_reopen_after() -> None:
+    """The other side of zenoh#2806's split: its states arrive, its token never does."""
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1, 2})
+    assert _fly(w, 3.0, 12.0, {1, 2}, alive=frozenset({0, 2})) == [(8.05, [1])]
+
+
+def test_a_token_back_within_reopen_after_asks_nothing() -> None:
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1, 2})
+    _fly(w, 3.0, 6.0, {1, 2}, alive=frozenset({0, 2}))  # 3 s without its token
+    assert _fly(w, 6.0, 30.0, {1, 2}) == []
 
 
 def test_zero_disables() -> None:
