@@ -29,6 +29,9 @@ class Origin(_Section):
     alt: float = Field(488.0, ge=-500, le=9000, description="m AMSL")
 
 
+Gossip = Literal["off", "on", "routers"]  # see companion.bus.zenoh_bus.gossip_entries
+
+
 class ZenohConfig(_Section):
     mode: Literal["peer", "client"] = "peer"
     listen: list[Endpoint] = Field(default_factory=list, description='e.g. ["tcp/127.0.0.1:7447"]')
@@ -39,6 +42,12 @@ class ZenohConfig(_Section):
         10000, ge=500, le=60000,
         description="an endpoint that does not answer is given up after this (then the next)",
     )  # fmt: skip
+    gossip: Gossip = Field(
+        "off",
+        description="off: dial only `connect` (a full list); on: Zenoh's gossip, every peer "
+        "heard of is dialed too (partial lists; both ends of a pair may dial: zenoh#2806); "
+        "routers: gossip on, only routers dialed from it (docs/deployment.md)",
+    )
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
 
 

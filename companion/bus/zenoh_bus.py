@@ -38,7 +38,7 @@ from companion.bus.vocabulary import (
     SwarmKeys,
     decode_command,
 )
-from companion.config import ZenohConfig
+from companion.config import Gossip, ZenohConfig
 from companion.mission.sensing import Sensed
 from swarm_common.identities import vehicle_cn
 
@@ -53,6 +53,19 @@ MAX_KEY_IDS = 1024  # state keys whose vehicle id is remembered (parsed once)
 MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 
 
+def gossip_entries(gossip: Gossip) -> dict[str, Any]:
+    """The ``scouting/gossip`` keys of the ``zenoh.gossip`` setting. ``on`` is Zenoh 1.10's
+    default (gossip on, every peer learnt of is dialed, ``always``: a pair's two ends may both
+    dial, the mutual dialing of eclipse-zenoh/zenoh#2806); ``routers`` gossips but dials only
+    routers learnt of; ``off`` dials nothing but ``connect`` (and multicast, if on)."""
+    if gossip == "off":
+        return {"scouting/gossip/enabled": False}
+    entries: dict[str, Any] = {"scouting/gossip/enabled": True}
+    if gossip == "routers":
+        entries["scouting/gossip/autoconnect"] = {"router": [], "peer": ["router"]}
+    return entries
+
+
 def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config:
     """The session's config as node ``common_name`` of ``swarm``: mutual TLS and access
     control unless ``security.mode`` is plain (then a warning says so, once per session).
@@ -65,6 +78,8 @@ def zenoh_config(cfg: ZenohConfig, common_name: str, swarm: str) -> zenoh.Config
     c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     c.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
     c.insert_json5("transport/unicast/open_timeout", str(cfg.open_timeout_ms))
+    for key, value in gossip_entries(cfg.gossip).items():
+        c.insert_json5(key, json.dumps(value))
     if not secure(c, cfg.security, common_name, swarm):
         log.warning(
             "%s: Zenoh security is OFF (zenoh.security.mode: plain): anyone who reaches "

@@ -61,7 +61,9 @@ class SwarmWatcher:
         self._alive: set[int] = set()
         self._sensed = SensedLedger()
         sec = security or ZenohSecurity(mode="plain")
-        zcfg = ZenohConfig(mode=mode, connect=connect, security=sec)
+        # gossip on: one member's endpoint is enough, the rest are dialed from its gossip
+        # (only this side dials: the companions do not dial peers they hear of)
+        zcfg = ZenohConfig(mode=mode, connect=connect, gossip="on", security=sec)
         self.session = zenoh.open(zenoh_config(zcfg, own_common_name("operator", operator), swarm))
         s = self.session
         self._states = s.declare_subscriber(keys.every("state"), zenoh.handlers.RingChannel(65536))
