@@ -50,6 +50,7 @@ bench: $(STAMP)
 	$(BIN)/python -m swarm_tools.bench.obstacles --variant sensed --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.partial_hearing --out $(OUT)/bench
 	$(BIN)/python -m swarm_tools.bench.netbed --out $(OUT)/bench/netbed  # root: namespaces
+	$(BIN)/python -m swarm_tools.bench.zenoh_heal --out $(OUT)/bench  # root: namespaces
 	$(BIN)/python -m swarm_tools.bench.realism_flights --out $(OUT)/bench/realism
 	$(BIN)/python -m swarm_tools.bench.fuzz_live --out $(OUT)/bench
 	$(BIN)/python -m pip install --quiet -e '.[fuzz]'

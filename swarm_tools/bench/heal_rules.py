@@ -52,6 +52,29 @@ def sees_token(report: dict[str, Any], sender: int) -> bool:
     return sender in report.get("alive", [])
 
 
+def dials(ss_out: str, own: str, listen_port: int, address_of: dict[str, int]) -> set[Pair]:
+    """``(i, j)``: host ``i`` (address ``own``) dialed ``j``, from ``ss -Htn`` output (a link
+    whose local port is not ``i``'s listening port is one ``i`` opened)."""
+    me = address_of.get(own)
+    out: set[Pair] = set()
+    for line in ss_out.splitlines():
+        cols = line.split()
+        if len(cols) < 4 or me is None:
+            continue
+        local, peer = cols[-2], cols[-1]
+        if not local.startswith(own + ":") or local.endswith(f":{listen_port}"):
+            continue
+        j = address_of.get(peer.rpartition(":")[0])
+        if j is not None:
+            out.add((me, j))
+    return out
+
+
+def mutual(dialed: set[Pair]) -> list[Pair]:
+    """The pairs each of whose ends dialed the other (``i < j``)."""
+    return sorted((i, j) for i, j in dialed if i < j and (j, i) in dialed)
+
+
 @dataclass
 class Cycle:
     """One cut and heal: per cross pair the s to data again (None: not in the window)."""
@@ -61,6 +84,7 @@ class Cycle:
     cycle: int
     recovery: dict[Pair, float | None]
     detail: list[dict[str, Any]] = field(default_factory=list)  # the unrecovered pairs
+    dialed: set[Pair] = field(default_factory=set)  # open links by who opened them, at the end
 
     @property
     def split(self) -> bool:
@@ -72,6 +96,8 @@ class Cycle:
             "split": self.split,
             "recovery": {f"{i}<-{j}": v for (i, j), v in sorted(self.recovery.items())},
             "unrecovered": self.detail,
+            "dialed": [f"{i}->{j}" for i, j in sorted(self.dialed)],
+            "mutual": [f"{i}<->{j}" for i, j in mutual(self.dialed)],
         }  # fmt: skip
 
 
@@ -101,6 +127,7 @@ def summary(cycles: list[Cycle]) -> list[dict[str, Any]]:
         rows.append({
             "setting": setting, "cut_s": cut, "cycles": len(cs),
             "splits": sum(c.split for c in cs), "pairs_lost": len(lost),
+            "mutual_pairs_max": max(len(mutual(c.dialed)) for c in cs),
             "one_sided": sum(d["i_hears_j"] != d["j_hears_i"] for d in lost),
             "recovery_p50_s": statistics.median(times) if times else None,
             "recovery_max_s": max(times) if times else None,
@@ -116,13 +143,13 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table."""
     out = [
         "| gossip | cut s | cycles | cycles with a split | pairs never back | one-sided "
-        "| data back p50 s | max s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| data back p50 s | max s | pairs dialed both ways (most) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         out.append(
             f"| {r['setting']} | {r['cut_s']:g} | {r['cycles']} | {r['splits']} | "
             f"{r['pairs_lost']} | {r['one_sided']} | {_s(r['recovery_p50_s'])} | "
-            f"{_s(r['recovery_max_s'])} |"
+            f"{_s(r['recovery_max_s'])} | {r['mutual_pairs_max']} |"
         )
     return "\n".join(out) + "\n"

@@ -33,7 +33,7 @@ from swarm_tools.bench.zenoh_heal_node import SWARM
 from swarm_tools.keys import ensure_keys
 from swarm_tools.netbed import impair
 from swarm_tools.netbed.bed import Bed
-from swarm_tools.netbed.ip import in_netns
+from swarm_tools.netbed.ip import in_netns, run
 from swarm_tools.netbed.plan import Plan, make_plan
 
 BASE_PORT = 23000  # the brief's range: 23000-23499 (peer i listens on BASE_PORT + 1 + i)
@@ -111,6 +111,16 @@ class Swarm:
             time.sleep(POLL_S)
         return False
 
+    def dialed(self) -> set[rules.Pair]:
+        """Every open link between the hosts, by who opened it (``ss`` in each namespace)."""
+        address_of = {self.plan.vehicle(i).address: i for i in range(self.n)}
+        out: set[rules.Pair] = set()
+        for i in range(self.n):
+            h = self.plan.vehicle(i)
+            ss = run(in_netns(h.netns, ["ss", "-Htn", "state", "established"]), check=False)
+            out |= rules.dials(ss, h.address, BASE_PORT + 1 + i, address_of)
+        return out
+
     def stop(self) -> None:
         for node in self.nodes.values():
             node.stop()
@@ -135,8 +145,8 @@ def one_cycle(
     time.sleep(rng.uniform(1.0, 3.0))
     cut(swarm.plan, swarm.n)
     time.sleep(cut_s + rng.uniform(0.0, 0.5))
-    heal(swarm.plan, swarm.n)
-    healed = time.time()
+    healed = time.time()  # before the filters go: a pair whose two hosts are cleared first
+    heal(swarm.plan, swarm.n)  # may hear each other before the last host is
     pairs = rules.cross_pairs(swarm.n)
     back: dict[rules.Pair, float | None] = dict.fromkeys(pairs)
     while time.time() < healed + window:
@@ -149,7 +159,7 @@ def one_cycle(
         time.sleep(POLL_S)
     reps, now, zids = swarm.reports(), time.time(), swarm.zids()
     detail = [rules.describe(p, reps, zids, now) for p, v in back.items() if v is None]
-    return rules.Cycle(setting, cut_s, k, back, detail)
+    return rules.Cycle(setting, cut_s, k, back, detail, swarm.dialed())
 
 
 def run_setting(

@@ -92,5 +92,16 @@ def test_summary_counts_splits_and_one_sided_pairs() -> None:
     assert row["pairs_lost"] == 1 and row["one_sided"] == 1
     assert row["recovery_max_s"] == pytest.approx(0.4)
     table = rules.markdown([row])
-    assert "| off | 10 | 2 | 1 | 1 | 1 | 0.3 | 0.4 |" in table
+    assert "| off | 10 | 2 | 1 | 1 | 1 | 0.3 | 0.4 | 0 |" in table
     assert bad.to_json()["recovery"] == {"0<-1": None, "1<-0": 0.3}
+
+
+def test_links_are_told_apart_by_who_dialed_them() -> None:
+    ss = (
+        "0 0 10.77.0.1:23001 10.77.0.2:41942\n"  # 1 dialed 0 (0's listening port)
+        "0 0 10.77.0.1:45130 10.77.0.2:23002\n"  # 0 dialed 1
+        "0 0 10.77.0.1:45131 10.77.0.9:23009\n"  # not a host of the bed
+    )
+    addrs = {"10.77.0.1": 0, "10.77.0.2": 1}
+    assert rules.dials(ss, "10.77.0.1", 23001, addrs) == {(0, 1)}
+    assert rules.mutual({(0, 1), (1, 0), (2, 0)}) == [(0, 1)]
