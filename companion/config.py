@@ -43,10 +43,11 @@ class ZenohConfig(_Section):
         description="an endpoint that does not answer is given up after this (then the next)",
     )  # fmt: skip
     gossip: Gossip = Field(
-        "off",
-        description="off: dial only `connect` (a full list); on: Zenoh's gossip, every peer "
-        "heard of is dialed too (partial lists; both ends of a pair may dial: zenoh#2806); "
-        "routers: gossip on, only routers dialed from it (docs/deployment.md)",
+        "routers",
+        description="routers: gossip on, but only routers heard of are dialed (a pair's link "
+        "is dialed from one end: zenoh#2806); off: no gossip, only `connect` dialed; on: "
+        "Zenoh's default, every peer heard of dialed too, for partial connect lists "
+        "(docs/deployment.md)",
     )
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
 

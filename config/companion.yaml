@@ -14,4 +14,4 @@ safety:
   safety_distance: 3
   geofence: {min_alt: 2, max_alt: 60, centre: [75, 0], radius: 200}
 autopilot: {url: "udpin:127.0.0.1:14540"}
-zenoh: {mode: peer, listen: ["tcp/127.0.0.1:7447"], connect: [], multicast_scouting: false, lease_ms: 2000}
+zenoh: {mode: peer, listen: ["tcp/127.0.0.1:7447"], connect: [], multicast_scouting: false, lease_ms: 2000, gossip: routers}

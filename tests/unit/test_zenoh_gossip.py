@@ -38,8 +38,8 @@ def test_gossip_routers_dials_only_routers_learnt_of() -> None:
 
 
 def test_gossip_default_and_bad_values() -> None:
-    assert ZenohConfig().gossip == "off"
-    assert _gossip(ZenohConfig().gossip)["enabled"] is False
+    assert ZenohConfig().gossip == "routers"
+    assert _gossip(ZenohConfig().gossip)["autoconnect"] == {"router": [], "peer": ["router"]}
     with pytest.raises(ValidationError):
         ZenohConfig(gossip="sometimes")  # type: ignore[arg-type]
 
@@ -49,7 +49,7 @@ def test_the_fleets_companions_get_the_default_gossip() -> None:
 
     cfg = FleetRunConfig.model_validate({"vehicles": 3})
     for i in range(3):
-        assert cfg.companion_config(i, None).zenoh.gossip == "off"
+        assert cfg.companion_config(i, None).zenoh.gossip == "routers"
 
 
 def test_halves_and_cross_pairs() -> None:
