@@ -212,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         print(time.strftime("%H:%M:%S"), line, flush=True)
 
     cycles: list[rules.Cycle] = []
+    table = ""
     started = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
     with Bed(plan):
         for i in range(args.hosts):
@@ -219,14 +220,20 @@ def main(argv: list[str] | None = None) -> int:
         for cut_s in [float(c) for c in args.cuts.split(",")]:
             for setting in args.settings.split(","):  # settings side by side per cut
                 cycles += run_setting(plan, args, setting, cut_s, keys, logs, say)
+                table = write(out, started, args, cycles)  # so far, if the run is stopped
+    print(table)
+    return 0
+
+
+def write(out: Path, started: str, args: argparse.Namespace, cycles: list[rules.Cycle]) -> str:
+    """``zenoh_heal.json`` and ``zenoh_heal.md`` of the cycles so far; the table."""
     rows = rules.summary(cycles)
     record = {"started": started, "args": vars(args), "summary": rows,
               "cycles": [c.to_json() for c in cycles]}  # fmt: skip
     (out / "zenoh_heal.json").write_text(json.dumps(record, indent=2))
     table = rules.markdown(rows)
     (out / "zenoh_heal.md").write_text(table)
-    print(table)
-    return 0
+    return table
 
 
 if __name__ == "__main__":
