@@ -8,6 +8,7 @@ ids of its open transports). ``i<-j`` is the ordered pair "i hears j".
 
 from __future__ import annotations
 
+import re
 import statistics
 from dataclasses import dataclass, field
 from typing import Any
@@ -67,6 +68,22 @@ def dials(ss_out: str, own: str, listen_port: int, address_of: dict[str, int]) -
         j = address_of.get(peer.rpartition(":")[0])
         if j is not None:
             out.add((me, j))
+    return out
+
+
+def loopback_dials(ss_out: str, pid_of: dict[int, int], port_of: dict[int, int]) -> set[Pair]:
+    """``(i, j)``: node ``i`` (its pid in ``pid_of``) dialed ``j`` (its listening port in
+    ``port_of``), from ``ss -Htnp`` output of processes on one host."""
+    out: set[Pair] = set()
+    for line in ss_out.splitlines():
+        cols = line.split()
+        pid = re.search(r"pid=(\d+)", line)
+        if len(cols) < 5 or pid is None or int(pid.group(1)) not in pid_of:
+            continue
+        local, peer = cols[2], cols[3]
+        i, j = pid_of[int(pid.group(1))], port_of.get(int(peer.rpartition(":")[2]))
+        if j is not None and int(local.rpartition(":")[2]) not in port_of:
+            out.add((i, j))
     return out
 
 

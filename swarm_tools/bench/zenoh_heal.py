@@ -189,6 +189,35 @@ def run_setting(
     return out
 
 
+def loopback_dials(settings: list[str], n: int, keys: str, logs: Path) -> dict[str, Any]:
+    """Per setting: the links ``n`` node processes on loopback (no bed, no root) opened, by
+    who opened them (``ss -p``: a socket of node i not on i's listening port is i's dial)."""
+    out: dict[str, Any] = {}
+    for setting in settings:
+        eps = [f"tcp/127.0.0.1:{BASE_PORT + 400 + i}" for i in range(n)]
+        nodes = []
+        for i in range(n):
+            args = ["--vehicle", str(i), "--vehicles", str(n), "--keys", keys, "--gossip",
+                    setting, "--listen", eps[i], "--connect", *eps[:i]]  # fmt: skip
+            cmd = [sys.executable, "-m", "swarm_tools.bench.zenoh_heal_node", *args]
+            nodes.append(Node(cmd, (logs / f"loopback{i}.log").open("a")))
+        end = time.time() + MESH_TIMEOUT_S  # every pair heard, then gossip's dials settle
+        while time.time() < end and not all(
+            rules.flowing(nodes[i].latest(), j, time.time()) for i, j in rules.all_pairs(n)
+        ):
+            time.sleep(POLL_S)
+        time.sleep(3.0)
+        ss = run(["ss", "-Htnp", "state", "established"], check=False)
+        pid_of = {node.proc.pid: i for i, node in enumerate(nodes)}
+        port_of = {BASE_PORT + 400 + i: i for i in range(n)}
+        dialed = rules.loopback_dials(ss, pid_of, port_of)
+        for node in nodes:
+            node.stop()
+        out[setting] = {"dialed": [f"{i}->{j}" for i, j in sorted(dialed)],
+                        "mutual": [f"{i}<->{j}" for i, j in rules.mutual(dialed)]}  # fmt: skip
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hosts", type=int, default=6)
@@ -199,10 +228,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--prefix", default="swg")
     p.add_argument("--out", default="out/bench")
+    p.add_argument(
+        "--loopback-dials",
+        action="store_true",
+        help="only count who dials whom, on loopback (no bed, no root)",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     logs = out / "zenoh_heal_logs"
     logs.mkdir(parents=True, exist_ok=True)
+    if args.loopback_dials:
+        lkeys = str((out / "zenoh_heal_keys_lo").resolve())
+        ensure_keys(lkeys, SWARM, list(range(args.hosts)), [], [], ["127.0.0.1"])
+        found = loopback_dials(args.settings.split(","), args.hosts, lkeys, logs)
+        (out / "zenoh_heal_dials.json").write_text(json.dumps(found, indent=2))
+        print(json.dumps(found, indent=2))
+        return 0
     plan = make_plan(args.hosts, 0, args.prefix)
     keys = str((out / "zenoh_heal_keys").resolve())
     ensure_keys(keys, SWARM, list(range(args.hosts)), [], [],

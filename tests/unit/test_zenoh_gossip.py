@@ -105,3 +105,15 @@ def test_links_are_told_apart_by_who_dialed_them() -> None:
     addrs = {"10.77.0.1": 0, "10.77.0.2": 1}
     assert rules.dials(ss, "10.77.0.1", 23001, addrs) == {(0, 1)}
     assert rules.mutual({(0, 1), (1, 0), (2, 0)}) == [(0, 1)]
+
+
+def test_loopback_links_are_told_apart_by_their_process() -> None:
+    ss = (
+        '0 0 127.0.0.1:51000 127.0.0.1:23400 users:(("python",pid=11,fd=9))\n'  # 1 dialed 0
+        '0 0 127.0.0.1:23400 127.0.0.1:51000 users:(("python",pid=10,fd=9))\n'  # 0's end
+        '0 0 127.0.0.1:51001 127.0.0.1:23401 users:(("python",pid=10,fd=10))\n'  # 0 dialed 1
+        '0 0 127.0.0.1:51002 127.0.0.1:23401 users:(("python",pid=99,fd=3))\n'  # a stranger
+    )
+    dialed = rules.loopback_dials(ss, {10: 0, 11: 1}, {23400: 0, 23401: 1})
+    assert dialed == {(1, 0), (0, 1)}
+    assert rules.mutual(dialed) == [(0, 1)]
