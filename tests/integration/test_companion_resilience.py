@@ -67,7 +67,8 @@ def test_bad_payloads_a_lost_vehicle_and_a_lost_link(tmp_path: Path, ports: Port
             # 1. Bad payloads on the state keys: rejected, counted, and the flight goes on.
             status: dict[int, dict] = {}
             lock = threading.Lock()
-            plain = ZenohConfig(connect=[f"tcp/127.0.0.1:{ports.zenoh}"], gossip="on", security=PLAIN)
+            entry = [f"tcp/127.0.0.1:{ports.zenoh}"]  # one companion: the rest by its gossip
+            plain = ZenohConfig(connect=entry, gossip="on", security=PLAIN)
             session = zenoh.open(zenoh_config(plain, "operator", "rtest"))
             stack.callback(session.close)
 
