@@ -29,6 +29,9 @@ class Origin(_Section):
     alt: float = Field(488.0, ge=-500, le=9000, description="m AMSL")
 
 
+Gossip = Literal["off", "on", "routers"]  # see companion.bus.zenoh_bus.gossip_entries
+
+
 class ZenohConfig(_Section):
     mode: Literal["peer", "client"] = "peer"
     listen: list[Endpoint] = Field(default_factory=list, description='e.g. ["tcp/127.0.0.1:7447"]')
@@ -39,6 +42,13 @@ class ZenohConfig(_Section):
         10000, ge=500, le=60000,
         description="an endpoint that does not answer is given up after this (then the next)",
     )  # fmt: skip
+    gossip: Gossip = Field(
+        "routers",
+        description="routers: gossip on, but only routers heard of are dialed (a pair's link "
+        "is dialed from one end: zenoh#2806); off: no gossip, only `connect` dialed; on: "
+        "Zenoh's default, every peer heard of dialed too, for partial connect lists "
+        "(docs/deployment.md)",
+    )
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
     reopen_after: float = Field(
         5.0, ge=0, le=600,
