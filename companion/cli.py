@@ -11,6 +11,7 @@ from typing import Any
 from companion.config import CompanionConfig
 from swarm_common.config import cli_number, load_model, model_from_mapping
 from swarm_common.logs import setup_logging
+from swarm_common.tcp_linger import LingerGuard
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -72,11 +73,17 @@ def config_from_args(args: argparse.Namespace) -> CompanionConfig:
     return model_from_mapping(data, CompanionConfig, "command line")
 
 
-def fly_on_hangup() -> None:
-    """Ignore SIGHUP: a daemon started from a terminal (over ssh, say) flies on when that
+def daemon_process() -> None:
+    """What a companion process needs of its OS before anything opens.
+
+    SIGHUP is ignored: a daemon started from a terminal (over ssh, say) flies on when that
     terminal goes; by default the signal would end it at once, without leaving its vehicle
-    holding. SIGTERM and Ctrl-C stop it, holding."""
+    holding (SIGTERM and Ctrl-C stop it, holding). Zenoh's TCP links do not linger on close
+    (:mod:`swarm_common.tcp_linger`): a link to a host that vanished would otherwise stall a
+    Zenoh receive thread for 10 s when it is dropped, after a partition or while the session
+    is re-opened."""
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    LingerGuard().start()
 
 
 def main(args: argparse.Namespace) -> int:
@@ -87,7 +94,7 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):  # before anything opens: Ctrl-C always works
         signal.signal(sig, lambda *_: stop.set())
-    fly_on_hangup()
+    daemon_process()
     try:
         companion = build_companion(cfg, args.vehicle_id)
     except (OSError, ValueError) as err:
@@ -118,7 +125,7 @@ def packed_main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    fly_on_hangup()
+    daemon_process()
     try:
         companions = build_all(members, build_companion)
     except (OSError, ValueError) as err:
