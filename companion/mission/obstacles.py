@@ -81,6 +81,13 @@ class AvoidanceSpec(_Spec):
         "progress (within the follow distance: while it is off its slot or the margin lies "
         "in its way to it)",
     )
+    passing_pace: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="× transit speed: the least the centre moves at, in transit, while an "
+        "obstacle deflects a vehicle of the view and the ring is not formed (0: it stops)",
+    )
     excuse_offset: float = Field(
         0.3,
         ge=0,

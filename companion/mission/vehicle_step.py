@@ -216,6 +216,7 @@ def vehicle_step(
             nbr_valid=heard.valid,
             pred=_slot_of(heard, out.pred_id),
             succ=_slot_of(heard, out.succ_id),
+            pace=_passing_pace(egos, excused, out.gap_error, plan),
         ),
         transit.speed,
         transit.accel,
@@ -348,6 +349,23 @@ def _excuse(
     deflected = passing(plan, *flat).reshape(B, 1 + K)
     marked = Egos(egos.pos, egos.vel, egos.ids, deflected[:, 0])
     return marked, deflected[:, 1:] & heard.valid
+
+
+def _passing_pace(
+    egos: Egos, excused: BoolArray | None, gap_error: FloatArray, plan: ObstaclePlan | None
+) -> FloatArray | None:
+    """Path mode's pace while the ring is not formed (B,): while an obstacle deflects the
+    ego or a neighbour it hears, the centre slows by how badly the ring is formed
+    (:func:`companion.mission.leader.ring_pace`), down to ``passing_pace``, instead of
+    stopping; elsewhere 0 (None: no map). Stopped, the ring waits for a formed test that
+    cannot pass while it presses against the margin: its vehicles bunch at the margin's
+    sides, the spacing error spreads around the ring, and the centre never moves on
+    (50 vehicles stood for good 154 m from a disc on the line)."""
+    if plan is None or excused is None or egos.excused is None:
+        return None
+    deflected = egos.excused | excused.any(axis=1)
+    pace = ring_pace(gap_error, plan.spec.passing_pace)
+    return np.where(deflected, pace, 0.0)
 
 
 def _avoid(
