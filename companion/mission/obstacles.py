@@ -86,7 +86,8 @@ class AvoidanceSpec(_Spec):
         ge=0,
         le=1,
         description="× transit speed: the least the centre moves at, in transit, while an "
-        "obstacle deflects a vehicle of the view and the ring is not formed (0: it stops)",
+        "obstacle deflects a vehicle of the view and the ring is not formed (slower by "
+        "10 % per empty slot's worth of gap error; 0: it stops until formed)",
     )
     excuse_offset: float = Field(
         0.3,

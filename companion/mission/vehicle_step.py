@@ -357,11 +357,11 @@ def _passing_pace(
     """Path mode's pace while the ring is not formed (B,): while an obstacle deflects the
     ego or a neighbour it hears, the centre slows by how badly the ring is formed
     (:func:`companion.mission.leader.ring_pace`), down to ``passing_pace``, instead of
-    stopping; elsewhere 0 (None: no map). Stopped, the ring waits for a formed test that
-    cannot pass while it presses against the margin: its vehicles bunch at the margin's
-    sides, the spacing error spreads around the ring, and the centre never moves on
-    (50 vehicles stood for good 154 m from a disc on the line)."""
-    if plan is None or excused is None or egos.excused is None:
+    stopping; elsewhere 0 (None: no map, or ``passing_pace`` 0: stop). Stopped, the ring
+    waits for a formed test that cannot pass while it presses against the margin: its
+    vehicles bunch at the margin's sides, the spacing error spreads around the ring, and
+    the centre never moves on (50 vehicles stood for good 154 m from a disc on the line)."""
+    if plan is None or excused is None or egos.excused is None or plan.spec.passing_pace <= 0:
         return None
     deflected = egos.excused | excused.any(axis=1)
     pace = ring_pace(gap_error, plan.spec.passing_pace)

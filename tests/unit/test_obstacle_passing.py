@@ -122,3 +122,43 @@ def test_a_slot_inside_the_margin_no_longer_holds_the_centre() -> None:
     assert step(None) == (False, 0.0)  # without the map nobody is excused: held
     formed, speed = step(PLAN)
     assert formed and speed == pytest.approx(0.5 * 0.05)
+
+
+def test_an_unformed_ring_at_a_margin_creeps_on_instead_of_stopping() -> None:
+    """50 vehicles stood for good 154 m from the disc on the line (obstacles bench, seed 0,
+    2026-12-16): bunched at the margin's sides, the ring's spacing error spread beyond the
+    excused, no view formed, the centre stopped. In transit, while an obstacle deflects a
+    vehicle of the view, the centre slows (ring_pace, at least ``passing_pace``) instead;
+    an unformed ring with nobody deflected still stops, and ``passing_pace: 0`` restores
+    the stop."""
+    s = 12.4
+    centre = (8.0 + s, 3.0)
+    pos = _ring(centre, (35.4, 8.0))  # vehicle 0 held 1.5 m outside the disc's margin
+    a = 2 * np.pi * 3 / N + 0.25  # vehicle 3 far off its slot: no view can be formed
+    pos[3] = (centre[0] + 15 * np.cos(a), centre[1] + 15 * np.sin(a))
+    ego, others = 5, np.array([k for k in range(N) if k != 5])
+    heard = Heard(
+        pos=pos[others][None], vel=np.zeros((1, N - 1, 2)), ids=others[None],
+        valid=np.ones((1, N - 1), dtype=bool), age=np.full((1, N - 1), 0.05),
+        phase=np.full((1, N - 1), int(Phase.TRANSIT)), s=np.full((1, N - 1), s),
+        speed=np.zeros((1, N - 1)), formed=np.zeros((1, N - 1), dtype=bool),
+    )  # fmt: skip
+    base = Memory.initial(1)
+    memory = Memory(base.law, np.array([int(Phase.TRANSIT)]), np.array([s]), np.zeros(1))
+
+    def step(plan: object) -> tuple[bool, float]:
+        out = vehicle_step(
+            Egos(pos[None, ego], np.zeros((1, 2)), np.array([ego])), heard, np.array([N]),
+            memory, Transit(PATH, 2.0, 0.5, plan), PARAMS, 0.05,  # type: ignore[arg-type]
+            s_lead=0.05, extrapolate=True,
+        )  # fmt: skip
+        return bool(out.law.state.formed[0]), float(out.memory.speed[0])
+
+    far = obstacle_plan(PATH, [DISC.model_copy(update={"centre": (36.0, 80.0)})],
+                        AvoidanceSpec(), 15.0)  # fmt: skip
+    stop = obstacle_plan(PATH, [DISC], AvoidanceSpec(passing_pace=0.0), 15.0)
+    assert step(None) == (False, 0.0)
+    assert step(far) == (False, 0.0)  # nobody deflected: the unformed ring holds the centre
+    assert step(stop) == (False, 0.0)
+    formed, speed = step(PLAN)
+    assert not formed and speed == pytest.approx(0.5 * 0.05)  # on at the accel limit
