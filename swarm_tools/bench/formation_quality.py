@@ -175,14 +175,15 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-        _write(args.out, results, args.seeds)  # after every suite: a long run's part survives
+        _write(args.out, results, args.seeds, args.only)  # after every suite: a part survives
     print(f"wrote {args.out / 'formation_quality.md'}")
 
 
-def _write(out: Path, results: dict[str, Any], seeds: int) -> None:
+def _write(out: Path, results: dict[str, Any], seeds: int, only: str | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m swarm_tools.bench.formation_quality --seeds {seeds}"
+    command += "" if only is None else f" --only '{only}'"
     (out / "formation_quality.md").write_text(markdown(results, seeds, command))
 
 
