@@ -1,26 +1,28 @@
 """Formation quality over many seeded starts (issue 2 §5), both law modes side by side.
 
     python -m swarm_tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
+        [--only TEXT] [--until HH:MM]
 
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
 modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
 and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
 50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate. Writes
 ``formation_quality.json`` and ``formation_quality.md`` to ``--out`` (default
-docs/benchmarks).
+docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished by then (the
+table's columns say how many ran; a suite with none is left out).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import time
 from pathlib import Path
 from typing import Any
 
 from swarm_common.config import load_model
 from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.bench.until import deadline_at, map_until
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.evaluate import aggregate
 from swarm_tools.formation_sim.runner import run_experiment
@@ -68,18 +70,18 @@ def _chunk(args: tuple[dict[str, Any], int, int]) -> dict[str, list[dict[str, An
     return {name: m["runs"] for name, m in result["missions"].items()}
 
 
-def run_suite(overrides: dict[str, Any], seeds: int, workers: int) -> dict[str, Any]:
+def run_suite(
+    overrides: dict[str, Any], seeds: int, workers: int, deadline: float | None = None
+) -> dict[str, Any]:
     base = load_model(BASE, FormationSimConfig).model_dump()
     data = {**base, **overrides}
-    per = max(1, seeds // (workers * 4))
+    per = max(1, seeds // (workers * (4 if deadline is None else 12)))
     jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
     started = time.perf_counter()
     runs: dict[str, list[dict[str, Any]]] = {}
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers) as pool:
-        for part in pool.imap(_chunk, jobs):
-            for name, r in part.items():
-                runs.setdefault(name, []).extend(r)
+    for part in map_until(_chunk, jobs, workers, deadline):
+        for name, r in part.items():
+            runs.setdefault(name, []).extend(r)
     for mission_runs in runs.values():
         for run in mission_runs:
             run.pop("waypoint_times_s", None)  # per-waypoint lists: see a single run's metrics
@@ -91,6 +93,7 @@ def run_suite(overrides: dict[str, Any], seeds: int, workers: int) -> dict[str, 
 
 
 ROWS = [
+    ("runs", "runs", None),
     ("formed (fraction)", "formed_fraction", None),
     ("within 3 × T* and safe (fraction)", "meets_targets_fraction", None),
     ("T* (s), median", "tstar_s", "median"),
@@ -134,7 +137,7 @@ def markdown(results: dict[str, Any], seeds: int, command: str) -> str:
     lines = [
         "# Formation quality",
         "",
-        f"Produced by `{command}` ({seeds} seeded starts per column; the same seeds, hence",
+        f"Produced by `{command}` (up to {seeds} seeded starts per column; the same seeds, hence",
         "the same starts, in every column of the same N). Targets (issue 2 §5): form (gap CV",
         "≤ 0.02 and radius RMS ≤ 1 % of R, held 10 s) within 3 × T*; separation never below the",
         "safety distance (5 m) and ≥ 0.9 × the ideal chord once formed; in transit gap CV ≤ 0.05",
@@ -160,13 +163,20 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", help="run only suites whose name contains this")
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
+    ap.add_argument("--until", help="HH:MM UTC: keep the seeds finished by then")
     args = ap.parse_args()
+    deadline = deadline_at(args.until)
     results = {}
     for name, overrides in suites(args.seeds).items():
         if args.only and args.only not in name:
             continue
+        if deadline is not None and time.time() >= deadline:
+            break
         print(f"running {name} …", flush=True)
-        results[name] = run_suite(overrides, args.seeds, args.workers)
+        results[name] = run_suite(overrides, args.seeds, args.workers, deadline)
+        if not results[name]["missions"]:
+            del results[name]
+            break
         for mission, m in results[name]["missions"].items():
             agg = m["aggregate"]
             print(
@@ -175,15 +185,22 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-        _write(args.out, results, args.seeds, args.only)  # after every suite: a part survives
+        _write(args.out, results, args.seeds, args.only, args.until)  # a part survives
     print(f"wrote {args.out / 'formation_quality.md'}")
 
 
-def _write(out: Path, results: dict[str, Any], seeds: int, only: str | None = None) -> None:
+def _write(
+    out: Path,
+    results: dict[str, Any],
+    seeds: int,
+    only: str | None = None,
+    until: str | None = None,
+) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m swarm_tools.bench.formation_quality --seeds {seeds}"
     command += "" if only is None else f" --only '{only}'"
+    command += "" if until is None else f" --until {until}"
     (out / "formation_quality.md").write_text(markdown(results, seeds, command))
 
 

@@ -1,7 +1,7 @@
 """Obstacle scenarios over many seeded starts (issue 15 §2), each against its free path.
 
     python -m swarm_tools.bench.obstacles [--seeds 100] [--n 25 50] [--workers 2] [--out DIR]
-        [--variant mapped|sensed]
+        [--variant mapped|sensed] [--until HH:MM]
 
 Every mission of ``config/formation_obstacles.yaml`` (``--variant sensed``:
 ``config/formation_obstacles_sensed.yaml``, the same obstacles off the map) runs at each N
@@ -10,7 +10,8 @@ extra time is paired per seed. Hard requirements counted per run: vehicle-steps 
 margin, steps with a partitioned communication graph (λ2 = 0, every step) and steps below
 the safety distance.
 Writes ``obstacles.json`` and ``obstacles.md`` (sensed: ``obstacles_sensed.*``) to ``--out``
-(default docs/benchmarks).
+(default docs/benchmarks). ``--until`` (UTC): each N keeps the seeds finished by then
+(``runs`` says how many; later N get none).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -28,6 +28,7 @@ import numpy as np
 
 from swarm_common.config import load_model
 from swarm_tools.analysis.jsonio import jsonable
+from swarm_tools.bench.until import deadline_at, map_until
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.runner import run_experiment
 
@@ -61,19 +62,23 @@ def _twin(data: dict[str, Any], name: str) -> str:
     return f"{twins[path]}-free"
 
 
-def run_n(n: int, seeds: int, workers: int, base: Path = BASE) -> dict[str, Any]:
-    """Every mission at ``n`` vehicles, with and without its obstacles, paired by seed."""
+def run_n(
+    n: int, seeds: int, workers: int, base: Path = BASE, deadline: float | None = None
+) -> dict[str, Any]:
+    """Every mission at ``n`` vehicles, with and without its obstacles, paired by seed
+    (``deadline``: the leading seeds finished by then, ``time.time()`` seconds)."""
     data = {**load_model(base, FormationSimConfig).model_dump(), "n": n}
-    per = max(1, seeds // (workers * 4))
+    per = max(1, seeds // (workers * (4 if deadline is None else 12)))
     jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
     started = time.perf_counter()
-    with mp.get_context("spawn").Pool(workers) as pool:
-        parts = pool.map(_chunk, jobs)
+    parts = map_until(_chunk, jobs, workers, deadline)
     runs: dict[str, list[dict[str, Any]]] = {}
     for part in parts:
         for name, rs in part.items():
             runs.setdefault(name, []).extend(rs)
     out: dict[str, Any] = {"wall_time_s": time.perf_counter() - started}
+    if not parts:
+        return out
     for name in data["missions"]:
         out[name] = summary(runs[name], runs[_twin(data, name)])
     return out
@@ -150,10 +155,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
     p.add_argument("--variant", choices=sorted(VARIANTS), default="mapped")
+    p.add_argument("--until", help="HH:MM UTC: keep the seeds finished by then")
     args = p.parse_args(argv)
+    deadline = deadline_at(args.until)
     result = {"seeds": args.seeds, "variant": args.variant, "by_n": {}}
     for n in args.n:
-        result["by_n"][str(n)] = run_n(n, args.seeds, args.workers, VARIANTS[args.variant])
+        per_n = run_n(n, args.seeds, args.workers, VARIANTS[args.variant], deadline)
+        result["by_n"][str(n)] = per_n
         print(json.dumps(jsonable(result["by_n"][str(n)]), indent=1), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "obstacles" if args.variant == "mapped" else f"obstacles_{args.variant}"
