@@ -81,6 +81,14 @@ class AvoidanceSpec(_Spec):
         "progress (within the follow distance: while it is off its slot or the margin lies "
         "in its way to it)",
     )
+    passing_pace: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="× transit speed: the least the centre moves at, in transit, while an "
+        "obstacle deflects a vehicle of the view and the ring is not formed (slower by "
+        "10 % per empty slot's worth of gap error; 0: it stops until formed)",
+    )
     excuse_offset: float = Field(
         0.3,
         ge=0,
