@@ -3,6 +3,7 @@ check that nothing is left behind (no child process, no port held)."""
 
 from __future__ import annotations
 
+import io
 import os
 import select
 import signal
@@ -68,17 +69,22 @@ def port_free(kind: int, port: int) -> bool:
 def lines_until(stream: IO[AnyStr], done: Callable[[AnyStr], bool], timeout: float) -> list[AnyStr]:
     """Lines read from a child's pipe until ``done(line)``, the pipe's end, or ``timeout``
     s: a child that prints nothing cannot hang the test (``readline`` alone would block).
-    The child writes whole lines, so a line that has begun is read to its end."""
-    lines: list[AnyStr] = []
+    Reads the descriptor itself, so no line waits unseen in the file object's buffer (where
+    ``select`` cannot see it); what follows the line that was ``done`` in the same read is
+    not kept."""
+    text = isinstance(stream, io.TextIOBase)
+    fd, pending, lines = stream.fileno(), b"", []
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0:
-        ready, _, _ = select.select([stream], [], [], left)
-        if not ready:
+        ready, _, _ = select.select([fd], [], [], left)
+        chunk = os.read(fd, 65536) if ready else b""
+        if not chunk:
             break
-        line = stream.readline()
-        if not line:
-            break
-        lines.append(line)
-        if done(line):
-            break
-    return lines
+        pending += chunk
+        while b"\n" in pending:
+            raw, pending = pending.split(b"\n", 1)
+            line = (raw + b"\n").decode(errors="replace") if text else raw + b"\n"
+            lines.append(line)
+            if done(line):  # type: ignore[arg-type]
+                return lines  # type: ignore[return-value]
+    return lines  # type: ignore[return-value]

@@ -4,6 +4,7 @@ the formed test leaves excused members out, and :func:`passing` says who is excu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -93,20 +94,17 @@ def test_passing_is_near_a_margin_and_deflected() -> None:
     assert not passing(PLAN, np.full((1, 2), math.nan), z, z)[0]
 
 
-def test_a_slot_inside_the_margin_no_longer_holds_the_centre() -> None:
-    """The fleet's stall (2026-12-16): the centre stood at s = 12.4 m, the front slot 0.6 m
-    from the disc's centre, its vehicle held 1.5 m outside the margin. The view at the back
-    of the ring was unformed for 70 s; with the deflected vehicle excused it is formed and
-    the centre moves on."""
-    s = 12.4
-    centre = (8.0 + s, 3.0)
-    pos = _ring(centre, (35.4, 8.0))
+def _transit_step(
+    pos: np.ndarray, s: float, formed: bool
+) -> Callable[[object], tuple[bool, float]]:
+    """Vehicle 5's transit step at arc ``s`` hearing all others at ``pos`` (claiming
+    ``formed``), for a given obstacle plan: (its view formed, the centre's new speed)."""
     ego, others = 5, np.array([k for k in range(N) if k != 5])
     heard = Heard(
         pos=pos[others][None], vel=np.zeros((1, N - 1, 2)), ids=others[None],
         valid=np.ones((1, N - 1), dtype=bool), age=np.full((1, N - 1), 0.05),
         phase=np.full((1, N - 1), int(Phase.TRANSIT)), s=np.full((1, N - 1), s),
-        speed=np.zeros((1, N - 1)), formed=np.ones((1, N - 1), dtype=bool),
+        speed=np.zeros((1, N - 1)), formed=np.full((1, N - 1), formed),
     )  # fmt: skip
     base = Memory.initial(1)
     memory = Memory(base.law, np.array([int(Phase.TRANSIT)]), np.array([s]), np.zeros(1))
@@ -118,6 +116,19 @@ def test_a_slot_inside_the_margin_no_longer_holds_the_centre() -> None:
             s_lead=0.05, extrapolate=True,
         )  # fmt: skip
         return bool(out.law.state.formed[0]), float(out.memory.speed[0])
+
+    return step
+
+
+def test_a_slot_inside_the_margin_no_longer_holds_the_centre() -> None:
+    """The fleet's stall (2026-12-16): the centre stood at s = 12.4 m, the front slot 0.6 m
+    from the disc's centre, its vehicle held 1.5 m outside the margin. The view at the back
+    of the ring was unformed for 70 s; with the deflected vehicle excused it is formed and
+    the centre moves on."""
+    s = 12.4
+    centre = (8.0 + s, 3.0)
+    pos = _ring(centre, (35.4, 8.0))
+    step = _transit_step(pos, s, formed=True)
 
     assert step(None) == (False, 0.0)  # without the map nobody is excused: held
     formed, speed = step(PLAN)
@@ -136,23 +147,7 @@ def test_an_unformed_ring_at_a_margin_creeps_on_instead_of_stopping() -> None:
     pos = _ring(centre, (35.4, 8.0))  # vehicle 0 held 1.5 m outside the disc's margin
     a = 2 * np.pi * 3 / N + 0.25  # vehicle 3 far off its slot: no view can be formed
     pos[3] = (centre[0] + 15 * np.cos(a), centre[1] + 15 * np.sin(a))
-    ego, others = 5, np.array([k for k in range(N) if k != 5])
-    heard = Heard(
-        pos=pos[others][None], vel=np.zeros((1, N - 1, 2)), ids=others[None],
-        valid=np.ones((1, N - 1), dtype=bool), age=np.full((1, N - 1), 0.05),
-        phase=np.full((1, N - 1), int(Phase.TRANSIT)), s=np.full((1, N - 1), s),
-        speed=np.zeros((1, N - 1)), formed=np.zeros((1, N - 1), dtype=bool),
-    )  # fmt: skip
-    base = Memory.initial(1)
-    memory = Memory(base.law, np.array([int(Phase.TRANSIT)]), np.array([s]), np.zeros(1))
-
-    def step(plan: object) -> tuple[bool, float]:
-        out = vehicle_step(
-            Egos(pos[None, ego], np.zeros((1, 2)), np.array([ego])), heard, np.array([N]),
-            memory, Transit(PATH, 2.0, 0.5, plan), PARAMS, 0.05,  # type: ignore[arg-type]
-            s_lead=0.05, extrapolate=True,
-        )  # fmt: skip
-        return bool(out.law.state.formed[0]), float(out.memory.speed[0])
+    step = _transit_step(pos, s, formed=False)
 
     far = obstacle_plan(PATH, [DISC.model_copy(update={"centre": (36.0, 80.0)})],
                         AvoidanceSpec(), 15.0)  # fmt: skip
