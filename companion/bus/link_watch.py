@@ -23,6 +23,17 @@ ghost (:mod:`companion.ghosts`), whatever others hear of it: from one side a los
 looks like a dead vehicle, and a re-open per death would make every companion drop its
 links whenever one vehicle dies; if its states come back, the ghost ends.
 
+Two vehicles (or a swarm down to two): nobody else can vouch for our network, so the one
+other vehicle, still holding its token, must have been silent for ``alone_after`` s
+(``ALONE_FACTOR`` × ``reopen_after`` by default) and be the only vehicle we know of. A dead or
+cut-off peer, and our own network down, all take its token away within the lease, so it is
+forgotten first; what is left is a peer whose transport lives while its data does not
+(zenoh#2806's side that keeps the token), docs/reliability.md.
+
+Our own stall (SIGSTOP, a long GC, a starved host) is not the others' silence: when two ticks
+are more than ``stall_after`` s apart, every clock here moves on by the gap, so silence is
+measured over the time we were awake only.
+
 Re-opens are spaced by a back-off (``backoff`` s, doubling to ``max_backoff``), reset once
 every present vehicle heard before is heard again.
 """
@@ -33,6 +44,8 @@ import math
 from collections.abc import Iterable
 
 MAX_WATCHED = 1024  # vehicles remembered (a flood of made-up ids in plain mode is bounded)
+ALONE_FACTOR = 3.0  # × reopen_after: the silence asked of the only other vehicle we know
+STALL_AFTER = 1.0  # s between two ticks of ours beyond which the gap is our stall, not silence
 
 
 class LinkWatch:
@@ -45,10 +58,14 @@ class LinkWatch:
         fresh: float,
         backoff: float = 10.0,
         max_backoff: float = 160.0,
+        alone_after: float | None = None,
+        stall_after: float = STALL_AFTER,
     ) -> None:
         self.own = own
         self.reopen_after = reopen_after  # 0: never re-open
         self.fresh = fresh
+        self.alone_after = ALONE_FACTOR * reopen_after if alone_after is None else alone_after
+        self.stall_after = stall_after
         self.first_backoff = backoff
         self.max_backoff = max_backoff
         self._heard: dict[int, float] = {}  # vehicle → when its last state arrived
@@ -56,10 +73,23 @@ class LinkWatch:
         self._alive: frozenset[int] = frozenset()  # at the last tick
         self._backoff = backoff
         self._next = -math.inf  # no re-open before this
+        self._tick = math.nan  # our last tick
+        self.stalls = 0  # ticks that came more than stall_after after the one before
+
+    def _awake(self, now: float) -> None:
+        """After our own stall, move every clock on by its length (silence is awake time)."""
+        gap, self._tick = now - self._tick, now
+        if not gap > self.stall_after:  # also the first tick (NaN)
+            return
+        self.stalls += 1
+        for clocks in (self._heard, self._tokenless):
+            for vid in clocks:
+                clocks[vid] += gap
 
     def observe(self, now: float, alive: frozenset[int], heard: Iterable[int]) -> list[int]:
         """Take in one tick: who holds a token, whose states arrived. Returns the silent
         vehicles if the session is to be re-opened now (the back-off starts), else []."""
+        self._awake(now)
         last = self._heard
         for vid in heard:
             if vid != self.own and (vid in last or len(last) < MAX_WATCHED):
@@ -84,10 +114,11 @@ class LinkWatch:
             self._backoff, self._next = self.first_backoff, -math.inf  # all heard again
         if not (silent or unannounced) or now < self._next:
             return []
-        if not unannounced and not any(
+        alone = bool(silent) and len(last) == 1 and now - last[silent[0]] >= self.alone_after
+        if not (unannounced or alone) and not any(
             now - t < self.fresh for v, t in last.items() if v not in silent
         ):
-            return []  # nobody heard: our own network, not one link
+            return []  # nobody heard: our own network, not one link (unless it is alone)
         self._next = now + self._backoff
         self._backoff = min(2.0 * self._backoff, self.max_backoff)
         return sorted(silent + unannounced)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import itertools
 
+import pytest
+
 from companion.bus.codec import StateMsg
 from companion.bus.interface import Inbox
 from companion.bus.link_watch import MAX_WATCHED, LinkWatch
@@ -117,8 +119,60 @@ def test_own_id_and_many_made_up_ids_are_bounded() -> None:
     w.observe(0.0, ALL, range(10 * MAX_WATCHED))
     assert len(w._heard) == MAX_WATCHED
     assert 0 not in w._heard
-    w.observe(2.0, ALL, {2})
+    _fly(w, DT, 2.0 + DT, {2})  # ticking: two ticks 2 s apart would be our own stall
     assert set(w._heard) <= {1, 2}  # the tokenless silent ones are let go
+
+
+def test_our_own_stall_is_not_the_others_silence() -> None:
+    """Woken from SIGSTOP (a GC, a starved host): one stale state in hand, everyone else
+    looks silent for the length of our stall; that is not a link to heal."""
+    w = _watch()
+    assert _fly(w, 0.0, 10.0, {1, 2}) == []
+    assert w.observe(16.0, ALL, {2}) == []  # 6 s frozen: only 2's state is in hand
+    assert w.stalls == 1
+    assert _fly(w, 16.05, 20.0, {1, 2}) == []
+
+
+def test_after_a_stall_silence_is_counted_over_the_time_we_were_awake() -> None:
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1, 2})
+    assert _fly(w, 3.0, 4.0, {2}) == []  # 1 silent from 2.95 s: 1 s awake
+    asked = _fly(w, 10.0, 20.0, {2})  # frozen 3.95 → 10.0 (6.05 s), then 1 still silent
+    assert len(asked) == 1 and asked[0][1] == [1]
+    assert asked[0][0] == pytest.approx(2.95 + 6.05 + 5.0, abs=DT + 1e-6)
+
+
+def test_slow_ticks_below_the_stall_bound_still_count_as_silence() -> None:
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1, 2})
+    asked = [(t, w.observe(t, ALL, {2})) for t in (3.5, 4.4, 5.3, 6.2, 7.1, 8.0, 8.9)]
+    assert [t for t, s in asked if s] == [8.0] and w.stalls == 0
+
+
+PAIR = frozenset({0, 1})
+
+
+def test_two_vehicles_reopen_after_a_long_silence_of_the_only_other() -> None:
+    """Nobody else can vouch for our network: the peer holding its token must be silent
+    for alone_after (3 × reopen_after), then the back-off as usual."""
+    w = _watch()
+    assert w.alone_after == 15.0
+    assert _fly(w, 0.0, 3.0, {1}, alive=PAIR) == []
+    asked = _fly(w, 3.0, 60.0, set(), alive=PAIR)
+    assert [t for t, _ in asked] == [17.95, 27.95, 47.95] and asked[0][1] == [1]
+
+
+def test_two_vehicles_a_peer_that_lost_its_token_or_never_spoke_is_no_reopen() -> None:
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1}, alive=PAIR)
+    assert _fly(w, 3.0, 60.0, set(), alive=frozenset({0})) == []  # dead, or our network down
+    assert _fly(w, 60.0, 120.0, set(), alive=PAIR) == []  # back, connecting: never heard
+
+
+def test_several_silent_vehicles_and_nobody_else_still_mean_our_network() -> None:
+    w = _watch()
+    _fly(w, 0.0, 3.0, {1, 2})
+    assert _fly(w, 3.0, 60.0, set()) == []  # longer than alone_after: still not alone
 
 
 # ------------------------------------------------------------------- the daemon acting on it
