@@ -8,11 +8,12 @@ satellites; position, altitude (m) and horizontal speed (m/s); the rate (Hz) and
 of its state messages (the health of its Zenoh link); neighbours; progress (m along the
 path / the path's length, and the phase); in leader mode its role (``L`` the leader,
 ``F<hop>`` a follower and its hop index); the vehicles it keeps clear of as obstacles;
-rejected messages and loop overruns; and, under its row while it lasts, ``progress held:
-<why>``. For the swarm: spacing (gap CV), radius error and minimum separation. Under
-the table, with ``--config``, the map's obstacles; and every sensed obstacle the vehicles
-shared on ``swarm/<s>/sensed/<id>``: its shape, the vehicle first heard sharing it, how
-long ago it was seen, and which vehicles know it.
+rejected messages, loop overruns and Zenoh session re-opens (``reopens``: its status's
+``zenoh_reopens``, since its daemon started; docs/reliability.md); and, under its row while
+it lasts, ``progress held: <why>``. For the swarm: spacing (gap CV), radius error and
+minimum separation. Under the table, with ``--config``, the map's obstacles; and every
+sensed obstacle the vehicles shared on ``swarm/<s>/sensed/<id>``: its shape, the vehicle
+first heard sharing it, how long ago it was seen, and which vehicles know it.
 ``--once`` prints one table and exits. A daemon older than these autopilot fields shows
 ``-`` in them (and ``lost``).
 
@@ -91,7 +92,7 @@ COLUMNS = (  # (name, width): a positive width right-aligns (numbers), a negativ
     ("north[m]", 8),
     ("east[m]", 8), ("alt[m]", 6), ("speed[m/s]", 10), ("rate[Hz]", 8), ("age[s]", 6),
     ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("role", -6),
-    ("obstacles", -9), ("rej", 4), ("ovr", 4),
+    ("obstacles", -9), ("rej", 4), ("ovr", 4), ("reopens", 7),
     ("reason", 0),
 )  # fmt: skip
 NAMES = tuple(name for name, _ in COLUMNS)
@@ -195,10 +196,11 @@ def vehicle_lines(
             obstacles,
             str(sum(st.rejects.values())),
             str(st.overruns),
+            str(st.zenoh_reopens),
             _text(st.reason).strip() or dash,
         ]
     else:
-        cells += [dash] * 4
+        cells += [dash] * 5
     lines = [_row(cells)]
     if st is not None and st.progress_held:
         lines.append(f"    {HELD} {_text(st.progress_held)}")

@@ -7,9 +7,12 @@ Files (all read directly by pandas or numpy):
   ``north, east, down`` (m, swarm frame), ``v_north, v_east, v_down`` (m/s), ``s``
   (m along the path), ``waypoint``, ``phase`` (0 form, 1 transit, 2 arrived), ``flags``
   (bit 0 formed, 1 armed, 2 offboard), ``state`` (the daemon's state, e.g. ``transit``);
-* ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state, and
-  each fault of its process seen by the launcher (``state`` ``died``, ``restarted`` or
-  ``gave_up``; ``reason`` e.g. ``killed by SIGKILL (-9); restart in 1 s``);
+* ``events.csv``: ``t, vehicle, state, reason``: each change of a daemon's state, each
+  fault of its process seen by the launcher (``state`` ``died``, ``restarted`` or
+  ``gave_up``; ``reason`` e.g. ``killed by SIGKILL (-9); restart in 1 s``), and each re-open
+  of its Zenoh session (``state`` ``zenoh_reopen``, one row per re-open, when its status
+  (2 Hz) first showed it: its ``zenoh_reopens`` rose; those before a vehicle's first status
+  are not rows, its last status counts them);
 * ``sensed.csv``: ``t, vehicle, obstacle, seen``: the first time each vehicle was heard
   sharing each sensed obstacle on ``swarm/<s>/sensed/<id>`` (``seen``: the sighting's UNIX
   time it carried); only a header without sensing;
@@ -57,6 +60,8 @@ STATE_COLUMNS = [
 
 SENSED_COLUMNS = ["t", "vehicle", "obstacle", "seen"]
 FAULT_STATES = ("died", "restarted", "gave_up")  # events.csv states written by the launcher
+REOPEN_EVENT = "zenoh_reopen"  # events.csv state: a vehicle's Zenoh session re-opened
+MAX_REOPEN_ROWS = 16  # rows per vehicle per sample (a status's count is the network's word)
 
 
 class Recorder:
@@ -80,6 +85,7 @@ class Recorder:
         self._sensed_csv.writerow(SENSED_COLUMNS)
         self._written_seq: dict[int, int] = {}
         self._last_state: dict[int, str] = {}
+        self._reopens: dict[int, int] = {}  # vehicle → its status's zenoh_reopens, last seen
         self._write_meta()
 
     def sample(self) -> None:
@@ -94,6 +100,7 @@ class Recorder:
                 self._last_state[vid] = state
                 reason = st.reason.replace(",", ";")  # keep the CSV plain
                 self._event_csv.writerow([t, vid, state, reason])
+            self._reopened(t, vid, st.zenoh_reopens)
         for vid, heard in sorted(self.watcher.latest.items()):
             m = heard.msg
             if self._written_seq.get(vid) == m.seq:
@@ -111,6 +118,18 @@ class Recorder:
         self._states.flush()
         self._events.flush()
         self._sensed.flush()
+
+    def _reopened(self, t: float, vid: int, count: int) -> None:
+        """One ``zenoh_reopen`` row per re-open the vehicle's status newly counts (a count
+        that fell is a restarted daemon's, counting again from 0)."""
+        before = self._reopens.get(vid)
+        self._reopens[vid] = count
+        if before is None:  # its first status: what it counts happened before we heard it
+            return
+        new = count - before if count >= before else count
+        for k in range(min(new, MAX_REOPEN_ROWS)):
+            nth = count - new + k + 1
+            self._event_csv.writerow([t, vid, REOPEN_EVENT, f"{nth} since its daemon started"])
 
     def fault(self, t: float, vehicle: int, kind: str, detail: str) -> None:
         """A launcher event about ``vehicle``'s process, at monotonic time ``t``."""

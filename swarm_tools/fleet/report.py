@@ -4,7 +4,8 @@ The recording is resampled onto a regular grid from the moment the first vehicle
 forming, and turned into the offline simulator's :class:`Trajectory`, so the fleet's
 flights are measured and drawn by exactly the same code as the simulator's runs: the
 mission's obstacles (the map's and the sensed ones) drawn and measured, and when each
-vehicle came to know each sensed obstacle (``sensed.csv``) in its ``sensed_seen``.
+vehicle came to know each sensed obstacle (``sensed.csv``) in its ``sensed_seen``. Each
+vehicle's Zenoh session re-opens are listed with when the recorder heard of them.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 from companion.mission.avoidance import obstacle_plan
 from swarm_tools.analysis.assignment import bottleneck_time
 from swarm_tools.analysis.jsonio import jsonable
-from swarm_tools.fleet.recording import FAULT_STATES, Recording, load
+from swarm_tools.fleet.recording import FAULT_STATES, REOPEN_EVENT, Recording, load
 from swarm_tools.fleet.sensed import describe
 from swarm_tools.formation_sim import plots
 from swarm_tools.formation_sim.engine import Trajectory
@@ -117,6 +118,7 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
         faults=faults(rec),
+        zenoh_reopens=zenoh_reopens(rec),
         sensed_obstacles=sensed_table(rec, tr, t0),
     )
     kinds = [(f["kind"], f["vehicle"]) for f in metrics["faults"]]
@@ -150,6 +152,27 @@ def faults(rec: Recording) -> list[dict[str, Any]]:
         {"t": float(r["t"]), "vehicle": int(r["vehicle"]), "kind": str(r["state"]),
          "detail": str(r["reason"]) if "reason" in ev.dtype.names else ""}
         for r in rows
+    ]  # fmt: skip
+
+
+def zenoh_reopens(rec: Recording) -> list[dict[str, Any]]:
+    """Per vehicle that re-opened its Zenoh session: how many times (the ``zenoh_reopen``
+    rows of events.csv, or its last status's count if that is more: re-opens before its
+    first status) and when (s since the recording started, the rows' times)."""
+    ev = rec.events
+    at: dict[int, list[float]] = {}
+    if ev.size and ev.dtype.names is not None and "state" in ev.dtype.names:
+        for r in ev[ev["state"].astype(str) == REOPEN_EVENT]:
+            at.setdefault(int(r["vehicle"]), []).append(float(r["t"]))
+    counted: dict[int, int] = {}
+    for vid, st in rec.meta.get("final_status", {}).items():
+        n = st.get("zenoh_reopens", 0) if isinstance(st, dict) else 0
+        if isinstance(n, int) and n > 0 and str(vid).isdigit():
+            counted[int(vid)] = n
+    return [
+        {"vehicle": v, "count": max(len(at.get(v, [])), counted.get(v, 0)),
+         "at_s": sorted(at.get(v, []))}
+        for v in sorted(set(at) | set(counted))
     ]  # fmt: skip
 
 
@@ -237,6 +260,27 @@ def _faults_section(found: list[dict[str, Any]]) -> list[str]:
     ]
 
 
+def _reopens_section(rows: list[dict[str, Any]]) -> list[str]:
+    if not rows:
+        return ["## Zenoh session re-opens", "", "None: no companion re-opened its session.", ""]
+    return [
+        "## Zenoh session re-opens",
+        "",
+        "A companion re-opens its Zenoh session when a vehicle that holds its presence stays "
+        "silent to it alone (docs/reliability.md); when the recorder first heard of each from "
+        "its status (s since the recording started).",
+        "",
+        "| vehicle | re-opens | at s |",
+        "|---|---|---|",
+        *(
+            f"| {r['vehicle']} | {r['count']} | "
+            f"{', '.join(f'{t:.1f}' for t in r['at_s']) or 'before its first status'} |"
+            for r in rows
+        ),
+        "",
+    ]
+
+
 def _fmt(value: Any, unit: str = "", digits: int = 2) -> str:
     if isinstance(value, float):
         return f"{value:.{digits}f}{unit}" if math.isfinite(value) else "n/a"
@@ -269,6 +313,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
          f"{_fmt(m['time_per_waypoint_max_s'], ' s', 1)}"),
         ("loop overruns, rejected messages",
          f"{m['loop_overruns']}, {m['rejected_messages']}"),
+        ("Zenoh session re-opens", _fmt(sum(r["count"] for r in m.get("zenoh_reopens", [])))),
     ]  # fmt: skip
     lines = [
         f"# Flight report: swarm `{meta['swarm']}`",
@@ -282,6 +327,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         *(f"| {k} | {v} |" for k, v in rows),
         "",
         *_faults_section(m.get("faults", [])),
+        *_reopens_section(m.get("zenoh_reopens", [])),
         *_sensed_section(m.get("sensed_obstacles", [])),
         *(f"![{name}]({name})" for name in figures),
         "",

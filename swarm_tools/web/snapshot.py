@@ -53,6 +53,7 @@ def _vehicle(vid: int, view: SwarmView, alive: bool, rate: float, now: float) ->
             state=st.state, reason=st.reason[:200], neighbours=st.neighbours,
             obstacles=list(st.obstacles), held=(st.progress_held or "")[:200],
             rejects=sum(st.rejects.values()), overruns=st.overruns,
+            zenoh_reopens=st.zenoh_reopens,
         )  # fmt: skip
         v.update(
             mode=st.mode or None, autopilot_link=st.autopilot_link,

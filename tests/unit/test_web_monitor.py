@@ -67,6 +67,7 @@ def _watcher() -> FakeWatcher:
             battery_pct=43.0,
             gps_fix=3,
             gps_sats=11,
+            zenoh_reopens=2,
         ),
         1: Status(1, "hold", reason="<script>alert(1)</script>"),
         2: Status(2, "wait_ready"),
@@ -82,6 +83,7 @@ def test_snapshot_has_every_vehicle_the_ring_target_path_and_obstacles() -> None
     assert (v0["north"], v0["east"], v0["alt"], v0["speed"]) == (10.0, 0.0, 9.5, 5.0)
     assert v0["armed"] and v0["offboard"] and v0["formed"] and v0["fresh"]
     assert (v0["state"], v0["rate_hz"], v0["obstacles"]) == ("transit", 10.0, [1])
+    assert v0["zenoh_reopens"] == 2 and v1["zenoh_reopens"] == 0
     assert (v0["mode"], v0["autopilot_link"], v0["autopilot_age_s"]) == ("offboard", True, 0.1)
     assert (v0["battery_v"], v0["battery_pct"], v0["gps_fix"], v0["gps_sats"]) == (
         15.2, 43.0, 3, 11,
