@@ -1,7 +1,7 @@
 """Soak: a 10-vehicle flight for ``--minutes`` with a fault every minute.
 
     python -m swarm_tools.bench.soak --minutes 30 [--vehicles 10] [--out out/bench] [--keep DIR]
-    python -m swarm_tools.bench.soak --bed --minutes 30 [--prefix P] [--faults K,...]  (root)
+    python -m swarm_tools.bench.soak --bed --minutes 30 [--prefix P] [--faults K,...] [--delay S]
 
 ``--bed``: the same soak on the multi-host test bed, with partitions
 (:mod:`swarm_tools.bench.soak_bed`); the rest of this docstring is the loopback soak.
@@ -200,12 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--prefix", default="swnbs", help="--bed: namespace name prefix")
     p.add_argument("--faults", default="kill,freeze,loss,partition", help="--bed: kinds in turn")
     p.add_argument("--config", default="config/fleet_demo.yaml", help="--bed: the fleet file")
+    p.add_argument(
+        "--delay", type=float, default=0.0, help="--bed: s one way on Zenoh links (relay hub)"
+    )
     args = p.parse_args(argv)
     if args.bed:
         from swarm_tools.bench import soak_bed
 
         return soak_bed.main(args.minutes, args.vehicles, args.out, args.config, args.prefix,
-                             args.faults)  # fmt: skip
+                             args.faults, args.delay)  # fmt: skip
     with contextlib.ExitStack() as stack:
         tmp = args.keep or stack.enter_context(tempfile.TemporaryDirectory())
         r = soak(args.minutes, args.vehicles, Path(tmp))

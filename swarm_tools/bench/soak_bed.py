@@ -1,13 +1,14 @@
 """The soak on the multi-host test bed (root): a long flight with a fault every minute.
 
     python -m swarm_tools.bench.soak --bed --minutes 30 [--vehicles 10] [--prefix swnbk]
-        [--faults kill,freeze,loss,partition] [--config F] [--out DIR]
+        [--faults kill,freeze,loss,partition] [--config F] [--delay S] [--out DIR]
 
 The fleet file (default ``config/fleet_demo.yaml``) flies a line long enough for the soak at
 0.5 m/s, one vehicle per network namespace (:func:`swarm_tools.netbed.run.fly`, the
-bed's launcher and restart policy). Once every vehicle is in ``form`` or ``transit``, this
-process (in the root namespace; the pid namespace is shared, so it sees and signals every
-child) runs the schedule of :mod:`swarm_tools.bench.soak_rules`:
+bed's launcher and restart policy); ``--delay S`` puts every Zenoh link behind the bed's
+relay hub (:mod:`swarm_tools.netbed.hub`, S s one way). Once every vehicle is in ``form``
+or ``transit``, this process (in the root namespace; the pid namespace is shared, so it
+sees and signals every child) runs the schedule of :mod:`swarm_tools.bench.soak_rules`:
 
 * ``kill``: SIGKILL the companion; the fleet's restart policy starts it again;
 * ``freeze``: SIGSTOP the companion for 5 s, then SIGCONT;
@@ -17,11 +18,13 @@ child) runs the schedule of :mod:`swarm_tools.bench.soak_rules`:
 * ``telemetry``: the simulator freezes that vehicle's telemetry for 5 s (its control port,
   reached on the simulator host's loopback).
 
-Three times a minute the RSS and fds of every process of the flight (launcher, simulator,
-companions, routers, relays: found in ``/proc`` by the flight's folder in their command
-lines) are sampled. Per minute: recovered after s (from the fault's start), the smallest
-separation, the ring's p95 radius error and the vehicle farthest off it (last 15 s), the
-progress spread, the states. The verdict is :func:`soak_rules.verdict`.
+Three times a minute the RSS, fds and CPU time of every process of the flight are sampled:
+the launcher, simulator, companions and routers, found in ``/proc`` by the flight's folder in
+their command lines, and the relay hub by the bed's namespaces (``PREFIX-…``) in its own
+(:func:`member`); each one's mean CPU share is in the table. Per minute: recovered after s
+(from the fault's start), the smallest separation, the ring's p95 radius error and the
+vehicle farthest off it (last 15 s), the progress spread, the states. The verdict is
+:func:`soak_rules.verdict` (its resources clause holds for the relay hub too).
 """
 
 from __future__ import annotations
@@ -73,8 +76,8 @@ def long_fleet(cfg: FleetRunConfig, minutes: float, vehicles: int) -> FleetRunCo
     return model_from_mapping({**data, **over}, FleetRunConfig, "soak")
 
 
-def processes(out: FsPath) -> dict[str, int]:
-    """The flight's processes (name -> pid), by the flight's folder in their command lines."""
+def processes(out: FsPath, prefix: str) -> dict[str, int]:
+    """The flight's processes (name -> pid) on the bed named ``prefix`` (:func:`member`)."""
     mark = str(out.resolve())
     found: dict[str, int] = {}
     for entry in os.listdir("/proc"):
@@ -84,13 +87,26 @@ def processes(out: FsPath) -> dict[str, int]:
             args = FsPath(f"/proc/{entry}/cmdline").read_bytes().decode(errors="replace")
         except OSError:
             continue
-        argv = args.split("\0")
-        if not any(mark in a for a in argv) or argv[0] == "ip":
-            continue
-        name = _name(argv, mark)
+        name = member(args.split("\0"), mark, prefix)
         if name is not None:
             found[name] = int(entry)
     return found
+
+
+def member(argv: list[str], mark: str, prefix: str) -> str | None:
+    """The name of a process of the flight in folder ``mark`` on the bed named ``prefix``, or
+    None: one whose command line names the folder (not an ``ip netns exec`` wrapper), or a
+    relay whose ``--link`` names one of the bed's namespaces (the hub's command line has no
+    folder in it)."""
+    if not argv or argv[0] == "ip":
+        return None
+    if any(mark in a for a in argv):
+        return _name(argv, mark)
+    links = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--link"]
+    relay = any("swarm_tools.netbed.hub" in a or "swarm_tools.netbed.relay" in a for a in argv)
+    if relay and any(ns.startswith(f"{prefix}-") for ns in links):
+        return _name(argv, mark)
+    return None
 
 
 def _name(argv: list[str], mark: str) -> str | None:
@@ -111,6 +127,16 @@ def _name(argv: list[str], mark: str) -> str | None:
     if "router" in argv and "--router-id" in argv:
         return f"router {argv[argv.index('--router-id') + 1]}"
     return None
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, s (NaN when it is gone)."""
+    try:
+        stat = FsPath(f"/proc/{pid}/stat").read_text()
+        fields = stat[stat.rindex(")") + 2 :].split()  # the name may hold spaces
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return math.nan
 
 
 class TickTail:
@@ -168,6 +194,7 @@ class Soak:
     def __init__(self, cfg: FleetRunConfig, plan: Plan, out: FsPath,
                  faults: list[soak_rules.Planned]) -> None:  # fmt: skip
         self.cfg, self.plan, self.out, self.faults = cfg, plan, out, faults
+        self.prefix = plan.prefix
         n = cfg.vehicles
         self.tails = [TickTail(out / "logs" / f"ticks{i}.jsonl") for i in range(n)]
         self.timeline = Timeline(Scenario(), plan, n)
@@ -183,9 +210,9 @@ class Soak:
 
     def take(self) -> None:
         t = time.monotonic() - self.t_start
-        for name, pid in sorted(processes(self.out).items()):
+        for name, pid in sorted(processes(self.out, self.prefix).items()):
             rss, fds = sample(pid)
-            self.samples.setdefault(name, []).append((t, rss, fds))
+            self.samples.setdefault(name, []).append((t, rss, fds, cpu_seconds(pid)))
 
     def wait_until(self, t: float) -> bool:
         """Sleep until monotonic ``t``; False if the flight ended first."""
@@ -232,7 +259,7 @@ class Soak:
         records = [t.poll() for t in self.tails]
         radius = self.cfg.companion.law.radius
         worst, worst_m, spread = worst_and_spread(records, m0 + 45.0, m0 + 60.0, radius)
-        running = processes(self.out)
+        running = processes(self.out, self.prefix)
         missing = [i for i in range(self.cfg.vehicles) if f"companion {i}" not in running]
         return {
             "minute": f.minute, "fault": f.kind, "vehicle": f.vehicle, "recovered_s": rec,
@@ -267,7 +294,7 @@ class Soak:
             time.sleep(f.duration_s)
             sim_control(self.plan, {**req, "on": False})
         else:
-            pid = processes(self.out).get(f"companion {v}")
+            pid = processes(self.out, self.prefix).get(f"companion {v}")
             if pid is None:
                 self.notes.append(f"minute {f.minute}: companion {v} not found")
             elif f.kind == "kill":
@@ -289,15 +316,16 @@ class Soak:
 
 
 def soak_bed(cfg: FleetRunConfig, minutes: int, out: FsPath, prefix: str,
-             faults: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
-    """Fly ``cfg`` on a bed named ``prefix`` with the schedule; the rows, samples, verdict."""
+             faults: tuple[str, ...], delay: float = 0.0) -> dict[str, Any]:  # fmt: skip
+    """Fly ``cfg`` on a bed named ``prefix`` with the schedule (``delay`` > 0: through the
+    relay hub); the rows, samples, verdict."""
     plan = make_plan(cfg.vehicles, len(cfg.zenoh.router_ids()), prefix)
     soak = Soak(cfg, plan, out, soak_rules.schedule(minutes, cfg.vehicles, faults))
     stop = threading.Event()
     worker = threading.Thread(target=soak.worker, args=(stop,), daemon=True)
     worker.start()
     try:
-        res = fly(cfg, out, Scenario(), stop, soak.show, lambda line: None, prefix)
+        res = fly(cfg, out, Scenario(delay=delay), stop, soak.show, lambda line: None, prefix)
     finally:
         soak.flight_over.set()
         worker.join(30.0)
@@ -306,7 +334,8 @@ def soak_bed(cfg: FleetRunConfig, minutes: int, out: FsPath, prefix: str,
     why = soak_rules.verdict(soak.rows, soak.samples, safety) + soak.notes
     if len(soak.rows) < minutes:
         why.append(f"{len(soak.rows)} of {minutes} minutes flown ({res.flight.reason})")
-    return {"vehicles": cfg.vehicles, "minutes": minutes, "prefix": prefix, "rows": soak.rows,
+    return {"vehicles": cfg.vehicles, "minutes": minutes, "prefix": prefix, "delay_s": delay,
+            "rows": soak.rows,
             "samples": soak.samples, "safety_distance_m": safety, "flight": res.flight.reason,
             "dropped": res.dropped, "failed": why, "left": namespaces(prefix)}  # fmt: skip
 
@@ -327,14 +356,18 @@ def table(r: dict[str, Any]) -> str:
                      f"| {f(w['min_separation_m'])} | {f(w['ring_p95_m'])} "
                      f"| {w['worst']} ({f(w['worst_m'])}) | {f(w['s_spread_m'])} "
                      f"| {', '.join(w['states'])} |")  # fmt: skip
-    lines += ["", "| process | RSS MB first → last | fds first → last |", "|---|---|---|"]
+    lines += ["", "| process | RSS MB first → last | fds first → last | CPU % (mean) |",
+              "|---|---|---|---|"]  # fmt: skip
     for name, xs in sorted(r["samples"].items()):
-        lines.append(f"| {name} | {xs[0][1]:.0f} → {xs[-1][1]:.0f} | {xs[0][2]} → {xs[-1][2]} |")
+        share = soak_rules.cpu_percent(xs)
+        cpu = f"{share:.1f}" if math.isfinite(share) else "-"
+        lines.append(f"| {name} | {xs[0][1]:.0f} → {xs[-1][1]:.0f} | {xs[0][2]} → {xs[-1][2]} "
+                     f"| {cpu} |")  # fmt: skip
     return "\n".join(lines)
 
 
 def main(minutes: float, vehicles: int, out: str | None, config: str, prefix: str,
-         faults: str) -> int:  # fmt: skip
+         faults: str, delay: float = 0.0) -> int:  # fmt: skip
     """``soak --bed``: needs root; exit 0 on PASS, 1 on FAIL, 2 when it cannot run."""
     if os.geteuid() != 0:
         print("soak --bed: needs root (network namespaces)", file=sys.stderr)
@@ -342,7 +375,7 @@ def main(minutes: float, vehicles: int, out: str | None, config: str, prefix: st
     kinds = tuple(k for k in faults.split(",") if k)
     cfg = long_fleet(load_model(config, FleetRunConfig), minutes, vehicles)
     folder = FsPath(out or "out/bench/soak_bed")
-    r = soak_bed(cfg, int(minutes), folder, prefix, kinds)
+    r = soak_bed(cfg, int(minutes), folder, prefix, kinds, delay)
     print(table(r))
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"namespaces left: {r['left'] or 'none'}")

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import combinations
+from itertools import combinations, pairwise
 from typing import Any
 
 BED_FAULTS = ("kill", "freeze", "loss", "partition")
@@ -33,7 +33,8 @@ RSS_GROWTH = 1.2
 RSS_SLACK_MB = 10.0
 FD_SLACK = 5
 
-Samples = dict[str, list[tuple[float, float, int]]]  # name -> (s, RSS MB, fds)
+# name -> (s, RSS MB, fds[, CPU s]): the CPU time since the process started (older soaks: none)
+Samples = dict[str, list[tuple[float, ...]]]
 
 
 @dataclass(frozen=True)
@@ -84,12 +85,22 @@ def resources_ok(samples: Samples) -> list[str]:
         live = [x for x in xs if x[2] >= 0 and math.isfinite(x[1])]
         if len(live) < 2:
             continue
-        (_, rss0, fd0), (_, rss1, fd1) = live[0], live[-1]
+        (rss0, fd0), (rss1, fd1) = live[0][1:3], live[-1][1:3]
         if rss1 > rss0 * RSS_GROWTH + RSS_SLACK_MB:
             bad.append(f"{name} RSS {rss0:.0f} → {rss1:.0f} MB")
         if fd1 > fd0 + FD_SLACK:
             bad.append(f"{name} fds {fd0} → {fd1}")
     return bad
+
+
+def cpu_percent(xs: list[tuple[float, ...]]) -> float:
+    """A process's mean CPU share over its samples, % of one core (NaN: fewer than two CPU
+    readings). A CPU time that fell is a successor's (a restarted companion), counted from 0."""
+    live = [(x[0], x[3]) for x in xs if len(x) > 3 and math.isfinite(x[3])]
+    if len(live) < 2 or live[-1][0] <= live[0][0]:
+        return math.nan
+    used = sum(b if b < a else b - a for (_, a), (_, b) in pairwise(live))
+    return 100.0 * used / (live[-1][0] - live[0][0])
 
 
 def verdict(rows: list[dict[str, Any]], samples: Samples, safety_m: float) -> list[str]:

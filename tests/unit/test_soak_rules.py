@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 import pytest
 
 from swarm_common.config import load_model
 from swarm_tools.bench import soak_rules
-from swarm_tools.bench.soak_bed import SPEED, _name, long_fleet
+from swarm_tools.bench.soak_bed import SPEED, _name, long_fleet, member, table
 from swarm_tools.fleet.config import FleetRunConfig
 from swarm_tools.netbed import impair
 
@@ -97,6 +98,41 @@ def test_process_names_from_command_lines() -> None:
     assert _name(["/p", "-m", "swarm_tools.netbed.launch", "/o/job.json"], "/o") == "launcher"
     assert _name([*py, "router", "--keys", "/o/keys", "--router-id", "1"], "/o") == "router 1"
     assert _name([*py, "record", "/o/x"], "/o") is None
+
+
+def test_the_relay_hub_is_the_flights_by_the_beds_namespaces() -> None:
+    """The hub's command line (netbed.run._relays) names no flight folder: it is found by
+    the bed's namespaces in its --link arguments, and sampled like the companions."""
+    hub = [sys.executable, "-P", "-m", "swarm_tools.netbed.hub",
+           "--link", "swnbq-vehicle0", "10.77.0.2:7450", "127.0.0.1:7450",
+           "--link", "swnbq-vehicle1", "10.77.0.3:7451", "127.0.0.1:7451",
+           "--delay", "0.05"]  # fmt: skip
+    assert member(hub, "/o", "swnbq") == "relay hub"
+    assert member(hub, "/o", "swnbx") is None  # another bed's hub
+    companion = [sys.executable, "-P", "-m", "swarm_tools.cli", "companion", "--config",
+                 "/o/configs/companion3.yaml"]  # fmt: skip
+    assert member(companion, "/o", "swnbq") == "companion 3"
+    assert member(companion, "/elsewhere", "swnbq") is None
+    assert member(["ip", "netns", "exec", "swnbq-vehicle3", *companion], "/o", "swnbq") is None
+    assert member([], "/o", "swnbq") is None
+
+
+def test_cpu_share_counts_a_successors_time_from_zero() -> None:
+    assert soak_rules.cpu_percent([(0.0, 100.0, 17, 1.0), (60.0, 100.0, 17, 7.0)]) == 10.0
+    restarted = [(0.0, 200.0, 45, 10.0), (30.0, 200.0, 45, 13.0), (60.0, 200.0, 45, 2.0)]
+    assert soak_rules.cpu_percent(restarted) == pytest.approx(100.0 * 5.0 / 60.0)
+    assert math.isnan(soak_rules.cpu_percent([(0.0, 100.0, 17), (60.0, 100.0, 17)]))
+    gone = [(0.0, 100.0, 17, 1.0), (60.0, math.nan, -1, math.nan)]
+    assert math.isnan(soak_rules.cpu_percent(gone))
+
+
+def test_the_hubs_samples_are_in_the_rule_and_the_table() -> None:
+    hub = [(0.0, 30.0, 60, 0.5), (60.0, 50.0, 60, 6.5)]
+    assert soak_rules.verdict([_row(1)], {"relay hub": hub}, 3.0) == ["relay hub RSS 30 → 50 MB"]
+    r = {"rows": [], "samples": {"relay hub": hub, "simulator": FLAT["simulator"]}}
+    lines = table(r).splitlines()
+    assert "| relay hub | 30 → 50 | 60 → 60 | 10.0 |" in lines
+    assert "| simulator | 100 → 101 | 17 → 17 | - |" in lines  # an older soak's samples
 
 
 def test_loss_both_ways_keys_on_the_swarm_subnet() -> None:
