@@ -84,6 +84,7 @@ OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a 
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
 MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
+WAKE_MERGE = 1e-3  # s: a look due this soon after a wake-up is taken in it (one wake-up)
 _LAW_STATES = FLYING - {State.CLIMB}
 _HOLDING_FOR_US = frozenset({FlightMode.HOLD, FlightMode.OFFBOARD})  # nobody else took it
 
@@ -504,7 +505,9 @@ class Companion:
         arrived (those that came before the window, at its start; after a look that found
         nothing urgent, the next waits :data:`~companion.urgency.LOOK_GAP` of a period, so a
         spread-out swarm's states are judged a few at a time). No polling: ``select``
-        sleeps until a message, a state or the deadline. Returns why an early tick is due
+        sleeps until a message, a state or the deadline; where a wait ends (the window's
+        start, a gap's end) the look follows at once, and a look due within
+        :data:`WAKE_MERGE` of a wake-up is taken in it. Returns why an early tick is due
         now (None: the periodic tick is)."""
         ap_fd = self.autopilot.fileno()
         bus_fd = self.bus.wake_fd() if self.cfg.early_tick else None
@@ -519,8 +522,10 @@ class Companion:
             left = min(deadline, early_at) - now
             if left <= 0:
                 return None
-            watch = watch and now < closes  # too late for an early tick: the periodic one
-            listen = watch and now >= look_from  # before the window, states wait for it
+            # Too late for an early tick (or a look due only as the window closes): the
+            # periodic tick takes what arrives.
+            watch = watch and now < closes and look_from < closes - WAKE_MERGE
+            listen = watch and now >= look_from - WAKE_MERGE  # before: states wait for it
             fds = [fd for fd in (ap_fd, bus_fd if listen else None) if fd is not None]
             wait = min(left, 0.1)  # the stop event is looked at every 0.1 s at least
             if watch and not listen:
@@ -537,8 +542,12 @@ class Companion:
             try:
                 if ap_fd is not None and ap_fd in readable:
                     self._telemetry_between_ticks()
-                if listen and bus_fd in readable:
-                    why = self._urgent()
+                woken = listen and bus_fd in readable
+                # A wait for the look's time that ended (or a wake-up just before it): look
+                # now, not after one more select that would return at once.
+                due = watch and not listen and self.clock() >= look_from - WAKE_MERGE
+                if woken or due:
+                    arrived, why = self._urgent()
                     if why is not None:
                         watch = False  # one early tick per period at most
                         at = early_tick_at(
@@ -546,8 +555,9 @@ class Companion:
                         )
                         early_at = math.inf if at is None else at
                         self.counters[f"urgent_{why}"] += 1
-                    else:  # states arriving soon after wait, and are judged together
+                    elif arrived or woken:  # states arriving soon after wait, judged together
                         look_from = next_look(self.clock(), self.dt)
+                    # Nothing had arrived: listen, the descriptor tells when something does.
             except Exception:  # the tick will meet it again, and contain it
                 self.counters["between_ticks_error"] += 1
                 stop.wait(max(0.0, deadline - self.clock()))
@@ -564,18 +574,20 @@ class Companion:
             self.counters["early_publish"] += 1
             self._publish(own_state(ap.telemetry, self.origin, now), now)
 
-    def _urgent(self) -> str | None:
-        """Why a state the bus brought since the last look calls for an early tick."""
+    def _urgent(self) -> tuple[bool, str | None]:
+        """Whether the bus brought states since the last look, and why one of them calls
+        for an early tick (None: none does)."""
         law, safety = self.cfg.law, self.cfg.safety
         influence = law.safety_distance * law.repulsion_influence
-        for msg in self.bus.poll_states():
+        states = self.bus.poll_states()
+        for msg in states:
             why = urgency(
                 msg, self.table.entry(msg.vehicle), self._own_pos, influence,
                 safety.vertical_clearance,
             )  # fmt: skip
             if why is not None:
-                return why
-        return None
+                return True, why
+        return bool(states), None
 
     def _contain(self, errors: int) -> None:
         """After a failed tick: zero velocity; after three in a row, the autopilot's hold."""

@@ -30,7 +30,9 @@ leg reports its CPU by thread too (``threads_pct_core``). ``--spread``: the fake
 publish at their own phases of the period (a real fleet) instead of in one burst;
 ``--port-base P``: the companion's MAVLink port (the simulator's P + 40, Zenoh P + 1).
 ``--sections DIR``: one more leg of this tree's companion with the CPU of its loop's
-sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.json.
+sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.json; with
+``--baseline-src``, every A/B leg instead (DIR/MODE-ROUND.json). Every leg also reports its
+early ticks and early publishes (from the tick log).
 """
 
 from __future__ import annotations
@@ -322,6 +324,7 @@ def measure(
                 p.kill()
     recs = [json.loads(x) for x in lines[n0:-1]]
     used = [len(r["neighbours"]) for r in recs]
+    early_publish = recs[-1].get("published_early", 0) - recs[0].get("published_early", 0)
     dur = [float(r.get("dur_ms", math.nan)) for r in recs]
     return {
         "mode": mode,
@@ -334,6 +337,8 @@ def measure(
         "rate_hz": (len(lines) - n0) / (w1 - w0),
         "tick_ms_p50": _percentile(dur, 0.5),
         "tick_ms_p90": _percentile(dur, 0.9),
+        "early_ticks": sum(1 for r in recs if r.get("early")),
+        "early_publishes": early_publish if recs else 0,
         "cpu_pct_core": 100 * (c1 - c0) / (w1 - w0),
         "router_cpu_pct_core": 100 * (r1 - r0) / (w1 - w0),
         "threads_pct_core": {
@@ -347,6 +352,7 @@ def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] neighbours used per tick: median {r['neighbours_median']} (of {N_FAKE})")
     print(f"[{r['mode']}] ticks: {r['ticks']} ({r['rate_hz']:.1f} Hz), tick duration p50 "
           f"{r['tick_ms_p50']:.2f} ms, p90 {r['tick_ms_p90']:.2f} ms")  # fmt: skip
+    print(f"[{r['mode']}] early ticks {r['early_ticks']}, early publishes {r['early_publishes']}")
     print(f"[{r['mode']}] companion CPU: {r['cpu_pct_core']:.2f} % of one core", flush=True)
     if r.get("router_cpu_pct_core"):
         print(f"[{r['mode']}] router CPU: {r['router_cpu_pct_core']:.2f} % of one core")
@@ -356,18 +362,28 @@ def _print(r: dict[str, Any]) -> None:
 
 def _against_baseline(
     seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE,
-    spread: bool = False,
+    spread: bool = False, sections: Path | None = None,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """This tree's companion and each baseline's, taking turns; the ratios printed. The
-    first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…"""
+    first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…
+    ``sections``: every leg under the section timer, DIR/MODE-ROUND.json (each tree's own
+    :mod:`.sections`), its table printed."""
+    from swarm_tools.bench.sections import table
+
     results = []
     legs: list[tuple[str, str | None]] = [("current", None)]
     for k, where in enumerate(baselines):
         legs.append(("baseline" if k == 0 else f"baseline{k + 1}", str(Path(where).resolve())))
-    for _ in range(rounds):
+    for n in range(rounds):
         for mode, src in legs:
-            results.append(measure(seconds, mode, src=src, port_base=port_base, spread=spread))
-            _print(results[-1])
+            out = None if sections is None else sections.resolve() / f"{mode}-{n + 1}.json"
+            r = measure(seconds, mode, src=src, port_base=port_base, spread=spread, sections=out)
+            if out is not None:
+                r["sections"] = json.loads(out.read_text())
+            results.append(r)
+            _print(r)
+            if out is not None:
+                print("\n".join(table(r["sections"])), flush=True)
     cpu = {m: [r["cpu_pct_core"] for r in results if r["mode"] == m] for m, _ in legs}
     for (mode, src), values in zip(legs, cpu.values(), strict=True):
         print(f"{mode} ({src or '.'}): CPU {', '.join(f'{c:.2f}' for c in values)} % of one core")
@@ -428,7 +444,12 @@ def main() -> None:
     if args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
-        results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)
+        if args.sections:
+            args.sections.mkdir(parents=True, exist_ok=True)
+        results = _against_baseline(
+            args.seconds, args.rounds, args.baseline_src, args.port_base, args.spread,
+            args.sections,
+        )  # fmt: skip
     elif not args.secure:
         results.append(measure(args.seconds, port_base=args.port_base, spread=args.spread))
         _print(results[-1])
@@ -453,7 +474,7 @@ def main() -> None:
         results.append(measure(args.seconds, "profiled", profile=out, **where))
         _print(results[-1])
         print(f"profile: {out}")
-    if args.sections:
+    if args.sections and not args.baseline_src:
         from swarm_tools.bench.sections import table
 
         args.sections.mkdir(parents=True, exist_ok=True)
