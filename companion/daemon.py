@@ -543,9 +543,10 @@ class Companion:
                 if ap_fd is not None and ap_fd in readable:
                     self._telemetry_between_ticks()
                 woken = listen and bus_fd in readable
-                # A wait for the look's time that ended (or a wake-up just before it): look
-                # now, not after one more select that would return at once.
+                # A wait for the look's time that ended (or a wake-up just before it), with
+                # states waiting: look now, not after one more select that returns at once.
                 due = watch and not listen and self.clock() >= look_from - WAKE_MERGE
+                due = due and self.bus.arrived()
                 if woken or due:
                     arrived, why = self._urgent()
                     if why is not None:
@@ -557,7 +558,6 @@ class Companion:
                         self.counters[f"urgent_{why}"] += 1
                     elif arrived or woken:  # states arriving soon after wait, judged together
                         look_from = next_look(self.clock(), self.dt)
-                    # Nothing had arrived: listen, the descriptor tells when something does.
             except Exception:  # the tick will meet it again, and contain it
                 self.counters["between_ticks_error"] += 1
                 stop.wait(max(0.0, deadline - self.clock()))

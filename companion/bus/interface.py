@@ -54,6 +54,10 @@ class Bus(Protocol):
         kept for the next :meth:`take` as well: the daemon looks at them between ticks."""
         ...
 
+    def arrived(self) -> bool:
+        """States wait for :meth:`poll_states` (cheap: no system call, no lock)."""
+        ...
+
     def wake_fd(self) -> int | None:
         """A file descriptor readable while states wait for :meth:`poll_states` (None: the
         bus cannot wake the daemon, which then looks at it only at its ticks)."""

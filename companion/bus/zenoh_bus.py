@@ -240,6 +240,10 @@ class SwarmBus:
         """Readable while states wait for :meth:`poll_states` (one byte however many)."""
         return self._wake_r
 
+    def arrived(self) -> bool:
+        """States wait for :meth:`poll_states` (a flag read: no system call, no lock)."""
+        return self._woken
+
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so

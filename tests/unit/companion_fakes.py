@@ -136,6 +136,9 @@ class FakeBus:
             self._wake = os.pipe()
         return self._wake[0]
 
+    def arrived(self) -> bool:
+        return bool(self.arriving)
+
     def poll_states(self) -> list[StateMsg]:
         """What arrived, for a look between ticks; it is in the next take too."""
         fresh, self.arriving = self.arriving, []

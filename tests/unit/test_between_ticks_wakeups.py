@@ -79,13 +79,12 @@ def _timeline(c: Companion, monkeypatch: pytest.MonkeyPatch) -> tuple[Timeline, 
     assert isinstance(bus, FakeBus) and isinstance(c.clock, FakeClock)
     t = Timeline(c.clock, bus, c.last_tick_at + 2 * c.dt)
     monkeypatch.setattr(daemon_module, "select", t)
-    found: list[float] = []
+    found: list[float] = []  # when a look found states; -1: a look that found none
     real = bus.poll_states
 
     def poll() -> list[StateMsg]:
         fresh = real()
-        if fresh:
-            found.append(c.clock())
+        found.append(c.clock() if fresh else -1.0)
         return fresh
 
     bus.poll_states = poll  # type: ignore[method-assign]
