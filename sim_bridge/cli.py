@@ -14,6 +14,7 @@ from sim_bridge.fleet import BindError, Fleet
 from sim_bridge.sharded import ShardedFleet, WorkerFailedError
 from sim_bridge.shards import auto_workers, plan_shards
 from swarm_common.config import cli_number, load_model, model_from_mapping
+from swarm_common.gc_tuning import freeze_after_start
 from swarm_common.logs import setup_logging
 from swarm_common.mavlink_signing import SigningKeyError
 
@@ -73,6 +74,7 @@ async def serve(cfg: FleetConfig) -> None:
     except BaseException:
         await fleet.close()
         raise
+    freeze_after_start()  # the fleet's objects live as long as the process
     try:
         await fleet.run(stop)
     finally:

@@ -10,7 +10,6 @@ simply sleeps less between steps.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import random
 import threading
@@ -31,6 +30,7 @@ from sim_bridge.link import MavlinkLink, TcpClientLink, bound_socket
 from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
+from sim_bridge.step_stats import StepStats
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
@@ -87,6 +87,7 @@ class Fleet:
         self._servers: list[asyncio.AbstractServer] = []
         self._faults = FaultSchedule(f for f in cfg.faults if f.vehicle in self.shard)
         self.all_ready_at: float | None = None
+        self.step_stats: StepStats | None = None  # a benchmark's instrument (:meth:`run`)
         self._origins: np.ndarray | None = None
 
     def sim_time(self) -> float:
@@ -231,13 +232,19 @@ class Fleet:
         """Step physics until ``stop`` is set."""
         wall_step = self.dt / self.cfg.speed
         next_wall = time.monotonic()
+        stats, slept, start, cpu0 = self.step_stats, True, 0.0, 0.0
         while not stop.is_set():
+            if stats is not None:
+                start, cpu0 = time.monotonic(), stats.begin()
             self.step()
             next_wall += wall_step
-            delay = next_wall - time.monotonic()
+            end = time.monotonic()
+            delay = next_wall - end
+            if stats is not None:
+                stats.record(start, end, cpu0, next_wall - wall_step, slept, delay <= 0)
+                slept = delay > 0
             if delay > 0:
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(stop.wait(), timeout=delay)
+                await asyncio.sleep(delay)  # ``stop`` is seen at most one step late
             else:
                 self.overruns += 1
                 if delay < -1.0:  # far behind: do not try to catch up a whole second

@@ -107,9 +107,15 @@ class MavlinkHandler:
                 self._send(msg, name)
         if self.flight.faults.telemetry_frozen:
             return
+        # A message due on several links in this step is built once and packed per link
+        # (each its own sequence number and signature): the same bytes as one build each.
+        built: dict[int, Message] = {}
         for name, lk in self.links.items():
             for msg_id in lk.streams.due(now):
-                self._emit(msg_id, name)
+                msg = built.get(msg_id)
+                if msg is None:
+                    msg = built[msg_id] = telemetry.BUILDERS[msg_id](self.flight, self.encoder)
+                self._send(msg, name)
 
     def reboot(self, now: float) -> None:
         """Reboot the flight; the first heartbeat comes when it boots again."""

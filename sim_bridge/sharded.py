@@ -43,12 +43,15 @@ class ShardedFleet:
         shards: list[Shard],
         log: Callable[[str], None] = print,
         worker_logs: bool = True,
+        step_stats: bool = False,
     ) -> None:
-        """``worker_logs``: the workers print their own lines (prefixed) to stdout."""
+        """``worker_logs``: the workers print their own lines (prefixed) to stdout;
+        ``step_stats``: each worker times its steps (its :attr:`stats` gain ``steps``)."""
         self.cfg, self.shards, self.log = cfg, shards, log
         self.worker_logs = worker_logs
+        self.step_stats = step_stats
         self.failed: str | None = None  # why the fleet stopped on its own
-        self.stats: dict[int, dict[str, float]] = {}
+        self.stats: dict[int, dict[str, Any]] = {}
         self.behind: dict[int, float] = {s.worker: 0.0 for s in shards}
         self._procs: dict[int, BaseProcess] = {}
         self._conns: dict[int, Connection] = {}
@@ -79,7 +82,7 @@ class ShardedFleet:
             here, there = ctx.Pipe()
             proc = ctx.Process(
                 target=worker_main,
-                args=(self.cfg, s, there, self.worker_logs),
+                args=(self.cfg, s, there, self.worker_logs, self.step_stats),
                 name=f"sim-{s.label}",
                 daemon=True,
             )

@@ -135,6 +135,8 @@ class VehicleSigning:
     def pack(self, msg: Message, encoder: Encoder, link: str) -> bytes:
         """``msg`` packed by ``encoder`` (its ids and sequence) and signed as link ``link``
         signs (not at all when signing is off)."""
+        if self.key is None:  # every link's state is off: the encoder's own (off) packs alike
+            return bytes(msg.pack(encoder))
         saved = encoder.signing
         encoder.signing = state = self.link(link)
         if state.sign_outgoing:

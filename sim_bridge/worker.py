@@ -22,14 +22,19 @@ from typing import Any
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import BindError, Fleet, control_request
 from sim_bridge.shards import Shard
+from sim_bridge.step_stats import StepStats
+from swarm_common.gc_tuning import freeze_after_start
 from swarm_common.mavlink_signing import SigningKeyError
 
 
-def worker_main(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool = True) -> None:
+def worker_main(
+    cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool = True, step_stats: bool = False
+) -> None:
     """Process entry point; exit status 0 after a stop, 2 when the slice cannot start.
-    ``logs``: print the fleet's lines, prefixed with the worker."""
+    ``logs``: print the fleet's lines, prefixed with the worker; ``step_stats``: time every
+    step and collection (:mod:`sim_bridge.step_stats`), in the final stats as ``steps``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.exit(asyncio.run(_serve(cfg, shard, conn, logs)))
+    sys.exit(asyncio.run(_serve(cfg, shard, conn, logs, step_stats)))
 
 
 def _prefixed(label: str, line: str) -> str:
@@ -37,7 +42,9 @@ def _prefixed(label: str, line: str) -> str:
     return f"sim {label}: {line.removeprefix('sim: ')}"
 
 
-async def _serve(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool) -> int:
+async def _serve(
+    cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool, step_stats: bool
+) -> int:
     w = shard.worker
 
     def log(line: str) -> None:
@@ -61,6 +68,9 @@ async def _serve(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool) -
         text = f"cannot bind {err.strerror}" if isinstance(err, BindError) else str(err)
         conn.send(("fatal", w, 2, text))
         return 2
+    freeze_after_start()
+    if step_stats:
+        fleet.step_stats = StepStats(fleet.dt / cfg.speed, gc_times=True)
     loop.add_reader(conn.fileno(), _on_parent, fleet, conn, stop)
     conn.send(("ready", w, os.getpid()))
     cpu0, wall0 = time.process_time(), time.monotonic()
@@ -71,11 +81,14 @@ async def _serve(cfg: FleetConfig, shard: Shard, conn: Connection, logs: bool) -
         watch.cancel()
         loop.remove_reader(conn.fileno())
         await fleet.close()
-    stats = {
+    stats: dict[str, Any] = {
         "ticks": fleet.ticks, "overruns": fleet.overruns, "sim_time": fleet.sim_time(),
         "behind_s": fleet.behind_s, "cpu_s": time.process_time() - cpu0,
         "wall_s": time.monotonic() - wall0,
     }  # fmt: skip
+    if fleet.step_stats is not None:
+        fleet.step_stats.close()
+        stats["steps"] = fleet.step_stats.summary()
     with contextlib.suppress(OSError):  # the parent may be gone
         conn.send(("stats", w, stats))
     return 0

@@ -12,6 +12,11 @@ vehicles' API and GCS ports). Reported per size: the ratio
 of simulated to wall time, the share of physics steps that started late, the simulator's
 CPU (fraction of one core) and CPU per vehicle, and messages sent per second.
 
+Below each row, unless ``--no-step-stats``: each loop's step-time table
+(:mod:`sim_bridge.step_stats`: step wall and CPU time, time off CPU, wake-up overshoot, CPU
+between steps, p50/p90/p99/max against the 20 ms budget; what the late steps had in common;
+Python's collections per generation).
+
 ``--workers 1,2`` runs every size once per worker count, side by side (A/B in one run):
 1 is today's single process, K > 1 the fleet sharded over K worker processes
 (:mod:`sim_bridge.sharded`), its CPU summed over the workers and the parent, its
@@ -35,6 +40,9 @@ from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import Fleet
 from sim_bridge.sharded import ShardedFleet
 from sim_bridge.shards import plan_shards
+from sim_bridge.step_stats import StepStats
+from sim_bridge.step_stats import table as step_table
+from swarm_common.gc_tuning import freeze_after_start
 
 BASE = 24500  # ports BASE..BASE+499 on two loopback addresses
 SIM_ADDR, SINK_ADDR = "127.0.0.1", "127.0.0.2"
@@ -65,9 +73,12 @@ def _sink(ports: list[int], stop: Any, counts: Any) -> None:
         s.close()
 
 
-async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
+async def _measure(cfg: FleetConfig, seconds: float, step_stats: bool) -> dict[str, Any]:
     fleet = Fleet(cfg, log=lambda s: None)
     await fleet.start()
+    freeze_after_start()  # as `swarm sim` does
+    if step_stats:
+        fleet.step_stats = StepStats(fleet.dt / cfg.speed, gc_times=True)
     stop = asyncio.Event()
     cpu0, wall0 = time.process_time(), time.monotonic()
     task = asyncio.create_task(fleet.run(stop))
@@ -76,7 +87,12 @@ async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
     await task
     cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
     await fleet.close()
+    steps = []
+    if fleet.step_stats is not None:
+        fleet.step_stats.close()
+        steps = [fleet.step_stats.summary()]
     return {
+        "steps": steps,
         "sim_over_wall": fleet.sim_time() / wall,
         "late_step_fraction": fleet.overruns / max(fleet.ticks, 1),
         "cpu_cores": cpu / wall,
@@ -84,8 +100,11 @@ async def _measure(cfg: FleetConfig, seconds: float) -> dict[str, float]:
     }
 
 
-async def _measure_sharded(cfg: FleetConfig, seconds: float, workers: int) -> dict[str, Any]:
-    fleet = ShardedFleet(cfg, plan_shards(cfg.vehicles, workers), lambda s: None, False)
+async def _measure_sharded(
+    cfg: FleetConfig, seconds: float, workers: int, step_stats: bool
+) -> dict[str, Any]:
+    shards = plan_shards(cfg.vehicles, workers)
+    fleet = ShardedFleet(cfg, shards, lambda s: None, False, step_stats)
     await fleet.start()
     cpu0, wall0 = time.process_time(), time.monotonic()
     await asyncio.sleep(seconds)
@@ -102,10 +121,13 @@ async def _measure_sharded(cfg: FleetConfig, seconds: float, workers: int) -> di
         "cpu_per_vehicle_pct_core": 100 * cores / cfg.vehicles,
         "worker_late_fractions": [s["overruns"] / max(s["ticks"], 1) for s in st],
         "worker_cores": [s["cpu_s"] / s["wall_s"] for s in st],
+        "steps": [s["steps"] for s in st if "steps" in s],
     }
 
 
-def run_size(n: int, seconds: float, workers: int = 1, base: int = BASE) -> dict[str, Any]:
+def run_size(
+    n: int, seconds: float, workers: int = 1, base: int = BASE, step_stats: bool = True
+) -> dict[str, Any]:
     api_remote = [base + i for i in range(n)]
     gcs_remote = base + 499
     stop = mp.get_context("spawn").Event()
@@ -122,9 +144,11 @@ def run_size(n: int, seconds: float, workers: int = 1, base: int = BASE) -> dict
                    "gcs_local": base + 250, "gcs_remote": gcs_remote},
         )  # fmt: skip
         if workers > 1:
-            result: dict[str, Any] = asyncio.run(_measure_sharded(cfg, seconds, workers))
+            result: dict[str, Any] = asyncio.run(
+                _measure_sharded(cfg, seconds, workers, step_stats)
+            )
         else:
-            result = dict(asyncio.run(_measure(cfg, seconds)))
+            result = asyncio.run(_measure(cfg, seconds, step_stats))
     finally:
         stop.set()
         sink.join(10)
@@ -143,6 +167,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--workers", default="1", help="worker counts to compare, e.g. 1,2")
     ap.add_argument("--base-port", type=int, default=BASE, help="ports base..base+499")
+    ap.add_argument("--no-step-stats", action="store_true", help="no step-time tables")
     args = ap.parse_args()
     rows = []
     print(
@@ -151,7 +176,7 @@ def main() -> None:
     )
     counts = [int(x) for x in args.workers.split(",")]
     for n, k in ((int(x), k) for x in args.sizes.split(",") for k in counts):
-        r = run_size(n, args.seconds, k, args.base_port)
+        r = run_size(n, args.seconds, k, args.base_port, not args.no_step_stats)
         rows.append(r)
         print(
             f"{n:>8} {k:>7} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "
@@ -159,6 +184,8 @@ def main() -> None:
             f"{r['messages_per_s']:>9.0f}",
             flush=True,
         )
+        for w, st in enumerate(r["steps"]):
+            print(step_table(f"  loop {w}" if k > 1 else "  loop", st), flush=True)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"cpus": os.cpu_count(), "rows": rows}, indent=1))
