@@ -83,21 +83,30 @@ class Streams:
 
     def due(self, now: float) -> list[int]:
         """Message ids due at ``now``; schedules their next time."""
-        if now + 1e-9 < self._earliest:
+        cut = now + 1e-9
+        if cut < self._earliest:
             return []  # what the loop below would find, without it
         out = []
+        next_due, phase, earliest = self.next_due, self.phase, math.inf
         for msg_id, interval in self.interval.items():
-            t = self.next_due.get(msg_id)
-            if t is None and self.phase > 0.0:
-                self.next_due[msg_id] = t = now + self.phase * interval
-            if t is None or now + 1e-9 >= t:
+            t = next_due.get(msg_id)
+            if t is None:
+                if phase > 0.0:
+                    next_due[msg_id] = t = now + phase * interval
+                else:  # first send now
+                    out.append(msg_id)
+                    next_due[msg_id] = t = now + interval
+                    earliest = min(earliest, t)
+                    continue
+            if cut >= t:
                 out.append(msg_id)
                 # Keep the phase (no drift), but never queue up missed sends.
-                base = now if t is None or now - t > interval else t
-                self.next_due[msg_id] = base + interval
-        due = self.next_due
-        known = due and len(due) == len(self.interval)
-        self._earliest = min(due.values()) if known else -math.inf
+                next_due[msg_id] = t = (now if now - t > interval else t) + interval
+            if t < earliest:
+                earliest = t
+        # Every stream scheduled: none is due before the earliest of them.
+        known = next_due and len(next_due) == len(self.interval)
+        self._earliest = earliest if known else -math.inf
         return out
 
 
