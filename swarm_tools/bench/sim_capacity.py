@@ -17,6 +17,10 @@ Below each row, unless ``--no-step-stats``: each loop's step-time table
 between steps, p50/p90/p99/max against the 20 ms budget; what the late steps had in common;
 Python's collections per generation).
 
+``--sink-nice 19`` lowers the sink's priority, so that the simulator's steps compete less
+with the load generator for the two cores (the sink still drains every port: it needs far
+less than the core left over).
+
 ``--workers 1,2`` runs every size once per worker count, side by side (A/B in one run):
 1 is today's single process, K > 1 the fleet sharded over K worker processes
 (:mod:`sim_bridge.sharded`), its CPU summed over the workers and the parent, its
@@ -48,7 +52,9 @@ BASE = 24500  # ports BASE..BASE+499 on two loopback addresses
 SIM_ADDR, SINK_ADDR = "127.0.0.1", "127.0.0.2"
 
 
-def _sink(ports: list[int], stop: Any, counts: Any) -> None:
+def _sink(ports: list[int], stop: Any, counts: Any, nice: int = 0) -> None:
+    if nice:
+        os.nice(nice)
     sel = selectors.DefaultSelector()
     socks = []
     for port in ports:
@@ -126,14 +132,15 @@ async def _measure_sharded(
 
 
 def run_size(
-    n: int, seconds: float, workers: int = 1, base: int = BASE, step_stats: bool = True
-) -> dict[str, Any]:
+    n: int, seconds: float, workers: int = 1, base: int = BASE, step_stats: bool = True,
+    sink_nice: int = 0,
+) -> dict[str, Any]:  # fmt: skip
     api_remote = [base + i for i in range(n)]
     gcs_remote = base + 499
     stop = mp.get_context("spawn").Event()
     counts = mp.get_context("spawn").Value("q", 0)
     sink = mp.get_context("spawn").Process(
-        target=_sink, args=([*api_remote, gcs_remote], stop, counts)
+        target=_sink, args=([*api_remote, gcs_remote], stop, counts, sink_nice)
     )
     sink.start()
     time.sleep(1.0)
@@ -168,6 +175,9 @@ def main() -> None:
     ap.add_argument("--workers", default="1", help="worker counts to compare, e.g. 1,2")
     ap.add_argument("--base-port", type=int, default=BASE, help="ports base..base+499")
     ap.add_argument("--no-step-stats", action="store_true", help="no step-time tables")
+    ap.add_argument(
+        "--sink-nice", type=int, default=0, help="the sink's niceness (19: it yields the CPU)"
+    )
     args = ap.parse_args()
     rows = []
     print(
@@ -176,7 +186,7 @@ def main() -> None:
     )
     counts = [int(x) for x in args.workers.split(",")]
     for n, k in ((int(x), k) for x in args.sizes.split(",") for k in counts):
-        r = run_size(n, args.seconds, k, args.base_port, not args.no_step_stats)
+        r = run_size(n, args.seconds, k, args.base_port, not args.no_step_stats, args.sink_nice)
         rows.append(r)
         print(
             f"{n:>8} {k:>7} {r['sim_over_wall']:>9.3f} {100 * r['late_step_fraction']:>9.1f}% "
