@@ -164,8 +164,15 @@ def _sys_status(f: Flight, enc: Encoder) -> Message:
     )  # fmt: skip
 
 
+def _pos_vel(f: Flight) -> tuple[list[float], list[float]]:
+    """The step's reported position and velocity as Python floats: numpy scalars cost
+    several times more in the builders' arithmetic and in pymavlink's ``struct`` packing
+    (the values, and so the bytes, are the same)."""
+    return f.reported_pos().tolist(), f.reported_vel().tolist()
+
+
 def _global_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = f.reported_pos(), f.reported_vel()
+    pos, vel = _pos_vel(f)
     g = f.geodetic()
     hdg = round(math.degrees(f.state.yaw) * 100) % 36000
     return enc.global_position_int_encode(
@@ -175,7 +182,7 @@ def _global_position(f: Flight, enc: Encoder) -> Message:
 
 
 def _local_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = f.reported_pos(), f.reported_vel()
+    pos, vel = _pos_vel(f)
     return enc.local_position_ned_encode(
         _time_boot_ms(f), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]
     )
@@ -188,7 +195,7 @@ def _attitude(f: Flight, enc: Encoder) -> Message:
 
 
 def _vfr_hud(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel()
+    vel = _pos_vel(f)[1]
     speed = math.hypot(vel[0], vel[1])
     heading = round(math.degrees(f.state.yaw)) % 360
     # Hover near half throttle, more climbing; nothing disarmed or on the ground.
@@ -203,7 +210,7 @@ def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
 
 
 def _gps_raw(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel()
+    vel = _pos_vel(f)[1]
     g = f.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
