@@ -244,7 +244,7 @@ class Fleet:
                 stats.record(start, end, cpu0, next_wall - wall_step, slept, delay <= 0)
                 slept = delay > 0
             if delay > 0:
-                await asyncio.sleep(delay)  # ``stop`` is seen at most one step late
+                await _pause(next_wall, stop)
             else:
                 self.overruns += 1
                 if delay < -1.0:  # far behind: do not try to catch up a whole second
@@ -320,6 +320,17 @@ class Fleet:
         self._transports.clear()
         await asyncio.sleep(0)
         self.tap.close()
+
+
+STOP_POLL = 0.1  # s: a slow simulation (speed < 1) still sees a stop this soon
+
+
+async def _pause(until: float, stop: asyncio.Event) -> None:
+    """Sleep until monotonic time ``until``, or until ``stop`` (seen within
+    :data:`STOP_POLL`): a plain sleep, cheaper than ``wait_for(stop.wait())``, which
+    makes a task each step."""
+    while (left := until - time.monotonic()) > 0 and not stop.is_set():
+        await asyncio.sleep(min(left, STOP_POLL))
 
 
 class _ControlProtocol(asyncio.DatagramProtocol):

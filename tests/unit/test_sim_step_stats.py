@@ -1,9 +1,13 @@
-"""The benchmark's step timing: percentiles, what the late steps had in common, collections."""
+"""The benchmark's step timing (percentiles, what the late steps had in common, collections)
+and the run loop's pause between steps."""
 
 from __future__ import annotations
 
+import asyncio
 import gc
+import time
 
+from sim_bridge.fleet import STOP_POLL, _pause
 from sim_bridge.step_stats import StepStats, percentiles, table
 
 
@@ -44,3 +48,18 @@ def test_collections_are_timed_per_generation_until_closed() -> None:
     gc.collect(0)
     assert st.gc_n[0] >= 1 and st.gc_n[2] >= 1 and st.gc_n[0] < 10
     assert st._on_gc not in gc.callbacks
+
+
+def test_pause_sleeps_until_the_time_or_a_stop() -> None:
+    async def run() -> tuple[float, float]:
+        stop = asyncio.Event()
+        t0 = time.monotonic()
+        await _pause(t0 + 0.03, stop)
+        slept = time.monotonic() - t0
+        asyncio.get_running_loop().call_later(0.01, stop.set)
+        t1 = time.monotonic()
+        await _pause(t1 + 60.0, stop)  # a minute-long step of a slow simulation
+        return slept, time.monotonic() - t1
+
+    slept, stopped = asyncio.run(run())
+    assert slept >= 0.03 and stopped < 0.01 + STOP_POLL + 5.0  # not the minute
