@@ -83,21 +83,30 @@ class Streams:
 
     def due(self, now: float) -> list[int]:
         """Message ids due at ``now``; schedules their next time."""
-        if now + 1e-9 < self._earliest:
+        cut = now + 1e-9
+        if cut < self._earliest:
             return []  # what the loop below would find, without it
         out = []
+        next_due, phase, earliest = self.next_due, self.phase, math.inf
         for msg_id, interval in self.interval.items():
-            t = self.next_due.get(msg_id)
-            if t is None and self.phase > 0.0:
-                self.next_due[msg_id] = t = now + self.phase * interval
-            if t is None or now + 1e-9 >= t:
+            t = next_due.get(msg_id)
+            if t is None:
+                if phase > 0.0:
+                    next_due[msg_id] = t = now + phase * interval
+                else:  # first send now
+                    out.append(msg_id)
+                    next_due[msg_id] = t = now + interval
+                    earliest = min(earliest, t)
+                    continue
+            if cut >= t:
                 out.append(msg_id)
                 # Keep the phase (no drift), but never queue up missed sends.
-                base = now if t is None or now - t > interval else t
-                self.next_due[msg_id] = base + interval
-        due = self.next_due
-        known = due and len(due) == len(self.interval)
-        self._earliest = min(due.values()) if known else -math.inf
+                next_due[msg_id] = t = (now if now - t > interval else t) + interval
+            if t < earliest:
+                earliest = t
+        # Every stream scheduled: none is due before the earliest of them.
+        known = next_due and len(next_due) == len(self.interval)
+        self._earliest = earliest if known else -math.inf
         return out
 
 
@@ -155,8 +164,15 @@ def _sys_status(f: Flight, enc: Encoder) -> Message:
     )  # fmt: skip
 
 
+def _pos_vel(f: Flight) -> tuple[list[float], list[float]]:
+    """The step's reported position and velocity as Python floats: numpy scalars cost
+    several times more in the builders' arithmetic and in pymavlink's ``struct`` packing
+    (the values, and so the bytes, are the same)."""
+    return f.reported_pos().tolist(), f.reported_vel().tolist()
+
+
 def _global_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = f.reported_pos(), f.reported_vel()
+    pos, vel = _pos_vel(f)
     g = f.geodetic()
     hdg = round(math.degrees(f.state.yaw) * 100) % 36000
     return enc.global_position_int_encode(
@@ -166,7 +182,7 @@ def _global_position(f: Flight, enc: Encoder) -> Message:
 
 
 def _local_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = f.reported_pos(), f.reported_vel()
+    pos, vel = _pos_vel(f)
     return enc.local_position_ned_encode(
         _time_boot_ms(f), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]
     )
@@ -179,7 +195,7 @@ def _attitude(f: Flight, enc: Encoder) -> Message:
 
 
 def _vfr_hud(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel()
+    vel = _pos_vel(f)[1]
     speed = math.hypot(vel[0], vel[1])
     heading = round(math.degrees(f.state.yaw)) % 360
     # Hover near half throttle, more climbing; nothing disarmed or on the ground.
@@ -194,7 +210,7 @@ def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
 
 
 def _gps_raw(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel()
+    vel = _pos_vel(f)[1]
     g = f.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
