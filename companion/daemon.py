@@ -181,6 +181,7 @@ class Companion:
         self.early_ticks = 0  # extra ticks on an urgent neighbour state (not in ``ticks``)
         self._last_early = False  # the tick before was an early one
         self._own_pos: tuple[float, float, float] | None = None  # at the last tick
+        self._urgent_seen: list[float] | None = None  # the tick record's ``urgent``
         self._next_status = -math.inf
         self._progress_of: tuple[Memory, State, Progress] | None = None
 
@@ -257,6 +258,7 @@ class Companion:
         # Record.
         if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
+        self._urgent_seen = None
 
     def _watch_link(self, inbox: Inbox, now: float) -> None:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
@@ -462,7 +464,7 @@ class Companion:
             reasons=plan.reasons if plan else [], requests=requests,
             progress_held=self.progress_held, obstacles=self.obstacle_ids,
             dur_ms=round((self.clock() - now) * 1000.0, 3),
-            published_early=self.counters["early_publish"], early=early,
+            published_early=self.counters["early_publish"], early=early, urgent=self._urgent_seen,
         )  # fmt: skip
 
     # ----------------------------------------------------------------------- loop
@@ -574,6 +576,7 @@ class Companion:
                 safety.vertical_clearance,
             )  # fmt: skip
             if why is not None:
+                self._urgent_seen = [msg.stamp, round(self.clock(), 4), msg.vehicle]
                 return why
         return None
 

@@ -32,6 +32,9 @@ class TickRecord:
     dur_ms: float = 0.0
     published_early: int = 0
     early: str | None = None  # why this tick ran before its period (an urgent neighbour)
+    # The urgent state judged between ticks since the last tick: [its sender's stamp, when
+    # we judged it (our clock), the sender] (latency breakdowns: swarm_tools.bench.latency)
+    urgent: list[float] | None = None
 
 
 class TickLog:

@@ -16,7 +16,10 @@ from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
 MAX_PREDICTION_S = 2.0  # a previous state older than this (sender's clock) predicts nothing
-MIN_SPACING = 0.2  # × the period: an early tick never follows a tick sooner than this
+# × the period: an early tick never follows a tick sooner than this, nor runs this near the
+# periodic tick (then the periodic tick takes the state). It is also what an urgent state
+# waits at most at the window's edges: 2.5 ms at 20 Hz (0.2 until session 9: 10 ms).
+MIN_SPACING = 0.05
 LOOK_GAP = 0.1  # × the period: after a look that found nothing urgent, the next one waits this
 
 
@@ -75,7 +78,8 @@ def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[flo
 def next_look(looked_at: float, period: float) -> float:
     """When the bus may be looked at again after a look at ``looked_at`` that found nothing
     urgent: states arriving meanwhile wait for it and are judged together, so a period has
-    at most ``(1 - 3 * MIN_SPACING) / LOOK_GAP`` looks (6) however its states are spread."""
+    at most ``(1 - 2 * MIN_SPACING) / LOOK_GAP + 1`` looks (10) however its states are
+    spread."""
     return looked_at + LOOK_GAP * period
 
 

@@ -32,7 +32,13 @@ from companion.autopilot.interface import (
     Request,
     Telemetry,
 )
-from companion.autopilot.profiles import UNIDENTIFIED, AutopilotProfile, Health, profile_for
+from companion.autopilot.profiles import (
+    UNIDENTIFIED,
+    AutopilotProfile,
+    Health,
+    profile_for,
+    with_position_rate,
+)
 from companion.autopilot.report_lag import ReportLag
 from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
@@ -394,7 +400,7 @@ class MavlinkDriver:
 
     def request_streams(self) -> None:
         """Ask for the telemetry the profile names (a real ArduPilot streams little unasked)."""
-        plan = self._profile.streams()
+        plan = with_position_rate(self._profile.streams(), self.cfg.position_rate_hz)
         if self.conn is not None and self.target is not None:
             for stream, hz in plan.data_streams.items():
                 self.conn.mav.request_data_stream_send(self.target, 1, stream, int(hz), 1)

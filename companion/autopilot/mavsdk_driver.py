@@ -48,6 +48,7 @@ from companion.autopilot.profiles.base import (
     MSG_SYS_STATUS,
     is_integer_type,
     param_matches,
+    with_position_rate,
 )
 from companion.autopilot.statustext import AutopilotTexts, mav_severity_of_mavsdk
 from companion.autopilot.yaw import yaw_for
@@ -302,7 +303,8 @@ class MavsdkDriver:
     def _request_streams(self) -> None:
         """The profile's message rates, through MAVSDK's setters (SET_MESSAGE_INTERVAL);
         ArduPilot streams little unasked, health (SYS_STATUS) included."""
-        for msg_id, hz in self._profile.streams().message_rates.items():
+        plan = with_position_rate(self._profile.streams(), self.cfg.position_rate_hz)
+        for msg_id, hz in plan.message_rates.items():
             setter = _RATE_SETTER.get(msg_id)
             if setter is not None:
                 getattr(self._tel, setter)(hz, _ignore)

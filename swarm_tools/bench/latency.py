@@ -8,6 +8,7 @@ changed because of it (from B's tick log: tick start + tick duration, the setpoi
 left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
 
     python -m swarm_tools.bench.latency [--events 200] [--out out/bench] [--secure]
+        [--port-base 44100] [--position-hz 20 [50 ...]]
 
 By default an A/B in one run: periodic ticks only (``early_tick: false``), then early ticks
 on an urgent neighbour state (the default), written to ``latency.json`` under ``periodic``
@@ -15,7 +16,13 @@ and ``early``, each with B's extra-tick rate (early ticks per periodic tick, and
 second). ``--secure``: instead an A/B, both with early ticks, plain then secure (mutual TLS
 + access control on the Zenoh link between A and B, keys made by
 :func:`swarm_tools.keys.ensure_keys`, and MAVLink 2 signing of both autopilot links),
-written to ``latency.json`` under ``plain`` and ``secure``.
+written to ``latency.json`` under ``plain`` and ``secure``. ``--position-hz 20 50``: one
+more early leg (``early_50hz``) with the companions asking for 50 Hz position reports.
+
+Each leg also says where each event's time went (:mod:`.latency_breakdown`): A's
+autopilot's report (its send times recorded in the simulator), A's publish, B's look at the
+bus and its early tick (from the ``urgent`` field of B's tick records), B's tick; with a
+summary per component and the slowest tenth of the events.
 """
 
 from __future__ import annotations
@@ -31,10 +38,12 @@ import numpy as np
 
 from sim_bridge.config import FleetConfig
 from sim_bridge.fleet import FleetThread
+from sim_bridge.telemetry import GLOBAL_POSITION_INT
 from swarm_common.identities import mavlink_key_path
+from swarm_tools.bench.latency_breakdown import breakdown, detections, summary, table
 from swarm_tools.fleet.processes import Processes
 
-BASE, ZBASE = 44100, 47960
+BASE, ZBASE = 44100, 47960  # the historical ports (--port-base 44100)
 COMPANION = """
 swarm: latency
 auto_start: true
@@ -42,7 +51,7 @@ formation_altitude: 6
 law: {radius: 10, comm_range: 100, v_max: 4, a_max: 3, safety_distance: 3}
 mission: {path: {kind: waypoints, points: [[3, 0]]}}
 safety: {max_speed_xy: 5, safety_distance: 3}
-autopilot: {url: "udpin:127.0.0.1:%d", system_id: %d}
+autopilot: {url: "udpin:127.0.0.1:%d", system_id: %d, position_rate_hz: %g}
 zenoh: {mode: peer, listen: ["tcp/127.0.0.1:%d"], connect: %s, security: %s}
 tick_log: %s
 early_tick: %r
@@ -53,26 +62,6 @@ SWARM = "latency"
 def _lines(path: Path) -> list[dict[str, Any]]:
     text = path.read_text() if path.exists() else ""
     return [json.loads(x) for x in text[: text.rfind("\n") + 1].splitlines()]
-
-
-def _latencies(
-    events: list[float], ticks: list[dict[str, Any]], threshold: float, period: float = 0.05
-) -> list[float]:
-    """For each event, the first tick after it whose command moved by more than
-    ``threshold`` per control period: an early tick steps over less than a period (its
-    command may change by ``a_max·dt`` only), so each tick's change is scaled by
-    ``period / dt`` of that tick."""
-    t = np.array([r["t"] for r in ticks])
-    end = t + np.array([r.get("dur_ms", 0.0) for r in ticks]) / 1000.0
-    cmd = np.array([r["cmd_law"][:2] if r["cmd_law"] else [np.nan, np.nan] for r in ticks])
-    step = np.r_[period, np.clip(np.diff(t), 1e-3, period)]
-    jump = np.r_[0.0, np.hypot(*np.diff(cmd, axis=0).T)] * period / step
-    out = []
-    for t0 in events:
-        after = np.flatnonzero((t > t0) & (jump > threshold))
-        if after.size and t[after[0]] - t0 < 0.5:
-            out.append(float(end[after[0]] - t0))
-    return out
 
 
 def _extra_ticks(ticks: list[dict[str, Any]], t0: float, t1: float) -> dict[str, float]:
@@ -86,15 +75,46 @@ def _extra_ticks(ticks: list[dict[str, Any]], t0: float, t1: float) -> dict[str,
     }  # fmt: skip
 
 
-def run(events: int, out: Path, keys: Path | None = None, early: bool = True) -> dict[str, Any]:
+def ports(base: int) -> tuple[int, int, int]:
+    """The simulator's first port, the companions' first MAVLink port and their first Zenoh
+    port for ``--port-base`` (each +1 for vehicle 1; the historical ports for 44100)."""
+    return (BASE, BASE + 1000, ZBASE) if base == BASE else (base, base + 100, base + 200)
+
+
+def _record_reports(ft: FleetThread) -> list[float]:
+    """From now on, the times (CLOCK_MONOTONIC) at which vehicle 0's autopilot sends a
+    GLOBAL_POSITION_INT: the hook runs on the simulator's loop, in the sending call."""
+    sent: list[float] = []
+
+    def hook() -> None:
+        handler = ft.fleet.vehicles[0].autopilot.mavlink
+        emit = handler._emit
+
+        def recorded(msg_id: int, link: str | None = None) -> None:
+            if msg_id == GLOBAL_POSITION_INT:
+                sent.append(time.monotonic())
+            emit(msg_id, link)
+
+        handler._emit = recorded  # type: ignore[method-assign]
+
+    ft.call(hook)
+    return sent
+
+
+def run(
+    events: int, out: Path, keys: Path | None = None, early: bool = True,
+    port_base: int = BASE, position_hz: float = 20.0,
+) -> dict[str, Any]:  # fmt: skip
     """``keys``: fly secure (Zenoh TLS + access control, MAVLink signing) with these keys;
-    ``early``: early ticks on (else periodic ticks only)."""
+    ``early``: early ticks on (else periodic ticks only); ``position_hz``: the rate the
+    companions ask of GLOBAL_POSITION_INT (``autopilot.position_rate_hz``)."""
     out.mkdir(parents=True, exist_ok=True)
+    sim_port, mav_port, zenoh_port = ports(port_base)
     signing = {"key": str(keys / "vehicle{id}.mavlink.key")} if keys else {}
     sim = FleetConfig(
         vehicles=2, persona="px4", ready_after=1.0, tap={"capacity": 0},
         homes={"layout": "grid", "spacing": 6}, signing=signing,
-        ports={"api_local": BASE, "api_remote": BASE + 1000, "gcs_local": None},
+        ports={"api_local": sim_port, "api_remote": mav_port, "gcs_local": None},
     )  # fmt: skip
     if keys:
         security = json.dumps({"mode": "tls", "keys": str(keys), "roster": [0, 1]})
@@ -108,10 +128,19 @@ def run(events: int, out: Path, keys: Path | None = None, early: bool = True) ->
         try:
             for i in range(2):
                 cfg = out / f"latency_companion{i}.yaml"
-                connect = json.dumps([f"tcp/127.0.0.1:{ZBASE}"] if i else [])
+                connect = json.dumps([f"tcp/127.0.0.1:{zenoh_port}"] if i else [])
                 cfg.write_text(
                     COMPANION
-                    % (BASE + 1000 + i, i + 1, ZBASE + i, connect, security, logs[i], early)
+                    % (
+                        mav_port + i,
+                        i + 1,
+                        position_hz,
+                        zenoh_port + i,
+                        connect,
+                        security,
+                        logs[i],
+                        early,
+                    )
                 )
                 if keys:
                     key = json.dumps(str(mavlink_key_path(keys, i)))
@@ -129,6 +158,7 @@ def run(events: int, out: Path, keys: Path | None = None, early: bool = True) ->
             else:
                 raise RuntimeError(f"the two vehicles did not form: {states}")
             time.sleep(5.0)  # settle
+            reports = _record_reports(ft)
             rng = random.Random(1)
             a = ft.fleet.vehicles[0].autopilot
             stamps: list[float] = []
@@ -146,7 +176,13 @@ def run(events: int, out: Path, keys: Path | None = None, early: bool = True) ->
             procs.stop(["companion0", "companion1"])
             procs.kill_all()
     ticks = _lines(logs[1])
-    lat = np.array(_latencies(stamps, ticks, threshold=0.02)) * 1000.0
+    found = detections(stamps, ticks, threshold=0.02)
+    rows = [
+        breakdown(t0, reports, ticks, j)
+        for t0, j in zip(stamps, found, strict=True)
+        if j is not None
+    ]
+    lat = np.array([r["total"] for r in rows])
     extra = _extra_ticks(ticks, stamps[0] - 0.7, stamps[-1] + 1.0)
     result = {
         "events": events,
@@ -157,11 +193,14 @@ def run(events: int, out: Path, keys: Path | None = None, early: bool = True) ->
         },
         "secure": keys is not None,
         "early_tick": early,
+        "position_rate_hz": position_hz,
         "extra_ticks": extra,
         "control_period_ms": 50.0,
         "goal_p99_ms": 55.0,
         "event_stamps": stamps,
         "samples_ms": lat.round(2).tolist(),
+        "breakdown": summary(rows, reports),
+        "events_breakdown": rows,
     }  # fmt: skip
     return result
 
@@ -172,9 +211,13 @@ def _print(r: dict[str, Any], label: str = "") -> None:
         f"{label}pose change at A → setpoint at B: {r['detected']}/{r['events']} events, "
         f"p50 {lat['p50']:.1f} ms, p90 {lat['p90']:.1f} ms, p99 {lat['p99']:.1f} ms, "
         f"max {lat['max']:.1f} ms (goal p99 < {r['goal_p99_ms']:.0f} ms); early ticks "
-        f"{r['extra_ticks']['per_periodic_tick']:.3f} per periodic tick",
+        f"{r['extra_ticks']['per_periodic_tick']:.3f} per periodic tick "
+        f"({r['extra_ticks']['per_second']:.2f}/s); position reports "
+        f"{r['position_rate_hz']:g} Hz",
         flush=True,
     )
+    for line in table(r["breakdown"]):
+        print(f"{label}  {line}", flush=True)
 
 
 def main() -> None:
@@ -184,12 +227,26 @@ def main() -> None:
     p.add_argument(
         "--secure", action="store_true", help="A/B: plain, then TLS + ACL + MAVLink signing"
     )
+    p.add_argument(
+        "--port-base", type=int, default=BASE,
+        help="the simulator's ports; the companions' MAVLink ports +100, Zenoh's +200 "
+        f"(default {BASE}: the historical {BASE}, {BASE + 1000}, {ZBASE})",
+    )  # fmt: skip
+    p.add_argument(
+        "--position-hz", type=float, nargs="+", default=[20.0],
+        help="the GLOBAL_POSITION_INT rate the companions ask for (autopilot.position_rate_hz):"
+        " periodic and early legs at the first, one more early leg at each further rate",
+    )  # fmt: skip
     args = p.parse_args()
+    at = {"port_base": args.port_base}
+    first, *more = args.position_hz
     if not args.secure:
         both = {
-            "periodic": run(args.events, args.out, early=False),
-            "early": run(args.events, args.out),
+            "periodic": run(args.events, args.out, early=False, position_hz=first, **at),
+            "early": run(args.events, args.out, position_hz=first, **at),
         }
+        for hz in more:
+            both[f"early_{hz:g}hz"] = run(args.events, args.out, position_hz=hz, **at)
         for label, r in both.items():
             _print(r, f"[{label}] ")
         (args.out / "latency.json").write_text(json.dumps(both, indent=1))
@@ -198,7 +255,10 @@ def main() -> None:
 
     keys = args.out / "latency_keys"
     ensure_keys(keys, SWARM, [0, 1])
-    both = {"plain": run(args.events, args.out), "secure": run(args.events, args.out, keys)}
+    both = {
+        "plain": run(args.events, args.out, position_hz=first, **at),
+        "secure": run(args.events, args.out, keys, position_hz=first, **at),
+    }
     for label, r in both.items():
         _print(r, f"[{label}] ")
     (args.out / "latency.json").write_text(json.dumps(both, indent=1))

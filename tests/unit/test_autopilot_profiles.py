@@ -22,6 +22,7 @@ from companion.autopilot.profiles import (
     UnknownProfile,
     profile_for,
     profile_named,
+    with_position_rate,
 )
 from companion.autopilot.profiles.base import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -29,11 +30,13 @@ from companion.autopilot.profiles.base import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
+    MESSAGE_RATES,
     MSG_GLOBAL_POSITION_INT,
     MSG_SYS_STATUS,
     SENSOR_GPS,
     SENSOR_PREARM_CHECK,
 )
+from companion.config import AutopilotConfig
 
 PX4, AP = profile_for(12), profile_for(3)
 CUSTOM = 1  # base_mode: MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -148,6 +151,15 @@ def test_streams() -> None:
         assert rates[MSG_GLOBAL_POSITION_INT] >= 20.0 and MSG_SYS_STATUS in rates
     assert not PX4.streams().data_streams
     assert set(AP.streams().data_streams) == {6, 2, 12}  # POSITION, EXTENDED_STATUS, EXTRA3
+
+
+def test_the_position_rate_is_the_configs() -> None:
+    assert AutopilotConfig().position_rate_hz == 20.0  # the profiles' default, unchanged
+    assert MESSAGE_RATES[MSG_GLOBAL_POSITION_INT] == 20.0
+    plan = with_position_rate(PX4.streams(), 50.0)
+    assert plan.message_rates[MSG_GLOBAL_POSITION_INT] == 50.0
+    assert plan.message_rates[MSG_SYS_STATUS] == PX4.streams().message_rates[MSG_SYS_STATUS]
+    assert PX4.streams().message_rates[MSG_GLOBAL_POSITION_INT] == 20.0  # not changed in place
 
 
 def _entry(profile: AutopilotProfile, t: Telemetry) -> list[EntryStep]:

@@ -38,6 +38,8 @@ CASES: list[tuple[str, str, str]] = [
     ("companion", "rate_hz: .nan\n", "rate_hz"),
     ("companion", "rate_hz: .inf\n", "rate_hz"),
     ("companion", "rate_hz: fast\n", "rate_hz"),
+    ("companion", "autopilot: {position_rate_hz: 0}\n", "autopilot.position_rate_hz"),
+    ("companion", "autopilot: {position_rate_hz: 500}\n", "autopilot.position_rate_hz"),
     ("companion", "formation_altitude: -.inf\n", "formation_altitude"),
     ("companion", "climb_speed: .nan\n", "climb_speed"),
     ("companion", "stale_after: 0\n", "stale_after"),

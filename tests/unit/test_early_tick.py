@@ -75,7 +75,8 @@ def test_early_ticks_are_spaced_and_one_per_period() -> None:
         10.0 + MIN_SPACING * period
     )
     assert early_tick_at(10.02, 10.0, True, 10.05, period) is None  # one already
-    assert early_tick_at(10.045, 10.0, False, 10.05, period) is None  # the tick is near
+    assert early_tick_at(10.049, 10.0, False, 10.05, period) is None  # the tick is near
+    assert early_tick_at(10.045, 10.0, False, 10.05, period) == 10.045  # 5 ms before it
 
 
 def _flying(vehicle_at: float = 20.0) -> tuple[Companion, FakeAutopilot, FakeBus]:
@@ -150,7 +151,7 @@ def _counted_polls(bus: FakeBus) -> list[int]:
 
 def test_after_a_look_that_found_nothing_urgent_the_next_waits_a_gap() -> None:
     assert next_look(10.0, 0.05) == pytest.approx(10.0 + LOOK_GAP * 0.05)
-    assert (1 - 3 * MIN_SPACING) / LOOK_GAP <= 6  # looks per period at most
+    assert (1 - 2 * MIN_SPACING) / LOOK_GAP + 1 <= 10  # looks per period at most
     c, ap, bus = _flying()
     looked_at: list[float] = []
     real = bus.poll_states
@@ -228,3 +229,19 @@ def test_the_early_tick_is_counted_and_recorded() -> None:
     assert seen[:2] == [None, "departed"]
     assert c.early_ticks == 1 and c.status().early_ticks == 1
     assert c.counters["urgent_departed"] == 1
+
+
+def test_the_urgent_state_is_on_the_next_tick_record_only() -> None:
+    c, ap, bus = _flying()
+    records = []
+    c.tick_log.due = lambda *_: True  # type: ignore[method-assign]
+    c.tick_log.write = records.append  # type: ignore[method-assign]
+    ap.clock.t = c.last_tick_at + 0.02
+    bus.arrive(_msg(21.0, stamp=ap.clock.t - 0.003, seq=2))
+    assert c._between_ticks(c.last_tick_at + c.dt, _stop_after(2.0)) == "departed"
+    c.tick("departed")
+    ap.clock.t += 0.03
+    c.tick()
+    # [the sender's stamp, when it was judged, the sender]: for a latency breakdown
+    assert records[0].urgent == pytest.approx([ap.clock.t - 0.033, ap.clock.t - 0.03, 1])
+    assert records[1].urgent is None

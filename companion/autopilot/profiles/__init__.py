@@ -15,6 +15,7 @@ from companion.autopilot.profiles.base import (
     MavCommand,
     StreamPlan,
     param_matches,
+    with_position_rate,
 )
 from companion.autopilot.profiles.px4 import Px4Profile
 from companion.autopilot.profiles.unknown import UnknownProfile
@@ -22,7 +23,7 @@ from companion.autopilot.profiles.unknown import UnknownProfile
 __all__ = [
     "UNIDENTIFIED", "ArduPilotProfile", "AutopilotProfile", "CompanionLoss", "Health",
     "MavCommand", "Px4Profile", "StreamPlan", "UnknownProfile", "param_matches", "profile_for",
-    "profile_named",
+    "profile_named", "with_position_rate",
 ]  # fmt: skip
 
 _PX4 = Px4Profile()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import struct
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from companion.autopilot.interface import EntryStep, FlightMode, Request, Telemetry
@@ -101,6 +101,12 @@ MESSAGE_RATES = {
     MSG_ATTITUDE: 2.0,
     MSG_LOCAL_POSITION_NED: 2.0,
 }
+
+
+def with_position_rate(plan: StreamPlan, hz: float) -> StreamPlan:
+    """``plan`` with the position the daemon reads (GLOBAL_POSITION_INT) asked for at ``hz``
+    (``autopilot.position_rate_hz``; the profiles' own rate is :data:`MESSAGE_RATES`')."""
+    return replace(plan, message_rates={**plan.message_rates, MSG_GLOBAL_POSITION_INT: hz})
 
 
 class AutopilotProfile(ABC):
