@@ -76,6 +76,7 @@ from companion.tick_log import TickLog, TickRecord
 from companion.urgency import early_tick_at, next_look, urgency, watch_window
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
+from swarm_common.gc_tuning import freeze_after_start
 from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
@@ -471,6 +472,7 @@ class Companion:
     def run(self, stop: threading.Event) -> None:
         """Tick at the configured rate until ``stop``; never die on a failed tick."""
         warm_up(self.cfg)  # the first flying tick must not wait for a compilation
+        freeze_after_start()  # no full collection walks the start-up's objects again
         next_tick = self.clock()
         errors = 0
         early: str | None = None

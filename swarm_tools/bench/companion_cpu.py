@@ -3,7 +3,7 @@
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
         [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
-        [--sections DIR]
+        [--sections DIR] [--position-hz 20 50 [--rounds 2]]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -31,6 +31,8 @@ publish at their own phases of the period (a real fleet) instead of in one burst
 ``--port-base P``: the companion's MAVLink port (the simulator's P + 40, Zenoh P + 1).
 ``--sections DIR``: one more leg of this tree's companion with the CPU of its loop's
 sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.json.
+``--position-hz 20 50``: an A/B in one run, ``--rounds`` times: this tree's companion asking
+for its position (GLOBAL_POSITION_INT) at each rate in turn (``autopilot.position_rate_hz``).
 """
 
 from __future__ import annotations
@@ -204,6 +206,7 @@ def measure(
     port_base: int = PORT_BASE,
     spread: bool = False,
     sections: Path | None = None,
+    position_hz: float | None = None,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -213,7 +216,9 @@ def measure(
     the companion of that checkout; ``driver``: the autopilot driver; ``profile``: write a
     cProfile of the companion there; ``port_base``: the ports used (:func:`_ports`);
     ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`);
-    ``sections``: write the CPU of the loop's sections there (:mod:`.sections`)."""
+    ``sections``: write the CPU of the loop's sections there (:mod:`.sections`);
+    ``position_hz``: the companion asks for its position at this rate
+    (``autopilot.position_rate_hz``; None: the default, unwritten)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
@@ -222,13 +227,16 @@ def measure(
         "vehicles: 1\npersona: px4\nready_after: 1\n"
         f"ports: {{api_local: {sim_port}, api_remote: {mav_port}, gcs_local: null}}\n" + signing
     )
-    autopilot = f'autopilot: {{signing_key: "{keys}/vehicle0.mavlink.key"}}\n' if secure else ""
+    wanted = [f'signing_key: "{keys}/vehicle0.mavlink.key"'] if secure else []
     zen = "" if secure else "zenoh: {security: {mode: plain}}\n"  # secure: from --keys
     router = f"tcp/127.0.0.1:{router_port}"
     if router_port:
         zen = f"zenoh: {{mode: client, connect: [{router}], security: {{mode: plain}}}}\n"
     if driver != "pymavlink":
-        autopilot = f"autopilot: {{driver: {driver}}}\n"
+        wanted = [f"driver: {driver}"]
+    if position_hz is not None:
+        wanted.append(f"position_rate_hz: {position_hz:g}")
+    autopilot = f"autopilot: {{{', '.join(wanted)}}}\n" if wanted else ""
     (tmp / "companion.yaml").write_text(
         f"swarm: {SWARM}\nauto_start: true\nformation_altitude: 8\n"
         f"law: {{radius: {RADIUS}, comm_range: 200, v_max: 4, a_max: 3, safety_distance: 1}}\n"
@@ -326,6 +334,7 @@ def measure(
     return {
         "mode": mode,
         "src": src or ".",
+        "position_hz": position_hz,
         "driver": driver,
         "spread": spread,
         "state": state,
@@ -377,6 +386,28 @@ def _against_baseline(
     return results
 
 
+def _position_rates(
+    seconds: float, rounds: int, rates: list[float], port_base: int = PORT_BASE,
+    spread: bool = False,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """This tree's companion asking for its position at each rate in turn (legs labelled
+    ``20hz``, ``50hz``…); the ratios to the first rate printed."""
+    results = []
+    for _ in range(rounds):
+        for hz in rates:
+            label = f"{hz:g}hz"
+            results.append(measure(seconds, label, port_base=port_base, spread=spread,
+                                   position_hz=hz))  # fmt: skip
+            _print(results[-1])
+    cpu = {hz: [r["cpu_pct_core"] for r in results if r["position_hz"] == hz] for hz in rates}
+    for hz, values in cpu.items():
+        print(f"{hz:g} Hz position reports: CPU {', '.join(f'{c:.2f}' for c in values)} %")
+    for hz in rates[1:]:
+        ratio = sum(cpu[hz]) / max(sum(cpu[rates[0]]), 1e-9)
+        print(f"{hz:g} Hz / {rates[0]:g} Hz CPU: {ratio:.2f}")
+    return results
+
+
 def _against_router(seconds: float, rounds: int, port: int) -> list[dict[str, Any]]:
     """The peer mesh (``plain``) and the routed setup (``router``), taking turns; the ratio
     printed."""
@@ -421,11 +452,18 @@ def main() -> None:
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--sections", type=Path, help="one more leg: CPU by section, output here")
+    ap.add_argument(
+        "--position-hz", type=float, nargs="+", default=[],
+        help="A/B: this tree's companion asking for its position at each rate in turn "
+        "(autopilot.position_rate_hz), --rounds times",
+    )  # fmt: skip
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
     where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
-    if args.topology == "router":
+    if args.position_hz:
+        results = _position_rates(args.seconds, args.rounds, args.position_hz, **where)
+    elif args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
         results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)

@@ -50,6 +50,7 @@ def report(wall_s: float, after: float) -> dict[str, Any]:
     on (``steady``: the loop, without the imports and the warm-up)."""
     return {
         "wall_s": round(wall_s, 1),
+        "cwd": os.getcwd(),
         "steady_after_s": after,
         "all": {str(g): _stats([ms for _, k, ms in pauses if k == g]) for g in range(3)},
         "steady": {
@@ -65,6 +66,8 @@ def main() -> None:
     if len(sys.argv) < 4 or sys.argv[2] != "-m":
         sys.exit(__doc__)
     out, module = sys.argv[1].replace("{pid}", str(os.getpid())), sys.argv[3]
+    here = os.path.dirname(os.path.abspath(__file__))
+    sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != here]  # run by path
     gc.callbacks.append(_on_gc)
     start = time.monotonic()
     sys.argv = [module, *sys.argv[4:]]
