@@ -122,6 +122,7 @@ class SwarmBus:
         os.set_blocking(self._wake_w, False)
         self._woken = False
         self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
+        self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
         # Sensed obstacles (mission.sensing only): the newest message per sender.
         self._sensed = SensedInbox(self.keys, vehicle)
         self._closing = threading.Event()
@@ -177,9 +178,11 @@ class SwarmBus:
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
 
     def _on_state(self, sample: Any) -> None:
+        key = str(sample.key_expr)
+        if key == self._own_state:  # ours, delivered back by our session: never a wake-up
+            return
         zbytes = sample.payload  # longer than any state: counted, never copied
         data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
-        key = str(sample.key_expr)
         with self._lock:
             self._arrived.append((key, data))
             if not self._woken:

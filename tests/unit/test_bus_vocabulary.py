@@ -397,3 +397,13 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
     assert [(m.vehicle, m.seq) for m in inbox.states] == [(2, 2)]  # the newest per sender
     assert inbox.rejects == {"reject_size": 1}
     assert bus.take().states == []
+
+
+def test_our_own_state_never_wakes_us(bus: SwarmBus) -> None:
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)
+    bus.publish_state(_state(1, 1))  # our session delivers it back to our subscriber
+    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []  # no wake-up, no look
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # a neighbour's still does
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    assert [m.vehicle for m in bus.poll_states()] == [2]
