@@ -466,7 +466,9 @@ def main() -> None:
     elif args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
-        results = _against_baseline(args.seconds, args.rounds, args.baseline_src, args.port_base)
+        results = _against_baseline(
+            args.seconds, args.rounds, args.baseline_src, args.port_base, args.spread
+        )
     elif not args.secure:
         results.append(measure(args.seconds, port_base=args.port_base, spread=args.spread))
         _print(results[-1])
