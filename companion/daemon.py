@@ -76,6 +76,7 @@ from companion.tick_log import TickLog, TickRecord
 from companion.urgency import early_tick_at, next_look, urgency, watch_window
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
+from swarm_common.gc_tuning import freeze_after_start
 from swarm_common.geodesy import GeoPoint
 
 log = logging.getLogger("companion")
@@ -182,6 +183,7 @@ class Companion:
         self.early_ticks = 0  # extra ticks on an urgent neighbour state (not in ``ticks``)
         self._last_early = False  # the tick before was an early one
         self._own_pos: tuple[float, float, float] | None = None  # at the last tick
+        self._urgent_seen: list[float] | None = None  # the tick record's ``urgent``
         self._next_status = -math.inf
         self._progress_of: tuple[Memory, State, Progress] | None = None
 
@@ -258,6 +260,7 @@ class Companion:
         # Record.
         if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
+        self._urgent_seen = None
 
     def _watch_link(self, inbox: Inbox, now: float) -> None:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
@@ -463,13 +466,14 @@ class Companion:
             reasons=plan.reasons if plan else [], requests=requests,
             progress_held=self.progress_held, obstacles=self.obstacle_ids,
             dur_ms=round((self.clock() - now) * 1000.0, 3),
-            published_early=self.counters["early_publish"], early=early,
+            published_early=self.counters["early_publish"], early=early, urgent=self._urgent_seen,
         )  # fmt: skip
 
     # ----------------------------------------------------------------------- loop
     def run(self, stop: threading.Event) -> None:
         """Tick at the configured rate until ``stop``; never die on a failed tick."""
         warm_up(self.cfg)  # the first flying tick must not wait for a compilation
+        freeze_after_start()  # no full collection walks the start-up's objects again
         next_tick = self.clock()
         errors = 0
         early: str | None = None
@@ -586,6 +590,7 @@ class Companion:
                 safety.vertical_clearance,
             )  # fmt: skip
             if why is not None:
+                self._urgent_seen = [msg.stamp, round(self.clock(), 4), msg.vehicle]
                 return True, why
         return bool(states), None
 
