@@ -207,6 +207,13 @@ class Companion:
         self.last_tick_at = now
         # Observe.
         ap.poll()
+        link_up = ap.connected  # judged once: every use in this tick sees the same link
+        if self.clock() - now > STALLED_AFTER:
+            # Frozen inside this tick (stopped between its clock and here): what it holds is
+            # stale, and the link looks lost for the freeze's length. The next tick, a stall
+            # resume, judges afresh.
+            self.counters["tick_frozen"] += 1
+            return
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
@@ -222,17 +229,17 @@ class Companion:
             self._sense(own, inbox.sensed)
         # Decide.
         plan = None
-        if self.state in FLYING and own is not None and ap.connected:
+        if self.state in FLYING and own is not None and link_up:
             plan = self._plan(own, heard.alive, now, dt)
         was = self.state
         safety_held = self.state is State.HOLD and self.reason == SAFETY_HOLD
         clear = self.resume.due(
             safety_held,
-            ap.connected and ap.telemetry.mode in _HOLDING_FOR_US,
+            link_up and ap.telemetry.mode in _HOLDING_FOR_US,
             safety_held and own is not None and self._trusted(own, heard.alive, now),
             now,
         )
-        inputs = self._inputs(own, plan, heard.command, now, clear)
+        inputs = self._inputs(own, plan, heard.command, now, link_up, clear)
         self.was_armed = ap.telemetry.armed
         new, why = next_state(was, inputs)
         # Act.
@@ -345,7 +352,7 @@ class Companion:
 
     def _inputs(
         self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None,
-        now: float, safety_clear: bool = False,
+        now: float, link_up: bool, safety_clear: bool = False,
     ) -> Inputs:  # fmt: skip
         ap = self.autopilot
         t = ap.telemetry
@@ -356,7 +363,7 @@ class Companion:
             and now - self.entered_at > OFFBOARD_GRACE
         )
         return Inputs(
-            link_up=ap.connected, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
+            link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
             formed=self._phase >= Phase.TRANSIT,
             arrived=self._phase >= Phase.ARRIVED,

@@ -134,6 +134,39 @@ def test_link_loss_reconnects_in_the_same_tick() -> None:
     assert c.state is State.CONNECT and ap.opened == opened + 1
 
 
+class _FrozenInPoll(FakeAutopilot):
+    """A link judged by time, as the drivers judge it; ``freeze`` s pass inside the next poll
+    after its drain (SIGSTOP landing there), as a frozen companion sees its clock."""
+
+    freeze: float = 0.0
+
+    @property
+    def connected(self) -> bool:
+        return self.clock() - self.telemetry.heartbeat_at < 3.0
+
+    def poll(self) -> None:
+        super().poll()
+        self.clock.t += self.freeze
+        self.freeze = 0.0
+
+
+def test_a_freeze_inside_a_tick_is_a_stall_not_a_lost_link() -> None:
+    """Seen in a bed soak: a companion stopped inside a tick, just after its poll, woke to an
+    autopilot link that looked lost (heard 5 s ago by its clock) and left transit for
+    connect; with no tick gap, no stall was seen. Now the tick gives way to the next one,
+    a stall resume, with the link heard afresh."""
+    c = companion()
+    ap, _ = _parts(c)
+    frozen = _FrozenInPoll(ap.clock, ap.origin, ap.telemetry)
+    c.autopilot = frozen
+    _to_form(c)
+    frozen.freeze = 5.0
+    _tick(c)
+    assert c.state is State.FORM and c.counters["tick_frozen"] == 1
+    _tick(c)
+    assert c.state is State.FORM and c.counters["stall_resumed"] == 1
+
+
 def test_a_link_lost_in_flight_resumes_on_its_return_while_the_autopilot_holds() -> None:
     """Every companion of a fleet once lost its link at once (a starved simulator): each went
     to hold on its return, and nothing resumed the swarm. The one that flew resumes."""
