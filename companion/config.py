@@ -75,9 +75,10 @@ class AutopilotConfig(_Section):
     command_retries: int = Field(3, ge=0, le=100)
     link_timeout: float = Field(3.0, gt=0, description="s without any autopilot message: lost")
     position_rate_hz: float = Field(
-        20.0, ge=1.0, le=200.0,
+        50.0, ge=1.0, le=200.0,
         description="Hz of the position reports asked for (GLOBAL_POSITION_INT, the one read): "
-        "a neighbour's reaction waits up to one report interval (docs/benchmarks, session 9)",
+        "a neighbour's reaction waits up to one report interval (docs/benchmarks, session 9); "
+        "PX4's own onboard rate; lower it on a slow serial link",
     )  # fmt: skip
     tlog: str | None = Field(None, description="MAVLink telemetry log (.tlog), both ways")
     on_companion_loss: Literal["hold", "land"] = Field(

@@ -8,7 +8,7 @@ changed because of it (from B's tick log: tick start + tick duration, the setpoi
 left just before). Same host, so all clocks are one CLOCK_MONOTONIC.
 
     python -m swarm_tools.bench.latency [--events 200] [--out out/bench] [--secure]
-        [--port-base 44100] [--position-hz 20 [50 ...]]
+        [--port-base 44100] [--position-hz 50 [20 ...]]
 
 By default an A/B in one run: periodic ticks only (``early_tick: false``), then early ticks
 on an urgent neighbour state (the default), written to ``latency.json`` under ``periodic``
@@ -16,8 +16,9 @@ and ``early``, each with B's extra-tick rate (early ticks per periodic tick, and
 second). ``--secure``: instead an A/B, both with early ticks, plain then secure (mutual TLS
 + access control on the Zenoh link between A and B, keys made by
 :func:`swarm_tools.keys.ensure_keys`, and MAVLink 2 signing of both autopilot links),
-written to ``latency.json`` under ``plain`` and ``secure``. ``--position-hz 20 50``: one
-more early leg (``early_50hz``) with the companions asking for 50 Hz position reports.
+written to ``latency.json`` under ``plain`` and ``secure``. ``--position-hz 50 20``: one
+more early leg (``early_20hz``) with the companions asking for 20 Hz position reports (the
+default is the companion's, 50 Hz).
 
 Each leg also says where each event's time went (:mod:`.latency_breakdown`): A's
 autopilot's report (its send times recorded in the simulator), A's publish, B's look at the
@@ -103,7 +104,7 @@ def _record_reports(ft: FleetThread) -> list[float]:
 
 def run(
     events: int, out: Path, keys: Path | None = None, early: bool = True,
-    port_base: int = BASE, position_hz: float = 20.0,
+    port_base: int = BASE, position_hz: float = 50.0,
 ) -> dict[str, Any]:  # fmt: skip
     """``keys``: fly secure (Zenoh TLS + access control, MAVLink signing) with these keys;
     ``early``: early ticks on (else periodic ticks only); ``position_hz``: the rate the
@@ -233,7 +234,7 @@ def main() -> None:
         f"(default {BASE}: the historical {BASE}, {BASE + 1000}, {ZBASE})",
     )  # fmt: skip
     p.add_argument(
-        "--position-hz", type=float, nargs="+", default=[20.0],
+        "--position-hz", type=float, nargs="+", default=[50.0],
         help="the GLOBAL_POSITION_INT rate the companions ask for (autopilot.position_rate_hz):"
         " periodic and early legs at the first, one more early leg at each further rate",
     )  # fmt: skip

@@ -154,12 +154,12 @@ def test_streams() -> None:
 
 
 def test_the_position_rate_is_the_configs() -> None:
-    assert AutopilotConfig().position_rate_hz == 20.0  # the profiles' default, unchanged
-    assert MESSAGE_RATES[MSG_GLOBAL_POSITION_INT] == 20.0
-    plan = with_position_rate(PX4.streams(), 50.0)
-    assert plan.message_rates[MSG_GLOBAL_POSITION_INT] == 50.0
+    assert AutopilotConfig().position_rate_hz == 50.0  # the profiles' default
+    assert MESSAGE_RATES[MSG_GLOBAL_POSITION_INT] == 50.0
+    plan = with_position_rate(PX4.streams(), 20.0)
+    assert plan.message_rates[MSG_GLOBAL_POSITION_INT] == 20.0
     assert plan.message_rates[MSG_SYS_STATUS] == PX4.streams().message_rates[MSG_SYS_STATUS]
-    assert PX4.streams().message_rates[MSG_GLOBAL_POSITION_INT] == 20.0  # not changed in place
+    assert PX4.streams().message_rates[MSG_GLOBAL_POSITION_INT] == 50.0  # not changed in place
 
 
 def _entry(profile: AutopilotProfile, t: Telemetry) -> list[EntryStep]:

@@ -94,7 +94,7 @@ class StreamPlan:
 # What the daemon reads, at the rates it needs; what it does not read, turned down so that
 # parsing it costs nothing (PX4's onboard link streams ATTITUDE at 100 Hz).
 MESSAGE_RATES = {
-    MSG_GLOBAL_POSITION_INT: 20.0,
+    MSG_GLOBAL_POSITION_INT: 50.0,  # PX4's onboard rate; autopilot.position_rate_hz sets it
     MSG_SYS_STATUS: 2.0,
     MSG_EXTENDED_SYS_STATE: 5.0,
     MSG_GPS_RAW_INT: 2.0,
