@@ -480,7 +480,10 @@ class Companion:
     def run(self, stop: threading.Event) -> None:
         """Tick at the configured rate until ``stop``; never die on a failed tick."""
         warm_up(self.cfg)  # the first flying tick must not wait for a compilation
-        freeze_after_start()  # no full collection walks the start-up's objects again
+        if threading.current_thread() is threading.main_thread():
+            # No full collection walks the start-up's objects again. A packed companion runs
+            # on a thread: its host freezes once for all (companion.packed.run_all).
+            freeze_after_start()
         next_tick = self.clock()
         errors = 0
         early: str | None = None

@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 from companion.config import CompanionConfig
 from companion.daemon import Companion
+from swarm_common.gc_tuning import freeze_after_start
 
 log = logging.getLogger("companion.packed")
 
@@ -41,6 +42,7 @@ def run_all(companions: list[Companion], stop: threading.Event) -> None:
     threads = [
         threading.Thread(target=c.run, args=(stop,), name=c.name, daemon=True) for c in companions
     ]
+    freeze_after_start()  # once for all: each member's loop, on a thread, leaves it to us
     for t in threads:
         t.start()
     log.info("packed: %d companions, %s", len(companions), process_usage())

@@ -90,23 +90,15 @@ class Streams:
         next_due, phase, earliest = self.next_due, self.phase, math.inf
         for msg_id, interval in self.interval.items():
             t = next_due.get(msg_id)
-            if t is None:
-                if phase > 0.0:
-                    next_due[msg_id] = t = now + phase * interval
-                else:  # first send now
-                    out.append(msg_id)
-                    next_due[msg_id] = t = now + interval
-                    earliest = min(earliest, t)
-                    continue
+            if t is None:  # first seen: due now, or its phase of an interval later
+                next_due[msg_id] = t = now + phase * interval
             if cut >= t:
                 out.append(msg_id)
                 # Keep the phase (no drift), but never queue up missed sends.
                 next_due[msg_id] = t = (now if now - t > interval else t) + interval
             if t < earliest:
                 earliest = t
-        # Every stream scheduled: none is due before the earliest of them.
-        known = next_due and len(next_due) == len(self.interval)
-        self._earliest = earliest if known else -math.inf
+        self._earliest = earliest  # every stream is scheduled now: none is due before this
         return out
 
 
@@ -195,7 +187,7 @@ def _attitude(f: Flight, enc: Encoder) -> Message:
 
 
 def _vfr_hud(f: Flight, enc: Encoder) -> Message:
-    vel = _pos_vel(f)[1]
+    vel = f.reported_vel().tolist()  # Python floats, as in _pos_vel
     speed = math.hypot(vel[0], vel[1])
     heading = round(math.degrees(f.state.yaw)) % 360
     # Hover near half throttle, more climbing; nothing disarmed or on the ground.
@@ -210,7 +202,7 @@ def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
 
 
 def _gps_raw(f: Flight, enc: Encoder) -> Message:
-    vel = _pos_vel(f)[1]
+    vel = f.reported_vel().tolist()  # Python floats, as in _pos_vel
     g = f.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000

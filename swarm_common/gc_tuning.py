@@ -12,21 +12,12 @@ modules, caches and kernels); reference counting still frees everything else at 
 from __future__ import annotations
 
 import gc
-import threading
-
-_lock = threading.Lock()
-_done = False
 
 
 def freeze_after_start() -> int:
     """Collect, then freeze every object alive; returns how many are frozen (now exempt
-    from collection). Call once the start-up (imports, warm-up) is over. Only the first call
-    in a process collects and freezes: K packed companions (:mod:`companion.packed`) each
-    calling it at the start of their loop pause the others once, not K times."""
-    global _done
-    with _lock:
-        if not _done:
-            _done = True
-            gc.collect()
-            gc.freeze()
-        return gc.get_freeze_count()
+    from collection). Call once the start-up (imports, warm-up) is over; calling again
+    freezes what was allocated since."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()

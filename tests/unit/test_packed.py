@@ -75,3 +75,23 @@ def test_the_scaled_ring_keeps_the_chord_at_least_twice_the_safety_distance() ->
         r = ring_radius(n, 3.0)
         assert 2 * r * math.sin(math.pi / n) >= 6.0 - 1e-9 and r >= 20.0
     assert ring_radius(244, 5.0) == pytest.approx(5.0 / math.sin(math.pi / 244))
+
+
+def test_a_pack_freezes_the_collector_once_and_its_members_leave_it_to_the_host(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A full collection pauses every member of a pack: the host freezes once, not each
+    member at its loop's start (a lone daemon, on its main thread, freezes for itself)."""
+    import companion.daemon as daemon
+    import companion.packed as packed
+    from tests.unit.companion_fakes import companion
+
+    calls: list[str] = []
+    monkeypatch.setattr(packed, "freeze_after_start", lambda: calls.append("host") or 0)
+    monkeypatch.setattr(daemon, "freeze_after_start", lambda: calls.append("member") or 0)
+    stop = threading.Event()
+    stop.set()  # each loop ends at once, after its start-up
+    run_all([companion(vehicle=v) for v in range(3)], stop)
+    assert calls == ["host"]
+    companion().run(stop)  # this test's thread is the main one: a daemon of its own
+    assert calls == ["host", "member"]
