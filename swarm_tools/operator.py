@@ -14,12 +14,13 @@ from typing import Literal
 
 from companion.mission.states import Command
 from swarm_common.config import cli_number
-from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.watcher import REPEAT_S, SwarmWatcher
 from swarm_tools.security_args import security_arguments, security_from_args
 
 # How long an operator waits for every addressed vehicle's acknowledgement (a loaded
 # companion computer or a lossy link can take a few seconds).
 ACK_TIMEOUT_S = 5.0
+SETTLE_S = 0.5  # s with no vehicle newly heard before a swarm with no roster is all there
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,20 +43,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def send_and_wait(
     watcher: SwarmWatcher, command: Command, vehicle: int | None, timeout: float
 ) -> tuple[set[int], set[int]]:
-    """Send once the addressed vehicles are present; returns (addressed, acknowledged)."""
+    """Send once the addressed vehicles are present (with no ``vehicle``: the watcher's roster,
+    or, with none, whoever is alive once no one new was heard for ``SETTLE_S``), waiting at
+    most half of ``timeout``; say it again every ``REPEAT_S`` to those addressed who have not
+    acknowledged (one heard only after the send missed it). Returns (addressed, acknowledged)."""
 
     def addressed() -> set[int]:
         return {vehicle} if vehicle is not None else watcher.alive
 
+    awaited = {vehicle} if vehicle is not None else set(watcher.roster)
     meet = time.monotonic() + timeout / 2
-    while time.monotonic() < meet and not (addressed() and addressed() <= watcher.alive):
+    heard, steady_since = set[int](), time.monotonic()
+    while (now := time.monotonic()) < meet:
+        alive = watcher.alive
+        if alive != heard:
+            heard, steady_since = alive, now
+        if alive and awaited <= alive and (awaited or now - steady_since >= SETTLE_S):
+            break
         time.sleep(0.02)
     cmd_id = watcher.send(command, vehicle)
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        wanted = addressed()
-        if wanted and wanted <= watcher.acknowledged(cmd_id):
+    said_at = time.monotonic()
+    while (now := time.monotonic()) < deadline:
+        wanted, acked = addressed(), watcher.acknowledged(cmd_id)
+        if wanted and wanted <= acked:
             break
+        if now - said_at >= REPEAT_S:
+            watcher.repeat(cmd_id, sorted(wanted & watcher.alive - acked))
+            said_at = now
         time.sleep(0.05)
     return addressed(), watcher.acknowledged(cmd_id)
 

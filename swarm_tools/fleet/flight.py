@@ -35,7 +35,7 @@ from swarm_tools.fleet.processes import Processes
 from swarm_tools.fleet.progress import SwarmSummary, summarise
 from swarm_tools.fleet.recording import Recorder, meta_for
 from swarm_tools.fleet.supervisor import Fault, Supervisor, describe_exit
-from swarm_tools.fleet.watcher import SwarmWatcher
+from swarm_tools.fleet.watcher import REPEAT_S, SwarmWatcher
 from swarm_tools.keys import ensure_keys
 
 _END_STATES = {"arrived", "landed"}
@@ -277,6 +277,9 @@ class Flight:
                     phase, started_at, phase_deadline = "flying", now, now + cfg.time_limit
                 elif now > phase_deadline:
                     return FlightResult(False, f"'start' acknowledged by {sorted(acked)} only")
+                elif start_sent and now - said_at >= REPEAT_S:
+                    watcher.repeat(start_sent, sorted(watcher.alive - acked))
+                    said_at = now
             elif phase == "flying":
                 if not kept:
                     return FlightResult(False, f"every one of the {n} vehicles was given up on")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -37,6 +38,10 @@ class Heard:
 
 
 COMMAND_TTL = 10.0  # s an operator command may be obeyed after it was sent
+KEEP_SENT = 16  # commands a watcher can still repeat
+# How long before a command is said again to those who have not acknowledged it: four of a
+# companion's status periods, so that one that obeyed is seldom told twice.
+REPEAT_S = 2.0
 
 
 class SwarmWatcher:
@@ -60,7 +65,9 @@ class SwarmWatcher:
         self._status: dict[int, Status] = {}
         self._alive: set[int] = set()
         self._sensed = SensedLedger()
+        self._sent: dict[str, bytes] = {}  # command id → its bytes, the newest few
         sec = security or ZenohSecurity(mode="plain")
+        self.roster = frozenset(sec.roster)  # the vehicles the swarm's keys name (may be empty)
         # gossip on: one member's endpoint is enough, the rest are dialed from its gossip
         # (only this side dials: the companions do not dial peers they hear of)
         zcfg = ZenohConfig(mode=mode, connect=connect, gossip="on", security=sec)
@@ -164,9 +171,23 @@ class SwarmWatcher:
         """Publish an operator command; returns its id (echoed in acknowledging statuses).
         Raises ValueError for a command that is not one of :class:`Command`'s."""
         cmd_id = f"{time.time_ns():x}"
-        expires = time.time() + COMMAND_TTL
-        self.session.put(self.keys.cmd(vehicle), encode_command(Command(command), cmd_id, expires))
+        payload = encode_command(Command(command), cmd_id, time.time() + COMMAND_TTL)
+        with self._lock:
+            self._sent[cmd_id] = payload
+            while len(self._sent) > KEEP_SENT:
+                del self._sent[next(iter(self._sent))]
+        self.session.put(self.keys.cmd(vehicle), payload)
         return cmd_id
+
+    def repeat(self, cmd_id: str, vehicles: Iterable[int]) -> None:
+        """Say command ``cmd_id`` again, the same bytes, to each of ``vehicles`` alone. One
+        that missed it (heard only after it was sent, or the sample lost) obeys it; one that
+        obeyed it already refuses it as a replay and goes on acknowledging it. Raises KeyError
+        for an id this watcher did not send (or sent too long ago)."""
+        with self._lock:
+            payload = self._sent[cmd_id]
+        for vid in vehicles:
+            self.session.put(self.keys.cmd(vid), payload)
 
     def acknowledged(self, cmd_id: str) -> set[int]:
         return {v for v, st in self.statuses.items() if st.last_command_id == cmd_id}

@@ -90,6 +90,9 @@ def _expired_and_replayed_commands_are_refused(zport: int, keys: Path, logs: lis
         assert wait_for(lambda: _states(logs)[0] == "hold", 5.0)
         w.send(Command.START, vehicle=0)  # resume
         assert wait_for(lambda: _states(logs)[0] in ("form", "transit"), 5.0)
+        replays = rejects().get("reject_command_replayed", 0)  # a `swarm cmd` repeat is one too
         put(w.keys.cmd(0), hold)  # the same bytes again: a replay
-        assert wait_for(lambda: rejects().get("reject_command_replayed", 0) == 1, 5.0), rejects()
+        assert wait_for(lambda: rejects().get("reject_command_replayed", 0) == replays + 1, 5.0), (
+            rejects()
+        )
         assert _states(logs)[0] in ("form", "transit")
