@@ -234,12 +234,14 @@ class MavlinkDriver:
         signing = getattr(self.conn.mav, "signing", None)
         if signing is not None and signing.sign_outgoing:
             keep_current(signing)  # our stamps follow the clock (a restarted autopilot)
-        if isinstance(self.conn, PinnedUdp):
+        pinned = isinstance(self.conn, PinnedUdp)
+        if pinned:
             self.conn.refill()
-            if self.conn.peer is not None and not self.connected:
-                self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
-                self.counters["peer_unpinned"] += 1
-        self._drain(now)
+        self._drain(now)  # first: after a freeze of ours, the autopilot's backlog is waiting
+        if pinned and self.conn.peer is not None and not self.connected:
+            self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
+            self.counters["peer_unpinned"] += 1
+            self._drain(now)
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             self.conn.mav.heartbeat_send(

@@ -167,6 +167,25 @@ def test_a_silent_peer_is_let_go_and_a_restarted_autopilot_found_again() -> None
         new.close(), d.close()
 
 
+def test_after_a_freeze_of_ours_the_backlog_keeps_the_autopilot_pinned() -> None:
+    """Frozen longer than ``link_timeout`` while the autopilot went on sending: its waiting
+    datagrams say it is there, so the pin holds and a stranger heard in the gap stays one."""
+    d, port = _driver(vehicle=0, link_timeout=0.2)
+    real, stranger = _Autopilot(port, 1), _Autopilot(port, 1)
+    try:
+        real.heartbeat()
+        assert _poll_until(d, lambda: d.conn.peer is not None)
+        time.sleep(0.25)  # our freeze: no poll
+        stranger.heartbeat(PX4_HOLD)  # first in the backlog
+        real.heartbeat()
+        d.poll()
+        assert d.counters["peer_unpinned"] == 0
+        assert d.conn.peer == real.sock.getsockname() and d.connected
+        assert d.telemetry.mode is FlightMode.OFFBOARD and d.counters["foreign_datagrams"] == 1
+    finally:
+        real.close(), stranger.close(), d.close()
+
+
 def _median_poll_ms(d: MavlinkDriver, n: int = 50) -> float:
     times = []
     for _ in range(n):
