@@ -287,8 +287,9 @@ class Fleet:
         if self._origins is None:
             self._origins = np.array([[a.home.lat_deg, a.home.lon_deg, a.home.alt_m] for a in aps])
         lat, lon, alt = ned_to_geodetic_many(ned, self._origins)
-        for i, ap in enumerate(aps):
-            ap.set_geodetic(GeoPoint(float(lat[i]), float(lon[i]), float(alt[i])), now)
+        # Python floats (``tolist``): the values of ``float(lat[i])``, without numpy's indexing.
+        for ap, la, lo, al in zip(aps, lat.tolist(), lon.tolist(), alt.tolist(), strict=True):
+            ap.set_geodetic(GeoPoint(la, lo, al), now)
 
     def _scheduled_faults(self, now: float) -> None:
         for s in self._faults.due(now):

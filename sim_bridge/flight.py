@@ -28,6 +28,7 @@ NEEDS_POSITION = {
     FlightMode.TAKEOFF, FlightMode.MISSION,
 }  # fmt: skip
 GYRO_NOISE = 0.002  # rad/s, standard deviation of the simulated gyro's noise
+IMU_BLOCK = 64  # steps of gyro noise drawn at once
 _OFFSET_FRAMES = (
     mav.MAV_FRAME_LOCAL_OFFSET_NED,
     mav.MAV_FRAME_BODY_NED,
@@ -78,6 +79,9 @@ class Flight:
         self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
         self.geo_at = -math.inf
         self.reported: tuple[np.ndarray, np.ndarray] | None = None
+        # The step's report as Python floats, made once for every builder of the step.
+        self._floats: tuple[object, list[float], list[float]] | None = None
+        self._imu_noise: list[list[float]] = []  # gyro noise drawn ahead, in draw order
         self.disturbance = (
             None
             if settings.realism is None
@@ -181,6 +185,15 @@ class Flight:
 
     def reported_vel(self) -> np.ndarray:
         return self._report()[1]
+
+    def reported_floats(self) -> tuple[list[float], list[float]]:
+        """The step's reported position and velocity as lists of Python floats (the same
+        values), converted once a step however many messages read them."""
+        rep = self._report()
+        cached = self._floats
+        if cached is None or cached[0] is not rep:
+            self._floats = cached = (rep, rep[0].tolist(), rep[1].tolist())
+        return cached[1], cached[2]
 
     def geodetic(self) -> GeoPoint:
         """Reported position as latitude, longitude, altitude (from the fleet's batch
@@ -309,7 +322,7 @@ class Flight:
         if self.disturbance is not None and was_on_ground and self.in_air and self.armed:
             self.disturbance.lift_off()
         # Body rates as a gyro reads them: the attitude's change plus a little sensor noise.
-        noise = self.imu_rng.normal(0.0, GYRO_NOISE, 3)
+        noise = self._gyro_noise()
         self.body_rates = (
             (self.state.roll - roll) / dt + noise[0],
             (self.state.pitch - pitch) / dt + noise[1],
@@ -317,6 +330,16 @@ class Flight:
         )
         self._ground_checks(now)
         self.reported = None
+
+    def _gyro_noise(self) -> list[float]:
+        """This step's three gyro noise samples: the generator's next three normals, drawn
+        :data:`IMU_BLOCK` steps at a time (the same numbers, in the same order, as one
+        draw of three a step: a normal draw consumes the stream sample by sample)."""
+        if not self._imu_noise:
+            block = self.imu_rng.normal(0.0, GYRO_NOISE, (IMU_BLOCK, 3)).tolist()
+            block.reverse()
+            self._imu_noise = block
+        return self._imu_noise.pop()
 
     def _disturb(self, dt: float) -> np.ndarray | None:
         """Realism: the tracking error joins the target's velocity; the take-off drift is

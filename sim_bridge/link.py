@@ -148,6 +148,17 @@ class MavlinkLink(asyncio.DatagramProtocol):
         """Encode and send to the remote and every live peer (the autopilot's callback)."""
         if self.transport is None:
             return
+        if (
+            self.signing.key is None and not self.peers and not self.tap.enabled
+            and not self.faults.loss and not self.faults.latency and self.remote is not None
+        ):  # fmt: skip
+            # The common case, the frame :func:`outgoing` packs (signing off: the encoder's
+            # own) to the remote alone, without the look-ups the general path needs.
+            encoder = self.ap.mavlink.encoder
+            encoder.seq = self.seq
+            self.seq = (self.seq + 1) % 256
+            self._sendto(msg.pack(encoder), self.remote)
+            return
         now = self.clock()
         buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq, self.signing)
         self.seq = (self.seq + 1) % 256  # a message lost below still used its number
@@ -164,13 +175,12 @@ class MavlinkLink(asyncio.DatagramProtocol):
         """As the transport's ``sendto``, without its overhead while nothing is queued: a
         send that would block is queued by the transport, an error goes to
         :meth:`error_received`."""
-        transport = self.transport
+        transport, sock = self.transport, self.sock
         if transport is None or transport.is_closing():
             return
-        queued = transport.get_write_buffer_size()  # type: ignore[attr-defined]
-        if self.sock is not None and not queued:
+        if sock is not None and not transport.get_write_buffer_size():  # type: ignore[attr-defined]
             try:
-                self.sock.sendto(buf, addr)
+                sock.sendto(buf, addr)
                 return
             except (BlockingIOError, InterruptedError):
                 pass

@@ -102,20 +102,27 @@ class MavlinkHandler:
         if now + 1e-9 >= self.next_heartbeat:
             self.next_heartbeat = max(self.next_heartbeat + 1.0, now + 0.5)
             self._emit(telemetry.HEARTBEAT)
-        for name, msg in self.missions.resend_due(self.encoder, now):
-            if name in self.links:
-                self._send(msg, name)
+        if self.missions.uploads:
+            for name, msg in self.missions.resend_due(self.encoder, now):
+                if name in self.links:
+                    self._send(msg, name)
         if self.flight.faults.telemetry_frozen:
             return
         # A message due on several links in this step is built once and packed per link
         # (each its own sequence number and signature): the same bytes as one build each.
+        # Not rebooting (above), and a send changes no link: each link's ``send`` directly.
         built: dict[int, Message] = {}
-        for name, lk in self.links.items():
-            for msg_id in lk.streams.due(now):
+        builders, flight, encoder = telemetry.BUILDERS, self.flight, self.encoder
+        for lk in self.links.values():
+            due = lk.streams.due(now)
+            if not due:
+                continue
+            send = lk.send
+            for msg_id in due:
                 msg = built.get(msg_id)
                 if msg is None:
-                    msg = built[msg_id] = telemetry.BUILDERS[msg_id](self.flight, self.encoder)
-                self._send(msg, name)
+                    msg = built[msg_id] = builders[msg_id](flight, encoder)
+                send(msg)
 
     def reboot(self, now: float) -> None:
         """Reboot the flight; the first heartbeat comes when it boots again."""

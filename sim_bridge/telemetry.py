@@ -159,8 +159,8 @@ def _sys_status(f: Flight, enc: Encoder) -> Message:
 def _pos_vel(f: Flight) -> tuple[list[float], list[float]]:
     """The step's reported position and velocity as Python floats: numpy scalars cost
     several times more in the builders' arithmetic and in pymavlink's ``struct`` packing
-    (the values, and so the bytes, are the same)."""
-    return f.reported_pos().tolist(), f.reported_vel().tolist()
+    (the values, and so the bytes, are the same); converted once a step."""
+    return f.reported_floats()
 
 
 def _global_position(f: Flight, enc: Encoder) -> Message:
@@ -187,7 +187,7 @@ def _attitude(f: Flight, enc: Encoder) -> Message:
 
 
 def _vfr_hud(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel().tolist()  # Python floats, as in _pos_vel
+    vel = f.reported_floats()[1]  # Python floats, as in _pos_vel
     speed = math.hypot(vel[0], vel[1])
     heading = round(math.degrees(f.state.yaw)) % 360
     # Hover near half throttle, more climbing; nothing disarmed or on the ground.
@@ -202,7 +202,7 @@ def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
 
 
 def _gps_raw(f: Flight, enc: Encoder) -> Message:
-    vel = f.reported_vel().tolist()  # Python floats, as in _pos_vel
+    vel = f.reported_floats()[1]  # Python floats, as in _pos_vel
     g = f.geodetic()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
