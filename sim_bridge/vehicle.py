@@ -60,9 +60,20 @@ class VehicleState:
     on_ground: bool = True
 
 
-def _limit_norm(v: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.hypot(v[0], v[1]))
-    return v * (limit / n) if n > limit else v
+_SURELY_INSIDE = 1.0 - 1e-9  # x² + y² below limit² × this: the norm is below the limit
+
+
+def _limit_xy(x: float, y: float, limit: float) -> tuple[float, float]:
+    """(x, y) scaled down to norm ``limit`` if longer: numpy's ``hypot`` for the norm when
+    it may exceed the limit (``math.hypot`` rounds differently in the last bit), none when
+    the squares show it cannot."""
+    if x * x + y * y < limit * limit * _SURELY_INSIDE:
+        return x, y
+    n = float(np.hypot(x, y))
+    if n > limit:
+        k = limit / n
+        return x * k, y * k
+    return x, y
 
 
 def step(
@@ -72,52 +83,62 @@ def step(
     """Advance ``state`` by ``dt`` seconds toward ``target`` (a new state; input untouched).
 
     ``drift``: a velocity (NED m/s) the vehicle is carried at, beyond its own, while it has
-    thrust and is off the ground; the controller does not see it (take-off wander)."""
-    s = VehicleState(
-        pos=state.pos.copy(), vel=state.vel.copy(), yaw=state.yaw, yaw_rate=state.yaw_rate,
-        roll=state.roll, pitch=state.pitch, thrust=state.thrust, battery=state.battery,
-        on_ground=state.on_ground,
-    )  # fmt: skip
-    if not s.thrust:
+    thrust and is off the ground; the controller does not see it (take-off wander).
+
+    One vehicle's arithmetic on Python floats (numpy's per-call cost dwarfs three elements),
+    operation for operation as numpy would do it on the arrays: the same values."""
+    px, py, pz = state.pos.tolist()
+    vx, vy, vz = state.vel.tolist()
+    yaw, yaw_rate, roll, pitch = state.yaw, state.yaw_rate, state.roll, state.pitch
+    thrust, battery, on_ground = state.thrust, state.battery, state.on_ground
+    if not thrust:
         # Free fall until the ground stops it.
-        if s.on_ground:
-            s.vel[:] = 0.0
+        if on_ground:
+            vx = vy = vz = 0.0
         else:
-            s.vel[2] += GRAVITY * dt
-            s.vel[:2] *= max(0.0, 1.0 - 0.5 * dt)  # drag
-        s.yaw_rate = 0.0
+            vz += GRAVITY * dt
+            drag = max(0.0, 1.0 - 0.5 * dt)
+            vx, vy = vx * drag, vy * drag
+        yaw_rate = 0.0
     else:
-        want = np.zeros(3)
+        wx = wy = wz = 0.0
         if target.velocity is not None:
-            want = target.velocity.astype(float).copy()
+            wx, wy, wz = (float(v) for v in target.velocity.tolist())
         if target.position is not None:
-            want = want + limits.position_gain * (target.position - s.pos)
-        want[:2] = _limit_norm(want[:2], limits.max_speed_xy)
-        want[2] = min(max(want[2], -limits.max_climb), limits.max_descent)
-        dv = (want - s.vel) * min(1.0, dt / limits.tau)
-        dv[:2] = _limit_norm(dv[:2], limits.max_accel_xy * dt)
-        dv[2] = min(max(dv[2], -limits.max_accel_z * dt), limits.max_accel_z * dt)
-        s.vel += dv
+            tx, ty, tz = target.position.tolist()
+            g = limits.position_gain
+            wx, wy, wz = wx + g * (tx - px), wy + g * (ty - py), wz + g * (tz - pz)
+        wx, wy = _limit_xy(wx, wy, limits.max_speed_xy)
+        wz = min(max(wz, -limits.max_climb), limits.max_descent)
+        k = min(1.0, dt / limits.tau)
+        dx, dy, dz = (wx - vx) * k, (wy - vy) * k, (wz - vz) * k
+        dx, dy = _limit_xy(dx, dy, limits.max_accel_xy * dt)
+        dz = min(max(dz, -limits.max_accel_z * dt), limits.max_accel_z * dt)
+        vx, vy, vz = vx + dx, vy + dy, vz + dz
         # Tilt that would produce this horizontal acceleration (for ATTITUDE).
-        ax, ay = dv[0] / dt, dv[1] / dt
-        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        ax, ay = dx / dt, dy / dt
+        c, sn = math.cos(yaw), math.sin(yaw)
         fwd, right = c * ax + sn * ay, -sn * ax + c * ay
-        s.pitch = -math.atan2(fwd, GRAVITY)
-        s.roll = math.atan2(right, GRAVITY)
-        s.yaw_rate = _yaw_rate(s.yaw, target, limits)
-        s.battery = max(0.0, s.battery - (0.0 if s.on_ground else dt / limits.battery_capacity_s))
-    if drift is not None and s.thrust and not s.on_ground:
-        s.pos += drift * dt
-    s.pos += s.vel * dt
-    s.yaw = math.atan2(math.sin(s.yaw + s.yaw_rate * dt), math.cos(s.yaw + s.yaw_rate * dt))
-    if s.pos[2] >= 0.0 and s.vel[2] >= 0.0:
-        s.pos[2] = 0.0
-        s.vel[:] = 0.0
-        s.on_ground = True
-        s.roll = s.pitch = 0.0
-    elif s.pos[2] < -0.05:
-        s.on_ground = False
-    return s
+        pitch = -math.atan2(fwd, GRAVITY)
+        roll = math.atan2(right, GRAVITY)
+        yaw_rate = _yaw_rate(yaw, target, limits)
+        battery = max(0.0, battery - (0.0 if on_ground else dt / limits.battery_capacity_s))
+    if drift is not None and thrust and not on_ground:
+        fx, fy, fz = drift.tolist()
+        px, py, pz = px + fx * dt, py + fy * dt, pz + fz * dt
+    px, py, pz = px + vx * dt, py + vy * dt, pz + vz * dt
+    yaw = math.atan2(math.sin(yaw + yaw_rate * dt), math.cos(yaw + yaw_rate * dt))
+    if pz >= 0.0 and vz >= 0.0:
+        pz = 0.0
+        vx = vy = vz = 0.0
+        on_ground = True
+        roll = pitch = 0.0
+    elif pz < -0.05:
+        on_ground = False
+    return VehicleState(
+        pos=np.array((px, py, pz)), vel=np.array((vx, vy, vz)), yaw=yaw, yaw_rate=yaw_rate,
+        roll=roll, pitch=pitch, thrust=thrust, battery=battery, on_ground=on_ground,
+    )  # fmt: skip
 
 
 def _yaw_rate(yaw: float, target: Target, limits: VehicleLimits) -> float:
