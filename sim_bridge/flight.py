@@ -81,7 +81,11 @@ class Flight:
         self.reported: tuple[np.ndarray, np.ndarray] | None = None
         # The step's report as Python floats, made once for every builder of the step.
         self._floats: tuple[object, list[float], list[float]] | None = None
-        self._imu_noise: list[list[float]] = []  # gyro noise drawn ahead, in draw order
+        # Gyro noise drawn ahead, in draw order (floats: nothing for the collector to count);
+        # the first block is shorter by the system id, so a fleet's vehicles draw in turns.
+        self._imu_noise: list[float] = []
+        self._imu_at = 0
+        self._imu_steps = 1 + sysid % IMU_BLOCK
         self.disturbance = (
             None
             if settings.realism is None
@@ -331,15 +335,18 @@ class Flight:
         self._ground_checks(now)
         self.reported = None
 
-    def _gyro_noise(self) -> list[float]:
+    def _gyro_noise(self) -> tuple[float, float, float]:
         """This step's three gyro noise samples: the generator's next three normals, drawn
-        :data:`IMU_BLOCK` steps at a time (the same numbers, in the same order, as one
-        draw of three a step: a normal draw consumes the stream sample by sample)."""
-        if not self._imu_noise:
-            block = self.imu_rng.normal(0.0, GYRO_NOISE, (IMU_BLOCK, 3)).tolist()
-            block.reverse()
-            self._imu_noise = block
-        return self._imu_noise.pop()
+        up to :data:`IMU_BLOCK` steps at a time (the same numbers, in the same order, as
+        one draw of three a step: a normal draw consumes the stream sample by sample)."""
+        at, noise = self._imu_at, self._imu_noise
+        if at >= len(noise):
+            self._imu_noise = noise = self.imu_rng.normal(
+                0.0, GYRO_NOISE, 3 * self._imu_steps
+            ).tolist()
+            self._imu_steps, at = IMU_BLOCK, 0
+        self._imu_at = at + 3
+        return noise[at], noise[at + 1], noise[at + 2]
 
     def _disturb(self, dt: float) -> np.ndarray | None:
         """Realism: the tracking error joins the target's velocity; the take-off drift is
