@@ -27,15 +27,29 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def _nice_own_autogroup(nice: int) -> None:
+    """Give this process's autogroup the niceness ``nice`` (Linux with autogroup scheduling,
+    the default of most desktop distributions). There the CPU is shared between groups
+    first, one per session, and a process's nice only ranks it within its group; a child
+    in a session of its own is a group of its own, at nice 0 whatever its process's
+    niceness. So 25 companions each in their own session took 25 shares against the
+    simulator's one, at nice 5 as at nice 0: the simulator waited on the run queue 90 % of
+    the time and fell behind real time at half speed (2026-12-17)."""
+    with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as f:
+        f.write(str(nice))
+
+
 def _before_exec(nice: int) -> Callable[[], None]:
-    """What a child runs between fork and exec: die with the launcher, then lower its priority."""
+    """What a child runs between fork and exec (after ``setsid``): die with the launcher,
+    then lower its priority by ``nice``, its session's scheduling group's too."""
 
     def run() -> None:
         if sys.platform == "linux":
             _die_with_parent()
-        if nice:
-            with contextlib.suppress(OSError):
-                os.nice(nice)
+        with contextlib.suppress(OSError):
+            own = os.nice(nice)
+            if sys.platform == "linux":
+                _nice_own_autogroup(own)  # as the launcher's, plus ``nice``
 
     return run
 

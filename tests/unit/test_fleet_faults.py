@@ -148,6 +148,22 @@ def test_a_child_started_nicer_stays_so_when_restarted(tmp_path: Path) -> None:
     assert procs.log("companion0").read_text().count(f"nice {ours + 5}") == 2
 
 
+@pytest.mark.skipif(not Path("/proc/self/autogroup").exists(), reason="no autogroup scheduling")
+def test_a_nicer_child_in_its_own_session_has_its_scheduling_group_as_nice(tmp_path: Path) -> None:
+    """A child is a session of its own, hence (autogroup) a scheduling group of its own:
+    the group must be as nice as the process, or nice ranks nothing against the simulator."""
+    ours = os.nice(0)
+    if ours > 19 - 5:
+        pytest.skip(f"this test runs at niceness {ours}: a child cannot be 5 nicer")
+    procs = _python(tmp_path)
+    script = "print(open('/proc/self/autogroup').read())"
+    procs.start("companion0", [script], nice=5)
+    procs.start("sim", [script])
+    _wait_ended(procs, "companion0"), _wait_ended(procs, "sim")
+    assert f"nice {ours + 5}" in procs.log("companion0").read_text()
+    assert f"nice {ours}" in procs.log("sim").read_text()
+
+
 def test_a_child_ending_during_start_up_stops_the_flight_with_its_log(tmp_path: Path) -> None:
     flight = Flight(FleetRunConfig(vehicles=2), tmp_path, lambda *_: None)
     flight.procs = _python(tmp_path)
