@@ -148,8 +148,11 @@ class SwarmBus:
                 ),
                 # States arrive at 20 Hz from every vehicle: the callback copies one into a
                 # bounded ring (never blocking Zenoh's receive path) and wakes the daemon
-                # once per drain.
-                s.declare_subscriber(keys.every("state"), self._on_state),
+                # once per drain. It runs on Zenoh's own network thread (indirect=False): no
+                # Python thread, and no thread hand-off per sample.
+                s.declare_subscriber(
+                    keys.every("state"), zenoh.handlers.Callback(self._on_state, indirect=False)
+                ),
             ]
             if self._sensed_on:
                 d.sensed_pub = s.declare_publisher(keys.sensed(vehicle))
