@@ -225,6 +225,9 @@ class Companion:
                          self.table.ghosts.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.origin, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
+        if self.cfg.early_tick:  # which states may wake us before the next tick
+            watching = self.state in _LAW_STATES
+            self.bus.aim(self._own_pos if watching else None, *self._near_distances())
         if self.sensing is not None:
             self._sense(own, inbox.sensed)
         # Decide.
@@ -591,18 +594,20 @@ class Companion:
     def _urgent(self) -> tuple[bool, str | None]:
         """Whether the bus brought states since the last look, and why one of them calls
         for an early tick (None: none does)."""
-        law, safety = self.cfg.law, self.cfg.safety
-        influence = law.safety_distance * law.repulsion_influence
+        influence, clearance = self._near_distances()
         states = self.bus.poll_states()
         for msg in states:
-            why = urgency(
-                msg, self.table.entry(msg.vehicle), self._own_pos, influence,
-                safety.vertical_clearance,
-            )  # fmt: skip
+            why = urgency(msg, self.table.entry(msg.vehicle), self._own_pos, influence, clearance)
             if why is not None:
                 self._urgent_seen = [msg.stamp, round(self.clock(), 4), msg.vehicle]
                 return True, why
         return bool(states), None
+
+    def _near_distances(self) -> tuple[float, float]:
+        """The separation influence distance and the vertical clearance: within both, a
+        neighbour is near (:func:`~companion.urgency.urgency`)."""
+        law = self.cfg.law
+        return law.safety_distance * law.repulsion_influence, self.cfg.safety.vertical_clearance
 
     def _contain(self, errors: int) -> None:
         """After a failed tick: zero velocity; after three in a row, the autopilot's hold."""

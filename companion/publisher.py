@@ -2,8 +2,9 @@
 
 Between ticks the daemon watches the autopilot link; a pose that departs from what was
 last published (beyond what its velocity predicts) is published at once, so neighbours
-hear a surprise without waiting for our next tick. :func:`autopilot_status` is the
-autopilot's share of our status (mode, link, battery, GPS).
+hear a surprise without waiting for our next tick; such a state (also one published at a
+tick) carries the surprise flag, which is what wakes a neighbour between its ticks.
+:func:`autopilot_status` is the autopilot's share of our status (mode, link, battery, GPS).
 """
 
 from __future__ import annotations
@@ -61,12 +62,15 @@ class StatePublisher:
         self._last: _Published | None = None
 
     def message(self, own: OwnState, t: Telemetry, progress: Progress, now: float) -> StateMsg:
-        """The next message (advances the sequence)."""
+        """The next message (advances the sequence). It carries the surprise flag when ``t``
+        departs from the last published state's prediction (:meth:`surprised`): receivers
+        wake for it between their ticks, and need not judge the departure themselves."""
         flags = (
             (codec.FORMED if progress.formed else 0)
             | (codec.ARMED if t.armed else 0)
             | (codec.OFFBOARD if t.in_offboard else 0)
             | (codec.IN_RING if progress.in_ring else 0)
+            | (codec.SURPRISE if self.surprised(t, now) else 0)
         )
         self.seq = (self.seq + 1) & 0xFFFFFFFF
         return StateMsg(

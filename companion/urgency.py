@@ -1,17 +1,19 @@
 """When a neighbour's new state is worth an early tick, and when one may run.
 
 A state is **urgent** when it departs from what the neighbour's previous state predicts
-(the sender publishes such a pose at once, :mod:`companion.publisher`), or when the
-neighbour enters the separation influence distance around us. Early ticks are bounded: at
-most one per control period, never closer than ``min_spacing`` to the tick before, and
-none when the periodic tick is about as near. Pure functions: no I/O, no clock.
+(the sender publishes such a pose at once and flags it, :mod:`companion.publisher`), or when
+the neighbour enters the separation influence distance around us. Early ticks are bounded:
+at most one per control period, never closer than ``min_spacing`` to the tick before, and
+none when the periodic tick is about as near. :class:`Sieve` is what the bus asks, per
+arriving sample and before decoding it, whether the state may be urgent: only those wake the
+daemon. Pure: no I/O, no clock.
 """
 
 from __future__ import annotations
 
 import math
 
-from companion.bus.codec import StateMsg
+from companion.bus.codec import SURPRISE, StateMsg, peek
 from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
@@ -52,11 +54,13 @@ def urgency(
 ) -> str | None:
     """Why ``msg`` calls for an early tick (``departed``, ``near``), or None.
 
-    ``prev`` is the table's entry for the sender, ``own`` our last position (swarm frame),
-    ``influence`` the separation influence distance: ``near`` is entering it (a neighbour
-    already inside it is followed by the periodic ticks)."""
+    ``departed``: the sender flagged it, or it departs from ``prev``'s prediction (a sender
+    before the flag; such a state never wakes the daemon, it is judged at a look another
+    state woke). ``prev`` is the table's entry for the sender, ``own`` our last position
+    (swarm frame), ``influence`` the separation influence distance: ``near`` is entering it
+    (a neighbour already inside it is followed by the periodic ticks)."""
     before = prev.msg if prev is not None else None
-    if departed(msg, before):
+    if msg.flags & SURPRISE or departed(msg, before):
         return "departed"
     inside = own is not None and _near(msg.pos, own, influence, vertical_clearance)
     was_inside = (
@@ -65,6 +69,43 @@ def urgency(
         and _near(before.pos, own, influence, vertical_clearance)
     )
     return "near" if inside and not was_inside else None
+
+
+class Sieve:
+    """Which arriving state payloads may be urgent, judged on Zenoh's thread before any
+    decoding (:func:`~companion.bus.codec.peek`, about a microsecond): a flagged surprise,
+    or a position entering the influence distance around the position :meth:`aim` set,
+    judged against the same key's previous sample. Only those wake the daemon; the look that
+    follows decodes and judges them with :func:`urgency`. What it may miss (a sender without
+    the flag; a neighbour that came inside because *we* moved) the periodic tick takes. The
+    keys remembered are bounded (``max_keys``; a key beyond them passes whenever inside)."""
+
+    def __init__(self, max_keys: int = 1024) -> None:
+        self._aim: tuple[Point, float, float] | None = None  # none: only flags pass
+        self._inside: dict[str, bool] = {}  # key → its previous sample was inside
+        self._max_keys = max_keys
+
+    def aim(self, own: Point | None, influence: float, vertical_clearance: float) -> None:
+        """Judge ``near`` around ``own`` from now on (None: flagged surprises only)."""
+        self._aim = None if own is None else (own, influence, vertical_clearance)
+
+    def passes(self, key: str, payload: bytes) -> bool:
+        """The state ``payload`` on ``key`` may be urgent (unvalidated: a false pass costs
+        one look; garbage of a state's size may pass)."""
+        head = peek(payload)
+        if head is None:
+            return False
+        flags, n, e, d = head
+        aim = self._aim
+        if aim is None:
+            return bool(flags & SURPRISE)
+        own, influence, clearance = aim
+        inside = abs(d - own[2]) < clearance and math.hypot(n - own[0], e - own[1]) < influence
+        known = self._inside
+        was = known.get(key, False)
+        if inside != was and (key in known or len(known) < self._max_keys):
+            known[key] = inside
+        return bool(flags & SURPRISE) or (inside and not was)
 
 
 def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[float, float]:

@@ -17,7 +17,14 @@ Wire format, version 2 (little-endian, 56 bytes), on the state key of
 | speed | f32 | m/s, the speed of the circle's centre along the path |
 | waypoint | u16 | index of the last waypoint reached |
 | phase | u8 | mission phase (``companion.mission.progress.Phase``) |
-| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 in the ring; others 0 |
+| flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 in the ring, bit 4 surprise |
+
+Flag bit 4 (*surprise*, since session 10) says the pose departs from what the sender's
+previous state predicts (:meth:`companion.publisher.StatePublisher.message`): a receiver
+wakes for it (:mod:`companion.urgency`). The other bits are 0: a state with one set is
+rejected (``flags``, counted), so a later meaning of them is refused, never misread.
+Receivers before session 10 did not check the flags: they ignore bit 4 (and judged a
+departure from the prediction themselves).
 
 Version 3 (leader mode, 80 bytes) is version 2's fields followed by the sender's leader view
 (:mod:`companion.mission.leader`); a sender in path mode still sends version 2, and either
@@ -41,7 +48,8 @@ sender's slot bearing, so vehicles hearing only arcs of the ring agree on one ro
 | slot | f32 | rad in [−π, π], bearing of the sender's own slot about its centre |
 
 Anything else is rejected with a reason the caller counts: never an exception it must
-guard, never a crash.
+guard, never a crash. :func:`peek` reads the flags and position of a payload without
+validating it (for the bus's wake-up filter, :class:`companion.urgency.Sieve`).
 """
 
 from __future__ import annotations
@@ -74,6 +82,11 @@ FORMED = 1
 ARMED = 2
 OFFBOARD = 4
 IN_RING = 8  # the sender flies the formation (not holding, landing or landed)
+SURPRISE = 16  # the pose departs from the sender's previous state's prediction
+KNOWN_FLAGS = FORMED | ARMED | OFFBOARD | IN_RING | SURPRISE
+_PEEK = struct.Struct("<fff")  # north, east, down
+_PEEK_AT = struct.calcsize("<BBHIId")  # where the position starts
+_FLAGS_AT = SIZE - 1  # every version starts with version 2's fields
 
 
 class LeadInfo(NamedTuple):
@@ -111,6 +124,10 @@ class StateMsg(NamedTuple):
     @property
     def in_ring(self) -> bool:
         return bool(self.flags & IN_RING)
+
+    @property
+    def surprise(self) -> bool:
+        return bool(self.flags & SURPRISE)
 
 
 class PayloadError(ValueError):
@@ -174,6 +191,8 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
         raise PayloadError("out_of_range")
     if not 0.0 <= s <= MAX_ARC_M or not 0.0 <= speed <= MAX_SPEED_MPS or phase >= phases:
         raise PayloadError("out_of_range")
+    if flags & ~KNOWN_FLAGS:
+        raise PayloadError("flags")
     if vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
     lead = _decode_lead(payload) if version == VERSION_LEAD else None
@@ -182,6 +201,15 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
         vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags,
         lead, slot,
     )  # fmt: skip
+
+
+def peek(payload: bytes) -> tuple[int, float, float, float] | None:
+    """The flags and the position (north, east, down) a payload of a known size carries,
+    unvalidated (None: not a state's size). A few hundred nanoseconds: no decoding."""
+    if len(payload) not in _VERSION_OF_SIZE:
+        return None
+    n, e, d = _PEEK.unpack_from(payload, _PEEK_AT)
+    return payload[_FLAGS_AT], n, e, d
 
 
 def _decode_slot(payload: bytes) -> float:

@@ -55,12 +55,22 @@ class Bus(Protocol):
         ...
 
     def arrived(self) -> bool:
-        """States wait for :meth:`poll_states` (cheap: no system call, no lock)."""
+        """A state that may be urgent waits for :meth:`poll_states` (cheap: no system call,
+        no lock)."""
         ...
 
     def wake_fd(self) -> int | None:
-        """A file descriptor readable while states wait for :meth:`poll_states` (None: the
-        bus cannot wake the daemon, which then looks at it only at its ticks)."""
+        """A file descriptor readable while a state that may be urgent waits for
+        :meth:`poll_states` (None: the bus cannot wake the daemon, which then looks at it
+        only at its ticks)."""
+        ...
+
+    def aim(
+        self, own: tuple[float, float, float] | None, influence: float, vertical_clearance: float
+    ) -> None:
+        """Which states may be urgent from now on (:class:`companion.urgency.Sieve`): those
+        flagged a surprise, and those entering ``influence`` (and ``vertical_clearance``)
+        around ``own`` (None: flagged ones only)."""
         ...
 
     def publish_state(self, msg: StateMsg) -> None:

@@ -4,10 +4,13 @@ per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
-session); states are copied by their callback into a bounded ring drained each tick, and the
-newest valid one per key is kept by :meth:`SwarmBus.take`; the first state after a drain
-writes one byte to a pipe (:meth:`SwarmBus.wake_fd`), so the daemon sleeps in ``select``
-between ticks and wakes only when a state arrives;
+session); states are copied by their callback, on Zenoh's own network thread
+(``indirect=False``: no Python thread, no hand-off per sample), into a bounded ring drained
+each tick, and the newest valid one per key is kept by :meth:`SwarmBus.take`; the first
+state after a drain that may be urgent (:class:`companion.urgency.Sieve`: flagged a
+surprise by its sender, or entering the influence distance around the position
+:meth:`SwarmBus.aim` set) writes one byte to a pipe (:meth:`SwarmBus.wake_fd`), so the
+daemon sleeps in ``select`` between ticks and wakes only for such a state;
 every handle is kept and undeclared before the session closes (no hang at exit), and
 :meth:`SwarmBus.reopen` does the same before it opens a new session (on its own thread);
 the session is opened after any fork (the daemon never forks); a short lease makes a
@@ -45,6 +48,7 @@ from companion.bus.vocabulary import (
 )
 from companion.config import Gossip, ZenohConfig
 from companion.mission.sensing import Sensed
+from companion.urgency import Point, Sieve
 from swarm_common.identities import vehicle_cn
 
 log = logging.getLogger("companion")
@@ -120,7 +124,8 @@ class SwarmBus:
         self._wake_r, self._wake_w = os.pipe()  # one byte while _arrived has samples
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
-        self._woken = False
+        self._woken = False  # a state that may be urgent waits (the pipe has its byte)
+        self._sieve = Sieve(MAX_KEY_IDS)  # which arriving states may wake the daemon
         self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
         self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
         # Sensed obstacles (mission.sensing only): the newest message per sender.
@@ -188,7 +193,7 @@ class SwarmBus:
         data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
         with self._lock:
             self._arrived.append((key, data))
-            if not self._woken:
+            if self._sieve.passes(key, data) and not self._woken:  # judged each: it remembers
                 self._woken = True
                 with contextlib.suppress(OSError):  # closed: the daemon is leaving
                     os.write(self._wake_w, b"\x01")
@@ -243,24 +248,32 @@ class SwarmBus:
             self.counters["dropped_reopening"] += 1
 
     def wake_fd(self) -> int:
-        """Readable while states wait for :meth:`poll_states` (one byte however many)."""
+        """Readable while a state that may be urgent waits for :meth:`poll_states` (one byte
+        however many)."""
         return self._wake_r
 
     def arrived(self) -> bool:
-        """States wait for :meth:`poll_states` (a flag read: no system call, no lock)."""
+        """A state that may be urgent waits for :meth:`poll_states` (a flag read: no system
+        call, no lock)."""
         return self._woken
+
+    def aim(self, own: Point | None, influence: float, vertical_clearance: float) -> None:
+        """Wake for states entering ``influence`` (and ``vertical_clearance``) around ``own``
+        from now on, besides flagged surprises (None: those only)."""
+        self._sieve.aim(own, influence, vertical_clearance)
 
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
         each payload is decoded once. Cheap when nothing arrived."""
+        if not self._arrived and not self._woken:
+            return []
         with self._lock:
-            if not self._woken:
-                return []
             drained, self._arrived = self._arrived, deque(maxlen=STATE_RING)
-            self._woken = False
-            with contextlib.suppress(BlockingIOError):
-                os.read(self._wake_r, 64)
+            if self._woken:
+                self._woken = False
+                with contextlib.suppress(BlockingIOError):
+                    os.read(self._wake_r, 64)
         arrived: dict[str, list[bytes]] = {}
         for key, data in drained:
             arrived.setdefault(key, []).append(data)

@@ -123,6 +123,7 @@ class FakeBus:
     reopens: int = 0  # reopen() calls
     arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
     _wake: tuple[int, int] | None = None  # a real pipe, as the Zenoh bus's
+    aimed: tuple[tuple[float, float, float] | None, float, float] | None = None  # aim()'s last
 
     def arrive(self, *msgs: StateMsg) -> None:
         """States arriving between ticks: the wake-up descriptor becomes readable."""
@@ -138,6 +139,11 @@ class FakeBus:
 
     def arrived(self) -> bool:
         return bool(self.arriving)
+
+    def aim(
+        self, own: tuple[float, float, float] | None, influence: float, vertical_clearance: float
+    ) -> None:
+        self.aimed = (own, influence, vertical_clearance)
 
     def poll_states(self) -> list[StateMsg]:
         """What arrived, for a look between ticks; it is in the next take too."""

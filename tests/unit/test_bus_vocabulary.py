@@ -273,8 +273,11 @@ def test_bad_statuses_are_rejected(payload: bytes) -> None:
 
 
 # ---------------------------------------------------------------- the bus's inbox
-def _state(vehicle: int, seq: int = 1) -> StateMsg:
-    return StateMsg(vehicle, 1, seq, 0.0, (1.0, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+def _state(vehicle: int, seq: int = 1, flags: int = 0, at: float = 1.0) -> StateMsg:
+    return StateMsg(vehicle, 1, seq, 0.0, (at, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags)
+
+
+SURPRISED = codec.SURPRISE  # a state that wakes the daemon wherever it is
 
 
 def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 3.0) -> Inbox:
@@ -383,13 +386,13 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
     bus.session.put(keys.state(3), b"x")  # counted once, in the take
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # last: all arrived once polled
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))  # last: all arrived
     deadline = time.monotonic() + 5.0
     polled: list[StateMsg] = []
     while not polled and time.monotonic() < deadline:  # the wake-up says a state arrived
         assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
         polled = bus.poll_states()
-    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)]
+    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)] and polled[0].surprise
     assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []  # drained: asleep again
     assert bus.poll_states() == []  # nothing new since
     bus.session.put(keys.state(2), codec.encode(_state(2, 2)))
@@ -404,6 +407,32 @@ def test_our_own_state_never_wakes_us(bus: SwarmBus) -> None:
     _take_until(bus, lambda i: 1 in i.alive)
     bus.publish_state(_state(1, 1))  # our session delivers it back to our subscriber
     assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []  # no wake-up, no look
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # a neighbour's still does
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))  # a neighbour's does
     assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
     assert [m.vehicle for m in bus.poll_states()] == [2]
+
+
+def test_only_a_state_that_may_be_urgent_wakes_us(bus: SwarmBus) -> None:
+    """A state neither flagged nor entering the influence distance around our aim never
+    wakes us (it waits for the take); one entering it does, once; a flagged one always."""
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)
+    bus.aim((0.0, 2.0, -8.0), 3.0, 2.0)
+    put = bus.session.put
+    put(keys.state(2), codec.encode(_state(2, 1, at=10.0)))  # far: no wake-up
+    put(keys.state(3), codec.encode(_state(3, 1, at=10.0)))
+    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
+    assert not bus.arrived()
+    put(keys.state(2), codec.encode(_state(2, 2, at=2.0)))  # entering: wakes us
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    assert {m.vehicle: m.seq for m in bus.poll_states()} == {2: 2, 3: 1}  # all that arrived
+    put(keys.state(2), codec.encode(_state(2, 3, at=1.5)))  # still inside: no wake-up
+    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
+    put(keys.state(3), codec.encode(_state(3, 2, SURPRISED, at=10.0)))  # flagged: wakes us
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    bus.aim(None, 3.0, 2.0)  # flagged ones only
+    assert [m.seq for m in bus.poll_states()] == [3, 2]
+    put(keys.state(4), codec.encode(_state(4, 1, at=0.0)))
+    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
+    inbox = _take_until(bus, lambda i: any(m.vehicle == 4 for m in i.states))
+    assert sorted(m.vehicle for m in inbox.states) == [2, 3, 4]  # the polled ones, and 4
