@@ -35,7 +35,7 @@ import numpy as np
 
 from companion.actuator import Actuator
 from companion.autopilot.interface import Autopilot, FlightMode, Request
-from companion.bus.codec import ARMED
+from companion.bus.codec import ARMED, StateMsg
 from companion.bus.interface import Bus, Inbox, OperatorCommand
 from companion.bus.link_watch import LinkWatch
 from companion.bus.vocabulary import Status
@@ -73,7 +73,7 @@ from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.sensed_share import SensedShare
 from companion.surroundings import Surroundings, surroundings
 from companion.tick_log import TickLog, TickRecord
-from companion.urgency import early_tick_at, next_look, urgency, watch_window
+from companion.urgency import early_tick_at, entering, next_look, urgency, watch_window
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
 from swarm_common.gc_tuning import freeze_after_start
@@ -184,6 +184,7 @@ class Companion:
         self._last_early = False  # the tick before was an early one
         self._own_pos: tuple[float, float, float] | None = None  # at the last tick
         self._urgent_seen: list[float] | None = None  # the tick record's ``urgent``
+        self._near_to: frozenset[int] = frozenset()  # neighbours we were near at our publish
         self._next_status = -math.inf
         self._progress_of: tuple[Memory, State, Progress] | None = None
 
@@ -225,9 +226,6 @@ class Companion:
                          self.table.ghosts.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.origin, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
-        if self.cfg.early_tick:  # which states may wake us before the next tick
-            watching = self.state in _LAW_STATES
-            self.bus.aim(self._own_pos if watching else None, *self._near_distances())
         if self.sensing is not None:
             self._sense(own, inbox.sensed)
         # Decide.
@@ -428,7 +426,8 @@ class Companion:
         t = self.autopilot.telemetry
         if own is not None and np.isfinite(own.pos).all() and np.isfinite(own.vel).all():
             try:
-                self.bus.publish_state(self.publisher.message(own, t, self._progress(), now))
+                msg = self.publisher.message(own, t, self._progress(), now)
+                self.bus.publish_state(msg, self._urgent_to_others(msg))
                 self.publisher.sent(t, now)
             except ValueError:  # a value the wire format cannot carry: skip, never crash
                 self.counters["publish_error"] += 1
@@ -602,6 +601,15 @@ class Companion:
                 self._urgent_seen = [msg.stamp, round(self.clock(), 4), msg.vehicle]
                 return True, why
         return bool(states), None
+
+    def _urgent_to_others(self, msg: StateMsg) -> bool:
+        """Whether ``msg`` may call for a neighbour's early tick, so it wakes them: flagged a
+        surprise, or entering the influence distance of a neighbour it was not within at our
+        last publish (their last states; :func:`~companion.urgency.entering`)."""
+        influence, clearance = self._near_distances()
+        around = ((e.msg.vehicle, e.msg.pos) for e in self.table.latest())
+        self._near_to, entered = entering(msg.pos, around, self._near_to, influence, clearance)
+        return msg.surprise or entered
 
     def _near_distances(self) -> tuple[float, float]:
         """The separation influence distance and the vertical clearance: within both, a

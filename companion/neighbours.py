@@ -110,6 +110,10 @@ class NeighbourTable:
         """How many ids are remembered past their state (the larger of the two tables)."""
         return max(len(self.boots), len(self._out_since))
 
+    def latest(self) -> list[Entry]:
+        """Every kept entry, stale or not (nothing dropped: see :meth:`fresh`)."""
+        return list(self._latest.values())
+
     def entry(self, vehicle: int) -> Entry | None:
         """The latest kept state of ``vehicle`` (stale or not), if any."""
         return self._latest.get(vehicle)

@@ -4,16 +4,18 @@ A state is **urgent** when it departs from what the neighbour's previous state p
 (the sender publishes such a pose at once and flags it, :mod:`companion.publisher`), or when
 the neighbour enters the separation influence distance around us. Early ticks are bounded:
 at most one per control period, never closer than ``min_spacing`` to the tick before, and
-none when the periodic tick is about as near. :class:`Sieve` is what the bus asks, per
-arriving sample and before decoding it, whether the state may be urgent: only those wake the
-daemon. Pure: no I/O, no clock.
+none when the periodic tick is about as near. A sender publishes a state that may be urgent
+to a neighbour (flagged a surprise, or :func:`entering` a neighbour's influence distance) on
+its urgent key too, and only those wake the neighbours between ticks. Pure: no I/O, no
+clock.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
-from companion.bus.codec import SURPRISE, StateMsg, peek
+from companion.bus.codec import SURPRISE, StateMsg
 from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
@@ -71,41 +73,21 @@ def urgency(
     return "near" if inside and not was_inside else None
 
 
-class Sieve:
-    """Which arriving state payloads may be urgent, judged on Zenoh's thread before any
-    decoding (:func:`~companion.bus.codec.peek`, about a microsecond): a flagged surprise,
-    or a position entering the influence distance around the position :meth:`aim` set,
-    judged against the same key's previous sample. Only those wake the daemon; the look that
-    follows decodes and judges them with :func:`urgency`. What it may miss (a sender without
-    the flag; a neighbour that came inside because *we* moved) the periodic tick takes. The
-    keys remembered are bounded (``max_keys``; a key beyond them passes whenever inside)."""
-
-    def __init__(self, max_keys: int = 1024) -> None:
-        self._aim: tuple[Point, float, float] | None = None  # none: only flags pass
-        self._inside: dict[str, bool] = {}  # key → its previous sample was inside
-        self._max_keys = max_keys
-
-    def aim(self, own: Point | None, influence: float, vertical_clearance: float) -> None:
-        """Judge ``near`` around ``own`` from now on (None: flagged surprises only)."""
-        self._aim = None if own is None else (own, influence, vertical_clearance)
-
-    def passes(self, key: str, payload: bytes) -> bool:
-        """The state ``payload`` on ``key`` may be urgent (unvalidated: a false pass costs
-        one look; garbage of a state's size may pass)."""
-        head = peek(payload)
-        if head is None:
-            return False
-        flags, n, e, d = head
-        aim = self._aim
-        if aim is None:
-            return bool(flags & SURPRISE)
-        own, influence, clearance = aim
-        inside = abs(d - own[2]) < clearance and math.hypot(n - own[0], e - own[1]) < influence
-        known = self._inside
-        was = known.get(key, False)
-        if inside != was and (key in known or len(known) < self._max_keys):
-            known[key] = inside
-        return bool(flags & SURPRISE) or (inside and not was)
+def entering(
+    own: Point,
+    around: Iterable[tuple[int, Point]],
+    near_before: frozenset[int],
+    influence: float,
+    vertical_clearance: float,
+) -> tuple[frozenset[int], bool]:
+    """The sender's side of ``near``: which of the vehicles ``around`` (id, last position)
+    our position ``own`` is within the influence distance of, and whether one of them was
+    not in ``near_before`` (the same at our previous publish): then this state enters its
+    influence distance and is sent as urgent (it wakes them). The distance is symmetric,
+    so this is what the neighbour's own :func:`urgency` finds, on its position as we last
+    heard it."""
+    near = frozenset(v for v, pos in around if _near(pos, own, influence, vertical_clearance))
+    return near, not near <= near_before
 
 
 def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[float, float]:

@@ -20,8 +20,9 @@ Wire format, version 2 (little-endian, 56 bytes), on the state key of
 | flags | u8 | bit 0 formed, bit 1 armed, bit 2 in offboard, bit 3 in the ring, bit 4 surprise |
 
 Flag bit 4 (*surprise*, since session 10) says the pose departs from what the sender's
-previous state predicts (:meth:`companion.publisher.StatePublisher.message`): a receiver
-wakes for it (:mod:`companion.urgency`). The other bits are 0: a state with one set is
+previous state predicts (:meth:`companion.publisher.StatePublisher.message`): it is then
+urgent to its receivers (:mod:`companion.urgency`; such a state is also sent on the sender's
+urgent key, which wakes them). The other bits are 0: a state with one set is
 rejected (``flags``, counted), so a later meaning of them is refused, never misread.
 Receivers before session 10 did not check the flags: they ignore bit 4 (and judged a
 departure from the prediction themselves).
@@ -48,8 +49,7 @@ sender's slot bearing, so vehicles hearing only arcs of the ring agree on one ro
 | slot | f32 | rad in [−π, π], bearing of the sender's own slot about its centre |
 
 Anything else is rejected with a reason the caller counts: never an exception it must
-guard, never a crash. :func:`peek` reads the flags and position of a payload without
-validating it (for the bus's wake-up filter, :class:`companion.urgency.Sieve`).
+guard, never a crash.
 """
 
 from __future__ import annotations
@@ -84,9 +84,6 @@ OFFBOARD = 4
 IN_RING = 8  # the sender flies the formation (not holding, landing or landed)
 SURPRISE = 16  # the pose departs from the sender's previous state's prediction
 KNOWN_FLAGS = FORMED | ARMED | OFFBOARD | IN_RING | SURPRISE
-_PEEK = struct.Struct("<fff")  # north, east, down
-_PEEK_AT = struct.calcsize("<BBHIId")  # where the position starts
-_FLAGS_AT = SIZE - 1  # every version starts with version 2's fields
 
 
 class LeadInfo(NamedTuple):
@@ -201,15 +198,6 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
         vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags,
         lead, slot,
     )  # fmt: skip
-
-
-def peek(payload: bytes) -> tuple[int, float, float, float] | None:
-    """The flags and the position (north, east, down) a payload of a known size carries,
-    unvalidated (None: not a state's size). A few hundred nanoseconds: no decoding."""
-    if len(payload) not in _VERSION_OF_SIZE:
-        return None
-    n, e, d = _PEEK.unpack_from(payload, _PEEK_AT)
-    return payload[_FLAGS_AT], n, e, d
 
 
 def _decode_slot(payload: bytes) -> float:

@@ -55,26 +55,19 @@ class Bus(Protocol):
         ...
 
     def arrived(self) -> bool:
-        """A state that may be urgent waits for :meth:`poll_states` (cheap: no system call,
-        no lock)."""
+        """A state its sender published as urgent waits for :meth:`poll_states` (cheap: no
+        system call, no lock)."""
         ...
 
     def wake_fd(self) -> int | None:
-        """A file descriptor readable while a state that may be urgent waits for
+        """A file descriptor readable while a state its sender published as urgent waits for
         :meth:`poll_states` (None: the bus cannot wake the daemon, which then looks at it
         only at its ticks)."""
         ...
 
-    def aim(
-        self, own: tuple[float, float, float] | None, influence: float, vertical_clearance: float
-    ) -> None:
-        """Which states may be urgent from now on (:class:`companion.urgency.Sieve`): those
-        flagged a surprise, and those entering ``influence`` (and ``vertical_clearance``)
-        around ``own`` (None: flagged ones only)."""
-        ...
-
-    def publish_state(self, msg: StateMsg) -> None:
-        """Publish our state (raises ValueError if the wire format cannot carry it)."""
+    def publish_state(self, msg: StateMsg, urgent: bool = False) -> None:
+        """Publish our state; ``urgent``: it may call for a neighbour's early tick, so it
+        wakes them (raises ValueError if the wire format cannot carry it)."""
         ...
 
     def publish_status(self, status: Status) -> None: ...

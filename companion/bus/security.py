@@ -4,10 +4,11 @@ certificate common name (keys made by ``swarm keys``).
 Who may do what on ``swarm/<s>/...`` (enforced by every node that holds the rules, on each
 of its links; in a peer mesh every vehicle enforces them, with clients their router does):
 
-* ``vehicle<j>`` may put only ``state/<j>``, ``sensed/<j>`` and ``status/<j>``, declare
-  only the liveliness token ``alive/<j>``, subscribe to ``state/*``, ``sensed/*``, ``cmd``,
-  ``cmd/<j>`` and the liveliness of ``alive/*``; it is sent only states, sensed obstacles,
-  ``cmd``, ``cmd/<j>`` and liveliness tokens;
+* ``vehicle<j>`` may put only ``state/<j>``, ``urgent/<j>``, ``sensed/<j>`` and
+  ``status/<j>``, declare only the liveliness token ``alive/<j>``, subscribe to ``state/*``,
+  ``urgent/*``, ``sensed/*``, ``cmd``, ``cmd/<j>`` and the liveliness of ``alive/*``; it is
+  sent only states (on both keys), sensed obstacles, ``cmd``, ``cmd/<j>`` and liveliness
+  tokens;
 * ``operator`` / ``operator-<name>`` may put ``cmd`` and ``cmd/*`` and subscribe to
   anything of the swarm (the monitor uses an operator identity);
 * ``router<k>`` may do anything on the swarm's keys (it forwards for the others);
@@ -132,16 +133,17 @@ def acl_rules(
         rules.extend(own)
         policies.append({"id": sid, "rules": [r["id"] for r in own], "subjects": [sid]})
 
+    hear = [f"{p}/state/*", f"{p}/urgent/*", f"{p}/sensed/*"]
     for j in dict.fromkeys(roster):
         cn = vehicle_cn(j)
         cmd = [f"{p}/cmd", f"{p}/cmd/{j}"]
         member(cn, [cn], [
-            _rule(f"{cn}-put", "ingress", PUT, [f"{p}/state/{j}", f"{p}/sensed/{j}",
-                                                f"{p}/status/{j}"]),
+            _rule(f"{cn}-put", "ingress", PUT, [f"{p}/state/{j}", f"{p}/urgent/{j}",
+                                                f"{p}/sensed/{j}", f"{p}/status/{j}"]),
             _rule(f"{cn}-token", "ingress", TOKEN, [f"{p}/alive/{j}"]),
-            _rule(f"{cn}-sub", "ingress", SUBSCRIBE, [f"{p}/state/*", f"{p}/sensed/*", *cmd]),
+            _rule(f"{cn}-sub", "ingress", SUBSCRIBE, [*hear, *cmd]),
             _rule(f"{cn}-live", "ingress", LIVELINESS_READ, [f"{p}/alive/*"]),
-            _rule(f"{cn}-hear", "egress", PUT, [f"{p}/state/*", f"{p}/sensed/*", *cmd]),
+            _rule(f"{cn}-hear", "egress", PUT, [*hear, *cmd]),
             _rule(f"{cn}-see", "egress", [*TOKEN, "reply"], [f"{p}/alive/*"]),
             _rule(f"{cn}-asked", "egress", SUBSCRIBE + LIVELINESS_READ, [f"{p}/**"]),
         ])  # fmt: skip

@@ -29,7 +29,7 @@ import zenoh
 from companion.bus.interface import OperatorCommand
 from companion.mission.states import Command
 
-Kind = Literal["state", "sensed", "alive", "cmd", "status"]
+Kind = Literal["state", "urgent", "sensed", "alive", "cmd", "status"]
 MAX_VEHICLE = 65535  # the codec carries the id as a u16
 MAX_COMMAND_BYTES = 1024
 MAX_COMMAND_ID = 64
@@ -83,6 +83,12 @@ class SwarmKeys:
 
     def state(self, vehicle: int) -> str:
         return self.key("state", vehicle)
+
+    def urgent(self, vehicle: int) -> str:
+        """Where ``vehicle`` publishes a state again when it may be urgent to a neighbour (a
+        surprise, or entering a neighbour's influence distance): what wakes a companion
+        between its ticks (:mod:`companion.urgency`)."""
+        return self.key("urgent", vehicle)
 
     def sensed(self, vehicle: int) -> str:
         """Where ``vehicle`` shares the obstacles it sensed."""

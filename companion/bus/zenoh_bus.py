@@ -4,13 +4,14 @@ per tick. Keys and formats are those of :mod:`companion.bus.vocabulary`.
 
 Pitfalls of zenoh-python 1.10 designed around (``../shared/reference/zenoh.md`` §6):
 callbacks only copy bytes under a lock and return (a slow callback stalls the whole
-session); states are copied by their callback, on Zenoh's own network thread
-(``indirect=False``: no Python thread, no hand-off per sample), into a bounded ring drained
-each tick, and the newest valid one per key is kept by :meth:`SwarmBus.take`; the first
-state after a drain that may be urgent (:class:`companion.urgency.Sieve`: flagged a
-surprise by its sender, or entering the influence distance around the position
-:meth:`SwarmBus.aim` set) writes one byte to a pipe (:meth:`SwarmBus.wake_fd`), so the
-daemon sleeps in ``select`` between ticks and wakes only for such a state;
+session); states go into Zenoh's own bounded ring (``RingChannel``: no Python per sample)
+drained at each tick (:meth:`SwarmBus.take`, the newest valid one per key kept) and at each
+look between ticks (:meth:`SwarmBus.poll_states`); a sender publishes a state that may be
+urgent to a neighbour on its ``urgent`` key too (:meth:`SwarmBus.publish_state`), and only
+those reach a Python callback, on Zenoh's network thread (``indirect=False``: no Python
+thread), which keeps a copy and, for the first after a drain, writes one byte to a pipe
+(:meth:`SwarmBus.wake_fd`), so the daemon sleeps in ``select`` between ticks and wakes only
+for such a state;
 every handle is kept and undeclared before the session closes (no hang at exit), and
 :meth:`SwarmBus.reopen` does the same before it opens a new session (on its own thread);
 the session is opened after any fork (the daemon never forks); a short lease makes a
@@ -48,12 +49,12 @@ from companion.bus.vocabulary import (
 )
 from companion.config import Gossip, ZenohConfig
 from companion.mission.sensing import Sensed
-from companion.urgency import Point, Sieve
 from swarm_common.identities import vehicle_cn
 
 log = logging.getLogger("companion")
 
 STATE_RING = 4096  # samples buffered between two drains (the oldest go first)
+URGENT_RING = 256  # urgent copies kept between two drains (the oldest go first)
 MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not decoded
 MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
 _OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
@@ -120,14 +121,14 @@ class SwarmBus:
         self._pending: dict[int, StateMsg] = {}  # decoded since the last take, per sender
         self._rejects: Counter[str] = Counter()  # counted since the last take
         self._budget = MAX_DECODES_PER_TAKE
-        self._arrived: deque[tuple[str, bytes]] = deque(maxlen=STATE_RING)  # not yet drained
+        self._arrived: deque[tuple[str, bytes]] = deque(maxlen=URGENT_RING)  # not yet drained
         self._wake_r, self._wake_w = os.pipe()  # one byte while _arrived has samples
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self._woken = False  # a state that may be urgent waits (the pipe has its byte)
-        self._sieve = Sieve(MAX_KEY_IDS)  # which arriving states may wake the daemon
         self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
         self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
+        self._own_urgent = self.keys.urgent(vehicle)
         # Sensed obstacles (mission.sensing only): the newest message per sender.
         self._sensed = SensedInbox(self.keys, vehicle)
         self._closing = threading.Event()
@@ -145,18 +146,28 @@ class SwarmBus:
                 express=True, priority=zenoh.Priority.INTERACTIVE_HIGH,
             )  # fmt: skip
             d = _Declared(s, pub, s.declare_publisher(keys.status(vehicle)))
+            d.urgent_pub = s.declare_publisher(
+                keys.urgent(vehicle), congestion_control=zenoh.CongestionControl.DROP,
+                express=True, priority=zenoh.Priority.INTERACTIVE_HIGH,
+            )  # fmt: skip
+            # States arrive at 20 Hz from every vehicle: into Zenoh's ring (Rust: no Python
+            # per sample, the oldest dropped first), drained by poll_states.
+            d.states = s.declare_subscriber(
+                keys.every("state"), zenoh.handlers.RingChannel(STATE_RING)
+            )
             d.subs += [
+                d.states,
                 s.declare_subscriber(keys.cmd(), self._on_command),
                 s.declare_subscriber(keys.cmd(vehicle), self._on_command),
                 s.liveliness().declare_subscriber(
                     keys.every("alive"), self._on_alive, history=True
                 ),
-                # States arrive at 20 Hz from every vehicle: the callback copies one into a
-                # bounded ring (never blocking Zenoh's receive path) and wakes the daemon
-                # once per drain. It runs on Zenoh's own network thread (indirect=False): no
-                # Python thread, and no thread hand-off per sample.
+                # A state that may be urgent comes on its sender's urgent key as well (after
+                # the same state on its state key, on the same link and priority): the
+                # callback keeps a copy and wakes the daemon once per drain. It runs on
+                # Zenoh's own network thread (indirect=False): no Python thread.
                 s.declare_subscriber(
-                    keys.every("state"), zenoh.handlers.Callback(self._on_state, indirect=False)
+                    keys.every("urgent"), zenoh.handlers.Callback(self._on_urgent, indirect=False)
                 ),
             ]
             if self._sensed_on:
@@ -185,15 +196,15 @@ class SwarmBus:
                 return
             self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
 
-    def _on_state(self, sample: Any) -> None:
+    def _on_urgent(self, sample: Any) -> None:
         key = str(sample.key_expr)
-        if key == self._own_state:  # ours, delivered back by our session: never a wake-up
+        if key == self._own_urgent:  # ours, delivered back by our session: never a wake-up
             return
         zbytes = sample.payload  # longer than any state: counted, never copied
         data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
         with self._lock:
             self._arrived.append((key, data))
-            if self._sieve.passes(key, data) and not self._woken:  # judged each: it remembers
+            if not self._woken:
                 self._woken = True
                 with contextlib.suppress(OSError):  # closed: the daemon is leaving
                     os.write(self._wake_w, b"\x01")
@@ -223,11 +234,16 @@ class SwarmBus:
                 else:  # it stays in the neighbour table until it goes stale
                     self._presence_dropped += 1
 
-    def publish_state(self, msg: StateMsg) -> None:
-        """Publish our state (raises ValueError if the wire format cannot carry it)."""
+    def publish_state(self, msg: StateMsg, urgent: bool = False) -> None:
+        """Publish our state; ``urgent``: on our urgent key too, after it (it may call for a
+        neighbour's early tick: it wakes them). Raises ValueError if the wire format cannot
+        carry it."""
         if msg.vehicle != self.vehicle:
             raise ValueError(f"state of vehicle {msg.vehicle} on vehicle {self.vehicle}'s key")
-        self._put(lambda d: d.pub, codec.encode(msg))
+        payload = codec.encode(msg)
+        self._put(lambda d: d.pub, payload)
+        if urgent:
+            self._put(lambda d: d.urgent_pub, payload)
 
     def publish_status(self, status: Status) -> None:
         self._put(lambda d: d.status, status.to_json())
@@ -248,8 +264,8 @@ class SwarmBus:
             self.counters["dropped_reopening"] += 1
 
     def wake_fd(self) -> int:
-        """Readable while a state that may be urgent waits for :meth:`poll_states` (one byte
-        however many)."""
+        """Readable while a state that may be urgent (heard on its sender's urgent key) waits
+        for :meth:`poll_states` (one byte however many)."""
         return self._wake_r
 
     def arrived(self) -> bool:
@@ -257,26 +273,48 @@ class SwarmBus:
         call, no lock)."""
         return self._woken
 
-    def aim(self, own: Point | None, influence: float, vertical_clearance: float) -> None:
-        """Wake for states entering ``influence`` (and ``vertical_clearance``) around ``own``
-        from now on, besides flagged surprises (None: those only)."""
-        self._sieve.aim(own, influence, vertical_clearance)
+    def _drain_ring(self) -> list[tuple[str, bytes]]:
+        """The states in Zenoh's ring (bounded: at most ``2 * STATE_RING``; not our own)."""
+        d = self._d
+        if d is None or d.states is None:
+            return []
+        out: list[tuple[str, bytes]] = []
+        own = self._own_state
+        try:
+            for _ in range(2 * STATE_RING):
+                sample = d.states.try_recv()
+                if sample is None:
+                    break
+                key = str(sample.key_expr)
+                if key == own:  # ours, delivered back by our session
+                    continue
+                zbytes = sample.payload  # longer than any state: counted, never copied
+                data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
+                out.append((key, data))
+        except Exception as err:  # undeclared under us by a re-open: the new one has it
+            log.debug("vehicle %d: state ring: %s", self.vehicle, err)
+        return out
 
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
         each payload is decoded once. Cheap when nothing arrived."""
-        if not self._arrived and not self._woken:
-            return []
-        with self._lock:
-            drained, self._arrived = self._arrived, deque(maxlen=STATE_RING)
-            if self._woken:
-                self._woken = False
-                with contextlib.suppress(BlockingIOError):
-                    os.read(self._wake_r, 64)
+        urgent: deque[tuple[str, bytes]] = deque()
+        if self._arrived or self._woken:
+            with self._lock:
+                urgent, self._arrived = self._arrived, deque(maxlen=URGENT_RING)
+                if self._woken:
+                    self._woken = False
+                    with contextlib.suppress(BlockingIOError):
+                        os.read(self._wake_r, 64)
         arrived: dict[str, list[bytes]] = {}
-        for key, data in drained:
+        for key, data in self._drain_ring():
             arrived.setdefault(key, []).append(data)
+        for key, data in urgent:  # the same state on its state key came first, normally
+            vid = self.keys.vehicle_in(key, "urgent")
+            samples = arrived.setdefault(key if vid is None else self.keys.state(vid), [])
+            if data not in samples:  # else it overtook it: it is the newest
+                samples.append(data)
         fresh: list[StateMsg] = []
         pending, rejects, ids = self._pending, self._rejects, self._key_ids
         for key, samples in arrived.items():
@@ -428,6 +466,8 @@ class _Declared:
     pub: Any
     status: Any
     sensed_pub: Any = None
+    urgent_pub: Any = None
+    states: Any = None  # the state subscriber's ring (also in ``subs``)
     subs: list[Any] = field(default_factory=list)
     token: Any = None
 
@@ -435,7 +475,7 @@ class _Declared:
         try:
             for sub in self.subs:
                 sub.undeclare()
-            for handle in (self.token, self.sensed_pub, self.pub, self.status):
+            for handle in (self.token, self.sensed_pub, self.urgent_pub, self.pub, self.status):
                 if handle is not None:
                     handle.undeclare()
         finally:

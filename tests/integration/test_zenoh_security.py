@@ -118,6 +118,7 @@ class Vehicle0:
         self.alive = Inbox()
         self.handles = [
             session.declare_subscriber(f"{P}/state/*", self.inbox),
+            session.declare_subscriber(f"{P}/urgent/*", self.inbox),
             session.declare_subscriber(f"{P}/cmd", self.inbox),
             session.declare_subscriber(f"{P}/cmd/0", self.inbox),
             session.liveliness().declare_subscriber(f"{P}/alive/*", self.alive, history=True),
@@ -197,17 +198,20 @@ def test_vehicle_says_only_its_own(sec: ZenohSecurity) -> None:
         own_tok = s1.liveliness().declare_token(f"{P}/alive/1")
 
         def say() -> None:
-            for key in ("state/0", "status/0", "cmd", "cmd/0", "cmd/1", "state/*", "*"):
+            for key in ("state/0", "urgent/0", "status/0", "cmd", "cmd/0", "cmd/1", "state/*",
+                        "*"):  # fmt: skip
                 s1.put(f"{P}/{key}", b"forged")
             s1.put("swarm/*/cmd", b'{"cmd": "hold"}')  # the wildcard that once held 5 of 5
             s1.put(f"{P}/state/1", b"own")
+            s1.put(f"{P}/urgent/1", b"own")
             s1.put(f"{P}/status/1", b"own")
 
         assert v0.inbox.wait(f"{P}/state/1", resend=say)
+        assert v0.inbox.wait(f"{P}/urgent/1", resend=say)
         assert status.wait(f"{P}/status/1", resend=say)
         assert v0.alive.wait(f"{P}/alive/1")
         time.sleep(0.3)
-        assert v0.inbox.heard() == {f"{P}/state/1"}
+        assert v0.inbox.heard() == {f"{P}/state/1", f"{P}/urgent/1"}
         assert status.heard() == {f"{P}/status/1"}
         assert v0.alive.heard() == {f"{P}/alive/1"}
         assert forged_tok is not None and own_tok is not None and op_sub is not None

@@ -123,7 +123,7 @@ class FakeBus:
     reopens: int = 0  # reopen() calls
     arriving: list[StateMsg] = field(default_factory=list)  # seen by the next poll_states
     _wake: tuple[int, int] | None = None  # a real pipe, as the Zenoh bus's
-    aimed: tuple[tuple[float, float, float] | None, float, float] | None = None  # aim()'s last
+    urgent: list[StateMsg] = field(default_factory=list)  # published as urgent too
 
     def arrive(self, *msgs: StateMsg) -> None:
         """States arriving between ticks: the wake-up descriptor becomes readable."""
@@ -140,11 +140,6 @@ class FakeBus:
     def arrived(self) -> bool:
         return bool(self.arriving)
 
-    def aim(
-        self, own: tuple[float, float, float] | None, influence: float, vertical_clearance: float
-    ) -> None:
-        self.aimed = (own, influence, vertical_clearance)
-
     def poll_states(self) -> list[StateMsg]:
         """What arrived, for a look between ticks; it is in the next take too."""
         fresh, self.arriving = self.arriving, []
@@ -160,8 +155,10 @@ class FakeBus:
             return self.inboxes.pop(0)
         return Inbox(alive=self.alive)
 
-    def publish_state(self, msg: StateMsg) -> None:
+    def publish_state(self, msg: StateMsg, urgent: bool = False) -> None:
         self.states.append(msg)
+        if urgent:
+            self.urgent.append(msg)
 
     def publish_status(self, status: Status) -> None:
         self.statuses.append(status)

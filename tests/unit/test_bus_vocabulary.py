@@ -273,11 +273,11 @@ def test_bad_statuses_are_rejected(payload: bytes) -> None:
 
 
 # ---------------------------------------------------------------- the bus's inbox
-def _state(vehicle: int, seq: int = 1, flags: int = 0, at: float = 1.0) -> StateMsg:
-    return StateMsg(vehicle, 1, seq, 0.0, (at, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags)
+def _state(vehicle: int, seq: int = 1, flags: int = 0) -> StateMsg:
+    return StateMsg(vehicle, 1, seq, 0.0, (1.0, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags)
 
 
-SURPRISED = codec.SURPRISE  # a state that wakes the daemon wherever it is
+SURPRISED = codec.SURPRISE  # a state its sender flagged a surprise
 
 
 def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 3.0) -> Inbox:
@@ -386,7 +386,8 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
     bus.session.put(keys.state(3), b"x")  # counted once, in the take
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))  # last: all arrived
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))
+    bus.session.put(keys.urgent(2), codec.encode(_state(2, 1, SURPRISED)))  # wakes: all arrived
     deadline = time.monotonic() + 5.0
     polled: list[StateMsg] = []
     while not polled and time.monotonic() < deadline:  # the wake-up says a state arrived
@@ -405,34 +406,51 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
 def test_our_own_state_never_wakes_us(bus: SwarmBus) -> None:
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
-    bus.publish_state(_state(1, 1))  # our session delivers it back to our subscriber
+    bus.publish_state(_state(1, 1), urgent=True)  # our session delivers it back to us
     assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []  # no wake-up, no look
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))  # a neighbour's does
+    bus.session.put(keys.urgent(2), codec.encode(_state(2, 1, SURPRISED)))  # a neighbour's does
     assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
     assert [m.vehicle for m in bus.poll_states()] == [2]
 
 
-def test_only_a_state_that_may_be_urgent_wakes_us(bus: SwarmBus) -> None:
-    """A state neither flagged nor entering the influence distance around our aim never
-    wakes us (it waits for the take); one entering it does, once; a flagged one always."""
+def test_only_a_state_sent_as_urgent_wakes_us(bus: SwarmBus) -> None:
+    """A state on its state key never wakes us (it waits in Zenoh's ring for the take or a
+    look); the same state sent as urgent as well wakes us, and is polled once."""
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
-    bus.aim((0.0, 2.0, -8.0), 3.0, 2.0)
     put = bus.session.put
-    put(keys.state(2), codec.encode(_state(2, 1, at=10.0)))  # far: no wake-up
-    put(keys.state(3), codec.encode(_state(3, 1, at=10.0)))
+    put(keys.state(2), codec.encode(_state(2, 1)))
+    put(keys.state(3), codec.encode(_state(3, 1)))
     assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
     assert not bus.arrived()
-    put(keys.state(2), codec.encode(_state(2, 2, at=2.0)))  # entering: wakes us
+    urgent = codec.encode(_state(2, 2, SURPRISED))
+    put(keys.state(2), urgent)
+    put(keys.urgent(2), urgent)  # after it, as publish_state sends it
     assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
     assert {m.vehicle: m.seq for m in bus.poll_states()} == {2: 2, 3: 1}  # all that arrived
-    put(keys.state(2), codec.encode(_state(2, 3, at=1.5)))  # still inside: no wake-up
-    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
-    put(keys.state(3), codec.encode(_state(3, 2, SURPRISED, at=10.0)))  # flagged: wakes us
+    assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []
+    put(keys.urgent(4), codec.encode(_state(4, 1)))  # an urgent copy that overtook its state
+    put("swarm/unitbus/urgent/x", codec.encode(_state(5)))  # malformed key: counted
     assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
-    bus.aim(None, 3.0, 2.0)  # flagged ones only
-    assert [m.seq for m in bus.poll_states()] == [3, 2]
-    put(keys.state(4), codec.encode(_state(4, 1, at=0.0)))
-    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
-    inbox = _take_until(bus, lambda i: any(m.vehicle == 4 for m in i.states))
-    assert sorted(m.vehicle for m in inbox.states) == [2, 3, 4]  # the polled ones, and 4
+    assert [m.vehicle for m in bus.poll_states()] == [4]
+    inbox = bus.take()
+    assert sorted(m.vehicle for m in inbox.states) == [2, 3, 4]
+    assert inbox.rejects == {"reject_key": 1}
+
+
+def test_an_urgent_state_is_published_on_both_keys(bus: SwarmBus) -> None:
+    keys = SwarmKeys("unitbus")
+    heard: list[str] = []
+    subs = [
+        bus.session.declare_subscriber(keys.every(kind), lambda s: heard.append(str(s.key_expr)))
+        for kind in ("state", "urgent")
+    ]
+    bus.publish_state(_state(1, 1))
+    bus.publish_state(_state(1, 2, SURPRISED), urgent=True)
+    deadline = time.monotonic() + 3.0
+    while len(heard) < 3 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.1)
+    assert heard == [keys.state(1), keys.state(1), keys.urgent(1)]
+    for sub in subs:
+        sub.undeclare()

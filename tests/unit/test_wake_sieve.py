@@ -1,5 +1,5 @@
-"""What wakes a companion between its ticks: the sender's surprise flag, the bus's sieve over
-raw payloads (flagged, or entering the influence distance), and the daemon aiming it."""
+"""What wakes a companion between its ticks: its neighbour sends a state as urgent (on its
+urgent key too) when it is a surprise (flagged) or enters another's influence distance."""
 
 from __future__ import annotations
 
@@ -8,12 +8,11 @@ import pytest
 
 from companion.autopilot.interface import Telemetry
 from companion.bus import codec
-from companion.bus.codec import LeadInfo, PayloadError, StateMsg
-from companion.mission.states import State
+from companion.bus.codec import PayloadError, StateMsg
 from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, Progress, StatePublisher
 from companion.safety import OwnState
-from companion.urgency import Sieve, urgency
+from companion.urgency import entering, urgency
 from tests.unit.test_early_tick import OWN, _flying, _msg
 
 AIM = ((0.0, 0.0, -10.0), 3.0, 2.0)  # own position, influence, vertical clearance
@@ -33,24 +32,6 @@ def test_the_surprise_flag_round_trips_and_unknown_flags_are_refused() -> None:
         with pytest.raises(PayloadError) as err:
             codec.decode(codec.encode(msg._replace(flags=bit)), 1)
         assert err.value.reason == "flags"
-
-
-@pytest.mark.parametrize(
-    "extra",
-    [
-        {},
-        {"slot": 0.5},
-        {"lead": LeadInfo((1.0, 2.0), (0.0, 0.0), 3, 1, True, 0.1)},
-    ],
-)
-def test_peek_reads_flags_and_position_of_every_version(extra: dict[str, object]) -> None:
-    msg = _msg(4.5, 2.25)._replace(flags=codec.FORMED | codec.SURPRISE, **extra)
-    assert codec.peek(codec.encode(msg)) == (codec.FORMED | codec.SURPRISE, 4.5, 2.25, -10.0)
-
-
-@pytest.mark.parametrize("payload", [b"", b"x", bytes(codec.SIZE - 1), bytes(codec.SIZE + 1)])
-def test_peek_refuses_what_is_not_a_states_size(payload: bytes) -> None:
-    assert codec.peek(payload) is None
 
 
 def _telemetry(lat: float, vn: float = 0.0) -> Telemetry:
@@ -79,45 +60,44 @@ def test_a_flagged_state_is_urgent_even_where_its_predecessor_predicted_it() -> 
     assert urgency(flagged, Entry(prev, 1.0), OWN, 6.0, 3.0) == "departed"
 
 
-def test_the_sieve_passes_flagged_states_and_only_those_without_an_aim() -> None:
-    sieve = Sieve()
-    assert sieve.passes("k", _raw(0.0, codec.IN_RING | codec.SURPRISE))
-    assert not sieve.passes("k", _raw(0.0))  # on top of us, but no aim: not judged
-    sieve.aim(*AIM)
-    assert sieve.passes("far", _raw(50.0, codec.SURPRISE))
-    assert not sieve.passes("garbage", b"\xff" * 7)
+def test_entering_a_neighbours_influence_distance_is_urgent_once_per_entry() -> None:
+    around = [(1, (5.0, 0.0, -10.0)), (2, (0.0, 9.0, -10.0)), (3, (1.0, 0.0, -14.0))]
+    near, entered = entering((0.0, 0.0, -10.0), around, frozenset(), 3.0, 2.0)
+    assert near == frozenset() and not entered  # 3 is above the vertical clearance
+    near, entered = entering((3.0, 0.0, -10.0), around, near, 3.0, 2.0)
+    assert near == {1} and entered
+    near, entered = entering((3.5, 0.0, -10.0), around, near, 3.0, 2.0)
+    assert near == {1} and not entered  # still within: followed by the periodic ticks
+    near, entered = entering((1.0, 7.0, -10.0), around, near, 3.0, 2.0)
+    assert near == {2} and entered  # left 1, entered 2
+    near, entered = entering((9.0, 9.0, -10.0), around, near, 3.0, 2.0)
+    assert near == frozenset() and not entered  # leaving is not urgent
+    assert entering((float("nan"), 0.0, -10.0), around, near, 3.0, 2.0) == (frozenset(), False)
 
 
-def test_the_sieve_passes_entering_the_influence_distance_once_per_entry() -> None:
-    sieve = Sieve()
-    sieve.aim(*AIM)
-    assert not sieve.passes("a", _raw(5.0))  # outside
-    assert sieve.passes("a", _raw(2.0))  # entering
-    assert not sieve.passes("a", _raw(1.0))  # staying inside
-    assert not sieve.passes("a", _raw(4.0))  # leaving
-    assert sieve.passes("a", _raw(2.5))  # entering again
-    assert sieve.passes("b", _raw(1.0))  # another key: its own history
-    assert not sieve.passes("c", _raw(1.0, down=-13.0))  # above the vertical clearance
-    assert not sieve.passes("d", _raw(float("nan")))
-
-
-def test_the_sieve_remembers_a_bounded_number_of_keys() -> None:
-    sieve = Sieve(max_keys=2)
-    sieve.aim(*AIM)
-    assert sieve.passes("a", _raw(1.0)) and sieve.passes("b", _raw(1.0))
-    assert not sieve.passes("a", _raw(1.0))
-    assert sieve.passes("c", _raw(1.0)) and sieve.passes("c", _raw(1.0))  # beyond: passes
-
-
-def test_the_daemon_aims_the_bus_at_its_own_position_in_a_law_state_only() -> None:
-    c, ap, bus = _flying()
-    assert c.state is State.FORM and bus.aimed is not None
-    own, influence, clearance = bus.aimed
-    assert own == pytest.approx(c._own_pos)
+def test_the_daemon_publishes_as_urgent_a_surprise_and_an_entry_only() -> None:
+    c, ap, bus = _flying(vehicle_at=20.0)  # vehicle 1 at 20 m north of us, at our altitude
+    assert bus.states and not bus.urgent  # flying as predicted, far from anyone
+    ap.clock.t += 0.01
+    ap.place(0.0, 0.0, -c.cfg.formation_altitude, vel=(2.0, 0.0, 0.0))  # a velocity step
+    c._publish(_own(c), ap.clock.t)
+    assert bus.urgent == [bus.states[-1]] and bus.states[-1].surprise
     law = c.cfg.law
-    assert influence == law.safety_distance * law.repulsion_influence
-    assert clearance == c.cfg.safety.vertical_clearance
-    c.state = State.HOLD
-    ap.clock.t += c.dt
-    c.tick()
-    assert bus.aimed is not None and bus.aimed[0] is None
+    influence = law.safety_distance * law.repulsion_influence
+    alt = -c.cfg.formation_altitude
+    north = 20.0 - influence - 0.05
+    for k, urgent in enumerate([True, True, False]):  # a jump; then as predicted, entering
+        ap.clock.t += 0.05
+        ap.place(north + 0.1 * k, 0.0, alt, vel=(2.0, 0.0, 0.0))
+        c._publish(_own(c), ap.clock.t)
+        assert (bus.urgent[-1:] == bus.states[-1:]) is urgent, k
+        assert bus.states[-1].surprise is (k == 0), k  # only the jump surprises
+
+
+def _own(c: object) -> OwnState:
+    from companion.observe import own_state
+
+    ap = c.autopilot  # type: ignore[attr-defined]
+    own = own_state(ap.telemetry, c.origin, ap.clock.t)  # type: ignore[attr-defined]
+    assert own is not None
+    return own

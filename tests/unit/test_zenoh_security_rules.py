@@ -57,12 +57,12 @@ def test_default_deny_and_every_reference_resolves() -> None:
 
 def test_a_vehicle_may_publish_only_its_own_keys() -> None:
     acl = acl_rules("alpha", [0, 1, 2])
-    own = {f"{P}/state/1", f"{P}/sensed/1", f"{P}/status/1"}
+    own = {f"{P}/state/1", f"{P}/urgent/1", f"{P}/sensed/1", f"{P}/status/1"}
     assert granted(acl, "vehicle1", "ingress", "put") == own
     assert granted(acl, "vehicle1", "ingress", "delete") == own
     assert granted(acl, "vehicle1", "ingress", "liveliness_token") == {f"{P}/alive/1"}
     assert granted(acl, "vehicle1", "ingress", "declare_subscriber") == {
-        f"{P}/state/*", f"{P}/sensed/*", f"{P}/cmd", f"{P}/cmd/1",
+        f"{P}/state/*", f"{P}/urgent/*", f"{P}/sensed/*", f"{P}/cmd", f"{P}/cmd/1",
     }  # fmt: skip
     assert granted(acl, "vehicle1", "ingress", "declare_liveliness_subscriber") == {f"{P}/alive/*"}
     for message in ("query", "declare_queryable", "reply"):
@@ -72,7 +72,7 @@ def test_a_vehicle_may_publish_only_its_own_keys() -> None:
 def test_a_vehicle_is_sent_states_its_commands_and_tokens_only() -> None:
     acl = acl_rules("alpha", [0, 1])
     assert granted(acl, "vehicle0", "egress", "put") == {
-        f"{P}/state/*", f"{P}/sensed/*", f"{P}/cmd", f"{P}/cmd/0",
+        f"{P}/state/*", f"{P}/urgent/*", f"{P}/sensed/*", f"{P}/cmd", f"{P}/cmd/0",
     }  # fmt: skip
     assert granted(acl, "vehicle0", "egress", "liveliness_token") == {f"{P}/alive/*"}
     # the receiving node's own declarations must reach the subject, or nothing is routed
