@@ -10,10 +10,11 @@ import time
 from collections.abc import Callable
 
 import pytest
+import zenoh
 
 from companion.bus.codec import StateMsg
 from companion.bus.security import ZenohSecurity
-from companion.bus.zenoh_bus import SwarmBus
+from companion.bus.zenoh_bus import STATE_RING, SwarmBus
 from companion.config import CompanionConfig, ZenohConfig
 from companion.daemon import Companion
 from swarm_common.geodesy import GeoPoint
@@ -115,8 +116,11 @@ def test_a_companion_deaf_to_one_present_vehicle_reopens_once_and_hears_it(
         # The fault: our session keeps 1's token but no longer gets its states (only 2's).
         d = own._d
         assert d is not None
-        d.subs[-1].undeclare()
-        d.subs[-1] = d.session.declare_subscriber(own.keys.state(2), own._on_state)
+        at = next(k for k, sub in enumerate(d.subs) if sub is d.states)
+        d.states.undeclare()
+        d.states = d.subs[at] = d.session.declare_subscriber(
+            own.keys.state(2), zenoh.handlers.RingChannel(STATE_RING)
+        )
         _until(lambda: not fresh(1), 2.0, tick)
         took = _until(lambda: c.counters["zenoh_reopens"] == 1, 5.0, tick)
         print(f"re-open asked {took:.2f} s after 0.2 s without a state of vehicle 1")
