@@ -1,17 +1,21 @@
 """When a neighbour's new state is worth an early tick, and when one may run.
 
 A state is **urgent** when it departs from what the neighbour's previous state predicts
-(the sender publishes such a pose at once, :mod:`companion.publisher`), or when the
-neighbour enters the separation influence distance around us. Early ticks are bounded: at
-most one per control period, never closer than ``min_spacing`` to the tick before, and
-none when the periodic tick is about as near. Pure functions: no I/O, no clock.
+(the sender publishes such a pose at once and flags it, :mod:`companion.publisher`), or when
+the neighbour enters the separation influence distance around us. Early ticks are bounded:
+at most one per control period, never closer than ``min_spacing`` to the tick before, and
+none when the periodic tick is about as near. A sender publishes a state that may be urgent
+to a neighbour (flagged a surprise, or :func:`entering` a neighbour's influence distance) on
+its urgent key too, and only those wake the neighbours between ticks. Pure: no I/O, no
+clock.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
-from companion.bus.codec import StateMsg
+from companion.bus.codec import SURPRISE, StateMsg
 from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
@@ -52,11 +56,13 @@ def urgency(
 ) -> str | None:
     """Why ``msg`` calls for an early tick (``departed``, ``near``), or None.
 
-    ``prev`` is the table's entry for the sender, ``own`` our last position (swarm frame),
-    ``influence`` the separation influence distance: ``near`` is entering it (a neighbour
-    already inside it is followed by the periodic ticks)."""
+    ``departed``: the sender flagged it, or it departs from ``prev``'s prediction (a sender
+    before the flag; such a state never wakes the daemon, it is judged at a look another
+    state woke). ``prev`` is the table's entry for the sender, ``own`` our last position
+    (swarm frame), ``influence`` the separation influence distance: ``near`` is entering it
+    (a neighbour already inside it is followed by the periodic ticks)."""
     before = prev.msg if prev is not None else None
-    if departed(msg, before):
+    if msg.flags & SURPRISE or departed(msg, before):
         return "departed"
     inside = own is not None and _near(msg.pos, own, influence, vertical_clearance)
     was_inside = (
@@ -65,6 +71,23 @@ def urgency(
         and _near(before.pos, own, influence, vertical_clearance)
     )
     return "near" if inside and not was_inside else None
+
+
+def entering(
+    own: Point,
+    around: Iterable[tuple[int, Point]],
+    near_before: frozenset[int],
+    influence: float,
+    vertical_clearance: float,
+) -> tuple[frozenset[int], bool]:
+    """The sender's side of ``near``: which of the vehicles ``around`` (id, last position)
+    our position ``own`` is within the influence distance of, and whether one of them was
+    not in ``near_before`` (the same at our previous publish): then this state enters its
+    influence distance and is sent as urgent (it wakes them). The distance is symmetric,
+    so this is what the neighbour's own :func:`urgency` finds, on its position as we last
+    heard it."""
+    near = frozenset(v for v, pos in around if _near(pos, own, influence, vertical_clearance))
+    return near, not near <= near_before
 
 
 def watch_window(last_tick: float, next_tick: float, period: float) -> tuple[float, float]:

@@ -55,16 +55,19 @@ class Bus(Protocol):
         ...
 
     def arrived(self) -> bool:
-        """States wait for :meth:`poll_states` (cheap: no system call, no lock)."""
+        """A state its sender published as urgent waits for :meth:`poll_states` (cheap: no
+        system call, no lock)."""
         ...
 
     def wake_fd(self) -> int | None:
-        """A file descriptor readable while states wait for :meth:`poll_states` (None: the
-        bus cannot wake the daemon, which then looks at it only at its ticks)."""
+        """A file descriptor readable while a state its sender published as urgent waits for
+        :meth:`poll_states` (None: the bus cannot wake the daemon, which then looks at it
+        only at its ticks)."""
         ...
 
-    def publish_state(self, msg: StateMsg) -> None:
-        """Publish our state (raises ValueError if the wire format cannot carry it)."""
+    def publish_state(self, msg: StateMsg, urgent: bool = False) -> None:
+        """Publish our state; ``urgent``: it may call for a neighbour's early tick, so it
+        wakes them (raises ValueError if the wire format cannot carry it)."""
         ...
 
     def publish_status(self, status: Status) -> None: ...

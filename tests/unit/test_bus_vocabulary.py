@@ -273,8 +273,11 @@ def test_bad_statuses_are_rejected(payload: bytes) -> None:
 
 
 # ---------------------------------------------------------------- the bus's inbox
-def _state(vehicle: int, seq: int = 1) -> StateMsg:
-    return StateMsg(vehicle, 1, seq, 0.0, (1.0, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, 0)
+def _state(vehicle: int, seq: int = 1, flags: int = 0) -> StateMsg:
+    return StateMsg(vehicle, 1, seq, 0.0, (1.0, 2.0, -8.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags)
+
+
+SURPRISED = codec.SURPRISE  # a state its sender flagged a surprise
 
 
 def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 3.0) -> Inbox:
@@ -383,13 +386,14 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
     bus.session.put(keys.state(3), b"x")  # counted once, in the take
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # last: all arrived once polled
+    bus.session.put(keys.state(2), codec.encode(_state(2, 1, SURPRISED)))
+    bus.session.put(keys.urgent(2), codec.encode(_state(2, 1, SURPRISED)))  # wakes: all arrived
     deadline = time.monotonic() + 5.0
     polled: list[StateMsg] = []
     while not polled and time.monotonic() < deadline:  # the wake-up says a state arrived
         assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
         polled = bus.poll_states()
-    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)]
+    assert [(m.vehicle, m.seq) for m in polled] == [(2, 1)] and polled[0].surprise
     assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []  # drained: asleep again
     assert bus.poll_states() == []  # nothing new since
     bus.session.put(keys.state(2), codec.encode(_state(2, 2)))
@@ -402,8 +406,51 @@ def test_polled_states_are_decoded_once_and_kept_for_the_take(bus: SwarmBus) -> 
 def test_our_own_state_never_wakes_us(bus: SwarmBus) -> None:
     keys = SwarmKeys("unitbus")
     _take_until(bus, lambda i: 1 in i.alive)
-    bus.publish_state(_state(1, 1))  # our session delivers it back to our subscriber
+    bus.publish_state(_state(1, 1), urgent=True)  # our session delivers it back to us
     assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []  # no wake-up, no look
-    bus.session.put(keys.state(2), codec.encode(_state(2, 1)))  # a neighbour's still does
+    bus.session.put(keys.urgent(2), codec.encode(_state(2, 1, SURPRISED)))  # a neighbour's does
     assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
     assert [m.vehicle for m in bus.poll_states()] == [2]
+
+
+def test_only_a_state_sent_as_urgent_wakes_us(bus: SwarmBus) -> None:
+    """A state on its state key never wakes us (it waits in Zenoh's ring for the take or a
+    look); the same state sent as urgent as well wakes us, and is polled once."""
+    keys = SwarmKeys("unitbus")
+    _take_until(bus, lambda i: 1 in i.alive)
+    put = bus.session.put
+    put(keys.state(2), codec.encode(_state(2, 1)))
+    put(keys.state(3), codec.encode(_state(3, 1)))
+    assert select.select([bus.wake_fd()], [], [], 0.3)[0] == []
+    assert not bus.arrived()
+    urgent = codec.encode(_state(2, 2, SURPRISED))
+    put(keys.state(2), urgent)
+    put(keys.urgent(2), urgent)  # after it, as publish_state sends it
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    assert {m.vehicle: m.seq for m in bus.poll_states()} == {2: 2, 3: 1}  # all that arrived
+    assert select.select([bus.wake_fd()], [], [], 0.05)[0] == []
+    put(keys.urgent(4), codec.encode(_state(4, 1)))  # an urgent copy that overtook its state
+    put("swarm/unitbus/urgent/x", codec.encode(_state(5)))  # malformed key: counted
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    assert [m.vehicle for m in bus.poll_states()] == [4]
+    inbox = bus.take()
+    assert sorted(m.vehicle for m in inbox.states) == [2, 3, 4]
+    assert inbox.rejects == {"reject_key": 1}
+
+
+def test_an_urgent_state_is_published_on_both_keys(bus: SwarmBus) -> None:
+    keys = SwarmKeys("unitbus")
+    heard: list[str] = []
+    subs = [
+        bus.session.declare_subscriber(keys.every(kind), lambda s: heard.append(str(s.key_expr)))
+        for kind in ("state", "urgent")
+    ]
+    bus.publish_state(_state(1, 1))
+    bus.publish_state(_state(1, 2, SURPRISED), urgent=True)
+    deadline = time.monotonic() + 3.0
+    while len(heard) < 3 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.1)
+    assert heard == [keys.state(1), keys.state(1), keys.urgent(1)]
+    for sub in subs:
+        sub.undeclare()
