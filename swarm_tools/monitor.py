@@ -19,7 +19,8 @@ first heard sharing it, how long ago it was seen, and which vehicles know it.
 
 ``--web [--port P]`` serves the same view as a live map on 127.0.0.1 instead
 (:mod:`swarm_tools.web`): positions, the ring and its target, the path, the geofence,
-the map's and the sensed obstacles, the table, and operator commands sent as the operator identity.
+the map's and the sensed obstacles, the table, and operator commands sent as the operator identity;
+the printed URL carries the token every request needs.
 """
 
 from __future__ import annotations

@@ -7,17 +7,25 @@ request of its own), ``GET /state.json`` the snapshot, ``POST /command`` with
 ``{"command": "hold", "vehicle": 3}`` (``vehicle`` null or absent: all) sends an operator
 command through the watcher's operator identity (:func:`swarm_tools.operator.send_and_wait`)
 and answers who acknowledged. A bad request is a 400 with a one-line reason.
+
+Every request needs the server's token (``?token=T``, or the ``X-Swarm-Token`` header the
+page sends), a random secret printed only in the URL on the operator's terminal: the
+operator's identity commands the swarm, and loopback is open to every local user and, by
+cross-site requests, to any web page the operator's browser shows. Without it: 403.
 """
 
 from __future__ import annotations
 
+import hmac
 import json
+import secrets
 import threading
 import time
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib.resources import files
 from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
 from companion.mission.states import Command
 from swarm_tools.fleet.watcher import SwarmWatcher
@@ -25,6 +33,8 @@ from swarm_tools.operator import ACK_TIMEOUT_S, send_and_wait
 from swarm_tools.web.snapshot import Scene, snapshot
 
 MAX_BODY = 1024
+TOKEN_HEADER = "X-Swarm-Token"
+FORBIDDEN = "no or wrong token: open the URL swarm monitor printed"
 PAGE = files("swarm_tools.web").joinpath("page.html")
 
 
@@ -85,8 +95,26 @@ class MonitorState:
             self.refresh(rates)
 
 
-def handler(state: MonitorState, command_timeout: float) -> type[BaseHTTPRequestHandler]:
-    """A request handler class bound to ``state``."""
+def new_token() -> str:
+    """A fresh secret for one server (128 bits, URL-safe)."""
+    return secrets.token_urlsafe(16)
+
+
+def presented_token(path: str, header: str | None) -> str:
+    """The token a request carries: its header, else its ``token`` query value ("": none)."""
+    if header:
+        return header
+    values = parse_qs(urlsplit(path).query).get("token", [])
+    return values[0] if len(values) == 1 else ""
+
+
+def handler(
+    state: MonitorState, command_timeout: float, token: str
+) -> type[BaseHTTPRequestHandler]:
+    """A request handler class bound to ``state``, answering only requests with ``token``."""
+    if not token:
+        raise ValueError("the web monitor needs a token")
+    expected = token.encode()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "swarm-monitor"
@@ -99,13 +127,24 @@ def handler(state: MonitorState, command_timeout: float) -> type[BaseHTTPRequest
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
             self.send_header("Cache-Control", "no-store")
+            self.send_header("Referrer-Policy", "no-referrer")  # the URL holds the token
             self.end_headers()
             self.wfile.write(body)
 
+        def _authorised(self) -> bool:
+            given = presented_token(self.path, self.headers.get(TOKEN_HEADER)).encode()
+            if hmac.compare_digest(given, expected):
+                return True
+            self._send(HTTPStatus.FORBIDDEN, to_json({"error": FORBIDDEN}))
+            return False
+
         def do_GET(self) -> None:
+            if not self._authorised():
+                return
             route = self.path.split("?", 1)[0]
             if route == "/":
                 page = PAGE.read_text().replace("/*STATE*/null", state.json.decode())
+                page = page.replace('/*TOKEN*/""', to_json(token).decode())
                 self._send(HTTPStatus.OK, page.encode(), "text/html; charset=utf-8")
             elif route == "/state.json":
                 self._send(HTTPStatus.OK, state.json)
@@ -113,7 +152,9 @@ def handler(state: MonitorState, command_timeout: float) -> type[BaseHTTPRequest
                 self._send(HTTPStatus.NOT_FOUND, to_json({"error": "not found"}))
 
         def do_POST(self) -> None:
-            if self.path != "/command":
+            if not self._authorised():
+                return
+            if self.path.split("?", 1)[0] != "/command":
                 self._send(HTTPStatus.NOT_FOUND, to_json({"error": "not found"}))
                 return
             try:
@@ -140,10 +181,13 @@ def serve(
     stop: threading.Event,
     on_listening: Any = print,
     command_timeout: float = ACK_TIMEOUT_S,
+    token: str | None = None,
 ) -> None:
-    """Serve on 127.0.0.1:``port`` (0: any free one) until ``stop`` is set."""
+    """Serve on 127.0.0.1:``port`` (0: any free one) until ``stop`` is set; the URL with
+    the token (``token``, or a fresh one) goes to ``on_listening``."""
+    token = token or new_token()
     state = MonitorState(watcher, scene, rate)
-    httpd = ThreadingHTTPServer(("127.0.0.1", port), handler(state, command_timeout))
+    httpd = ThreadingHTTPServer(("127.0.0.1", port), handler(state, command_timeout, token))
     httpd.daemon_threads = True
     threads = [
         threading.Thread(target=state.run, args=(stop,), daemon=True),
@@ -151,7 +195,7 @@ def serve(
     ]
     for t in threads:
         t.start()
-    on_listening(f"monitor: http://127.0.0.1:{httpd.server_address[1]}/")
+    on_listening(f"monitor: http://127.0.0.1:{httpd.server_address[1]}/?token={token}")
     try:
         stop.wait()
     finally:

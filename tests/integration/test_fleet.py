@@ -144,17 +144,22 @@ def _web_monitor(cfg: Path, tmp_path: Path, port: int) -> str | None:
          "--port", str(port)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
-    url = f"http://127.0.0.1:{port}/"
     try:
+        url = ux_checks.monitor_url(web, 30.0)
+        assert url.startswith(f"http://127.0.0.1:{port}/?token="), url
+        base = url.partition("?")[0]
+        assert ux_checks.status_of(base + "state.json") == 403  # the token is needed
         state = ux_checks.wait_for_page(url, 4, 30.0)
         assert {v["id"] for v in state["vehicles"]} == {0, 1, 2, 3}
         assert all(v["battery_v"] and v["gps_fix"] == 3 for v in state["vehicles"]), state
         assert state["target"] is not None and len(state["path"]) >= 2
         # The operator's command first, while the swarm still flies: on a loaded machine the
         # browser's render once took longer than the rest of the mission.
+        token = url.partition("?token=")[2]
         req = urllib.request.Request(
-            url + "command", data=b'{"command": "hold", "vehicle": 3}', method="POST"
-        )
+            base + "command", data=b'{"command": "hold", "vehicle": 3}', method="POST",
+            headers={"X-Swarm-Token": token},
+        )  # fmt: skip
         answer = json.loads(urllib.request.urlopen(req, timeout=30).read())
         assert answer["acknowledged"] == [3], answer
         skipped = None

@@ -6,12 +6,14 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import select
 import shutil
 import socket
 import subprocess
 import sys
 import tempfile
 import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -97,14 +99,42 @@ def check_replay(folder: Path, port: int, vehicles: int) -> None:
     assert systems == set(range(1, vehicles + 1)), (systems, out)
 
 
+def monitor_url(proc: subprocess.Popen, timeout: float) -> str:
+    """The URL (with its token) a ``swarm monitor --web`` prints on its merged stdout."""
+    assert proc.stdout is not None
+    deadline = time.monotonic() + timeout
+    seen = b""
+    while time.monotonic() < deadline:
+        if not select.select([proc.stdout], [], [], 0.5)[0]:
+            continue
+        line = proc.stdout.readline()
+        if not line:
+            break
+        seen += line
+        if line.startswith(b"monitor: http://"):
+            return line.split()[1].decode()
+    raise AssertionError(f"the web monitor printed no URL: {seen[-2000:]!r}")
+
+
+def status_of(url: str) -> int:
+    """The HTTP status a GET of ``url`` gets."""
+    try:
+        return int(urllib.request.urlopen(url, timeout=5).status)
+    except urllib.error.HTTPError as err:
+        return err.code
+
+
 def wait_for_page(url: str, vehicles: int, timeout: float) -> dict:
     """The monitor's state once every vehicle has a position and a status (its daemon's,
-    which comes at its own rate, after the first state), else AssertionError."""
+    which comes at its own rate, after the first state), else AssertionError. ``url``: the
+    printed one, ``http://HOST:PORT/?token=T``."""
+    base, _, query = url.partition("?")
     deadline = time.monotonic() + timeout
     state: dict = {}
     while time.monotonic() < deadline:
         try:
-            state = json.loads(urllib.request.urlopen(url + "state.json", timeout=2).read())
+            page = f"{base}state.json?{query}"
+            state = json.loads(urllib.request.urlopen(page, timeout=2).read())
             placed = [v for v in state["vehicles"] if v.get("north") is not None and "state" in v]
             if len(placed) >= vehicles:
                 return state

@@ -6,6 +6,8 @@ import json
 import threading
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import pytest
@@ -17,7 +19,14 @@ from companion.mission.path import line_path
 from companion.mission.states import Command
 from swarm_tools.fleet.sensed import SensedObstacle
 from swarm_tools.fleet.watcher import Heard
-from swarm_tools.web.server import MonitorState, handler, parse_command, to_json
+from swarm_tools.web.server import (
+    TOKEN_HEADER,
+    MonitorState,
+    handler,
+    parse_command,
+    presented_token,
+    to_json,
+)
 from swarm_tools.web.snapshot import Scene, snapshot
 
 NOW = 1000.0
@@ -118,37 +127,89 @@ def test_bad_commands_are_refused(body: bytes) -> None:
         parse_command(body)
 
 
-def test_server_serves_the_page_the_state_and_commands() -> None:
+TOKEN = "s3cret-Token_1"
+
+
+@contextmanager
+def _server(w: FakeWatcher) -> Iterator[str]:
+    """A monitor server on a free loopback port; its base URL."""
     from http.server import ThreadingHTTPServer
 
+    state = MonitorState(w, Scene("alpha", 10.0), 10.0)  # type: ignore[arg-type]
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler(state, 1.0, TOKEN))
+    threading.Thread(target=httpd.serve_forever, args=(0.05,), daemon=True).start()
+    try:
+        yield f"http://127.0.0.1:{httpd.server_address[1]}"
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+
+
+def _code(req: urllib.request.Request | str) -> int:
+    try:
+        return int(urllib.request.urlopen(req, timeout=5).status)
+    except urllib.error.HTTPError as err:
+        return err.code
+
+
+def test_server_serves_the_page_the_state_and_commands() -> None:
     w = _watcher()
     disc = CircleObstacle(centre=(5.0, 0.0), radius=1.0, sensed=True)
     w.sensed = [SensedObstacle(4, disc, 990.0, 1, 0.0, frozenset({0, 1}))]
-    state = MonitorState(w, Scene("alpha", 10.0), 10.0)  # type: ignore[arg-type]
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler(state, 1.0))
-    threading.Thread(target=httpd.serve_forever, args=(0.05,), daemon=True).start()
-    base = f"http://127.0.0.1:{httpd.server_address[1]}"
-    try:
-        page = urllib.request.urlopen(base + "/", timeout=5).read().decode()
+    with _server(w) as base:
+        page = urllib.request.urlopen(f"{base}/?token={TOKEN}", timeout=5).read().decode()
         assert "/*STATE*/" not in page and '"swarm":"alpha"' in page
         assert "<script>alert" not in page
-        state_json = json.loads(urllib.request.urlopen(base + "/state.json", timeout=5).read())
+        assert f'const TOKEN = "{TOKEN}";' in page  # the page's own requests carry it
+        get = urllib.request.Request(base + "/state.json", headers={TOKEN_HEADER: TOKEN})
+        state_json = json.loads(urllib.request.urlopen(get, timeout=5).read())
         assert [v["id"] for v in state_json["vehicles"]] == [0, 1, 2]
         (sensed,) = state_json["sensed_obstacles"]  # the watcher's, who shared it first
         assert (sensed["id"], sensed["first_by"], sensed["known_by"]) == (4, 1, [0, 1])
         req = urllib.request.Request(
-            base + "/command", data=b'{"command": "hold", "vehicle": 2}', method="POST"
-        )
+            base + "/command", data=b'{"command": "hold", "vehicle": 2}', method="POST",
+            headers={TOKEN_HEADER: TOKEN},
+        )  # fmt: skip
         answer = json.loads(urllib.request.urlopen(req, timeout=5).read())
         assert answer == {"command": "hold", "vehicle": 2, "addressed": [2], "acknowledged": [2]}
         assert w.sent == [(Command.HOLD, 2)]
-        bad = urllib.request.Request(base + "/command", data=b'{"command": "x"}', method="POST")
-        with pytest.raises(urllib.error.HTTPError) as err:
-            urllib.request.urlopen(bad, timeout=5)
-        assert err.value.code == 400 and w.sent == [(Command.HOLD, 2)]
-        with pytest.raises(urllib.error.HTTPError) as err:
-            urllib.request.urlopen(base + "/etc/passwd", timeout=5)
-        assert err.value.code == 404
-    finally:
-        httpd.shutdown()
-        httpd.server_close()
+        bad = urllib.request.Request(
+            base + "/command", data=b'{"command": "x"}', method="POST",
+            headers={TOKEN_HEADER: TOKEN},
+        )  # fmt: skip
+        assert _code(bad) == 400 and w.sent == [(Command.HOLD, 2)]
+        assert _code(f"{base}/etc/passwd?token={TOKEN}") == 404
+
+
+@pytest.mark.parametrize(
+    "headers, query",
+    [({}, ""), ({TOKEN_HEADER: "guess"}, ""), ({}, "?token=guess"), ({}, "?token="),
+     ({"Content-Type": "text/plain", "Origin": "http://evil.example"}, ""),
+     ({}, f"?token={TOKEN}&token=x"), ({TOKEN_HEADER: TOKEN[:-1]}, "")],
+)  # fmt: skip
+def test_without_the_token_nothing_is_served_and_nothing_commanded(
+    headers: dict[str, str], query: str
+) -> None:
+    """Loopback is every local user's, and a cross-site form post reaches it from any page
+    the operator's browser shows: neither may command the swarm as the operator, nor read
+    its state or the page (which holds the token)."""
+    w = _watcher()
+    with _server(w) as base:
+        for body in (b'{"command": "land"}', b'{"command": "hold", "vehicle": 1}'):
+            post = urllib.request.Request(
+                base + "/command" + query, data=body, method="POST", headers=headers
+            )
+            assert _code(post) == 403
+        for route in ("/", "/state.json"):
+            assert _code(urllib.request.Request(base + route + query, headers=headers)) == 403
+        assert w.sent == []
+
+
+def test_the_token_comes_from_the_header_first_else_the_one_query_value() -> None:
+    assert presented_token("/?token=abc", None) == "abc"
+    assert presented_token("/state.json?x=1&token=abc", "") == "abc"
+    assert presented_token("/?token=abc", "hdr") == "hdr"
+    assert presented_token("/?token=a&token=b", None) == ""
+    assert presented_token("/", None) == ""
+    with pytest.raises(ValueError):
+        handler(None, 1.0, "")  # type: ignore[arg-type]
