@@ -68,6 +68,16 @@ _PREARM = {
 }
 
 
+_INT_RANGE = {  # MAV_PARAM_TYPE → the values its integer type holds
+    mav.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),
+    mav.MAV_PARAM_TYPE_UINT8: (0, 2**8 - 1),
+    mav.MAV_PARAM_TYPE_INT16: (-(2**15), 2**15 - 1),
+    mav.MAV_PARAM_TYPE_UINT16: (0, 2**16 - 1),
+    mav.MAV_PARAM_TYPE_INT32: (-(2**31), 2**31 - 1),
+    mav.MAV_PARAM_TYPE_UINT32: (0, 2**32 - 1),
+}
+
+
 class ArduPilot(Persona):
     name = "ardupilot"
     autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -272,6 +282,9 @@ class ArduPilot(Persona):
         return float(value)  # C cast
 
     def decode_param(self, carried: float, kind: int) -> float:
+        """Rounded and held within the integer type, as ``AP_Param::set_float`` constrains
+        it (a PARAM_SET of 1e30 to an AP_Int8 stores 127, not a value its type cannot hold)."""
         if kind in INTEGER_KINDS and math.isfinite(carried):
-            return float(round(carried))
+            low, high = _INT_RANGE[kind]
+            return float(min(max(round(carried), low), high))
         return float(carried)

@@ -161,3 +161,30 @@ def test_parameter_file_names_share_prefixes_and_types_fit() -> None:
         ("RTL_ALT_FINAL", 0.0, 4), ("RTL_ALT", 1500, 3), ("RTL", 7, 2), ("A" * 16, 1.5, 4),
         ("B", -3, 1),
     ]  # fmt: skip
+
+
+@pytest.mark.parametrize("value, expected", [(1e30, 127), (-1e30, -128), (300.4, 127), (3.6, 4)])
+def test_an_ardupilot_integer_parameter_set_beyond_its_type_is_held_within_it(
+    value: float, expected: int
+) -> None:
+    """One PARAM_SET of 1e30 to an AP_Int8 used to be stored as it came: the parameter file
+    could then not be packed, and every later FTP fetch of it (MAVProxy's, at connection)
+    failed inside the simulator's datagram handler."""
+    from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
+    from sim_bridge.telemetry import Streams
+    from swarm_common.geodesy import GeoPoint
+
+    ap = Autopilot(1, ArduPilot(), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
+    sent: list = []
+    ap.add_link("gcs", Streams({}, 50.0), sent.append)
+    kind = ap.mavlink.param_specs["FRAME_CLASS"].kind
+    assert kind == mav.MAV_PARAM_TYPE_INT8
+    ap.handle(_from_gcs(ENC.param_set_encode(1, 1, b"FRAME_CLASS", value, kind)), "gcs", 1.0)
+    assert ap.params["FRAME_CLASS"] == expected
+    (echo,) = [m for m in sent if m.get_type() == "PARAM_VALUE"]
+    assert echo.param_value == expected
+    data = ap.mavlink._file("@PARAM/param.pck")
+    assert data is not None
+    param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")
+    params = {n.decode(): v for n, v, _ in param_ftp.ftp_param_decode(data).params}
+    assert params["FRAME_CLASS"] == expected
