@@ -57,5 +57,7 @@ def main(args: argparse.Namespace) -> int:
         finally:
             recorder.mark_end()
             recorder.close()
+    if recorder.failed is not None:
+        print(f"record: stopped writing: {recorder.failed}", file=sys.stderr)
     print(f"record: {recorder.rows} states in {out / 'states.csv'}", file=sys.stderr)
-    return 0 if recorder.rows else 1
+    return 0 if recorder.rows and recorder.failed is None else 1

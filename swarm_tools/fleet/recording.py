@@ -23,12 +23,18 @@ Files (all read directly by pandas or numpy):
 
 ``pandas.read_csv("states.csv")`` or
 ``numpy.genfromtxt("states.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")``.
+
+A recording is diagnostic: a full disk, a read-only or removed mount or an I/O error while
+writing stops the recording (logged once, :attr:`Recorder.failed` says why), never the
+flight; the watcher is still drained, so the launcher goes on seeing the swarm.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
@@ -39,6 +45,8 @@ import numpy as np
 from companion.mission.spec import MissionSpec
 from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.formation_sim.config import Thresholds
+
+log = logging.getLogger("fleet")
 
 STATE_COLUMNS = [
     "t",
@@ -86,11 +94,27 @@ class Recorder:
         self._written_seq: dict[int, int] = {}
         self._last_state: dict[int, str] = {}
         self._reopens: dict[int, int] = {}  # vehicle → its status's zenoh_reopens, last seen
+        self.failed: str | None = None  # why recording stopped (None: it did not)
         self._write_meta()
 
     def sample(self) -> None:
-        """Drain the watcher; write the newest state of every vehicle heard since last time."""
+        """Drain the watcher; write the newest state of every vehicle heard since last time
+        (once writing failed, only drain it)."""
         self.watcher.poll()
+        if self.failed is None:
+            try:
+                self._write_sample()
+            except (OSError, ValueError) as err:
+                self._fail(err)
+
+    def _fail(self, err: Exception) -> None:
+        self.failed = str(err) or type(err).__name__
+        log.warning("fleet: recording %s stopped: %s; the flight goes on", self.folder, self.failed)
+        for f in (self._states, self._events, self._sensed):
+            with contextlib.suppress(OSError, ValueError):
+                f.close()
+
+    def _write_sample(self) -> None:
         now = time.monotonic()
         t = round(now - self.t0, 3)
         statuses = self.watcher.statuses
@@ -134,12 +158,20 @@ class Recorder:
     def fault(self, t: float, vehicle: int, kind: str, detail: str) -> None:
         """A launcher event about ``vehicle``'s process, at monotonic time ``t``."""
         when = round(max(0.0, t - self.t0), 3)
-        self._event_csv.writerow([when, vehicle, kind, detail.replace(",", ";")])
-        self._events.flush()
+        if self.failed is None:
+            try:
+                self._event_csv.writerow([when, vehicle, kind, detail.replace(",", ";")])
+                self._events.flush()
+            except (OSError, ValueError) as err:
+                self._fail(err)
 
     def _write_meta(self, final: dict[str, Any] | None = None) -> None:
-        meta = {**self.meta, **(final or {})}
-        (self.folder / "meta.json").write_text(json.dumps(meta, indent=2))
+        meta = {**self.meta, **(final or {}), **({"failed": self.failed} if self.failed else {})}
+        try:
+            (self.folder / "meta.json").write_text(json.dumps(meta, indent=2))
+        except OSError as err:
+            if self.failed is None:
+                self._fail(err)
 
     def mark_end(self) -> None:
         """The flight is over (before the daemons are stopped): reports end here."""
@@ -156,10 +188,13 @@ class Recorder:
     def close(self) -> None:
         self.meta.setdefault("final_status", self._final_status())
         self.meta.setdefault("sensed_obstacles", self._sensed_obstacles())
+        for f in (self._states, self._events, self._sensed):
+            try:
+                f.close()  # its last buffer is written here
+            except (OSError, ValueError) as err:
+                if self.failed is None:
+                    self._fail(err)
         self._write_meta({"rows": self.rows})
-        self._states.close()
-        self._events.close()
-        self._sensed.close()
 
 
 def meta_for(
