@@ -6,10 +6,17 @@ HEARTBEAT (onboard computer, 1 Hz). Requests return at once; their outcome is re
 with :meth:`MavlinkDriver.result`, so a command waiting for its ACK never stalls the
 setpoint stream. What a mode number means, when the autopilot is ready and which streams
 to ask for is the profile's (chosen by HEARTBEAT.autopilot), never this module's.
+
+A rebooted autopilot (its positions' boot-time stamps step back) has lost what the link
+set up: the streams are asked for again, the companion-loss parameters set and read back
+again, and its health is read afresh before it counts as ready. Positions that stop while
+the link lives (a stream request lost, a reboot quicker than ``link_timeout`` on an
+autopilot that streams nothing unasked) make the driver ask for the streams again.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
@@ -39,7 +46,7 @@ from companion.autopilot.profiles import (
     profile_for,
     with_position_rate,
 )
-from companion.autopilot.report_lag import ReportLag
+from companion.autopilot.report_lag import REBOOT_STEP_S, ReportLag
 from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
@@ -66,6 +73,8 @@ _MAV_RESULT = {  # MAV_RESULT (common.xml; pymavlink's dialect lacks some names)
 }
 _MAV_RESULT_IN_PROGRESS = 5
 SIGNING_LINK_ID = 1  # ours, in the signature of every frame we send
+
+log = logging.getLogger("companion")
 
 __all__ = ["MavlinkDriver", "yaw_for"]
 
@@ -148,6 +157,8 @@ class MavlinkDriver:
         self._results: dict[Request, CommandResult] = {}
         self._next_heartbeat = -math.inf
         self._streams_requested = False
+        self._streams_at = -math.inf  # when the streams were last asked for
+        self._boot_stamp = math.nan  # s: the newest position's time_boot_ms
         self._tlog: DiagnosticFile | None = None
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
         self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
@@ -256,6 +267,13 @@ class MavlinkDriver:
                     self.counters["command_timeout"] += 1
                 else:
                     self._send_command(p, now, confirmation=p.attempts)
+        if (
+            self._streams_requested
+            and self.connected
+            and (now - max(self.telemetry.received, self._streams_at) > self.cfg.link_timeout)
+        ):  # the link lives but no position comes: ask again (a request lost, a reboot)
+            self._streams_requested = False
+            self.counters["streams_requested_again"] += 1
         if self.connected and not self._streams_requested and self._kind is not None:
             self.request_streams()
         self._configure_failsafe(now)
@@ -353,6 +371,7 @@ class MavlinkDriver:
         t = self.telemetry
         t.heard_at = now
         if kind == "GLOBAL_POSITION_INT":
+            self._stamped(msg.time_boot_ms / 1000.0)
             t.lat, t.lon, t.alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
             t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
             t.received = now
@@ -385,6 +404,22 @@ class MavlinkDriver:
                 int(getattr(msg, "chunk_seq", 0) or 0),
             )  # fmt: skip
 
+    def _stamped(self, stamp: float) -> None:
+        """A position's boot-time stamp: one far behind the last is a new boot, which has
+        none of the streams or parameters this link set."""
+        if stamp < self._boot_stamp - REBOOT_STEP_S:
+            self.counters["autopilot_rebooted"] += 1
+            log.warning(
+                "autopilot %s rebooted (its clock went from %.1f s to %.1f s): streams, "
+                "companion-loss parameters and health are read again",
+                self.target, self._boot_stamp, stamp,
+            )  # fmt: skip
+            self.failsafe = None
+            self._streams_requested = False
+            self._sys_status_seen = False
+            self._sensors_health = 0
+        self._boot_stamp = stamp
+
     def _on_ack(self, command: int, result: int) -> None:
         if result == _MAV_RESULT_IN_PROGRESS:
             return
@@ -409,6 +444,7 @@ class MavlinkDriver:
         for msg_id in plan.request_once:
             self._command(f"message:{msg_id}", mav.MAV_CMD_REQUEST_MESSAGE, msg_id)
         self._streams_requested = True
+        self._streams_at = self.clock()
 
     # --------------------------------------------------------------------- commands
     def request(self, what: Request, value: float = math.nan) -> None:
