@@ -34,6 +34,7 @@ from swarm_tools.web.snapshot import Scene, snapshot
 
 MAX_BODY = 1024
 TOKEN_HEADER = "X-Swarm-Token"
+REQUEST_TIMEOUT_S = 10.0  # s a connection may stay silent (before: for ever, a thread each)
 FORBIDDEN = "no or wrong token: open the URL swarm monitor printed"
 PAGE = files("swarm_tools.web").joinpath("page.html")
 
@@ -109,15 +110,18 @@ def presented_token(path: str, header: str | None) -> str:
 
 
 def handler(
-    state: MonitorState, command_timeout: float, token: str
-) -> type[BaseHTTPRequestHandler]:
-    """A request handler class bound to ``state``, answering only requests with ``token``."""
+    state: MonitorState, command_timeout: float, token: str,
+    request_timeout: float = REQUEST_TIMEOUT_S,
+) -> type[BaseHTTPRequestHandler]:  # fmt: skip
+    """A request handler class bound to ``state``, answering only requests with ``token``;
+    a connection silent for ``request_timeout`` s is closed (each holds a thread)."""
     if not token:
         raise ValueError("the web monitor needs a token")
     expected = token.encode()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "swarm-monitor"
+        timeout = request_timeout
 
         def log_message(self, format: str, *args: Any) -> None:
             pass  # the operator's terminal is not an access log

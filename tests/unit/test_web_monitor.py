@@ -213,3 +213,19 @@ def test_the_token_comes_from_the_header_first_else_the_one_query_value() -> Non
     assert presented_token("/", None) == ""
     with pytest.raises(ValueError):
         handler(None, 1.0, "")  # type: ignore[arg-type]
+
+
+def test_a_silent_connection_is_closed_and_does_not_hold_a_thread_for_ever() -> None:
+    import socket
+    from http.server import ThreadingHTTPServer
+
+    state = MonitorState(_watcher(), Scene("alpha", 10.0), 10.0)  # type: ignore[arg-type]
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler(state, 1.0, TOKEN, 0.3))
+    threading.Thread(target=httpd.serve_forever, args=(0.05,), daemon=True).start()
+    try:
+        with socket.create_connection(httpd.server_address[:2], timeout=5) as idle:
+            idle.sendall(b"GET / HTTP/1.1\r\n")  # and then nothing (slowloris)
+            assert idle.recv(1024) == b""  # closed by the server, well before our 5 s
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
