@@ -117,6 +117,8 @@ def _problems(err: ValidationError) -> list[tuple[str, str]]:
         value = e.get("input")
         if e["type"] == "extra_forbidden":
             need = "unknown key (check the spelling)"
+        elif e["type"] == "value_error":  # a validator's own words, without pydantic's prefix
+            need = need.removeprefix("Value error, ")
         elif e["type"] == "finite_number":
             need = f"a finite number (got {shorten(repr(value))})"
         elif "input" in e and e["type"] != "missing" and not isinstance(value, dict | list):

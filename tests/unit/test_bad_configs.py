@@ -36,6 +36,7 @@ MODELS: dict[str, type[BaseModel]] = {
 CASES: list[tuple[str, str, str]] = [
     # companion: NaN/inf in every section, ranges, types, unknown keys, cross-field
     ("companion", "rate_hz: .nan\n", "rate_hz"),
+    ("sim", "vehicles: 2\nfaults:\n  - {vehicle: 9, kind: reboot, at: 1}\n", "faults: vehicle 9"),
     ("companion", "rate_hz: .inf\n", "rate_hz"),
     ("companion", "rate_hz: fast\n", "rate_hz"),
     ("companion", "autopilot: {position_rate_hz: 0}\n", "autopilot.position_rate_hz"),
@@ -220,6 +221,7 @@ def _check(message: str, path: Path, key: str) -> None:
     assert "Traceback" not in message
     assert len(message) < 400, message  # one short line: never a whole mapping
     assert "{'" not in message, message
+    assert "Value error" not in message, message  # pydantic's prefix, not the reader's words
 
 
 @pytest.mark.parametrize(("kind", "text", "key"), CASES, ids=range(len(CASES)))
