@@ -99,6 +99,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
             return State.HOLD, "already in the air on connect"
         return (State.READY, "autopilot ready to arm") if i.autopilot_ready else (state, None)
     if state is State.READY:
+        if not i.autopilot_ready:  # a reboot, a parameter changed, a fix lost: not armed so
+            return State.WAIT_READY, "autopilot no longer ready to arm"
         if i.command is Command.START or i.auto_start:
             return State.CLIMB, "operator: start" if i.command is Command.START else "auto start"
         return state, None

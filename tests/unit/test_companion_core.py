@@ -212,6 +212,17 @@ def test_state_machine_happy_path_and_reasons() -> None:
     assert path[2][1] == "operator: start"
 
 
+def test_ready_is_left_when_the_autopilot_is_no_longer_ready_and_start_then_waits() -> None:
+    """The readiness gate (pre-arm health, companion-loss parameters set) held only on the way
+    into READY: a rebooted autopilot, found while its parameters were set again, would have
+    been armed by a 'start' in that window."""
+    s, why = next_state(State.READY, _inputs(autopilot_ready=False, command=Command.START))
+    assert (s, why) == (State.WAIT_READY, "autopilot no longer ready to arm")
+    assert next_state(s, _inputs(autopilot_ready=False, command=Command.START))[0] is s
+    assert next_state(s, _inputs())[0] is State.READY
+    assert next_state(State.READY, _inputs(auto_start=True, autopilot_ready=False))[0] is s
+
+
 def test_operator_commands_and_failures_work_in_every_state() -> None:
     for state in State:
         s, _ = next_state(state, _inputs(link_up=False))
