@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import logging
 import time
@@ -245,5 +246,12 @@ def load(folder: FsPath) -> Recording:
 
 
 def _read_csv(path: FsPath) -> np.ndarray:
-    data = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1)
+    """The table in ``path``; a last row cut short (the disk filled, the writer was killed)
+    is left out, as it has too few columns to read."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    data = np.genfromtxt(
+        io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
+    )
     return np.atleast_1d(data)

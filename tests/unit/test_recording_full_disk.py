@@ -68,3 +68,23 @@ def test_a_recording_that_can_be_written_says_nothing_failed(tmp_path: Path) -> 
     rec.close()
     assert rec.failed is None and "failed" not in json.loads((tmp_path / "meta.json").read_text())
     assert len((tmp_path / "states.csv").read_text().splitlines()) == 2
+
+
+def test_a_recording_cut_short_mid_row_is_read_without_its_last_row(tmp_path: Path) -> None:
+    """The disk filled in the middle of a row: the report reads what was written (before,
+    genfromtxt refused the whole file: 'got 9 columns instead of 14', and no report)."""
+    from swarm_tools.fleet.recording import load
+
+    w = FakeWatcher()
+    rec = Recorder(w, tmp_path, {"swarm": "s"})  # type: ignore[arg-type]
+    for seq in range(1, 4):
+        w.latest[0] = _heard(seq)
+        w.statuses = {0: Status(0, "transit")}
+        rec.sample()
+    rec.close()
+    states = tmp_path / "states.csv"
+    whole = load(tmp_path).states
+    states.write_text(states.read_text()[:-12])  # the last row cut short
+    cut = load(tmp_path).states
+    assert len(whole) == 3 and len(cut) == 2
+    assert list(cut["seq"]) == [1, 2] and cut.dtype.names == whole.dtype.names
