@@ -142,7 +142,11 @@ def _start_routers(cfg: FleetRunConfig, procs: Processes, keys: str, wrap: Wrap)
 # one: the simulator stands in for autopilots on hardware of their own, which no companion
 # can starve. Starved, it fell behind real time by a second in an unimpaired 10-vehicle
 # flight on a 2-core host, and the ring lost its shape as the vehicles lagged their commands.
-COMPANION_NICE = 5
+# 10, not 5 (2026-12-17, 25 processes on 2 cores, once each scheduling group got its nice):
+# at 5 the simulator still waited on the run queue 70 % of the time and ran at 0.9 of real
+# time, so every companion's own telemetry went late and the safety filter held them all;
+# at 10 it kept real time (the companions, short of CPU, overran instead: an honest figure).
+COMPANION_NICE = 10
 
 
 def _start_children(
