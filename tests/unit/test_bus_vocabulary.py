@@ -451,6 +451,7 @@ def test_an_urgent_state_is_published_on_both_keys(bus: SwarmBus) -> None:
     while len(heard) < 3 and time.monotonic() < deadline:
         time.sleep(0.02)
     time.sleep(0.1)
-    assert heard == [keys.state(1), keys.state(1), keys.urgent(1)]
+    # each subscriber's callbacks run on a thread of its own: no order between the keys
+    assert sorted(heard) == sorted([keys.state(1), keys.state(1), keys.urgent(1)])
     for sub in subs:
         sub.undeclare()
