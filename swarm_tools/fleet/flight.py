@@ -54,6 +54,29 @@ class FlightResult:
     lost: list[int] = field(default_factory=list)  # vehicles given up on
 
 
+def mission_end(
+    n: int, statuses: dict[int, dict[str, object]], gave_up: set[int], took: float
+) -> FlightResult:
+    """The flight's result once every vehicle kept is arrived or landed: a success only if
+    each of the ``n`` reached the end of the path (its law's phase ``ARRIVED``, 2; a vehicle
+    the safety filter landed on the way is ``landed`` too, but short of it) and none was
+    given up on."""
+    kept = [v for v in range(n) if v not in gave_up]
+    short = [v for v in kept if not _phase_at_least(statuses.get(v, {}).get("phase"), 2)]
+    if not short and len(kept) == n:
+        return FlightResult(True, f"all {n} vehicles arrived in {took:.1f} s")
+    parts = [f"{len(kept) - len(short)} of {n} vehicles arrived in {took:.1f} s"]
+    if short:
+        parts.append("landed short of the path's end: " + ", ".join(f"vehicle {v}" for v in short))
+    if gave_up:
+        parts.append("lost " + ", ".join(f"companion{v}" for v in sorted(gave_up)))
+    return FlightResult(False, "; ".join(parts))
+
+
+def _phase_at_least(phase: object, wanted: int) -> bool:
+    return isinstance(phase, int | float) and phase >= wanted
+
+
 def _dump(path: FsPath, data: object) -> str:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -296,13 +319,8 @@ class Flight:
                     # is ready again without having started. Say it again, as an operator would.
                     start_sent, said_at = watcher.send("start"), now
             elif phase == "linger" and now - arrived_at >= cfg.linger:
-                took = arrived_at - started_at
-                if len(kept) == n:
-                    return FlightResult(True, f"all {n} vehicles arrived in {took:.1f} s")
-                lost = ", ".join(f"companion{v}" for v in sorted(self.supervisor.gave_up))
-                return FlightResult(
-                    False, f"{len(kept)} of {n} vehicles arrived in {took:.1f} s; lost {lost}"
-                )
+                took = arrived_at - started_at  # the last statuses heard, alive or not
+                return mission_end(n, watcher.status, self.supervisor.gave_up, took)
         return FlightResult(False, "interrupted", interrupted=True)
 
     def check_children(self, phase: str, now: float, recorder: Recorder | None) -> str | None:
