@@ -251,21 +251,40 @@ class Flight:
             result = FlightResult(False, f"launcher error: {err!r}")
         finally:
             result.faults, result.lost = list(self.faults), sorted(self.supervisor.gave_up)
-            if recorder is not None:
-                recorder.mark_end()
-            companions = list(cfg.companion_hosts())
-            result.exit_codes.update(self.procs.stop(companions, timeout=15.0))
-            if recorder is not None:
-                recorder.sample()
-                recorder.close()
-            if watcher is not None:
-                watcher.close()
-            result.exit_codes.update(self.procs.stop(["sim", *cfg.zenoh.router_names()]))
-            self.procs.kill_all()
+            self.wind_down(result, recorder, watcher)
             result.elapsed_s = time.monotonic() - started
             if (behind := sim_behind(self.procs.log("sim"))) is not None:
                 self.say(f"fleet: warning: the simulator was {behind}; its vehicles flew slowly")
         return result
+
+    def wind_down(
+        self, result: FlightResult, recorder: Recorder | None, watcher: SwarmWatcher | None
+    ) -> None:
+        """Stop the companions, close the recording and the watcher, then stop the simulator
+        and the routers. Each step runs whatever an earlier one raised (said, not raised): a
+        failing close never leaves the simulator running nor the launcher waiting on a
+        session."""
+        attempt, procs, cfg = self._attempt, self.procs, self.cfg
+        if recorder is not None:
+            attempt("marking the recording's end", recorder.mark_end)
+        companions = list(cfg.companion_hosts())
+        attempt("stopping the companions",
+                lambda: result.exit_codes.update(procs.stop(companions, timeout=15.0)))  # fmt: skip
+        if recorder is not None:
+            attempt("sampling the last statuses", recorder.sample)
+            attempt("closing the recording", recorder.close)
+        if watcher is not None:
+            attempt("closing the watcher", watcher.close)
+        others = ["sim", *cfg.zenoh.router_names()]
+        attempt("stopping the simulator and routers",
+                lambda: result.exit_codes.update(procs.stop(others)))  # fmt: skip
+        attempt("killing what is left", procs.kill_all)
+
+    def _attempt(self, what: str, step: Callable[[], object]) -> None:
+        try:
+            step()
+        except Exception as err:
+            self.say(f"fleet: warning: {what} failed: {err!r}")
 
     def _mission(
         self, watcher: SwarmWatcher, recorder: Recorder, stop: threading.Event

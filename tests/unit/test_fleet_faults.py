@@ -16,7 +16,7 @@ import pytest
 from pydantic import ValidationError
 
 from swarm_tools.fleet.config import FleetRunConfig, RestartPolicy
-from swarm_tools.fleet.flight import Flight, ended_early
+from swarm_tools.fleet.flight import Flight, FlightResult, ended_early
 from swarm_tools.fleet.ports import PortBusyError, bind_error, check_free
 from swarm_tools.fleet.processes import Processes
 from swarm_tools.fleet.recording import load
@@ -242,3 +242,30 @@ def test_the_systemd_unit_matches_the_launchers_policy() -> None:
     assert svc["KillSignal"] == "SIGTERM" and float(svc["TimeoutStopSec"]) >= 5
     assert "MemoryDenyWriteExecute" not in svc  # numba needs W+X pages
     assert unit["Install"]["WantedBy"] == "multi-user.target"
+
+
+class _BrokenRecorder:
+    """A recording whose disk went away: closing it raises."""
+
+    def mark_end(self) -> None:
+        pass
+
+    def sample(self) -> None:
+        pass
+
+    def close(self) -> None:
+        raise OSError(5, "Input/output error")
+
+
+def test_a_failing_close_still_stops_the_simulator(tmp_path: Path) -> None:
+    said: list[str] = []
+    flight = Flight(FleetRunConfig(vehicles=1), tmp_path, lambda *_: None, said.append)
+    flight.procs = _python(tmp_path)
+    flight.procs.start("sim", ["import time; time.sleep(60)"])
+    result = FlightResult(False, "interrupted")
+    flight.wind_down(result, _BrokenRecorder(), None)  # type: ignore[arg-type]
+    assert flight.procs.children["sim"].poll() is not None  # stopped, not left running
+    assert "sim" in result.exit_codes
+    assert said == [
+        "fleet: warning: closing the recording failed: OSError(5, 'Input/output error')"
+    ]
