@@ -46,7 +46,7 @@ from companion.autopilot.profiles import (
     profile_for,
     with_position_rate,
 )
-from companion.autopilot.report_lag import REBOOT_STEP_S, ReportLag
+from companion.autopilot.report_lag import ReportLag
 from companion.autopilot.statustext import AutopilotTexts
 from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
@@ -158,7 +158,6 @@ class MavlinkDriver:
         self._next_heartbeat = -math.inf
         self._streams_requested = False
         self._streams_at = -math.inf  # when the streams were last asked for
-        self._boot_stamp = math.nan  # s: the newest position's time_boot_ms
         self._tlog: DiagnosticFile | None = None
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
         self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
@@ -373,11 +372,12 @@ class MavlinkDriver:
         t = self.telemetry
         t.heard_at = now
         if kind == "GLOBAL_POSITION_INT":
-            self._stamped(msg.time_boot_ms / 1000.0)
             t.lat, t.lon, t.alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
             t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
             t.received = now
             t.lag = self.report_lag.update(now, msg.time_boot_ms / 1000.0)
+            if self.report_lag.rebooted:
+                self._rebooted(msg.time_boot_ms / 1000.0)
         elif kind == "SYS_STATUS":
             self._sensors_health = int(msg.onboard_control_sensors_health)
             self._sys_status_seen = True
@@ -406,21 +406,18 @@ class MavlinkDriver:
                 int(getattr(msg, "chunk_seq", 0) or 0),
             )  # fmt: skip
 
-    def _stamped(self, stamp: float) -> None:
-        """A position's boot-time stamp: one far behind the last is a new boot, which has
+    def _rebooted(self, stamp: float) -> None:
+        """The autopilot's clock stepped back (:class:`ReportLag`): a new boot, which has
         none of the streams or parameters this link set."""
-        if stamp < self._boot_stamp - REBOOT_STEP_S:
-            self.counters["autopilot_rebooted"] += 1
-            log.warning(
-                "autopilot %s rebooted (its clock went from %.1f s to %.1f s): streams, "
-                "companion-loss parameters and health are read again",
-                self.target, self._boot_stamp, stamp,
-            )  # fmt: skip
-            self.failsafe = None
-            self._streams_requested = False
-            self._sys_status_seen = False
-            self._sensors_health = 0
-        self._boot_stamp = stamp
+        self.counters["autopilot_rebooted"] += 1
+        log.warning(
+            "autopilot %s rebooted (its clock went back to %.1f s): streams, "
+            "companion-loss parameters and health are read again", self.target, stamp,
+        )  # fmt: skip
+        self.failsafe = None
+        self._streams_requested = False
+        self._sys_status_seen = False
+        self._sensors_health = 0
 
     def _on_ack(self, command: int, result: int) -> None:
         if result == _MAV_RESULT_IN_PROGRESS:

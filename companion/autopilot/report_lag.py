@@ -26,6 +26,7 @@ class ReportLag:
     """Feed every stamped report to :meth:`update`; ``lag`` is the newest report's excess."""
 
     lag: float = 0.0
+    rebooted: bool = False  # the last update's stamp stepped back: a new boot, a new clock
     _floor: float = math.inf
     _last_arrival: float = math.nan
     _last_stamp: float = math.nan
@@ -33,10 +34,12 @@ class ReportLag:
     def update(self, arrival: float, stamp: float) -> float:
         """The excess latency of a report stamped ``stamp`` (autopilot s) that arrived at
         ``arrival`` (our monotonic s); non-finite input leaves the estimate as it was."""
+        self.rebooted = False
         if not (math.isfinite(arrival) and math.isfinite(stamp)):
             return self.lag
         if stamp < self._last_stamp - REBOOT_STEP_S:
             self._floor = math.inf  # a new boot: a new clock
+            self.rebooted = True
         elif stamp <= self._last_stamp:
             return self.lag  # a repeated (or unfilled, always 0) stamp tells nothing new
         offset = arrival - stamp

@@ -200,8 +200,7 @@ class SwarmBus:
         key = str(sample.key_expr)
         if key == self._own_urgent:  # ours, delivered back by our session: never a wake-up
             return
-        zbytes = sample.payload  # longer than any state: counted, never copied
-        data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
+        data = _state_bytes(sample)
         with self._lock:
             self._arrived.append((key, data))
             if not self._woken:
@@ -288,9 +287,7 @@ class SwarmBus:
                 key = str(sample.key_expr)
                 if key == own:  # ours, delivered back by our session
                     continue
-                zbytes = sample.payload  # longer than any state: counted, never copied
-                data = zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
-                out.append((key, data))
+                out.append((key, _state_bytes(sample)))
         except Exception as err:  # undeclared under us by a re-open: the new one has it
             log.debug("vehicle %d: state ring: %s", self.vehicle, err)
         return out
@@ -456,6 +453,12 @@ class SwarmBus:
                 self._woken = True  # a late callback writes nothing to a closed (reused) fd
             os.close(self._wake_r)
             os.close(self._wake_w)
+
+
+def _state_bytes(sample: Any) -> bytes:
+    """A state sample's payload; one longer than any state is counted, never copied."""
+    zbytes = sample.payload
+    return zbytes.to_bytes() if len(zbytes) <= codec.MAX_PAYLOAD else _OVERSIZE
 
 
 @dataclass
