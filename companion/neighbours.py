@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
 from companion.boots import BootOrder
-from companion.bus.codec import FORMED, StateMsg
+from companion.bus.codec import FORMED, IN_RING, StateMsg
 from companion.ghosts import Ghosts
 from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
@@ -67,43 +67,53 @@ class NeighbourTable:
 
     def admit(self, msg: StateMsg) -> str | None:
         """Take ``msg`` in; returns why it was refused (None: kept)."""
-        if msg.vehicle == self.own_id:
-            self.counters["own_echo"] += 1
-            return "own_echo"
+        return self._admit(msg, self.clock())
+
+    def admit_all(self, msgs: Iterable[StateMsg]) -> list[str]:
+        """Take a tick's states in, in order, all received now; the refusals' reasons."""
         now = self.clock()
+        admit = self._admit
+        return [why for msg in msgs if (why := admit(msg, now)) is not None]
+
+    def _admit(self, msg: StateMsg, now: float) -> str | None:
         vid = msg.vehicle
-        old_boot = self.boots.refusal(vid, msg.boot, now)
+        counters = self.counters
+        if vid == self.own_id:
+            counters["own_echo"] += 1
+            return "own_echo"
+        boots = self.boots
+        old_boot = boots.refusal(vid, msg.boot, now)
         if old_boot is not None:
-            self.counters[old_boot] += 1
+            counters[old_boot] += 1
             return old_boot
         raw = self._raw.get(vid) if vid in self._latest else None
         kept = msg
         if self.limits is not None:
             verdict = check(msg, raw, now, self.limits)
             if verdict.refused is not None:
-                self.counters[verdict.refused] += 1
+                counters[verdict.refused] += 1
                 return verdict.refused
             if verdict.distrusted is not None:
-                self.counters[f"distrusted_{verdict.distrusted}"] += 1
+                counters[f"distrusted_{verdict.distrusted}"] += 1
                 kept = msg._replace(phase=int(Phase.FORM), s=0.0, speed=0.0,
                                     flags=msg.flags & ~FORMED)  # fmt: skip
         else:
             refused = _replay(msg, raw)
             if refused is not None:
-                self.counters[refused] += 1
+                counters[refused] += 1
                 return refused
-        if self.boots.heard(vid, msg.boot, now):
-            self.counters["restarted"] += 1
+        if boots.heard(vid, msg.boot, now):
+            counters["restarted"] += 1
         self._raw[vid] = Held(msg, now)
         self._latest[vid] = Entry(kept, now)
-        if msg.in_ring:
+        if msg.flags & IN_RING:
             self._out_since.pop(vid, None)
         else:
             self._out_since.setdefault(vid, now)
             trim(self._out_since, self._latest)
         if self.ghosts.discard(vid):
-            self.counters["ghost_heard_again"] += 1
-        self.counters["accepted"] += 1
+            counters["ghost_heard_again"] += 1
+        counters["accepted"] += 1
         return None
 
     def remembered(self) -> int:

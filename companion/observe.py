@@ -85,10 +85,8 @@ def take_in(inbox: Inbox, table: NeighbourTable, gate: CommandGate) -> Arrivals:
     rejects = Counter(inbox.rejects)
     for vehicle in inbox.left:
         table.remove(vehicle)
-    for msg in inbox.states:
-        refused = table.admit(msg)
-        if refused is not None:
-            rejects[f"reject_{refused}"] += 1
+    for refused in table.admit_all(inbox.states):
+        rejects[f"reject_{refused}"] += 1
     command = None
     for cmd in inbox.commands:
         refused = gate.refusal(cmd)

@@ -74,6 +74,11 @@ class Limits:
         return self.transit_speed * self.speed_factor + 0.5
 
     @cached_property
+    def longest(self) -> float:
+        """m: an arc length beyond this is not believed (the path's end and a margin)."""
+        return self.path.length + self.arc_margin
+
+    @cached_property
     def bounds(self) -> tuple[float, float, float, float]:
         """The operating area (north low, high, east low, high), computed once."""
         return self.area()
@@ -95,65 +100,63 @@ class Verdict(NamedTuple):
 
 
 def check(msg: StateMsg, held: Held | None, now: float, limits: Limits) -> Verdict:
-    """What can be believed of ``msg``, received at ``now``."""
-    if held is not None and held.msg.boot != msg.boot:
-        held = None  # another boot: nothing to compare with
-    elapsed = _elapsed(msg, held, now) if held is not None else (0.0, 0.0)
-    refused = _refused(msg, held, elapsed, limits)
-    if refused is not None:
-        return Verdict(refused=refused)
-    return Verdict(distrusted=_progress_distrusted(msg, held, elapsed[1], limits))
+    """What can be believed of ``msg``, received at ``now``.
 
-
-def _elapsed(msg: StateMsg, held: Held, now: float) -> tuple[float, float]:
-    """(seconds we saw pass, seconds the sender says passed, bounded by ours + jitter)."""
-    since = max(now - held.received, 0.0)
-    # A burst that the network delayed arrives together: the sender's stamps (differences
-    # within one boot, on its own clock) say how far apart the states really are.
-    return since, min(max(msg.stamp - held.msg.stamp, 0.0), since + 1.0) + 0.1
-
-
-def _refused(
-    msg: StateMsg,
-    held: Held | None,
-    elapsed: tuple[float, float],
-    limits: Limits,
-) -> str | None:
+    One pass over the state (made for every neighbour state, 24 a tick: no helper calls on
+    the way), in this order: speed, area, then against ``held`` (the last accepted state;
+    one of another boot is nothing to compare with) the sequence and the distance moved;
+    then the progress claims."""
     fast = limits.fast
-    if math.hypot(msg.vel[0], msg.vel[1]) > fast or abs(msg.vel[2]) > fast:
-        return "too_fast"
+    vel, pos = msg.vel, msg.pos
+    if math.hypot(vel[0], vel[1]) > fast or abs(vel[2]) > fast:
+        return _TOO_FAST
     n_lo, n_hi, e_lo, e_hi = limits.bounds
-    if not (n_lo <= msg.pos[0] <= n_hi and e_lo <= msg.pos[1] <= e_hi):
-        return "outside_area"
-    if held is None:  # nothing (of this boot) to compare with
-        return None
-    last = held.msg
-    if not serial_newer(msg.seq, last.seq):
-        return "replayed"
-    since, sent_apart = elapsed
-    if (msg.seq - last.seq) % (1 << 32) > (since + 1.0) * MAX_PUBLISH_HZ:
-        return "sequence_jump"
-    if math.hypot(msg.pos[0] - last.pos[0], msg.pos[1] - last.pos[1]) > (
-        fast * sent_apart + limits.jump_margin
-    ):
-        return "position_jump"
-    return None
-
-
-def _progress_distrusted(
-    msg: StateMsg, held: Held | None, elapsed: float, limits: Limits
-) -> str | None:
-    """``held``: the last accepted state of the same boot (None: none)."""
+    north, east = pos[0], pos[1]
+    if not (n_lo <= north <= n_hi and e_lo <= east <= e_hi):
+        return _OUTSIDE_AREA
+    last = None if held is None or held.msg.boot != msg.boot else held.msg
+    sent_apart = 0.0
+    if last is not None:
+        assert held is not None
+        step = (msg.seq - last.seq) % _SERIAL
+        if not 0 < step < HALF:
+            return _REPLAYED
+        since = max(now - held.received, 0.0)
+        if step > (since + 1.0) * MAX_PUBLISH_HZ:
+            return _SEQUENCE_JUMP
+        # A burst that the network delayed arrives together: the sender's stamps (differences
+        # within one boot, on its own clock) say how far apart the states really are.
+        sent_apart = min(max(msg.stamp - last.stamp, 0.0), since + 1.0) + 0.1
+        last_pos = last.pos
+        if math.hypot(north - last_pos[0], east - last_pos[1]) > (
+            fast * sent_apart + limits.jump_margin
+        ):
+            return _POSITION_JUMP
     centre_fast = limits.centre_fast
     if msg.speed > centre_fast:
-        return "centre_too_fast"
-    if msg.s > limits.path.length + limits.arc_margin:
-        return "beyond_path"
-    if msg.phase >= Phase.TRANSIT:
-        centre = limits.path.point(np.array([msg.s]))[0]
-        off = abs(math.hypot(msg.pos[0] - centre[0], msg.pos[1] - centre[1]) - limits.radius)
+        return _CENTRE_TOO_FAST
+    s = msg.s
+    if s > limits.longest:
+        return _BEYOND_PATH
+    if msg.phase >= _TRANSIT:
+        centre = limits.path.point(np.array([s]))[0]
+        off = abs(math.hypot(north - centre[0], east - centre[1]) - limits.radius)
         if off > limits.ring_margin * limits.radius + limits.jump_margin:
-            return "off_its_circle"
-    if held is not None and msg.s > held.msg.s + centre_fast * elapsed + limits.arc_margin:
-        return "progress_jump"
-    return None
+            return _OFF_ITS_CIRCLE
+    if last is not None and s > last.s + centre_fast * sent_apart + limits.arc_margin:
+        return _PROGRESS_JUMP
+    return _BELIEVED
+
+
+_SERIAL = 1 << 32
+_TRANSIT = int(Phase.TRANSIT)
+_BELIEVED = Verdict()
+_TOO_FAST = Verdict(refused="too_fast")
+_OUTSIDE_AREA = Verdict(refused="outside_area")
+_REPLAYED = Verdict(refused="replayed")
+_SEQUENCE_JUMP = Verdict(refused="sequence_jump")
+_POSITION_JUMP = Verdict(refused="position_jump")
+_CENTRE_TOO_FAST = Verdict(distrusted="centre_too_fast")
+_BEYOND_PATH = Verdict(distrusted="beyond_path")
+_OFF_ITS_CIRCLE = Verdict(distrusted="off_its_circle")
+_PROGRESS_JUMP = Verdict(distrusted="progress_jump")

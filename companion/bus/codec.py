@@ -167,9 +167,10 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     sane ranges, a known phase, and the sender's id equal to ``key_vehicle`` (the id taken
     from the key it arrived on: a key without one is rejected before this is called).
     """
-    if len(payload) > MAX_PAYLOAD:
+    size = len(payload)
+    if size > MAX_PAYLOAD:
         raise PayloadError("oversize")
-    expected = _VERSION_OF_SIZE.get(len(payload))
+    expected = _VERSION_OF_SIZE.get(size)
     if expected is None:
         raise PayloadError("size")
     (version, kind, vehicle, boot, seq, stamp, n, e, d, vn, ve, vd, s, speed, waypoint, phase,
@@ -181,17 +182,22 @@ def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:
     # NaN and ±inf propagate through a sum; float32 fields cannot overflow a float64 one.
     if not math.isfinite(stamp + n + e + d + vn + ve + vd + s + speed):
         raise PayloadError("non_finite")
-    if (
-        max(abs(n), abs(e), abs(d)) > MAX_POSITION_M
-        or max(abs(vn), abs(ve), abs(vd)) > MAX_SPEED_MPS
-    ):
-        raise PayloadError("out_of_range")
-    if not 0.0 <= s <= MAX_ARC_M or not 0.0 <= speed <= MAX_SPEED_MPS or phase >= phases:
+    # Finite from here: a bound compared both ways is the bound on the magnitude.
+    p, v = MAX_POSITION_M, MAX_SPEED_MPS
+    if not (
+        -p <= n <= p and -p <= e <= p and -p <= d <= p
+        and -v <= vn <= v and -v <= ve <= v and -v <= vd <= v
+        and 0.0 <= s <= MAX_ARC_M and 0.0 <= speed <= v and phase < phases
+    ):  # fmt: skip
         raise PayloadError("out_of_range")
     if flags & ~KNOWN_FLAGS:
         raise PayloadError("flags")
     if vehicle != key_vehicle:
         raise PayloadError("id_mismatch")
+    if version == VERSION:
+        return StateMsg(
+            vehicle, boot, seq, stamp, (n, e, d), (vn, ve, vd), s, speed, waypoint, phase, flags
+        )
     lead = _decode_lead(payload) if version == VERSION_LEAD else None
     slot = _decode_slot(payload) if version == VERSION_SLOT else None
     return StateMsg(
