@@ -77,7 +77,7 @@ from companion.urgency import early_tick_at, entering, next_look, urgency, watch
 from companion.wallclock import wall_clock
 from companion.warmup import warm_up
 from swarm_common.gc_tuning import freeze_after_start
-from swarm_common.geodesy import GeoPoint
+from swarm_common.geodesy import GeoPoint, NedFrame
 
 log = logging.getLogger("companion")
 
@@ -161,6 +161,7 @@ class Companion:
         self.commands = CommandGate(wall_clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
+        self.frame = NedFrame(self.origin)  # the swarm frame, for our position every tick
         self.rule = cfg.mission.leader_rule()
         self.memory = Memory.initial(
             1, None if self.rule is None else LeadMemory.initial(np.array([vehicle]), self.rule)
@@ -224,7 +225,7 @@ class Companion:
             if heard.command.command is Command.CLEAR:
                 log.info("%s: operator: cleared %d silent vehicles", self.name,
                          self.table.ghosts.clear())  # fmt: skip
-        own = own_state(ap.telemetry, self.origin, now)
+        own = own_state(ap.telemetry, self.frame, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
         if self.sensing is not None:
             self._sense(own, inbox.sensed)
@@ -588,7 +589,7 @@ class Companion:
         now = self.clock()
         if ap.telemetry.received != seen and self.publisher.surprised(ap.telemetry, now):
             self.counters["early_publish"] += 1
-            self._publish(own_state(ap.telemetry, self.origin, now), now)
+            self._publish(own_state(ap.telemetry, self.frame, now), now)
 
     def _urgent(self) -> tuple[bool, str | None]:
         """Whether the bus brought states since the last look, and why one of them calls

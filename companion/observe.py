@@ -17,18 +17,20 @@ from companion.autopilot.interface import LandedState, Telemetry
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.neighbours import NeighbourTable
 from companion.safety import OwnState
-from swarm_common.geodesy import GeoPoint, geodetic_to_ned
+from swarm_common.geodesy import GeoPoint, NedFrame
 
 AIRBORNE_ABOVE_M = 1.0  # higher than this above the swarm origin counts as in the air
 _AIRBORNE_STATES = (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
 
 
-def own_state(t: Telemetry, origin: GeoPoint, now: float) -> OwnState | None:
-    """Our position and velocity in the swarm frame (NED about ``origin``), or None if
-    the autopilot has not reported a finite position yet."""
+def own_state(t: Telemetry, origin: GeoPoint | NedFrame, now: float) -> OwnState | None:
+    """Our position and velocity in the swarm frame (NED about ``origin``; a daemon passes
+    its :class:`~swarm_common.geodesy.NedFrame`, made once), or None if the autopilot has
+    not reported a finite position yet."""
     if not math.isfinite(t.lat + t.lon + t.alt):
         return None
-    n, e, d = geodetic_to_ned(t.lat, t.lon, t.alt, origin)
+    frame = origin if isinstance(origin, NedFrame) else NedFrame(origin)
+    n, e, d = frame.ned(t.lat, t.lon, t.alt)
     return OwnState(np.array([n, e, d]), np.array(t.vel, dtype=float), now - t.received, t.lag)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -20,6 +22,12 @@ class Path:
         self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self._seg_dir = seg / np.maximum(self._seg_len, 1e-12)[:, None]
         self.cumulative = np.concatenate([[0.0], np.cumsum(self._seg_len)])
+        # The same, as floats: one arc length (a daemon's, or a neighbour's claim) is looked
+        # up without numpy's per-call cost, with the same arithmetic (tests/unit/test_tick_cost.py).
+        self._cum = self.cumulative.tolist()
+        self._wp = w.tolist()
+        self._dir = self._seg_dir.tolist()
+        self._last_seg = max(len(self._seg_len) - 1, 0)
 
     @property
     def length(self) -> float:
@@ -28,16 +36,30 @@ class Path:
 
     def segment(self, s: FloatArray) -> NDArray[np.int64]:
         """Index of the segment holding each arc length (the last for the end point)."""
+        one = _one(s)
+        if one is not None:
+            return np.full(np.shape(s), self._segment_of(one), dtype=np.int64)
         idx = np.searchsorted(self.cumulative, s, side="right") - 1
         return np.clip(idx, 0, max(len(self._seg_len) - 1, 0)).astype(np.int64)
 
     def waypoint_index(self, s: FloatArray) -> NDArray[np.int64]:
         """Index of the last waypoint reached at arc length ``s``."""
+        one = _one(s)
+        if one is not None:
+            i = min(max(bisect_right(self._cum, one + 1e-9) - 1, 0), len(self._wp) - 1)
+            return np.full(np.shape(s), i, dtype=np.int64)
         idx = np.searchsorted(self.cumulative, np.asarray(s) + 1e-9, side="right") - 1
         return np.clip(idx, 0, len(self.waypoints) - 1).astype(np.int64)
 
     def point(self, s: FloatArray) -> FloatArray:
         """Points (…, 2) at arc lengths ``s`` (clamped to the path)."""
+        one = _one(s)
+        if one is not None and self._dir:
+            x = min(max(one, 0.0), self._cum[-1])
+            i = self._segment_of(x)
+            along = x - self._cum[i]
+            (w0, w1), (d0, d1) = self._wp[i], self._dir[i]
+            return np.array([w0 + d0 * along, w1 + d1 * along]).reshape(*np.shape(s), 2)
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
         if len(self._seg_len) == 0:
             return np.broadcast_to(self.waypoints[0], (*s.shape, 2)).copy()
@@ -50,7 +72,14 @@ class Path:
         s = np.asarray(s, dtype=np.float64)
         if len(self._seg_len) == 0:
             return np.zeros((*s.shape, 2))
+        one = _one(s)
+        if one is not None:
+            return np.array(self._dir[self._segment_of(one)]).reshape(*s.shape, 2)
         return np.asarray(self._seg_dir[self.segment(s)])
+
+    def _segment_of(self, s: float) -> int:
+        """:meth:`segment` of one arc length."""
+        return min(max(bisect_right(self._cum, s) - 1, 0), self._last_seg)
 
     def distance_to(self, points: FloatArray) -> FloatArray:
         """Shortest distance from each point (…, 2) to the polyline (cross-track error)."""
@@ -64,6 +93,15 @@ class Path:
         foot = a + self._seg_dir * t[..., None]
         d = p[..., None, :] - foot
         return np.asarray(np.hypot(d[..., 0], d[..., 1]).min(axis=-1))
+
+
+def _one(s: FloatArray | float) -> float | None:
+    """The arc length when ``s`` holds exactly one float64 (else None: numpy's way)."""
+    if isinstance(s, float):
+        return s
+    if isinstance(s, np.ndarray) and s.size == 1 and s.dtype == np.float64:
+        return float(s.reshape(-1)[0])
+    return None
 
 
 def line_path(start: tuple[float, float], end: tuple[float, float], spacing: float) -> Path:

@@ -413,4 +413,4 @@ def altitude_hold(formation_altitude: float, pos_down: float, climb_speed: float
     ``pos_down`` is the NED down coordinate (−altitude); positive result = descend.
     """
     alt_err = formation_altitude + pos_down  # > 0: below the target
-    return float(np.clip(-ALTITUDE_GAIN * alt_err, -climb_speed, climb_speed))
+    return min(max(-ALTITUDE_GAIN * alt_err, -climb_speed), climb_speed)  # np.clip's order

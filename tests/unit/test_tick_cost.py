@@ -52,3 +52,40 @@ def test_heard_from_in_one_pass_equals_field_by_field() -> None:
     assert h.formed[0].tolist() == [e.msg.formed for e in entries] and h.valid.all()
     empty = heard_from([], 10.0)
     assert empty.pos.shape == (1, 0, 2) and empty.ids.shape == (1, 0)
+
+
+def test_the_ned_frame_agrees_with_pymap3d_to_rounding() -> None:
+    from swarm_common.geodesy import GeoPoint, NedFrame, geodetic_to_ned
+
+    rng = np.random.default_rng(2)
+    for _ in range(2000):
+        o = GeoPoint(rng.uniform(-85, 85), rng.uniform(-180, 180), rng.uniform(-100, 3000))
+        lat, lon = o.lat_deg + rng.normal(0, 0.02), o.lon_deg + rng.normal(0, 0.02)
+        alt = o.alt_m + rng.normal(0, 100)
+        got, want = NedFrame(o).ned(lat, lon, alt), geodetic_to_ned(lat, lon, alt, o)
+        assert np.abs(np.subtract(got, want)).max() < 1e-6, (o, lat, lon, alt)
+    o = GeoPoint(47.397742, 8.545594, 488.0)
+    assert NedFrame(o).ned(o.lat_deg, o.lon_deg, o.alt_m) == (0.0, 0.0, -0.0)
+
+
+def test_one_arc_length_on_a_path_is_what_an_array_of_them_gives() -> None:
+    from companion.mission.path import Path, line_path, sine_path
+
+    paths = [
+        line_path((0.0, 0.0), (1000.0, 1000.0), 10.0),
+        sine_path((0.0, 0.0), 300.0, 20.0, 100.0, 5.0),
+        Path(np.array([[1.0, 2.0], [1.0, 2.0], [5.0, 2.0]])), Path(np.array([[3.0, 4.0]])),
+    ]  # fmt: skip
+    rng = np.random.default_rng(5)
+    for path in paths:
+        length = path.length
+        values = [0.0, -0.0, -1.0, length, length + 3.0, np.nan, np.inf, -np.inf]
+        values += [c + d for c in path.cumulative for d in (0.0, -1e-10, 1e-10)]
+        values += list(rng.uniform(-10.0, length + 10.0, 300))
+        for x in values:
+            one, many = np.array([x]), np.array([x, x])
+            for name in ("point", "tangent", "segment", "waypoint_index"):
+                got, want = getattr(path, name)(one), getattr(path, name)(many)[:1]
+                assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), (name, x)
+            assert path.point(np.array(x)).tobytes() == path.point(many)[0].tobytes()
+            assert int(path.waypoint_index(np.array(x))) == int(path.waypoint_index(many)[0])
