@@ -2,7 +2,8 @@
 
 * :func:`read_key`: a 32-byte key from a hex file that only its owner may read.
 * :func:`new_signing`: pymavlink's per-link signing state, signing outgoing frames.
-* :func:`datagram_parser`: a parser for one datagram that verifies with a given state.
+* :func:`datagram_parser`: a parser for one datagram that verifies with a given state;
+  :func:`parse_datagram` parses each next datagram with it as a fresh one would.
 * :func:`check_signature`: pymavlink's check, with the order fixed: pymavlink records a
   stream's timestamp *before* comparing the signature, so one forged frame with a timestamp
   far ahead would make every genuine frame of that (link, system, component) "old" for good.
@@ -114,6 +115,19 @@ def datagram_parser(signing: Any, src_system: int = 0, src_component: int = 0) -
     parser.robust_parsing = True
     install(parser, signing)
     return parser
+
+
+def parse_datagram(parser: Any, data: bytes) -> list[Any]:
+    """The messages of one datagram, parsed with a parser from :func:`datagram_parser` that
+    is used again for every datagram (making one costs more than parsing a frame): what an
+    earlier datagram left in it (a truncated frame, a bad prefix) is dropped first, so
+    nothing carries over, as with a fresh parser (tests/unit/test_mavlink_trust.py).
+    Raises what pymavlink raises for a frame it cannot even classify."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mav.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return parser.parse_buffer(data) or []
 
 
 def install(parser: Any, signing: Any) -> None:

@@ -8,9 +8,10 @@ and ``udpout`` answers whoever sends. :class:`PinnedUdp` instead
   as ``foreign_datagrams``, so a stranger costs one ``recvfrom`` and leaves nothing behind;
 * sends only to an address it chose: ``udpout``'s configured destination, or for ``udpin``
   the pinned peer (nothing at all before one is pinned: ``unsent_no_peer``);
-* parses each datagram alone with a fresh parser that shares the link's signing state (a
-  datagram is a unit: a truncated frame cannot swallow the next datagram's), and tags each
-  message with the address it came from (:attr:`last_address`);
+* parses each datagram alone, as a fresh parser that shares the link's signing state would
+  (:func:`~swarm_common.mavlink_signing.parse_datagram`: a datagram is a unit, a truncated
+  frame cannot swallow the next datagram's), and tags each message with the address it
+  came from (:attr:`last_address`);
 * reads at most :attr:`budget` datagrams between two :meth:`refill` calls, so a flood
   cannot hold one poll for long.
 
@@ -30,7 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
-from swarm_common.mavlink_signing import datagram_parser
+from swarm_common.mavlink_signing import datagram_parser, parse_datagram
 
 Address = tuple[str, int]
 DATAGRAMS_PER_POLL = 2000
@@ -74,6 +75,7 @@ class PinnedUdp(mavutil.mavudp):
         self.peer: Address | None = None  # pinned: the only source heard
         self.budget = DATAGRAMS_PER_POLL
         self._queue: deque[tuple[Any, Address]] = deque()
+        self._parser: Any = None  # made again if the link's signing state is replaced
 
     # ------------------------------------------------------------------------- peer
     def pin(self, address: Address) -> None:
@@ -114,9 +116,11 @@ class PinnedUdp(mavutil.mavudp):
                 return None
             addr = self.last_address
             assert addr is not None
-            parser = datagram_parser(self.mav.signing)
+            parser = self._parser
+            if parser is None or parser.signing is not self.mav.signing:
+                parser = self._parser = datagram_parser(self.mav.signing)
             try:
-                msgs = parser.parse_buffer(data) or []
+                msgs = parse_datagram(parser, data)
             except Exception:  # a frame pymavlink cannot even classify
                 self.counters["bad_data"] += 1
                 continue

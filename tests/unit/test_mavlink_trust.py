@@ -381,3 +381,30 @@ def test_between_ticks_receive_takes_in_telemetry_and_sends_nothing() -> None:
     closed = MavlinkDriver(AutopilotConfig(url="udpin:127.0.0.1:0"), vehicle=0)
     closed.receive()  # a closed link is not opened between ticks
     assert closed.conn is None
+
+
+def test_one_parser_used_again_per_datagram_says_what_a_fresh_one_says() -> None:
+    from swarm_common.mavlink_signing import parse_datagram
+
+    sender = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    sender.signing = new_signing(KEY, link_id=0)
+    unsigned = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    pos = mav.MAVLink_global_position_int_message(5, 473977420, 85455940, 498000, 8000, 1, 2, 3, 0)
+    beat = mav.MAVLink_heartbeat_message(2, mav.MAV_AUTOPILOT_PX4, 1, PX4_OFFBOARD, 4, 3)
+    signed = [m.pack(sender) for m in (pos, beat, pos)]
+    plain = pos.pack(unsigned)
+    datagrams = [
+        signed[0], signed[0][:20], signed[1],  # a truncated frame, then a whole one
+        b"\x00\x01garbage" + signed[2], plain, signed[0],  # a bad prefix; unsigned; a replay
+        signed[1] + signed[2][:-3], beat.pack(sender) + pos.pack(sender), b"\xfd", b"",
+    ]  # fmt: skip
+
+    def described(msgs: list) -> list[tuple[str, bytes, str]]:
+        return [(m.get_type(), bytes(m.get_msgbuf()), str(getattr(m, "reason", ""))) for m in msgs]
+
+    fresh_state, reused_state = new_signing(KEY, 0), new_signing(KEY, 0)
+    reused = datagram_parser(reused_state)
+    for data in datagrams:
+        want = described(datagram_parser(fresh_state).parse_buffer(data) or [])
+        assert described(parse_datagram(reused, data)) == want, data
+    assert fresh_state.stream_timestamps == reused_state.stream_timestamps
