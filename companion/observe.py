@@ -87,8 +87,8 @@ def take_in(inbox: Inbox, table: NeighbourTable, gate: CommandGate) -> Arrivals:
     rejects = Counter(inbox.rejects)
     for vehicle in inbox.left:
         table.remove(vehicle)
-    for refused in table.admit_all(inbox.states):
-        rejects[f"reject_{refused}"] += 1
+    for why in table.admit_all(inbox.states):
+        rejects[f"reject_{why}"] += 1
     command = None
     for cmd in inbox.commands:
         refused = gate.refusal(cmd)

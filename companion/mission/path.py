@@ -56,9 +56,9 @@ class Path:
         one = _one(s)
         if one is not None and self._dir:
             x = min(max(one, 0.0), self._cum[-1])
-            i = self._segment_of(x)
-            along = x - self._cum[i]
-            (w0, w1), (d0, d1) = self._wp[i], self._dir[i]
+            j = self._segment_of(x)
+            along = x - self._cum[j]
+            (w0, w1), (d0, d1) = self._wp[j], self._dir[j]
             return np.array([w0 + d0 * along, w1 + d1 * along]).reshape(*np.shape(s), 2)
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
         if len(self._seg_len) == 0:

@@ -403,6 +403,17 @@ def _slot_of(heard: Heard, wanted: IntArray) -> IntArray:
     B, K = heard.valid.shape
     if K == 0:
         return np.full(B, -1, dtype=np.int64)
+    if B == 1:  # a daemon's batch of one: the first match, as argmax finds it
+        want = int(wanted[0])
+        found = -1
+        if want >= 0:
+            for k, (ok, vid) in enumerate(
+                zip(heard.valid[0].tolist(), heard.ids[0].tolist(), strict=True)
+            ):
+                if ok and vid == want:
+                    found = k
+                    break
+        return np.array([found], dtype=np.int64)
     match = heard.valid & (heard.ids == wanted[:, None]) & (wanted[:, None] >= 0)
     return np.where(match.any(axis=1), match.argmax(axis=1), -1).astype(np.int64)
 

@@ -89,3 +89,19 @@ def test_one_arc_length_on_a_path_is_what_an_array_of_them_gives() -> None:
                 assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), (name, x)
             assert path.point(np.array(x)).tobytes() == path.point(many)[0].tobytes()
             assert int(path.waypoint_index(np.array(x))) == int(path.waypoint_index(many)[0])
+
+
+def test_the_slot_of_one_egos_neighbour_is_what_the_batch_finds() -> None:
+    from types import SimpleNamespace
+
+    from companion.mission.vehicle_step import _slot_of
+
+    rng = np.random.default_rng(9)
+    for _ in range(500):
+        k = int(rng.integers(1, 6))
+        valid, ids = rng.random((1, k)) < 0.7, rng.integers(0, 4, size=(1, k))
+        wanted = rng.integers(-1, 5, size=1)
+        one = _slot_of(SimpleNamespace(valid=valid, ids=ids), wanted)  # type: ignore[arg-type]
+        two = SimpleNamespace(valid=np.repeat(valid, 2, axis=0), ids=np.repeat(ids, 2, axis=0))
+        batch = _slot_of(two, np.repeat(wanted, 2))  # type: ignore[arg-type]
+        assert one.dtype == batch.dtype and one.tolist() == batch[:1].tolist()
