@@ -127,7 +127,16 @@ def parse_datagram(parser: Any, data: bytes) -> list[Any]:
     parser.buf_index = 0
     parser.expected_length = mav.HEADER_LEN_V1 + 2
     parser.have_prefix_error = False
-    return parser.parse_buffer(data) or []
+    # pymavlink's parse_buffer, without its last call, which finds the buffer empty (the
+    # datagram held whole frames, the common case) and returns nothing.
+    out = []
+    msg = parser.parse_char(data)
+    while msg is not None:
+        out.append(msg)
+        if parser.buf_len() == 0:
+            break
+        msg = parser.parse_char(b"")
+    return out
 
 
 def install(parser: Any, signing: Any) -> None:
