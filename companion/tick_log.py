@@ -37,6 +37,9 @@ class TickRecord:
     urgent: list[float] | None = None
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"))  # json.dumps's, made once (not per tick)
+
+
 class TickLog:
     """Appends records to a file ('' or None: no log), every ``every``-th tick's; a file
     that fails (a full disk) stops the log, never the flight (:mod:`companion.diag_file`)."""
@@ -67,7 +70,7 @@ class TickLog:
         if self._file is not None:
             # The record's fields are flat (numbers, strings, lists of them): its own dict
             # serialises as asdict() would, without asdict's deep copy (a tenth of a tick).
-            line = json.dumps(vars(record), separators=(",", ":")) + "\n"
+            line = _ENCODER.encode(vars(record)) + "\n"
             self._file.write(line.encode())
             self._file.flush()
 
