@@ -86,11 +86,11 @@ def local_heard(
     at = np.where(fresh[:, None], at, np.nan)
     ids = slots(ego_pos, ego_ids, at, fresh, reach, leaders(state, age, fresh, ahead_by))
     valid = ids >= 0
-    j = np.maximum(ids, 0)
 
     def pick(a: NDArray, fill: float) -> NDArray:
-        got = a[j]
-        return np.where(valid[..., None] if got.ndim == 3 else valid, got, fill)
+        """``a`` at each slot's sender, ``fill`` where the slot is empty (id −1 indexes
+        the fill row appended last)."""
+        return np.concatenate([a, np.full((1, *a.shape[1:]), fill, dtype=a.dtype)])[ids]
 
     heard = Heard(
         pos=pick(state.pos, 0.0),
