@@ -135,10 +135,16 @@ def _wait_ended(procs: Processes, name: str) -> None:
     procs.children[name].wait(10)
 
 
-def test_a_child_started_nicer_stays_so_when_restarted(tmp_path: Path) -> None:
+def _ours_if_a_child_can_be_nicer_by(step: int) -> int:
+    """This process's niceness; the test is skipped if a child cannot be ``step`` nicer."""
     ours = os.nice(0)
-    if ours > 19 - 5:
-        pytest.skip(f"this test runs at niceness {ours}: a child cannot be 5 nicer")
+    if ours > 19 - step:
+        pytest.skip(f"this test runs at niceness {ours}: a child cannot be {step} nicer")
+    return ours
+
+
+def test_a_child_started_nicer_stays_so_when_restarted(tmp_path: Path) -> None:
+    ours = _ours_if_a_child_can_be_nicer_by(5)
     procs = _python(tmp_path)
     script = "import os; print('nice', os.nice(0))"
     procs.start("companion0", [script], nice=5)
@@ -152,9 +158,7 @@ def test_a_child_started_nicer_stays_so_when_restarted(tmp_path: Path) -> None:
 def test_a_nicer_child_in_its_own_session_has_its_scheduling_group_as_nice(tmp_path: Path) -> None:
     """A child is a session of its own, hence (autogroup) a scheduling group of its own:
     the group must be as nice as the process, or nice ranks nothing against the simulator."""
-    ours = os.nice(0)
-    if ours > 19 - 5:
-        pytest.skip(f"this test runs at niceness {ours}: a child cannot be 5 nicer")
+    ours = _ours_if_a_child_can_be_nicer_by(5)
     procs = _python(tmp_path)
     script = "print(open('/proc/self/autogroup').read())"
     procs.start("companion0", [script], nice=5)
