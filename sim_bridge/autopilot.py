@@ -87,7 +87,7 @@ class Autopilot:
 
     def set_geodetic(self, geo: GeoPoint, now: float) -> None:
         """The reported position in WGS-84 for step ``now`` (the fleet's batch conversion)."""
-        self.flight.geo, self.flight.geo_at = geo, now
+        self.flight.set_geodetic(geo.lat_deg, geo.lon_deg, geo.alt_m, now)
 
     # ----------------------------------------------------------------- flight events
     def statustext(self, text: str, severity: int) -> None:

@@ -24,7 +24,7 @@ from sim_bridge import telemetry
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.config import FleetConfig
 from sim_bridge.faults import FaultSchedule, apply_fault
-from sim_bridge.flight import SimAutopilotSettings
+from sim_bridge.flight import Flight, SimAutopilotSettings
 from sim_bridge.homes import home_offsets
 from sim_bridge.link import MavlinkLink, TcpClientLink, bound_socket
 from sim_bridge.personas import PERSONAS
@@ -272,24 +272,29 @@ class Fleet:
         now = self.sim_time()
         self._scheduled_faults(now)
         aps = [v.autopilot for v in self.vehicles]
+        # The autopilots' own parts, called directly (what ``advance`` and ``send_due`` do).
+        flights = [ap.flight for ap in aps]
+        dt = self.dt
+        for f in flights:
+            f.advance(now, dt)
+        self._geodetic(flights, now)
         for ap in aps:
-            ap.advance(now, self.dt)
-        self._geodetic(aps, now)
-        for ap in aps:
-            ap.send_due(now)
+            ap.mavlink.send_due(now)
         if self.all_ready_at is None and all(v.autopilot.ready for v in self.vehicles):
             self.all_ready_at = now
             self.log(f"sim: all {len(self.vehicles)} vehicle(s) ready at t = {now:.1f} s")
 
-    def _geodetic(self, aps: list[Autopilot], now: float) -> None:
+    def _geodetic(self, flights: list[Flight], now: float) -> None:
         """Every vehicle's reported position in WGS-84, in one vectorised conversion."""
-        ned = np.array([ap.reported_pos() for ap in aps])
+        ned = np.array([f.reported_pos() for f in flights])
         if self._origins is None:
-            self._origins = np.array([[a.home.lat_deg, a.home.lon_deg, a.home.alt_m] for a in aps])
+            self._origins = np.array(
+                [[f.home.lat_deg, f.home.lon_deg, f.home.alt_m] for f in flights]
+            )
         lat, lon, alt = ned_to_geodetic_many(ned, self._origins)
         # Python floats (``tolist``): the values of ``float(lat[i])``, without numpy's indexing.
-        for ap, la, lo, al in zip(aps, lat.tolist(), lon.tolist(), alt.tolist(), strict=True):
-            ap.set_geodetic(GeoPoint(la, lo, al), now)
+        for f, la, lo, al in zip(flights, lat.tolist(), lon.tolist(), alt.tolist(), strict=True):
+            f.set_geodetic(la, lo, al, now)
 
     def _scheduled_faults(self, now: float) -> None:
         for s in self._faults.due(now):

@@ -76,7 +76,10 @@ class Flight:
         self.rng = np.random.default_rng(settings.seed + sysid)
         self.imu_rng = np.random.default_rng((settings.seed + sysid) * 7919 + 17)
         self.body_rates = (0.0, 0.0, 0.0)  # rad/s, roll, pitch and yaw rates as measured
-        self.geo: GeoPoint | None = None  # set by the fleet each step, for telemetry
+        # The reported position in WGS-84 at ``geo_at``, set by the fleet each step for
+        # telemetry (:meth:`set_geodetic`): as floats, and as a point once asked for one.
+        self.geo: GeoPoint | None = None
+        self.geo_lla = (0.0, 0.0, 0.0)
         self.geo_at = -math.inf
         self.reported: tuple[np.ndarray, np.ndarray] | None = None
         # The step's report as Python floats, made once for every builder of the step.
@@ -199,13 +202,27 @@ class Flight:
             self._floats = cached = (rep, rep[0].tolist(), rep[1].tolist())
         return cached[1], cached[2]
 
+    def set_geodetic(self, lat_deg: float, lon_deg: float, alt_m: float, now: float) -> None:
+        """The reported position in WGS-84 for step ``now`` (the fleet's batch conversion)."""
+        self.geo_lla, self.geo, self.geo_at = (lat_deg, lon_deg, alt_m), None, now
+
     def geodetic(self) -> GeoPoint:
         """Reported position as latitude, longitude, altitude (from the fleet's batch
         conversion of this step when there is one)."""
-        if self.geo_at == self.now and self.geo is not None:
+        if self.geo_at == self.now:
+            if self.geo is None:
+                self.geo = GeoPoint(*self.geo_lla)
             return self.geo
         pos = self.reported_pos()
         return ned_to_geodetic(pos[0], pos[1], pos[2], self.home)
+
+    def geodetic_lla(self) -> tuple[float, float, float]:
+        """:meth:`geodetic` as (latitude, longitude, altitude) floats, without making a
+        point from the fleet's conversion (the telemetry builders' form)."""
+        if self.geo_at == self.now and self.geo is None:
+            return self.geo_lla
+        g = self.geodetic()
+        return g.lat_deg, g.lon_deg, g.alt_m
 
     # ------------------------------------------------------------------------ requests
     def request_arm(self, on: bool, forced: bool) -> int:
@@ -315,10 +332,11 @@ class Flight:
     def advance(self, now: float, dt: float) -> None:
         """Physics, failsafes and mode logic for one step (nothing sent but events)."""
         self.now = now
-        if not self.rebooting:
+        rebooting = now < self.rebooting_until  # self.rebooting, asked once
+        if not rebooting:
             self._failsafes(now)
             self._guidance(now)
-        self.state.thrust = self.armed and self.motors_ok and not self.rebooting
+        self.state.thrust = self.armed and not self.faults.motor_failed and not rebooting
         roll, pitch = self.state.roll, self.state.pitch
         drift = self._disturb(dt)
         was_on_ground = self.state.on_ground

@@ -117,6 +117,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         # directly while the transport has nothing queued. The transport closes it.
         self.sock: socket.socket | None = None
         self.loop = asyncio.get_event_loop()
+        self._encoder = autopilot.encoder  # the autopilot's, for its lifetime
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
@@ -153,11 +154,22 @@ class MavlinkLink(asyncio.DatagramProtocol):
             and not self.faults.loss and not self.faults.latency and self.remote is not None
         ):  # fmt: skip
             # The common case, the frame :func:`outgoing` packs (signing off: the encoder's
-            # own) to the remote alone, without the look-ups the general path needs.
-            encoder = self.ap.mavlink.encoder
+            # own) to the remote alone, without the look-ups the general path needs; sent
+            # on the socket as :meth:`_sendto` does, without its call.
+            encoder = self._encoder
             encoder.seq = self.seq
             self.seq = (self.seq + 1) % 256
-            self._sendto(msg.pack(encoder), self.remote)
+            buf = msg.pack(encoder)
+            transport, sock = self.transport, self.sock
+            if sock is None or transport.is_closing() or transport.get_write_buffer_size():  # type: ignore[attr-defined]
+                self._sendto(buf, self.remote)
+                return
+            try:
+                sock.sendto(buf, self.remote)
+            except (BlockingIOError, InterruptedError):
+                transport.sendto(buf, self.remote)
+            except OSError as exc:
+                self.error_received(exc)
             return
         now = self.clock()
         buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq, self.signing)

@@ -96,8 +96,9 @@ class MavlinkHandler:
 
     def send_due(self, now: float) -> None:
         """Heartbeat and the telemetry due on each link at ``now``."""
-        self.flight.now = now
-        if self.flight.rebooting:
+        flight = self.flight
+        flight.now = now
+        if now < flight.rebooting_until:  # flight.rebooting
             return
         if now + 1e-9 >= self.next_heartbeat:
             self.next_heartbeat = max(self.next_heartbeat + 1.0, now + 0.5)
@@ -106,13 +107,13 @@ class MavlinkHandler:
             for name, msg in self.missions.resend_due(self.encoder, now):
                 if name in self.links:
                     self._send(msg, name)
-        if self.flight.faults.telemetry_frozen:
+        if flight.faults.telemetry_frozen:
             return
         # A message due on several links in this step is built once and packed per link
         # (each its own sequence number and signature): the same bytes as one build each.
         # Not rebooting (above), and a send changes no link: each link's ``send`` directly.
         built: dict[int, Message] = {}
-        builders, flight, encoder = telemetry.BUILDERS, self.flight, self.encoder
+        builders, encoder = telemetry.BUILDERS, self.encoder
         for lk in self.links.values():
             due = lk.streams.due(now)
             if not due:

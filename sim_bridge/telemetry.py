@@ -164,17 +164,17 @@ def _pos_vel(f: Flight) -> tuple[list[float], list[float]]:
 
 
 def _global_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = _pos_vel(f)
-    g = f.geodetic()
+    pos, vel = f.reported_floats()  # as _pos_vel
+    lat, lon, alt = f.geodetic_lla()
     hdg = round(math.degrees(f.state.yaw) * 100) % 36000
     return enc.global_position_int_encode(
-        _time_boot_ms(f), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1000),
+        _time_boot_ms(f), round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
         round(-pos[2] * 1000), round(vel[0] * 100), round(vel[1] * 100), round(vel[2] * 100), hdg,
     )  # fmt: skip
 
 
 def _local_position(f: Flight, enc: Encoder) -> Message:
-    pos, vel = _pos_vel(f)
+    pos, vel = f.reported_floats()  # as _pos_vel
     return enc.local_position_ned_encode(
         _time_boot_ms(f), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]
     )
@@ -193,7 +193,7 @@ def _vfr_hud(f: Flight, enc: Encoder) -> Message:
     # Hover near half throttle, more climbing; nothing disarmed or on the ground.
     throttle = 0 if not (f.armed and f.in_air) else min(100, max(0, round(50 - 10 * vel[2])))
     return enc.vfr_hud_encode(
-        speed, speed, heading, throttle, f.geodetic().alt_m, -float(vel[2])
+        speed, speed, heading, throttle, f.geodetic_lla()[2], -float(vel[2])
     )  # no wind: airspeed is the ground speed
 
 
@@ -203,7 +203,7 @@ def _extended_sys_state(f: Flight, enc: Encoder) -> Message:
 
 def _gps_raw(f: Flight, enc: Encoder) -> Message:
     vel = f.reported_floats()[1]  # Python floats, as in _pos_vel
-    g = f.geodetic()
+    lat, lon, alt = f.geodetic_lla()
     fix = mav.GPS_FIX_TYPE_3D_FIX if f.gps_ok else mav.GPS_FIX_TYPE_NO_FIX
     cog = round(math.degrees(math.atan2(vel[1], vel[0])) * 100) % 36000
     # HDOP/VDOP × 100 and accuracies (mm, mm/s) of a good GNSS fix; unknown without one.
@@ -211,8 +211,8 @@ def _gps_raw(f: Flight, enc: Encoder) -> Message:
         (70, 110, 450, 750, 180) if f.gps_ok else (65535, 65535, 0, 0, 0)
     )
     return enc.gps_raw_int_encode(
-        _time_boot_ms(f) * 1000, fix, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
-        round(g.alt_m * 1000), eph, epv, round(math.hypot(vel[0], vel[1]) * 100), cog,
+        _time_boot_ms(f) * 1000, fix, round(lat * 1e7), round(lon * 1e7),
+        round(alt * 1000), eph, epv, round(math.hypot(vel[0], vel[1]) * 100), cog,
         12 if f.gps_ok else 0, 0, h_acc, v_acc, vel_acc, 0, 0,
     )  # fmt: skip
 

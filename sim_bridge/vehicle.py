@@ -103,7 +103,8 @@ def step(
     else:
         wx = wy = wz = 0.0
         if target.velocity is not None:
-            wx, wy, wz = (float(v) for v in target.velocity.tolist())
+            ux, uy, uz = target.velocity.tolist()
+            wx, wy, wz = float(ux), float(uy), float(uz)
         if target.position is not None:
             tx, ty, tz = target.position.tolist()
             g = limits.position_gain
