@@ -26,7 +26,7 @@ from sim_bridge.config import FleetConfig
 from sim_bridge.faults import FaultSchedule, apply_fault
 from sim_bridge.flight import Flight, SimAutopilotSettings
 from sim_bridge.homes import home_offsets
-from sim_bridge.link import MavlinkLink, TcpClientLink, bound_socket
+from sim_bridge.link import MavlinkLink, Outbox, TcpClientLink, bound_socket
 from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
@@ -89,6 +89,7 @@ class Fleet:
         self.all_ready_at: float | None = None
         self.step_stats: StepStats | None = None  # a benchmark's instrument (:meth:`run`)
         self._origins: np.ndarray | None = None
+        self.outbox = Outbox()  # a step's UDP frames, sent at its end (:meth:`step`)
 
     def sim_time(self) -> float:
         return self.ticks * self.dt
@@ -191,6 +192,7 @@ class Fleet:
             self.sim_time,
             rng,
             v.signing,
+            self.outbox,
         )
         try:
             sock = bound_socket(local)
@@ -267,7 +269,15 @@ class Fleet:
             )
 
     def step(self) -> None:
-        """One physics step of every vehicle, plus scheduled faults."""
+        """One physics step of every vehicle, plus scheduled faults; the step's UDP frames
+        go out together at its end (:class:`sim_bridge.link.Outbox`)."""
+        self.outbox.open = True
+        try:
+            self._step()
+        finally:
+            self.outbox.flush()
+
+    def _step(self) -> None:
         self.ticks += 1
         now = self.sim_time()
         self._scheduled_faults(now)

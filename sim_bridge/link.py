@@ -86,6 +86,41 @@ def bound_socket(local: Address) -> socket.socket:
     return sock
 
 
+class Outbox:
+    """The UDP frames of one physics step, sent together at its end (:meth:`flush`), in
+    the order they were made: the same datagrams, from the same sockets, in the same order
+    as when each went out as it was made, but as one burst of ``sendto`` calls: the
+    kernel's send path stays warm and a receiver woken by the first finds the rest
+    (session 11: about a fifth less kernel time a frame). A frame made outside a step
+    (an acknowledgement, a delayed frame) goes out at once."""
+
+    def __init__(self) -> None:
+        self.open = False
+        self.frames: list[tuple[MavlinkLink, bytes, Address]] = []
+
+    def flush(self) -> None:
+        """Send every waiting frame (each link's :meth:`MavlinkLink.send_now`, inlined);
+        close the outbox."""
+        self.open = False
+        frames, self.frames = self.frames, []
+        for link, buf, addr in frames:
+            transport, sock = link.transport, link.sock
+            if sock is None or transport is None:
+                link.send_now(buf, addr)
+                continue
+            if transport.is_closing():
+                continue
+            if transport.get_write_buffer_size():  # type: ignore[attr-defined]
+                transport.sendto(buf, addr)
+                continue
+            try:
+                sock.sendto(buf, addr)
+            except (BlockingIOError, InterruptedError):
+                transport.sendto(buf, addr)
+            except OSError as exc:
+                link.error_received(exc)
+
+
 class MavlinkLink(asyncio.DatagramProtocol):
     """One of a vehicle's MAVLink channels over UDP."""
 
@@ -100,7 +135,9 @@ class MavlinkLink(asyncio.DatagramProtocol):
         clock: Callable[[], float],
         rng: random.Random,
         signing: VehicleSigning | None = None,
+        outbox: Outbox | None = None,
     ) -> None:
+        """``outbox``: the fleet's, where the frames of a step wait until its end."""
         self.vehicle = vehicle
         self.name = name
         self.ap = autopilot
@@ -118,6 +155,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.sock: socket.socket | None = None
         self.loop = asyncio.get_event_loop()
         self._encoder = autopilot.encoder  # the autopilot's, for its lifetime
+        self.outbox = outbox
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
@@ -154,22 +192,15 @@ class MavlinkLink(asyncio.DatagramProtocol):
             and not self.faults.loss and not self.faults.latency and self.remote is not None
         ):  # fmt: skip
             # The common case, the frame :func:`outgoing` packs (signing off: the encoder's
-            # own) to the remote alone, without the look-ups the general path needs; sent
-            # on the socket as :meth:`_sendto` does, without its call.
+            # own) to the remote alone, without the look-ups the general path needs.
             encoder = self._encoder
             encoder.seq = self.seq
             self.seq = (self.seq + 1) % 256
-            buf = msg.pack(encoder)
-            transport, sock = self.transport, self.sock
-            if sock is None or transport.is_closing() or transport.get_write_buffer_size():  # type: ignore[attr-defined]
-                self._sendto(buf, self.remote)
-                return
-            try:
-                sock.sendto(buf, self.remote)
-            except (BlockingIOError, InterruptedError):
-                transport.sendto(buf, self.remote)
-            except OSError as exc:
-                self.error_received(exc)
+            outbox = self.outbox
+            if outbox is not None and outbox.open:
+                outbox.frames.append((self, msg.pack(encoder), self.remote))
+            else:
+                self.send_now(msg.pack(encoder), self.remote)
             return
         now = self.clock()
         buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq, self.signing)
@@ -184,6 +215,14 @@ class MavlinkLink(asyncio.DatagramProtocol):
                 self._sendto(buf, addr)
 
     def _sendto(self, buf: bytes, addr: Address) -> None:
+        """Send now, or at the end of the step while the fleet's :class:`Outbox` is open."""
+        outbox = self.outbox
+        if outbox is not None and outbox.open:
+            outbox.frames.append((self, buf, addr))
+        else:
+            self.send_now(buf, addr)
+
+    def send_now(self, buf: bytes, addr: Address) -> None:
         """As the transport's ``sendto``, without its overhead while nothing is queued: a
         send that would block is queued by the transport, an error goes to
         :meth:`error_received`."""
