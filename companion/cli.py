@@ -8,6 +8,7 @@ import sys
 import threading
 from typing import Any
 
+from companion.bus.zenoh_threads import choose_threads
 from companion.config import CompanionConfig
 from swarm_common.config import cli_number, load_model, model_from_mapping
 from swarm_common.logs import setup_logging
@@ -88,6 +89,7 @@ def daemon_process() -> None:
 
 def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)  # a bad file fails here, before anything is imported or opened
+    choose_threads(cfg.zenoh.threads)  # before Zenoh's runtimes start
     from companion.runtime import build_companion
 
     setup_logging(args, cfg.log_level)
@@ -118,6 +120,7 @@ def packed_main(args: argparse.Namespace) -> int:
     """``swarm packed``: the companions of several vehicles in one process (rehearsals)."""
     ids: list[int] = list(dict.fromkeys(args.vehicle_id))
     members = [(load_model(args.config.replace("{id}", str(v)), CompanionConfig), v) for v in ids]
+    choose_threads(members[0][0].zenoh.threads)  # one process: one set of Zenoh runtimes
     from companion.packed import build_all, run_all
     from companion.runtime import build_companion
 

@@ -8,6 +8,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.bus.security import ZenohSecurity
+from companion.bus.zenoh_threads import Threads
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
 from companion.safety import SafetyConfig
@@ -50,6 +51,12 @@ class ZenohConfig(_Section):
         "(docs/deployment.md)",
     )
     security: ZenohSecurity = Field(default_factory=ZenohSecurity)
+    threads: Threads = Field(
+        "lean",
+        description="lean: Zenoh's accept and dial runtimes handed over to its receive "
+        "runtime, one worker (one thread woken per sample); zenoh: Zenoh's defaults. Sets "
+        "ZENOH_RUNTIME at start unless it is set already (docs/companion.md)",
+    )
     reopen_after: float = Field(
         5.0, ge=0, le=600,
         description="s a vehicle that holds its presence token may send nothing (while others "
