@@ -10,7 +10,8 @@ A simulator process runs one PX4 vehicle; a feeder process publishes 24 more veh
 companion flies the real vehicle into that ring. Once it has formed, its CPU time is read
 from /proc over ``--seconds`` and reported as a fraction of one core, with its loop overruns.
 
-``--secure``: an A/B in one run, plain then secure, ``--rounds`` times. Both legs give each
+``--secure``: an A/B in one run, plain then secure, ``--rounds`` times (with
+``--baseline-src``: every leg of that A/B secure instead). Both legs give each
 fake vehicle its own Zenoh session (ids 1..24, so the companion has 24 links, as in a peer
 mesh); the secure leg adds mutual TLS and access control (keys made by
 :func:`swarm_tools.keys.ensure_keys`, the companion started with ``--keys DIR --vehicles 25``,
@@ -209,6 +210,7 @@ def measure(
     spread: bool = False,
     sections: Path | None = None,
     position_hz: float | None = None,
+    label: str | None = None,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -220,7 +222,8 @@ def measure(
     ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`);
     ``sections``: write the CPU of the loop's sections there (:mod:`.sections`);
     ``position_hz``: the companion asks for its position at this rate
-    (``autopilot.position_rate_hz``; None: the default, unwritten)."""
+    (``autopilot.position_rate_hz``; None: the default, unwritten); ``label``: the leg's name in
+    the result (default ``mode``)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
@@ -335,7 +338,8 @@ def measure(
     early_publish = recs[-1].get("published_early", 0) - recs[0].get("published_early", 0)
     dur = [float(r.get("dur_ms", math.nan)) for r in recs]
     return {
-        "mode": mode,
+        "mode": label or mode,
+        "secure": secure,
         "src": src or ".",
         "position_hz": position_hz,
         "driver": driver,
@@ -371,12 +375,13 @@ def _print(r: dict[str, Any]) -> None:
 
 def _against_baseline(
     seconds: float, rounds: int, baselines: list[str], port_base: int = PORT_BASE,
-    spread: bool = False, sections: Path | None = None,
+    spread: bool = False, sections: Path | None = None, keys: str = "",
 ) -> list[dict[str, Any]]:  # fmt: skip
     """This tree's companion and each baseline's, taking turns; the ratios printed. The
     first baseline's legs are labelled ``baseline``, the others ``baseline2``, ``baseline3``…
     ``sections``: every leg under the section timer, DIR/MODE-ROUND.json (each tree's own
-    :mod:`.sections`), its table printed."""
+    :mod:`.sections`), its table printed. ``keys``: every leg secure (``--secure``'s secure
+    leg: TLS, access control and MAVLink signing with these keys)."""
     from swarm_tools.bench.sections import table
 
     results = []
@@ -386,7 +391,8 @@ def _against_baseline(
     for n in range(rounds):
         for mode, src in legs:
             out = None if sections is None else sections.resolve() / f"{mode}-{n + 1}.json"
-            r = measure(seconds, mode, src=src, port_base=port_base, spread=spread, sections=out)
+            r = measure(seconds, "secure" if keys else mode, keys, src=src, port_base=port_base,
+                        spread=spread, sections=out, label=mode)  # fmt: skip
             if out is not None:
                 r["sections"] = json.loads(out.read_text())
             results.append(r)
@@ -441,6 +447,15 @@ def _against_router(seconds: float, rounds: int, port: int) -> list[dict[str, An
     return results
 
 
+def _bench_keys() -> str:
+    """A fresh keys directory for the companion and the 24 fake vehicles."""
+    from swarm_tools.keys import ensure_keys
+
+    keys = Path(tempfile.mkdtemp()) / "keys"
+    ensure_keys(keys, SWARM, range(N_FAKE + 1))
+    return str(keys)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
@@ -486,19 +501,16 @@ def main() -> None:
             args.sections.mkdir(parents=True, exist_ok=True)
         results = _against_baseline(
             args.seconds, args.rounds, args.baseline_src, args.port_base, args.spread,
-            args.sections,
+            args.sections, _bench_keys() if args.secure else "",
         )  # fmt: skip
     elif not args.secure:
         results.append(measure(args.seconds, port_base=args.port_base, spread=args.spread))
         _print(results[-1])
     else:
-        from swarm_tools.keys import ensure_keys
-
-        keys = Path(tempfile.mkdtemp()) / "keys"
-        ensure_keys(keys, SWARM, range(N_FAKE + 1))
+        keys = _bench_keys()
         for _ in range(args.rounds):
             for mode in ("plain", "secure"):
-                results.append(measure(args.seconds, mode, str(keys)))
+                results.append(measure(args.seconds, mode, str(keys), **where))
                 _print(results[-1])
         for mode in ("plain", "secure"):
             cpu = [r["cpu_pct_core"] for r in results if r["mode"] == mode]
