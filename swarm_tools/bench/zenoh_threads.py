@@ -20,6 +20,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from companion.bus.zenoh_threads import LEAN, RUNTIME_ENV
 
 KEYS = 24
 PERIOD = 0.05
+HERE = "swarm_tools.bench.zenoh_threads"  # run by -m: __name__ is __main__
 
 
 def _config(endpoint: str, listen: bool) -> Any:
@@ -40,16 +42,21 @@ def _config(endpoint: str, listen: bool) -> Any:
     return c
 
 
-def receive(endpoint: str, listen: bool) -> None:
-    """The receiver: a ring of states drained every period (until killed)."""
+def receive(endpoint: str, listen: bool, count: str) -> None:
+    """The receiver: a ring of states drained every period (until killed); how many it has
+    received so far is written to the file ``count`` every second."""
     import zenoh
 
     session = zenoh.open(_config(endpoint, listen))
     ring = session.declare_subscriber("bench/state/*", zenoh.handlers.RingChannel(4096))
+    n, written = 0, time.monotonic()
     while True:
         time.sleep(PERIOD)
         while ring.try_recv() is not None:
-            pass
+            n += 1
+        if time.monotonic() - written >= 1.0:
+            Path(count).write_text(str(n))
+            written = time.monotonic()
 
 
 def send(endpoint: str, listen: bool, spread: bool) -> None:
@@ -91,24 +98,35 @@ def thread_seconds(pid: int) -> dict[str, float]:
     return out
 
 
+def _count(path: Path) -> int:
+    try:
+        return int(path.read_text() or 0)
+    except (OSError, ValueError):
+        return 0
+
+
 def measure(seconds: float, port: int, spread: bool, runtime: str | None, dial: bool) -> dict:
     """One leg: the receiver's CPU by thread, % of one core."""
     endpoint = f"tcp/127.0.0.1:{port}"
     env = {k: v for k, v in os.environ.items() if k != RUNTIME_ENV}
     here = [sys.executable, "-c"]
     rx_env = dict(env, **({RUNTIME_ENV: runtime} if runtime else {}))
+    count = Path(tempfile.mkdtemp()) / "received"
     rx = subprocess.Popen(
-        [*here, f"from {__name__} import receive; receive({endpoint!r}, {not dial})"], env=rx_env
-    )
+        [*here, f"from {HERE} import receive; receive({endpoint!r}, {not dial}, {str(count)!r})"],
+        env=rx_env,
+    )  # fmt: skip
     time.sleep(2.0)
     tx = subprocess.Popen(
-        [*here, f"from {__name__} import send; send({endpoint!r}, {dial}, {spread})"], env=env
+        [*here, f"from {HERE} import send; send({endpoint!r}, {dial}, {spread})"], env=env
     )
     try:
         time.sleep(3.0)
-        t0, w0 = thread_seconds(rx.pid), time.monotonic()
+        t0, w0, n0 = thread_seconds(rx.pid), time.monotonic(), _count(count)
         time.sleep(seconds)
-        t1, w1 = thread_seconds(rx.pid), time.monotonic()
+        t1, w1, n1 = thread_seconds(rx.pid), time.monotonic(), _count(count)
+        if rx.poll() is not None or tx.poll() is not None:
+            raise RuntimeError("the receiver or the sender ended early (see its output)")
     finally:
         for p in (tx, rx):
             p.kill()
@@ -118,6 +136,7 @@ def measure(seconds: float, port: int, spread: bool, runtime: str | None, dial: 
         "pattern": "spread" if spread else "burst",
         "threads": "lean" if runtime else "zenoh",
         "dial": dial,
+        "received_per_s": round((n1 - n0) / (w1 - w0), 1),
         "cpu_pct_core": round(sum(by.values()), 2),
         "threads_pct_core": by,
     }
@@ -140,7 +159,8 @@ def main() -> None:
                 results.append(r)
                 by = ", ".join(f"{k} {v:.2f}" for k, v in r["threads_pct_core"].items() if v)
                 print(f"[{r['pattern']} {r['threads']}] receiver CPU {r['cpu_pct_core']:.2f} %"
-                      f" of one core: {by}", flush=True)  # fmt: skip
+                      f" of one core ({r['received_per_s']:.0f} samples/s): {by}",
+                      flush=True)  # fmt: skip
     for pattern in args.pattern:
         mine = [r for r in results if r["pattern"] == pattern]
         cpu = {
