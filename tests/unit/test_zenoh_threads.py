@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
@@ -65,3 +66,29 @@ def test_zenoh_obeys_the_lean_runtimes() -> None:
     assert {"acc", "net"} <= default
     assert "app" in lean
     assert not {"acc", "net"} & lean
+
+
+_MAIN = """
+import argparse, os, sys
+import companion.runtime
+def stop(*_a, **_k):
+    raise ValueError("stopped before anything opens")
+companion.runtime.build_companion = stop
+from companion.cli import add_arguments, main
+p = argparse.ArgumentParser()
+add_arguments(p)
+main(p.parse_args(sys.argv[1:]))
+print(os.environ.get("ZENOH_RUNTIME"))
+"""
+
+
+@pytest.mark.parametrize("threads", ["lean", "zenoh"])
+def test_the_daemon_sets_zenoh_runtime_from_its_config(tmp_path: Path, threads: str) -> None:
+    cfg = tmp_path / "companion.yaml"
+    cfg.write_text(f"zenoh: {{threads: {threads}}}\n")
+    env = {k: v for k, v in os.environ.items() if k != RUNTIME_ENV}
+    out = subprocess.run(
+        [sys.executable, "-c", _MAIN, "--vehicle-id", "3", "--config", str(cfg)], env=env,
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert out.stdout.splitlines()[-1] == (LEAN if threads == "lean" else "None")
