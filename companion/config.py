@@ -54,7 +54,7 @@ class ZenohConfig(_Section):
     threads: Threads = Field(
         "lean",
         description="lean: Zenoh's accept and dial runtimes handed over to its receive "
-        "runtime, one worker (one thread woken per sample); zenoh: Zenoh's defaults. Sets "
+        "runtime (one thread fewer woken per sample); zenoh: Zenoh's defaults. Sets "
         "ZENOH_RUNTIME at start unless it is set already (docs/companion.md)",
     )
     reopen_after: float = Field(

@@ -8,8 +8,9 @@ runtime that made it: ``acc`` for an accepted link, ``net`` for a dialed one, wh
 link's reader runs on ``rx`` (two workers by default). So by default every sample wakes two
 threads (the reactor's, then an ``rx`` worker, which often wakes the other to steal): the
 cost of a companion's Zenoh threads at 480 lone samples per second
-(docs/benchmarks/README.md, issue 14 §2). ``lean`` hands ``acc`` and ``net`` over to ``rx``
-with one worker: a sample wakes one thread, which reads it where it was heard.
+(docs/benchmarks/README.md, issue 14 §2). ``lean`` hands ``acc`` and ``net`` over to ``rx``:
+a sample wakes an ``rx`` worker, which reads it where it was heard. ``rx`` keeps its two
+workers (one would save about a tenth more but let one blocked step hold every link).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Literal
 
 RUNTIME_ENV = "ZENOH_RUNTIME"  # zenoh-runtime's ZENOH_RUNTIME_ENV
 Threads = Literal["lean", "zenoh"]
-LEAN = "(rx: (worker_threads: 1), acc: (handover: rx), net: (handover: rx))"
+LEAN = "(acc: (handover: rx), net: (handover: rx))"
 
 
 def runtime_spec(threads: Threads) -> str | None:
