@@ -7,9 +7,11 @@ import asyncio
 import os
 import signal
 import sys
+from pathlib import Path
 from typing import Any
 
 from sim_bridge.config import FleetConfig
+from sim_bridge.control import ControlTokenError
 from sim_bridge.fleet import BindError, Fleet
 from sim_bridge.sharded import ShardedFleet, WorkerFailedError
 from sim_bridge.shards import auto_workers, plan_shards
@@ -29,7 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ready-after", type=cli_number(0), help="seconds from boot until ready to arm")
     p.add_argument(
         "--control-port", type=cli_number(1, 65535, integer=True),
-        help="UDP port for run-time fault injection",
+        help="UDP port for run-time fault injection (loopback; each request carries the token)",
+    )  # fmt: skip
+    p.add_argument(
+        "--control-token", type=Path,
+        help="file (mode 0600) with the control secret; default: a fresh one (its path logged)",
     )  # fmt: skip
     p.add_argument("--tap-file", help="write every message in and out as JSON lines here")
     p.add_argument(
@@ -44,7 +50,8 @@ def config_from_args(args: argparse.Namespace) -> FleetConfig:
     grew the simulator by ~170 MB (the soak); ``--tap-file`` (or ``tap.file``) still writes them."""
     cfg = load_model(args.config, FleetConfig) if args.config else FleetConfig()
     over: dict[str, Any] = {}
-    for key in ("vehicles", "persona", "speed", "ready_after", "control_port", "workers"):
+    keys = ("vehicles", "persona", "speed", "ready_after", "control_port", "control_token")
+    for key in (*keys, "workers"):
         value = getattr(args, key, None)
         if value is not None:
             over[key] = value
@@ -94,7 +101,7 @@ def main(args: argparse.Namespace) -> int:
     except BindError as err:
         print(f"swarm sim: cannot bind {err.strerror}", file=sys.stderr, flush=True)
         return 2
-    except SigningKeyError as err:
+    except (SigningKeyError, ControlTokenError) as err:
         print(f"swarm sim: {err}", file=sys.stderr, flush=True)
         return 2
     except WorkerFailedError as err:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ipaddress
+from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
@@ -150,6 +151,9 @@ class FleetConfig(_Section):
     tap: Tap = Field(default_factory=Tap)
     signing: Signing = Field(default_factory=Signing)
     control_port: int | None = Field(None, ge=1, le=65535, description="UDP JSON control, loopback")
+    control_token: Path | None = Field(
+        None, description="file (mode 0600) with the control port's secret; None: a fresh one"
+    )
     workers: int | None = Field(
         None, ge=1, le=16, description="simulator processes sharing the fleet; None: automatic"
     )

@@ -23,6 +23,7 @@ import numpy as np
 from sim_bridge import telemetry
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.config import FleetConfig
+from sim_bridge.control import ControlGuard
 from sim_bridge.faults import FaultSchedule, apply_fault
 from sim_bridge.flight import SimAutopilotSettings
 from sim_bridge.homes import home_offsets
@@ -89,6 +90,7 @@ class Fleet:
         self.all_ready_at: float | None = None
         self.step_stats: StepStats | None = None  # a benchmark's instrument (:meth:`run`)
         self._origins: np.ndarray | None = None
+        self.control: ControlGuard | None = None  # the control port's guard, once bound
 
     def sim_time(self) -> float:
         return self.ticks * self.dt
@@ -151,13 +153,16 @@ class Fleet:
             self.vehicles.append(vehicle)
         if cfg.control_port is not None:
             local = ("127.0.0.1", cfg.control_port)
+            self.control, token_path = ControlGuard.open(cfg.control_token)
+            guard = self.control
             try:
                 transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _ControlProtocol(self), local_addr=local
+                    lambda: _ControlProtocol(self, guard), local_addr=local
                 )
             except OSError as err:
                 raise BindError("udp", local, "control port", err) from err
             self._transports.append(transport)
+            self.log(f"sim: control port 127.0.0.1:{cfg.control_port}, token in {token_path}")
         if cfg.ports.tcp is not None:
             self.log(f"sim: vehicle i also serves tcp {cfg.ports.bind}:{cfg.ports.tcp}+10·i")
         personas = sorted({cfg.persona_of(i) for i in self.shard})
@@ -321,6 +326,8 @@ class Fleet:
         self._transports.clear()
         await asyncio.sleep(0)
         self.tap.close()
+        if self.control is not None:
+            self.control.close()
 
 
 STOP_POLL = 0.1  # s: a slow simulation (speed < 1) still sees a stop this soon
@@ -335,20 +342,27 @@ async def _pause(until: float, stop: asyncio.Event) -> None:
 
 
 class _ControlProtocol(asyncio.DatagramProtocol):
-    """``{"vehicle": 2, "fault": "gps_loss", "on": true}`` or ``{"status": true}`` as JSON."""
+    """``{"vehicle": 2, "fault": "gps_loss", "on": true}`` or ``{"status": true}`` as JSON,
+    each with the run's ``"token"`` (:mod:`sim_bridge.control`)."""
 
-    def __init__(self, fleet: Fleet) -> None:
-        self.fleet = fleet
+    def __init__(self, fleet: Fleet, guard: ControlGuard) -> None:
+        self.fleet, self.guard = fleet, guard
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        try:
-            reply = control_request(self.fleet, json.loads(data.decode()))
-        except Exception as exc:  # a bad request is answered, never fatal
-            reply = {"ok": False, "error": str(exc)}
+        req = self.guard.admit(data, addr)
+        if isinstance(req, str):
+            reply: dict[str, Any] = {"ok": False, "error": req}
+        else:
+            try:
+                reply = control_request(self.fleet, req)
+            except Exception as exc:  # a bad request is answered, never fatal
+                reply = {"ok": False, "error": str(exc)}
+            if req.get("status") and reply.get("ok"):
+                reply["control_refused"] = self.guard.refused
         if self.transport is not None:
             self.transport.sendto(json.dumps(reply).encode(), addr)
 

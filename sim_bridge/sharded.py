@@ -21,6 +21,7 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from sim_bridge.config import FleetConfig
+from sim_bridge.control import ControlGuard
 from sim_bridge.fleet import BindError
 from sim_bridge.shards import Shard, owner
 from sim_bridge.worker import worker_main
@@ -63,6 +64,7 @@ class ShardedFleet:
         self._ended = False  # a worker ended on its own
         self._stop: asyncio.Event | None = None
         self._control: asyncio.DatagramTransport | None = None
+        self.control: ControlGuard | None = None  # the control port's guard, once bound
 
     async def start(self) -> None:
         """Bind the control port, start every worker, wait until each is ready. Raises
@@ -71,12 +73,15 @@ class ShardedFleet:
         self._started = loop.create_future()
         if self.cfg.control_port is not None:
             local = ("127.0.0.1", self.cfg.control_port)
+            self.control, token_path = ControlGuard.open(self.cfg.control_token)
+            guard = self.control
             try:
                 self._control, _ = await loop.create_datagram_endpoint(
-                    lambda: _Control(self), local_addr=local
+                    lambda: _Control(self, guard), local_addr=local
                 )
             except OSError as err:
                 raise BindError("udp", local, "control port", err) from err
+            self.log(f"sim: control port {local[0]}:{local[1]}, token in {token_path}")
         ctx = mp.get_context("spawn")
         for s in self.shards:
             here, there = ctx.Pipe()
@@ -210,6 +215,8 @@ class ShardedFleet:
             conn.close()
         if self._control is not None:
             self._control.close()
+        if self.control is not None:
+            self.control.close()
         for s in self.shards:
             if (st := self.stats.get(s.worker)) is not None:
                 self.log(f"sim: worker {s.label}: {summary(st)}")
@@ -253,8 +260,8 @@ def merge_status(replies: list[dict[str, Any]]) -> dict[str, Any]:
 class _Control(asyncio.DatagramProtocol):
     """The fleet's control port (the same JSON as :class:`sim_bridge.fleet.Fleet`'s)."""
 
-    def __init__(self, fleet: ShardedFleet) -> None:
-        self.fleet = fleet
+    def __init__(self, fleet: ShardedFleet, guard: ControlGuard) -> None:
+        self.fleet, self.guard = fleet, guard
         self.transport: asyncio.DatagramTransport | None = None
         self._tasks: set[asyncio.Task[None]] = set()
 
@@ -267,9 +274,15 @@ class _Control(asyncio.DatagramProtocol):
         task.add_done_callback(self._tasks.discard)
 
     async def _answer(self, data: bytes, addr: tuple[str, int]) -> None:
-        try:
-            reply = await self.fleet.request(json.loads(data.decode()))
-        except Exception as exc:
-            reply = {"ok": False, "error": str(exc)}
+        req = self.guard.admit(data, addr)
+        if isinstance(req, str):
+            reply: dict[str, Any] = {"ok": False, "error": req}
+        else:
+            try:
+                reply = await self.fleet.request(req)
+            except Exception as exc:
+                reply = {"ok": False, "error": str(exc)}
+            if req.get("status") and reply.get("ok"):
+                reply["control_refused"] = self.guard.refused
         if self.transport is not None:
             self.transport.sendto(json.dumps(reply).encode(), addr)

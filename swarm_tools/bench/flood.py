@@ -285,6 +285,7 @@ def fleet(n: int, ports: Ports, tmp: Path, secure: bool, altitude: float = 8.0,
     ``swarm`` and ``altitude``); ``mavlink_keys``: a folder where each vehicle's MAVLink
     signing key is made and used by both ends; ``procs``: filled with the processes
     (simulator first)."""
+    from sim_bridge.control import TOKEN_NAME, ensure_token_file
     from swarm_common.identities import mavlink_key_path
     from swarm_tools.keys import create_mavlink_key, ensure_keys
 
@@ -292,7 +293,10 @@ def fleet(n: int, ports: Ports, tmp: Path, secure: bool, altitude: float = 8.0,
     gcs = "null" if ports.gcs_local is None else str(ports.gcs_local)
     signing = ""
     companion = companion.format(swarm=SWARM, altitude=altitude)
-    control = "" if ports.control is None else f"control_port: {ports.control}\n"
+    control = ""
+    if ports.control is not None:  # its secret in tmp/control.token (sim_bridge.control)
+        ensure_token_file(tmp / TOKEN_NAME)
+        control = f"control_port: {ports.control}\ncontrol_token: '{tmp / TOKEN_NAME}'\n"
     if mavlink_keys is not None:
         for i in range(n):
             if not mavlink_key_path(mavlink_keys, i).exists():

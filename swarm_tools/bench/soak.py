@@ -32,7 +32,6 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -40,6 +39,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sim_bridge.control import TOKEN_NAME, read_token_file
+from sim_bridge.control import request as control_request
 from swarm_tools.bench import flood
 from swarm_tools.bench.fuzz_live import RADIUS, READY, _p95, _window, ring_errors
 
@@ -58,11 +59,10 @@ def sample(pid: int) -> tuple[float, int]:
         return float("nan"), -1
 
 
-def control(port: int, request: dict[str, Any]) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.settimeout(3.0)
-        s.sendto(json.dumps(request).encode(), ("127.0.0.1", port))
-        return bool(json.loads(s.recv(65536)).get("ok"))
+def control(port: int, request: dict[str, Any], tmp: Path) -> bool:
+    """One request to the simulator's control port, with the run's token (in ``tmp``)."""
+    token = read_token_file(tmp / TOKEN_NAME)
+    return bool(control_request(port, token, request).get("ok"))
 
 
 def recovered(logs: list[Path]) -> bool:
@@ -118,14 +118,14 @@ def inject(kind: str, v: int, procs: list[subprocess.Popen[bytes]], tmp: Path) -
         proc.send_signal(signal.SIGCONT)
     elif kind == "loss":
         assert PORTS.control is not None
-        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": True, "value": 0.5})
+        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": True, "value": 0.5}, tmp)
         time.sleep(10.0)
-        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": False})
+        control(PORTS.control, {"vehicle": v, "fault": "link_loss", "on": False}, tmp)
     else:
         assert PORTS.control is not None
-        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": True})
+        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": True}, tmp)
         time.sleep(5.0)
-        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": False})
+        control(PORTS.control, {"vehicle": v, "fault": "telemetry_freeze", "on": False}, tmp)
 
 
 def soak(minutes: float, n: int, tmp: Path, timeout: float = 180.0) -> dict[str, Any]:

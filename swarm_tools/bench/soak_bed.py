@@ -40,6 +40,7 @@ import time
 from pathlib import Path as FsPath
 from typing import Any
 
+from sim_bridge.control import TOKEN_NAME, ensure_token_file, read_token_file
 from swarm_common.config import load_model, model_from_mapping
 from swarm_tools.bench import soak_rules
 from swarm_tools.bench.fuzz_live import READY, _p95, ring_errors
@@ -57,9 +58,11 @@ CONTROL_PORT = 14600  # the simulator's control port, on its host's loopback
 KEEP_S = 90.0  # s of tick records kept in memory
 
 
-def long_fleet(cfg: FleetRunConfig, minutes: float, vehicles: int) -> FleetRunConfig:
+def long_fleet(
+    cfg: FleetRunConfig, minutes: float, vehicles: int, token: FsPath | None = None
+) -> FleetRunConfig:
     """``cfg`` flying a line for ``minutes`` + 5 at :data:`SPEED`, its geofence around it,
-    the simulator's control port on, no animation."""
+    the simulator's control port on (its secret in the file ``token``), no animation."""
     data = cfg.model_dump(mode="json")
     mission = data["companion"]["mission"]
     x0, y0 = mission["path"]["start"]
@@ -71,6 +74,7 @@ def long_fleet(cfg: FleetRunConfig, minutes: float, vehicles: int) -> FleetRunCo
     fence["centre"] = [x0 + length / 2.0, y0]
     fence["radius"] = length / 2.0 + radius + 60.0
     data["sim"]["control_port"] = CONTROL_PORT
+    data["sim"]["control_token"] = None if token is None else str(token)
     data["sim"]["battery_minutes"] = minutes + 30.0  # a 25-min pack ended the first 30-min soak
     over = {"vehicles": vehicles, "animation": False, "time_limit": 60.0 * (minutes + 15.0)}
     return model_from_mapping({**data, **over}, FleetRunConfig, "soak")
@@ -175,8 +179,10 @@ def recovered(tails: list[TickTail], now: float) -> bool:
     return True
 
 
-def sim_control(plan: Plan, request: dict[str, Any]) -> bool:
-    """Send the simulator's control port ``request`` from its host (its loopback)."""
+def sim_control(plan: Plan, request: dict[str, Any], token: FsPath) -> bool:
+    """Send the simulator's control port ``request`` from its host (its loopback), with the
+    secret in the file ``token``."""
+    request = {**request, "token": read_token_file(token)}
     code = (
         "import json,socket,sys;s=socket.socket(socket.AF_INET,socket.SOCK_DGRAM);"
         "s.settimeout(3);s.sendto(sys.argv[1].encode(),('127.0.0.1',int(sys.argv[2])));"
@@ -289,10 +295,10 @@ class Soak:
                 impair.clear(netns, impair.LOSS_PRIO)
         elif f.kind == "telemetry":
             req = {"vehicle": v, "fault": "telemetry_freeze"}
-            if not sim_control(self.plan, {**req, "on": True}):
+            if not sim_control(self.plan, {**req, "on": True}, self.out / TOKEN_NAME):
                 self.notes.append(f"minute {f.minute}: the simulator refused the telemetry fault")
             time.sleep(f.duration_s)
-            sim_control(self.plan, {**req, "on": False})
+            sim_control(self.plan, {**req, "on": False}, self.out / TOKEN_NAME)
         else:
             pid = processes(self.out, self.prefix).get(f"companion {v}")
             if pid is None:
@@ -373,8 +379,9 @@ def main(minutes: float, vehicles: int, out: str | None, config: str, prefix: st
         print("soak --bed: needs root (network namespaces)", file=sys.stderr)
         return 2
     kinds = tuple(k for k in faults.split(",") if k)
-    cfg = long_fleet(load_model(config, FleetRunConfig), minutes, vehicles)
     folder = FsPath(out or "out/bench/soak_bed")
+    ensure_token_file(folder / TOKEN_NAME)
+    cfg = long_fleet(load_model(config, FleetRunConfig), minutes, vehicles, folder / TOKEN_NAME)
     r = soak_bed(cfg, int(minutes), folder, prefix, kinds, delay)
     print(table(r))
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -5,10 +5,13 @@ from __future__ import annotations
 import itertools
 import json
 import socket
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sim_bridge.control import request as control_request
+from sim_bridge.control import write_token_file
 from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
     client,
@@ -24,10 +27,10 @@ from tests.integration.sim_helpers import (
 pytestmark = pytest.mark.integration
 
 
-def _control(port: int, request: dict) -> dict:
+def _raw(port: int, data: bytes) -> dict:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.settimeout(3.0)
-        s.sendto(json.dumps(request).encode(), ("127.0.0.1", port))
+        s.sendto(data, ("127.0.0.1", port))
         return json.loads(s.recv(65536))
 
 
@@ -41,10 +44,27 @@ def _airborne(ft, gcs, height: float = 5.0) -> None:
     stream_velocity(gcs, 1, (0, 0, -3.0), 8.0, until=lambda: ap.state.pos[2] < -height)
 
 
-def test_runtime_faults_through_the_control_port(ports: PortBlock) -> None:
-    cfg = fleet_config(ports, vehicles=1, persona="px4", control_port=ports.control)
+def test_runtime_faults_through_the_control_port(ports: PortBlock, tmp_path: Path) -> None:
+    token_file = tmp_path / "control.token"
+    token = write_token_file(token_file)
+
+    def _control(port: int, req: dict) -> dict:
+        return control_request(port, token, req)
+
+    cfg = fleet_config(
+        ports, vehicles=1, persona="px4", control_port=ports.control, control_token=token_file
+    )
     with running(cfg) as ft, client(ports.api_remote) as gcs:
         ap = ft.fleet.vehicles[0].autopilot
+        # Without the run's token nothing is done, garbage included; each refusal is counted.
+        no_token = json.dumps({"vehicle": 0, "fault": "motor_failure"}).encode()
+        assert _raw(ports.control, no_token)["ok"] is False
+        wrong = json.dumps({"vehicle": 0, "fault": "motor_failure", "token": "0" * 32})
+        assert _raw(ports.control, wrong.encode())["ok"] is False
+        for junk in (b"\xff\xfe", b"[1, 2]", b"null", b"{" * 5000):
+            assert _raw(ports.control, junk)["ok"] is False
+        assert not ap.faults.motor_failed
+        assert _control(ports.control, {"status": True})["control_refused"] == 6
         _airborne(ft, gcs)
         # Telemetry freeze: heartbeats go on, position stops.
         assert _control(ports.control, {"vehicle": 0, "fault": "telemetry_freeze", "on": True})[

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal
@@ -15,6 +14,8 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sim_bridge.control import TOKEN_NAME, ensure_token_file, read_token_file
+from sim_bridge.control import request as control_request
 from tests.integration.ports import PortBlock
 from tests.integration.processes import lines_until, port_free
 from tests.integration.sim_helpers import client, command, recv, send_velocity
@@ -25,8 +26,10 @@ pytestmark = pytest.mark.integration
 def _start(tmp_path: Path, p: PortBlock) -> tuple[subprocess.Popen[str], list[str]]:
     """Four vehicles on two workers; returns once all are ready, with the lines so far."""
     cfg = tmp_path / "fleet.yaml"
+    ensure_token_file(tmp_path / TOKEN_NAME)
     cfg.write_text(
         f"vehicles: 4\npersona: px4\nready_after: 0.5\nworkers: 2\ncontrol_port: {p.control}\n"
+        f"control_token: '{tmp_path / TOKEN_NAME}'\n"
         f"ports: {{api_local: {p.api_local}, api_remote: {p.api_remote}, gcs_local: {p.gcs_local}, "
         f"gcs_remote: {p.gcs_remote}}}\n"
     )
@@ -43,11 +46,8 @@ def _start(tmp_path: Path, p: PortBlock) -> tuple[subprocess.Popen[str], list[st
     return proc, lines
 
 
-def _control(port: int, request: dict[str, Any]) -> dict[str, Any]:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.settimeout(5.0)
-        s.sendto(json.dumps(request).encode(), ("127.0.0.1", port))
-        return dict(json.loads(s.recv(65536)))
+def _control(port: int, request: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
+    return control_request(port, read_token_file(tmp_path / TOKEN_NAME), request, 5.0)
 
 
 def _ports_free(p: PortBlock) -> bool:
@@ -68,11 +68,13 @@ def test_two_workers_answer_arm_and_stop_on_sigterm(tmp_path: Path, ports: PortB
             send_velocity(conn, 4, 0, 0, 0)
             assert command(conn, 4, 176, 1, 6, 0) == mav.MAV_RESULT_ACCEPTED
             assert command(conn, 4, 400, 1) == mav.MAV_RESULT_ACCEPTED
-            status = _control(ports.control, {"status": True})
+            assert control_request(ports.control, "wrong", {"status": True})["ok"] is False
+            status = _control(ports.control, {"status": True}, tmp_path)
             assert status["ok"] and status["armed"] == [False, False, False, True], status
+            assert status["control_refused"] == 1
             assert len(status["workers"]) == 2
-        assert _control(ports.control, {"vehicle": 1, "fault": "gps_loss"})["ok"]
-        assert _control(ports.control, {"vehicle": 9, "fault": "gps_loss"})["ok"] is False
+        assert _control(ports.control, {"vehicle": 1, "fault": "gps_loss"}, tmp_path)["ok"]
+        assert _control(ports.control, {"vehicle": 9, "fault": "gps_loss"}, tmp_path)["ok"] is False
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=15)
         assert proc.returncode == 0, out
