@@ -8,10 +8,20 @@ Own position is taken from MAVSDK's position subscription, so its age is known; 
 ``autopilot.tlog`` the link is logged (:mod:`~companion.autopilot.mavsdk_tlog`). The
 profile (from ``System.autopilot_type()``) decides readiness, which streams to ask for and
 which requests to refuse; MAVSDK itself knows each autopilot's mode numbers.
+
+MAVSDK's position has no stamp and MAVSDK does not tell a rebooted autopilot from one that
+went on, so GLOBAL_POSITION_INT's ``time_boot_ms`` is read through its MavlinkDirect plugin:
+a stamp stepping back (:attr:`ReportLag.rebooted`) means a new boot, which has none of the
+streams or companion-loss parameters this link set; both are set again (counted
+``autopilot_rebooted``) before it counts as ready. Positions that stop while the link lives
+(a reboot on an autopilot that streams nothing unasked, a request lost) make the driver
+ask for the streams again (``streams_requested_again``), as the pymavlink driver does.
 """
 
 from __future__ import annotations
 
+import json
+import logging
 import math
 import threading
 import time
@@ -23,6 +33,7 @@ from typing import Any
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.enums import ForwardingOption
 from mavsdk.plugins.action import Action
+from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
 from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode as SdkMode
@@ -50,6 +61,7 @@ from companion.autopilot.profiles.base import (
     param_matches,
     with_position_rate,
 )
+from companion.autopilot.report_lag import ReportLag
 from companion.autopilot.statustext import AutopilotTexts, mav_severity_of_mavsdk
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
@@ -66,6 +78,8 @@ _RESULT = {  # MAVSDK's ActionResult / OffboardResult names → ours (anything e
     "CONNECTION_ERROR": CommandResult.NOT_SENT,
     "NO_SETPOINT_SET": CommandResult.NOT_SENT,
 }
+log = logging.getLogger(__name__)
+
 _MODE = {
     SdkMode.UNKNOWN: FlightMode.UNKNOWN,
     SdkMode.OFFBOARD: FlightMode.OFFBOARD,
@@ -127,6 +141,7 @@ class MavsdkDriver:
         self._profile: AutopilotProfile = UNIDENTIFIED
         self._kind: str | None = None  # MAVSDK's name for the autopilot
         self._streams_requested = False
+        self._streams_at = -math.inf  # when the streams were last asked for
         self._lock = threading.Lock()
         self._pending: set[Request] = set()
         self._results: dict[Request, CommandResult] = {}
@@ -139,6 +154,10 @@ class MavsdkDriver:
         self._failsafe_why = "configuring failsafe"
         self._failsafe_retry_at = -math.inf
         self._tlog: MavsdkTlog | None = None  # with ``autopilot.tlog``
+        self._direct: Any = None  # MavlinkDirect: the positions' boot-time stamps
+        self._boot_clock = ReportLag()  # its ``rebooted`` only (MAVSDK's thread, locked)
+        self._rebooted_at: float | None = None  # the stamp a reboot was seen at, for poll
+        self._failsafe_round = 0  # a round begun before a reboot must not count after it
         self.texts = AutopilotTexts(f"autopilot {self.cfg.system_id or '?'}")  # its STATUSTEXTs
 
     @property
@@ -172,6 +191,7 @@ class MavsdkDriver:
             self._tlog.close()
             self._tlog = None
         self._sdk = self._system = self._tel = self._action = self._offboard = None
+        self._direct, self._boot_clock, self._rebooted_at = None, ReportLag(), None
         self._param, self._failsafe_done = None, False
         self._profile, self._kind, self._streams_requested = UNIDENTIFIED, None, False
         self._setpoint_set = False
@@ -189,6 +209,8 @@ class MavsdkDriver:
                 self._param = Param(system)
                 self._tel.subscribe_position(self._on_position)
                 self._tel.subscribe_status_text(self._on_status_text)
+                self._direct = MavlinkDirect(system)
+                self._direct.subscribe_message("GLOBAL_POSITION_INT", self._on_stamped)
                 self.texts.name = f"autopilot {system.get_system_id()}"
                 if self._tlog is not None:
                     self._tlog.claim(system.get_system_id())
@@ -196,6 +218,33 @@ class MavsdkDriver:
 
     def _on_position(self, _position: Any, _user: Any) -> None:  # MAVSDK's thread
         self._position_at = self.clock()
+
+    def _on_stamped(self, message: Any, _user: Any) -> None:  # MAVSDK's thread
+        """A position's boot-time stamp; one stepping back is a reboot (told to :meth:`poll`)."""
+        try:
+            stamp = float(json.loads(message.fields_json)["time_boot_ms"]) / 1000.0
+        except (ValueError, KeyError, TypeError, AttributeError):
+            return  # a field MAVSDK could not give: no stamp, nothing learnt
+        with self._lock:
+            self._boot_clock.update(self.clock(), stamp)
+            if self._boot_clock.rebooted:
+                self._rebooted_at = stamp
+
+    def _after_reboot(self) -> None:
+        """The autopilot rebooted: ask for the streams and set the parameters again."""
+        with self._lock:
+            stamp, self._rebooted_at = self._rebooted_at, None
+        if stamp is None:
+            return
+        self.counters["autopilot_rebooted"] += 1
+        log.warning(
+            "autopilot %s rebooted (its clock went back to %.1f s): streams and "
+            "companion-loss parameters are set again", self.texts.name, stamp,
+        )  # fmt: skip
+        self._streams_requested = False
+        self._failsafe_done = False
+        self._failsafe_round += 1
+        self._failsafe_retry_at = -math.inf
 
     def _on_status_text(self, status: Any, _user: Any) -> None:  # MAVSDK's thread
         with self._lock:
@@ -230,9 +279,14 @@ class MavsdkDriver:
             self._kind, self._profile = kind, profile_named(kind)
             self._streams_requested = False
             self._failsafe_done = False
+        self._after_reboot()
         t, tel = self.telemetry, self._tel
         if self.connected:
-            t.heartbeat_at = self.clock()
+            t.heartbeat_at = now = self.clock()
+            quiet = now - max(self._position_at, self._streams_at) > self.cfg.link_timeout
+            if self._streams_requested and quiet:  # the link lives, no position comes
+                self._streams_requested = False
+                self.counters["streams_requested_again"] += 1
             if not self._streams_requested:
                 self._request_streams()
         pos, vel = tel.position(), tel.velocity_ned()
@@ -271,11 +325,15 @@ class MavsdkDriver:
             self.cfg.on_companion_loss, self.cfg.system_id or 1
         )
         self._failsafe_thread = threading.Thread(
-            target=self._set_params, args=(wanted, self._profile, self._param), daemon=True
+            target=self._set_params,
+            args=(wanted, self._profile, self._param, self._failsafe_round),
+            daemon=True,
         )
         self._failsafe_thread.start()
 
-    def _set_params(self, wanted: dict[str, float], profile: AutopilotProfile, param: Any) -> None:
+    def _set_params(
+        self, wanted: dict[str, float], profile: AutopilotProfile, param: Any, round_: int
+    ) -> None:
         for name, value in wanted.items():  # in order: the profile's order matters
             with self._lock:
                 self._failsafe_why = f"configuring failsafe: {name}"
@@ -298,7 +356,7 @@ class MavsdkDriver:
                 self.counters["failsafe_param_refused"] += 1
                 self._failsafe_retry_at = self.clock() + RETRY_AFTER_REFUSAL
                 return
-        self._failsafe_done = True
+        self._failsafe_done = round_ == self._failsafe_round  # not if it rebooted meanwhile
 
     def _request_streams(self) -> None:
         """The profile's message rates, through MAVSDK's setters (SET_MESSAGE_INTERVAL);
@@ -308,7 +366,7 @@ class MavsdkDriver:
             setter = _RATE_SETTER.get(msg_id)
             if setter is not None:
                 getattr(self._tel, setter)(hz, _ignore)
-        self._streams_requested = True
+        self._streams_requested, self._streams_at = True, self.clock()
 
     # --------------------------------------------------------------------- commands
     def request(self, what: Request, value: float = math.nan) -> None:
