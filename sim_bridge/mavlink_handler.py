@@ -357,6 +357,19 @@ class MavlinkHandler:
             defaults = {k: spec.default for k, spec in self.param_specs.items()}
         return param_file.encode(values, kinds, defaults)
 
+    def _on_ping(self, msg: Message, link: str, now: float) -> None:
+        """PX4's ``handle_message_ping``: a request (target 0/0) is sent back on its link with
+        its own ``seq`` and ``time_usec``, addressed to the sender; a PING addressed to us is
+        an answer to one of ours (we send none); any other is not for us. (ArduPilot answers
+        none: its persona ignores PING.)"""
+        if msg.target_system != 0 or msg.target_component != 0:
+            return
+        self.counters["ping_answered"] += 1
+        reply = self.encoder.ping_encode(
+            msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        self._send(reply, link)
+
     def _on_timesync(self, msg: Message, link: str, now: float) -> None:
         if msg.tc1 == 0:
             self._send(self.encoder.timesync_encode(int(now * 1e9), msg.ts1), link)
@@ -381,4 +394,5 @@ _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
     **{kind: MavlinkHandler._on_mission for kind in _MISSION_MESSAGES},
     "FILE_TRANSFER_PROTOCOL": MavlinkHandler._on_ftp,
     "TIMESYNC": MavlinkHandler._on_timesync,
+    "PING": MavlinkHandler._on_ping,
 }

@@ -102,6 +102,8 @@ class ArduPilot(Persona):
     realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # ArduCopter V4.5.7 (the current 4.5 release); SITL reports no board ids.
     firmware: ClassVar[Firmware] = Firmware((4, 5, 7), None, b"\0" * 8, 0, 0)
+    # GCS_MAVLINK::handle_message has no PING case: ArduPilot never answers one.
+    ignored_messages: ClassVar[frozenset[str]] = frozenset({"PING"})
     # Types as ArduCopter declares them (AP_Int8/16/32, AP_Float).
     params: ClassVar[dict[str, Param]] = {
         "GUID_TIMEOUT": Param(3.0),

@@ -188,3 +188,31 @@ def test_an_ardupilot_integer_parameter_set_beyond_its_type_is_held_within_it(
     param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")
     params = {n.decode(): v for n, v, _ in param_ftp.ftp_param_decode(data).params}
     assert params["FRAME_CLASS"] == expected
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_a_ping_is_answered_as_each_autopilot_does(persona: str) -> None:
+    """PX4 (``MavlinkReceiver::handle_message_ping``) sends a request (target 0/0) back on
+    its link with the same seq and time_usec, addressed to the sender, and answers nothing
+    else; ArduPilot (``GCS_MAVLINK::handle_message``: no PING case) answers none."""
+    from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
+    from sim_bridge.personas import PERSONAS
+    from sim_bridge.telemetry import Streams
+    from swarm_common.geodesy import GeoPoint
+
+    ap = Autopilot(1, PERSONAS[persona](), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
+    sent: dict[str, list] = {"gcs": [], "api": []}
+    for name, out in sent.items():
+        ap.add_link(name, Streams({}, 50.0), out.append)
+    ap.handle(_from_gcs(ENC.ping_encode(123456789, 42, 0, 0)), "gcs", 1.0)
+    ap.handle(_from_gcs(ENC.ping_encode(5, 43, 1, 1)), "gcs", 1.0)  # an answer to us
+    ap.handle(_from_gcs(ENC.ping_encode(5, 44, 7, 0)), "gcs", 1.0)  # for another system
+    pings = [m for m in sent["gcs"] + sent["api"] if m.get_type() == "PING"]
+    if persona == "ardupilot":
+        assert pings == []
+        return
+    (reply,) = pings
+    assert reply in sent["gcs"]  # on the link it came from
+    assert (reply.time_usec, reply.seq, reply.target_system, reply.target_component) == (
+        123456789, 42, 245, 190,
+    )  # fmt: skip
