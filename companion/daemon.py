@@ -279,6 +279,10 @@ class Companion:
                         ", ".join(map(str, silent)), self.link_watch.reopen_after)  # fmt: skip
             if self.bus.reopen():
                 self.counters["zenoh_reopens"] += 1
+        if self.link_watch.given_up:
+            log.warning("%s: vehicles %s: that was the last re-open for their silence; if it "
+                        "goes on they are silent to all, not to us alone, until heard again",
+                        self.name, ", ".join(map(str, self.link_watch.given_up)))  # fmt: skip
 
     def _sense(self, own: OwnState | None, shared: dict[int, list[Sensed]]) -> None:
         """Sensed obstacles: what our sensor sees, what neighbours within Rc share; the

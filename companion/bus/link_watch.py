@@ -36,6 +36,14 @@ measured over the time we were awake only.
 
 Re-opens are spaced by a back-off (``backoff`` s, doubling to ``max_backoff``), reset once
 every present vehicle heard before is heard again.
+
+A re-open that does not bring a vehicle back says its silence is not ours alone: a fresh
+session heals the one-sided split of #2806 (measured: heard again within a few seconds), so
+a vehicle still silent after ``max_tries`` re-opens blamed on it (or still heard without its
+token) is silent to everyone (a valid vehicle that holds its token and publishes nothing, a
+stuck or a misbehaving one) and asks for no more until it is heard again (or its token comes).
+Without this bound, one such vehicle made every companion of the swarm re-open its session
+on the back-off, for as long as it stayed (:attr:`given_up` names it once, for the log).
 """
 
 from __future__ import annotations
@@ -43,6 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
+MAX_TRIES = 2  # re-opens blamed on one vehicle's silence before it counts as silent to all
 MAX_WATCHED = 1024  # vehicles remembered (a flood of made-up ids in plain mode is bounded)
 ALONE_FACTOR = 3.0  # × reopen_after: the silence asked of the only other vehicle we know
 STALL_AFTER = 1.0  # s between two ticks of ours beyond which the gap is our stall, not silence
@@ -60,6 +69,7 @@ class LinkWatch:
         max_backoff: float = 160.0,
         alone_after: float | None = None,
         stall_after: float = STALL_AFTER,
+        max_tries: int = MAX_TRIES,
     ) -> None:
         self.own = own
         self.reopen_after = reopen_after  # 0: never re-open
@@ -74,6 +84,10 @@ class LinkWatch:
         self._backoff = backoff
         self._next = -math.inf  # no re-open before this
         self._tick = math.nan  # our last tick
+        self.max_tries = max_tries
+        self._tries: dict[int, int] = {}  # vehicle → re-opens blamed on its current silence
+        self._tries_tokenless: dict[int, int] = {}  # vehicle → … on its states without a token
+        self.given_up: list[int] = []  # vehicles let go at the last tick (silent to all)
         self.stalls = 0  # ticks that came more than stall_after after the one before
 
     def _awake(self, now: float) -> None:
@@ -90,10 +104,12 @@ class LinkWatch:
         """Take in one tick: who holds a token, whose states arrived. Returns the silent
         vehicles if the session is to be re-opened now (the back-off starts), else []."""
         self._awake(now)
-        last = self._heard
+        self.given_up = []
+        last, tries = self._heard, self._tries
         for vid in heard:
             if vid != self.own and (vid in last or len(last) < MAX_WATCHED):
                 last[vid] = now
+                tries.pop(vid, None)  # heard again: a silence of its own starts afresh
         for vid in self._alive - alive:  # its token went away: heard again first
             last.pop(vid, None)
         self._alive = alive
@@ -102,14 +118,24 @@ class LinkWatch:
         tokenless = self._tokenless
         for vid in [v for v in tokenless if v not in last or v in alive]:
             del tokenless[vid]
+        for blamed, still in ((tries, last), (self._tries_tokenless, tokenless)):
+            for vid in [v for v in blamed if v not in still]:
+                del blamed[vid]  # its token went away (or came): forgotten
         for vid in last:
             if vid not in alive:
                 tokenless.setdefault(vid, now)
         if self.reopen_after <= 0:
             return []
         watched = [v for v in last if v in alive]
-        silent = sorted(v for v in watched if now - last[v] >= self.reopen_after)
-        unannounced = sorted(v for v, t in tokenless.items() if now - t >= self.reopen_after)
+        cap, tried_tl = self.max_tries, self._tries_tokenless
+        silent = sorted(
+            v for v in watched if now - last[v] >= self.reopen_after and tries.get(v, 0) < cap
+        )
+        unannounced = sorted(
+            v
+            for v, t in tokenless.items()
+            if now - t >= self.reopen_after and tried_tl.get(v, 0) < cap
+        )
         if not tokenless and all(now - last[v] < self.fresh for v in watched):
             self._backoff, self._next = self.first_backoff, -math.inf  # all heard again
         if not (silent or unannounced) or now < self._next:
@@ -121,4 +147,9 @@ class LinkWatch:
             return []  # nobody heard: our own network, not one link (unless it is alone)
         self._next = now + self._backoff
         self._backoff = min(2.0 * self._backoff, self.max_backoff)
+        for blamed, named in ((tries, silent), (tried_tl, unannounced)):
+            for vid in named:
+                blamed[vid] = blamed.get(vid, 0) + 1
+                if blamed[vid] == cap:
+                    self.given_up.append(vid)
         return sorted(silent + unannounced)

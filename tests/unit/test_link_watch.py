@@ -98,7 +98,7 @@ def test_zero_disables() -> None:
 
 
 def test_the_back_off_doubles_to_its_cap() -> None:
-    w = _watch()
+    w = LinkWatch(0, 5.0, fresh=1.0, backoff=10.0, max_backoff=40.0, max_tries=99)
     _fly(w, 0.0, 1.0, {1, 2})
     times = [t for t, _ in _fly(w, 1.0, 200.0, {2})]
     gaps = [round(b - a, 3) for a, b in itertools.pairwise(times)]
@@ -159,7 +159,7 @@ def test_two_vehicles_reopen_after_a_long_silence_of_the_only_other() -> None:
     assert w.alone_after == 15.0
     assert _fly(w, 0.0, 3.0, {1}, alive=PAIR) == []
     asked = _fly(w, 3.0, 60.0, set(), alive=PAIR)
-    assert [t for t, _ in asked] == [17.95, 27.95, 47.95] and asked[0][1] == [1]
+    assert [t for t, _ in asked] == [17.95, 27.95] and asked[0][1] == [1]  # then max_tries
 
 
 def test_two_vehicles_a_peer_that_lost_its_token_or_never_spoke_is_no_reopen() -> None:
@@ -173,6 +173,45 @@ def test_several_silent_vehicles_and_nobody_else_still_mean_our_network() -> Non
     w = _watch()
     _fly(w, 0.0, 3.0, {1, 2})
     assert _fly(w, 3.0, 60.0, set()) == []  # longer than alone_after: still not alone
+
+
+def test_a_vehicle_silent_to_all_asks_max_tries_re_opens_then_none_until_heard() -> None:
+    """A valid vehicle that holds its token and publishes nothing made every companion re-open
+    on the back-off for as long as it stayed (a fresh session did not bring it back: its
+    silence is not ours alone). Now: max_tries, then it is let go until heard again."""
+    w = _watch()
+    assert w.max_tries == 2
+    _fly(w, 0.0, 3.0, {1, 2})
+    given_up = []
+    asked = []
+    for k in range(round((600.0 - 3.0) / DT)):
+        t = 3.0 + k * DT
+        if silent := w.observe(t, ALL, {2}):
+            asked.append((round(t, 3), silent))
+        given_up += [(round(t, 3), v) for v in w.given_up]
+    assert asked == [(7.95, [1]), (17.95, [1])]  # ten minutes: two re-opens, not 13
+    assert given_up == [(17.95, 1)]  # named once, at its last re-open
+    _fly(w, 600.0, 601.0, {1, 2})  # heard again: a new silence is a new case
+    assert [t for t, _ in _fly(w, 601.0, 640.0, {2})] == [605.95, 615.95]
+
+
+def test_states_without_a_token_ask_max_tries_re_opens_until_its_token_comes() -> None:
+    w = _watch()
+    _fly(w, 0.0, 1.0, {1, 2})
+    asked = _fly(w, 1.0, 300.0, {1, 2}, alive=frozenset({0, 2}))
+    assert [s for _, s in asked] == [[1], [1]]
+    _fly(w, 300.0, 301.0, {1, 2})  # its token came: forgotten
+    assert len(_fly(w, 301.0, 400.0, {1, 2}, alive=frozenset({0, 2}))) == 2
+
+
+def test_each_silent_vehicle_has_its_own_tries() -> None:
+    w = _watch()
+    everyone = frozenset({0, 1, 2, 3})
+    _fly(w, 0.0, 1.0, {1, 2, 3}, alive=everyone)
+    first = _fly(w, 1.0, 100.0, {2, 3}, alive=everyone)  # 1 silent to all
+    assert [s for _, s in first] == [[1], [1]]
+    later = _fly(w, 100.0, 300.0, {2}, alive=everyone)  # then 3 too (1 let go already)
+    assert [s for _, s in later] == [[3], [3]]
 
 
 # ------------------------------------------------------------------- the daemon acting on it
