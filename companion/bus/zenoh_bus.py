@@ -37,6 +37,7 @@ import zenoh
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
 from companion.bus.interface import Inbox, OperatorCommand
+from companion.bus.overtaken import Overtaken
 from companion.bus.security import secure
 from companion.bus.sensed_codec import MAX_SENSED_BYTES, encode_sensed
 from companion.bus.sensed_inbox import SensedInbox
@@ -129,6 +130,7 @@ class SwarmBus:
         self._key_ids: dict[str, int | None] = {}  # state key → its vehicle id (None: not one)
         self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
         self._own_urgent = self.keys.urgent(vehicle)
+        self._overtaken = Overtaken()  # urgent copies taken before their ring copy
         # Sensed obstacles (mission.sensing only): the newest message per sender.
         self._sensed = SensedInbox(self.keys, vehicle)
         self._closing = threading.Event()
@@ -292,6 +294,11 @@ class SwarmBus:
             log.debug("vehicle %d: state ring: %s", self.vehicle, err)
         return out
 
+    @property
+    def urgent_duplicates(self) -> int:
+        """Ring copies of a state dropped because its urgent copy was taken first."""
+        return self._overtaken.duplicates  # (the urgent copy after its ring copy too)
+
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
@@ -305,13 +312,21 @@ class SwarmBus:
                     with contextlib.suppress(BlockingIOError):
                         os.read(self._wake_r, 64)
         arrived: dict[str, list[bytes]] = {}
+        twins = self._overtaken  # copies whose twin on the other key was taken a drain earlier
         for key, data in self._drain_ring():
+            if twins and twins.twin(key, data, urgent=False):
+                continue  # its urgent copy was taken first: a duplicate, not a replay
             arrived.setdefault(key, []).append(data)
+        both: set[str] = set()  # keys whose two copies came in this drain
         for key, data in urgent:  # the same state on its state key came first, normally
             vid = self.keys.vehicle_in(key, "urgent")
-            samples = arrived.setdefault(key if vid is None else self.keys.state(vid), [])
-            if data not in samples:  # else it overtook it: it is the newest
-                samples.append(data)
+            state_key = key if vid is None else self.keys.state(vid)
+            samples = arrived.setdefault(state_key, [])
+            if data in samples:
+                both.add(state_key)
+            elif not (twins and twins.twin(state_key, data, urgent=True)):
+                samples.append(data)  # it overtook its ring copy: it is the newest
+                twins.took(state_key, data, urgent=True)
         fresh: list[StateMsg] = []
         pending, rejects, ids = self._pending, self._rejects, self._key_ids
         for key, samples in arrived.items():
@@ -339,6 +354,8 @@ class SwarmBus:
                     continue
                 pending[vid] = msg
                 fresh.append(msg)
+                if key not in both:  # an urgent copy of it may follow (a few dict operations)
+                    twins.took(key, data, urgent=False)
                 break
         return fresh
 

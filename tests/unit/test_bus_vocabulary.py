@@ -31,6 +31,7 @@ from companion.bus.vocabulary import (
 from companion.bus.zenoh_bus import MAX_COMMANDS_PER_TAKE, SwarmBus
 from companion.config import ZenohConfig
 from companion.mission.states import Command
+from companion.neighbours import NeighbourTable
 from swarm_tools.fleet.watcher import SwarmWatcher
 
 KEYS = SwarmKeys("alpha")
@@ -436,6 +437,49 @@ def test_only_a_state_sent_as_urgent_wakes_us(bus: SwarmBus) -> None:
     inbox = bus.take()
     assert sorted(m.vehicle for m in inbox.states) == [2, 3, 4]
     assert inbox.rejects == {"reject_key": 1}
+
+
+def test_a_ring_copy_its_urgent_copy_overtook_is_a_duplicate_not_a_replay(bus: SwarmBus) -> None:
+    """The urgent copy (a callback) can be taken a drain before the same bytes on the state
+    key (the ring): that copy counted once as ``replayed``. Now it is dropped as a duplicate;
+    a replay of an older state, or of the same bytes once more, still reaches the table and
+    is refused as ``replayed``."""
+    keys = SwarmKeys("unitbus")
+    put = bus.session.put
+    table = NeighbourTable(own_id=1, stale_after=10.0)
+    _take_until(bus, lambda i: 1 in i.alive)
+    old, new = codec.encode(_state(2, 1)), codec.encode(_state(2, 2, SURPRISED))
+    put(keys.state(2), old)
+    (first,) = _take_until(bus, lambda i: bool(i.states)).states
+    assert table.admit(first) is None
+    put(keys.urgent(2), new)  # the urgent copy first ...
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    (urgent,) = bus.poll_states()
+    assert urgent.seq == 2 and table.admit(urgent) is None
+    assert bus.take().states == [urgent]  # polled states are kept for the take
+    put(keys.state(2), new)  # ... then its ring copy, a drain later
+    deadline = time.monotonic() + 3.0
+    states = []
+    while not states and getattr(bus, "urgent_duplicates", 0) == 0:  # it came, either way
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+        states += bus.take().states
+    assert [table.admit(m) for m in states] == []  # before: ["replayed"]
+    assert bus.urgent_duplicates == 1
+    for replay in (old, new):  # an older state, then the same bytes again
+        put(keys.state(2), replay)
+        (again,) = _take_until(bus, lambda i: bool(i.states)).states
+        assert table.admit(again) == "replayed"
+    assert table.counters["replayed"] == 2 and bus.urgent_duplicates == 1
+    # The other order: the ring copy taken, a drain, then its urgent copy alone.
+    newer = codec.encode(_state(2, 3, SURPRISED))
+    put(keys.state(2), newer)
+    (ring,) = _take_until(bus, lambda i: bool(i.states)).states
+    assert table.admit(ring) is None
+    put(keys.urgent(2), newer)
+    assert select.select([bus.wake_fd()], [], [], 5.0)[0] == [bus.wake_fd()]
+    assert bus.poll_states() == [] and bus.take().states == []  # before: "replayed"
+    assert bus.urgent_duplicates == 2 and table.counters["replayed"] == 2
 
 
 def test_an_urgent_state_is_published_on_both_keys(bus: SwarmBus) -> None:
