@@ -1,0 +1,41 @@
+"""The compiled law's cache in a shared temporary directory is ours alone (companion.law.jit):
+numba loads a cache with pickle, so a folder another user can write runs their code."""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+from companion.law.jit import private_tmp_dir
+
+
+def _mode(p: Path) -> int:
+    return stat.S_IMODE(p.lstat().st_mode)
+
+
+def test_our_folder_is_made_private_and_used_again(tmp_path: Path) -> None:
+    first = private_tmp_dir(tmp_path)
+    assert first == tmp_path / f"swarm-companion-{os.getuid()}"
+    assert _mode(first) == 0o700 and private_tmp_dir(tmp_path) == first
+
+
+def test_a_planted_folder_a_link_or_a_loose_mode_is_not_used(tmp_path: Path) -> None:
+    name = f"swarm-companion-{os.getuid()}"
+    planted = tmp_path / "a"
+    planted.mkdir()
+    (planted / name).mkdir(mode=0o777)
+    (planted / name).chmod(0o777)  # writable by anyone (another user's, or left loose)
+    got = private_tmp_dir(planted)
+    assert got != planted / name and got.parent == planted and _mode(got) == 0o700
+    linked = tmp_path / "b"
+    linked.mkdir()
+    (linked / name).symlink_to(planted / name)
+    got = private_tmp_dir(linked)
+    assert got.parent == linked and not got.is_symlink() and _mode(got) == 0o700
+    if os.getuid() == 0:  # as root a folder can be given to another user
+        other = tmp_path / "c"
+        other.mkdir()
+        (other / name).mkdir(mode=0o700)
+        os.chown(other / name, 54321, -1)
+        assert private_tmp_dir(other) != other / name
