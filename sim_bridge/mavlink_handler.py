@@ -192,6 +192,8 @@ class MavlinkHandler:
             if not math.isfinite(p[0]):
                 return mav.MAV_RESULT_DENIED
             return self.links[link].streams.set_interval(int(p[0]), p[1])
+        if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+            return self._message_interval(p[0], msg, link)
         if cmd in (
             mav.MAV_CMD_REQUEST_MESSAGE,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -208,6 +210,19 @@ class MavlinkHandler:
             self.reboot(now)
             return None
         return mav.MAV_RESULT_UNSUPPORTED
+
+    def _message_interval(self, p1: float, msg: Message, link: str) -> int | None:
+        """MESSAGE_INTERVAL on the link it was asked on, then the ACK (as both autopilots
+        send them); the values are the persona's."""
+        if not math.isfinite(p1) or not 0 <= p1 < 1 << 24:  # a message id is 24 bits
+            return mav.MAV_RESULT_DENIED
+        msg_id = int(p1)
+        interval = self.links[link].streams.interval.get(msg_id)
+        us, result = self.flight.persona.message_interval(msg_id in telemetry.BUILDERS, interval)
+        # MESSAGE_INTERVAL.message_id is 16 bits: both autopilots' C code truncates it.
+        self._send(self.encoder.message_interval_encode(msg_id & 0xFFFF, us), link)
+        self._ack(msg, mav.MAV_CMD_GET_MESSAGE_INTERVAL, result, link)
+        return None
 
     def _request_message(self, cmd: int, p1: float, msg: Message, link: str) -> int | None:
         wanted = {

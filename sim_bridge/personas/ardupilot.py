@@ -269,6 +269,16 @@ class ArduPilot(Persona):
             yaw += yaw_now  # yaw is relative in body frames
         return Setpoint(pos, vel, yaw, rate, frame)
 
+    def message_interval(self, known: bool, interval_s: float | None) -> tuple[int, int]:
+        # GCS_MAVLINK::handle_command_get_message_interval: an id it has no ap_message for:
+        # 0 ("not available") and FAILED; not streamed: -1 ("disabled"); else the interval it
+        # keeps in ms, in µs; ACCEPTED.
+        if not known:
+            return 0, mav.MAV_RESULT_FAILED
+        if interval_s is None or int(interval_s * 1000) == 0:
+            return -1, mav.MAV_RESULT_ACCEPTED
+        return int(interval_s * 1000) * 1000, mav.MAV_RESULT_ACCEPTED
+
     def capabilities(self) -> int:
         return (
             mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT

@@ -205,6 +205,12 @@ class Persona(ABC):
         """AUTOPILOT_VERSION.capabilities."""
 
     @abstractmethod
+    def message_interval(self, known: bool, interval_s: float | None) -> tuple[int, int]:
+        """MAV_CMD_GET_MESSAGE_INTERVAL: the MESSAGE_INTERVAL.interval_us sent back, and the
+        command's MAV_RESULT, for a message this autopilot ``known`` to build, streamed every
+        ``interval_s`` on the link (None: not streamed)."""
+
+    @abstractmethod
     def encode_param(self, value: float, kind: int) -> float:
         """The float that carries ``value`` in PARAM_VALUE (bytewise or C cast)."""
 

@@ -253,6 +253,12 @@ class PX4(Persona):
         yaw, rate = yaw_of(msg, mask)
         return Setpoint(pos, vel, yaw, rate, frame)
 
+    def message_interval(self, known: bool, interval_s: float | None) -> tuple[int, int]:
+        # MavlinkReceiver::get_message_interval: the stream's interval in µs, 0 without one
+        # (any id); the command is then acknowledged ACCEPTED.
+        us = 0 if interval_s is None else round(interval_s * 1e6)
+        return us, mav.MAV_RESULT_ACCEPTED
+
     def capabilities(self) -> int:
         return (
             mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT

@@ -216,3 +216,42 @@ def test_a_ping_is_answered_as_each_autopilot_does(persona: str) -> None:
     assert (reply.time_usec, reply.seq, reply.target_system, reply.target_component) == (
         123456789, 42, 245, 190,
     )  # fmt: skip
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_get_message_interval_is_answered_as_each_autopilot_does(persona: str) -> None:
+    """MAV_CMD_GET_MESSAGE_INTERVAL (510) was UNSUPPORTED; both answer MESSAGE_INTERVAL on
+    the link, then the ACK: PX4 (MavlinkReceiver::get_message_interval) the stream's µs or 0,
+    ACCEPTED; ArduPilot (handle_command_get_message_interval) its ms in µs, -1 when not
+    streamed, and 0 with FAILED for a message it does not know."""
+    from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
+    from sim_bridge.personas import PERSONAS
+    from sim_bridge.telemetry import Streams
+    from swarm_common.geodesy import GeoPoint
+
+    ap = Autopilot(1, PERSONAS[persona](), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
+    sent: list = []
+    ap.add_link("gcs", Streams({33: 4.0}, 50.0), sent.append)  # GLOBAL_POSITION_INT at 4 Hz
+
+    def ask(msg_id: float) -> tuple[int, int, int]:
+        sent.clear()
+        ap.handle(_from_gcs(ENC.command_long_encode(1, 1, 510, 0, msg_id, 0, 0, 0, 0, 0, 0)),
+                  "gcs", 1.0)  # fmt: skip
+        (interval,) = [m for m in sent if m.get_type() == "MESSAGE_INTERVAL"]
+        (ack,) = [m for m in sent if m.get_type() == "COMMAND_ACK"]
+        assert sent.index(interval) < sent.index(ack) and ack.command == 510
+        return interval.message_id, interval.interval_us, ack.result
+
+    ok, failed = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED
+    if persona == "px4":
+        assert ask(33) == (33, 250000, ok)
+        assert ask(32) == (32, 0, ok)  # LOCAL_POSITION_NED: not streamed here
+        assert ask(9999) == (9999, 0, ok)
+    else:
+        assert ask(33) == (33, 250000, ok)
+        assert ask(32) == (32, -1, ok)
+        assert ask(9999) == (9999, 0, failed)
+    sent.clear()
+    ap.handle(_from_gcs(ENC.command_long_encode(1, 1, 510, 0, float("nan"), 0, 0, 0, 0, 0, 0)),
+              "gcs", 1.0)  # fmt: skip
+    assert [m.result for m in sent if m.get_type() == "COMMAND_ACK"] == [mav.MAV_RESULT_DENIED]
