@@ -238,7 +238,7 @@ class MavsdkDriver:
             return
         self.counters["autopilot_rebooted"] += 1
         log.warning(
-            "autopilot %s rebooted (its clock went back to %.1f s): streams and "
+            "%s rebooted (its clock went back to %.1f s): streams and "
             "companion-loss parameters are set again", self.texts.name, stamp,
         )  # fmt: skip
         self._streams_requested = False

@@ -41,13 +41,14 @@ def test_a_reboot_sets_streams_and_failsafe_again(ports: PortBlock) -> None:
             assert loss_params and d.counters["autopilot_rebooted"] == 0
             rebooted_at = ft.call(ft.fleet.sim_time)
             ft.call(lambda: ft.fleet.inject(0, "reboot", True))
-            assert wait_for(lambda: polled(lambda: not d.telemetry.ready), 10.0)
-            assert wait_for(lambda: polled(lambda: d.telemetry.ready), 30.0)
-            assert d.counters["autopilot_rebooted"] == 1
+            assert wait_for(lambda: polled(lambda: not d.telemetry.ready), 10.0), d.counters
+            assert wait_for(lambda: polled(lambda: d.telemetry.ready), 30.0), d.counters
+            assert d.counters["autopilot_rebooted"] == 1, d.counters
             back = rebooted_at + REBOOT_S  # the new boot's first moment
-            assert {m.param_id for m in heard("PARAM_SET", back)} >= loss_params
+            again = {m.param_id for m in heard("PARAM_SET", back)}
+            assert again >= loss_params, (again, loss_params, d.counters)
             asked = [m for m in heard("COMMAND_LONG", back) if m.command == 511]
-            assert asked  # SET_MESSAGE_INTERVAL: the streams asked for again
+            assert asked, d.counters  # SET_MESSAGE_INTERVAL: the streams asked for again
             positions_at = d.telemetry.received
             assert wait_for(lambda: polled(lambda: d.telemetry.received > positions_at), 5.0)
         finally:
