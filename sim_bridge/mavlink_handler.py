@@ -193,6 +193,8 @@ class MavlinkHandler:
             if not math.isfinite(p[0]):
                 return mav.MAV_RESULT_DENIED
             return self.links[link].streams.set_interval(int(p[0]), p[1])
+        if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+            return self._message_interval(p[0], msg, link)
         if cmd in (
             mav.MAV_CMD_REQUEST_MESSAGE,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -209,6 +211,19 @@ class MavlinkHandler:
             self.reboot(now)
             return None
         return mav.MAV_RESULT_UNSUPPORTED
+
+    def _message_interval(self, p1: float, msg: Message, link: str) -> int | None:
+        """MESSAGE_INTERVAL on the link it was asked on, then the ACK (as both autopilots
+        send them); the values are the persona's."""
+        if not math.isfinite(p1) or not 0 <= p1 < 1 << 24:  # a message id is 24 bits
+            return mav.MAV_RESULT_DENIED
+        msg_id = int(p1)
+        interval = self.links[link].streams.interval.get(msg_id)
+        us, result = self.flight.persona.message_interval(msg_id in telemetry.BUILDERS, interval)
+        # MESSAGE_INTERVAL.message_id is 16 bits: both autopilots' C code truncates it.
+        self._send(self.encoder.message_interval_encode(msg_id & 0xFFFF, us), link)
+        self._ack(msg, mav.MAV_CMD_GET_MESSAGE_INTERVAL, result, link)
+        return None
 
     def _request_message(self, cmd: int, p1: float, msg: Message, link: str) -> int | None:
         wanted = {
@@ -358,6 +373,19 @@ class MavlinkHandler:
             defaults = {k: spec.default for k, spec in self.param_specs.items()}
         return param_file.encode(values, kinds, defaults)
 
+    def _on_ping(self, msg: Message, link: str, now: float) -> None:
+        """PX4's ``handle_message_ping``: a request (target 0/0) is sent back on its link with
+        its own ``seq`` and ``time_usec``, addressed to the sender; a PING addressed to us is
+        an answer to one of ours (we send none); any other is not for us. (ArduPilot answers
+        none: its persona ignores PING.)"""
+        if msg.target_system != 0 or msg.target_component != 0:
+            return
+        self.counters["ping_answered"] += 1
+        reply = self.encoder.ping_encode(
+            msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        self._send(reply, link)
+
     def _on_timesync(self, msg: Message, link: str, now: float) -> None:
         if msg.tc1 == 0:
             self._send(self.encoder.timesync_encode(int(now * 1e9), msg.ts1), link)
@@ -382,4 +410,5 @@ _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
     **{kind: MavlinkHandler._on_mission for kind in _MISSION_MESSAGES},
     "FILE_TRANSFER_PROTOCOL": MavlinkHandler._on_ftp,
     "TIMESYNC": MavlinkHandler._on_timesync,
+    "PING": MavlinkHandler._on_ping,
 }

@@ -102,6 +102,8 @@ class ArduPilot(Persona):
     realism: ClassVar[RealismNumbers] = RealismNumbers(2.3, 5.0, 0.2, 1.0)
     # ArduCopter V4.5.7 (the current 4.5 release); SITL reports no board ids.
     firmware: ClassVar[Firmware] = Firmware((4, 5, 7), None, b"\0" * 8, 0, 0)
+    # GCS_MAVLINK::handle_message has no PING case: ArduPilot never answers one.
+    ignored_messages: ClassVar[frozenset[str]] = frozenset({"PING"})
     # Types as ArduCopter declares them (AP_Int8/16/32, AP_Float).
     params: ClassVar[dict[str, Param]] = {
         "GUID_TIMEOUT": Param(3.0),
@@ -266,6 +268,16 @@ class ArduPilot(Persona):
         if yaw is not None and frame in _BODY_FRAMES:
             yaw += yaw_now  # yaw is relative in body frames
         return Setpoint(pos, vel, yaw, rate, frame)
+
+    def message_interval(self, known: bool, interval_s: float | None) -> tuple[int, int]:
+        # GCS_MAVLINK::handle_command_get_message_interval: an id it has no ap_message for:
+        # 0 ("not available") and FAILED; not streamed: -1 ("disabled"); else the interval it
+        # keeps in ms, in µs; ACCEPTED.
+        if not known:
+            return 0, mav.MAV_RESULT_FAILED
+        if interval_s is None or int(interval_s * 1000) == 0:
+            return -1, mav.MAV_RESULT_ACCEPTED
+        return int(interval_s * 1000) * 1000, mav.MAV_RESULT_ACCEPTED
 
     def capabilities(self) -> int:
         return (

@@ -188,3 +188,70 @@ def test_an_ardupilot_integer_parameter_set_beyond_its_type_is_held_within_it(
     param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")
     params = {n.decode(): v for n, v, _ in param_ftp.ftp_param_decode(data).params}
     assert params["FRAME_CLASS"] == expected
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_a_ping_is_answered_as_each_autopilot_does(persona: str) -> None:
+    """PX4 (``MavlinkReceiver::handle_message_ping``) sends a request (target 0/0) back on
+    its link with the same seq and time_usec, addressed to the sender, and answers nothing
+    else; ArduPilot (``GCS_MAVLINK::handle_message``: no PING case) answers none."""
+    from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
+    from sim_bridge.personas import PERSONAS
+    from sim_bridge.telemetry import Streams
+    from swarm_common.geodesy import GeoPoint
+
+    ap = Autopilot(1, PERSONAS[persona](), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
+    sent: dict[str, list] = {"gcs": [], "api": []}
+    for name, out in sent.items():
+        ap.add_link(name, Streams({}, 50.0), out.append)
+    ap.handle(_from_gcs(ENC.ping_encode(123456789, 42, 0, 0)), "gcs", 1.0)
+    ap.handle(_from_gcs(ENC.ping_encode(5, 43, 1, 1)), "gcs", 1.0)  # an answer to us
+    ap.handle(_from_gcs(ENC.ping_encode(5, 44, 7, 0)), "gcs", 1.0)  # for another system
+    pings = [m for m in sent["gcs"] + sent["api"] if m.get_type() == "PING"]
+    if persona == "ardupilot":
+        assert pings == []
+        return
+    (reply,) = pings
+    assert reply in sent["gcs"]  # on the link it came from
+    assert (reply.time_usec, reply.seq, reply.target_system, reply.target_component) == (
+        123456789, 42, 245, 190,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_get_message_interval_is_answered_as_each_autopilot_does(persona: str) -> None:
+    """MAV_CMD_GET_MESSAGE_INTERVAL (510) was UNSUPPORTED; both answer MESSAGE_INTERVAL on
+    the link, then the ACK: PX4 (MavlinkReceiver::get_message_interval) the stream's µs or 0,
+    ACCEPTED; ArduPilot (handle_command_get_message_interval) its ms in µs, -1 when not
+    streamed, and 0 with FAILED for a message it does not know."""
+    from sim_bridge.autopilot import Autopilot, SimAutopilotSettings
+    from sim_bridge.personas import PERSONAS
+    from sim_bridge.telemetry import Streams
+    from swarm_common.geodesy import GeoPoint
+
+    ap = Autopilot(1, PERSONAS[persona](), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
+    sent: list = []
+    ap.add_link("gcs", Streams({33: 4.0}, 50.0), sent.append)  # GLOBAL_POSITION_INT at 4 Hz
+
+    def ask(msg_id: float) -> tuple[int, int, int]:
+        sent.clear()
+        ap.handle(_from_gcs(ENC.command_long_encode(1, 1, 510, 0, msg_id, 0, 0, 0, 0, 0, 0)),
+                  "gcs", 1.0)  # fmt: skip
+        (interval,) = [m for m in sent if m.get_type() == "MESSAGE_INTERVAL"]
+        (ack,) = [m for m in sent if m.get_type() == "COMMAND_ACK"]
+        assert sent.index(interval) < sent.index(ack) and ack.command == 510
+        return interval.message_id, interval.interval_us, ack.result
+
+    ok, failed = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED
+    if persona == "px4":
+        assert ask(33) == (33, 250000, ok)
+        assert ask(32) == (32, 0, ok)  # LOCAL_POSITION_NED: not streamed here
+        assert ask(9999) == (9999, 0, ok)
+    else:
+        assert ask(33) == (33, 250000, ok)
+        assert ask(32) == (32, -1, ok)
+        assert ask(9999) == (9999, 0, failed)
+    sent.clear()
+    ap.handle(_from_gcs(ENC.command_long_encode(1, 1, 510, 0, float("nan"), 0, 0, 0, 0, 0, 0)),
+              "gcs", 1.0)  # fmt: skip
+    assert [m.result for m in sent if m.get_type() == "COMMAND_ACK"] == [mav.MAV_RESULT_DENIED]
