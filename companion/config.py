@@ -170,6 +170,12 @@ class CompanionConfig(_Section):
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
+    publish_every: int = Field(
+        1, ge=1, le=10,
+        description="publish our state every N-th tick, and at once when it departs from "
+        "the last one's prediction, changes phase or flags, or enters a neighbour's "
+        "influence distance (1: every tick)",
+    )  # fmt: skip
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
     tick_log_every: int = Field(
         1, ge=1, le=1000, description="write every N-th tick (and every state change, early tick)"

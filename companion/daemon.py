@@ -432,8 +432,11 @@ class Companion:
         if own is not None and np.isfinite(own.pos).all() and np.isfinite(own.vel).all():
             try:
                 msg = self.publisher.message(own, t, self._progress(), now)
-                self.bus.publish_state(msg, self._urgent_to_others(msg))
-                self.publisher.sent(t, now)
+                near, urgent = self._urgent_to_others(msg)
+                if self.publisher.due(msg, urgent, self.cfg.publish_every):
+                    self.bus.publish_state(msg, urgent)
+                    self.publisher.sent(t, now, msg)
+                    self._near_to = near
             except ValueError:  # a value the wire format cannot carry: skip, never crash
                 self.counters["publish_error"] += 1
         shared = None if self.sensing is None else self.sensing.outgoing(now)
@@ -607,14 +610,15 @@ class Companion:
                 return True, why
         return bool(states), None
 
-    def _urgent_to_others(self, msg: StateMsg) -> bool:
-        """Whether ``msg`` may call for a neighbour's early tick, so it wakes them: flagged a
-        surprise, or entering the influence distance of a neighbour it was not within at our
-        last publish (their last states; :func:`~companion.urgency.entering`)."""
+    def _urgent_to_others(self, msg: StateMsg) -> tuple[frozenset[int], bool]:
+        """The neighbours ``msg`` is near (their last states), and whether it may call for
+        a neighbour's early tick, so it wakes them: flagged a surprise, or entering the
+        influence distance of one it was not within at our last publish
+        (:func:`~companion.urgency.entering`)."""
         influence, clearance = self._near_distances()
         around = ((e.msg.vehicle, e.msg.pos) for e in self.table.latest())
-        self._near_to, entered = entering(msg.pos, around, self._near_to, influence, clearance)
-        return msg.surprise or entered
+        near, entered = entering(msg.pos, around, self._near_to, influence, clearance)
+        return near, msg.surprise or entered
 
     def _near_distances(self) -> tuple[float, float]:
         """The separation influence distance and the vertical clearance: within both, a

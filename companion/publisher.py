@@ -53,18 +53,22 @@ def boot_id() -> int:
 
 
 class StatePublisher:
-    """Builds our state messages: a boot id per daemon start, then seq += 1."""
+    """Builds our state messages: a boot id per daemon start, then seq += 1 per message
+    sent."""
 
     def __init__(self, vehicle: int, boot: int | None = None) -> None:
         self.vehicle = vehicle
         self.boot = boot_id() if boot is None else boot
-        self.seq = 0
+        self.seq = 0  # of the last message sent
         self._last: _Published | None = None
+        self._last_msg: StateMsg | None = None
+        self._held = 0  # messages not sent since the last one sent
 
     def message(self, own: OwnState, t: Telemetry, progress: Progress, now: float) -> StateMsg:
-        """The next message (advances the sequence). It carries the surprise flag when ``t``
-        departs from the last published state's prediction (:meth:`surprised`): receivers
-        wake for it between their ticks, and need not judge the departure themselves."""
+        """The next message (the sequence advances when it is :meth:`sent`). It carries the
+        surprise flag when ``t`` departs from the last published state's prediction
+        (:meth:`surprised`): receivers wake for it between their ticks, and need not judge
+        the departure themselves."""
         flags = (
             (codec.FORMED if progress.formed else 0)
             | (codec.ARMED if t.armed else 0)
@@ -72,16 +76,34 @@ class StatePublisher:
             | (codec.IN_RING if progress.in_ring else 0)
             | (codec.SURPRISE if self.surprised(t, now) else 0)
         )
-        self.seq = (self.seq + 1) & 0xFFFFFFFF
         return StateMsg(
-            self.vehicle, self.boot, self.seq, now, tuple(own.pos.tolist()),
+            self.vehicle, self.boot, (self.seq + 1) & 0xFFFFFFFF, now, tuple(own.pos.tolist()),
             tuple(own.vel.tolist()), max(progress.s, 0.0), progress.centre_speed,
             progress.waypoint, progress.phase, flags, progress.lead, progress.slot,
         )  # fmt: skip
 
-    def sent(self, t: Telemetry, now: float) -> None:
-        """Remember what was just published, for :meth:`surprised`."""
+    def due(self, msg: StateMsg, urgent: bool, every: int) -> bool:
+        """Whether ``msg`` goes out (``publish_every`` = ``every``): each ``every``-th
+        message, and at once one that is ``urgent`` (a surprise, or entering a neighbour's
+        influence distance) or whose phase, waypoint or flags differ from the last sent.
+        Between, receivers extrapolate the last one by its velocity, and a pose that departs
+        from that prediction is a surprise."""
+        last = self._last_msg
+        if (
+            every <= 1 or urgent or last is None or self._held + 1 >= every
+            or msg.phase != last.phase or msg.waypoint != last.waypoint
+            or (msg.flags ^ last.flags) & ~codec.SURPRISE
+        ):  # fmt: skip
+            return True
+        self._held += 1
+        return False
+
+    def sent(self, t: Telemetry, now: float, msg: StateMsg | None = None) -> None:
+        """Remember what was just published (``msg``, from :meth:`message`), for
+        :meth:`surprised` and :meth:`due`; the sequence advances to its."""
         self._last = _Published(now, t.lat, t.lon, t.vel[0], t.vel[1])
+        if msg is not None:
+            self.seq, self._last_msg, self._held = msg.seq, msg, 0
 
     def surprised(self, t: Telemetry, now: float) -> bool:
         """The newest telemetry departs from the last published state's prediction.

@@ -1,0 +1,71 @@
+"""``publish_every``: our state every N-th tick, and at once when it matters (a surprise, a
+neighbour's influence distance entered, a new phase, waypoint or flag); the sequence counts
+the states sent, without gaps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.autopilot.interface import Telemetry
+from companion.bus import codec
+from companion.config import CompanionConfig
+from companion.publisher import Progress, StatePublisher
+from companion.safety import OwnState
+from tests.unit.companion_fakes import FakeBus, companion
+from tests.unit.test_companion_tick import _tick
+
+OWN = OwnState(np.zeros(3), np.zeros(3), 0.0)
+STEADY = Telemetry(received=0.0, lat=47.0, lon=8.0, alt=500.0, vel=(0.0, 0.0, 0.0))
+
+
+def _offered(pub: StatePublisher, every: int, ticks: int, progress: Progress) -> list[int]:
+    """Offer a steady state each tick; the sequence numbers of those sent."""
+    sent = []
+    for k in range(ticks):
+        msg = pub.message(OWN, STEADY, progress, 0.05 * k)
+        if pub.due(msg, False, every):
+            pub.sent(STEADY, 0.05 * k, msg)
+            sent.append(msg.seq)
+    return sent
+
+
+def test_every_tick_by_default_and_every_nth_when_asked_with_no_gap_in_the_sequence() -> None:
+    still = Progress(0.0, 0.0, 0, 1, False, True)
+    assert _offered(StatePublisher(3, boot=1), 1, 6, still) == [1, 2, 3, 4, 5, 6]
+    pub = StatePublisher(3, boot=1)
+    assert _offered(pub, 3, 7, still) == [1, 2, 3]  # ticks 0, 3 and 6
+    assert pub.seq == 3
+
+
+def test_an_urgent_state_or_a_new_phase_waypoint_or_flag_goes_out_at_once() -> None:
+    pub = StatePublisher(3, boot=1)
+    still = Progress(0.0, 0.0, 0, 1, False, True)
+    first = pub.message(OWN, STEADY, still, 0.0)
+    assert pub.due(first, False, 5)
+    pub.sent(STEADY, 0.0, first)
+    held = pub.message(OWN, STEADY, still, 0.05)
+    assert not pub.due(held, False, 5)
+    assert pub.due(held, True, 5)  # urgent
+    for changed in (
+        still._replace(phase=2),
+        still._replace(waypoint=1),
+        still._replace(formed=True),
+    ):
+        assert pub.due(pub.message(OWN, STEADY, changed, 0.05), False, 5), changed
+    surprised = held._replace(flags=held.flags | codec.SURPRISE)
+    assert not pub.due(surprised, False, 5)  # the flag alone: urgent says it (the daemon)
+
+
+def _published(every: int, ticks: int) -> FakeBus:
+    c = companion(CompanionConfig(publish_every=every))
+    for _ in range(ticks):
+        _tick(c)
+    assert isinstance(c.bus, FakeBus)
+    return c.bus
+
+
+def test_the_daemon_publishes_every_nth_tick_of_a_steady_vehicle() -> None:
+    every_tick, third = _published(1, 30), _published(3, 30)
+    assert len(every_tick.states) == 30
+    assert 10 <= len(third.states) <= 12  # every third, and each change of state at once
+    assert [m.seq for m in third.states] == list(range(1, len(third.states) + 1))
