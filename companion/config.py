@@ -191,6 +191,12 @@ class CompanionConfig(_Section):
                 f"formation_altitude {self.formation_altitude:g} m is outside the geofence's "
                 f"{fence.min_alt:g}..{fence.max_alt:g} m"
             )
+        if self.publish_every / self.rate_hz > self.stale_after / 2:
+            raise ValueError(
+                f"publish_every {self.publish_every} at {self.rate_hz:g} Hz leaves "
+                f"{self.publish_every / self.rate_hz:g} s between states: more than half of "
+                f"stale_after ({self.stale_after:g} s), so neighbours would drop us"
+            )
         if self.law.response_lag != self.safety.response_lag:
             raise ValueError(
                 f"law.response_lag {self.law.response_lag:g} s and safety.response_lag "

@@ -5,6 +5,8 @@ the states sent, without gaps."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from pydantic import ValidationError
 
 from companion.autopilot.interface import Telemetry
 from companion.bus import codec
@@ -69,3 +71,9 @@ def test_the_daemon_publishes_every_nth_tick_of_a_steady_vehicle() -> None:
     assert len(every_tick.states) == 30
     assert 10 <= len(third.states) <= 12  # every third, and each change of state at once
     assert [m.seq for m in third.states] == list(range(1, len(third.states) + 1))
+
+
+def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
+    CompanionConfig(publish_every=10, rate_hz=20.0)  # 0.5 s apart: within half of 1 s
+    with pytest.raises(ValidationError, match="publish_every 10 at 10 Hz"):
+        CompanionConfig(publish_every=10, rate_hz=10.0)
