@@ -104,7 +104,11 @@ class ControlGuard:
         if not isinstance(req, dict):
             return "refused: not a JSON object"
         token = req.pop("token", None)
-        if not isinstance(token, str) or not hmac.compare_digest(token.encode(), self._token):
+        try:
+            right = isinstance(token, str) and hmac.compare_digest(token.encode(), self._token)
+        except UnicodeError:  # a lone surrogate (JSON "\\ud800") has no UTF-8
+            right = False
+        if not right:
             return "refused: no or wrong token"
         return req
 

@@ -220,6 +220,7 @@ class MavlinkHandler:
         msg_id = int(p1)
         interval = self.links[link].streams.interval.get(msg_id)
         us, result = self.flight.persona.message_interval(msg_id in telemetry.BUILDERS, interval)
+        us = max(-(1 << 31), min(us, (1 << 31) - 1))  # interval_us is an int32 (C casts)
         # MESSAGE_INTERVAL.message_id is 16 bits: both autopilots' C code truncates it.
         self._send(self.encoder.message_interval_encode(msg_id & 0xFFFF, us), link)
         self._ack(msg, mav.MAV_CMD_GET_MESSAGE_INTERVAL, result, link)

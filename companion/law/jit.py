@@ -6,10 +6,14 @@ a change in one law module could leave a stale copy inlined in another. The cach
 therefore named after a digest of every law source file: any edit starts a fresh cache.
 
 Numba loads a cache's index with pickle and its object code as is: whoever can write the
-folder runs code in every companion that uses it. Without a writable cache home the folder
-is in the shared temporary directory, so there it is our own (``swarm-companion-<uid>``,
-0700, checked: ours, a real folder, nobody else may write it); one planted by another user
-is not used (a fresh private folder instead, compiled afresh).
+folder runs code in every companion that uses it. So the cache home's ``swarm-companion``
+folder is used only if it is ours (a real folder, owned by us, writable by nobody else) in a
+folder nobody else may rename it out of (ours or root's, not writable by others unless
+sticky); a home under a shared directory (``HOME=/tmp``, a loose ``XDG_CACHE_HOME``) planted
+by another user fails that. Otherwise, or without a writable cache home, the folder is in the
+shared temporary directory, our own there (``swarm-companion-<uid>``, 0700, checked the same
+way); one planted by another user is not used (a fresh private folder instead, compiled
+afresh).
 """
 
 from __future__ import annotations
@@ -33,15 +37,35 @@ def _cache_dir() -> Path:
         digest.update(source.name.encode())
         digest.update(source.read_bytes())
     root = os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
-    base = Path(root) if root else Path.home() / ".cache"
-    if not os.access(base if base.exists() else base.parent, os.W_OK):
-        return private_tmp_dir(Path(tempfile.gettempdir())) / f"law-{digest.hexdigest()[:16]}"
-    return base / "swarm-companion" / f"law-{digest.hexdigest()[:16]}"
+    home = (Path(root) if root else Path.home() / ".cache") / "swarm-companion"
+    name = f"law-{digest.hexdigest()[:16]}"
+    try:
+        home.mkdir(mode=0o700, parents=True, exist_ok=True)
+        if ours_alone(home) and _guarded(home.parent):
+            return home / name
+    except OSError:  # no writable cache home
+        pass
+    return private_tmp_dir(Path(tempfile.gettempdir())) / name
+
+
+def ours_alone(folder: Path) -> bool:
+    """A real folder (not a link), owned by us, writable by nobody else."""
+    st = folder.lstat()
+    loose = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not loose
+
+
+def _guarded(parent: Path) -> bool:
+    """Nobody else may rename or replace what ``parent`` holds: it is ours or root's, and
+    not writable by others unless sticky (as /tmp is)."""
+    st = parent.stat()
+    loose = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX
+    return st.st_uid in (0, os.getuid()) and not loose
 
 
 def private_tmp_dir(tmp: Path) -> Path:
-    """``tmp/swarm-companion-<uid>``, made 0700, if it is ours alone (a folder, not a link,
-    owned by us, writable by nobody else); else a fresh private folder in ``tmp``."""
+    """``tmp/swarm-companion-<uid>``, made 0700, if it is ours alone (:func:`ours_alone`);
+    else a fresh private folder in ``tmp``."""
     folder = tmp / f"swarm-companion-{os.getuid()}"
     try:
         folder.mkdir(mode=0o700)
@@ -49,9 +73,7 @@ def private_tmp_dir(tmp: Path) -> Path:
         pass
     except OSError:
         return Path(tempfile.mkdtemp(prefix="swarm-companion-", dir=tmp))
-    st = folder.lstat()
-    ours = stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid()
-    if not ours or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+    if not ours_alone(folder):
         return Path(tempfile.mkdtemp(prefix="swarm-companion-", dir=tmp))
     return folder
 

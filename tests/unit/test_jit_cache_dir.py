@@ -7,6 +7,9 @@ import os
 import stat
 from pathlib import Path
 
+import pytest
+
+from companion.law import jit
 from companion.law.jit import private_tmp_dir
 
 
@@ -39,3 +42,26 @@ def test_a_planted_folder_a_link_or_a_loose_mode_is_not_used(tmp_path: Path) -> 
         (other / name).mkdir(mode=0o700)
         os.chown(other / name, 54321, -1)
         assert private_tmp_dir(other) != other / name
+
+
+def test_a_cache_home_under_a_folder_others_may_write_is_not_used(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """HOME=/tmp, or an XDG_CACHE_HOME anyone may write: the cache goes to our private
+    folder in the temporary directory instead."""
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    mine = tmp_path / "mine"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(mine))
+    assert jit._cache_dir().parent == mine / "swarm-companion"
+    assert _mode(mine / "swarm-companion") == 0o700
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)  # anyone may rename our folder out of it and plant theirs
+    monkeypatch.setenv("XDG_CACHE_HOME", str(shared))
+    monkeypatch.setattr(jit.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    got = jit._cache_dir().parent
+    assert got == tmp_path / "tmp" / f"swarm-companion-{os.getuid()}"
+    (mine / "swarm-companion").chmod(0o777)  # our own folder left loose
+    monkeypatch.setenv("XDG_CACHE_HOME", str(mine))
+    assert jit._cache_dir().parent == got

@@ -50,6 +50,7 @@ def test_only_the_token_from_the_loopback_is_admitted_and_each_refusal_counted()
         (_req(status=True), LOOP),
         (_req(status=True, token="s3cre"), LOOP),
         (_req(status=True, token=5), LOOP),
+        (b'{"status": true, "token": "\\ud800"}', LOOP),  # a lone surrogate: no UTF-8
         (_req(status=True, token="s3cret"), ("10.0.0.2", 1)),
         (b"\xff", LOOP),
         (b"[]", LOOP),

@@ -231,7 +231,8 @@ def test_get_message_interval_is_answered_as_each_autopilot_does(persona: str) -
 
     ap = Autopilot(1, PERSONAS[persona](), GeoPoint(47.4, 8.5, 488.0), SimAutopilotSettings(), 0.0)
     sent: list = []
-    ap.add_link("gcs", Streams({33: 4.0}, 50.0), sent.append)  # GLOBAL_POSITION_INT at 4 Hz
+    # GLOBAL_POSITION_INT at 4 Hz; ATTITUDE every 3 000 s (3e9 µs: beyond interval_us's int32)
+    ap.add_link("gcs", Streams({33: 4.0, 30: 1 / 3000}, 50.0), sent.append)
 
     def ask(msg_id: float) -> tuple[int, int, int]:
         sent.clear()
@@ -243,6 +244,7 @@ def test_get_message_interval_is_answered_as_each_autopilot_does(persona: str) -
         return interval.message_id, interval.interval_us, ack.result
 
     ok, failed = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED
+    assert ask(30) == (30, 2**31 - 1, ok)  # held within the field, never a struct.error
     if persona == "px4":
         assert ask(33) == (33, 250000, ok)
         assert ask(32) == (32, 0, ok)  # LOCAL_POSITION_NED: not streamed here
