@@ -181,16 +181,19 @@ def recovered(tails: list[TickTail], now: float) -> bool:
 
 def sim_control(plan: Plan, request: dict[str, Any], token: FsPath) -> bool:
     """Send the simulator's control port ``request`` from its host (its loopback), with the
-    secret in the file ``token``."""
+    secret in the file ``token``: given on standard input, never in a command line (which any
+    local user may read in /proc)."""
     request = {**request, "token": read_token_file(token)}
     code = (
         "import json,socket,sys;s=socket.socket(socket.AF_INET,socket.SOCK_DGRAM);"
-        "s.settimeout(3);s.sendto(sys.argv[1].encode(),('127.0.0.1',int(sys.argv[2])));"
+        "s.settimeout(3);s.sendto(sys.stdin.read().encode(),('127.0.0.1',int(sys.argv[1])));"
         "print(json.loads(s.recv(65536)).get('ok'))"
     )
     cmd = ["ip", "netns", "exec", plan.host("sim").netns, sys.executable, "-c", code,
-           json.dumps(request), str(CONTROL_PORT)]  # fmt: skip
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=10, check=False)
+           str(CONTROL_PORT)]  # fmt: skip
+    done = subprocess.run(
+        cmd, input=json.dumps(request), capture_output=True, text=True, timeout=10, check=False
+    )
     return done.stdout.strip() == "True"
 
 
