@@ -99,26 +99,12 @@ class Outbox:
         self.frames: list[tuple[MavlinkLink, bytes, Address]] = []
 
     def flush(self) -> None:
-        """Send every waiting frame (each link's :meth:`MavlinkLink.send_now`, inlined);
-        close the outbox."""
+        """Send every waiting frame (each link's :meth:`MavlinkLink.send_now`); close the
+        outbox."""
         self.open = False
         frames, self.frames = self.frames, []
         for link, buf, addr in frames:
-            transport, sock = link.transport, link.sock
-            if sock is None or transport is None:
-                link.send_now(buf, addr)
-                continue
-            if transport.is_closing():
-                continue
-            if transport.get_write_buffer_size():  # type: ignore[attr-defined]
-                transport.sendto(buf, addr)
-                continue
-            try:
-                sock.sendto(buf, addr)
-            except (BlockingIOError, InterruptedError):
-                transport.sendto(buf, addr)
-            except OSError as exc:
-                link.error_received(exc)
+            link.send_now(buf, addr)
 
 
 class MavlinkLink(asyncio.DatagramProtocol):
@@ -196,11 +182,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
             encoder = self._encoder
             encoder.seq = self.seq
             self.seq = (self.seq + 1) % 256
-            outbox = self.outbox
-            if outbox is not None and outbox.open:
-                outbox.frames.append((self, msg.pack(encoder), self.remote))
-            else:
-                self.send_now(msg.pack(encoder), self.remote)
+            self._sendto(msg.pack(encoder), self.remote)
             return
         now = self.clock()
         buf = outgoing(msg, self.ap, self.tap, self.vehicle, self.name, now, self.seq, self.signing)
