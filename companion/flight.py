@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from companion.bus.codec import LeadInfo, StateMsg
+from companion.bus.codec import FORMED, LeadInfo, StateMsg
 from companion.config import CompanionConfig
 from companion.law import Egos
 from companion.law.types import FloatArray
@@ -27,20 +27,26 @@ from companion.neighbours import Entry
 
 
 def heard_from(entries: list[Entry], now: float) -> Heard:
-    """The table's entries as one ego's (1, K) view (one pass over the entries)."""
+    """The table's entries as one ego's (1, K) view: one flat list of every entry's numbers,
+    made into one array and sliced (ids, phases and flags are exact in float64)."""
     k = len(entries)
-    msgs = [e.msg for e in entries]
-    rows = np.array(
-        [(*e.msg.pos[:2], *e.msg.vel[:2], e.received, e.msg.s, e.msg.speed) for e in entries],
-        dtype=np.float64,
-    ).reshape(1, k, 7)
-    ints = np.array([(m.vehicle, m.phase) for m in msgs], dtype=np.int64).reshape(1, k, 2)
+    values: list[float] = []
+    put = values.extend
+    extras = False  # some entry carries a leader view or a slot bearing
+    for e in entries:
+        m = e.msg
+        pos, vel = m.pos, m.vel
+        put((pos[0], pos[1], vel[0], vel[1], e.received, m.s, m.speed, m.vehicle, m.phase,
+             m.flags & FORMED))  # fmt: skip
+        extras = extras or m.lead is not None or m.slot is not None
+    rows = np.array(values, dtype=np.float64).reshape(1, k, 10)
+    ints = rows[..., 7:9].astype(np.int64)
     return Heard(
         pos=rows[..., 0:2].copy(), vel=rows[..., 2:4].copy(), ids=ints[..., 0].copy(),
         valid=np.ones((1, k), dtype=bool), age=np.maximum(0.0, now - rows[..., 4]),
         phase=ints[..., 1].copy(), s=rows[..., 5].copy(), speed=rows[..., 6].copy(),
-        formed=np.array([m.formed for m in msgs], dtype=bool).reshape(1, k),
-        lead=_heard_lead(entries), slot=_heard_slot(msgs),
+        formed=rows[..., 9] != 0.0, lead=_heard_lead(entries) if extras else None,
+        slot=_heard_slot([e.msg for e in entries]) if extras else None,
     )  # fmt: skip
 
 
