@@ -21,12 +21,13 @@ first path point, or when it hears that a neighbour already has.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
 from numpy.typing import NDArray
+
+from companion.law.progress_one import advance_one
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -119,52 +120,22 @@ def advance_progress(
 def _advance_one(
     inp: ProgressInputs, transit_speed: float, transit_accel: float, dt: float, path_length: float
 ) -> tuple[IntArray, FloatArray, FloatArray]:
-    """:func:`advance_progress` for one ego, in floats: the same operations in the same
-    order, so the same results (tests/unit/test_progress_one.py), without the per-call cost
-    of some forty numpy calls on arrays of one. ``transit_accel`` > 0."""
-    formed_k = inp.nbr_formed[0].tolist()
-    valid_k = inp.nbr_valid[0].tolist()
-    phase_k = inp.nbr_phase[0].tolist()
-    pred, succ = int(inp.pred[0]), int(inp.succ[0])
-    K = len(formed_k)
-
-    def nbr_formed(idx: int) -> bool:
-        return True if K == 0 or idx < 0 else bool(formed_k[idx])
-
-    have_nbr = pred >= 0 or succ >= 0
-    hood_formed = bool(inp.formed[0]) and have_nbr and nbr_formed(pred) and nbr_formed(succ)
-    in_transit = [bool(v) and p >= Phase.TRANSIT for v, p in zip(valid_k, phase_k, strict=True)]
-    phase = int(inp.phase[0])
-    if phase == Phase.FORM and (hood_formed or any(in_transit)):
-        phase = int(Phase.TRANSIT)
-    moving = phase >= Phase.TRANSIT
-    s0, speed0 = float(inp.s[0]), float(inp.speed[0])
-    braking = math.sqrt(2.0 * transit_accel * max(path_length - s0, 0.0))
-    pace = 0.0 if inp.pace is None else float(inp.pace[0])
-    want = min(transit_speed * (1.0 if hood_formed else pace), braking) if moving else 0.0
-    bound = transit_accel * dt
-    step = min(max(want - speed0, -bound), bound)
-    speed = max(speed0 + step, 0.0) if moving else 0.0
-    s = s0 + speed * dt if moving else s0
-    if K:
-        best, best_least = -math.inf, 0.0
-        for k, (s_k, v_k, age_k) in enumerate(
-            zip(inp.nbr_s[0].tolist(), inp.nbr_speed[0].tolist(), inp.nbr_age[0].tolist(),
-                strict=True)
-        ):  # fmt: skip
-            age = max(age_k, 0.0)
-            least = max(v_k - transit_accel * age, 0.0)
-            gone = 0.5 * (v_k + least) * min(age, v_k / transit_accel)
-            heard = s_k + gone if in_transit[k] else -math.inf
-            if heard != heard:  # numpy's argmax stops at the first NaN, which is never ahead
-                best = math.nan
-                break
-            if heard > best or k == 0:
-                best, best_least = heard, least
-        if moving and best > s:
-            s = best
-            speed = max(best_least, speed)
-    s = min(s, path_length)
-    if moving and s >= path_length - 1e-3:
-        phase, speed = int(Phase.ARRIVED), 0.0
+    """:func:`advance_progress` for one ego, compiled
+    (:func:`companion.law.progress_one.advance_one`): the same operations in the same order,
+    so the same results (tests/unit/test_progress_one.py), without the per-call cost of some
+    forty numpy calls on arrays of one. ``transit_accel`` > 0. The arrays cross as the
+    kernel's dtypes, contiguous (the types it was compiled for at warm-up)."""
+    phase, s, speed = advance_one(
+        int(inp.phase[0]), float(inp.s[0]), float(inp.speed[0]), bool(inp.formed[0]),
+        int(inp.pred[0]), int(inp.succ[0]), _asc(inp.nbr_formed, np.bool_),
+        _asc(inp.nbr_valid, np.bool_), _asc(inp.nbr_phase, np.int64),
+        _asc(inp.nbr_s, np.float64), _asc(inp.nbr_speed, np.float64),
+        _asc(inp.nbr_age, np.float64), 0.0 if inp.pace is None else float(inp.pace[0]),
+        float(transit_speed), float(transit_accel), float(dt), float(path_length),
+        _FORM, _TRANSIT, _ARRIVED,
+    )  # fmt: skip
     return np.array([phase], dtype=np.int64), np.array([s]), np.array([speed])
+
+
+_asc = np.ascontiguousarray
+_FORM, _TRANSIT, _ARRIVED = int(Phase.FORM), int(Phase.TRANSIT), int(Phase.ARRIVED)
