@@ -17,8 +17,7 @@ from enum import Enum
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from companion.law.separation import separation_guard
-from companion.law.speed import clamp_speed, limit_acceleration
+from companion.law.safety_kernel import guard_and_caps
 from swarm_common.config import FramePoint
 
 
@@ -160,27 +159,23 @@ class SafetyFilter:
         self._untrusted_since = None
 
         v = self._geofence(v, own, reasons)
-        reach = cfg.safety_distance + max(extra_margin, 0.0)
-        margins = reach + stale_margins(
-            np.asarray(neighbour_ages, dtype=float), cfg.max_accel, cfg.max_speed_xy
-        )
-        offsets = np.asarray(neighbour_offsets, dtype=float).reshape(-1, 3)[:, :2]
-        if obstacles is not None and len(obstacles.offsets):
-            offsets = np.concatenate([offsets, obstacles.offsets])
-            margins = np.concatenate([margins, reach + obstacles.margins])
-        if len(offsets):
-            offsets = np.ascontiguousarray(offsets, dtype=float)
-            gx, gy, changed = separation_guard(
-                float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy,
-                cfg.response_lag, min(max(own.age, 0.0), cfg.own_stale_after),
-            )  # fmt: skip
-            if changed:
-                v[0], v[1] = gx, gy
-                reasons.append("separation")
-        vx, vy = limit_acceleration(
-            float(v[0]), float(v[1]), float(base[0]), float(base[1]), cfg.max_accel, dt
-        )
-        vx, vy = clamp_speed(vx, vy, cfg.max_speed_xy)
+        obstacles = obstacles if obstacles is not None else _NO_OBSTACLES
+        offsets = _asc(neighbour_offsets, np.float64).reshape(-1, 3)
+        ages = _asc(neighbour_ages, np.float64).reshape(-1)
+        if len(ages) != len(offsets):
+            raise ValueError("one age per neighbour offset")
+        # The arrays cross as the kernel's dtypes and layouts (those it was warmed up with).
+        gx, gy, changed, vx, vy = guard_and_caps(
+            float(v[0]), float(v[1]), offsets, ages,
+            _asc(obstacles.offsets, np.float64).reshape(-1, 2),
+            _asc(obstacles.margins, np.float64).reshape(-1),
+            cfg.safety_distance + max(extra_margin, 0.0), cfg.max_accel, cfg.max_speed_xy,
+            float(dt), cfg.response_lag, min(max(own.age, 0.0), cfg.own_stale_after),
+            float(base[0]), float(base[1]),
+        )  # fmt: skip
+        if changed:
+            v[0], v[1] = gx, gy
+            reasons.append("separation")
         vz = min(max(float(v[2]), -cfg.max_climb), cfg.max_descent)
         if (vx, vy, vz) != (v[0], v[1], v[2]) and "caps" not in reasons:
             reasons.append("caps")
@@ -237,12 +232,8 @@ class SafetyFilter:
         return True, None, math.inf
 
 
-def stale_margins(ages: np.ndarray, a_max: float, v_max: float) -> np.ndarray:
-    """:func:`~companion.law.separation.stale_margin` of every age at once (one numpy
-    expression instead of a kernel call per neighbour)."""
-    with np.errstate(invalid="ignore"):
-        grown = np.minimum(2.0 * v_max, a_max * ages) * ages
-    return np.where(ages > 0.0, grown, 0.0)
+_asc = np.ascontiguousarray
+_NO_OBSTACLES = Obstacles(np.zeros((0, 2)), np.zeros(0))
 
 
 def untrusted_because(

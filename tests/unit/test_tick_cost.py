@@ -9,15 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.law.separation import stale_margin
-from companion.safety import stale_margins
 from companion.tick_log import TickLog, TickRecord
-
-
-def test_stale_margins_equal_the_kernel_per_age() -> None:
-    ages = np.array([0.0, -1.0, 0.05, 0.4, 3.0, 60.0, np.nan])
-    want = [stale_margin(float(a), 3.0, 5.0) for a in ages]
-    assert stale_margins(ages, 3.0, 5.0).tolist() == pytest.approx(want)
 
 
 def test_a_tick_record_is_written_as_asdict_would(tmp_path: Path) -> None:

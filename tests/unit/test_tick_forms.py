@@ -9,8 +9,20 @@ import numpy as np
 
 from companion.bus.codec import FORMED, IN_RING, LeadInfo, StateMsg
 from companion.flight import _heard_lead, _heard_slot, heard_from
+from companion.law.separation import separation_guard
+from companion.law.speed import clamp_speed, limit_acceleration
 from companion.mission.vehicle_step import Heard
 from companion.neighbours import Entry
+from companion.safety import (
+    Action,
+    Geofence,
+    Obstacles,
+    OwnState,
+    SafetyConfig,
+    SafetyFilter,
+    SafetyResult,
+    untrusted_because,
+)
 
 
 def _heard_from_before(entries: list[Entry], now: float) -> Heard:
@@ -70,3 +82,102 @@ def test_heard_from_in_one_flat_list_equals_the_rows_it_replaced() -> None:
         entries = [_random_entry(rng, int(v), extras) for v in ids]
         now = float(rng.uniform(0, 250))
         _same(heard_from(entries, now), _heard_from_before(entries, now))
+
+
+def _stale_margins_before(ages: np.ndarray, a_max: float, v_max: float) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        grown = np.minimum(2.0 * v_max, a_max * ages) * ages
+    return np.where(ages > 0.0, grown, 0.0)
+
+
+class _FilterBefore(SafetyFilter):
+    """The safety filter as it was until session 11: numpy margins, three kernel calls."""
+
+    def filter(  # type: ignore[override]
+        self, command: np.ndarray, own: OwnState, neighbour_offsets: np.ndarray,
+        neighbour_ages: np.ndarray, expect_neighbours: bool, now: float, dt: float,
+        obstacles: Obstacles | None = None, extra_margin: float = 0.0,
+    ) -> SafetyResult:  # fmt: skip
+        cfg = self.cfg
+        base = self.base_velocity(own.vel, now, dt)
+        reasons: list[str] = []
+        v = np.asarray(command, dtype=float).copy()
+        if not np.isfinite(v).all():
+            v[:] = 0.0
+            reasons.append("non-finite command")
+        untrusted = untrusted_because(cfg, own, len(neighbour_offsets), expect_neighbours)
+        if untrusted:
+            since = self._untrusted_since if self._untrusted_since is not None else now
+            self._untrusted_since = since
+            if now - since >= cfg.hold_after:
+                return self._out(
+                    now, SafetyResult(np.zeros(3), Action.HOLD, [*untrusted, "holding"])
+                )
+            return self._out(now, SafetyResult(np.zeros(3), Action.STOP, untrusted))
+        self._untrusted_since = None
+        v = self._geofence(v, own, reasons)
+        reach = cfg.safety_distance + max(extra_margin, 0.0)
+        margins = reach + _stale_margins_before(
+            np.asarray(neighbour_ages, dtype=float), cfg.max_accel, cfg.max_speed_xy
+        )
+        offsets = np.asarray(neighbour_offsets, dtype=float).reshape(-1, 3)[:, :2]
+        if obstacles is not None and len(obstacles.offsets):
+            offsets = np.concatenate([offsets, obstacles.offsets])
+            margins = np.concatenate([margins, reach + obstacles.margins])
+        if len(offsets):
+            offsets = np.ascontiguousarray(offsets, dtype=float)
+            gx, gy, changed = separation_guard(
+                float(v[0]), float(v[1]), offsets, margins, cfg.max_accel, dt, cfg.max_speed_xy,
+                cfg.response_lag, min(max(own.age, 0.0), cfg.own_stale_after),
+            )  # fmt: skip
+            if changed:
+                v[0], v[1] = gx, gy
+                reasons.append("separation")
+        vx, vy = limit_acceleration(
+            float(v[0]), float(v[1]), float(base[0]), float(base[1]), cfg.max_accel, dt
+        )
+        vx, vy = clamp_speed(vx, vy, cfg.max_speed_xy)
+        vz = min(max(float(v[2]), -cfg.max_climb), cfg.max_descent)
+        if (vx, vy, vz) != (v[0], v[1], v[2]) and "caps" not in reasons:
+            reasons.append("caps")
+        return self._out(now, SafetyResult(np.array([vx, vy, vz]), Action.FLY, reasons))
+
+
+def test_the_compiled_guard_and_caps_equal_the_numpy_form_they_replaced() -> None:
+    rng = np.random.default_rng(21)
+    configs = [
+        SafetyConfig(),
+        SafetyConfig(safety_distance=1.0, max_accel=1.5, max_speed_xy=3.0, response_lag=0.0),
+        SafetyConfig(geofence=Geofence(centre=(0.0, 0.0), radius=40.0)),
+    ]
+    guarded = 0
+    for case in range(300):
+        cfg = configs[case % len(configs)]
+        new, old = SafetyFilter(cfg), _FilterBefore(cfg)
+        now = 100.0
+        for _ in range(8):
+            now += float(rng.choice([0.05, 0.02, 0.3]))
+            dt = float(rng.choice([0.05, 0.02, 0.1]))
+            k, m = int(rng.integers(0, 8)), int(rng.integers(0, 4))
+            offsets = np.zeros((k, 3))
+            offsets[:, :2] = rng.normal(0, 4, size=(k, 2))
+            ages = rng.choice(
+                np.array([0.0, -0.1, 0.05, 0.4, 2.0, 5.0, 9.0, np.inf, np.nan]), size=k
+            )
+            obstacles = Obstacles(rng.normal(0, 5, size=(m, 2)), rng.uniform(-1, 2, size=m))
+            own = OwnState(
+                np.array([*rng.normal(0, 30, 2), -rng.uniform(0, 20)]), rng.normal(0, 2, 3),
+                float(rng.choice([0.0, 0.1, 0.6])), float(rng.choice([0.0, 2.0])),
+            )  # fmt: skip
+            cmd = rng.normal(0, 4, 3)
+            if rng.random() < 0.05:
+                cmd[int(rng.integers(0, 3))] = np.nan
+            args = (cmd, own, offsets, ages, bool(rng.random() < 0.3), now, dt)
+            obs = None if rng.random() < 0.3 else obstacles
+            extra = float(rng.choice([0.0, 0.5, -1.0]))
+            got = new.filter(*args, obstacles=obs, extra_margin=extra)
+            want = old.filter(*args, obstacles=obs, extra_margin=extra)
+            assert got.velocity.tobytes() == want.velocity.tobytes(), (case, got, want)
+            assert (got.action, got.reasons) == (want.action, want.reasons)
+            guarded += "separation" in want.reasons
+    assert guarded > 100  # the guard acted often enough to be tested
