@@ -86,7 +86,14 @@ def entering(
     influence distance and is sent as urgent (it wakes them). The distance is symmetric,
     so this is what the neighbour's own :func:`urgency` finds, on its position as we last
     heard it."""
-    near = frozenset(v for v, pos in around if _near(pos, own, influence, vertical_clearance))
+    # _near for each, inlined (one Python call per neighbour less, at the publish rate)
+    north, east, down = own
+    hypot = math.hypot
+    near = frozenset(
+        v for v, pos in around
+        if abs(pos[2] - down) < vertical_clearance and hypot(pos[0] - north, pos[1] - east)
+        < influence
+    )  # fmt: skip
     return near, not near <= near_before
 
 

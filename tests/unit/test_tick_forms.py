@@ -181,3 +181,27 @@ def test_the_compiled_guard_and_caps_equal_the_numpy_form_they_replaced() -> Non
             assert (got.action, got.reasons) == (want.action, want.reasons)
             guarded += "separation" in want.reasons
     assert guarded > 100  # the guard acted often enough to be tested
+
+
+def test_entering_with_the_distance_inlined_equals_near_per_neighbour() -> None:
+    from companion.urgency import _near, entering
+
+    rng = np.random.default_rng(8)
+    hits = 0
+    for _ in range(2000):
+        own = tuple(rng.choice([rng.normal(0, 3), np.nan]) if rng.random() < 0.05
+                    else rng.normal(0, 3) for _ in range(3))  # fmt: skip
+        around = [
+            (int(v), tuple(rng.normal(0, 4, 3).tolist())) for v in range(int(rng.integers(0, 8)))
+        ]
+        before = frozenset(int(v) for v in rng.choice(8, size=int(rng.integers(0, 4))))
+        d, dz = float(rng.choice([1.0, 3.0, 6.0])), float(rng.choice([0.5, 2.0, 5.0]))
+        want = frozenset(v for v, pos in around if _near(pos, own, d, dz))  # type: ignore[arg-type]
+        got = entering(own, iter(around), before, d, dz)  # type: ignore[arg-type]
+        assert got == (want, not want <= before)
+        hits += bool(want)
+    assert hits > 200
+    on_edges = [(1, (0.0, 0.0, -8.0)), (2, (3.0, 0.0, -10.0)), (3, (1.0, 0.0, -10.0))]
+    want = frozenset(v for v, pos in on_edges if _near(pos, (0.0, 0.0, -10.0), 3.0, 2.0))
+    assert want == {3}
+    assert entering((0.0, 0.0, -10.0), on_edges, frozenset(), 3.0, 2.0) == (want, True)
