@@ -32,12 +32,14 @@ class BootOrder:
 
     def __init__(self, silence: float = BOOT_SILENCE) -> None:
         self.silence = silence
-        self._current: dict[int, tuple[int, float]] = {}  # vehicle → (boot, last heard)
+        # vehicle → (boot, last heard); the neighbour table reads it for a state of the current
+        # boot (no refusal) and renews its time (what heard() does for it)
+        self.current: dict[int, tuple[int, float]] = {}
         self._retired: dict[int, deque[int]] = {}
 
     def refusal(self, vehicle: int, boot: int, now: float) -> str | None:
         """Why a state of ``boot`` is not from the vehicle's live daemon (None: it may be)."""
-        current = self._current.get(vehicle)
+        current = self.current.get(vehicle)
         if current is None or boot == current[0]:
             return None
         if boot in self._retired.get(vehicle, ()):
@@ -48,21 +50,21 @@ class BootOrder:
 
     def heard(self, vehicle: int, boot: int, now: float) -> bool:
         """A state of ``boot`` was accepted at ``now``; True if it replaced another boot."""
-        current = self._current.get(vehicle)
+        current = self.current.get(vehicle)
         replaced = current is not None and current[0] != boot
         if current is not None and replaced:
             retired = self._retired.setdefault(vehicle, deque(maxlen=RETIRED_PER_VEHICLE))
             retired.append(current[0])
-        self._current[vehicle] = (boot, now)
-        if len(self._current) > MAX_REMEMBERED:
+        self.current[vehicle] = (boot, now)
+        if len(self.current) > MAX_REMEMBERED:
             self._forget_one(keep=vehicle)
         return replaced
 
     def __len__(self) -> int:
-        return len(self._current)
+        return len(self.current)
 
     def _forget_one(self, keep: int) -> None:
         """The vehicle heard longest ago goes (a flood of made-up ids cannot grow this)."""
-        oldest = min((v for v in self._current if v != keep), key=lambda v: self._current[v][1])
-        del self._current[oldest]
+        oldest = min((v for v in self.current if v != keep), key=lambda v: self.current[v][1])
+        del self.current[oldest]
         self._retired.pop(oldest, None)

@@ -76,25 +76,30 @@ class NeighbourTable:
         return [why for msg in msgs if (why := admit(msg, now)) is not None]
 
     def _admit(self, msg: StateMsg, now: float) -> str | None:
-        vid = msg.vehicle
+        vid, boot = msg.vehicle, msg.boot
         counters = self.counters
         if vid == self.own_id:
             counters["own_echo"] += 1
             return "own_echo"
         boots = self.boots
-        old_boot = boots.refusal(vid, msg.boot, now)
-        if old_boot is not None:
-            counters[old_boot] += 1
-            return old_boot
-        raw = self._raw.get(vid) if vid in self._latest else None
+        current = boots.current.get(vid)
+        same_boot = current is not None and current[0] == boot  # the usual case: no refusal
+        if not same_boot:
+            old_boot = boots.refusal(vid, boot, now)
+            if old_boot is not None:
+                counters[old_boot] += 1
+                return old_boot
+        latest = self._latest
+        raw = self._raw.get(vid) if vid in latest else None
         kept = msg
-        if self.limits is not None:
-            verdict = check(msg, raw, now, self.limits)
-            if verdict.refused is not None:
-                counters[verdict.refused] += 1
-                return verdict.refused
-            if verdict.distrusted is not None:
-                counters[f"distrusted_{verdict.distrusted}"] += 1
+        limits = self.limits
+        if limits is not None:
+            refused, distrusted = check(msg, raw, now, limits)
+            if refused is not None:
+                counters[refused] += 1
+                return refused
+            if distrusted is not None:
+                counters[f"distrusted_{distrusted}"] += 1
                 kept = msg._replace(phase=int(Phase.FORM), s=0.0, speed=0.0,
                                     flags=msg.flags & ~FORMED)  # fmt: skip
         else:
@@ -102,15 +107,18 @@ class NeighbourTable:
             if refused is not None:
                 counters[refused] += 1
                 return refused
-        if boots.heard(vid, msg.boot, now):
+        if same_boot:  # BootOrder.heard's step for the current boot: it is heard again
+            boots.current[vid] = (boot, now)
+        elif boots.heard(vid, boot, now):
             counters["restarted"] += 1
         self._raw[vid] = Held(msg, now)
-        self._latest[vid] = Entry(kept, now)
+        latest[vid] = Entry(kept, now)
         if msg.flags & IN_RING:
-            self._out_since.pop(vid, None)
+            if self._out_since:
+                self._out_since.pop(vid, None)
         else:
             self._out_since.setdefault(vid, now)
-            trim(self._out_since, self._latest)
+            trim(self._out_since, latest)
         if self.ghosts.discard(vid):
             counters["ghost_heard_again"] += 1
         counters["accepted"] += 1
@@ -132,6 +140,14 @@ class NeighbourTable:
         """``vehicle`` flies the formation, or left it less than ``grace`` seconds ago."""
         since = self._out_since.get(vehicle)
         return since is None or self.clock() - since < grace
+
+    def out_of_ring(self, grace: float) -> set[int]:
+        """The vehicles :meth:`in_ring` says are not (out of the formation for ``grace``
+        seconds or more), at one clock reading for all."""
+        if not self._out_since:
+            return set()
+        now = self.clock()
+        return {v for v, since in self._out_since.items() if not now - since < grace}
 
     def remove(self, vehicle: int) -> None:
         """A vehicle's presence token went away: it becomes a ghost."""

@@ -11,8 +11,10 @@ from companion.bus.codec import FORMED, IN_RING, LeadInfo, StateMsg
 from companion.flight import _heard_lead, _heard_slot, heard_from
 from companion.law.separation import separation_guard
 from companion.law.speed import clamp_speed, limit_acceleration
+from companion.mission.progress import Phase
 from companion.mission.vehicle_step import Heard
-from companion.neighbours import Entry
+from companion.neighbours import Entry, NeighbourTable, _replay, trim
+from companion.plausibility import Held, check
 from companion.safety import (
     Action,
     Geofence,
@@ -23,6 +25,7 @@ from companion.safety import (
     SafetyResult,
     untrusted_because,
 )
+from tests.unit.companion_fakes import FakeClock
 
 
 def _heard_from_before(entries: list[Entry], now: float) -> Heard:
@@ -205,3 +208,116 @@ def test_entering_with_the_distance_inlined_equals_near_per_neighbour() -> None:
     want = frozenset(v for v, pos in on_edges if _near(pos, (0.0, 0.0, -10.0), 3.0, 2.0))
     assert want == {3}
     assert entering((0.0, 0.0, -10.0), on_edges, frozenset(), 3.0, 2.0) == (want, True)
+
+
+class _TableBefore(NeighbourTable):
+    """The neighbour table's admission as it was until session 11 (BootOrder's two calls)."""
+
+    def _admit(self, msg: StateMsg, now: float) -> str | None:
+        vid = msg.vehicle
+        counters = self.counters
+        if vid == self.own_id:
+            counters["own_echo"] += 1
+            return "own_echo"
+        boots = self.boots
+        old_boot = boots.refusal(vid, msg.boot, now)
+        if old_boot is not None:
+            counters[old_boot] += 1
+            return old_boot
+        raw = self._raw.get(vid) if vid in self._latest else None
+        kept = msg
+        if self.limits is not None:
+            verdict = check(msg, raw, now, self.limits)
+            if verdict.refused is not None:
+                counters[verdict.refused] += 1
+                return verdict.refused
+            if verdict.distrusted is not None:
+                counters[f"distrusted_{verdict.distrusted}"] += 1
+                kept = msg._replace(phase=int(Phase.FORM), s=0.0, speed=0.0,
+                                    flags=msg.flags & ~FORMED)  # fmt: skip
+        else:
+            refused = _replay(msg, raw)
+            if refused is not None:
+                counters[refused] += 1
+                return refused
+        if boots.heard(vid, msg.boot, now):
+            counters["restarted"] += 1
+        self._raw[vid] = Held(msg, now)
+        self._latest[vid] = Entry(kept, now)
+        if msg.flags & IN_RING:
+            self._out_since.pop(vid, None)
+        else:
+            self._out_since.setdefault(vid, now)
+            trim(self._out_since, self._latest)
+        if self.ghosts.discard(vid):
+            counters["ghost_heard_again"] += 1
+        counters["accepted"] += 1
+        return None
+
+
+def test_admission_with_the_current_boot_read_once_equals_the_two_calls() -> None:
+    from companion.mission.path import line_path
+    from companion.plausibility import Limits
+
+    rng = np.random.default_rng(5)
+    path = line_path((0.0, 0.0), (300.0, 0.0), 10.0)
+    for case in range(40):
+        limits = None if case % 4 == 0 else Limits(v_max=4.0, vehicle_speed=10.0,
+                                                   transit_speed=1.0, radius=15.0, path=path,
+                                                   area_margin=50.0)  # fmt: skip
+        clock = FakeClock(100.0)
+        new = NeighbourTable(0, 1.0, clock, limits)
+        old = _TableBefore(0, 1.0, clock, limits)
+        seq = {v: 0 for v in range(6)}
+        for _ in range(150):
+            clock.t += float(rng.choice([0.05, 0.05, 0.4, 6.0]))
+            batch = []
+            for _ in range(int(rng.integers(0, 6))):
+                v = int(rng.integers(0, 6))
+                seq[v] += int(rng.choice([1, 1, 1, 0, -1, 5000]))
+                boot = int(rng.choice([7, 7, 7, 6, 8]))
+                pos = (float(rng.normal(0, 20)), float(rng.normal(0, 20)), -8.0)
+                vel = (float(rng.normal(0, 3)), float(rng.normal(0, 3)), 0.0)
+                flags = int(rng.choice([IN_RING | FORMED, IN_RING, 0]))
+                batch.append(StateMsg(v, boot, seq[v] % 2**32, clock.t, pos, vel,
+                                      float(rng.uniform(0, 40)), float(rng.uniform(0, 2)), 0,
+                                      int(rng.integers(0, 3)), flags))  # fmt: skip
+            assert new.admit_all(batch) == old.admit_all(batch)
+            if rng.random() < 0.05:
+                gone = int(rng.integers(1, 6))
+                new.remove(gone)
+                old.remove(gone)
+            assert new.fresh() == old.fresh() and new.counters == old.counters
+            assert new.boots.current == old.boots.current
+            assert [g.msg for g in new.ghosts] == [g.msg for g in old.ghosts]
+
+
+def test_the_tick_records_own_state_is_rounded_as_before() -> None:
+    from companion.daemon import _rounded
+
+    rng = np.random.default_rng(4)
+    for _ in range(3000):
+        pos, vel = rng.normal(0, 10.0 ** rng.integers(-3, 5), 3), rng.normal(0, 3, 3)
+        if rng.random() < 0.05:
+            pos[int(rng.integers(0, 3))] = rng.choice([np.nan, np.inf, -0.0, 2.0005, -1.0015])
+        own = OwnState(pos, vel, 0.0)
+        want = [round(float(x), 3) for x in (*own.pos, *own.vel)]
+        got = _rounded(own)
+        assert [math.copysign(1, x) for x in got] == [math.copysign(1, x) for x in want]
+        assert np.array_equal(got, want, equal_nan=True)
+
+
+def test_out_of_ring_at_one_clock_reading_is_in_ring_per_vehicle() -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        clock = FakeClock(100.0)
+        table = NeighbourTable(0, 1e9, clock)
+        for _ in range(int(rng.integers(1, 60))):
+            clock.t += float(rng.choice([0.0, 0.05, 0.5, 1.0, 2.0]))
+            v = int(rng.integers(1, 12))
+            flags = int(rng.choice([IN_RING, 0, 0]))
+            table.admit(StateMsg(v, 1, int(clock.t * 100), 0.0, (0.0, 0.0, 0.0),
+                                 (0.0, 0.0, 0.0), 0.0, 0.0, 0, 0, flags))  # fmt: skip
+        for grace in (0.0, 0.5, 1.0, 2.0, float(rng.uniform(0, 3))):
+            want = {v for v in range(1, 12) if not table.in_ring(v, grace)}
+            assert table.out_of_ring(grace) == want
