@@ -476,7 +476,7 @@ class Companion:
         return TickRecord(
             t=round(now, 4), state=self.state.value, phase=p.phase, s=round(p.s, 3),
             centre_speed=round(p.centre_speed, 3),
-            own=None if own is None else [round(float(x), 3) for x in (*own.pos, *own.vel)],
+            own=None if own is None else _rounded(own),
             neighbours=plan.used if plan else [], cmd_law=plan.cmd_law if plan else None,
             cmd_out=plan.velocity if plan else None,
             action=plan.action.value if plan and self.state in _LAW_STATES else None,
@@ -653,6 +653,11 @@ class Companion:
             self.bus.close()
             ap.close()
             self.tick_log.close()
+
+
+def _rounded(own: OwnState) -> list[float]:
+    """Our position and velocity as the tick record holds them, to the millimetre."""
+    return [round(x, 3) for x in own.pos.tolist() + own.vel.tolist()]
 
 
 def _role(memory: Memory, vehicle: int) -> dict[str, Any]:

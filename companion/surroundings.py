@@ -56,9 +56,10 @@ def surroundings(
     members: list[Entry] = []
     out: set[int] = set()
     points: list[tuple[float, float, float, float]] = []  # north, east, down, extra margin
+    left_ring = table.out_of_ring(cfg.ring_grace)
     for entry in fresh:
         vid = entry.msg.vehicle
-        if vid in present and table.in_ring(vid, cfg.ring_grace):
+        if vid in present and vid not in left_ring:
             members.append(entry)
             continue
         out.add(vid)

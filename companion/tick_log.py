@@ -37,7 +37,9 @@ class TickRecord:
     urgent: list[float] | None = None
 
 
-_ENCODER = json.JSONEncoder(separators=(",", ":"))  # json.dumps's, made once (not per tick)
+# json.dumps's, made once (not per tick); a record is flat (numbers, strings, lists of
+# them), so there is no cycle to look for
+_ENCODER = json.JSONEncoder(separators=(",", ":"), check_circular=False)
 
 
 class TickLog:
