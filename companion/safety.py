@@ -170,7 +170,7 @@ class SafetyFilter:
             _asc(obstacles.offsets, np.float64).reshape(-1, 2),
             _asc(obstacles.margins, np.float64).reshape(-1),
             cfg.safety_distance + max(extra_margin, 0.0), cfg.max_accel, cfg.max_speed_xy,
-            float(dt), cfg.response_lag, min(max(own.age, 0.0), cfg.own_stale_after),
+            float(dt), cfg.response_lag, float(min(max(own.age, 0.0), cfg.own_stale_after)),
             float(base[0]), float(base[1]),
         )  # fmt: skip
         if changed:
