@@ -88,7 +88,9 @@ def new_signing(key: bytes | None, link_id: int, sign_outgoing: bool = True) -> 
     return s
 
 
-def check_signature(parser: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+def check_signature(
+    parser: Any, msgbuf: bytes | bytearray, src_system: int, src_component: int
+) -> bool:
     """Signature first, then the stream's timestamp (see the module's docstring)."""
     signing = parser.signing
     digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]

@@ -32,6 +32,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from companion.autopilot.failsafe_setup import FailsafeSetup
+from companion.autopilot.frame_peek import fields, peek, picker
 from companion.autopilot.interface import (
     Autopilot,
     CommandResult,
@@ -54,6 +55,7 @@ from companion.config import AutopilotConfig
 from companion.diag_file import DiagnosticFile
 from swarm_common.mavlink_signing import (
     carried_signature,
+    check_signature,
     install,
     keep_current,
     read_key,
@@ -140,6 +142,7 @@ class MavlinkDriver:
     telemetry: Telemetry = field(default_factory=Telemetry)
     counters: Counter[str] = field(default_factory=Counter)
     vehicle: int | None = None
+    fast_path: bool = True  # False: every datagram through pymavlink's parser (see _shortcut)
 
     def __post_init__(self) -> None:
         self.conn: Any = None
@@ -303,8 +306,11 @@ class MavlinkDriver:
         self._drain(self.clock())
 
     def _drain(self, now: float) -> None:
+        conn = self.conn
+        quick = self.fast_path and self._tlog is None and isinstance(conn, PinnedUdp)
+        shortcut = self._shortcut if quick else None
         for _ in range(1000):  # bounded: at most this many messages per call
-            msg = self.conn.recv_msg()
+            msg = conn.recv_msg(shortcut, now) if shortcut is not None else conn.recv_msg()
             if msg is None:
                 break
             self._on_message(msg, now)
@@ -369,42 +375,95 @@ class MavlinkDriver:
         if not pinned:  # the autopilot's, but before its heartbeat told us where it is
             self.counters["before_pin"] += 1
             return
+        self.telemetry.heard_at = now
+        by_fields = _FIELD_READERS.get(kind)
+        if by_fields is not None:
+            read, names = by_fields
+            read(self, now, *[getattr(msg, name) for name in names])
+            return
+        by_message = _MESSAGE_READERS.get(kind)
+        if by_message is not None:
+            by_message(self, msg, now)
+
+    # What is read of each message: a few fields (_FIELD_READERS), or the message (_MESSAGE_
+    # READERS). A field reader is given the same values by pymavlink's message and by
+    # _shortcut's unpacked payload.
+    def _position(
+        self, now: float, stamp_ms: int, lat: int, lon: int, alt: int, vx: int, vy: int, vz: int
+    ) -> None:
         t = self.telemetry
-        t.heard_at = now
-        if kind == "GLOBAL_POSITION_INT":
-            t.lat, t.lon, t.alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
-            t.vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
-            t.received = now
-            t.lag = self.report_lag.update(now, msg.time_boot_ms / 1000.0)
-            if self.report_lag.rebooted:
-                self._rebooted(msg.time_boot_ms / 1000.0)
-        elif kind == "SYS_STATUS":
-            self._sensors_health = int(msg.onboard_control_sensors_health)
-            self._sys_status_seen = True
-            battery_from_sys_status(t, int(msg.voltage_battery), int(msg.battery_remaining))
-        elif kind == "BATTERY_STATUS":
-            battery_from_status(t, int(msg.id), list(msg.voltages), int(msg.battery_remaining))
-        elif kind == "GPS_RAW_INT":
-            self._gps_fix = int(msg.fix_type)
-            t.gps_fix = self._gps_fix
-            t.gps_sats = -1 if msg.satellites_visible == 255 else int(msg.satellites_visible)
-        elif kind == "EXTENDED_SYS_STATE":
-            t.landed = _landed(int(msg.landed_state))
-        elif kind == "HOME_POSITION":
-            self.home_alt = msg.altitude / 1000.0
-        elif kind == "COMMAND_ACK":
-            self._on_ack(int(msg.command), int(msg.result))
-        elif kind == "PARAM_VALUE":
-            if self.failsafe is not None:
-                name = str(msg.param_id).rstrip("\x00")
-                value = self._profile.decode_param(float(msg.param_value), int(msg.param_type))
-                self.failsafe.answer(name, value)
-        elif kind == "STATUSTEXT":
-            self.counters["statustext"] += 1
-            self.texts.heard(
-                str(msg.text), int(msg.severity), now, int(getattr(msg, "id", 0) or 0),
-                int(getattr(msg, "chunk_seq", 0) or 0),
-            )  # fmt: skip
+        t.lat, t.lon, t.alt = lat / 1e7, lon / 1e7, alt / 1000.0
+        t.vel = (vx / 100.0, vy / 100.0, vz / 100.0)
+        t.received = now
+        t.lag = self.report_lag.update(now, stamp_ms / 1000.0)
+        if self.report_lag.rebooted:
+            self._rebooted(stamp_ms / 1000.0)
+
+    def _sys_status(self, now: float, health: int, millivolts: int, remaining: int) -> None:
+        self._sensors_health = int(health)
+        self._sys_status_seen = True
+        battery_from_sys_status(self.telemetry, int(millivolts), int(remaining))
+
+    def _gps(self, now: float, fix_type: int, satellites: int) -> None:
+        t = self.telemetry
+        self._gps_fix = int(fix_type)
+        t.gps_fix = self._gps_fix
+        t.gps_sats = -1 if satellites == 255 else int(satellites)
+
+    def _extended_state(self, now: float, landed_state: int) -> None:
+        self.telemetry.landed = _landed(int(landed_state))
+
+    def _read_battery(self, msg: Any, now: float) -> None:
+        battery_from_status(
+            self.telemetry, int(msg.id), list(msg.voltages), int(msg.battery_remaining)
+        )
+
+    def _read_home(self, msg: Any, now: float) -> None:
+        self.home_alt = msg.altitude / 1000.0
+
+    def _read_ack(self, msg: Any, now: float) -> None:
+        self._on_ack(int(msg.command), int(msg.result))
+
+    def _read_param(self, msg: Any, now: float) -> None:
+        if self.failsafe is not None:
+            name = str(msg.param_id).rstrip("\x00")
+            value = self._profile.decode_param(float(msg.param_value), int(msg.param_type))
+            self.failsafe.answer(name, value)
+
+    def _read_text(self, msg: Any, now: float) -> None:
+        self.counters["statustext"] += 1
+        self.texts.heard(
+            str(msg.text), int(msg.severity), now, int(getattr(msg, "id", 0) or 0),
+            int(getattr(msg, "chunk_seq", 0) or 0),
+        )  # fmt: skip
+
+    def _shortcut(self, data: bytes, now: float) -> bool:
+        """Take in a datagram without pymavlink's decode when it is one sound frame
+        (:func:`~companion.autopilot.frame_peek.peek`) of the pinned autopilot's, correctly
+        signed when signing is on, of a message read for a few fields or not at all: the
+        same effect as :meth:`_on_message` on the decoded message. False (nothing done):
+        the parser takes it, and whatever it would count is counted there."""
+        conn = self.conn
+        parser = conn.parser()
+        head = peek(parser, data)
+        if head is None:
+            return False
+        msgid, src, comp, signed, end = head
+        if src != self.target or comp != 1 or conn.peer is None or msgid in _DECODED_IDS:
+            return False
+        signing = parser.signing
+        if signing.secret_key is not None:
+            if not signed or not check_signature(parser, data, src, comp):
+                return False  # refused by the parser too, and counted there
+            signing.goodsig_count += 1
+        if signed:
+            signing.sig_count += 1
+        self.telemetry.heard_at = now
+        fast = _FAST_READERS.get(msgid)
+        if fast is not None:
+            read, msgtype, pick = fast
+            read(self, now, *pick(fields(msgtype, data, end)))
+        return True
 
     def _rebooted(self, stamp: float) -> None:
         """The autopilot's clock stepped back (:class:`ReportLag`): a new boot, which has
@@ -494,6 +553,33 @@ class MavlinkDriver:
             0, 0, 0, yaw or 0.0, 0,
         )  # fmt: skip
         self.counters["setpoints_sent"] += 1
+
+
+_FIELD_READERS: dict[str, tuple[Callable[..., None], tuple[str, ...]]] = {
+    "GLOBAL_POSITION_INT": (
+        MavlinkDriver._position, ("time_boot_ms", "lat", "lon", "alt", "vx", "vy", "vz"),
+    ),
+    "SYS_STATUS": (
+        MavlinkDriver._sys_status,
+        ("onboard_control_sensors_health", "voltage_battery", "battery_remaining"),
+    ),
+    "GPS_RAW_INT": (MavlinkDriver._gps, ("fix_type", "satellites_visible")),
+    "EXTENDED_SYS_STATE": (MavlinkDriver._extended_state, ("landed_state",)),
+}  # fmt: skip
+_MESSAGE_READERS: dict[str, Callable[[MavlinkDriver, Any, float], None]] = {
+    "BATTERY_STATUS": MavlinkDriver._read_battery,
+    "HOME_POSITION": MavlinkDriver._read_home,
+    "COMMAND_ACK": MavlinkDriver._read_ack,
+    "PARAM_VALUE": MavlinkDriver._read_param,
+    "STATUSTEXT": MavlinkDriver._read_text,
+}
+_TYPES = {cls.msgname: cls for cls in mav.mavlink_map.values()}
+# Left to pymavlink's decode: the heartbeat and the messages read whole.
+_DECODED_IDS = frozenset(_TYPES[kind].id for kind in ("HEARTBEAT", *_MESSAGE_READERS))
+_FAST_READERS = {  # message id → its field reader, its pymavlink class, the fields' picker
+    _TYPES[kind].id: (read, _TYPES[kind], picker(_TYPES[kind], names))
+    for kind, (read, names) in _FIELD_READERS.items()
+}
 
 
 def _implements(driver: MavlinkDriver) -> Autopilot:

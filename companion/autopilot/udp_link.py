@@ -11,7 +11,8 @@ and ``udpout`` answers whoever sends. :class:`PinnedUdp` instead
 * parses each datagram alone, as a fresh parser that shares the link's signing state would
   (:func:`~swarm_common.mavlink_signing.parse_datagram`: a datagram is a unit, a truncated
   frame cannot swallow the next datagram's), and tags each message with the address it
-  came from (:attr:`last_address`);
+  came from (:attr:`last_address`), unless a shortcut took it in whole (the driver's
+  :meth:`~companion.autopilot.mavlink_driver.MavlinkDriver._shortcut`);
 * reads at most :attr:`budget` datagrams between two :meth:`refill` calls, so a flood
   cannot hold one poll for long.
 
@@ -23,8 +24,10 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 import socket
 from collections import Counter, deque
+from collections.abc import Callable
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -76,6 +79,9 @@ class PinnedUdp(mavutil.mavudp):
         self.budget = DATAGRAMS_PER_POLL
         self._queue: deque[tuple[Any, Address]] = deque()
         self._parser: Any = None  # made again if the link's signing state is replaced
+        self._readable = select.poll()  # after a datagram, whether another waits: see recv
+        self._readable.register(self.port.fileno(), select.POLLIN)
+        self._unasked = True  # the next read goes ahead without asking
 
     # ------------------------------------------------------------------------- peer
     def pin(self, address: Address) -> None:
@@ -89,13 +95,22 @@ class PinnedUdp(mavutil.mavudp):
     def refill(self) -> None:
         """A new poll: the datagram budget starts again."""
         self.budget = DATAGRAMS_PER_POLL
+        self._unasked = True
 
     # ---------------------------------------------------------------------- receive
     def recv(self, n: int | None = None) -> bytes:
-        """The next datagram from an acceptable source (b"" when none is waiting)."""
+        """The next datagram from an acceptable source (b"" when none is waiting). The first
+        read after :meth:`refill` just tries (the caller was told the link is readable);
+        each later one asks ``poll`` first, which costs less than the EAGAIN of a read that
+        finds nothing (a Python exception)."""
         while self.budget > 0:
+            if not self._unasked and not self._readable.poll(0):
+                return b""
+            self._unasked = False
             try:
                 data, addr = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+            except BlockingIOError:  # EAGAIN, EWOULDBLOCK: nothing waiting
+                return b""
             except OSError as err:
                 if err.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
                     return b""
@@ -108,19 +123,29 @@ class PinnedUdp(mavutil.mavudp):
             return bytes(data)
         return b""
 
-    def recv_msg(self) -> Any:
-        """The next message, each datagram parsed on its own (None when none is waiting)."""
+    def parser(self) -> Any:
+        """The link's datagram parser (made again when its signing state is replaced)."""
+        parser = self._parser
+        if parser is None or parser.signing is not self.mav.signing:
+            parser = self._parser = datagram_parser(self.mav.signing)
+        return parser
+
+    def recv_msg(
+        self, shortcut: Callable[[bytes, float], bool] | None = None, now: float = 0.0
+    ) -> Any:
+        """The next message, each datagram parsed on its own (None when none is waiting).
+        ``shortcut``: offered each datagram first (with ``now``); one it took in (True) is
+        not parsed."""
         while not self._queue:
             data = self.recv()
             if not data:
                 return None
+            if shortcut is not None and shortcut(data, now):
+                continue
             addr = self.last_address
             assert addr is not None
-            parser = self._parser
-            if parser is None or parser.signing is not self.mav.signing:
-                parser = self._parser = datagram_parser(self.mav.signing)
             try:
-                msgs = parse_datagram(parser, data)
+                msgs = parse_datagram(self.parser(), data)
             except Exception:  # a frame pymavlink cannot even classify
                 self.counters["bad_data"] += 1
                 continue
