@@ -165,6 +165,12 @@ class MavlinkDriver:
         self.failsafe: FailsafeSetup | None = None  # the companion-loss parameters, per link
         self.texts = AutopilotTexts(f"autopilot {self.target or '?'}")  # its STATUSTEXTs
         self.report_lag = ReportLag()  # how much later than usual the positions arrive
+        self._verdicts: dict[tuple[Any, ...], tuple[bool, str]] = {}  # readiness, by health
+        self._setpoint: Any = None  # the SET_POSITION_TARGET_LOCAL_NED sent, fields updated
+        self._heartbeat = mav.MAVLink_heartbeat_message(  # ours, always the same (packed anew)
+            mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+            mav.MAV_STATE_ACTIVE, 3,
+        )  # fmt: skip
 
     @property
     def profile(self) -> AutopilotProfile:
@@ -249,7 +255,7 @@ class MavlinkDriver:
             keep_current(signing)  # our stamps follow the clock (a restarted autopilot)
         pinned = isinstance(self.conn, PinnedUdp)
         if pinned:
-            self.conn.refill()
+            self.conn.refill(readable=False)
         self._drain(now)  # first: after a freeze of ours, the autopilot's backlog is waiting
         if pinned and self.conn.peer is not None and not self.connected:
             self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
@@ -257,13 +263,27 @@ class MavlinkDriver:
             self._drain(now)
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
-            self.conn.mav.heartbeat_send(
-                mav.MAV_TYPE_ONBOARD_CONTROLLER,
-                mav.MAV_AUTOPILOT_INVALID,
-                0,
-                0,
-                mav.MAV_STATE_ACTIVE,
-            )
+            self.conn.mav.send(self._heartbeat)
+        if self._pending:
+            self._resend(now)
+        live = self.connected
+        if (
+            self._streams_requested
+            and live
+            and (now - max(self.telemetry.received, self._streams_at) > self.cfg.link_timeout)
+        ):  # the link lives but no position comes: ask again (a request lost, a reboot)
+            self._streams_requested = False
+            self.counters["streams_requested_again"] += 1
+        if live and not self._streams_requested and self._kind is not None:
+            self.request_streams()
+        self._configure_failsafe(now)
+        if self._kind is not None:
+            self._judge_readiness()
+        if self._tlog is not None:
+            self._tlog.flush()  # a tlog is for after a crash: keep it on disk
+
+    def _resend(self, now: float) -> None:
+        """Resend the commands whose ACK is late; give up on those out of retries."""
         for key, p in list(self._pending.items()):
             if now - p.sent_at >= self.cfg.command_timeout:
                 if p.attempts > self.cfg.command_retries:
@@ -271,30 +291,27 @@ class MavlinkDriver:
                     self.counters["command_timeout"] += 1
                 else:
                     self._send_command(p, now, confirmation=p.attempts)
-        if (
-            self._streams_requested
-            and self.connected
-            and (now - max(self.telemetry.received, self._streams_at) > self.cfg.link_timeout)
-        ):  # the link lives but no position comes: ask again (a request lost, a reboot)
-            self._streams_requested = False
-            self.counters["streams_requested_again"] += 1
-        if self.connected and not self._streams_requested and self._kind is not None:
-            self.request_streams()
-        self._configure_failsafe(now)
-        if self._kind is not None:
-            t = self.telemetry
+
+    def _judge_readiness(self) -> None:
+        """The autopilot's verdict (its profile's, from its health; judged once per health
+        report), held back while the companion-loss parameters are not set."""
+        t = self.telemetry
+        key = (self._profile, self._sensors_health, self._gps_fix, self._sys_status_seen)
+        verdict = self._verdicts.get(key)
+        if verdict is None:
             health = Health.from_sys_status(self._sensors_health, self._gps_fix)
             if not self._sys_status_seen:
                 health = Health(False, False, False, self._gps_fix)
-            t.ready, why = self._profile.readiness(health)
-            t.not_ready_because = self.texts.explain(t.ready, why)
-            if t.ready and (self.failsafe is None or not self.failsafe.done):
-                t.ready = False  # never armed with the companion-loss behaviour unknown
-                t.not_ready_because = (
-                    self.failsafe.why if self.failsafe else "configuring failsafe: no link"
-                )
-        if self._tlog is not None:
-            self._tlog.flush()  # a tlog is for after a crash: keep it on disk
+            verdict = self._verdicts[key] = self._profile.readiness(health)
+            if len(self._verdicts) > 64:  # bounded, whatever the autopilot reports
+                self._verdicts = {key: verdict}
+        t.ready, why = verdict
+        t.not_ready_because = self.texts.explain(t.ready, why)
+        if t.ready and (self.failsafe is None or not self.failsafe.done):
+            t.ready = False  # never armed with the companion-loss behaviour unknown
+            t.not_ready_because = (
+                self.failsafe.why if self.failsafe else "configuring failsafe: no link"
+            )
 
     def receive(self) -> None:
         """Only take in what arrived (between ticks): no resends, heartbeat, failsafe set-up
@@ -302,7 +319,7 @@ class MavlinkDriver:
         if self.conn is None:
             return
         if isinstance(self.conn, PinnedUdp):
-            self.conn.refill()
+            self.conn.refill(readable=True)  # the daemon's select said so
         self._drain(self.clock())
 
     def _drain(self, now: float) -> None:
@@ -547,11 +564,16 @@ class MavlinkDriver:
         if self.conn is None or self.target is None:
             return
         yaw = yaw_for(self.cfg.yaw, vn, ve)
-        mask = VELOCITY_ONLY if yaw is None else VELOCITY_ONLY & ~YAW_IGNORE
-        self.conn.mav.set_position_target_local_ned_send(
-            0, self.target, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn, ve, vd,
-            0, 0, 0, yaw or 0.0, 0,
-        )  # fmt: skip
+        m = self._setpoint
+        if m is None or m.target_system != self.target:
+            m = self._setpoint = mav.MAVLink_set_position_target_local_ned_message(
+                0, self.target, 1, mav.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY, 0, 0, 0, 0, 0, 0,
+                0, 0, 0, 0.0, 0,
+            )  # fmt: skip
+        m.vx, m.vy, m.vz = vn, ve, vd  # only these change: pymavlink packs and signs it anew
+        m.type_mask = VELOCITY_ONLY if yaw is None else VELOCITY_ONLY & ~YAW_IGNORE
+        m.yaw = yaw or 0.0
+        self.conn.mav.send(m)
         self.counters["setpoints_sent"] += 1
 
 

@@ -81,7 +81,7 @@ class PinnedUdp(mavutil.mavudp):
         self._parser: Any = None  # made again if the link's signing state is replaced
         self._readable = select.poll()  # after a datagram, whether another waits: see recv
         self._readable.register(self.port.fileno(), select.POLLIN)
-        self._unasked = True  # the next read goes ahead without asking
+        self._unasked = False  # the next read goes ahead without asking (see refill)
 
     # ------------------------------------------------------------------------- peer
     def pin(self, address: Address) -> None:
@@ -92,16 +92,17 @@ class PinnedUdp(mavutil.mavudp):
     def unpin(self) -> None:
         self.peer = None
 
-    def refill(self) -> None:
-        """A new poll: the datagram budget starts again."""
+    def refill(self, readable: bool = False) -> None:
+        """A new poll: the datagram budget starts again. ``readable``: the caller knows a
+        datagram waits (the first read need not ask)."""
         self.budget = DATAGRAMS_PER_POLL
-        self._unasked = True
+        self._unasked = readable
 
     # ---------------------------------------------------------------------- receive
     def recv(self, n: int | None = None) -> bytes:
         """The next datagram from an acceptable source (b"" when none is waiting). The first
-        read after :meth:`refill` just tries (the caller was told the link is readable);
-        each later one asks ``poll`` first, which costs less than the EAGAIN of a read that
+        read after :meth:`refill` ``(readable=True)`` just tries; every other one asks
+        ``poll`` first, which costs less than the EAGAIN of a read that
         finds nothing (a Python exception)."""
         while self.budget > 0:
             if not self._unasked and not self._readable.poll(0):
