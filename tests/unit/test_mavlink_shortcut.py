@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 import sim_bridge.fleet as fleet_mod
 from companion.autopilot.mavlink_driver import MavlinkDriver
+from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
 from swarm_common.mavlink_signing import new_signing, now_timestamp
 from swarm_tools.bench import fuzz_frames
@@ -261,3 +262,53 @@ def test_a_frame_of_a_message_the_driver_does_not_read_is_checked_and_not_decode
         pair.feed(hud[:-2] + struct.pack("<H", 0))  # a bad CRC
         assert pair.taken == 1 and pair.fast.counters["bad_data"] == 1
         assert _state(pair.fast) == _state(pair.slow)
+
+
+class _Wire:
+    """Stands in for the link's file: keeps each frame written."""
+
+    def __init__(self) -> None:
+        self.frames: list[bytes] = []
+
+    def write(self, buf: bytes) -> None:
+        self.frames.append(bytes(buf))
+
+
+@pytest.mark.parametrize("yaw", ["hold", "velocity"])
+@pytest.mark.parametrize("signed", [False, True])
+def test_the_kept_setpoint_and_heartbeat_send_what_pymavlinks_send_calls_do(
+    yaw: str, signed: bool, tmp_path: Path
+) -> None:
+    key = _key_file(tmp_path) if signed else None
+    cfg = AutopilotConfig(url="udpin:127.0.0.1:0", signing_key=key, yaw=yaw)  # type: ignore[arg-type]
+    clock = [10.0]
+    d = MavlinkDriver(cfg, clock=lambda: clock[0], vehicle=2)
+    d.open()
+    try:
+        got, want = _Wire(), _Wire()
+        d.conn.write = got.write  # type: ignore[method-assign]
+        twin = mav.MAVLink(want, srcSystem=d.conn.mav.srcSystem, srcComponent=191)
+        twin.signing = d.conn.mav.signing if signed else twin.signing
+        rng = random.Random(4)
+        for k in range(40):
+            vn, ve, vd = (rng.uniform(-3, 3) * (k % 3 != 0) for _ in range(3))
+            twin.seq, stamp = d.conn.mav.seq, twin.signing.timestamp
+            d.send_velocity(vn, ve, vd)
+            twin.signing.timestamp = stamp  # the same signing state for the twin's frame
+            heading = yaw_for(yaw, vn, ve)
+            mask = 0x0DC7 if heading is None else 0x09C7
+            twin.set_position_target_local_ned_send(
+                0, 3, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn, ve, vd, 0, 0, 0,
+                heading or 0.0, 0,
+            )  # fmt: skip
+        if not signed:  # the heartbeat, due at the first poll (signed: stamps follow the clock)
+            twin.seq = d.conn.mav.seq
+            d.poll()
+            twin.heartbeat_send(
+                mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                mav.MAV_STATE_ACTIVE,
+            )  # fmt: skip
+            got.frames = got.frames[:41]  # the poll's stream requests follow (none: no link)
+        assert got.frames == want.frames and len(got.frames) == 40 + (not signed)
+    finally:
+        d.close()
