@@ -34,11 +34,13 @@ class FailsafeSetup:
 
     @property
     def done(self) -> bool:
-        return all(name in self.confirmed for name in self.wanted)
+        return self.confirmed.issuperset(self.wanted)
 
     @property
     def current(self) -> str | None:
         """The first parameter not read back yet (None when all are)."""
+        if self.confirmed.issuperset(self.wanted):
+            return None  # the common case, every tick once set: no generator
         return next((n for n in self.wanted if n not in self.confirmed), None)
 
     @property

@@ -257,16 +257,17 @@ class MavlinkDriver:
         if pinned:
             self.conn.refill(readable=False)
         self._drain(now)  # first: after a freeze of ours, the autopilot's backlog is waiting
-        if pinned and self.conn.peer is not None and not self.connected:
+        live = self.connected
+        if pinned and self.conn.peer is not None and not live:
             self.conn.unpin()  # silent for link_timeout: whoever is the autopilot now
             self.counters["peer_unpinned"] += 1
             self._drain(now)
+            live = self.connected
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             self.conn.mav.send(self._heartbeat)
         if self._pending:
             self._resend(now)
-        live = self.connected
         if (
             self._streams_requested
             and live
@@ -276,7 +277,7 @@ class MavlinkDriver:
             self.counters["streams_requested_again"] += 1
         if live and not self._streams_requested and self._kind is not None:
             self.request_streams()
-        self._configure_failsafe(now)
+        self._configure_failsafe(now, live)
         if self._kind is not None:
             self._judge_readiness()
         if self._tlog is not None:
@@ -332,10 +333,10 @@ class MavlinkDriver:
                 break
             self._on_message(msg, now)
 
-    def _configure_failsafe(self, now: float) -> None:
+    def _configure_failsafe(self, now: float, live: bool) -> None:
         """Set the profile's companion-loss parameters, one PARAM_SET at a time, each until
         it is read back; afresh on every new link (a restarted autopilot is asked again)."""
-        if not self.connected or self._kind is None or self.conn is None:
+        if not live or self._kind is None or self.conn is None:
             self.failsafe = None
             return
         if self.failsafe is None:
