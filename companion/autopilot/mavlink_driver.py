@@ -325,10 +325,18 @@ class MavlinkDriver:
 
     def _drain(self, now: float) -> None:
         conn = self.conn
-        quick = self.fast_path and self._tlog is None and isinstance(conn, PinnedUdp)
-        shortcut = self._shortcut if quick else None
+        if self.fast_path and self._tlog is None and isinstance(conn, PinnedUdp):
+            take = self._shortcut
+            for _ in range(1000):  # bounded: at most this many datagrams per call
+                data = conn.recv()
+                if not data:
+                    return
+                if not take(data, now):  # the parser's, then, message by message
+                    for msg in conn.parse(data):
+                        self._on_message(msg, now)
+            return
         for _ in range(1000):  # bounded: at most this many messages per call
-            msg = conn.recv_msg(shortcut, now) if shortcut is not None else conn.recv_msg()
+            msg = conn.recv_msg()
             if msg is None:
                 break
             self._on_message(msg, now)

@@ -27,7 +27,6 @@ import os
 import select
 import socket
 from collections import Counter, deque
-from collections.abc import Callable
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -131,26 +130,24 @@ class PinnedUdp(mavutil.mavudp):
             parser = self._parser = datagram_parser(self.mav.signing)
         return parser
 
-    def recv_msg(
-        self, shortcut: Callable[[bytes, float], bool] | None = None, now: float = 0.0
-    ) -> Any:
-        """The next message, each datagram parsed on its own (None when none is waiting).
-        ``shortcut``: offered each datagram first (with ``now``); one it took in (True) is
-        not parsed."""
+    def parse(self, data: bytes) -> list[Any]:
+        """The messages of one datagram, parsed on its own; one pymavlink cannot even
+        classify is counted (``bad_data``) and gives none."""
+        try:
+            return parse_datagram(self.parser(), data)
+        except Exception:
+            self.counters["bad_data"] += 1
+            return []
+
+    def recv_msg(self) -> Any:
+        """The next message, each datagram parsed on its own (None when none is waiting)."""
         while not self._queue:
             data = self.recv()
             if not data:
                 return None
-            if shortcut is not None and shortcut(data, now):
-                continue
             addr = self.last_address
             assert addr is not None
-            try:
-                msgs = parse_datagram(self.parser(), data)
-            except Exception:  # a frame pymavlink cannot even classify
-                self.counters["bad_data"] += 1
-                continue
-            self._queue.extend((m, addr) for m in msgs)
+            self._queue.extend((m, addr) for m in self.parse(data))
         msg, self.last_address = self._queue.popleft()
         return msg
 
