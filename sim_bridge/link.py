@@ -100,11 +100,15 @@ class Outbox:
 
     def flush(self) -> None:
         """Send every waiting frame (each link's :meth:`MavlinkLink.send_now`); close the
-        outbox."""
+        outbox. A send that raises costs only its own frame (counted ``send_failed`` on its
+        vehicle); the rest of the step's frames still go out."""
         self.open = False
         frames, self.frames = self.frames, []
         for link, buf, addr in frames:
-            link.send_now(buf, addr)
+            try:
+                link.send_now(buf, addr)
+            except Exception:  # a transport's own error (closed mid-way, a bad address)
+                link.ap.counters["send_failed"] += 1
 
 
 class MavlinkLink(asyncio.DatagramProtocol):

@@ -85,3 +85,20 @@ def test_outside_a_step_and_closed_transports() -> None:
     links[1].transport.closing = True  # type: ignore[union-attr]  # closed meanwhile: dropped
     outbox.flush()
     assert [tag for tag, _, _ in out[6:]] == [0, 0, 2, 2]
+
+
+class _Broken(_Wire):
+    def sendto(self, buf: bytes, addr: Any) -> None:
+        raise RuntimeError("transport gone")
+
+
+def test_one_failing_send_costs_only_its_own_frame() -> None:
+    out: list[tuple[int, bytes, Any]] = []
+    outbox = Outbox()
+    links = _links(outbox, out)
+    links[1].transport = links[1].sock = _Broken(out, 1)  # type: ignore[assignment]
+    outbox.open = True
+    _send_round(links, 0)
+    outbox.flush()
+    assert [tag for tag, _, _ in out] == [0, 0, 2, 2]
+    assert links[1].ap.counters["send_failed"] == 2 and not outbox.frames
