@@ -12,8 +12,8 @@ folder nobody else may rename it out of (ours or root's, not writable by others 
 sticky); a home under a shared directory (``HOME=/tmp``, a loose ``XDG_CACHE_HOME``) planted
 by another user fails that. Otherwise, or without a writable cache home, the folder is in the
 shared temporary directory, our own there (``swarm-companion-<uid>``, 0700, checked the same
-way); one planted by another user is not used (a fresh private folder instead, compiled
-afresh).
+way); one planted by another user is not used (a private ``swarm-companion-<uid>-*`` folder
+instead, made once and used again by later starts).
 """
 
 from __future__ import annotations
@@ -65,17 +65,32 @@ def _guarded(parent: Path) -> bool:
 
 def private_tmp_dir(tmp: Path) -> Path:
     """``tmp/swarm-companion-<uid>``, made 0700, if it is ours alone (:func:`ours_alone`);
-    else a fresh private folder in ``tmp``."""
+    else (planted by another user) a private ``swarm-companion-<uid>-*`` folder of ours
+    made by an earlier start, or a fresh one: one such folder, not one a start."""
     folder = tmp / f"swarm-companion-{os.getuid()}"
     try:
         folder.mkdir(mode=0o700)
     except FileExistsError:
         pass
     except OSError:
-        return Path(tempfile.mkdtemp(prefix="swarm-companion-", dir=tmp))
+        return _fallback_dir(tmp, folder.name)
     if not ours_alone(folder):
-        return Path(tempfile.mkdtemp(prefix="swarm-companion-", dir=tmp))
+        return _fallback_dir(tmp, folder.name)
     return folder
+
+
+def _fallback_dir(tmp: Path, name: str) -> Path:
+    """The first ``tmp/<name>-*`` folder that is ours alone (in a folder nobody else may
+    rename it out of), else a fresh private one (``mkdtemp``, 0700)."""
+    prefix = f"{name}-"
+    if _guarded(tmp):
+        for candidate in sorted(tmp.glob(prefix + "*")):
+            try:
+                if ours_alone(candidate):
+                    return candidate
+            except OSError:  # gone meanwhile
+                continue
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=tmp))
 
 
 numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]

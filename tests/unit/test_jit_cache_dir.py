@@ -65,3 +65,19 @@ def test_a_cache_home_under_a_folder_others_may_write_is_not_used(
     (mine / "swarm-companion").chmod(0o777)  # our own folder left loose
     monkeypatch.setenv("XDG_CACHE_HOME", str(mine))
     assert jit._cache_dir().parent == got
+
+
+def test_a_planted_folder_costs_one_private_folder_not_one_a_start(tmp_path: Path) -> None:
+    """Another user's ``swarm-companion-<uid>``: every start uses the same private folder of
+    ours instead of leaving a fresh one behind; a loose or linked look-alike is not it."""
+    name = f"swarm-companion-{os.getuid()}"
+    (tmp_path / name).mkdir(mode=0o777)
+    (tmp_path / name).chmod(0o777)
+    (tmp_path / f"{name}-0loose").mkdir(mode=0o777)
+    (tmp_path / f"{name}-0loose").chmod(0o777)
+    (tmp_path / f"{name}-0link").symlink_to(tmp_path / name)
+    first = private_tmp_dir(tmp_path)
+    assert first.name.startswith(f"{name}-") and _mode(first) == 0o700
+    assert not first.is_symlink() and first.name not in (f"{name}-0loose", f"{name}-0link")
+    assert all(private_tmp_dir(tmp_path) == first for _ in range(5))
+    assert len(list(tmp_path.iterdir())) == 4
