@@ -11,8 +11,9 @@ which requests to refuse; MAVSDK itself knows each autopilot's mode numbers.
 
 MAVSDK's position has no stamp and MAVSDK does not tell a rebooted autopilot from one that
 went on, so GLOBAL_POSITION_INT's ``time_boot_ms`` is read through its MavlinkDirect plugin:
-a stamp stepping back (:attr:`ReportLag.rebooted`) means a new boot, which has none of the
-streams or companion-loss parameters this link set; both are set again (counted
+the stamps give ``telemetry.lag`` as the pymavlink driver's do (MAVSDK's position is that
+message's), and one stepping back (:attr:`ReportLag.rebooted`) means a new boot, which has
+none of the streams or companion-loss parameters this link set; both are set again (counted
 ``autopilot_rebooted``) before it counts as ready. Positions that stop while the link lives
 (a reboot on an autopilot that streams nothing unasked, a request lost) make the driver
 ask for the streams again (``streams_requested_again``), as the pymavlink driver does.
@@ -155,7 +156,7 @@ class MavsdkDriver:
         self._failsafe_retry_at = -math.inf
         self._tlog: MavsdkTlog | None = None  # with ``autopilot.tlog``
         self._direct: Any = None  # MavlinkDirect: the positions' boot-time stamps
-        self._boot_clock = ReportLag()  # its ``rebooted`` only (MAVSDK's thread, locked)
+        self._boot_clock = ReportLag()  # lag and reboots (MAVSDK's thread, locked)
         self._rebooted_at: float | None = None  # the stamp a reboot was seen at, for poll
         self._failsafe_round = 0  # a round begun before a reboot must not count after it
         self.texts = AutopilotTexts(f"autopilot {self.cfg.system_id or '?'}")  # its STATUSTEXTs
@@ -293,6 +294,8 @@ class MavsdkDriver:
         t.lat, t.lon, t.alt = pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m
         t.vel = (vel.north_m_s, vel.east_m_s, vel.down_m_s)
         t.received = self._position_at
+        with self._lock:
+            t.lag = self._boot_clock.lag  # the newest position's, from its own stamp
         t.armed = bool(tel.armed())
         t.landed = LandedState(int(tel.landed_state()))  # MAVSDK's numbering is MAVLink's
         t.mode = _MODE.get(tel.flight_mode(), FlightMode.OTHER)
