@@ -21,7 +21,7 @@ from sim_bridge.modes import HOLDING, FlightMode
 from sim_bridge.personas.base import Persona, Setpoint
 from sim_bridge.realism import Disturbance, RealismNumbers
 from sim_bridge.vehicle import Target, VehicleLimits, VehicleState, step
-from swarm_common.geodesy import GeoPoint, ned_to_geodetic
+from swarm_common.geodesy import GeoPoint, geodetic_to_ned, ned_to_geodetic
 
 NEEDS_POSITION = {
     FlightMode.OFFBOARD, FlightMode.POSITION, FlightMode.HOLD, FlightMode.RTL,
@@ -262,6 +262,50 @@ class Flight:
             return mav.MAV_RESULT_DENIED
         self.takeoff_alt = alt
         return self.set_mode(FlightMode.TAKEOFF, "command")
+
+    def reposition(self, lat: float, lon: float, alt: float, change_mode: bool) -> int:
+        """DO_REPOSITION to ``lat``, ``lon`` (degrees), ``alt`` (m AMSL), NaN for unset: the
+        MAV_RESULT. Flown in the persona's :attr:`~Persona.reposition_mode` (switched to
+        with ``change_mode``); armed and in the air only (on the ground nothing moves, as
+        a landed GUIDED or Hold does not). Param 1 (speed) and 4 (yaw) are not simulated."""
+        p = self.persona
+        mode = p.reposition_mode
+        in_mode = self.mode == mode or (self.mode == FlightMode.TAKEOFF and p.guided_takeoff)
+        whole = math.isfinite(lat) and math.isfinite(lon) and (lat, lon) != (0.0, 0.0)
+        if p.reposition_strict and (
+            not (in_mode or change_mode) or not whole or not math.isfinite(alt)
+        ):
+            return mav.MAV_RESULT_DENIED
+        if math.isfinite(lat) != math.isfinite(lon):
+            lat = lon = math.nan  # half a point: no point (Navigator needs both)
+        if math.isfinite(lat) and not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+            return mav.MAV_RESULT_DENIED
+        if not in_mode:
+            if not change_mode:
+                return mav.MAV_RESULT_ACCEPTED  # PX4: taken, applied only in Hold
+            result = self.set_mode(mode, "reposition")
+            if result != mav.MAV_RESULT_ACCEPTED:
+                return result
+        if not self.armed or not self.in_air:
+            self.counters["reposition_on_ground"] += 1
+            return mav.MAV_RESULT_ACCEPTED
+        here = self.state.pos
+        north, east, down = here
+        if math.isfinite(lat):
+            north, east, _ = geodetic_to_ned(lat, lon, self.home.alt_m, self.home)
+        if math.isfinite(alt):
+            down = self.home.alt_m - alt
+        point = np.array([north, east, down], dtype=float)
+        if not np.isfinite(point).all():
+            return mav.MAV_RESULT_DENIED
+        self.counters["reposition"] += 1
+        if mode in HOLDING:
+            self.hold_point = point
+        else:
+            if self.mode == FlightMode.TAKEOFF:
+                self.enter(mode)  # a GUIDED takeoff goes on to the point instead
+            self.setpoint = Setpoint(tuple(point), None, None, None, mav.MAV_FRAME_LOCAL_NED)
+        return mav.MAV_RESULT_ACCEPTED
 
     def set_mode(self, mode: FlightMode, reason: str) -> int:
         """Switch mode if this autopilot would; the MAV_RESULT a command gets for it."""

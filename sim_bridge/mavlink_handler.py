@@ -24,6 +24,10 @@ from swarm_common.geodesy import geodetic_to_ned
 COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
 FORCE_DISARM = 21196  # ARM_DISARM param 2: disarm even in the air
 PARAM_FILE = "@PARAM/param.pck"  # ArduPilot's parameters over FTP (sim_bridge.param_file)
+INT32_MAX = (1 << 31) - 1  # COMMAND_INT x, y: unset
+REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+_RELATIVE_FRAMES = (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_GLOBAL_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT, *_RELATIVE_FRAMES)
 
 
 @dataclass
@@ -189,12 +193,16 @@ class MavlinkHandler:
             return flight.set_mode(FlightMode.RTL, "command")
         if cmd == mav.MAV_CMD_NAV_LOITER_UNLIM:
             return flight.set_mode(FlightMode.HOLD, "command")
+        if cmd == mav.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p, msg)
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not math.isfinite(p[0]):
                 return mav.MAV_RESULT_DENIED
             return self.links[link].streams.set_interval(int(p[0]), p[1])
         if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
-            return self._message_interval(p[0], msg, link)
+            return self._message_interval(cmd, p[0], msg, link)
+        if cmd == mav.MAV_CMD_REQUEST_MESSAGE and p[0] == mav.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
+            return self._message_interval(cmd, p[1], msg, link)  # param 2: of which message
         if cmd in (
             mav.MAV_CMD_REQUEST_MESSAGE,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -212,18 +220,35 @@ class MavlinkHandler:
             return None
         return mav.MAV_RESULT_UNSUPPORTED
 
-    def _message_interval(self, p1: float, msg: Message, link: str) -> int | None:
-        """MESSAGE_INTERVAL on the link it was asked on, then the ACK (as both autopilots
-        send them); the values are the persona's."""
-        if not math.isfinite(p1) or not 0 <= p1 < 1 << 24:  # a message id is 24 bits
+    def _reposition(self, p: list[float], msg: Message) -> int:
+        """DO_REPOSITION as COMMAND_LONG (params 5–7: degrees, m AMSL, as both autopilots
+        take it) or COMMAND_INT (x, y in 1e7 degrees, INT32_MAX unset; z in its frame's
+        altitude), handed to :meth:`Flight.reposition`."""
+        lat, lon, alt = p[4], p[5], p[6]
+        if msg.get_type() == "COMMAND_INT":
+            frame = int(msg.frame)
+            if frame not in _GLOBAL_FRAMES:
+                return mav.MAV_RESULT_UNSUPPORTED
+            lat = math.nan if msg.x == INT32_MAX else msg.x / 1e7
+            lon = math.nan if msg.y == INT32_MAX else msg.y / 1e7
+            if frame in _RELATIVE_FRAMES:
+                alt += self.flight.home.alt_m
+        change_mode = math.isfinite(p[1]) and bool(int(p[1]) & REPOSITION_CHANGE_MODE)
+        return self.flight.reposition(lat, lon, alt, change_mode)
+
+    def _message_interval(self, cmd: int, of: float, msg: Message, link: str) -> int | None:
+        """MESSAGE_INTERVAL of message ``of`` on the link it was asked on, then the ACK of
+        ``cmd`` (GET_MESSAGE_INTERVAL, or REQUEST_MESSAGE of MESSAGE_INTERVAL, as both
+        autopilots send them); the values are the persona's."""
+        if not math.isfinite(of) or not 0 <= of < 1 << 24:  # a message id is 24 bits
             return mav.MAV_RESULT_DENIED
-        msg_id = int(p1)
+        msg_id = int(of)
         interval = self.links[link].streams.interval.get(msg_id)
         us, result = self.flight.persona.message_interval(msg_id in telemetry.BUILDERS, interval)
         us = max(-(1 << 31), min(us, (1 << 31) - 1))  # interval_us is an int32 (C casts)
         # MESSAGE_INTERVAL.message_id is 16 bits: both autopilots' C code truncates it.
         self._send(self.encoder.message_interval_encode(msg_id & 0xFFFF, us), link)
-        self._ack(msg, mav.MAV_CMD_GET_MESSAGE_INTERVAL, result, link)
+        self._ack(msg, cmd, result, link)
         return None
 
     def _request_message(self, cmd: int, p1: float, msg: Message, link: str) -> int | None:
@@ -374,6 +399,13 @@ class MavlinkHandler:
             defaults = {k: spec.default for k, spec in self.param_specs.items()}
         return param_file.encode(values, kinds, defaults)
 
+    def _on_log_request_list(self, msg: Message, link: str, now: float) -> None:
+        """No onboard logs are simulated: one LOG_ENTRY with ``num_logs`` 0 (what PX4's
+        MavlinkLogHandler and ArduPilot's AP_Logger send when there are none; QGC asks on
+        connecting and waits for it)."""
+        if self._for_us(msg):
+            self._send(self.encoder.log_entry_encode(0, 0, 0, 0, 0), link)
+
     def _on_ping(self, msg: Message, link: str, now: float) -> None:
         """PX4's ``handle_message_ping``: a request (target 0/0) is sent back on its link with
         its own ``seq`` and ``time_usec``, addressed to the sender; a PING addressed to us is
@@ -412,4 +444,5 @@ _HANDLERS: dict[str, Callable[[MavlinkHandler, Message, str, float], None]] = {
     "FILE_TRANSFER_PROTOCOL": MavlinkHandler._on_ftp,
     "TIMESYNC": MavlinkHandler._on_timesync,
     "PING": MavlinkHandler._on_ping,
+    "LOG_REQUEST_LIST": MavlinkHandler._on_log_request_list,
 }

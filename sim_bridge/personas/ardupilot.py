@@ -96,6 +96,8 @@ class ArduPilot(Persona):
     guided_takeoff = True  # a GUIDED takeoff: armed, landed, in GUIDED; ends in GUIDED
     offboard_entry_holds = True  # GUIDED starts by holding position
     disarms_on_touchdown = True  # in LAND
+    reposition_mode = FlightMode.OFFBOARD  # GUIDED (handle_command_int_do_reposition)
+    reposition_strict = True  # a point that needs sanitizing (0/0, unset) is DENIED
     sysid_params: ClassVar[tuple[str, ...]] = ("SYSID_THISMAV",)
     param_file = True  # AP_Filesystem_Param: @PARAM/param.pck, what MAVProxy fetches first
     # Not measured on ArduCopter SITL: PX4 SIH's numbers, assumed.

@@ -98,6 +98,12 @@ class Persona(ABC):
     guided_takeoff: bool  # NAV_TAKEOFF only armed, landed, in OFFBOARD; ends in OFFBOARD
     offboard_entry_holds: bool  # entering OFFBOARD drops the last setpoint (hold first)
     disarms_on_touchdown: bool  # disarm the moment LAND touches down
+    # DO_REPOSITION: the mode it flies in (its CHANGE_MODE flag switches to it) and, when
+    # strict (ArduPilot), DENIED outside that mode without the flag and without a whole
+    # point; else (PX4) an unset (NaN) latitude, longitude or altitude keeps the current one
+    # and outside that mode without the flag the command is ACCEPTED and nothing done.
+    reposition_mode: FlightMode
+    reposition_strict: bool
     # Take-off drift and tracking error when the fleet switches realism on (sim_bridge.realism).
     realism: ClassVar[RealismNumbers] = RealismNumbers()
 

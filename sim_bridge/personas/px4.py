@@ -99,6 +99,8 @@ class PX4(Persona):
     guided_takeoff = False  # NAV_TAKEOFF is the TAKEOFF mode; it ends in HOLD
     offboard_entry_holds = False
     disarms_on_touchdown = False  # COM_DISARM_LAND after landing instead
+    reposition_mode = FlightMode.HOLD  # Navigator: applied armed, in Hold or switching to it
+    reposition_strict = False
     sysid_params: ClassVar[tuple[str, ...]] = ("MAV_SYS_ID",)
     # Measured on PX4 SIH (v1.15): 2.1–2.6 m sideways by the end of a take-off; the tracking
     # error is what made formed tests stall there (0.1–0.3 m/s).
