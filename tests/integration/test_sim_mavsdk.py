@@ -12,6 +12,7 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw
 from mavsdk.plugins.telemetry import Telemetry
 
+from swarm_common.geodesy import ned_to_geodetic
 from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import fleet_config, running, wait_for
 
@@ -73,5 +74,41 @@ def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
             assert wait_for(lambda: not tel.armed(), 25.0)
             assert not tel.in_air()
             assert ap.state.on_ground
+        finally:
+            sdk.destroy()
+
+
+@pytest.mark.parametrize("persona", ["px4", "ardupilot"])
+def test_mavsdk_goto_location_moves_the_vehicle_there(persona: str, ports: PortBlock) -> None:
+    """``Action.goto_location`` (DO_REPOSITION) was answered UNSUPPORTED: the vehicle now
+    flies to the point (30 m north, 20 m west, 12 m above home) and holds there."""
+    cfg = fleet_config(ports, vehicles=1, persona=persona, ports={"gcs_local": None})
+    with running(cfg) as ft:
+        ap = ft.fleet.vehicles[0].autopilot
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            sdk.add_any_connection(f"udpin://127.0.0.1:{ports.api_remote}")
+            system = sdk.first_autopilot(10.0)
+            assert system is not None
+            tel, act = Telemetry(system), Action(system)
+            if persona == "ardupilot":
+                tel.set_rate_position(10.0)
+                tel.set_rate_in_air(5.0)
+                tel.set_rate_health(5.0)
+                tel.set_rate_home(1.0)
+            assert wait_for(tel.health_all_ok, 15.0), tel.health()
+            act.arm()
+            act.takeoff()
+            assert wait_for(lambda: tel.position().relative_altitude_m > 1.8, 10.0)
+            home = ft.call(lambda: ap.flight.home)
+            target = ned_to_geodetic(30.0, -20.0, -12.0, home)
+            act.goto_location(target.lat_deg, target.lon_deg, target.alt_m, 0.0)
+
+            def there() -> bool:
+                pos = ft.call(lambda: ap.state.pos.copy())
+                return bool(np.allclose(pos, [30.0, -20.0, -12.0], atol=1.0))
+
+            assert wait_for(there, 30.0), ft.call(lambda: ap.state.pos.copy())
+            assert ft.call(lambda: ap.counters["reposition"]) >= 1
         finally:
             sdk.destroy()
