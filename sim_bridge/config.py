@@ -39,9 +39,10 @@ class Homes(_Section):
     """Where the vehicles stand at boot, as north/east offsets from the origin."""
 
     layout: Literal["grid", "circle", "random_box"] = "grid"
-    spacing: float = Field(5.0, gt=0, description="grid: metres between neighbours")
-    radius: float = Field(20.0, gt=0, description="circle: metres")
-    size: float = Field(100.0, gt=0, description="random_box: side, metres")
+    # At most 100 km: the simulator flies in one tangent plane at the origin.
+    spacing: float = Field(5.0, gt=0, le=1e5, description="grid: metres between neighbours")
+    radius: float = Field(20.0, gt=0, le=1e5, description="circle: metres")
+    size: float = Field(100.0, gt=0, le=1e5, description="random_box: side, metres")
     min_spacing: float = Field(3.0, ge=0, description="random_box: metres")
     seed: int = Field(0, ge=0)
 
@@ -220,7 +221,9 @@ class FleetConfig(_Section):
         # Discs of diameter min_spacing in a (size + min_spacing) square cover at most the
         # densest packing's π/√12 of its area.
         h = self.homes
-        packed = 1.1548 * (h.size / h.min_spacing + 1.0) ** 2 if h.min_spacing > 0 else 1e9
+        # (the ratio capped: a tiny min_spacing would overflow the square)
+        ratio = min(h.size / h.min_spacing, 1e6) if h.min_spacing > 0 else 1e6
+        packed = 1.1548 * (ratio + 1.0) ** 2
         if h.layout == "random_box" and self.vehicles > packed:
             raise ValueError(
                 f"homes: {self.vehicles} vehicles cannot stand {h.min_spacing:g} m apart "

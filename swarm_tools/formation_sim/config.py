@@ -28,7 +28,7 @@ class StartBox(_Section):
     law's safety distance by default), as any real take-off layout is.
     """
 
-    size: float = Field(100.0, gt=0, description="side of the box, metres")
+    size: float = Field(100.0, gt=0, le=1e6, description="side of the box, metres")
     offset: FramePoint = Field((0.0, 0.0), description="box corner − first path point")
     min_spacing: float | None = Field(None, ge=0, description="metres; default safety distance")
     rounded: bool = Field(
@@ -127,7 +127,7 @@ class FormationSimConfig(_Section):
         if (
             not self.start.rounded
             and spacing > 0
-            and self.n > 1.1548 * (self.start.size / spacing + 1.0) ** 2
+            and self.n > 1.1548 * (min(self.start.size / spacing, 1e6) + 1.0) ** 2
         ):
             raise ValueError(
                 f"start: {self.n} vehicles cannot start {spacing:g} m apart "

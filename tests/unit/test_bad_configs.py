@@ -126,6 +126,7 @@ CASES: list[tuple[str, str, str]] = [
     ("sim", "ports: {host: ''}\n", "ports.host"),
     ("sim", "homes: {spacing: .nan}\n", "homes.spacing"),
     ("sim", "homes: {layout: hexagon}\n", "homes.layout"),
+    ("sim", "homes: {size: 1e308}\n", "homes.size"),  # once an OverflowError, a traceback
     ("sim", "homes: {seed: -1}\n", "homes.seed"),
     ("sim", "vehicles: 9\nhomes: {layout: random_box, size: 2, min_spacing: 5}\n", "homes"),
     ("sim", "origin: {lat: .nan}\n", "origin.lat"),
@@ -172,6 +173,7 @@ CASES: list[tuple[str, str, str]] = [
     ("formation", "comms: {delay: -1}\n", "comms.delay"),
     ("formation", "comms: {update_rate: .inf}\n", "comms.update_rate"),
     ("formation", "start: {size: .nan}\n", "start.size"),
+    ("formation", "start: {size: 1e308}\n", "start.size"),  # once an OverflowError
     ("formation", "start: {offset: [.inf, 0]}\n", "start.offset"),
     ("formation", "start: {offset: [1e9, 0]}\n", "start.offset"),
     ("formation", "removals: [{vehicle: 0, at: .nan}]\n", "removals[0].at"),
@@ -394,3 +396,11 @@ def test_cli_bad_values_exit_2(tmp_path: Path, args: list[str], names: list[str]
     _assert_exit_2(run, *names)
     lines = [ln for ln in run.stderr.splitlines() if ln and not ln.startswith(("usage:", " "))]
     assert len(lines) == 1, run.stderr  # one line of error (argparse adds its usage)
+
+
+def test_a_tiny_home_spacing_is_valid_not_an_overflow(tmp_path: Path) -> None:
+    """``min_spacing`` 1e-300 once overflowed the packing check (an OverflowError, a
+    traceback): it is a valid, if odd, layout."""
+    path = tmp_path / "sim.yaml"
+    path.write_text("vehicles: 3\nhomes: {layout: random_box, size: 10, min_spacing: 1e-300}\n")
+    assert load_model(path, FleetConfig).homes.min_spacing == 1e-300
