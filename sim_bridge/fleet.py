@@ -27,7 +27,7 @@ from sim_bridge.control import ControlGuard
 from sim_bridge.faults import FaultSchedule, apply_fault
 from sim_bridge.flight import Flight, SimAutopilotSettings
 from sim_bridge.homes import home_offsets
-from sim_bridge.link import MavlinkLink, Outbox, TcpClientLink, bound_socket
+from sim_bridge.link import MAX_TCP_CLIENTS, MavlinkLink, Outbox, TcpClientLink, bound_socket
 from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
@@ -214,19 +214,31 @@ class Fleet:
     ) -> None:
         ap = v.autopilot
         count = [0]
+        live: set[str] = set()
 
         def register(client: TcpClientLink) -> str:
+            """The new client's link name, or "" when :data:`MAX_TCP_CLIENTS` are served
+            (each client's streams cost the whole fleet's step: a few hundred once put the
+            simulator a minute behind real time)."""
+            if len(live) >= MAX_TCP_CLIENTS:
+                ap.counters["tcp_refused"] += 1
+                return ""
             count[0] += 1
             name = f"tcp{count[0]}"
             # A TCP port is a SERIAL port, with the persona's rates for one.
             streams = telemetry.Streams(ap.persona.serial_stream_hz, self.cfg.physics_rate)
             ap.add_link(name, streams, client.send)
+            live.add(name)
             return name
+
+        def unregister(name: str) -> None:
+            live.discard(name)
+            ap.remove_link(name)
 
         try:
             server = await loop.create_server(
                 lambda: TcpClientLink(
-                    v.index, ap, self.tap, self.sim_time, register, ap.remove_link, v.signing
+                    v.index, ap, self.tap, self.sim_time, register, unregister, v.signing
                 ),
                 host=local[0],
                 port=local[1],

@@ -28,6 +28,10 @@ from sim_bridge.wiretap import WireTap
 Address = tuple[str, int]
 PEER_TIMEOUT = 10.0
 MAX_PEERS = 16  # answered addresses besides the configured remote; the least recent goes
+MAX_TCP_CLIENTS = 8  # per vehicle TCP port; more are closed at once (``tcp_refused``)
+# Bytes a TCP client may leave unread: beyond, frames are dropped as a full serial port's
+# are (``tcp_send_dropped``); a client that never reads once grew the simulator ~70 MB an hour.
+MAX_TCP_BUFFERED = 64 * 1024
 
 
 def dispatch(
@@ -275,18 +279,28 @@ class TcpClientLink(asyncio.Protocol):
         self.seq = 0  # this channel's MAVLink sequence number
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
         self.name = self.register(self)
+        if not self.name:  # refused (too many clients): closed, never a link
+            transport.close()
+            return
+        self.transport = transport  # type: ignore[assignment]
         self.signing.install(self.parser, self.name)
 
     def data_received(self, data: bytes) -> None:
+        if self.transport is None:  # refused
+            return
         dispatch(
             self.parser, data, self.ap, self.tap, self.vehicle, self.name, self.clock(),
             self.signing,
         )  # fmt: skip
 
     def send(self, msg: Message) -> None:
+        """Encode and write; dropped (counted) while the client leaves too much unread."""
         if self.transport is None or self.transport.is_closing():
+            return
+        if self.transport.get_write_buffer_size() > MAX_TCP_BUFFERED:
+            self.ap.counters["tcp_send_dropped"] += 1
+            self.seq = (self.seq + 1) % 256  # a frame lost on the way used its number
             return
         buf = outgoing(
             msg, self.ap, self.tap, self.vehicle, self.name, self.clock(), self.seq, self.signing
