@@ -84,6 +84,8 @@ def _one(o: Any) -> Sensed:
         raise PayloadError("sensed_format")
     if isinstance(seen, bool) or not isinstance(seen, int | float):
         raise PayloadError("sensed_format")
+    if isinstance(seen, int) and not 0 <= seen <= MAX_SEEN_S:
+        raise PayloadError("out_of_range")  # compared exactly: never a float of 4,000 digits
     if not math.isfinite(seen) or not 0.0 <= seen <= MAX_SEEN_S:
         raise PayloadError("out_of_range")
     geometry = {k: v for k, v in o.items() if k not in ("id", "seen")}

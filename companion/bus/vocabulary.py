@@ -151,12 +151,10 @@ def decode_command(payload: bytes) -> OperatorCommand:
     cmd_id = req.get("id", "")
     if not isinstance(cmd_id, str) or not cmd_id or len(cmd_id) > MAX_COMMAND_ID:
         raise FormatError("id")
-    expires = req.get("expires")
-    if not isinstance(expires, int | float) or isinstance(expires, bool):
+    expires = _real(req.get("expires"))
+    if expires is None:  # not a number, NaN, ±inf, or an integer beyond a float's range
         raise FormatError("expiry")
-    if not math.isfinite(expires):
-        raise FormatError("expiry")
-    return OperatorCommand(command, cmd_id, float(expires))
+    return OperatorCommand(command, cmd_id, expires)
 
 
 # --------------------------------------------------------------------------- status
@@ -219,8 +217,7 @@ class Status:
             and isinstance(d["state"], str)
             and isinstance(d.get("reason", ""), str)
             and all(_is_int(d.get(k, 0)) for k in _COUNTS)
-            and isinstance(s, int | float)
-            and not isinstance(s, bool)
+            and _real(s) is not None
             and isinstance(d.get("formed", False), bool)
             and all(
                 d.get(k) is None or isinstance(d.get(k), str)
@@ -257,9 +254,15 @@ _AUTOPILOT_COUNTS = ("gps_fix", "gps_sats")
 
 
 def _real(x: object) -> float | None:
-    """A finite number as a float; None for anything else (absent, null, a string, NaN)."""
-    if isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x):
-        return float(x)
+    """A finite number as a float; None for anything else (absent, null, a string, NaN, an
+    integer beyond a float's range: JSON allows 4,300 digits, ``math.isfinite`` of such an
+    integer raises OverflowError)."""
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        try:
+            if math.isfinite(x):
+                return float(x)
+        except OverflowError:
+            return None
     return None
 
 

@@ -48,7 +48,7 @@ def parse_command(body: bytes) -> tuple[Command, int | None]:
     """``{"command": NAME, "vehicle": N|null}`` → (command, vehicle); ValueError if bad."""
     try:
         d = json.loads(body)
-    except (UnicodeDecodeError, json.JSONDecodeError):
+    except (ValueError, RecursionError):  # not JSON, too deep, an integer of 4,300 digits
         raise ValueError("body is not JSON") from None
     if not isinstance(d, dict):
         raise ValueError("body is not a JSON object")
