@@ -73,6 +73,16 @@ REOPEN_EVENT = "zenoh_reopen"  # events.csv state: a vehicle's Zenoh session re-
 MAX_REOPEN_ROWS = 16  # rows per vehicle per sample (a status's count is the network's word)
 
 
+def cell(text: str) -> str:
+    """Free text (a vehicle's state or reason, a launcher's detail) as one plain CSV cell:
+    the reader (:func:`_read_csv`) splits on every comma and line, without CSV quoting, so
+    commas become ``;``, quotes ``'`` and control characters spaces. Before, one status
+    whose state held a comma or whose reason held a line break (a vehicle may say anything
+    in its own status) made the whole recording unreadable to ``swarm report``."""
+    text = text.replace(",", ";").replace('"', "'")
+    return "".join(c if c.isprintable() else " " for c in text)
+
+
 class Recorder:
     """Writes what a :class:`SwarmWatcher` hears into a recording folder."""
 
@@ -120,11 +130,10 @@ class Recorder:
         t = round(now - self.t0, 3)
         statuses = self.watcher.statuses
         for vid, st in sorted(statuses.items()):
-            state = st.state
+            state = cell(st.state)
             if self._last_state.get(vid) != state:
                 self._last_state[vid] = state
-                reason = st.reason.replace(",", ";")  # keep the CSV plain
-                self._event_csv.writerow([t, vid, state, reason])
+                self._event_csv.writerow([t, vid, state, cell(st.reason)])
             self._reopened(t, vid, st.zenoh_reopens)
         for vid, heard in sorted(self.watcher.latest.items()):
             m = heard.msg
@@ -161,7 +170,7 @@ class Recorder:
         when = round(max(0.0, t - self.t0), 3)
         if self.failed is None:
             try:
-                self._event_csv.writerow([when, vehicle, kind, detail.replace(",", ";")])
+                self._event_csv.writerow([when, vehicle, cell(kind), cell(detail)])
                 self._events.flush()
             except (OSError, ValueError) as err:
                 self._fail(err)
