@@ -44,6 +44,7 @@ from typing import IO, Any
 import numpy as np
 
 from companion.mission.spec import MissionSpec
+from swarm_tools.fleet.recording_check import checked_meta, checked_table
 from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.formation_sim.config import Thresholds
 
@@ -242,25 +243,42 @@ class Recording:
         return Thresholds.model_validate(self.meta["thresholds"])
 
 
+_STATE_NUMBERS = ("t", "north", "east", "down", "v_north", "v_east", "v_down", "s")
+_STATE_WHOLE = ("vehicle", "seq", "waypoint", "phase", "flags")
+
+
 def load(folder: FsPath) -> Recording:
-    """Read a recording folder (raises FileNotFoundError or ValueError if it is not one)."""
-    meta = json.loads((folder / "meta.json").read_text())
-    states = _read_csv(folder / "states.csv")
-    events = _read_csv(folder / "events.csv")
+    """Read a recording folder (raises FileNotFoundError or ValueError if it is not one:
+    :mod:`~swarm_tools.fleet.recording_check`)."""
+    meta_json = folder / "meta.json"
+    try:
+        meta = checked_meta(json.loads(meta_json.read_text()), meta_json)
+    except RecursionError:
+        raise ValueError(f"{meta_json}: JSON nested less deeply") from None
+    states = _read_csv(folder / "states.csv", _STATE_NUMBERS, _STATE_WHOLE)
+    events = _read_csv(folder / "events.csv", ("t",), ("vehicle",))
     if states.size == 0:
         raise ValueError(f"{folder / 'states.csv'}: no state was recorded")
     sensed_csv = folder / "sensed.csv"
-    sensed = _read_csv(sensed_csv) if sensed_csv.exists() else None
+    sensed = None
+    if sensed_csv.exists():
+        sensed = _read_csv(sensed_csv, ("t", "seen"), ("vehicle", "obstacle"))
     return Recording(states, events, meta, sensed)
 
 
-def _read_csv(path: FsPath) -> np.ndarray:
-    """The table in ``path``; a last row cut short (the disk filled, the writer was killed)
-    is left out, as it has too few columns to read."""
+def _read_csv(path: FsPath, numeric: tuple[str, ...], whole: tuple[str, ...]) -> np.ndarray:
+    """The table in ``path``, its columns checked (:func:`checked_table`); a last row cut
+    short (the disk filled, the writer was killed) is left out, as it has too few columns
+    to read."""
     text = path.read_text(encoding="utf-8", errors="replace")
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    data = np.genfromtxt(
-        io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
-    )
-    return np.atleast_1d(data)
+    if not text:  # not even a header (as numpy reads it, with a warning)
+        return np.array([])
+    try:
+        data = np.genfromtxt(
+            io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
+        )
+    except (IndexError, TypeError) as err:  # no header, or a column numpy cannot type
+        raise ValueError(f"{path}: a table with a header ({err})") from None
+    return checked_table(np.atleast_1d(data), path, numeric, whole)
