@@ -217,7 +217,7 @@ class Status:
             and isinstance(d["state"], str)
             and isinstance(d.get("reason", ""), str)
             and all(_is_int(d.get(k, 0)) for k in _COUNTS)
-            and _real(s) is not None
+            and (isinstance(s, float) or (_is_int(s) and _real(s) is not None))
             and isinstance(d.get("formed", False), bool)
             and all(
                 d.get(k) is None or isinstance(d.get(k), str)
