@@ -44,6 +44,7 @@ from typing import IO, Any
 import numpy as np
 
 from companion.mission.spec import MissionSpec
+from swarm_tools.fleet.recording_check import checked_meta, checked_table
 from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.formation_sim.config import Thresholds
 
@@ -71,6 +72,16 @@ SENSED_COLUMNS = ["t", "vehicle", "obstacle", "seen"]
 FAULT_STATES = ("died", "restarted", "gave_up")  # events.csv states written by the launcher
 REOPEN_EVENT = "zenoh_reopen"  # events.csv state: a vehicle's Zenoh session re-opened
 MAX_REOPEN_ROWS = 16  # rows per vehicle per sample (a status's count is the network's word)
+
+
+def cell(text: str) -> str:
+    """Free text (a vehicle's state or reason, a launcher's detail) as one plain CSV cell:
+    the reader (:func:`_read_csv`) splits on every comma and line, without CSV quoting, so
+    commas become ``;``, quotes ``'`` and control characters spaces. Before, one status
+    whose state held a comma or whose reason held a line break (a vehicle may say anything
+    in its own status) made the whole recording unreadable to ``swarm report``."""
+    text = text.replace(",", ";").replace('"', "'")
+    return "".join(c if c.isprintable() else " " for c in text)
 
 
 class Recorder:
@@ -120,11 +131,10 @@ class Recorder:
         t = round(now - self.t0, 3)
         statuses = self.watcher.statuses
         for vid, st in sorted(statuses.items()):
-            state = st.state
+            state = cell(st.state)
             if self._last_state.get(vid) != state:
                 self._last_state[vid] = state
-                reason = st.reason.replace(",", ";")  # keep the CSV plain
-                self._event_csv.writerow([t, vid, state, reason])
+                self._event_csv.writerow([t, vid, state, cell(st.reason)])
             self._reopened(t, vid, st.zenoh_reopens)
         for vid, heard in sorted(self.watcher.latest.items()):
             m = heard.msg
@@ -161,7 +171,7 @@ class Recorder:
         when = round(max(0.0, t - self.t0), 3)
         if self.failed is None:
             try:
-                self._event_csv.writerow([when, vehicle, kind, detail.replace(",", ";")])
+                self._event_csv.writerow([when, vehicle, cell(kind), cell(detail)])
                 self._events.flush()
             except (OSError, ValueError) as err:
                 self._fail(err)
@@ -233,25 +243,42 @@ class Recording:
         return Thresholds.model_validate(self.meta["thresholds"])
 
 
+_STATE_NUMBERS = ("t", "north", "east", "down", "v_north", "v_east", "v_down", "s")
+_STATE_WHOLE = ("vehicle", "seq", "waypoint", "phase", "flags")
+
+
 def load(folder: FsPath) -> Recording:
-    """Read a recording folder (raises FileNotFoundError or ValueError if it is not one)."""
-    meta = json.loads((folder / "meta.json").read_text())
-    states = _read_csv(folder / "states.csv")
-    events = _read_csv(folder / "events.csv")
+    """Read a recording folder (raises FileNotFoundError or ValueError if it is not one:
+    :mod:`~swarm_tools.fleet.recording_check`)."""
+    meta_json = folder / "meta.json"
+    try:
+        meta = checked_meta(json.loads(meta_json.read_text()), meta_json)
+    except RecursionError:
+        raise ValueError(f"{meta_json}: JSON nested less deeply") from None
+    states = _read_csv(folder / "states.csv", _STATE_NUMBERS, _STATE_WHOLE)
+    events = _read_csv(folder / "events.csv", ("t",), ("vehicle",))
     if states.size == 0:
         raise ValueError(f"{folder / 'states.csv'}: no state was recorded")
     sensed_csv = folder / "sensed.csv"
-    sensed = _read_csv(sensed_csv) if sensed_csv.exists() else None
+    sensed = None
+    if sensed_csv.exists():
+        sensed = _read_csv(sensed_csv, ("t", "seen"), ("vehicle", "obstacle"))
     return Recording(states, events, meta, sensed)
 
 
-def _read_csv(path: FsPath) -> np.ndarray:
-    """The table in ``path``; a last row cut short (the disk filled, the writer was killed)
-    is left out, as it has too few columns to read."""
+def _read_csv(path: FsPath, numeric: tuple[str, ...], whole: tuple[str, ...]) -> np.ndarray:
+    """The table in ``path``, its columns checked (:func:`checked_table`); a last row cut
+    short (the disk filled, the writer was killed) is left out, as it has too few columns
+    to read."""
     text = path.read_text(encoding="utf-8", errors="replace")
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    data = np.genfromtxt(
-        io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
-    )
-    return np.atleast_1d(data)
+    if not text:  # not even a header (as numpy reads it, with a warning)
+        return np.array([])
+    try:
+        data = np.genfromtxt(
+            io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
+        )
+    except (IndexError, TypeError) as err:  # no header, or a column numpy cannot type
+        raise ValueError(f"{path}: a table with a header ({err})") from None
+    return checked_table(np.atleast_1d(data), path, numeric, whole)
