@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.law.jit import kernel
-from companion.law.separation import separation_guard
+from companion.law.separation import separation_guard, stale_margin
 from companion.law.speed import clamp_speed, limit_acceleration
 
 FloatArray = NDArray[np.float64]
@@ -39,10 +39,10 @@ def guard_and_caps(
     """(guarded vx, vy, whether the guard changed them, then limited and capped vx, vy).
 
     ``nbr_offsets`` (K, ≥ 2) north and east first, ``nbr_ages`` (K,) s; each neighbour is
-    kept ``reach`` plus what its state's age may hide (``min(2·v_max, a_max·age)·age``,
-    0 for an age that is not positive) away; each obstacle (M, 2) ``reach`` plus its
-    margin. ``own_age`` is the ego state's age for the guard; ``base_*`` where the
-    acceleration limit starts from."""
+    kept ``reach`` plus what its state's age may hide (the law's own
+    :func:`~companion.law.separation.stale_margin`) away; each obstacle (M, 2) ``reach``
+    plus its margin. ``own_age`` is the ego state's age for the guard; ``base_*`` where
+    the acceleration limit starts from."""
     k_n = nbr_offsets.shape[0]
     n = k_n + obstacle_offsets.shape[0]
     changed = False
@@ -51,12 +51,7 @@ def guard_and_caps(
         margins = np.empty(n)
         for j in range(k_n):
             offsets[j, 0], offsets[j, 1] = nbr_offsets[j, 0], nbr_offsets[j, 1]
-            age = nbr_ages[j]
-            grown = 0.0
-            if age > 0.0:
-                cap = a_max * age
-                grown = (cap if cap < 2.0 * v_max else 2.0 * v_max) * age
-            margins[j] = reach + grown
+            margins[j] = reach + stale_margin(nbr_ages[j], a_max, v_max)
         for j in range(n - k_n):
             offsets[k_n + j, 0] = obstacle_offsets[j, 0]
             offsets[k_n + j, 1] = obstacle_offsets[j, 1]
