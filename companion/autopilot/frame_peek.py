@@ -27,7 +27,8 @@ _CRC = 2
 _SIGNATURE = mav.MAVLINK_SIGNATURE_BLOCK_LEN
 _SIGNED = mav.MAVLINK_IFLAG_SIGNED
 
-_MCRF4XX = mav.mcrf4xx  # fastcrc's, which pymavlink's x25crc calls when it is installed
+_MCRF4XX = getattr(mav, "mcrf4xx", None)  # fastcrc's, which pymavlink's x25crc calls when
+# it is installed (pymavlink before its fastcrc support has no such name: its x25crc then)
 
 
 def _x25crc(buf: bytes) -> int:

@@ -312,3 +312,27 @@ def test_the_kept_setpoint_and_heartbeat_send_what_pymavlinks_send_calls_do(
         assert got.frames == want.frames and len(got.frames) == 40 + (not signed)
     finally:
         d.close()
+
+
+def test_peek_checks_the_crc_with_a_pymavlink_that_has_no_fastcrc(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """pyproject allows pymavlink 2.4.40, whose dialect has no ``mcrf4xx`` (fastcrc came to
+    it later): the module still imports, and peek checks the CRC by pymavlink's x25crc."""
+    import importlib
+
+    from companion.autopilot import frame_peek
+    from swarm_common.mavlink_signing import datagram_parser
+
+    monkeypatch.delattr(mav, "mcrf4xx")
+    monkeypatch.setattr(mav, "x25crc", getattr(mav, "_x25crc_slow", mav.x25crc))
+    try:
+        older = importlib.reload(frame_peek)
+        parser = datagram_parser(new_signing(None, 0))
+        good = _position(mav.MAVLink(None, srcSystem=1, srcComponent=1), 47.0)
+        assert older.peek(parser, good) == (GPI, 1, 1, False, len(good) - 2)
+        assert older.peek(parser, good[:-1] + bytes([good[-1] ^ 1])) is None
+    finally:
+        monkeypatch.undo()
+        importlib.reload(frame_peek)
+    assert frame_peek._MCRF4XX is not None  # as it was
