@@ -44,6 +44,14 @@ class _Published(NamedTuple):
     ve: float
 
 
+def publish_due(every: int, held: Any, urgent: Any, changed: Any) -> Any:
+    """The ``publish_every`` rule (``every``): a state goes out when ``held`` states were
+    held back since the last one sent reach ``every`` − 1, when it is ``urgent``, or when
+    it ``changed`` (nothing sent yet, or a new phase, waypoint or flag). Element-wise on
+    NumPy arrays too (the offline simulator decides for every vehicle at once)."""
+    return (every <= 1) | urgent | changed | (held + 1 >= every)
+
+
 def boot_id() -> int:
     """This daemon start's boot id: the wall-clock second, so a restart normally has a later
     id (compared modulo 2³², like sequences; how receivers order boots, also when a clock
@@ -89,11 +97,11 @@ class StatePublisher:
         Between, receivers extrapolate the last one by its velocity, and a pose that departs
         from that prediction is a surprise."""
         last = self._last_msg
-        if (
-            every <= 1 or urgent or last is None or self._held + 1 >= every
-            or msg.phase != last.phase or msg.waypoint != last.waypoint
-            or (msg.flags ^ last.flags) & ~codec.SURPRISE
-        ):  # fmt: skip
+        changed = (
+            last is None or msg.phase != last.phase or msg.waypoint != last.waypoint
+            or bool((msg.flags ^ last.flags) & ~codec.SURPRISE)
+        )  # fmt: skip
+        if publish_due(every, self._held, urgent, changed):
             return True
         self._held += 1
         return False

@@ -6,8 +6,10 @@
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
 modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
 and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
-50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate. Writes
-``formation_quality.json`` and ``formation_quality.md`` to ``--out`` (default
+50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate; the companion's
+publish_every 1, 2 and 4 at 20 Hz and in that lossy suite, on a shorter line (``--only
+publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
+``--out`` (default
 docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished by then (the
 table's columns say how many ran; a suite with none is left out).
 """
@@ -48,7 +50,33 @@ def suites(seeds: int) -> dict[str, dict[str, Any]]:
             "comms": {"update_rate": 10.0, "delay": 0.2, "loss": 0.2, "stale_after": 1.0},
             **line_only,
         },
+        **_publish_every_suites(),
     }
+
+
+def _publish_every_suites() -> dict[str, dict[str, Any]]:
+    """The companion's ``publish_every`` 1, 2 and 4 at 20 Hz (dt 0.05) and in the 10 Hz,
+    200 ms, 20 % loss suite, on a shorter line (400 m × 400 m: the 20 Hz runs are costly),
+    stale_after 1 s as the companion's."""
+    line = {**_paper_missions()["line"]}
+    line["path"] = {**line["path"], "end": (400.0, 400.0)}
+    out: dict[str, dict[str, Any]] = {}
+    for every in (1, 2, 4):
+        rates = {
+            "20 Hz": ({"update_rate": 20.0}, 0.05),
+            "10 Hz, 200 ms delay, 20 % loss": (
+                {"update_rate": 10.0, "delay": 0.2, "loss": 0.2},
+                0.1,
+            ),
+        }
+        for label, (comms, dt) in rates.items():
+            out[f"distributed N=25, {label}, publish_every {every}"] = {
+                "dt": dt,
+                "max_time": 900.0,
+                "comms": {**comms, "stale_after": 1.0, "publish_every": every},
+                "missions": {"line": line},
+            }
+    return out
 
 
 def _exact() -> dict[str, Any]:
@@ -115,6 +143,7 @@ ROWS = [
     ("transit centroid to path ÷ R, worst", "transit_centroid_path_error_max_rel", "worst"),
     ("transit within targets (fraction)", "transit_ok_fraction", None),
     ("λ2 of the Rc graph once formed, median", "lambda2_formed", "median"),
+    ("states sent per vehicle-second, median", "states_per_vehicle_s", "median"),
     ("final gap CV, median", "final_gap_cv", "median"),
     ("final radius RMS ÷ R, median", "final_radius_rms_rel", "median"),
     ("arrived (fraction)", "arrived_fraction", None),

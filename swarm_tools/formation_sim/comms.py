@@ -130,6 +130,16 @@ class Network:
         state = Published(**{name: h[slot, cols] for name, h in self.history.items()})
         return state, age, fresh
 
+    def heard_pos(self) -> tuple[FloatArray, BoolArray]:
+        """[rx, tx] the position in the newest state received (N, N, 2) and whether one was
+        (N, N): what a receiver's neighbour table holds, stale or not."""
+        have = np.array(self.last_rx >= 0)
+        if "pos" not in self.history:
+            return np.zeros((self.n, self.n, 2)), np.zeros((self.n, self.n), dtype=bool)
+        slot = np.where(have, self.last_rx, 0) % self.size
+        cols = np.broadcast_to(np.arange(self.n), slot.shape)
+        return self.history["pos"][slot, cols], have
+
     def sender_view(
         self, step: int, dt: float, stale_after: float
     ) -> tuple[Published, FloatArray, BoolArray]:

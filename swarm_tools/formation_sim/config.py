@@ -46,6 +46,27 @@ class Comms(_Section):
     loss: float = Field(0.0, ge=0, lt=1, description="probability each message is lost")
     stale_after: float = Field(3.0, gt=0, description="seconds until a silent neighbour is dropped")
     extrapolate: bool = Field(True, description="advance neighbour positions by velocity × age")
+    publish_every: int = Field(
+        1, ge=1, le=10,
+        description="send the state every N-th update, and at once when urgent or changed "
+        "(the companion's publish_every; 1: every update)",
+    )  # fmt: skip
+
+    @model_validator(mode="after")
+    def _heard_in_time(self) -> Comms:
+        if self.update_rate is not None:
+            _check_publish_gap(self.publish_every, 1.0 / self.update_rate, self.stale_after)
+        return self
+
+
+def _check_publish_gap(every: int, period: float, stale_after: float) -> None:
+    """As the companion's config: states N periods apart must leave neighbours time to hear
+    one before they drop the sender (half of ``stale_after``)."""
+    if every * period > stale_after / 2:
+        raise ValueError(
+            f"publish_every {every} × {period:g} s between updates leaves {every * period:g} s "
+            f"between states: more than half of stale_after ({stale_after:g} s)"
+        )
 
 
 class Removal(_Section):
@@ -120,6 +141,9 @@ class FormationSimConfig(_Section):
                 f"distributed.guidance_rate × dt must be ≤ 1 for a stable step "
                 f"(got {law.guidance_rate} × {self.dt})"
             )
+        comms = self.comms
+        period = max(self.dt, 1.0 / comms.update_rate if comms.update_rate else self.dt)
+        _check_publish_gap(comms.publish_every, period, comms.stale_after)  # at most once a step
         if self.max_time / self.dt > MAX_STEPS:
             raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
         spacing = self.start.min_spacing

@@ -29,6 +29,7 @@ from companion.mission.vehicle_step import Heard, Memory, Transit, vehicle_step
 from swarm_tools.formation_sim.comms import Network, Published
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.neighbourhood import local_heard
+from swarm_tools.formation_sim.publishing import Sender
 from swarm_tools.formation_sim.sensing import SimSensing
 
 FloatArray = NDArray[np.float64]
@@ -55,6 +56,7 @@ class Trajectory:
     s: FloatArray  # (T, N) arc length of each vehicle's centre
     ref_centre: FloatArray  # (T, 2) the swarm's reference centre on the path
     guard_steps: int  # vehicle-ticks on which the separation guard acted
+    states_sent: int = 0  # states the vehicles sent (distributed mode: publish_every)
     obstacles: ObstaclePlan | None = None  # the mission's map and ring radius plan
     leader: NDArray[np.int64] | None = None  # (T, N) whom each takes for the leader
     hop: NDArray[np.int64] | None = None  # (T, N) hop index from it (leader mode)
@@ -227,6 +229,7 @@ def _run_distributed(
     control_dt = max(period, dt)
     next_update = rng.uniform(0.0, period, n) if comms.update_rate else np.zeros(n)
     net = Network(n, dt, comms.delay, comms.delay_jitter, comms.loss, comms.stale_after, rng)
+    sender = Sender(n, comms.publish_every, law.safety_distance * law.repulsion_influence)
 
     steps = round(cfg.max_time / dt)
     rec = _Recorder(steps, n)
@@ -250,7 +253,8 @@ def _run_distributed(
 
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
-        net.publish(k, due, _published(pos, vel, memory, sensing))
+        net.publish(k, _sends(sender, net, t, due, pos, vel, memory, path), _published(
+            pos, vel, memory, sensing))  # fmt: skip
         net.receive(k)
         groups: list[tuple[NDArray[np.int64], Transit]] = []
         if due.any():
@@ -294,7 +298,18 @@ def _run_distributed(
         pos = pos + vel * dt
     tr = rec.trajectory(cfg, name, seed, path, guard_steps, plan)
     tr.sensed_seen = None if sensing is None else sensing.seen
+    tr.states_sent = sender.count
     return tr
+
+
+def _sends(
+    sender: Sender, net: Network, t: float, due: NDArray[np.bool_], pos: FloatArray,
+    vel: FloatArray, memory: Memory, path: Path,
+) -> NDArray[np.bool_]:  # fmt: skip
+    """Which of the vehicles updating now (``due``) send the state they publish."""
+    heard, have = net.heard_pos() if sender.every > 1 else (None, None)
+    waypoint = path.waypoint_index(memory.s)
+    return sender.due(t, due, pos, vel, memory.phase, waypoint, memory.law.formed, heard, have)
 
 
 def _published(

@@ -104,6 +104,9 @@ def evaluate(tr: Trajectory, th: Thresholds, tstar_s: float, series: StepSeries)
         "guard_vehicle_ticks": tr.guard_steps,
     }
     out["form_ratio"] = out["time_to_form_s"] / tstar_s if tstar_s > 0 else math.nan
+    if tr.mode == "distributed":  # what publish_every saves
+        vehicle_s = float(tr.alive.sum()) * tr.dt
+        out["states_per_vehicle_s"] = tr.states_sent / vehicle_s if vehicle_s > 0 else math.nan
     if tr.mode == "paper":  # the appendix's own convergence test, at the first path point
         conv = tr.appendix_converged_s
         out["appendix_converged_s"] = math.nan if conv is None else conv
