@@ -9,9 +9,8 @@ and with the appendix's exact start and 100 path points; the distributed mode at
 50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate; the companion's
 publish_every 1, 2 and 4 at 20 Hz and in that lossy suite, on a shorter line (``--only
 publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
-``--out`` (default
-docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished by then (the
-table's columns say how many ran; a suite with none is left out).
+``--out`` (default docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished
+by then (the table's columns say how many ran; a suite with none is left out).
 """
 
 from __future__ import annotations
@@ -76,6 +75,11 @@ def _publish_every_suites() -> dict[str, dict[str, Any]]:
                 "comms": {**comms, "stale_after": 1.0, "publish_every": every},
                 "missions": {"line": line},
             }
+    # What the drop-outs at 4 ask for: stale_after 2 s outlasts two lost states in a row.
+    lossy = out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4"]
+    out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4, stale_after 2 s"] = {
+        **lossy, "comms": {**lossy["comms"], "stale_after": 2.0},
+    }  # fmt: skip
     return out
 
 

@@ -59,13 +59,14 @@ class Comms(_Section):
         return self
 
 
-def _check_publish_gap(every: int, period: float, stale_after: float) -> None:
+def _check_publish_gap(every: int, period: float, stale_after: float, key: str = "") -> None:
     """As the companion's config: states N periods apart must leave neighbours time to hear
     one before they drop the sender (half of ``stale_after``)."""
     if every * period > stale_after / 2:
         raise ValueError(
-            f"publish_every {every} × {period:g} s between updates leaves {every * period:g} s "
-            f"between states: more than half of stale_after ({stale_after:g} s)"
+            f"{key}publish_every {every} × {period:g} s between updates leaves "
+            f"{every * period:g} s between states: more than half of stale_after "
+            f"({stale_after:g} s)"
         )
 
 
@@ -143,7 +144,8 @@ class FormationSimConfig(_Section):
             )
         comms = self.comms
         period = max(self.dt, 1.0 / comms.update_rate if comms.update_rate else self.dt)
-        _check_publish_gap(comms.publish_every, period, comms.stale_after)  # at most once a step
+        # Updates come at most once a step.
+        _check_publish_gap(comms.publish_every, period, comms.stale_after, "comms.")
         if self.max_time / self.dt > MAX_STEPS:
             raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
         spacing = self.start.min_spacing
