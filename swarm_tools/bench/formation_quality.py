@@ -55,10 +55,10 @@ def suites(seeds: int) -> dict[str, dict[str, Any]]:
 
 def _publish_every_suites() -> dict[str, dict[str, Any]]:
     """The companion's ``publish_every`` 1, 2 and 4 at 20 Hz (dt 0.05) and in the 10 Hz,
-    200 ms, 20 % loss suite, on a shorter line (400 m × 400 m: the 20 Hz runs are costly),
+    200 ms, 20 % loss suite, on a shorter line (200 m × 200 m: the 20 Hz runs are costly),
     stale_after 1 s as the companion's."""
     line = {**_paper_missions()["line"]}
-    line["path"] = {**line["path"], "end": (400.0, 400.0)}
+    line["path"] = {**line["path"], "end": (200.0, 200.0)}
     out: dict[str, dict[str, Any]] = {}
     for every in (1, 2, 4):
         rates = {
@@ -71,7 +71,7 @@ def _publish_every_suites() -> dict[str, dict[str, Any]]:
         for label, (comms, dt) in rates.items():
             out[f"distributed N=25, {label}, publish_every {every}"] = {
                 "dt": dt,
-                "max_time": 900.0,
+                "max_time": 600.0,
                 "comms": {**comms, "stale_after": 1.0, "publish_every": every},
                 "missions": {"line": line},
             }
