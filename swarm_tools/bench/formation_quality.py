@@ -1,7 +1,7 @@
 """Formation quality over many seeded starts (issue 2 §5), both law modes side by side.
 
     python -m swarm_tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
-        [--only TEXT] [--until HH:MM]
+        [--only TEXT] [--until HH:MM] [--first-seed K]
 
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
 modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
@@ -103,12 +103,16 @@ def _chunk(args: tuple[dict[str, Any], int, int]) -> dict[str, list[dict[str, An
 
 
 def run_suite(
-    overrides: dict[str, Any], seeds: int, workers: int, deadline: float | None = None
+    overrides: dict[str, Any],
+    seeds: int,
+    workers: int,
+    deadline: float | None = None,
+    first: int = 0,
 ) -> dict[str, Any]:
     base = load_model(BASE, FormationSimConfig).model_dump()
     data = {**base, **overrides}
     per = max(1, seeds // (workers * (4 if deadline is None else 12)))
-    jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
+    jobs = [(data, first + s, min(per, seeds - s)) for s in range(0, seeds, per)]
     started = time.perf_counter()
     runs: dict[str, list[dict[str, Any]]] = {}
     for part in map_until(_chunk, jobs, workers, deadline):
@@ -197,6 +201,7 @@ def main() -> None:
     ap.add_argument("--only", help="run only suites whose name contains this")
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
     ap.add_argument("--until", help="HH:MM UTC: keep the seeds finished by then")
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds from this one on (0)")
     args = ap.parse_args()
     deadline = deadline_at(args.until)
     results = {}
@@ -206,7 +211,7 @@ def main() -> None:
         if deadline is not None and time.time() >= deadline:
             break
         print(f"running {name} …", flush=True)
-        results[name] = run_suite(overrides, args.seeds, args.workers, deadline)
+        results[name] = run_suite(overrides, args.seeds, args.workers, deadline, args.first_seed)
         if not results[name]["missions"]:
             del results[name]
             break
@@ -218,7 +223,7 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-        _write(args.out, results, args.seeds, args.only, args.until)  # a part survives
+        _write(args.out, results, args.seeds, args.only, args.until, args.first_seed)  # a part
     print(f"wrote {args.out / 'formation_quality.md'}")
 
 
@@ -228,12 +233,14 @@ def _write(
     seeds: int,
     only: str | None = None,
     until: str | None = None,
+    first: int = 0,
 ) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m swarm_tools.bench.formation_quality --seeds {seeds}"
     command += "" if only is None else f" --only '{only}'"
     command += "" if until is None else f" --until {until}"
+    command += f" --first-seed {first}" if first else ""
     (out / "formation_quality.md").write_text(markdown(results, seeds, command))
 
 
