@@ -223,7 +223,8 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-        _write(args.out, results, args.seeds, args.only, args.until, args.first_seed)  # a part
+        # written after every suite: a part survives
+        _write(args.out, results, args.seeds, args.only, args.until, args.first_seed)
     print(f"wrote {args.out / 'formation_quality.md'}")
 
 
