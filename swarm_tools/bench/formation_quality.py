@@ -60,15 +60,12 @@ def _publish_every_suites() -> dict[str, dict[str, Any]]:
     line = {**_paper_missions()["line"]}
     line["path"] = {**line["path"], "end": (200.0, 200.0)}
     out: dict[str, dict[str, Any]] = {}
-    for every in (1, 2, 4):
-        rates = {
-            "20 Hz": ({"update_rate": 20.0}, 0.05),
-            "10 Hz, 200 ms delay, 20 % loss": (
-                {"update_rate": 10.0, "delay": 0.2, "loss": 0.2},
-                0.1,
-            ),
-        }
-        for label, (comms, dt) in rates.items():
+    rates = {
+        "20 Hz": ({"update_rate": 20.0}, 0.05),
+        "10 Hz, 200 ms delay, 20 % loss": ({"update_rate": 10.0, "delay": 0.2, "loss": 0.2}, 0.1),
+    }
+    for label, (comms, dt) in rates.items():
+        for every in (1, 2, 4):
             out[f"distributed N=25, {label}, publish_every {every}"] = {
                 "dt": dt,
                 "max_time": 600.0,
