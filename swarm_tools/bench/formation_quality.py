@@ -1,15 +1,16 @@
 """Formation quality over many seeded starts (issue 2 §5), both law modes side by side.
 
     python -m swarm_tools.bench.formation_quality [--seeds 200] [--workers 2] [--out DIR]
-        [--only TEXT] [--until HH:MM]
+        [--only TEXT] [--until HH:MM] [--first-seed K]
 
 Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps) in both
 modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
 and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
-50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate. Writes
-``formation_quality.json`` and ``formation_quality.md`` to ``--out`` (default
-docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished by then (the
-table's columns say how many ran; a suite with none is left out).
+50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate; the companion's
+publish_every 1, 2 and 4 at 20 Hz and in that lossy suite, on a shorter line (``--only
+publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
+``--out`` (default docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished
+by then (the table's columns say how many ran; a suite with none is left out).
 """
 
 from __future__ import annotations
@@ -48,7 +49,35 @@ def suites(seeds: int) -> dict[str, dict[str, Any]]:
             "comms": {"update_rate": 10.0, "delay": 0.2, "loss": 0.2, "stale_after": 1.0},
             **line_only,
         },
+        **_publish_every_suites(),
     }
+
+
+def _publish_every_suites() -> dict[str, dict[str, Any]]:
+    """The companion's ``publish_every`` 1, 2 and 4 at 20 Hz (dt 0.05) and in the 10 Hz,
+    200 ms, 20 % loss suite, on a shorter line (200 m × 200 m: the 20 Hz runs are costly),
+    stale_after 1 s as the companion's."""
+    line = {**_paper_missions()["line"]}
+    line["path"] = {**line["path"], "end": (200.0, 200.0)}
+    out: dict[str, dict[str, Any]] = {}
+    rates = {
+        "20 Hz": ({"update_rate": 20.0}, 0.05),
+        "10 Hz, 200 ms delay, 20 % loss": ({"update_rate": 10.0, "delay": 0.2, "loss": 0.2}, 0.1),
+    }
+    for label, (comms, dt) in rates.items():
+        for every in (1, 2, 4):
+            out[f"distributed N=25, {label}, publish_every {every}"] = {
+                "dt": dt,
+                "max_time": 600.0,
+                "comms": {**comms, "stale_after": 1.0, "publish_every": every},
+                "missions": {"line": line},
+            }
+    # What the drop-outs at 4 ask for: stale_after 2 s outlasts two lost states in a row.
+    lossy = out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4"]
+    out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4, stale_after 2 s"] = {
+        **lossy, "comms": {**lossy["comms"], "stale_after": 2.0},
+    }  # fmt: skip
+    return out
 
 
 def _exact() -> dict[str, Any]:
@@ -71,12 +100,16 @@ def _chunk(args: tuple[dict[str, Any], int, int]) -> dict[str, list[dict[str, An
 
 
 def run_suite(
-    overrides: dict[str, Any], seeds: int, workers: int, deadline: float | None = None
+    overrides: dict[str, Any],
+    seeds: int,
+    workers: int,
+    deadline: float | None = None,
+    first: int = 0,
 ) -> dict[str, Any]:
     base = load_model(BASE, FormationSimConfig).model_dump()
     data = {**base, **overrides}
     per = max(1, seeds // (workers * (4 if deadline is None else 12)))
-    jobs = [(data, s, min(per, seeds - s)) for s in range(0, seeds, per)]
+    jobs = [(data, first + s, min(per, seeds - s)) for s in range(0, seeds, per)]
     started = time.perf_counter()
     runs: dict[str, list[dict[str, Any]]] = {}
     for part in map_until(_chunk, jobs, workers, deadline):
@@ -115,6 +148,7 @@ ROWS = [
     ("transit centroid to path ÷ R, worst", "transit_centroid_path_error_max_rel", "worst"),
     ("transit within targets (fraction)", "transit_ok_fraction", None),
     ("λ2 of the Rc graph once formed, median", "lambda2_formed", "median"),
+    ("states sent per vehicle-second, median", "states_per_vehicle_s", "median"),
     ("final gap CV, median", "final_gap_cv", "median"),
     ("final radius RMS ÷ R, median", "final_radius_rms_rel", "median"),
     ("arrived (fraction)", "arrived_fraction", None),
@@ -164,6 +198,7 @@ def main() -> None:
     ap.add_argument("--only", help="run only suites whose name contains this")
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks"))
     ap.add_argument("--until", help="HH:MM UTC: keep the seeds finished by then")
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds from this one on (0)")
     args = ap.parse_args()
     deadline = deadline_at(args.until)
     results = {}
@@ -173,7 +208,7 @@ def main() -> None:
         if deadline is not None and time.time() >= deadline:
             break
         print(f"running {name} …", flush=True)
-        results[name] = run_suite(overrides, args.seeds, args.workers, deadline)
+        results[name] = run_suite(overrides, args.seeds, args.workers, deadline, args.first_seed)
         if not results[name]["missions"]:
             del results[name]
             break
@@ -185,7 +220,8 @@ def main() -> None:
                 f"worst {_cell(agg, 'form_ratio', 'worst')}",
                 flush=True,
             )
-        _write(args.out, results, args.seeds, args.only, args.until)  # a part survives
+        # written after every suite: a part survives
+        _write(args.out, results, args.seeds, args.only, args.until, args.first_seed)
     print(f"wrote {args.out / 'formation_quality.md'}")
 
 
@@ -195,12 +231,14 @@ def _write(
     seeds: int,
     only: str | None = None,
     until: str | None = None,
+    first: int = 0,
 ) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "formation_quality.json").write_text(json.dumps(jsonable(results), indent=1))
     command = f"python -m swarm_tools.bench.formation_quality --seeds {seeds}"
     command += "" if only is None else f" --only '{only}'"
     command += "" if until is None else f" --until {until}"
+    command += f" --first-seed {first}" if first else ""
     (out / "formation_quality.md").write_text(markdown(results, seeds, command))
 
 
