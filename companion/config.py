@@ -11,6 +11,7 @@ from companion.bus.security import ZenohSecurity
 from companion.bus.zenoh_threads import Threads
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
+from companion.publish_rule import publish_gap_problem
 from companion.safety import SafetyConfig
 from swarm_common.logs import LogLevel
 
@@ -191,12 +192,9 @@ class CompanionConfig(_Section):
                 f"formation_altitude {self.formation_altitude:g} m is outside the geofence's "
                 f"{fence.min_alt:g}..{fence.max_alt:g} m"
             )
-        if self.publish_every / self.rate_hz > self.stale_after / 2:
-            raise ValueError(
-                f"publish_every {self.publish_every} at {self.rate_hz:g} Hz leaves "
-                f"{self.publish_every / self.rate_hz:g} s between states: more than half of "
-                f"stale_after ({self.stale_after:g} s), so neighbours would drop us"
-            )
+        gap = publish_gap_problem(self.publish_every, 1.0 / self.rate_hz, self.stale_after)
+        if gap is not None:
+            raise ValueError(f"publish_every {self.publish_every} at {self.rate_hz:g} Hz: {gap}")
         if self.law.response_lag != self.safety.response_lag:
             raise ValueError(
                 f"law.response_lag {self.law.response_lag:g} s and safety.response_lag "

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 from companion.autopilot.interface import Autopilot, Telemetry
 from companion.bus import codec
 from companion.bus.codec import LeadInfo, StateMsg
+from companion.publish_rule import publish_due
 from companion.safety import OwnState
 from companion.wallclock import wall_clock
 
@@ -42,14 +43,6 @@ class _Published(NamedTuple):
     lon: float
     vn: float
     ve: float
-
-
-def publish_due(every: int, held: Any, urgent: Any, changed: Any) -> Any:
-    """The ``publish_every`` rule (``every``): a state goes out when ``held`` states were
-    held back since the last one sent reach ``every`` − 1, when it is ``urgent``, or when
-    it ``changed`` (nothing sent yet, or a new phase, waypoint or flag). Element-wise on
-    NumPy arrays too (the offline simulator decides for every vehicle at once)."""
-    return (every <= 1) | urgent | changed | (held + 1 >= every)
 
 
 def boot_id() -> int:

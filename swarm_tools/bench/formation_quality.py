@@ -72,8 +72,10 @@ def _publish_every_suites() -> dict[str, dict[str, Any]]:
                 "comms": {**comms, "stale_after": 1.0, "publish_every": every},
                 "missions": {"line": line},
             }
-    # What the drop-outs at 4 ask for: stale_after 2 s outlasts two lost states in a row.
-    lossy = out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4"]
+    # At 4 the lossy suite never formed (states 0.4 s apart, stale_after 1 s: two lost in a
+    # row drop the sender), and the rule now refuses it (companion.publish_rule); stale_after
+    # 2 s outlasts two lost in a row.
+    lossy = out.pop("distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4")
     out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4, stale_after 2 s"] = {
         **lossy, "comms": {**lossy["comms"], "stale_after": 2.0},
     }  # fmt: skip

@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.law.params import DistributedParams, LawParams, PaperParams
 from companion.mission.spec import MissionSpec, SinePathSpec
+from companion.publish_rule import publish_gap_problem
 from swarm_common.config import FramePoint
 from swarm_common.logs import LogLevel
 
@@ -60,14 +61,10 @@ class Comms(_Section):
 
 
 def _check_publish_gap(every: int, period: float, stale_after: float, key: str = "") -> None:
-    """As the companion's config: states N periods apart must leave neighbours time to hear
-    one before they drop the sender (half of ``stale_after``)."""
-    if every * period > stale_after / 2:
-        raise ValueError(
-            f"{key}publish_every {every} × {period:g} s between updates leaves "
-            f"{every * period:g} s between states: more than half of stale_after "
-            f"({stale_after:g} s)"
-        )
+    """The companion's rule (:func:`~companion.publish_rule.publish_gap_problem`)."""
+    gap = publish_gap_problem(every, period, stale_after)
+    if gap is not None:
+        raise ValueError(f"{key}publish_every {every} × {period:g} s between updates: {gap}")
 
 
 class Removal(_Section):

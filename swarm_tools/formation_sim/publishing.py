@@ -1,6 +1,6 @@
 """Which vehicles send their state at an update: the companion's ``publish_every`` offline.
 
-The rule is the companion's own (:func:`companion.publisher.publish_due`): every N-th
+The rule is the companion's own (:func:`companion.publish_rule.publish_due`): every N-th
 update, and at once a state that is urgent or changed (phase, waypoint or the formed flag,
 or nothing sent yet). Urgent, as in the daemon's ``_publish``: a surprise (the pose departs
 from the last sent state's prediction by more than the companion's ``SURPRISE_M`` or
@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.publisher import SURPRISE_M, SURPRISE_MPS, publish_due
+from companion.publish_rule import publish_due
+from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -174,7 +174,7 @@ CASES: list[tuple[str, str, str]] = [
     ("formation", "comms: {update_rate: .inf}\n", "comms.update_rate"),
     ("formation", "comms: {publish_every: 0}\n", "comms.publish_every"),
     ("formation", "comms: {publish_every: 1.5}\n", "comms.publish_every"),
-    ("formation", "comms: {update_rate: 10, publish_every: 6, stale_after: 1}\n", "comms"),
+    ("formation", "comms: {update_rate: 10, publish_every: 4, stale_after: 1}\n", "comms"),
     ("formation", "comms: {publish_every: 2}\n", "comms.publish_every 2"),
     ("formation", "start: {size: .nan}\n", "start.size"),
     ("formation", "start: {size: 1e308}\n", "start.size"),  # once an OverflowError

@@ -74,6 +74,13 @@ def test_the_daemon_publishes_every_nth_tick_of_a_steady_vehicle() -> None:
 
 
 def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
-    CompanionConfig(publish_every=10, rate_hz=20.0)  # 0.5 s apart: within half of 1 s
-    with pytest.raises(ValidationError, match="publish_every 10 at 10 Hz"):
-        CompanionConfig(publish_every=10, rate_hz=10.0)
+    """States must outlast two lost in a row: 3 · N · period ≤ stale_after (1 s)."""
+    CompanionConfig(publish_every=6, rate_hz=20.0)  # 0.3 s apart: three of them in 0.9 s
+    CompanionConfig(publish_every=3, rate_hz=10.0)
+    with pytest.raises(ValidationError, match="publish_every 7 at 20 Hz"):
+        CompanionConfig(publish_every=7, rate_hz=20.0)
+    # 0.4 s apart passed the old rule (half of stale_after) and never formed offline under
+    # 20 % loss (docs/benchmarks/formation_quality_publish_every.md).
+    with pytest.raises(ValidationError, match="2 lost in a row"):
+        CompanionConfig(publish_every=4, rate_hz=10.0)
+    CompanionConfig(publish_every=4, rate_hz=10.0, stale_after=1.25)

@@ -180,10 +180,10 @@ def test_a_sharp_turn_is_sent_at_once_as_a_surprise() -> None:
 
 
 def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
-    FormationSimConfig(dt=0.1, comms={"update_rate": 10.0, "publish_every": 5, "stale_after": 1.0})
-    with pytest.raises(ValidationError, match="publish_every 6"):
+    FormationSimConfig(dt=0.1, comms={"update_rate": 10.0, "publish_every": 3, "stale_after": 1.0})
+    with pytest.raises(ValidationError, match="publish_every 4"):
         FormationSimConfig(
-            dt=0.1, comms={"update_rate": 10.0, "publish_every": 6, "stale_after": 1.0}
+            dt=0.1, comms={"update_rate": 10.0, "publish_every": 4, "stale_after": 1.0}
         )
     with pytest.raises(ValidationError, match="publish_every 2"):
         FormationSimConfig(dt=1.0, comms={"publish_every": 2})  # an update per 1 s step
