@@ -37,6 +37,7 @@ import io
 import json
 import logging
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import IO, Any
@@ -276,9 +277,12 @@ def _read_csv(path: FsPath, numeric: tuple[str, ...], whole: tuple[str, ...]) ->
     if not text:  # not even a header (as numpy reads it, with a warning)
         return np.array([])
     try:
-        data = np.genfromtxt(
-            io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8", ndmin=1
-        )
+        with warnings.catch_warnings():  # a header-less table is judged below, not warned of
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.genfromtxt(
+                io.StringIO(text), delimiter=",", names=True, dtype=None, encoding="utf-8",
+                ndmin=1,
+            )  # fmt: skip
     except (IndexError, TypeError) as err:  # no header, or a column numpy cannot type
         raise ValueError(f"{path}: a table with a header ({err})") from None
     return checked_table(np.atleast_1d(data), path, numeric, whole)
