@@ -29,13 +29,17 @@ class Action(Enum):
     HOLD = "hold"  # command the autopilot's own hold mode and stop streaming
 
 
+ALT_LIMIT = 10_000.0  # m from the origin: beyond, a geofence altitude is a typo
+
+
 class Geofence(BaseModel):
     """Altitude band (m above the swarm origin) and a horizontal cylinder or polygon."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    min_alt: float = Field(2.0, description="m")
-    max_alt: float = Field(120.0, description="m")
+    # Above the origin, which may sit on a hill: below it is allowed, not a sign typo's 1e9.
+    min_alt: float = Field(2.0, ge=-ALT_LIMIT, le=ALT_LIMIT, description="m")
+    max_alt: float = Field(120.0, ge=-ALT_LIMIT, le=ALT_LIMIT, description="m")
     centre: FramePoint | None = Field(None, description="cylinder centre, north/east m")
     radius: float | None = Field(None, gt=0, description="cylinder radius, m")
     polygon: list[FramePoint] | None = Field(None, description="north/east m, ≥ 3 points")

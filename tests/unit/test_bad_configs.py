@@ -89,6 +89,8 @@ CASES: list[tuple[str, str, str]] = [
     ("companion", "safety: {geofence: {centre: [0, 0], radius: .inf}}\n", "geofence.radius"),
     ("companion", "safety: {geofence: {min_alt: 50, max_alt: 10}}\n", "min_alt"),
     ("companion", "safety: {geofence: {min_alt: .nan}}\n", "safety.geofence.min_alt"),
+    ("companion", "safety: {geofence: {min_alt: -1.0e+9}}\n", "safety.geofence.min_alt"),
+    ("companion", "safety: {geofence: {max_alt: 1.0e+6}}\n", "safety.geofence.max_alt"),
     ("companion", "safety: {geofence: {polygon: [[0, 0], [1, 1], [2, 2]]}}\n", "area"),
     ("companion", "safety: {max_speed_xy: .nan}\n", "safety.max_speed_xy"),
     ("companion", "safety: {max_accel: 0}\n", "safety.max_accel"),
