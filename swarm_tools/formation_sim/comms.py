@@ -130,10 +130,11 @@ class Network:
         state = Published(**{name: h[slot, cols] for name, h in self.history.items()})
         return state, age, fresh
 
-    def heard_pos(self) -> tuple[FloatArray, BoolArray]:
+    def heard_pos(self, step: int) -> tuple[FloatArray, BoolArray]:
         """[rx, tx] the position in the newest state received (N, N, 2) and whether one was
-        (N, N): what a receiver's neighbour table holds, stale or not."""
-        have = np.array(self.last_rx >= 0)
+        (N, N): what a receiver's neighbour table holds, stale or not, as far back as the
+        history keeps (an older slot holds a later state, never heard: taken as none)."""
+        have = np.array((self.last_rx >= 0) & (step - self.last_rx < self.size))
         if "pos" not in self.history:
             return np.zeros((self.n, self.n, 2)), np.zeros((self.n, self.n), dtype=bool)
         slot = np.where(have, self.last_rx, 0) % self.size

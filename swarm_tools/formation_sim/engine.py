@@ -253,7 +253,7 @@ def _run_distributed(
 
         due = alive & (t + 1e-9 >= next_update)
         # Each tick: publish own state, hear what has arrived, then decide.
-        net.publish(k, _sends(sender, net, t, due, pos, vel, memory, path), _published(
+        net.publish(k, _sends(sender, net, k, t, due, pos, vel, memory, path), _published(
             pos, vel, memory, sensing))  # fmt: skip
         net.receive(k)
         groups: list[tuple[NDArray[np.int64], Transit]] = []
@@ -303,11 +303,11 @@ def _run_distributed(
 
 
 def _sends(
-    sender: Sender, net: Network, t: float, due: NDArray[np.bool_], pos: FloatArray,
+    sender: Sender, net: Network, step: int, t: float, due: NDArray[np.bool_], pos: FloatArray,
     vel: FloatArray, memory: Memory, path: Path,
 ) -> NDArray[np.bool_]:  # fmt: skip
     """Which of the vehicles updating now (``due``) send the state they publish."""
-    heard, have = net.heard_pos() if sender.every > 1 else (None, None)
+    heard, have = net.heard_pos(step) if sender.every > 1 else (None, None)
     waypoint = path.waypoint_index(memory.s)
     return sender.due(t, due, pos, vel, memory.phase, waypoint, memory.law.formed, heard, have)
 

@@ -19,6 +19,7 @@ from companion.publisher import Progress, StatePublisher
 from companion.safety import OwnState
 from companion.urgency import entering
 from swarm_common.config import load_model
+from swarm_tools.formation_sim.comms import Network, Published
 from swarm_tools.formation_sim.config import FormationSimConfig
 from swarm_tools.formation_sim.engine import run
 from swarm_tools.formation_sim.publishing import Sender
@@ -187,3 +188,28 @@ def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
         )
     with pytest.raises(ValidationError, match="publish_every 2"):
         FormationSimConfig(dt=1.0, comms={"publish_every": 2})  # an update per 1 s step
+
+
+def _state(n: int, x: float) -> Published:
+    z = np.zeros(n)
+    return Published(
+        pos=np.full((n, 2), x), vel=np.zeros((n, 2)), phase=np.zeros(n, dtype=np.int64), s=z,
+        speed=z, formed=np.zeros(n, dtype=bool),
+    )  # fmt: skip
+
+
+def test_a_position_older_than_the_history_is_not_taken_for_one_heard() -> None:
+    """A sender heard once and then silent: its old position is what the receiver holds,
+    until the history's slot is written again, when it is taken as none (not a later state
+    the receiver never heard)."""
+    net = Network(2, 0.1, 0.0, 0.0, 0.0, 1.0, np.random.default_rng(0))
+    net.publish(0, np.array([True, True]), _state(2, 1.0))
+    net.receive(0)
+    for step in range(1, net.size + 2):  # both fall silent: states recorded, none sent
+        net.publish(step, np.array([False, False]), _state(2, 100.0 + step))
+        net.receive(step)
+        pos, have = net.heard_pos(step)
+        if step < net.size:
+            assert have[0, 1] and pos[0, 1, 0] == 1.0, step
+        else:
+            assert not have[0, 1], step
