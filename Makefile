@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+WARM   := $(VENV)/.warm-stamp
 OUT    ?= out
 
 .PHONY: demo offline-demo test lint unit integration bench clean browser
@@ -11,15 +12,20 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/swarm warmup  # the compiled kernels into the disk cache: a first start ticks at once
 	touch $(STAMP)
 
+# The compiled kernels into the disk cache, so a first start ticks at once; again whenever the
+# kernels' sources change (a cache is keyed by them: else every companion compiles at start).
+$(WARM): $(STAMP) $(wildcard companion/law/*.py)
+	$(BIN)/swarm warmup
+	touch $(WARM)
+
 # 10 simulated PX4s, one companion process each, over MAVLink and Zenoh; report in out/demo.
-demo: $(STAMP)
+demo: $(WARM)
 	$(BIN)/swarm fleet --config config/fleet_demo.yaml --out $(OUT)/demo
 
 # The control law alone in the offline swarm simulator (seconds).
-offline-demo: $(STAMP)
+offline-demo: $(WARM)
 	$(BIN)/swarm formation --config config/formation_demo.yaml --out $(OUT)/offline-demo
 
 lint: $(STAMP)
@@ -27,16 +33,16 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-unit: $(STAMP)
+unit: $(WARM)
 	$(BIN)/pytest tests/unit -q
 
-integration: $(STAMP)
+integration: $(WARM)
 	$(BIN)/pytest tests/integration -q
 
-test: lint
+test: lint $(WARM)
 	$(BIN)/pytest -q --durations=30
 
-bench: $(STAMP)
+bench: $(WARM)
 	$(BIN)/python -m swarm_tools.bench.law_speed
 	$(BIN)/python -m swarm_tools.bench.sim_capacity --sizes 50,100,200,244 --workers 1,2
 	$(BIN)/python -m swarm_tools.bench.sim_step_cpu --kernel
