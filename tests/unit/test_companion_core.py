@@ -298,13 +298,31 @@ def test_a_cleared_safety_hold_resumes_into_form_only_in_the_air() -> None:
     assert next_state(State.HOLD, clear_land)[0] is State.LAND  # the operator first
 
 
+def _ticks(r: SafetyResume, start: float, end: float, trusted: bool = True) -> bool:
+    """Call ``due`` every 0.05 s from ``start`` up to ``end`` (a safety hold the autopilot
+    keeps for us); the last answer."""
+    due, n = False, 0
+    while (now := start + 0.05 * n) <= end + 1e-9:
+        due, n = r.due(True, True, trusted, now), n + 1
+    return due
+
+
 def test_safety_resume_waits_for_an_unbroken_spell_of_trust() -> None:
     r = SafetyResume(3.0)
-    assert not r.due(True, True, True, 10.0)
-    assert not r.due(True, True, True, 12.9)
-    assert not r.due(True, True, False, 13.0)  # a break: start again
-    assert not r.due(True, True, True, 13.1)
-    assert r.due(True, True, True, 16.1)
-    assert not r.due(True, False, True, 16.2)  # the autopilot no longer holds for us
-    assert not r.due(False, True, True, 100.0)  # not a safety hold
+    assert not _ticks(r, 10.0, 12.9)
+    assert not r.due(True, True, False, 12.95)  # a break: start again
+    assert not _ticks(r, 13.0, 15.9)
+    assert _ticks(r, 15.95, 16.05)
+    assert not r.due(True, False, True, 16.1)  # the autopilot no longer holds for us
+    assert not r.due(False, True, True, 16.15)  # not a safety hold
     assert not SafetyResume(None).due(True, True, True, 1e9)
+
+
+def test_safety_resume_counts_no_trust_across_our_own_stall() -> None:
+    """Trusted before a 5 s freeze and in the first tick after is not 3 s of trust: the
+    spell starts again at the wake-up, and is due 3 s of ticks later."""
+    r = SafetyResume(3.0)
+    assert not _ticks(r, 10.0, 11.0)
+    assert not r.due(True, True, True, 16.0)  # woken: one look, not a spell
+    assert not _ticks(r, 16.05, 18.95)
+    assert _ticks(r, 19.0, 19.0)
