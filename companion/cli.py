@@ -11,6 +11,7 @@ from typing import Any
 from companion.bus.zenoh_threads import choose_threads
 from companion.config import CompanionConfig
 from swarm_common.config import cli_number, load_model, model_from_mapping
+from swarm_common.fd_limit import describe, ensure
 from swarm_common.logs import setup_logging
 from swarm_common.tcp_linger import LingerGuard
 
@@ -87,9 +88,17 @@ def daemon_process() -> None:
     LingerGuard().start()
 
 
+FDS_NEEDED = 256  # open files a companion may hold: its links, Zenoh's (45 seen with 9 peers)
+
+
 def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)  # a bad file fails here, before anything is imported or opened
+    if (short := ensure(FDS_NEEDED)) is not None:  # before Zenoh, which panics when short
+        print(f"swarm companion: cannot start vehicle {args.vehicle_id}: {short}", file=sys.stderr)
+        return 2
     choose_threads(cfg.zenoh.threads)  # before Zenoh's runtimes start
+    import zenoh
+
     from companion.runtime import build_companion
 
     setup_logging(args, cfg.log_level)
@@ -99,8 +108,9 @@ def main(args: argparse.Namespace) -> int:
     daemon_process()
     try:
         companion = build_companion(cfg, args.vehicle_id)
-    except (OSError, ValueError) as err:
-        print(f"swarm companion: cannot start vehicle {args.vehicle_id}: {err}", file=sys.stderr)
+    except (OSError, ValueError, zenoh.ZError) as err:  # ZError: Zenoh's (a port, the fd limit)
+        print(f"swarm companion: cannot start vehicle {args.vehicle_id}: {describe(err)}",
+              file=sys.stderr)  # fmt: skip
         return 2
     companion.run(stop)
     return 0
@@ -120,7 +130,12 @@ def packed_main(args: argparse.Namespace) -> int:
     """``swarm packed``: the companions of several vehicles in one process (rehearsals)."""
     ids: list[int] = list(dict.fromkeys(args.vehicle_id))
     members = [(load_model(args.config.replace("{id}", str(v)), CompanionConfig), v) for v in ids]
+    if (short := ensure(FDS_NEEDED * len(ids))) is not None:
+        print(f"swarm packed: cannot start vehicles {ids}: {short}", file=sys.stderr)
+        return 2
     choose_threads(members[0][0].zenoh.threads)  # one process: one set of Zenoh runtimes
+    import zenoh
+
     from companion.packed import build_all, run_all
     from companion.runtime import build_companion
 
@@ -131,8 +146,8 @@ def packed_main(args: argparse.Namespace) -> int:
     daemon_process()
     try:
         companions = build_all(members, build_companion)
-    except (OSError, ValueError) as err:
-        print(f"swarm packed: cannot start vehicles {ids}: {err}", file=sys.stderr)
+    except (OSError, ValueError, zenoh.ZError) as err:
+        print(f"swarm packed: cannot start vehicles {ids}: {describe(err)}", file=sys.stderr)
         return 2
     run_all(companions, stop)
     return 0
