@@ -15,7 +15,6 @@ resume on one look at data that arrived, unjudged, while it slept.
 
 from __future__ import annotations
 
-
 STALL_AFTER = 1.0  # s between two calls beyond which the gap is our stall, not a spell
 
 

@@ -8,6 +8,7 @@ import os
 import resource
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from swarm_common.fd_limit import describe, ensure
@@ -16,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PLAIN = "swarm: fdtest\nzenoh: {security: {mode: plain}}\n"
 
 
-def _limited(soft: int, hard: int):  # noqa: ANN202 (a preexec_fn)
+def _limited(soft: int, hard: int) -> Callable[[], None]:
     return lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
 
 
