@@ -177,6 +177,7 @@ class Companion:
         self.was_armed = False  # at the last tick
         self.first_wait = True  # this process has not left WAIT_READY yet (a restart listens)
         self.flying_when_link_lost = False  # a link loss in flight: resumed on its return
+        self.has_flown = False  # this process has streamed setpoints (auto_start: once only)
         self.last_tick_at = clock()
         self.last_command: OperatorCommand | None = None  # its id in the status: the ack
         self.ticks = 0
@@ -256,6 +257,7 @@ class Companion:
             self.climb_from = own.pos[:2].copy() if own is not None else None
             if new in FLYING and was not in FLYING:  # a resume starts the filter afresh
                 self.safety.reset()
+                self.has_flown = True
             if why == SAFETY_RESUME:
                 self.counters["safety_resumed"] += 1
             # A pilot or a failsafe that took the vehicle keeps it: our hold is not asked for.
@@ -382,7 +384,10 @@ class Companion:
             disarmed=self.was_armed and not t.armed,
             lost_link_in_flight=self.flying_when_link_lost and t.mode in _HOLDING_FOR_US,
             command=command.command if command is not None else None,
-            auto_start=self.cfg.auto_start, land_on_arrival=self.cfg.on_arrival == "land",
+            # Once only: an autopilot found on the ground after a flight (rebooted, the
+            # simulator restarted) waits for the operator's start, not a lone take-off.
+            auto_start=self.cfg.auto_start and not self.has_flown,
+            land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip
 
     def _fly(self, plan: Plan) -> list[str]:

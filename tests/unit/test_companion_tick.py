@@ -390,3 +390,28 @@ def test_a_restart_in_the_air_listens_for_the_swarm_before_it_holds() -> None:
         _tick(c)
     _tick(c, Inbox(states=[_neighbour(1)], alive=frozenset({0, 1})))  # heard within the window
     assert c.state is State.FORM and "rejoining" in c.reason
+
+
+def test_auto_start_takes_off_once_not_again_after_the_autopilot_restarts_on_the_ground() -> None:
+    """A simulator SIGKILLed and restarted under a flying swarm (session 12): each autopilot
+    came back on the ground, disarmed, ready to arm; one companion, with ``auto_start``, took
+    off again by itself and flew the mission alone while the others landed."""
+    c = companion(CompanionConfig(auto_start=True))
+    ap, _ = _parts(c)
+    for _ in range(3):
+        _tick(c)
+    assert c.state is State.CLIMB and c.reason == "auto start"  # the first take-off
+    ap.telemetry.landed = LandedState.IN_AIR
+    ap.place(0.0, 0.0, -c.cfg.formation_altitude)
+    _tick(c)
+    assert c.state is State.FORM
+    ap.link_up = False
+    _tick(c)
+    assert c.state is State.CONNECT
+    ap.telemetry.landed = LandedState.ON_GROUND  # a fresh autopilot on the ground
+    ap.telemetry.armed = False
+    ap.place(0.0, 0.0, 0.0)
+    ap.link_up = True
+    for _ in range(20):
+        _tick(c)
+    assert c.state is State.READY, (c.state, c.reason)  # waits for the operator's start
