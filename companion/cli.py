@@ -130,7 +130,7 @@ def packed_main(args: argparse.Namespace) -> int:
     """``swarm packed``: the companions of several vehicles in one process (rehearsals)."""
     ids: list[int] = list(dict.fromkeys(args.vehicle_id))
     members = [(load_model(args.config.replace("{id}", str(v)), CompanionConfig), v) for v in ids]
-    if (short := ensure(FDS_NEEDED * len(ids))) is not None:
+    if (short := ensure(FDS_NEEDED)) is not None:  # the floor (their use per process: not measured)
         print(f"swarm packed: cannot start vehicles {ids}: {short}", file=sys.stderr)
         return 2
     choose_threads(members[0][0].zenoh.threads)  # one process: one set of Zenoh runtimes
