@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -19,6 +21,19 @@ from tests.integration.sim_helpers import fleet_config, running, wait_for
 pytestmark = pytest.mark.integration
 
 
+@contextmanager
+def ground_station(ports: PortBlock) -> Iterator[Any]:
+    """MAVSDK as a ground station on the simulator's API port: its first autopilot."""
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        sdk.add_any_connection(f"udpin://127.0.0.1:{ports.api_remote}")
+        system = sdk.first_autopilot(10.0)
+        assert system is not None
+        yield system
+    finally:
+        sdk.destroy()
+
+
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
 def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
     persona: str, ports: PortBlock
@@ -26,11 +41,7 @@ def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
     cfg = fleet_config(ports, vehicles=1, persona=persona, ports={"gcs_local": None})
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
-        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        try:
-            sdk.add_any_connection(f"udpin://127.0.0.1:{ports.api_remote}")
-            system = sdk.first_autopilot(10.0)
-            assert system is not None
+        with ground_station(ports) as system:
             tel, act, off = Telemetry(system), Action(system), Offboard(system)
             if persona == "ardupilot":  # ArduPilot streams only what is asked for
                 tel.set_rate_position(10.0)
@@ -74,8 +85,6 @@ def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
             assert wait_for(lambda: not tel.armed(), 25.0)
             assert not tel.in_air()
             assert ap.state.on_ground
-        finally:
-            sdk.destroy()
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
@@ -85,11 +94,7 @@ def test_mavsdk_goto_location_moves_the_vehicle_there(persona: str, ports: PortB
     cfg = fleet_config(ports, vehicles=1, persona=persona, ports={"gcs_local": None})
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
-        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        try:
-            sdk.add_any_connection(f"udpin://127.0.0.1:{ports.api_remote}")
-            system = sdk.first_autopilot(10.0)
-            assert system is not None
+        with ground_station(ports) as system:
             tel, act = Telemetry(system), Action(system)
             if persona == "ardupilot":
                 tel.set_rate_position(10.0)
@@ -110,5 +115,3 @@ def test_mavsdk_goto_location_moves_the_vehicle_there(persona: str, ports: PortB
 
             assert wait_for(there, 30.0), ft.call(lambda: ap.state.pos.copy())
             assert ft.call(lambda: ap.counters["reposition"]) >= 1
-        finally:
-            sdk.destroy()
