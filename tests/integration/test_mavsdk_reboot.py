@@ -33,24 +33,23 @@ def test_a_reboot_sets_streams_and_failsafe_again(ports: PortBlock) -> None:
 
         def heard(kind: str, since: float) -> list[Any]:
             recs = ft.call(lambda: ft.fleet.tap.records(vehicle=0, direction="in", msg_type=kind))
-            return [r.msg for r in recs if r.sim_time > since]
+            return [r.msg for r in recs if r.sim_time >= since]
 
         try:
             assert wait_for(lambda: polled(lambda: d.telemetry.ready), 30.0)
             loss_params = {m.param_id for m in heard("PARAM_SET", -1.0)}
             assert loss_params and d.counters["autopilot_rebooted"] == 0
-            rebooted_at = ft.call(ft.fleet.sim_time)
             ft.call(lambda: ft.fleet.inject(0, "reboot", True))
+            # The new boot's first moment, as the simulator compares it: what arrived before
+            # was dropped unanswered (though the tap records it), what arrived at or after it
+            # was answered. Simulated time stands still between steps, so a whole parameter
+            # round can arrive at that very moment.
+            back = ft.call(lambda: ft.fleet.vehicles[0].autopilot.flight.boot_time)
             assert wait_for(lambda: polled(lambda: not d.telemetry.ready), 10.0), d.counters
             assert wait_for(lambda: polled(lambda: d.telemetry.ready), 30.0), d.counters
             assert d.counters["autopilot_rebooted"] == 1, d.counters
-            back = rebooted_at + REBOOT_S  # the new boot's first moment
             again = {m.param_id for m in heard("PARAM_SET", back)}
-            # The round ran again in the new boot, to its last parameter (FS_GCS_ENABLE: each
-            # is read back, so a round that reaches it set or found every one). Once in about
-            # a dozen loaded runs the first (GUID_TIMEOUT) was not seen after the reboot while
-            # the rest were: not yet explained (MAVSDK's parameter cache?), so not asserted.
-            assert "FS_GCS_ENABLE" in again and again <= loss_params, (again, loss_params)
+            assert again == loss_params, (again, loss_params)  # the whole round, again
             asked = [m for m in heard("COMMAND_LONG", back) if m.command == 511]
             assert asked, d.counters  # SET_MESSAGE_INTERVAL: the streams asked for again
             positions_at = d.telemetry.received
