@@ -1,6 +1,7 @@
 """Faults real swarms meet, over real processes: a companion killed mid-transit (its vehicle
 stays an obstacle, then the restarted companion rejoins), a frozen companion, a vehicle
-disarmed in flight. The separation between every pair of vehicles is watched throughout."""
+disarmed in flight, one after another in one flight. The separation between every pair of
+vehicles is watched throughout."""
 
 from __future__ import annotations
 
@@ -88,9 +89,16 @@ def _restart(i: int, procs: list, args: list[list[str]], tmp_path: Path, stack) 
     procs[i] = subprocess.Popen(args[i], stdout=subprocess.DEVNULL, stderr=err)
 
 
-def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(
+def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers_disarmed_one_lands(
     tmp_path: Path, ports: PortBlock
 ) -> None:
+    """Three faults in one flight of five, one after the other: (1) a companion SIGKILLed
+    mid-transit leaves its vehicle hovering in hold, the ring flies on around it and, (2)
+    restarted, it rejoins; (3) a companion frozen 5 s is held by its autopilot's failsafe,
+    then takes its vehicle back; (4) a vehicle force-disarmed in flight is reported
+    ``landed`` ("disarmed in flight") and the others arrive. No two vehicles above 2 m come
+    closer than the safety distance from take-off to arrival. (Steps 1-3 and step 4 were two
+    flights of the same set-up; one flight asserts both.)"""
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION)
     fleet = fleet_config(ports, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
@@ -121,31 +129,15 @@ def test_killed_companion_is_avoided_then_rejoins_frozen_one_recovers(
             assert wait_for(lambda: ap4.mode.value == "hold", 1.0)  # its failsafe held it
             assert wait_for(lambda: ap4.mode.value == "offboard", 15.0)  # taken back
             assert wait_for(lambda: _states(logs)[4] in ("transit", "arrived"), 30.0)
-            # The mission ends with every vehicle arrived.
-            assert wait_for(lambda: all(s == "arrived" for s in _states(logs)), 120.0), _states(
-                logs
+            # 4. Force-disarm a third vehicle in flight: reported landed, avoided as it falls.
+            flight = ft.fleet.vehicles[1].autopilot.flight
+            ft.call(lambda: flight.request_arm(False, forced=True))
+            assert wait_for(lambda: _states(logs)[1] == "landed", 5.0), _states(logs)
+            assert "disarmed in flight" in (tmp_path / "c1.log").read_text()
+            # The mission ends with every other vehicle arrived.
+            others = (0, 2, 3, 4)
+            assert wait_for(lambda: all(_states(logs)[i] == "arrived" for i in others), 120.0), (
+                _states(logs)
             )
         assert sep.min_m >= SAFETY - 0.3, (sep.min_m, sep.pair)
         assert "rejoining the swarm" in (tmp_path / "c2.restart.log").read_text()
-
-
-def test_vehicle_disarmed_in_flight_is_reported_and_avoided(
-    tmp_path: Path, ports: PortBlock
-) -> None:
-    cfg_file = tmp_path / "companion.yaml"
-    cfg_file.write_text(COMPANION.replace("swarm: ftest", "swarm: dtest"))
-    n = 4
-    fleet = fleet_config(ports, vehicles=n, persona="px4", homes={"layout": "grid", "spacing": 6},
-        ports={"gcs_local": None},
-    )  # fmt: skip
-    with running(fleet) as ft, contextlib.ExitStack() as stack:
-        procs, logs = launch(n, ports, cfg_file, tmp_path, stack)
-        stack.callback(lambda: stop_all(procs))
-        with Separation(ft) as sep:
-            assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
-            flight = ft.fleet.vehicles[1].autopilot.flight
-            ft.call(lambda: flight.request_arm(False, forced=True))  # a force-disarm in flight
-            assert wait_for(lambda: _states(logs)[1] == "landed", 5.0), _states(logs)
-            assert "disarmed in flight" in (tmp_path / "c1.log").read_text()
-            assert wait_for(lambda: all(_states(logs)[i] == "arrived" for i in (0, 2, 3)), 120.0)
-        assert sep.min_m >= SAFETY - 0.3, (sep.min_m, sep.pair)

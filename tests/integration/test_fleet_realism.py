@@ -20,10 +20,16 @@ MAX_STALL_S = 5.0
 TRACKING_NOISE = 0.3  # m/s: the top of what PX4 SIH was measured to show (0.1-0.3)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+SEED = 1
+"""One seeded flight: seeds 2 and 3 flew the same mission with other draws of the same
+noise and asserted the same three things; the spread over seeds is the benchmark's
+(``swarm_tools.bench.realism_flights``, 20 ten-vehicle flights)."""
+
+
 def test_a_noisy_flight_keeps_its_distance_and_never_stalls_on_a_good_ring(
-    tmp_path: Path, seed: int, ports: PortBlock
+    tmp_path: Path, ports: PortBlock
 ) -> None:
+    seed = SEED
     cfg_file = _write(tmp_path, ports, "peer", f"realism{seed}")
     base_cfg = load_model(str(cfg_file), FleetRunConfig)
     cfg = realism_config(base_cfg, seed, f"realism{seed}", tracking_noise=TRACKING_NOISE)
