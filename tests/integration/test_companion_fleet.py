@@ -1,4 +1,5 @@
-"""Five companion processes fly five simulated PX4s over real MAVLink and Zenoh."""
+"""Five companion processes fly five simulated PX4s over real MAVLink and Zenoh (two of them
+through the MAVSDK driver); three fly ArduCopters."""
 
 from __future__ import annotations
 
@@ -56,9 +57,11 @@ def launch(
     tmp_path: Path,
     files: contextlib.ExitStack,
     secure: bool = True,
+    configs: dict[int, Path] | None = None,
 ) -> tuple[list[subprocess.Popen[bytes]], list[Path]]:
     """Start one companion process per vehicle, meshed over Zenoh on loopback: with mutual
-    TLS and access control (keys made in ``tmp_path``), or plain where a test needs it."""
+    TLS and access control (keys made in ``tmp_path``), or plain where a test needs it.
+    ``configs`` gives some vehicles a config file of their own (the same swarm)."""
     logs = [tmp_path / f"tick{i}.jsonl" for i in range(n)]
     keys = tmp_path / "keys"
     if secure:
@@ -72,7 +75,7 @@ def launch(
             "swarm_tools.cli",
             "companion",
             "--config",
-            str(cfg_file),
+            str((configs or {}).get(i, cfg_file)),
             "--vehicle-id",
             str(i),
             "--mavlink",
@@ -109,11 +112,20 @@ def stop_all(procs: list[subprocess.Popen[bytes]]) -> None:
             p.wait(5)
 
 
-def test_five_companions_form_the_circle_and_start_transit(
+MAVSDK = (3, 4)
+"""The vehicles whose companions fly through MAVSDK's plugins instead of our pymavlink link."""
+
+
+def test_five_companions_form_the_circle_and_start_transit_two_through_mavsdk(
     tmp_path: Path, ports: PortBlock
 ) -> None:
+    """Five companions fly five simulated PX4s, vehicles 3 and 4 through the MAVSDK driver
+    (two flights of the same case before, one per driver): each driver's own setpoint
+    stream, the ring, and every companion's stop in Hold."""
     cfg_file = tmp_path / "companion.yaml"
     cfg_file.write_text(COMPANION)
+    sdk_file = tmp_path / "companion_mavsdk.yaml"
+    sdk_file.write_text(COMPANION + "autopilot: {driver: mavsdk, yaw: velocity}\n")
     fleet = fleet_config(
         ports,
         vehicles=N,
@@ -122,10 +134,21 @@ def test_five_companions_form_the_circle_and_start_transit(
         ports={"gcs_local": None},
     )
     with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(N, ports, cfg_file, tmp_path, files)
+        configs = dict.fromkeys(MAVSDK, sdk_file)
+        procs, logs = launch(N, ports, cfg_file, tmp_path, files, configs=configs)
         try:
-            assert wait_for(lambda: all(s == "transit" for s in _states(logs)), 90.0), _states(logs)
+            states_ok = wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0)
+            assert states_ok, _states(logs)
             _check_offboard_entry(ft.fleet.tap)
+            # MAVSDK's own setpoint stream: velocity with yaw (type_mask 2503), LOCAL_NED.
+            for v in MAVSDK:
+                got = ft.fleet.tap.records(vehicle=v, direction="in")
+                masks = {
+                    (r.msg.type_mask, r.msg.coordinate_frame)
+                    for r in got
+                    if r.msg_type == "SET_POSITION_TARGET_LOCAL_NED"
+                }
+                assert masks == {(0x09C7, 1)}, (v, masks)
             _check_ring_then_stop_holding(ft, procs)
         finally:
             stop_all(procs)
@@ -223,31 +246,3 @@ def _check_offboard_entry(tap) -> None:
     end = setpoints[-1].sim_time
     recent = [r for r in setpoints if r.sim_time >= end - 5.0]
     assert len(recent) / 5.0 >= 15.0
-
-
-def test_five_companions_fly_with_the_mavsdk_driver(tmp_path: Path, ports: PortBlock) -> None:
-    """The same five-vehicle case through MAVSDK's plugins instead of our pymavlink link."""
-    cfg_file = tmp_path / "companion.yaml"
-    cfg_file.write_text(
-        COMPANION.replace("swarm: itest", "swarm: sdktest")
-        + "autopilot: {driver: mavsdk, yaw: velocity}\n"
-    )
-    fleet = fleet_config(ports, vehicles=N, persona="px4", homes={"layout": "grid", "spacing": 6},
-        ports={"gcs_local": None},
-    )  # fmt: skip
-    with running(fleet) as ft, contextlib.ExitStack() as files:
-        procs, logs = launch(N, ports, cfg_file, tmp_path, files)
-        try:
-            states_ok = wait_for(lambda: all(s == "transit" for s in _states(logs)), 120.0)
-            assert states_ok, _states(logs)
-            # MAVSDK's own setpoint stream: velocity with yaw (type_mask 2503), LOCAL_NED.
-            got = ft.fleet.tap.records(vehicle=0, direction="in")
-            masks = {
-                (r.msg.type_mask, r.msg.coordinate_frame)
-                for r in got
-                if r.msg_type == "SET_POSITION_TARGET_LOCAL_NED"
-            }
-            assert masks == {(0x09C7, 1)}
-            _check_ring_then_stop_holding(ft, procs)
-        finally:
-            stop_all(procs)

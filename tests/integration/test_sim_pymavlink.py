@@ -29,9 +29,15 @@ def _local(conn, sysid: int):
     return recv(conn, "LOCAL_POSITION_NED", 3.0, lambda m: m.get_srcSystem() == sysid)
 
 
+# The descent at 1.5 m/s, within both autopilots' ranges (their defaults, 0.7 and 0.5 m/s,
+# spent 6-10 s of the flight coming down): what is asserted is that LAND ends on the ground
+# disarmed, not how fast.
+LAND_FAST = {"px4": {"MPC_LAND_SPEED": 1.5}, "ardupilot": {"LAND_SPEED": 150}}
+
+
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
 def test_pymavlink_flight_follows_velocity_setpoints(persona: str, ports: PortBlock) -> None:
-    cfg = fleet_config(ports, vehicles=1, persona=persona)
+    cfg = fleet_config(ports, vehicles=1, persona=persona, params=LAND_FAST[persona])
     with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         if persona == "ardupilot":  # streams only once asked, like a real ArduCopter
