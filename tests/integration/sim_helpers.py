@@ -92,6 +92,12 @@ def command(conn: Any, sysid: int, cmd: int, *params: float, timeout: float = 3.
     return None if ack is None else int(ack.result)
 
 
+LAND_FAST = {"px4": {"MPC_LAND_SPEED": 1.5}, "ardupilot": {"LAND_SPEED": 150}}
+"""Parameters for a descent at 1.5 m/s, within both autopilots' ranges: their defaults (0.7
+and 0.5 m/s) spent 4-10 s of a test's flight coming down, where what it asserts is that
+LAND ends on the ground disarmed, not how fast."""
+
+
 SLACK = 3.0  # a shared 2-core machine under load: once, a 1 s wait was not enough
 
 

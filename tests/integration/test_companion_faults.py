@@ -31,7 +31,7 @@ auto_start: true
 formation_altitude: 8
 law: {{radius: 15, comm_range: 200, v_max: 4, a_max: 3, safety_distance: {SAFETY}}}
 mission:
-  path: {{kind: line, start: [0, 0], end: [70, 0], spacing: 10}}
+  path: {{kind: line, start: [0, 0], end: [50, 0], spacing: 10}}  # 20 s left after step 4
   transit_speed: 1.5
 safety: {{max_speed_xy: 5, safety_distance: {SAFETY}}}
 ring_grace: 3

@@ -16,7 +16,7 @@ from mavsdk.plugins.telemetry import Telemetry
 
 from swarm_common.geodesy import ned_to_geodetic
 from tests.integration.ports import PortBlock
-from tests.integration.sim_helpers import fleet_config, running, wait_for
+from tests.integration.sim_helpers import LAND_FAST, fleet_config, running, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +38,9 @@ def ground_station(ports: PortBlock) -> Iterator[Any]:
 def test_mavsdk_connects_arms_takes_off_flies_offboard_and_lands(
     persona: str, ports: PortBlock
 ) -> None:
-    cfg = fleet_config(ports, vehicles=1, persona=persona, ports={"gcs_local": None})
+    cfg = fleet_config(
+        ports, vehicles=1, persona=persona, ports={"gcs_local": None}, params=LAND_FAST[persona]
+    )
     with running(cfg) as ft:
         ap = ft.fleet.vehicles[0].autopilot
         with ground_station(ports) as system:

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from swarm_common.geodesy import geodetic_to_ned
 from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
+    LAND_FAST,
     NAN,
     client,
     command,
@@ -27,12 +28,6 @@ pytestmark = pytest.mark.integration
 
 def _local(conn, sysid: int):
     return recv(conn, "LOCAL_POSITION_NED", 3.0, lambda m: m.get_srcSystem() == sysid)
-
-
-# The descent at 1.5 m/s, within both autopilots' ranges (their defaults, 0.7 and 0.5 m/s,
-# spent 6-10 s of the flight coming down): what is asserted is that LAND ends on the ground
-# disarmed, not how fast.
-LAND_FAST = {"px4": {"MPC_LAND_SPEED": 1.5}, "ardupilot": {"LAND_SPEED": 150}}
 
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
