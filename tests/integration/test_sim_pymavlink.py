@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from swarm_common.geodesy import geodetic_to_ned
 from tests.integration.ports import PortBlock
 from tests.integration.sim_helpers import (
+    LAND_FAST,
     NAN,
     client,
     command,
@@ -31,7 +32,7 @@ def _local(conn, sysid: int):
 
 @pytest.mark.parametrize("persona", ["px4", "ardupilot"])
 def test_pymavlink_flight_follows_velocity_setpoints(persona: str, ports: PortBlock) -> None:
-    cfg = fleet_config(ports, vehicles=1, persona=persona)
+    cfg = fleet_config(ports, vehicles=1, persona=persona, params=LAND_FAST[persona])
     with running(cfg) as ft, client(ports.api_remote) as gcs:
         assert recv(gcs, "HEARTBEAT", 5.0) is not None
         if persona == "ardupilot":  # streams only once asked, like a real ArduCopter
