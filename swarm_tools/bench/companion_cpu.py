@@ -3,7 +3,7 @@
     python -m swarm_tools.bench.companion_cpu [--seconds 20] [--secure [--rounds 2]]
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
         [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
-        [--sections DIR] [--position-hz 20 50 [--rounds 2]]
+        [--sections DIR] [--position-hz 20 50 [--rounds 2]] [--publish-every 1 4 [--rounds 2]]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -36,6 +36,8 @@ sections counted (:mod:`swarm_tools.bench.sections`), written to DIR/sections.js
 early ticks and early publishes (from the tick log).
 ``--position-hz 20 50``: an A/B in one run, ``--rounds`` times: this tree's companion asking
 for its position (GLOBAL_POSITION_INT) at each rate in turn (``autopilot.position_rate_hz``).
+``--publish-every 1 4``: the same, the companion and every fake vehicle sending a state every
+N-th period in turn (``publish_every``; the fake vehicles hover, so none is ever urgent).
 """
 
 from __future__ import annotations
@@ -72,13 +74,15 @@ def _ports(base: int) -> tuple[int, int, int]:
 
 def _feeder(
     endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False,
-    spread: bool = False,
+    spread: bool = False, every: int = 1,
 ) -> None:  # fmt: skip
     """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
     one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set;
     ``client``: the sessions in client mode (``endpoint`` a router). All 24 states in one
     burst every 50 ms, or with ``spread`` each at its own phase of the period (as a real
-    fleet's vehicles, which tick independently, publish)."""
+    fleet's vehicles, which tick independently, publish); ``every``: each vehicle only every
+    ``every``-th period (vehicle k in periods ≡ k mod ``every``), its sequence counting its
+    sends."""
     import zenoh
 
     from companion.bus import codec
@@ -105,16 +109,20 @@ def _feeder(
     tokens = [s.liveliness().declare_token(swarm_keys.alive(v)) for s, v in pairs]
     pubs = [s.declare_publisher(swarm_keys.state(v)) for s, v in pairs]
     start = time.monotonic()
-    seq = 0
+    period = 0
+    seqs = [0] * N_FAKE
     while time.monotonic() - start < seconds:
-        seq += 1
+        period += 1
         for k, pub in enumerate(pubs):
+            if period % every != k % every:
+                continue
             if spread:  # vehicle k publishes at k/24 of the period
-                time.sleep(max(0.0, start + 0.05 * (seq + k / N_FAKE) - time.monotonic()))
+                time.sleep(max(0.0, start + 0.05 * (period + k / N_FAKE) - time.monotonic()))
             a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
-            msg = codec.StateMsg(ids[k], 1, seq, time.monotonic(), pos, (0.0, 0.0, 0.0), 0.0,
-                                 0.0, 0, 0, ring_flags)  # fmt: skip
+            seqs[k] += 1
+            msg = codec.StateMsg(ids[k], 1, seqs[k], time.monotonic(), pos, (0.0, 0.0, 0.0),
+                                 0.0, 0.0, 0, 0, ring_flags)  # fmt: skip
             pub.put(codec.encode(msg))
         if not spread:
             time.sleep(0.05)
@@ -210,6 +218,7 @@ def measure(
     spread: bool = False,
     sections: Path | None = None,
     position_hz: float | None = None,
+    publish_every: int = 1,
     label: str | None = None,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
@@ -222,7 +231,8 @@ def measure(
     ``spread``: the fake vehicles publish at their own phases (see :func:`_feeder`);
     ``sections``: write the CPU of the loop's sections there (:mod:`.sections`);
     ``position_hz``: the companion asks for its position at this rate
-    (``autopilot.position_rate_hz``; None: the default, unwritten); ``label``: the leg's name in
+    (``autopilot.position_rate_hz``; None: the default, unwritten); ``publish_every``: the
+    companion and the fake vehicles send a state every N-th period; ``label``: the leg's name in
     the result (default ``mode``)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
@@ -247,7 +257,7 @@ def measure(
         f"law: {{radius: {RADIUS}, comm_range: 200, v_max: 4, a_max: 3, safety_distance: 1}}\n"
         "mission: {path: {kind: line, start: [0, 0], end: [1000, 0], spacing: 10},"
         " transit_speed: 0.5}\n"
-        "safety: {safety_distance: 1}\n" + zen + autopilot
+        "safety: {safety_distance: 1}\n" + zen + autopilot + f"publish_every: {publish_every}\n"
     )
     py = sys.executable
     procs = [
@@ -304,7 +314,8 @@ def measure(
                 py,
                 "-c",
                 f"from swarm_tools.bench.companion_cpu import _feeder; _feeder({at!r}, "
-                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)}, {spread})",
+                f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)}, {spread}, "
+                f"{publish_every})",
             ]
         )
         procs.append(feeder)
@@ -342,6 +353,7 @@ def measure(
         "secure": secure,
         "src": src or ".",
         "position_hz": position_hz,
+        "publish_every": publish_every,
         "driver": driver,
         "spread": spread,
         "state": state,
@@ -408,25 +420,24 @@ def _against_baseline(
     return results
 
 
-def _position_rates(
-    seconds: float, rounds: int, rates: list[float], port_base: int = PORT_BASE,
+def _sweep(
+    seconds: float, rounds: int, setting: str, values: list[Any], port_base: int = PORT_BASE,
     spread: bool = False,
 ) -> list[dict[str, Any]]:  # fmt: skip
-    """This tree's companion asking for its position at each rate in turn (legs labelled
-    ``20hz``, ``50hz``…); the ratios to the first rate printed."""
+    """This tree's companion with :func:`measure`'s ``setting`` at each of ``values`` in turn
+    (legs labelled ``position_hz=20`` …), ``rounds`` times; the ratios to the first printed."""
     results = []
     for _ in range(rounds):
-        for hz in rates:
-            label = f"{hz:g}hz"
-            results.append(measure(seconds, label, port_base=port_base, spread=spread,
-                                   position_hz=hz))  # fmt: skip
+        for value in values:
+            results.append(measure(seconds, f"{setting}={value:g}", port_base=port_base,
+                                   spread=spread, **{setting: value}))  # fmt: skip
             _print(results[-1])
-    cpu = {hz: [r["cpu_pct_core"] for r in results if r["position_hz"] == hz] for hz in rates}
-    for hz, values in cpu.items():
-        print(f"{hz:g} Hz position reports: CPU {', '.join(f'{c:.2f}' for c in values)} %")
-    for hz in rates[1:]:
-        ratio = sum(cpu[hz]) / max(sum(cpu[rates[0]]), 1e-9)
-        print(f"{hz:g} Hz / {rates[0]:g} Hz CPU: {ratio:.2f}")
+    cpu = {v: [r["cpu_pct_core"] for r in results if r[setting] == v] for v in values}
+    for value, cpus in cpu.items():
+        print(f"{setting} {value:g}: CPU {', '.join(f'{c:.2f}' for c in cpus)} % of one core")
+    for value in values[1:]:
+        ratio = sum(cpu[value]) / max(sum(cpu[values[0]]), 1e-9)
+        print(f"{setting} {value:g} / {values[0]:g} CPU: {ratio:.2f}")
     return results
 
 
@@ -488,12 +499,19 @@ def main() -> None:
         help="A/B: this tree's companion asking for its position at each rate in turn "
         "(autopilot.position_rate_hz), --rounds times",
     )  # fmt: skip
+    ap.add_argument(
+        "--publish-every", type=int, nargs="+", default=[],
+        help="A/B: the companion and the fake vehicles sending every N-th state, each N in "
+        "turn (publish_every), --rounds times",
+    )  # fmt: skip
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
     where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
     if args.position_hz:
-        results = _position_rates(args.seconds, args.rounds, args.position_hz, **where)
+        results = _sweep(args.seconds, args.rounds, "position_hz", args.position_hz, **where)
+    elif args.publish_every:
+        results = _sweep(args.seconds, args.rounds, "publish_every", args.publish_every, **where)
     elif args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
