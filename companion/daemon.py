@@ -158,7 +158,7 @@ class Companion:
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
-        self.commands = CommandGate(wall_clock)
+        self.commands = CommandGate(wall_clock, clock=clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
         self.frame = NedFrame(self.origin)  # the swarm frame, for our position every tick

@@ -51,33 +51,51 @@ class Arrivals:
 
 CLOCK_SKEW = 5.0  # s of wall-clock difference tolerated between an operator and us
 MAX_TTL = 60.0  # s: a command valid for longer than this was made to be replayed
+LIFETIME = MAX_TTL + 2.0 * CLOCK_SKEW  # s: the longest a command we obey can be valid
 
 
 class CommandGate:
     """Operator commands are obeyed once, before they expire: an expired command, one
     valid for too long, and an id already obeyed are refused (a recording replayed on the
     bus moves nothing). Expiry is on wall clocks: the operator's and ours may differ by up
-    to ``CLOCK_SKEW`` (GPS or NTP time on both)."""
+    to ``CLOCK_SKEW`` (GPS or NTP time on both).
 
-    def __init__(self, wall: Callable[[], float] = time.time, capacity: int = 4096) -> None:
-        self.wall = wall
+    "Once" must not rest on the wall clock, which steps (a wrong GPS or NTP time, then its
+    correction): the ids obeyed are kept, oldest first, up to ``capacity``, and none goes
+    before :data:`LIFETIME` has passed on the monotonic clock since it was obeyed. Forgetting
+    by wall-clock expiry (as before session 13) let a step forward forget an id and a step
+    back make its replay valid again. Ids are the operator's own (unique per command), so
+    keeping them never refuses a new command; only ``capacity`` commands within one
+    ``LIFETIME`` are refused (``too_many``). While our wall clock is wrong, new commands are
+    judged by it (a clock stepped forward refuses them as ``expired``); they are obeyed again
+    from its correction on, nothing is remembered against them."""
+
+    def __init__(
+        self,
+        wall: Callable[[], float] = time.time,
+        capacity: int = 4096,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.wall, self.clock = wall, clock
         self.capacity = capacity
-        self._seen: dict[str, float] = {}  # id → expiry, kept until it expires
+        self._seen: dict[str, float] = {}  # id → when obeyed (monotonic), oldest first
 
     def refusal(self, cmd: OperatorCommand) -> str | None:
         """Why ``cmd`` must not be obeyed (None: obey it, and never again)."""
         now = self.wall()
-        for old in [k for k, exp in self._seen.items() if exp + CLOCK_SKEW < now]:
-            del self._seen[old]
         if cmd.expires + CLOCK_SKEW < now:
             return "expired"
         if cmd.expires - now > MAX_TTL + CLOCK_SKEW:
             return "expiry_too_far"
-        if cmd.id in self._seen:
+        seen = self._seen
+        if cmd.id in seen:
             return "replayed"
-        if len(self._seen) >= self.capacity:
-            return "too_many"
-        self._seen[cmd.id] = cmd.expires
+        if len(seen) >= self.capacity:
+            oldest = next(iter(seen))
+            if self.clock() - seen[oldest] < LIFETIME:
+                return "too_many"
+            del seen[oldest]
+        seen[cmd.id] = self.clock()
         return None
 
 
