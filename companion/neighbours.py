@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, NamedTuple
 
 from companion.boots import BootOrder
@@ -69,13 +69,26 @@ class NeighbourTable:
         """Take ``msg`` in; returns why it was refused (None: kept)."""
         return self._admit(msg, self.clock())
 
-    def admit_all(self, msgs: Iterable[StateMsg]) -> list[str]:
-        """Take a tick's states in, in order, all received now; the refusals' reasons."""
+    def admit_all(
+        self, msgs: Iterable[StateMsg], unknown_age: Mapping[int, float] | None = None
+    ) -> list[str]:
+        """Take a tick's states in, in order, all received now except those of
+        ``unknown_age`` (sender → the earlier time its state is taken to have arrived: after
+        a stall of ours); the refusals' reasons."""
         now = self.clock()
         admit = self._admit
-        return [why for msg in msgs if (why := admit(msg, now)) is not None]
+        if not unknown_age:
+            return [why for msg in msgs if (why := admit(msg, now)) is not None]
+        self.counters["unknown_age"] += len(unknown_age)
+        return [
+            why
+            for msg in msgs
+            if (why := admit(msg, now, unknown_age.get(msg.vehicle))) is not None
+        ]
 
-    def _admit(self, msg: StateMsg, now: float) -> str | None:
+    def _admit(self, msg: StateMsg, now: float, arrived: float | None = None) -> str | None:
+        """``now`` judges the state (physics, boots); ``arrived`` (default ``now``) is the
+        time it is kept as received (its age)."""
         vid, boot = msg.vehicle, msg.boot
         counters = self.counters
         if vid == self.own_id:
@@ -111,13 +124,14 @@ class NeighbourTable:
             boots.current[vid] = (boot, now)
         elif boots.heard(vid, boot, now):
             counters["restarted"] += 1
-        self._raw[vid] = Held(msg, now)
-        latest[vid] = Entry(kept, now)
+        received = now if arrived is None else min(arrived, now)
+        self._raw[vid] = Held(msg, received)
+        latest[vid] = Entry(kept, received)
         if msg.flags & IN_RING:
             if self._out_since:
                 self._out_since.pop(vid, None)
         else:
-            self._out_since.setdefault(vid, now)
+            self._out_since.setdefault(vid, received)
             trim(self._out_since, latest)
         if self.ghosts.discard(vid):
             counters["ghost_heard_again"] += 1

@@ -105,7 +105,7 @@ def take_in(inbox: Inbox, table: NeighbourTable, gate: CommandGate) -> Arrivals:
     rejects = Counter(inbox.rejects)
     for vehicle in inbox.left:
         table.remove(vehicle)
-    for why in table.admit_all(inbox.states):
+    for why in table.admit_all(inbox.states, inbox.unknown_age):
         rejects[f"reject_{why}"] += 1
     command = None
     for cmd in inbox.commands:

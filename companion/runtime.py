@@ -12,6 +12,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 
 from companion.autopilot import make_autopilot
+from companion.bus.drain_clock import max_drain_gap
 from companion.bus.zenoh_bus import SwarmBus
 from companion.config import CompanionConfig
 from companion.daemon import Companion
@@ -29,7 +30,10 @@ def build_companion(
         autopilot = make_autopilot(cfg.autopilot, clock, vehicle)
         autopilot.open()
         opened.callback(autopilot.close)
-        bus = SwarmBus(cfg.zenoh, cfg.swarm, vehicle, sensed=cfg.mission.sensing is not None)
+        bus = SwarmBus(
+            cfg.zenoh, cfg.swarm, vehicle, sensed=cfg.mission.sensing is not None,
+            max_gap=max_drain_gap(cfg.stale_after, 1.0 / cfg.rate_hz),
+        )  # fmt: skip
         opened.callback(bus.close)
         companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log)
         opened.pop_all()  # built: the daemon closes them from now on

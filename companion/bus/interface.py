@@ -40,6 +40,9 @@ class Inbox:
     left: frozenset[int] = frozenset()  # vehicles whose token went away since last time
     rejects: Counter[str] = field(default_factory=Counter)  # reason → count, this tick
     sensed: dict[int, list[Sensed]] = field(default_factory=dict)  # sender → what it shares
+    # States of unknown age (drained after the daemon stalled): sender → the receiver's
+    # monotonic time they are taken to have arrived (``companion.bus.drain_clock``).
+    unknown_age: dict[int, float] = field(default_factory=dict)
 
 
 class Bus(Protocol):

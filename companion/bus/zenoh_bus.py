@@ -36,6 +36,7 @@ import zenoh
 
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.drain_clock import arrival_bound, max_drain_gap
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.bus.overtaken import Overtaken
 from companion.bus.security import secure
@@ -105,7 +106,15 @@ class SwarmBus:
     """One vehicle's Zenoh session and its declarations (implements
     :class:`companion.bus.interface.Bus`)."""
 
-    def __init__(self, cfg: ZenohConfig, swarm: str, vehicle: int, sensed: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: ZenohConfig,
+        swarm: str,
+        vehicle: int,
+        sensed: bool = False,
+        max_gap: float = max_drain_gap(1.0, 0.05),
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.keys = SwarmKeys(swarm)
         self.vehicle = vehicle
         self._cfg, self._swarm, self._sensed_on = cfg, swarm, sensed
@@ -120,6 +129,11 @@ class SwarmBus:
         self._commands_dropped = 0
         self._presence_dropped = 0
         self._pending: dict[int, StateMsg] = {}  # decoded since the last take, per sender
+        # Pending states drained after a gap longer than ``max_gap`` (companion.bus.
+        # drain_clock): sender → the time they are taken to have arrived.
+        self._unknown_age: dict[int, float] = {}
+        self._clock, self._max_gap = clock, max_gap
+        self._drained_at = clock()
         self._rejects: Counter[str] = Counter()  # counted since the last take
         self._budget = MAX_DECODES_PER_TAKE
         self._arrived: deque[tuple[str, bytes]] = deque(maxlen=URGENT_RING)  # not yet drained
@@ -302,7 +316,12 @@ class SwarmBus:
     def poll_states(self) -> list[StateMsg]:
         """Drain and decode what arrived since the last drain: the newest valid state per
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
-        each payload is decoded once. Cheap when nothing arrived."""
+        each payload is decoded once. Cheap when nothing arrived. After a gap longer than
+        ``max_gap`` since the last drain, the states drained are of unknown age: :meth:`take`
+        gives the last drain's time for them (``Inbox.unknown_age``)."""
+        now = self._clock()
+        timed = arrival_bound(now, self._drained_at, self._max_gap)
+        self._drained_at = now
         urgent: deque[tuple[str, bytes]] = deque()
         if self._arrived or self._woken:
             with self._lock:
@@ -329,6 +348,7 @@ class SwarmBus:
                 twins.took(state_key, data, urgent=True)
         fresh: list[StateMsg] = []
         pending, rejects, ids = self._pending, self._rejects, self._key_ids
+        unknown = self._unknown_age
         for key, samples in arrived.items():
             vid = ids.get(key, -1)
             if vid == -1:
@@ -353,6 +373,10 @@ class SwarmBus:
                     rejects[f"reject_{err.reason}"] += 1
                     continue
                 pending[vid] = msg
+                if timed is not None:
+                    unknown[vid] = timed
+                elif unknown:
+                    unknown.pop(vid, None)  # a newer one, drained on time
                 fresh.append(msg)
                 if key not in both:  # an urgent copy of it may follow (a few dict operations)
                     twins.took(key, data, urgent=False)
@@ -367,8 +391,9 @@ class SwarmBus:
         ``MAX_STATES_PER_TAKE`` senders."""
         self.poll_states()
         states = list(self._pending.values())
-        rejects = self._rejects
+        rejects, unknown_age = self._rejects, self._unknown_age
         self._pending, self._rejects, self._budget = {}, Counter(), MAX_DECODES_PER_TAKE
+        self._unknown_age = {}
         with self._lock:
             raw, self._commands = self._commands, []
             dropped, self._commands_dropped = self._commands_dropped, 0
@@ -391,7 +416,7 @@ class SwarmBus:
             rejects["reject_excess_presence"] += unkept
         sensed, sensed_rejects = self._sensed.drain()
         rejects.update(sensed_rejects)
-        return Inbox(states, commands, alive, left, rejects, sensed)
+        return Inbox(states, commands, alive, left, rejects, sensed, unknown_age)
 
     def reopen(self) -> bool:
         """Start re-opening the session on a thread of its own (the daemon never waits):
