@@ -32,6 +32,7 @@ from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
 from sim_bridge.step_stats import StepStats
+from sim_bridge.tcp_accept import Listener, Spare, open_file_limit
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
@@ -85,7 +86,9 @@ class Fleet:
         self.tap = WireTap(cfg.tap.capacity, cfg.tap.file, line_buffered_tap)
         self.vehicles: list[SimVehicle] = []
         self._transports: list[asyncio.BaseTransport] = []
-        self._servers: list[asyncio.AbstractServer] = []
+        self._servers: list[Listener] = []
+        self._spare: Spare | None = None  # held while vehicles serve TCP (tcp_accept)
+        self._shed_logged = False
         self._faults = FaultSchedule(f for f in cfg.faults if f.vehicle in self.shard)
         self.all_ready_at: float | None = None
         self.step_stats: StepStats | None = None  # a benchmark's instrument (:meth:`run`)
@@ -235,14 +238,24 @@ class Fleet:
             live.discard(name)
             ap.remove_link(name)
 
-        try:
-            server = await loop.create_server(
-                lambda: TcpClientLink(
-                    v.index, ap, self.tap, self.sim_time, register, unregister, v.signing
-                ),
-                host=local[0],
-                port=local[1],
+        def refused() -> None:
+            ap.counters["tcp_accept_failed"] += 1
+            if not self._shed_logged:
+                self._shed_logged = True
+                self.log(
+                    f"sim: out of file descriptors (open-file limit {open_file_limit()}): a "
+                    "TCP client that cannot have one is closed at once (tcp_accept_failed)"
+                )
+
+        def factory() -> TcpClientLink:
+            return TcpClientLink(
+                v.index, ap, self.tap, self.sim_time, register, unregister, v.signing
             )
+
+        if self._spare is None:
+            self._spare = Spare()
+        try:
+            server = Listener(loop, local, factory, self._spare, refused)
         except OSError as err:
             raise BindError("tcp", local, f"vehicle {v.index} TCP", err) from err
         self._servers.append(server)
@@ -351,6 +364,8 @@ class Fleet:
             s.close()
             await s.wait_closed()
         self._transports.clear()
+        if self._spare is not None:
+            self._spare.release()
         await asyncio.sleep(0)
         self.tap.close()
         if self.control is not None:
