@@ -412,7 +412,40 @@ def _ego_tick(b: int, inp: TickInputs, p: KernelParams, dt: float, out: TickOutp
 
 
 @inline_kernel
+def _shapes_agree(inp: TickInputs, out: TickOutputs) -> bool:
+    """Every input and output has the B rows (and the K neighbour slots, the 2 columns)
+    the kernel indexes it by: compiled code does not check its indices, so a short array
+    would be read past its end. A few comparisons per call, none per element."""
+    B, K = inp.ego_pos.shape[0], inp.nbr_pos.shape[1]
+    ok = inp.nbr_pos.shape[0] == B and inp.nbr_pos.shape[2] >= 2
+    ok = ok and inp.nbr_vel.shape[0] == B and inp.nbr_vel.shape[1] == K
+    ok = ok and inp.nbr_vel.shape[2] >= 2
+    ok = ok and inp.nbr_id.shape[0] == B and inp.nbr_id.shape[1] == K
+    for a in (inp.nbr_valid, inp.nbr_excused):
+        ok = ok and a.shape[0] == B and a.shape[1] == K
+    for f in (inp.nbr_age, inp.nbr_slot):
+        ok = ok and f.shape[0] == B and f.shape[1] == K
+    for v in (inp.ego_pos, inp.ego_vel, inp.centre, inp.centre_vel, inp.noise):
+        ok = ok and v.shape[0] == B and v.shape[1] >= 2
+    for i in (inp.ego_id, inp.n_live):
+        ok = ok and i.shape[0] == B
+    for m in (inp.alpha, inp.beta):
+        ok = ok and m.shape[0] == B
+    ok = ok and inp.ego_excused.shape[0] == B and inp.formed.shape[0] == B
+    ok = ok and inp.radius.shape[0] == B
+    for w in (out.velocity, out.noise, out.slot):
+        ok = ok and w.shape[0] >= B and w.shape[1] >= 2
+    ok = ok and out.alpha.shape[0] >= B and out.beta.shape[0] >= B
+    ok = ok and out.formed.shape[0] >= B and out.guard_active.shape[0] >= B
+    ok = ok and out.radial_error.shape[0] >= B and out.gap_error.shape[0] >= B
+    ok = ok and out.n_used.shape[0] >= B and out.pred_id.shape[0] >= B
+    return ok and out.succ_id.shape[0] >= B
+
+
+@inline_kernel
 def _ego_loop(inp: TickInputs, p: KernelParams, dt: float, out: TickOutputs) -> None:
+    if not _shapes_agree(inp, out):
+        raise ValueError("law inputs: arrays of different batch or neighbour counts")
     for b in range(inp.ego_pos.shape[0]):
         _ego_tick(b, inp, p, dt, out)
 

@@ -45,6 +45,12 @@ def guard_and_caps(
     the acceleration limit starts from."""
     k_n = nbr_offsets.shape[0]
     n = k_n + obstacle_offsets.shape[0]
+    if (
+        nbr_ages.shape[0] != k_n or obstacle_margins.shape[0] != obstacle_offsets.shape[0]
+        or (k_n and nbr_offsets.shape[1] < 2) or (n > k_n and obstacle_offsets.shape[1] < 2)
+    ):  # fmt: skip
+        # Compiled code does not check its indices: a short array would be read past its end.
+        raise ValueError("guard: one age per neighbour and one margin per obstacle, 2 columns")
     changed = False
     if n > 0:
         offsets = np.empty((n, 2))
