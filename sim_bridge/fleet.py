@@ -32,9 +32,10 @@ from sim_bridge.personas import PERSONAS
 from sim_bridge.realism import realism_numbers
 from sim_bridge.signing import VehicleSigning
 from sim_bridge.step_stats import StepStats
-from sim_bridge.tcp_accept import Listener, Spare, open_file_limit
+from sim_bridge.tcp_accept import Listener
 from sim_bridge.vehicle import VehicleLimits
 from sim_bridge.wiretap import WireTap
+from swarm_common.fd_limit import Spare, open_file_limit
 from swarm_common.geodesy import GeoPoint, ned_to_geodetic, ned_to_geodetic_many
 
 

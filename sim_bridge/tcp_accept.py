@@ -14,45 +14,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import errno
-import os
-import resource
 import socket
 from collections.abc import Callable
 
-OUT_OF_DESCRIPTORS = (errno.EMFILE, errno.ENFILE)
+from swarm_common.fd_limit import OUT_OF_DESCRIPTORS, Spare, shed
+
 ACCEPTS_PER_WAKE = 100  # connections taken from the backlog in one wake-up, at most
 RETRY = 1.0  # s without accepting when not even the spare could be had
-
-
-def open_file_limit() -> int:
-    """This process's soft open-file limit (``ulimit -n``)."""
-    return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
-
-
-class Spare:
-    """One descriptor held back (``/dev/null``), let go for a moment to shed a client."""
-
-    def __init__(self) -> None:
-        self.fd: int | None = None
-        self.take()
-
-    def take(self) -> bool:
-        """Hold the spare again (False: no descriptor to be had now)."""
-        if self.fd is None:
-            try:
-                self.fd = os.open(os.devnull, os.O_RDONLY | os.O_CLOEXEC)
-            except OSError:
-                return False
-        return True
-
-    def release(self) -> bool:
-        """Let the spare go (False: it was not held)."""
-        if self.fd is None:
-            return False
-        os.close(self.fd)
-        self.fd = None
-        return True
 
 
 class Listener:
@@ -97,16 +65,10 @@ class Listener:
             task.add_done_callback(self._tasks.discard)
 
     def _shed(self) -> bool:
-        """Accept a waiting client on the spare's descriptor, close it (counted) and take
-        the spare back. False: none was waiting."""
-        self.spare.release()
-        try:
-            conn, _ = self.sock.accept()
-        except OSError:
-            self.spare.take()
+        """Accept a waiting client on the spare's descriptor and close it (counted). False:
+        none was waiting."""
+        if not shed(self.sock, self.spare):
             return False
-        conn.close()
-        self.spare.take()
         self.refused()
         return True
 

@@ -4,6 +4,9 @@ A process started under a low open-file limit fails where it opens its first des
 too many: a socket (``OSError`` EMFILE), or inside Zenoh's Rust code, which reports it as a
 ``zenoh.ZError`` text ("OS error 24"). Either way the operator is told the limit and what
 to do, not shown a traceback.
+
+In flight, a server out of descriptors sheds the clients it cannot serve with a
+:class:`Spare` (:func:`shed`) rather than failing on every wake-up.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import errno
 import os
 import resource
+import socket
 
 _EMFILE_TEXTS = (f"os error {errno.EMFILE}", os.strerror(errno.EMFILE).lower())
 
@@ -54,3 +58,52 @@ def ensure(need: int) -> str | None:
         f"the open-file limit is {soft} (hard {hard}): at least {need} are needed; raise "
         f"it (`ulimit -n {need}`, or LimitNOFILE= in a systemd unit)"
     )
+
+
+OUT_OF_DESCRIPTORS = (errno.EMFILE, errno.ENFILE)
+
+
+def open_file_limit() -> int:
+    """This process's soft open-file limit (``ulimit -n``)."""
+    return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+
+
+class Spare:
+    """One descriptor held back (``/dev/null``), let go for a moment to shed a client."""
+
+    def __init__(self) -> None:
+        self.fd: int | None = None
+        self.take()
+
+    def take(self) -> bool:
+        """Hold the spare again (False: no descriptor to be had now)."""
+        if self.fd is None:
+            try:
+                self.fd = os.open(os.devnull, os.O_RDONLY | os.O_CLOEXEC)
+            except OSError:
+                return False
+        return True
+
+    def release(self) -> bool:
+        """Let the spare go (False: it was not held)."""
+        if self.fd is None:
+            return False
+        os.close(self.fd)
+        self.fd = None
+        return True
+
+
+def shed(listening: socket.socket, spare: Spare) -> bool:
+    """After ``accept`` on ``listening`` failed for want of descriptors: accept the waiting
+    client on the spare's descriptor, close it and take the spare back. False: no spare to
+    let go, or none was waiting (nothing accepted)."""
+    if not spare.release():
+        return False
+    try:
+        conn, _ = listening.accept()
+    except OSError:
+        spare.take()
+        return False
+    conn.close()
+    spare.take()
+    return True

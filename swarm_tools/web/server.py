@@ -28,6 +28,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from companion.mission.states import Command
+from swarm_common.fd_limit import OUT_OF_DESCRIPTORS, Spare, shed
 from swarm_tools.fleet.watcher import SwarmWatcher
 from swarm_tools.operator import ACK_TIMEOUT_S, send_and_wait
 from swarm_tools.web.snapshot import Scene, snapshot
@@ -177,6 +178,36 @@ def handler(
     return Handler
 
 
+class _Server(ThreadingHTTPServer):
+    """An HTTP server that sheds the clients it has no descriptor for: the standard one,
+    when ``accept`` fails with EMFILE, returns and is woken again at once by the same
+    waiting client, a busy loop (a whole core, measured in session 13) until a descriptor
+    is free. Shed clients are counted in ``refused``."""
+
+    def server_activate(self) -> None:
+        super().server_activate()
+        self.spare = Spare()
+        self.refused = 0
+
+    def get_request(self) -> tuple[Any, Any]:
+        try:
+            return super().get_request()
+        except OSError as err:
+            if err.errno in OUT_OF_DESCRIPTORS:
+                if shed(self.socket, self.spare):
+                    self.refused += 1
+                else:  # not even the spare: wait rather than spin
+                    time.sleep(SHED_RETRY_S)
+            raise
+
+    def server_close(self) -> None:
+        super().server_close()
+        self.spare.release()
+
+
+SHED_RETRY_S = 0.2  # s the server waits when not even its spare descriptor can be had
+
+
 def serve(
     watcher: SwarmWatcher,
     scene: Scene,
@@ -191,7 +222,7 @@ def serve(
     the token (``token``, or a fresh one) goes to ``on_listening``."""
     token = token or new_token()
     state = MonitorState(watcher, scene, rate)
-    httpd = ThreadingHTTPServer(("127.0.0.1", port), handler(state, command_timeout, token))
+    httpd = _Server(("127.0.0.1", port), handler(state, command_timeout, token))
     httpd.daemon_threads = True
     threads = [
         threading.Thread(target=state.run, args=(stop,), daemon=True),

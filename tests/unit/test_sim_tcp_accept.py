@@ -1,73 +1,17 @@
 """A vehicle's TCP port out of file descriptors (sim_bridge.tcp_accept): the clients that
 cannot have one are closed at once and counted, without a busy loop; nothing else is
-touched. The open-file limit is played by a count of free descriptors that the listening
-socket's ``accept`` and the spare draw on, as the kernel's do."""
+touched (the limit: tests/unit/fd_fakes.py)."""
 
 from __future__ import annotations
 
 import asyncio
-import errno
 import socket
 from collections.abc import Iterator
 
 import pytest
 
-from sim_bridge.tcp_accept import Listener, Spare
-
-
-class _Limit:
-    free = 0  # descriptors to be had below the open-file limit
-
-
-class _Spare(Spare):
-    def __init__(self, limit: _Limit) -> None:
-        self.limit = limit
-        super().__init__()
-
-    def take(self) -> bool:
-        if self.fd is None:
-            if self.limit.free <= 0:
-                return False
-            self.limit.free -= 1
-            self.fd = -1  # a stand-in: no real descriptor is held
-        return True
-
-    def release(self) -> bool:
-        if self.fd is None:
-            return False
-        self.fd = None
-        self.limit.free += 1
-        return True
-
-
-class _Conn:
-    def __init__(self, conn: socket.socket, limit: _Limit) -> None:
-        self.conn, self.limit = conn, limit
-
-    def close(self) -> None:
-        self.conn.close()
-        self.limit.free += 1
-
-
-class _Sock:
-    """The listening socket: ``accept`` needs a free descriptor (EMFILE before anything)."""
-
-    def __init__(self, sock: socket.socket, limit: _Limit) -> None:
-        self.sock, self.limit, self.accepts = sock, limit, 0
-
-    def accept(self) -> tuple[_Conn, object]:
-        self.accepts += 1
-        if self.limit.free <= 0:
-            raise OSError(errno.EMFILE, "Too many open files")
-        conn, addr = self.sock.accept()
-        self.limit.free -= 1
-        return _Conn(conn, self.limit), addr
-
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
-    def close(self) -> None:
-        self.sock.close()
+from sim_bridge.tcp_accept import Listener
+from tests.unit.fd_fakes import Limit, Sock, Spare
 
 
 @pytest.fixture
@@ -77,13 +21,13 @@ def loop() -> Iterator[asyncio.AbstractEventLoop]:
     lp.close()
 
 
-def _at_the_limit(loop: asyncio.AbstractEventLoop) -> tuple[Listener, _Sock, list[str]]:
-    limit = _Limit()
+def _at_the_limit(loop: asyncio.AbstractEventLoop) -> tuple[Listener, Sock, list[str]]:
+    limit = Limit()
     limit.free = 1  # the spare takes the last one
     events: list[str] = []
-    listener = Listener(loop, ("127.0.0.1", 0), asyncio.Protocol, _Spare(limit),
+    listener = Listener(loop, ("127.0.0.1", 0), asyncio.Protocol, Spare(limit),
                         lambda: events.append("refused"))  # fmt: skip
-    sock = _Sock(listener.sock, limit)
+    sock = Sock(listener.sock, limit)
     listener.sock = sock  # type: ignore[assignment]
     assert limit.free == 0 and listener.spare.fd is not None
     return listener, sock, events
