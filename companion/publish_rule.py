@@ -6,12 +6,22 @@ from __future__ import annotations
 from typing import Any
 
 
-def publish_due(every: int, held: Any, urgent: Any, changed: Any) -> Any:
+def publish_due(every: int, held: Any, urgent: Any, changed: Any, repeat: Any = False) -> Any:
     """The ``publish_every`` rule (``every``): a state goes out when ``held`` states were
-    held back since the last one sent reach ``every`` − 1, when it is ``urgent``, or when
-    it ``changed`` (nothing sent yet, or a new phase, waypoint or flag). Element-wise on
-    NumPy arrays too (the offline simulator decides for every vehicle at once)."""
-    return (every <= 1) | urgent | changed | (held + 1 >= every)
+    held back since the last one sent reach ``every`` − 1, when it is ``urgent``, when it
+    ``changed`` (nothing sent yet, or a new phase, waypoint or flag), or when it is the
+    ``repeat`` of such a state (:func:`repeat_next`). Element-wise on NumPy arrays too (the
+    offline simulator decides for every vehicle at once)."""
+    return (every <= 1) | urgent | changed | repeat | (held + 1 >= every)
+
+
+def repeat_next(on: Any, sent: Any, urgent: Any, changed: Any) -> Any:
+    """Whether the next tick's state goes out as a repeat (``on``: ``publish_repeat``): this
+    tick's was ``sent`` and ``urgent`` or ``changed``, so a receiver that lost it hears the
+    change one tick later rather than at the next periodic state. A repeat is sent once: it
+    is itself neither urgent nor changed unless something new happened. Element-wise on
+    NumPy arrays too."""
+    return on & sent & (urgent | changed)
 
 
 LOST_IN_A_ROW = 2  # states a receiver may miss in a row and still hear us within stale_after

@@ -7,8 +7,8 @@ Suites: the paper's case (N = 25, Rc = 300 m, R = 150 m, Vmax = 5 m/s, 1 s steps
 modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the path's end),
 and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
 50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate; the companion's
-publish_every 1, 2 and 4 at 20 Hz and in that lossy suite, on a shorter line (``--only
-publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
+publish_every 1, 2 and 4 at 20 Hz, in that lossy suite and at 20 Hz with the same delay and
+loss, with and without publish_repeat, on a shorter line (``--only publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
 ``--out`` (default docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished
 by then (the table's columns say how many ran; a suite with none is left out).
 """
@@ -54,30 +54,36 @@ def suites(seeds: int) -> dict[str, dict[str, Any]]:
 
 
 def _publish_every_suites() -> dict[str, dict[str, Any]]:
-    """The companion's ``publish_every`` 1, 2 and 4 at 20 Hz (dt 0.05) and in the 10 Hz,
-    200 ms, 20 % loss suite, on a shorter line (200 m × 200 m: the 20 Hz runs are costly),
-    stale_after 1 s as the companion's."""
+    """The companion's ``publish_every`` 1, 2 and 4 at 20 Hz (dt 0.05), at 20 Hz and at
+    10 Hz with 200 ms delay and 20 % loss, and with ``publish_repeat`` (an urgent or changed
+    state once more at the next update) under loss; on a shorter line (200 m × 200 m: the
+    20 Hz runs are costly), stale_after 1 s as the companion's."""
     line = {**_paper_missions()["line"]}
     line["path"] = {**line["path"], "end": (200.0, 200.0)}
     out: dict[str, dict[str, Any]] = {}
+    lossy = {"delay": 0.2, "loss": 0.2}
     rates = {
-        "20 Hz": ({"update_rate": 20.0}, 0.05),
-        "10 Hz, 200 ms delay, 20 % loss": ({"update_rate": 10.0, "delay": 0.2, "loss": 0.2}, 0.1),
+        "20 Hz": ({"update_rate": 20.0}, 0.05, ()),
+        "10 Hz, 200 ms delay, 20 % loss": ({"update_rate": 10.0, **lossy}, 0.1, (2,)),
+        "20 Hz, 200 ms delay, 20 % loss": ({"update_rate": 20.0, **lossy}, 0.05, (2, 4)),
     }
-    for label, (comms, dt) in rates.items():
+    for label, (comms, dt, repeated) in rates.items():
         for every in (1, 2, 4):
-            out[f"distributed N=25, {label}, publish_every {every}"] = {
-                "dt": dt,
-                "max_time": 600.0,
-                "comms": {**comms, "stale_after": 1.0, "publish_every": every},
-                "missions": {"line": line},
-            }
-    # At 4 the lossy suite never formed (states 0.4 s apart, stale_after 1 s: two lost in a
-    # row drop the sender), and the rule now refuses it (companion.publish_rule); stale_after
-    # 2 s outlasts two lost in a row.
-    lossy = out.pop("distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4")
+            for repeat in (False, True) if every in repeated else (False,):
+                name = f"{label}, repeat" if repeat else label
+                out[f"distributed N=25, {name}, publish_every {every}"] = {
+                    "dt": dt,
+                    "max_time": 600.0,
+                    "comms": {**comms, "stale_after": 1.0, "publish_every": every,
+                              "publish_repeat": repeat},
+                    "missions": {"line": line},
+                }  # fmt: skip
+    # At 4 the 10 Hz lossy suite never formed (states 0.4 s apart, stale_after 1 s: two lost
+    # in a row drop the sender), and the rule now refuses it (companion.publish_rule);
+    # stale_after 2 s outlasts two lost in a row.
+    lossy10 = out.pop("distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4")
     out["distributed N=25, 10 Hz, 200 ms delay, 20 % loss, publish_every 4, stale_after 2 s"] = {
-        **lossy, "comms": {**lossy["comms"], "stale_after": 2.0},
+        **lossy10, "comms": {**lossy10["comms"], "stale_after": 2.0},
     }  # fmt: skip
     return out
 

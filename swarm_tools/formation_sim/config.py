@@ -52,6 +52,11 @@ class Comms(_Section):
         description="send the state every N-th update, and at once when urgent or changed "
         "(the companion's publish_every; 1: every update)",
     )  # fmt: skip
+    publish_repeat: bool = Field(
+        False,
+        description="under publish_every > 1, send an urgent or changed state once more at "
+        "the next update (the companion's publish_repeat)",
+    )
 
     @model_validator(mode="after")
     def _heard_in_time(self) -> Comms:

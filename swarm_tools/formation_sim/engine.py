@@ -229,7 +229,8 @@ def _run_distributed(
     control_dt = max(period, dt)
     next_update = rng.uniform(0.0, period, n) if comms.update_rate else np.zeros(n)
     net = Network(n, dt, comms.delay, comms.delay_jitter, comms.loss, comms.stale_after, rng)
-    sender = Sender(n, comms.publish_every, law.safety_distance * law.repulsion_influence)
+    influence = law.safety_distance * law.repulsion_influence
+    sender = Sender(n, comms.publish_every, influence, comms.publish_repeat)
 
     steps = round(cfg.max_time / dt)
     rec = _Recorder(steps, n)

@@ -6,7 +6,9 @@ or nothing sent yet). Urgent, as in the daemon's ``_publish``: a surprise (the p
 from the last sent state's prediction by more than the companion's ``SURPRISE_M`` or
 ``SURPRISE_MPS``, :meth:`~companion.publisher.StatePublisher.surprised`), or entering the
 influence distance of a neighbour it was not within at its last send
-(:func:`~companion.urgency.entering`, on the positions last heard of them). Those two tests
+(:func:`~companion.urgency.entering`, on the positions last heard of them). With
+``publish_repeat`` an urgent or changed state goes out once more at the next update
+(:func:`~companion.publish_rule.repeat_next`). Those two tests
 exist twice: the companion's run per vehicle on raw telemetry (latitude, longitude) and
 its neighbour table, these on every vehicle at once in the swarm frame (2-D: the vertical
 clearance always holds), with the same thresholds. Receivers need nothing new: they keep
@@ -21,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.publish_rule import publish_due
+from companion.publish_rule import publish_due, repeat_next
 from companion.publisher import SURPRISE_M, SURPRISE_MPS
 
 FloatArray = NDArray[np.float64]
@@ -32,8 +34,10 @@ BoolArray = NDArray[np.bool_]
 class Sender:
     """Per vehicle: the last state sent, the states held back since, whom it was near."""
 
-    def __init__(self, n: int, every: int, influence: float) -> None:
+    def __init__(self, n: int, every: int, influence: float, repeat: bool = False) -> None:
         self.every = every
+        self.repeat = repeat  # publish_repeat: an urgent or changed state once more, next update
+        self.pending = np.zeros(n, dtype=bool)  # a repeat due at the next update
         self.influence = influence
         self.held = np.zeros(n, dtype=np.int64)
         self.sent_once = np.zeros(n, dtype=bool)
@@ -81,7 +85,8 @@ class Sender:
             ~self.sent_once | (phase != self.phase) | (waypoint != self.waypoint)
             | (formed != self.formed)
         )  # fmt: skip
-        send = update & publish_due(self.every, self.held, urgent, changed)
+        send = update & publish_due(self.every, self.held, urgent, changed, self.pending)
+        self.pending[update] = repeat_next(self.repeat, send, urgent, changed)[update]
         self.held[update & ~send] += 1
         self.held[send] = 0
         self.sent_once |= send
