@@ -177,6 +177,11 @@ class CompanionConfig(_Section):
         "the last one's prediction, changes phase or flags, or enters a neighbour's "
         "influence distance (1: every tick)",
     )  # fmt: skip
+    publish_repeat: bool = Field(
+        False,
+        description="under publish_every > 1, publish an urgent or changed state once more "
+        "on the next tick (a receiver that lost it hears the change then)",
+    )
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
     tick_log_every: int = Field(
         1, ge=1, le=1000, description="write every N-th tick (and every state change, early tick)"

@@ -438,7 +438,7 @@ class Companion:
             try:
                 msg = self.publisher.message(own, t, self._progress(), now)
                 near, urgent = self._urgent_to_others(msg)
-                if self.publisher.due(msg, urgent, self.cfg.publish_every):
+                if self.publisher.due(msg, urgent, self.cfg.publish_every, self.cfg.publish_repeat):
                     self.bus.publish_state(msg, urgent)
                     self.publisher.sent(t, now, msg)
                     self._near_to = near

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 from companion.autopilot.interface import Autopilot, Telemetry
 from companion.bus import codec
 from companion.bus.codec import LeadInfo, StateMsg
-from companion.publish_rule import publish_due
+from companion.publish_rule import publish_due, repeat_next
 from companion.safety import OwnState
 from companion.wallclock import wall_clock
 
@@ -64,6 +64,7 @@ class StatePublisher:
         self._last: _Published | None = None
         self._last_msg: StateMsg | None = None
         self._held = 0  # messages not sent since the last one sent
+        self._repeat = False  # the last one sent was urgent or changed: the next goes out too
 
     def message(self, own: OwnState, t: Telemetry, progress: Progress, now: float) -> StateMsg:
         """The next message (the sequence advances when it is :meth:`sent`). It carries the
@@ -83,18 +84,20 @@ class StatePublisher:
             progress.waypoint, progress.phase, flags, progress.lead, progress.slot,
         )  # fmt: skip
 
-    def due(self, msg: StateMsg, urgent: bool, every: int) -> bool:
+    def due(self, msg: StateMsg, urgent: bool, every: int, repeat: bool = False) -> bool:
         """Whether ``msg`` goes out (``publish_every`` = ``every``): each ``every``-th
         message, and at once one that is ``urgent`` (a surprise, or entering a neighbour's
-        influence distance) or whose phase, waypoint or flags differ from the last sent.
-        Between, receivers extrapolate the last one by its velocity, and a pose that departs
-        from that prediction is a surprise."""
+        influence distance) or whose phase, waypoint or flags differ from the last sent;
+        with ``repeat`` (``publish_repeat``) the message after such a one too. Between,
+        receivers extrapolate the last one by its velocity, and a pose that departs from
+        that prediction is a surprise."""
         last = self._last_msg
         changed = (
             last is None or msg.phase != last.phase or msg.waypoint != last.waypoint
             or bool((msg.flags ^ last.flags) & ~codec.SURPRISE)
         )  # fmt: skip
-        if publish_due(every, self._held, urgent, changed):
+        if publish_due(every, self._held, urgent, changed, self._repeat):
+            self._repeat = bool(repeat_next(repeat, True, urgent, changed))
             return True
         self._held += 1
         return False

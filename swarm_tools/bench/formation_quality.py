@@ -8,8 +8,9 @@ modes on the line and the sine path (paper mode runs ≥ 20,000 steps or to the 
 and with the appendix's exact start and 100 path points; the distributed mode at N = 10,
 50 and 100; and with 200 ms delay plus 20 % loss at a 10 Hz update rate; the companion's
 publish_every 1, 2 and 4 at 20 Hz, in that lossy suite and at 20 Hz with the same delay and
-loss, with and without publish_repeat, on a shorter line (``--only publish_every``). Writes ``formation_quality.json`` and ``formation_quality.md`` to
-``--out`` (default docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished
+loss, with and without publish_repeat, on a shorter line (``--only publish_every``). Writes
+``formation_quality.json`` and ``formation_quality.md`` to ``--out`` (default
+docs/benchmarks). ``--until`` (UTC): each suite keeps the seeds finished
 by then (the table's columns say how many ran; a suite with none is left out).
 """
 

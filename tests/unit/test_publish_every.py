@@ -58,6 +58,23 @@ def test_an_urgent_state_or_a_new_phase_waypoint_or_flag_goes_out_at_once() -> N
     assert not pub.due(surprised, False, 5)  # the flag alone: urgent says it (the daemon)
 
 
+def test_with_repeat_the_message_after_an_urgent_or_changed_one_goes_out_too() -> None:
+    pub = StatePublisher(3, boot=1)
+    still = Progress(0.0, 0.0, 0, 1, False, True)
+    sent = []
+    for k in range(12):
+        progress = still._replace(phase=2) if k >= 6 else still
+        msg = pub.message(OWN, STEADY, progress, 0.05 * k)
+        if pub.due(msg, k == 3, 5, repeat=True):
+            pub.sent(STEADY, 0.05 * k, msg)
+            sent.append(k)
+    # the first (0) and its repeat, urgent (3) and its repeat, the new phase (6) and its
+    # repeat, then every 5th from the repeat (12 is past the end)
+    assert sent == [0, 1, 3, 4, 6, 7]
+    pub = StatePublisher(3, boot=1)
+    assert _offered(pub, 5, 7, still) == [1, 2]  # ticks 0 and 5: no repeat unless asked
+
+
 def _published(every: int, ticks: int) -> FakeBus:
     c = companion(CompanionConfig(publish_every=every))
     for _ in range(ticks):

@@ -52,12 +52,16 @@ MAIN_DIGESTS = {
 }
 
 
-def trajectory_digest(case: str, seed: int, publish_every: int | None = None) -> str:
+def trajectory_digest(
+    case: str, seed: int, publish_every: int | None = None, repeat: bool | None = None
+) -> str:
     """sha256 (16 hex digits) of one run's positions, velocities, phases and progress."""
     base = load_model(ROOT / "config" / "formation_paper.yaml", FormationSimConfig).model_dump()
     over = CASES[case]
     if publish_every is not None:
         over = {**over, "comms": {**over.get("comms", {}), "publish_every": publish_every}}
+    if repeat is not None:
+        over = {**over, "comms": {**over.get("comms", {}), "publish_repeat": repeat}}
     cfg = FormationSimConfig.model_validate({**base, **over})
     tr = run(cfg, "line", cfg.missions["line"], seed)
     h = hashlib.sha256()
@@ -70,6 +74,13 @@ def trajectory_digest(case: str, seed: int, publish_every: int | None = None) ->
 def test_publish_every_1_gives_mains_runs_bit_for_bit(case: str, seed: int) -> None:
     assert trajectory_digest(case, seed) == MAIN_DIGESTS[case, seed]
     assert trajectory_digest(case, seed, publish_every=1) == MAIN_DIGESTS[case, seed]
+    assert trajectory_digest(case, seed, 1, repeat=False) == MAIN_DIGESTS[case, seed]
+
+
+def test_repeat_changes_nothing_at_publish_every_1_and_changes_the_run_above() -> None:
+    """At 1 every update is sent anyway; at 2 the repeats are states sent that were not."""
+    assert trajectory_digest("lossy", 0, 1, repeat=True) == MAIN_DIGESTS["lossy", 0]
+    assert trajectory_digest("lossy", 0, 2, repeat=True) != trajectory_digest("lossy", 0, 2)
 
 
 def test_publish_every_above_1_sends_fewer_states_and_changes_the_run() -> None:
@@ -100,7 +111,7 @@ def _script() -> list[Tick]:
     return ticks
 
 
-def _companion_sends(ticks: list[Tick], every: int) -> list[int]:
+def _companion_sends(ticks: list[Tick], every: int, repeat: bool = False) -> list[int]:
     """The ticks on which the companion's publisher sends, as the daemon's ``_publish``."""
     pub, near_before, sent = StatePublisher(0, boot=1), frozenset[int](), []
     for k, ((n, e), (vn, ve), phase, waypoint, formed, (bn, be)) in enumerate(ticks):
@@ -110,16 +121,16 @@ def _companion_sends(ticks: list[Tick], every: int) -> list[int]:
         own = OwnState(np.array([n, e, 0.0]), np.array([vn, ve, 0.0]), t)
         msg = pub.message(own, tel, Progress(0.0, 0.0, waypoint, phase, formed, True), t)
         near, entered = entering(msg.pos, [(1, (bn, be, 0.0))], near_before, INFLUENCE, 1.0)
-        if pub.due(msg, msg.surprise or entered, every):
+        if pub.due(msg, msg.surprise or entered, every, repeat):
             pub.sent(tel, t, msg)
             near_before = near
             sent.append(k)
     return sent
 
 
-def _offline_sends(ticks: list[Tick], every: int) -> list[int]:
+def _offline_sends(ticks: list[Tick], every: int, repeat: bool = False) -> list[int]:
     """The ticks on which the simulator's :class:`Sender` sends vehicle 0's state."""
-    sender, sent = Sender(2, every, INFLUENCE), []
+    sender, sent = Sender(2, every, INFLUENCE, repeat), []
     update = np.array([True, False])
     have = np.array([[False, True], [False, False]])
     for k, (p, v, phase, waypoint, formed, other) in enumerate(ticks):
@@ -143,6 +154,18 @@ def test_the_offline_rule_agrees_with_the_companions_publisher_on_a_scripted_fli
     # every 4th, and at once: the turn (10), phase (17), waypoint (21), formed (25), the
     # neighbour entering (29, 37; not at leaving, 33) and the jump (44)
     assert _offline_sends(ticks, 4) == [0, 4, 8, 10, 14, 17, 21, 25, 29, 33, 37, 41, 44]
+
+
+def test_with_repeat_each_urgent_or_changed_state_goes_out_once_more_on_the_next_tick() -> None:
+    ticks = _script()
+    for every in (1, 2, 4):
+        assert _offline_sends(ticks, every, True) == _companion_sends(ticks, every, True), every
+    # the first (0), the turn (10), phase (17), waypoint (21), formed (25), the neighbour
+    # entering (29, 37) and the jump (44), each also on the next tick; every 4th counted
+    # from the repeat; the repeat itself not repeated
+    assert _offline_sends(ticks, 4, True) == [
+        0, 1, 5, 9, 10, 11, 15, 17, 18, 21, 22, 25, 26, 29, 30, 34, 37, 38, 42, 44, 45,
+    ]  # fmt: skip
 
 
 def _cruise(sender: Sender, updates: int, turn_from: int | None = None) -> list[int]:
