@@ -75,12 +75,20 @@ def test_with_repeat_the_message_after_an_urgent_or_changed_one_goes_out_too() -
     assert _offered(pub, 5, 7, still) == [1, 2]  # ticks 0 and 5: no repeat unless asked
 
 
-def _published(every: int, ticks: int) -> FakeBus:
-    c = companion(CompanionConfig(publish_every=every))
+def _published(every: int, ticks: int, repeat: bool = False) -> FakeBus:
+    c = companion(CompanionConfig(publish_every=every, publish_repeat=repeat))
     for _ in range(ticks):
         _tick(c)
     assert isinstance(c.bus, FakeBus)
     return c.bus
+
+
+def test_the_daemon_repeats_its_first_state_with_publish_repeat_and_not_without() -> None:
+    """A steady vehicle on the ground: only its first state is a change (nothing sent yet)."""
+    plain, repeated = _published(3, 30), _published(3, 30, repeat=True)
+    assert len(plain.states) == 10  # ticks 0, 3, …, 27
+    assert len(repeated.states) == 11  # ticks 0, 1 (the repeat), 4, …, 28
+    assert [m.seq for m in repeated.states] == list(range(1, 12))
 
 
 def test_the_daemon_publishes_every_nth_tick_of_a_steady_vehicle() -> None:
