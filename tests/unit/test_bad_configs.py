@@ -39,6 +39,7 @@ CASES: list[tuple[str, str, str]] = [
     ("sim", "vehicles: 2\nfaults:\n  - {vehicle: 9, kind: reboot, at: 1}\n", "faults: vehicle 9"),
     ("companion", "rate_hz: .inf\n", "rate_hz"),
     ("companion", "rate_hz: fast\n", "rate_hz"),
+    ("companion", "publish_repeat: twice\n", "publish_repeat"),
     ("companion", "autopilot: {position_rate_hz: 0}\n", "autopilot.position_rate_hz"),
     ("companion", "autopilot: {position_rate_hz: 500}\n", "autopilot.position_rate_hz"),
     ("companion", "formation_altitude: -.inf\n", "formation_altitude"),
@@ -178,6 +179,7 @@ CASES: list[tuple[str, str, str]] = [
     ("formation", "comms: {publish_every: 1.5}\n", "comms.publish_every"),
     ("formation", "comms: {update_rate: 10, publish_every: 4, stale_after: 1}\n", "comms"),
     ("formation", "comms: {publish_every: 2}\n", "comms.publish_every 2"),
+    ("formation", "comms: {publish_repeat: [1]}\n", "comms.publish_repeat"),
     ("formation", "start: {size: .nan}\n", "start.size"),
     ("formation", "start: {size: 1e308}\n", "start.size"),  # once an OverflowError
     ("formation", "start: {offset: [.inf, 0]}\n", "start.offset"),
