@@ -32,7 +32,7 @@ def build_companion(
         opened.callback(autopilot.close)
         bus = SwarmBus(
             cfg.zenoh, cfg.swarm, vehicle, sensed=cfg.mission.sensing is not None,
-            max_gap=max_drain_gap(cfg.stale_after, 1.0 / cfg.rate_hz),
+            max_gap=max_drain_gap(cfg.stale_after, 1.0 / cfg.rate_hz), clock=clock,
         )  # fmt: skip
         opened.callback(bus.close)
         companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log)

@@ -89,7 +89,7 @@ class Listener:
     async def _serve(self, conn: socket.socket) -> None:
         try:
             await self.loop.connect_accepted_socket(self.factory, sock=conn)
-        except OSError:
+        except Exception:  # an OSError, or the protocol's own set-up failing: never a leak
             conn.close()
             self.refused()
 

@@ -318,10 +318,14 @@ class SwarmBus:
         sender of this batch (not our own). They are kept for the next :meth:`take` too, so
         each payload is decoded once. Cheap when nothing arrived. After a gap longer than
         ``max_gap`` since the last drain, the states drained are of unknown age: :meth:`take`
-        gives the last drain's time for them (``Inbox.unknown_age``)."""
+        gives the last drain's time for them (``Inbox.unknown_age``), and for those decoded
+        at a drain before the gap and not yet taken (older still)."""
         now = self._clock()
         timed = arrival_bound(now, self._drained_at, self._max_gap)
         self._drained_at = now
+        if timed is not None:
+            for sender in self._pending:
+                self._unknown_age.setdefault(sender, timed)
         urgent: deque[tuple[str, bytes]] = deque()
         if self._arrived or self._woken:
             with self._lock:

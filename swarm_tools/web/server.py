@@ -184,6 +184,9 @@ class _Server(ThreadingHTTPServer):
     waiting client, a busy loop (a whole core, measured in session 13) until a descriptor
     is free. Shed clients are counted in ``refused``."""
 
+    spare: Spare | None = None  # taken once listening: a failed bind has none to release
+    refused = 0
+
     def server_activate(self) -> None:
         super().server_activate()
         self.spare = Spare()
@@ -194,7 +197,7 @@ class _Server(ThreadingHTTPServer):
             return super().get_request()
         except OSError as err:
             if err.errno in OUT_OF_DESCRIPTORS:
-                if shed(self.socket, self.spare):
+                if self.spare is not None and shed(self.socket, self.spare):
                     self.refused += 1
                 else:  # not even the spare: wait rather than spin
                     time.sleep(SHED_RETRY_S)
@@ -202,7 +205,8 @@ class _Server(ThreadingHTTPServer):
 
     def server_close(self) -> None:
         super().server_close()
-        self.spare.release()
+        if self.spare is not None:
+            self.spare.release()
 
 
 SHED_RETRY_S = 0.2  # s the server waits when not even its spare descriptor can be had

@@ -82,6 +82,31 @@ def test_the_first_take_after_a_stall_gives_no_fresh_state() -> None:
         bus.close()
 
 
+def test_a_state_decoded_at_a_look_before_the_stall_is_of_unknown_age_too() -> None:
+    """A look between ticks (``poll_states``) decodes a state and keeps it for the tick's
+    take; if we stall between the two, it is older still than what the drain after the gap
+    brings, and must not be timed at the take."""
+    clock = Clock()
+    bus = SwarmBus(ZenohConfig(security=ZenohSecurity(mode="plain")), "stallbus", 1,
+                   clock=clock)  # fmt: skip
+    table = NeighbourTable(1, stale_after=1.0, clock=clock)
+    put, key = bus.session.put, SwarmKeys("stallbus").state(2)
+    try:
+        put(key, codec.encode(_state(2, 1)))
+        deadline = time.monotonic() + 5.0
+        while not bus.poll_states() and time.monotonic() < deadline:  # the look
+            time.sleep(0.02)
+        looked_at = clock.now
+        clock.now += 3.0  # stopped between the look and the tick; vehicle 2 died meanwhile
+        inbox = bus.take()
+        assert [m.seq for m in inbox.states] == [1]
+        assert inbox.unknown_age == {2: looked_at}
+        take_in(inbox, table, CommandGate())
+        assert table.fresh() == [] and table.ghosts.ids() == [2]
+    finally:
+        bus.close()
+
+
 def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 5.0) -> Inbox:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import socket
 from http.server import BaseHTTPRequestHandler
 
+import pytest
+
 from swarm_tools.web.server import _Server
 from tests.unit.fd_fakes import Limit, Sock, Spare
 
@@ -17,6 +19,7 @@ def test_a_client_past_the_limit_is_closed_and_counted() -> None:
     real = httpd.socket
     limit = Limit()
     limit.free = 1
+    assert httpd.spare is not None
     httpd.spare.release()
     httpd.spare = Spare(limit)  # holds the last descriptor
     httpd.socket = Sock(real, limit)  # type: ignore[assignment]
@@ -32,3 +35,16 @@ def test_a_client_past_the_limit_is_closed_and_counted() -> None:
             c.close()
         httpd.socket = real
         httpd.server_close()
+
+
+def test_a_busy_port_is_an_os_error_not_a_missing_spare() -> None:
+    """A bind that fails closes the server before it listens: there is no spare to let go,
+    and the error the monitor reports is the port's."""
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    try:
+        with pytest.raises(OSError):  # before: AttributeError (no spare), the port's error hidden
+            _Server(busy.getsockname(), BaseHTTPRequestHandler)
+    finally:
+        busy.close()
