@@ -62,14 +62,12 @@ def advance_one(
     None; ``form``, ``transit``, ``arrived`` the :class:`~companion.mission.progress.Phase`
     values. ``transit_accel`` > 0."""
     K = nbr_valid.shape[1]
+    # Compiled code does not check its indices: a bad one would read past an array's end.
     if not (-1 <= pred < K and -1 <= succ < K and nbr_valid.shape[0] >= 1):
-        # Compiled code does not check its indices: a bad one would read past the end.
         raise ValueError("progress: pred and succ must be -1 or a neighbour slot")
-    short = nbr_formed.shape[0] < 1 or nbr_formed.shape[1] != K
-    if short or nbr_phase.shape[0] < 1 or nbr_phase.shape[1] != K:
-        raise ValueError("progress: every neighbour array of the ego's K slots")
-    for f in (nbr_s, nbr_speed, nbr_age):
-        if f.shape[0] < 1 or f.shape[1] != K:
+    shapes = (nbr_formed.shape, nbr_phase.shape, nbr_s.shape, nbr_speed.shape, nbr_age.shape)
+    for rows, slots in shapes:
+        if rows < 1 or slots != K:
             raise ValueError("progress: every neighbour array of the ego's K slots")
     pred_formed = K == 0 or pred < 0 or nbr_formed[0, pred]
     succ_formed = K == 0 or succ < 0 or nbr_formed[0, succ]
