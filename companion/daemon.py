@@ -464,7 +464,8 @@ class Companion:
             last_command_id=cmd.id if cmd else None,
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
             overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
-            zenoh_reopens=self.counters["zenoh_reopens"], progress_held=self.progress_held,
+            zenoh_reopens=self.counters["zenoh_reopens"], states_sent=self.publisher.sent_count,
+            progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
             **autopilot_status(self.autopilot, self.clock()),
         )  # fmt: skip

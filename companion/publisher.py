@@ -61,6 +61,7 @@ class StatePublisher:
         self.vehicle = vehicle
         self.boot = boot_id() if boot is None else boot
         self.seq = 0  # of the last message sent
+        self.sent_count = 0  # messages sent since this daemon started (the status reports it)
         self._last: _Published | None = None
         self._last_msg: StateMsg | None = None
         self._held = 0  # messages not sent since the last one sent
@@ -108,6 +109,7 @@ class StatePublisher:
         self._last = _Published(now, t.lat, t.lon, t.vel[0], t.vel[1])
         if msg is not None:
             self.seq, self._last_msg, self._held = msg.seq, msg, 0
+            self.sent_count += 1
 
     def surprised(self, t: Telemetry, now: float) -> bool:
         """The newest telemetry departs from the last published state's prediction.

@@ -176,6 +176,7 @@ class Status:
     ticks: int = 0
     early_ticks: int = 0  # extra ticks run on an urgent neighbour state (not in ``ticks``)
     zenoh_reopens: int = 0  # Zenoh sessions re-opened for a silent vehicle (link_watch)
+    states_sent: int = 0  # our state messages published since start (``publish_every``)
     progress_held: str | None = None  # why the centre does not move on, while in transit
     obstacles: tuple[int, ...] = ()  # vehicles kept clear of, not ring members
     role: str = ""  # leader mode: "leader" or "follower"; "" in path mode
@@ -240,6 +241,7 @@ class Status:
             last_command_id=d.get("last_command_id"), rejects=dict(rejects),
             overruns=d.get("overruns", 0), ticks=d.get("ticks", 0),
             early_ticks=d.get("early_ticks", 0), zenoh_reopens=d.get("zenoh_reopens", 0),
+            states_sent=d.get("states_sent", 0),
             progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
             role=d.get("role", ""), leader=d.get("leader"), hop=d.get("hop"),
             mode=d.get("mode", ""), autopilot_link=d.get("autopilot_link", False),
@@ -249,7 +251,9 @@ class Status:
         )  # fmt: skip
 
 
-_COUNTS = ("phase", "neighbours", "overruns", "ticks", "early_ticks", "zenoh_reopens")
+_COUNTS = (
+    "phase", "neighbours", "overruns", "ticks", "early_ticks", "zenoh_reopens", "states_sent",
+)  # fmt: skip
 _AUTOPILOT_COUNTS = ("gps_fix", "gps_sats")
 
 

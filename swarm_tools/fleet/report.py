@@ -100,6 +100,16 @@ def sensed_seen(rec: Recording, ids: np.ndarray, t0: float) -> np.ndarray | None
     return out
 
 
+def states_per_tick(final: dict[str, dict[str, Any]]) -> float:
+    """State messages the companions published per periodic tick (early ones included, so
+    it may pass 1; 1/``publish_every`` for a hovering fleet), from their last statuses; NaN
+    when any status lacks the count (a daemon from before it was reported) or none ticked."""
+    if not final or any("states_sent" not in st for st in final.values()):
+        return math.nan
+    ticks = sum(int(st.get("ticks", 0)) for st in final.values())
+    return sum(int(st["states_sent"]) for st in final.values()) / ticks if ticks else math.nan
+
+
 def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
     """Write ``metrics.json``, ``report.md``, PNG plots and (optionally) a GIF into ``out``."""
     rec = load(folder)
@@ -117,10 +127,12 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         loop_overruns=sum(int(st.get("overruns", 0)) for st in final.values()),
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
+        states_per_tick=states_per_tick(final),
         faults=faults(rec),
         zenoh_reopens=zenoh_reopens(rec),
         sensed_obstacles=sensed_table(rec, tr, t0),
     )
+    metrics.pop("states_per_vehicle_s", None)  # the offline simulator's count: not a flight's
     kinds = [(f["kind"], f["vehicle"]) for f in metrics["faults"]]
     metrics.update(
         companion_deaths=sum(1 for k, _ in kinds if k == "died"),

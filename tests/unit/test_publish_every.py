@@ -4,6 +4,8 @@ the states sent, without gaps."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -13,6 +15,7 @@ from companion.bus import codec
 from companion.config import CompanionConfig
 from companion.publisher import Progress, StatePublisher
 from companion.safety import OwnState
+from swarm_tools.fleet.report import states_per_tick
 from tests.unit.companion_fakes import FakeBus, companion
 from tests.unit.test_companion_tick import _tick
 
@@ -98,6 +101,15 @@ def test_the_daemon_publishes_every_nth_tick_of_a_steady_vehicle() -> None:
     assert [m.seq for m in third.states] == list(range(1, len(third.states) + 1))
 
 
+def test_the_status_counts_the_states_sent_not_the_ticks() -> None:
+    for every in (1, 3):
+        c = companion(CompanionConfig(publish_every=every))
+        for _ in range(30):
+            _tick(c)
+        assert isinstance(c.bus, FakeBus)
+        assert c.status().states_sent == len(c.bus.states) == (30 if every == 1 else 10)
+
+
 def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
     """States must outlast two lost in a row: 3 · N · period ≤ stale_after (1 s)."""
     CompanionConfig(publish_every=6, rate_hz=20.0)  # 0.3 s apart: three of them in 0.9 s
@@ -109,3 +121,10 @@ def test_states_too_far_apart_for_stale_after_are_a_config_error() -> None:
     with pytest.raises(ValidationError, match="2 lost in a row"):
         CompanionConfig(publish_every=4, rate_hz=10.0)
     CompanionConfig(publish_every=4, rate_hz=10.0, stale_after=1.25)
+
+
+def test_a_flight_report_gives_the_states_sent_per_tick_from_the_last_statuses() -> None:
+    final = {"0": {"ticks": 100, "states_sent": 50}, "1": {"ticks": 100, "states_sent": 56}}
+    assert states_per_tick(final) == 0.53
+    assert math.isnan(states_per_tick({"0": {"ticks": 100}}))  # a daemon too old to count
+    assert math.isnan(states_per_tick({}))
