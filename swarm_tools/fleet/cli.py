@@ -125,6 +125,9 @@ def main(args: argparse.Namespace) -> int:
                 f"({m['time_to_form_s']:.1f} s), arrived {arrived}",
                 file=sys.stderr,
             )
+            warning = report.host_warning(m)
+            if warning:
+                print(f"fleet: {warning}", file=sys.stderr)
         except (OSError, ValueError, KeyError) as err:
             print(f"fleet: no report: {err}", file=sys.stderr)
     if result.interrupted:

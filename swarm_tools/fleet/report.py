@@ -299,6 +299,22 @@ def _fmt(value: Any, unit: str = "", digits: int = 2) -> str:
     return f"{value}{unit}"
 
 
+OVERRUN_WARN = 0.01  # of ticks: more overran, the host did not keep the companions in time
+
+
+def host_warning(m: dict[str, Any]) -> str | None:
+    """A warning when the companions' loops overran on more than :data:`OVERRUN_WARN` of
+    their ticks: the shape figures then measure the host's load as much as the law."""
+    ticks = m.get("loop_ticks", 0)
+    share = m.get("loop_overruns", 0) / ticks if ticks else 0.0
+    if share <= OVERRUN_WARN:
+        return None
+    return (
+        f"The host did not keep the companions in real time: {share:.1%} of their ticks "
+        f"overran (more than {OVERRUN_WARN:.0%}); the shape figures measure its load too"
+    )
+
+
 def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
     """A short Markdown report of one flight."""
     th = rec.thresholds
@@ -324,7 +340,8 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
          f"{_fmt(m['time_per_waypoint_median_s'], ' s', 1)} / "
          f"{_fmt(m['time_per_waypoint_max_s'], ' s', 1)}"),
         ("loop overruns, rejected messages",
-         f"{m['loop_overruns']}, {m['rejected_messages']}"),
+         f"{m['loop_overruns']} of {m['loop_ticks']} ticks, {m['rejected_messages']}"),
+        ("states sent per tick", _fmt(m.get("states_per_tick", math.nan))),
         ("Zenoh session re-opens", _fmt(sum(r["count"] for r in m.get("zenoh_reopens", [])))),
     ]  # fmt: skip
     lines = [
@@ -334,6 +351,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         f"at {m['forming_started_s']:.1f} s (times below count from then). "
         "Maps are drawn north up, east to the right, in metres of the swarm frame.",
         "",
+        *([f"**{warning}**", ""] if (warning := host_warning(m)) else []),
         "| metric | value |",
         "|---|---|",
         *(f"| {k} | {v} |" for k, v in rows),

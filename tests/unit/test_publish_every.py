@@ -15,7 +15,7 @@ from companion.bus import codec
 from companion.config import CompanionConfig
 from companion.publisher import Progress, StatePublisher
 from companion.safety import OwnState
-from swarm_tools.fleet.report import states_per_tick
+from swarm_tools.fleet.report import host_warning, states_per_tick
 from tests.unit.companion_fakes import FakeBus, companion
 from tests.unit.test_companion_tick import _tick
 
@@ -128,3 +128,10 @@ def test_a_flight_report_gives_the_states_sent_per_tick_from_the_last_statuses()
     assert states_per_tick(final) == 0.53
     assert math.isnan(states_per_tick({"0": {"ticks": 100}}))  # a daemon too old to count
     assert math.isnan(states_per_tick({}))
+
+
+def test_a_flight_report_warns_when_the_host_did_not_keep_the_loops_in_time() -> None:
+    assert host_warning({"loop_overruns": 10, "loop_ticks": 1000}) is None  # 1 %: in time
+    warning = host_warning({"loop_overruns": 2065, "loop_ticks": 15959})
+    assert warning is not None and "12.9%" in warning
+    assert host_warning({"loop_overruns": 0, "loop_ticks": 0}) is None
