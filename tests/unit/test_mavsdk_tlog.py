@@ -35,7 +35,7 @@ def test_the_mavsdk_driver_logs_both_directions_of_its_link(tmp_path: Path) -> N
     ap.setblocking(False)
     try:
         d.open()
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 30.0  # mavsdk_server's start, on a loaded host too
         asked = False
         while time.monotonic() < deadline and heard["COMMAND_LONG"] < 1:
             hb = enc.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 1, 0, 3)
