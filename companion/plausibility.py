@@ -83,6 +83,15 @@ class Limits:
         """The operating area (north low, high, east low, high), computed once."""
         return self.area()
 
+    def centre_of(self, s: float) -> tuple[float, float]:
+        """The path's point at arc length ``s`` (where a vehicle in transit claims its
+        circle's centre is), as floats: :meth:`Path.point_of` where the path has a
+        segment (the same bits as :meth:`Path.point`), else numpy's."""
+        if self.path.has_segments and isinstance(s, float):
+            return self.path.point_of(s)
+        x, y = self.path.point(np.array([s]))[0].tolist()
+        return x, y
+
     def area(self) -> tuple[float, float, float, float]:
         w = self.path.waypoints
         m = self.area_margin
@@ -139,7 +148,7 @@ def check(msg: StateMsg, held: Held | None, now: float, limits: Limits) -> Verdi
     if s > limits.longest:
         return _BEYOND_PATH
     if msg.phase >= _TRANSIT:
-        centre = limits.path.point(np.array([s]))[0]
+        centre = limits.centre_of(s)  # floats: no array per state (24 a tick in transit)
         off = abs(math.hypot(north - centre[0], east - centre[1]) - limits.radius)
         if off > limits.ring_margin * limits.radius + limits.jump_margin:
             return _OFF_ITS_CIRCLE

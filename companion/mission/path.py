@@ -30,6 +30,11 @@ class Path:
         self._last_seg = max(len(self._seg_len) - 1, 0)
 
     @property
+    def has_segments(self) -> bool:
+        """At least two waypoints (a one-point path has no direction)."""
+        return bool(self._dir)
+
+    @property
     def length(self) -> float:
         """Total arc length, metres."""
         return float(self.cumulative[-1])
@@ -54,18 +59,23 @@ class Path:
     def point(self, s: FloatArray) -> FloatArray:
         """Points (…, 2) at arc lengths ``s`` (clamped to the path)."""
         one = _one(s)
-        if one is not None and self._dir:
-            x = min(max(one, 0.0), self._cum[-1])
-            j = self._segment_of(x)
-            along = x - self._cum[j]
-            (w0, w1), (d0, d1) = self._wp[j], self._dir[j]
-            return np.array([w0 + d0 * along, w1 + d1 * along]).reshape(*np.shape(s), 2)
+        if one is not None and self.has_segments:
+            return np.array(self.point_of(one)).reshape(*np.shape(s), 2)
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
         if len(self._seg_len) == 0:
             return np.broadcast_to(self.waypoints[0], (*s.shape, 2)).copy()
         i = self.segment(s)
         along = s - self.cumulative[i]
         return np.asarray(self.waypoints[i] + self._seg_dir[i] * along[..., None])
+
+    def point_of(self, s: float) -> tuple[float, float]:
+        """:meth:`point` of one arc length, as floats (no array made: a neighbour's claim is
+        checked at every state in transit). The path must have a segment."""
+        x = min(max(s, 0.0), self._cum[-1])
+        j = self._segment_of(x)
+        along = x - self._cum[j]
+        (w0, w1), (d0, d1) = self._wp[j], self._dir[j]
+        return w0 + d0 * along, w1 + d1 * along
 
     def tangent(self, s: FloatArray) -> FloatArray:
         """Unit direction (…, 2) of travel at arc lengths ``s`` (zero on a one-point path)."""
