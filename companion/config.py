@@ -11,7 +11,7 @@ from companion.bus.security import ZenohSecurity
 from companion.bus.zenoh_threads import Threads
 from companion.law.params import DistributedParams
 from companion.mission.spec import MissionSpec
-from companion.publish_rule import publish_gap_problem
+from companion.publish_rule import PublishEvery, publish_gap_problem, resolve_publish_every
 from companion.safety import SafetyConfig
 from swarm_common.logs import LogLevel
 
@@ -171,12 +171,13 @@ class CompanionConfig(_Section):
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     autopilot: AutopilotConfig = Field(default_factory=AutopilotConfig)
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
-    publish_every: int = Field(
-        1, ge=1, le=10,
-        description="publish our state every N-th tick, and at once when it departs from "
-        "the last one's prediction, changes phase or flags, or enters a neighbour's "
-        "influence distance (1: every tick)",
-    )  # fmt: skip
+    publish_every: PublishEvery = Field(
+        "auto",
+        description="publish our state every N-th tick (1..10), and at once when it departs "
+        "from the last one's prediction, changes phase or flags, or enters a neighbour's "
+        "influence distance (1: every tick); auto: the largest N with states at most 0.1 s "
+        "apart (2 at 20 Hz, 1 at 10 Hz, 5 at 50 Hz; docs/companion.md)",
+    )
     publish_repeat: bool = Field(
         False,
         description="under publish_every > 1, publish an urgent or changed state once more "
@@ -188,6 +189,11 @@ class CompanionConfig(_Section):
     )
     log_level: LogLevel = Field("info", description="debug, info, warning or error (-v/-q move it)")
 
+    @property
+    def publish_every_n(self) -> int:
+        """The N ``publish_every`` means at ``rate_hz`` (``auto`` resolved)."""
+        return resolve_publish_every(self.publish_every, self.rate_hz, self.stale_after)
+
     @model_validator(mode="after")
     def _flyable(self) -> CompanionConfig:
         """The mission fits the vehicles' speed and the geofence."""
@@ -197,9 +203,11 @@ class CompanionConfig(_Section):
                 f"formation_altitude {self.formation_altitude:g} m is outside the geofence's "
                 f"{fence.min_alt:g}..{fence.max_alt:g} m"
             )
-        gap = publish_gap_problem(self.publish_every, 1.0 / self.rate_hz, self.stale_after)
+        every = self.publish_every_n
+        gap = publish_gap_problem(every, 1.0 / self.rate_hz, self.stale_after)
         if gap is not None:
-            raise ValueError(f"publish_every {self.publish_every} at {self.rate_hz:g} Hz: {gap}")
+            written = "" if self.publish_every == every else f" ({self.publish_every})"
+            raise ValueError(f"publish_every {every}{written} at {self.rate_hz:g} Hz: {gap}")
         if self.law.response_lag != self.safety.response_lag:
             raise ValueError(
                 f"law.response_lag {self.law.response_lag:g} s and safety.response_lag "

@@ -68,6 +68,7 @@ from companion.mission.vehicle_step import Memory, altitude_hold
 from companion.neighbours import NeighbourTable
 from companion.observe import CommandGate, in_air, own_state, take_in
 from companion.plausibility import Limits
+from companion.publish_rule import spacing_warning
 from companion.publisher import Progress, StatePublisher, autopilot_status
 from companion.safety import Action, OwnState, SafetyFilter, untrusted_because
 from companion.sensed_share import SensedShare
@@ -158,6 +159,7 @@ class Companion:
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
+        self.publish_every = cfg.publish_every_n  # auto resolved at our rate
         self.commands = CommandGate(wall_clock, clock=clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
@@ -438,7 +440,7 @@ class Companion:
             try:
                 msg = self.publisher.message(own, t, self._progress(), now)
                 near, urgent = self._urgent_to_others(msg)
-                if self.publisher.due(msg, urgent, self.cfg.publish_every, self.cfg.publish_repeat):
+                if self.publisher.due(msg, urgent, self.publish_every, self.cfg.publish_repeat):
                     self.bus.publish_state(msg, urgent)
                     self.publisher.sent(t, now, msg)
                     self._near_to = near
@@ -494,6 +496,7 @@ class Companion:
     # ----------------------------------------------------------------------- loop
     def run(self, stop: threading.Event) -> None:
         """Tick at the configured rate until ``stop``; never die on a failed tick."""
+        self._announce()
         warm_up(self.cfg)  # the first flying tick must not wait for a compilation
         if threading.current_thread() is threading.main_thread():
             # No full collection walks the start-up's objects again. A packed companion runs
@@ -526,6 +529,16 @@ class Companion:
                         next_tick = self.clock()
         finally:
             self.shutdown()
+
+    def _announce(self) -> None:
+        """Say once, at start, how often our state goes out (and warn of a spacing the
+        offline suites found too wide)."""
+        cfg, every = self.cfg, self.publish_every
+        log.info("%s: our state every %s at %g Hz (%g s apart; publish_every %s)", self.name,
+                 "tick" if every == 1 else f"{every} ticks", cfg.rate_hz, every / cfg.rate_hz,
+                 cfg.publish_every)  # fmt: skip
+        if (wide := spacing_warning(cfg.publish_every, cfg.rate_hz)) is not None:
+            log.warning("%s: %s", self.name, wide)
 
     def _between_ticks(self, deadline: float, stop: threading.Event) -> str | None:
         """Wait for the next periodic tick on the autopilot link, publishing a surprising

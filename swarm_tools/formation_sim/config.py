@@ -8,7 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from companion.law.params import DistributedParams, LawParams, PaperParams
 from companion.mission.spec import MissionSpec, SinePathSpec
-from companion.publish_rule import publish_gap_problem
+from companion.publish_rule import PublishEvery, publish_gap_problem, resolve_publish_every
 from swarm_common.config import FramePoint
 from swarm_common.logs import LogLevel
 
@@ -47,11 +47,12 @@ class Comms(_Section):
     loss: float = Field(0.0, ge=0, lt=1, description="probability each message is lost")
     stale_after: float = Field(3.0, gt=0, description="seconds until a silent neighbour is dropped")
     extrapolate: bool = Field(True, description="advance neighbour positions by velocity × age")
-    publish_every: int = Field(
-        1, ge=1, le=10,
-        description="send the state every N-th update, and at once when urgent or changed "
-        "(the companion's publish_every; 1: every update)",
-    )  # fmt: skip
+    publish_every: PublishEvery = Field(
+        1,
+        description="send the state every N-th update (1..10), and at once when urgent or "
+        "changed (the companion's publish_every; 1: every update, the default here, where "
+        "the companion's is auto; auto: the largest N with states at most 0.1 s apart)",
+    )
     publish_repeat: bool = Field(
         False,
         description="under publish_every > 1, send an urgent or changed state once more at "
@@ -60,7 +61,7 @@ class Comms(_Section):
 
     @model_validator(mode="after")
     def _heard_in_time(self) -> Comms:
-        if self.update_rate is not None:
+        if self.update_rate is not None and self.publish_every != "auto":
             _check_publish_gap(self.publish_every, 1.0 / self.update_rate, self.stale_after)
         return self
 
@@ -136,6 +137,18 @@ class FormationSimConfig(_Section):
             data = {**data, "distributed": {**known, **law}}
         return data
 
+    @property
+    def update_period(self) -> float:
+        """s between a vehicle's updates (at most one a step)."""
+        rate = self.comms.update_rate
+        return max(self.dt, 1.0 / rate if rate else self.dt)
+
+    @property
+    def publish_every_n(self) -> int:
+        """The N ``comms.publish_every`` means at :attr:`update_period` (auto resolved)."""
+        c = self.comms
+        return resolve_publish_every(c.publish_every, 1.0 / self.update_period, c.stale_after)
+
     @model_validator(mode="after")
     def _consistent(self) -> FormationSimConfig:
         law = self.distributed
@@ -145,9 +158,7 @@ class FormationSimConfig(_Section):
                 f"(got {law.guidance_rate} × {self.dt})"
             )
         comms = self.comms
-        period = max(self.dt, 1.0 / comms.update_rate if comms.update_rate else self.dt)
-        # Updates come at most once a step.
-        _check_publish_gap(comms.publish_every, period, comms.stale_after, "comms.")
+        _check_publish_gap(self.publish_every_n, self.update_period, comms.stale_after, "comms.")
         if self.max_time / self.dt > MAX_STEPS:
             raise ValueError(f"max_time / dt must be at most {MAX_STEPS} steps")
         spacing = self.start.min_spacing

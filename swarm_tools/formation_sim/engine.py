@@ -230,7 +230,7 @@ def _run_distributed(
     next_update = rng.uniform(0.0, period, n) if comms.update_rate else np.zeros(n)
     net = Network(n, dt, comms.delay, comms.delay_jitter, comms.loss, comms.stale_after, rng)
     influence = law.safety_distance * law.repulsion_influence
-    sender = Sender(n, comms.publish_every, influence, comms.publish_repeat)
+    sender = Sender(n, cfg.publish_every_n, influence, comms.publish_repeat)
 
     steps = round(cfg.max_time / dt)
     rec = _Recorder(steps, n)

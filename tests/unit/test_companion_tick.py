@@ -232,7 +232,7 @@ def test_resume_after_hold_asks_for_offboard_again() -> None:
 
 
 def test_every_tick_publishes_our_state_with_a_rising_sequence() -> None:
-    c = companion()
+    c = companion(CompanionConfig(publish_every=1))  # the default, auto, is every 2nd at 20 Hz
     _, bus = _parts(c)
     for _ in range(5):
         _tick(c)

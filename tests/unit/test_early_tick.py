@@ -10,6 +10,7 @@ import pytest
 from companion import daemon as daemon_module
 from companion.bus.codec import IN_RING, StateMsg
 from companion.bus.interface import Inbox
+from companion.config import CompanionConfig
 from companion.daemon import Companion
 from companion.mission.states import State
 from companion.neighbours import Entry
@@ -79,8 +80,10 @@ def test_early_ticks_are_spaced_and_one_per_period() -> None:
     assert early_tick_at(10.045, 10.0, False, 10.05, period) == 10.045  # 5 ms before it
 
 
-def _flying(vehicle_at: float = 20.0) -> tuple[Companion, FakeAutopilot, FakeBus]:
-    c = companion()
+def _flying(
+    vehicle_at: float = 20.0, cfg: CompanionConfig | None = None
+) -> tuple[Companion, FakeAutopilot, FakeBus]:
+    c = companion(cfg)
     ap, bus = c.autopilot, c.bus
     assert isinstance(ap, FakeAutopilot) and isinstance(bus, FakeBus)
     bus.alive = frozenset({0, 1})

@@ -9,6 +9,7 @@ import pytest
 from companion.autopilot.interface import Telemetry
 from companion.bus import codec
 from companion.bus.codec import PayloadError, StateMsg
+from companion.config import CompanionConfig
 from companion.neighbours import Entry
 from companion.publisher import SURPRISE_M, Progress, StatePublisher
 from companion.safety import OwnState
@@ -76,7 +77,9 @@ def test_entering_a_neighbours_influence_distance_is_urgent_once_per_entry() -> 
 
 
 def test_the_daemon_publishes_as_urgent_a_surprise_and_an_entry_only() -> None:
-    c, ap, bus = _flying(vehicle_at=20.0)  # vehicle 1 at 20 m north of us, at our altitude
+    # Vehicle 1 at 20 m north of us, at our altitude; every state offered goes out unless
+    # held by publish_every (auto would hold every other one of a steady flight).
+    c, ap, bus = _flying(vehicle_at=20.0, cfg=CompanionConfig(publish_every=1))
     assert bus.states and not bus.urgent  # flying as predicted, far from anyone
     ap.clock.t += 0.01
     ap.place(0.0, 0.0, -c.cfg.formation_altitude, vel=(2.0, 0.0, 0.0))  # a velocity step
