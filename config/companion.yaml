@@ -1,6 +1,10 @@
 # One vehicle's companion daemon: `swarm companion --config config/companion.yaml --vehicle-id N`.
 swarm: alpha
 rate_hz: 20
+# Our state every N-th tick (1..10), and at once when urgent or changed. auto: the largest N
+# with states at most 0.1 s apart (2 at 20 Hz, 1 at 10 Hz, 5 at 50 Hz); wider values are
+# warned of at start (offline under 20 % loss, 0.2 s apart missed targets; docs/companion.md).
+publish_every: auto
 formation_altitude: 10
 auto_start: false          # wait for the operator's "start" on swarm/alpha/cmd
 on_arrival: hold
