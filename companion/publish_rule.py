@@ -58,8 +58,8 @@ def auto_publish_every(rate_hz: float, stale_after: float = math.inf) -> int:
     drop us (:func:`publish_gap_problem`; 1 is the floor). Offline, 25 vehicles at 200 ms
     delay and 20 % loss, every setting with states <= 0.1 s apart met every target in
     100/100 seeds and every one >= 0.2 s apart failed some
-    (docs/benchmarks/formation_quality_publish_every.md). Computed from the rate, not the
-    period, with a rounding margin: 20 Hz gives 2, not 1."""
+    (docs/benchmarks/formation_quality_publish_every.md). The boundary is within (2 periods
+    at 20 Hz are 0.1 s): computed from the rate with a rounding margin, 20 Hz gives 2."""
     every = min(max(math.floor(MAX_STATE_SPACING_S * rate_hz + 1e-9), 1), MAX_EVERY)
     while every > 1 and publish_gap_problem(every, 1.0 / rate_hz, stale_after) is not None:
         every -= 1

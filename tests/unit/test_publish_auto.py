@@ -31,8 +31,9 @@ def test_auto_is_the_largest_n_with_states_at_most_a_tenth_of_a_second_apart(
 
 
 def test_auto_never_loses_a_whole_step_to_float_rounding() -> None:
-    """0.1 × rate is 3.0000000000000004 at 30 Hz and 7.000000000000001 at 70 Hz, and
-    N / rate may fall just over 0.1: the rate's tenth, floored with a margin, decides."""
+    """At every whole rate the boundary (N periods exactly 0.1 s: 2 at 20 Hz, 3 at 30 Hz,
+    where 0.1 × 30 is 3.0000000000000004) counts as within, from the rate or from a rate
+    recomputed from its period; a strict or ceiling test would give one fewer."""
     for rate in range(5, 101):
         assert auto_publish_every(float(rate)) == max(rate // 10, 1), rate
         assert auto_publish_every(1.0 / (1.0 / rate)) == max(rate // 10, 1), rate
