@@ -7,7 +7,8 @@
 * :func:`check_signature`: pymavlink's check, with the order fixed: pymavlink records a
   stream's timestamp *before* comparing the signature, so one forged frame with a timestamp
   far ahead would make every genuine frame of that (link, system, component) "old" for good.
-  Here the timestamp counts only once the signature matched.
+  Here the timestamp counts only once the signature matched, and our own stamps move past
+  every one accepted.
 """
 
 from __future__ import annotations
@@ -64,18 +65,19 @@ def read_key(path: str) -> bytes:
     return key
 
 
-def now_timestamp() -> int:
-    """MAVLink's signing clock: 10 µs units since 2015-01-01 UTC."""
-    return int(max(time.time() - EPOCH_2015, 0.0) * 100_000)
+def now_timestamp(wall: float | None = None) -> int:
+    """MAVLink's signing clock: 10 µs units since 2015-01-01 UTC (of ``wall``, UNIX s;
+    default the system's clock)."""
+    return int(max((time.time() if wall is None else wall) - EPOCH_2015, 0.0) * 100_000)
 
 
-def keep_current(signing: Any) -> None:
+def keep_current(signing: Any, now: int | None = None) -> None:
     """Move an outgoing signing timestamp up to the clock (never back). pymavlink only adds 1
     per frame, so a sender's stamps fall behind real time by about a second a second; a
     receiver that starts a new stream (a restarted companion) then takes every frame for a
     replay from more than ``NEW_STREAM_SLACK`` ago and refuses it, for good. MAVLink's
     signing timestamps are meant to follow the clock."""
-    signing.timestamp = max(signing.timestamp, now_timestamp())
+    signing.timestamp = max(signing.timestamp, now_timestamp() if now is None else now)
 
 
 def new_signing(key: bytes | None, link_id: int, sign_outgoing: bool = True) -> Any:
@@ -106,7 +108,10 @@ def check_signature(
     elif timestamp + NEW_STREAM_SLACK < signing.timestamp:
         return False  # a new stream from long ago: a replay
     signing.stream_timestamps[stream] = timestamp
-    signing.timestamp = max(signing.timestamp, timestamp)
+    # Past it, not onto it: a peer that restarted with its clock behind lifts its stamps to
+    # ours from our frames, and ours may echo the last it sent us (pymavlink signs, then adds
+    # 1): its next frame would repeat that stamp and be refused.
+    signing.timestamp = max(signing.timestamp, timestamp + 1)
     return True
 
 

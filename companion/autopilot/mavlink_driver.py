@@ -53,11 +53,13 @@ from companion.autopilot.udp_link import PinnedUdp
 from companion.autopilot.yaw import yaw_for
 from companion.config import AutopilotConfig
 from companion.diag_file import DiagnosticFile
+from companion.wallclock import wall_clock
 from swarm_common.mavlink_signing import (
     carried_signature,
     check_signature,
     install,
     keep_current,
+    now_timestamp,
     read_key,
     refused_signature,
 )
@@ -202,7 +204,10 @@ class MavlinkDriver:
         except (ValueError, ImportError, OSError) as err:
             raise ValueError(f"autopilot url {url!r} cannot be opened: {err}") from None
         if key is not None:
-            self.conn.setup_signing(key, sign_outgoing=True, link_id=SIGNING_LINK_ID)
+            self.conn.setup_signing(
+                key, sign_outgoing=True, link_id=SIGNING_LINK_ID,
+                initial_timestamp=now_timestamp(wall_clock()),
+            )  # fmt: skip
             install(self.conn.mav, self.conn.mav.signing)  # verify with the fixed check
         if self.cfg.tlog:
             # pymavlink's UDP link does not write its logfile, so the tlog is kept here: each
@@ -252,7 +257,7 @@ class MavlinkDriver:
         now = self.clock()
         signing = getattr(self.conn.mav, "signing", None)
         if signing is not None and signing.sign_outgoing:
-            keep_current(signing)  # our stamps follow the clock (a restarted autopilot)
+            keep_current(signing, now_timestamp(wall_clock()))  # our stamps follow our clock
         pinned = isinstance(self.conn, PinnedUdp)
         if pinned:
             self.conn.refill(readable=False)
