@@ -183,6 +183,13 @@ class CompanionConfig(_Section):
         "on the next tick (a receiver that lost it hears the change then)",
     )
     tick_log: str | None = Field(None, description="JSON lines, one per tick ({id} is replaced)")
+    state_dir: str | None = Field(
+        None,
+        min_length=1,
+        max_length=4096,
+        description="folder kept across restarts (the operator command ids obeyed; {id} is "
+        "replaced; default $XDG_STATE_HOME/swarm-companion/<swarm>/vehicle<id>)",
+    )
     tick_log_every: int = Field(
         1, ge=1, le=1000, description="write every N-th tick (and every state change, early tick)"
     )

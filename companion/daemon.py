@@ -133,6 +133,7 @@ class Companion:
         clock: Callable[[], float] = time.monotonic,
         tick_log: TickLog | None = None,
         wall_clock: Callable[[], float] = wall_clock,
+        gate: CommandGate | None = None,  # the operator's commands (default: in memory only)
     ) -> None:
         self.cfg = cfg
         self.vehicle = vehicle
@@ -158,7 +159,7 @@ class Companion:
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
-        self.commands = CommandGate(wall_clock, clock=clock)
+        self.commands = gate or CommandGate(wall_clock, clock=clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
         self.frame = NedFrame(self.origin)  # the swarm frame, for our position every tick

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +52,7 @@ class Arrivals:
 CLOCK_SKEW = 5.0  # s of wall-clock difference tolerated between an operator and us
 MAX_TTL = 60.0  # s: a command valid for longer than this was made to be replayed
 LIFETIME = MAX_TTL + 2.0 * CLOCK_SKEW  # s: the longest a command we obey can be valid
+CAPACITY = 4096  # ids a gate holds
 
 
 class CommandGate:
@@ -68,17 +69,29 @@ class CommandGate:
     keeping them never refuses a new command; only ``capacity`` commands within one
     ``LIFETIME`` are refused (``too_many``). While our wall clock is wrong, new commands are
     judged by it (a clock stepped forward refuses them as ``expired``); they are obeyed again
-    from its correction on, nothing is remembered against them."""
+    from its correction on, nothing is remembered against them.
+
+    Across a restart: ``known`` are ids a former process obeyed (``companion.obeyed_log``),
+    each kept a ``LIFETIME`` from this start as if obeyed now, and ``remember`` is told each
+    id obeyed, before it is obeyed (with the ids held, oldest first, should it want them),
+    so a command recorded before a restart is not obeyed again after it. A genuine command
+    the former process had not obeyed yet is obeyed when the operator's tool repeats it."""
 
     def __init__(
         self,
         wall: Callable[[], float] = time.time,
-        capacity: int = 4096,
+        capacity: int = CAPACITY,
         clock: Callable[[], float] = time.monotonic,
+        known: Iterable[str] = (),
+        remember: Callable[[str, Callable[[], list[str]]], None] | None = None,
     ) -> None:
         self.wall, self.clock = wall, clock
         self.capacity = capacity
-        self._seen: dict[str, float] = {}  # id → when obeyed (monotonic), oldest first
+        start = clock()
+        self._seen: dict[str, float] = dict.fromkeys(known, start)  # id → when obeyed
+        while len(self._seen) > capacity:
+            del self._seen[next(iter(self._seen))]
+        self.remember = remember
 
     def refusal(self, cmd: OperatorCommand) -> str | None:
         """Why ``cmd`` must not be obeyed (None: obey it, and never again)."""
@@ -96,6 +109,8 @@ class CommandGate:
                 return "too_many"
             del seen[oldest]
         seen[cmd.id] = self.clock()
+        if self.remember is not None:
+            self.remember(cmd.id, lambda: list(seen))
         return None
 
 

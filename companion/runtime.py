@@ -16,14 +16,22 @@ from companion.bus.drain_clock import max_drain_gap
 from companion.bus.zenoh_bus import SwarmBus
 from companion.config import CompanionConfig
 from companion.daemon import Companion
+from companion.obeyed_log import ObeyedLog
+from companion.observe import CAPACITY, CommandGate
+from companion.state_dir import OBEYED, state_dir
 from companion.tick_log import TickLog
+from companion.wallclock import wall_clock
 
 
 def build_companion(
     cfg: CompanionConfig, vehicle: int, clock: Callable[[], float] = time.monotonic
 ) -> Companion:
     """The daemon for ``vehicle`` with its real parts (raises OSError or ValueError)."""
+    folder = state_dir(cfg, vehicle)
     with ExitStack() as opened:
+        obeyed = ObeyedLog(None if folder is None else folder / OBEYED, CAPACITY)
+        gate = CommandGate(wall_clock, clock=clock, known=obeyed.load(), remember=obeyed.add)
+        opened.callback(obeyed.close)
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
         tick_log = TickLog(path or None, cfg.tick_log_every)
         opened.callback(tick_log.close)
@@ -35,6 +43,6 @@ def build_companion(
             max_gap=max_drain_gap(cfg.stale_after, 1.0 / cfg.rate_hz), clock=clock,
         )  # fmt: skip
         opened.callback(bus.close)
-        companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log)
+        companion = Companion(cfg, vehicle, autopilot, bus, clock, tick_log, gate=gate)
         opened.pop_all()  # built: the daemon closes them from now on
     return companion
