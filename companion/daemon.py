@@ -40,6 +40,7 @@ from companion.bus.interface import Bus, Inbox, OperatorCommand
 from companion.bus.link_watch import LinkWatch
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
+from companion.fd_watch import FdWatch
 from companion.flight import (
     flight_step,
     heard_from,
@@ -155,6 +156,7 @@ class Companion:
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
         self.safety = SafetyFilter(cfg.safety)
+        self.fds = FdWatch(self.name, self.counters)  # short of descriptors: blind, held
         self.link_watch = LinkWatch(vehicle, cfg.zenoh.reopen_after, cfg.stale_after)
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
@@ -218,6 +220,7 @@ class Companion:
             # resume, judges afresh.
             self.counters["tick_frozen"] += 1
             return
+        self.safety.blind = self.fds.short(now)
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
@@ -357,7 +360,9 @@ class Companion:
     def _trusted(self, own: OwnState, alive: frozenset[int], now: float) -> bool:
         """The safety filter would trust this tick's data (asked while holding)."""
         around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
-        return not untrusted_because(self.cfg.safety, own, around.heard, _deaf(around))
+        return not untrusted_because(
+            self.cfg.safety, own, around.heard, _deaf(around), self.safety.blind
+        )
 
     def _inputs(
         self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None,

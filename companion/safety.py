@@ -115,10 +115,12 @@ class SafetyResult:
 
 
 class SafetyFilter:
-    """Stateful only in how long the data has been untrustworthy."""
+    """Stateful only in how long the data has been untrustworthy. ``blind``: why we may not
+    hear every neighbour, set by the daemon (out of file descriptors): untrusted as well."""
 
     def __init__(self, cfg: SafetyConfig) -> None:
         self.cfg = cfg
+        self.blind: str | None = None
         self._untrusted_since: float | None = None
         self._last: tuple[float, float, float] | None = None  # time, north, east of the output
 
@@ -151,7 +153,9 @@ class SafetyFilter:
         if not np.isfinite(v).all():
             v[:] = 0.0
             reasons.append("non-finite command")
-        untrusted = untrusted_because(cfg, own, len(neighbour_offsets), expect_neighbours)
+        untrusted = untrusted_because(
+            cfg, own, len(neighbour_offsets), expect_neighbours, self.blind
+        )
         if untrusted:
             since = self._untrusted_since if self._untrusted_since is not None else now
             self._untrusted_since = since
@@ -241,10 +245,11 @@ _NO_OBSTACLES = Obstacles(np.zeros((0, 2)), np.zeros(0))
 
 
 def untrusted_because(
-    cfg: SafetyConfig, own: OwnState, fresh_neighbours: int, expect_neighbours: bool
-) -> list[str]:
+    cfg: SafetyConfig, own: OwnState, fresh_neighbours: int, expect_neighbours: bool,
+    blind: str | None = None,
+) -> list[str]:  # fmt: skip
     """Why this tick's data cannot be trusted to fly on (empty: it can)."""
-    untrusted = []
+    untrusted = [] if blind is None else [blind]
     if own.age > cfg.own_stale_after or not np.isfinite(own.pos).all():
         untrusted.append("own telemetry stale")
     elif own.lag > cfg.own_late_after:
