@@ -16,7 +16,7 @@ import os
 from collections import Counter
 from collections.abc import Callable
 
-from swarm_common.fd_limit import open_file_limit
+from swarm_common.fd_limit import OUT_OF_DESCRIPTORS, open_file_limit
 
 log = logging.getLogger("companion")
 
@@ -25,13 +25,18 @@ EVERY = 1.0  # s between looks (a look lists /proc/self/fd: ~30 entries, microse
 REASON = "out of file descriptors"
 
 
+AT_LIMIT = 1 << 30  # what a listing that itself found no descriptor free counts as
+
+
 def open_descriptors() -> int | None:
-    """How many descriptors this process holds (None: not knowable here)."""
+    """How many descriptors this process holds (None: not knowable here; ``AT_LIMIT`` when
+    listing them, which needs one, finds none free)."""
     for folder in ("/proc/self/fd", "/dev/fd"):
         try:
             return len(os.listdir(folder)) - 1  # the listing's own
-        except OSError:
-            continue
+        except OSError as err:
+            if err.errno in OUT_OF_DESCRIPTORS:
+                return AT_LIMIT
     return None
 
 
@@ -58,9 +63,10 @@ class FdWatch:
         short = held is not None and limit > 0 and held + SPARE >= limit
         if short and self._short is None:
             self.counters["fd_short"] += 1
-            log.error("%s: %s (%d open, limit %d): new links to peers cannot be made, so a "
+            said = "none free" if held == AT_LIMIT else f"{held} open"
+            log.error("%s: %s (%s, limit %d): new links to peers cannot be made, so a "
                       "restarted neighbour may be unheard; holding until descriptors come back",
-                      self.name, REASON, held, limit)  # fmt: skip
+                      self.name, REASON, said, limit)  # fmt: skip
         elif not short and self._short is not None:
             log.warning("%s: file descriptors back (%s open, limit %d)", self.name, held, limit)
         self._short = REASON if short else None

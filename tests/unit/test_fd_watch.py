@@ -6,13 +6,16 @@ resumes once they come back."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import resource
 from collections import Counter
 
 import pytest
 
 from companion.bus.interface import Inbox
-from companion.fd_watch import EVERY, REASON, SPARE, FdWatch, open_descriptors
+from companion.fd_watch import AT_LIMIT, EVERY, REASON, SPARE, FdWatch, open_descriptors
 from companion.mission.states import SAFETY_HOLD, SAFETY_RESUME, State
 from tests.unit.companion_fakes import companion
 from tests.unit.test_companion_tick import _neighbour, _parts, _tick, _to_form
@@ -49,9 +52,26 @@ def test_unknown_counts_and_no_limit_are_never_short(held: int | None, limit: in
     assert watch.short(0.0) is None
 
 
-def test_this_process_descriptors_are_counted() -> None:
+def test_this_process_descriptors_are_counted_and_none_free_is_short() -> None:
+    """Listing them needs a descriptor: with none free, that is the shortage itself (a
+    real run: the listing failed and the watch said "back" while the process was short)."""
     held = open_descriptors()
-    assert held is not None and held > 3
+    assert held is not None and 3 < held < AT_LIMIT
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    resource.setrlimit(resource.RLIMIT_NOFILE, (held + 16, hard))
+    taken: list[int] = []
+    try:
+        with contextlib.suppress(OSError):
+            while len(taken) < 64:  # every descriptor left, taken
+                taken.append(os.open(os.devnull, os.O_RDONLY))
+        counted = open_descriptors()
+    finally:
+        for fd in taken:
+            os.close(fd)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+    assert len(taken) < 64
+    assert counted == AT_LIMIT
+    assert FdWatch("v", Counter(), lambda: counted, lambda: held).short(0.0) == REASON
 
 
 def test_a_companion_short_of_descriptors_holds_and_resumes_when_they_come_back() -> None:
