@@ -61,6 +61,7 @@ MAX_STATES_PER_TAKE = 256  # senders decoded per take; more are counted, not dec
 MAX_DECODES_PER_TAKE = 2048  # state payloads decoded per take, newest first per sender
 _OVERSIZE = bytes(codec.MAX_PAYLOAD + 1)  # stands for a payload too long to be copied
 MAX_COMMANDS_PER_TAKE = 16  # commands kept between two takes; more are counted, not kept
+_OVERSIZE_COMMAND = bytes(MAX_COMMAND_BYTES + 1)  # stands for a command too long to be copied
 MAX_KEY_IDS = 1024  # state keys whose vehicle id is remembered (parsed once)
 MAX_PRESENCE = 512  # vehicles tracked as alive (or as left) at once; more are counted, not kept
 REOPEN_RETRY, MAX_REOPEN_RETRY = 1.0, 30.0  # s between attempts to open a new session
@@ -206,11 +207,14 @@ class SwarmBus:
     # Callbacks run on Zenoh's threads: copy and return. What they keep between two takes is
     # bounded here, not only in take(): a flood between ticks must not grow it.
     def _on_command(self, sample: Any) -> None:
+        zbytes = sample.payload  # one longer than any command: counted, never copied (a copy
+        # of 64 MiB, under the lock the tick's take waits on, took 54 ms)
+        data = zbytes.to_bytes() if len(zbytes) <= MAX_COMMAND_BYTES else _OVERSIZE_COMMAND
         with self._lock:
             if len(self._commands) >= MAX_COMMANDS_PER_TAKE:
                 self._commands_dropped += 1
                 return
-            self._commands.append(sample.payload.to_bytes()[: MAX_COMMAND_BYTES + 1])
+            self._commands.append(data)
 
     def _on_urgent(self, sample: Any) -> None:
         key = str(sample.key_expr)

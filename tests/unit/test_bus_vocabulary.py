@@ -499,3 +499,28 @@ def test_an_urgent_state_is_published_on_both_keys(bus: SwarmBus) -> None:
     assert sorted(heard) == sorted([keys.state(1), keys.state(1), keys.urgent(1)])
     for sub in subs:
         sub.undeclare()
+
+
+class _Payload:
+    """A sample's payload of ``size`` bytes that records whether it was copied."""
+
+    def __init__(self, size: int) -> None:
+        self.size, self.copied = size, False
+
+    def __len__(self) -> int:
+        return self.size
+
+    def to_bytes(self) -> bytes:
+        self.copied = True
+        return bytes(self.size)
+
+
+def test_a_command_longer_than_any_is_counted_and_never_copied(bus: SwarmBus) -> None:
+    """A copy of 64 MiB took 54 ms, under the lock the tick's take waits on (16 a take)."""
+    huge = _Payload(64 << 20)
+    bus._on_command(type("Sample", (), {"payload": huge})())
+    bus.session.put(SwarmKeys("unitbus").cmd(), encode_command(Command.HOLD, "ok", 5.0))
+    inbox = _take_until(bus, lambda i: bool(i.commands))
+    assert not huge.copied
+    assert [c.id for c in inbox.commands] == ["ok"]
+    assert inbox.rejects["reject_command"] == 1
