@@ -243,6 +243,9 @@ def test_the_systemd_unit_matches_the_launchers_policy() -> None:
     assert svc["User"] == "swarm" and svc["NoNewPrivileges"] == "yes"
     assert svc["ProtectSystem"] == "strict" and "/var/log/swarm" in svc["ReadWritePaths"]
     assert "NUMBA_CACHE_DIR=/var/cache/swarm" in svc["Environment"]
+    # the obeyed command ids survive a restart (companion/state_dir.py); ProtectSystem=strict
+    assert "XDG_STATE_HOME=/var/lib/swarm" in svc["Environment"]
+    assert svc["StateDirectory"] == "swarm" and svc["StateDirectoryMode"] == "0700"
     assert svc["KillSignal"] == "SIGTERM" and float(svc["TimeoutStopSec"]) >= 5
     assert "MemoryDenyWriteExecute" not in svc  # numba needs W+X pages
     assert unit["Install"]["WantedBy"] == "multi-user.target"
