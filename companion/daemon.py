@@ -40,6 +40,7 @@ from companion.bus.interface import Bus, Inbox, OperatorCommand
 from companion.bus.link_watch import LinkWatch
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
+from companion.fd_watch import FdWatch
 from companion.flight import (
     flight_step,
     heard_from,
@@ -134,6 +135,7 @@ class Companion:
         clock: Callable[[], float] = time.monotonic,
         tick_log: TickLog | None = None,
         wall_clock: Callable[[], float] = wall_clock,
+        gate: CommandGate | None = None,  # the operator's commands (default: in memory only)
     ) -> None:
         self.cfg = cfg
         self.vehicle = vehicle
@@ -155,12 +157,13 @@ class Companion:
             vehicle, cfg.stale_after, clock, neighbour_limits(cfg, self.path)
         )
         self.safety = SafetyFilter(cfg.safety)
+        self.fds = FdWatch(self.name, self.counters)  # short of descriptors: blind, held
         self.link_watch = LinkWatch(vehicle, cfg.zenoh.reopen_after, cfg.stale_after)
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
         self.publisher = StatePublisher(vehicle)
         self.publish_every = cfg.publish_every_n  # auto resolved at our rate
-        self.commands = CommandGate(wall_clock, clock=clock)
+        self.commands = gate or CommandGate(wall_clock, clock=clock)
         self.tick_log = tick_log or TickLog(None)
         self.origin = GeoPoint(cfg.origin.lat, cfg.origin.lon, cfg.origin.alt)
         self.frame = NedFrame(self.origin)  # the swarm frame, for our position every tick
@@ -219,6 +222,7 @@ class Companion:
             # resume, judges afresh.
             self.counters["tick_frozen"] += 1
             return
+        self.safety.blind = self.fds.short(now)
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
@@ -358,7 +362,9 @@ class Companion:
     def _trusted(self, own: OwnState, alive: frozenset[int], now: float) -> bool:
         """The safety filter would trust this tick's data (asked while holding)."""
         around = surroundings(self.table, alive, own, self.vehicle, self.cfg, now)
-        return not untrusted_because(self.cfg.safety, own, around.heard, _deaf(around))
+        return not untrusted_because(
+            self.cfg.safety, own, around.heard, _deaf(around), self.safety.blind
+        )
 
     def _inputs(
         self, own: OwnState | None, plan: Plan | None, command: OperatorCommand | None,
