@@ -244,13 +244,21 @@ class FleetRunConfig(_Section):
         return t.open_timeout_ms
 
     def companion_config(
-        self, vehicle: int, tick_log: str | None, keys: str = "keys", tlog: str | None = None
+        self,
+        vehicle: int,
+        tick_log: str | None,
+        keys: str = "keys",
+        tlog: str | None = None,
+        state_dir: str | None = None,
     ) -> CompanionConfig:
         """The file companion ``vehicle`` is started with (``keys``: the keys directory;
-        ``tlog``: its own MAVLink telemetry log, else the template's)."""
+        ``tlog``: its own MAVLink telemetry log, else the template's; ``state_dir``: what
+        it keeps across restarts, unless the template names a folder)."""
         data = self.companion.model_dump()
         if tlog is not None:
             data["autopilot"]["tlog"] = tlog
+        if state_dir is not None and data.get("state_dir") is None:
+            data["state_dir"] = state_dir
         if self.external:  # the template's URL and id stand unless given per vehicle
             if self.urls is not None:
                 data["autopilot"]["url"] = self.urls[vehicle]

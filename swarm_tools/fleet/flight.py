@@ -184,7 +184,8 @@ def _start_children(
         tick_log = str(out / "logs" / f"ticks{i}.jsonl")
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
         tlog = str((out / "tlogs" / f"vehicle{i}.tlog").resolve())
-        data = cfg.companion_config(i, tick_log, keys, tlog).model_dump(mode="json")
+        state = str((out / "state" / f"vehicle{i}").resolve())  # the run's, not the user's
+        data = cfg.companion_config(i, tick_log, keys, tlog, state).model_dump(mode="json")
         _dump(configs / f"companion{i}.yaml", data)
     pattern = str(configs / "companion{id}.yaml")
     nice = 0 if cfg.external else COMPANION_NICE

@@ -17,9 +17,14 @@ class BedFleetConfig(FleetRunConfig):
     relayed: bool = False
 
     def companion_config(
-        self, vehicle: int, tick_log: str | None, keys: str = "keys", tlog: str | None = None
+        self,
+        vehicle: int,
+        tick_log: str | None,
+        keys: str = "keys",
+        tlog: str | None = None,
+        state_dir: str | None = None,
     ) -> CompanionConfig:
-        cfg = super().companion_config(vehicle, tick_log, keys, tlog)
+        cfg = super().companion_config(vehicle, tick_log, keys, tlog, state_dir)
         if not self.relayed or self.zenoh.topology != "peer":
             return cfg
         data = cfg.model_dump()

@@ -100,3 +100,11 @@ def test_mavlink_help_names_the_config_default() -> None:
     add_arguments(p)
     text = " ".join(p.format_help().split())
     assert "the config's autopilot.url with --config" in text
+
+
+def test_each_companion_keeps_its_state_in_the_run_unless_the_template_names_a_folder() -> None:
+    fleet = FleetRunConfig.model_validate({"vehicles": 2})
+    assert fleet.companion_config(1, None, state_dir="/run/x/v1").state_dir == "/run/x/v1"
+    assert fleet.companion_config(1, None).state_dir is None  # the companion's default
+    named = FleetRunConfig.model_validate({"vehicles": 2, "companion": {"state_dir": "/s/v{id}"}})
+    assert named.companion_config(1, None, state_dir="/run/x/v1").state_dir == "/s/v{id}"
