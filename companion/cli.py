@@ -11,7 +11,7 @@ from typing import Any
 from companion.bus.zenoh_threads import choose_threads
 from companion.config import CompanionConfig
 from swarm_common.config import cli_number, load_model, model_from_mapping
-from swarm_common.fd_limit import describe, ensure
+from swarm_common.fd_limit import describe, ensure, hard_file_limit
 from swarm_common.logs import setup_logging
 from swarm_common.tcp_linger import LingerGuard
 
@@ -130,9 +130,13 @@ def packed_main(args: argparse.Namespace) -> int:
     """``swarm packed``: the companions of several vehicles in one process (rehearsals)."""
     ids: list[int] = list(dict.fromkeys(args.vehicle_id))
     members = [(load_model(args.config.replace("{id}", str(v)), CompanionConfig), v) for v in ids]
-    if (short := ensure(FDS_NEEDED)) is not None:  # the floor (their use per process: not measured)
+    if (short := ensure(FDS_NEEDED)) is not None:  # the floor for the process
         print(f"swarm packed: cannot start vehicles {ids}: {short}", file=sys.stderr)
         return 2
+    # Each member holds its own links (about 45 descriptors with 9 peers): the floor for
+    # each as far as the hard limit allows, so a rehearsal's members do not all sit near the
+    # limit and hold (companion/fd_watch.py counts the whole process).
+    ensure(min(FDS_NEEDED * len(ids), hard_file_limit()))
     choose_threads(members[0][0].zenoh.threads)  # one process: one set of Zenoh runtimes
     import zenoh
 

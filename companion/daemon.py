@@ -678,6 +678,7 @@ class Companion:
             self.bus.close()
             ap.close()
             self.tick_log.close()
+            self.commands.close()
 
 
 def _rounded(own: OwnState) -> list[float]:

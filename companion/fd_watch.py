@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 
@@ -21,7 +23,7 @@ from swarm_common.fd_limit import OUT_OF_DESCRIPTORS, open_file_limit
 log = logging.getLogger("companion")
 
 SPARE = 8  # descriptors within the limit that count as short: a link needs one or two
-EVERY = 1.0  # s between looks (a look lists /proc/self/fd: ~30 entries, microseconds)
+EVERY = 1.0  # s between looks (a look lists /proc/self/fd: ~1 µs a descriptor, shared)
 REASON = "out of file descriptors"
 
 
@@ -40,6 +42,26 @@ def open_descriptors() -> int | None:
     return None
 
 
+class SharedCount:
+    """:func:`open_descriptors` at most once an ``EVERY`` for the whole process: packed
+    companions count the same descriptors, and a listing costs ~1 µs a descriptor."""
+
+    def __init__(self, count: Callable[[], int | None] = open_descriptors) -> None:
+        self._count = count
+        self._lock = threading.Lock()
+        self._at, self._value = -float("inf"), None  # type: tuple[float, int | None]
+
+    def __call__(self) -> int | None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._at >= EVERY:
+                self._at, self._value = now, self._count()
+            return self._value
+
+
+process_descriptors = SharedCount()
+
+
 class FdWatch:
     """Looks at most every ``EVERY`` s; :meth:`short` is the reason to hold, or None."""
 
@@ -47,7 +69,7 @@ class FdWatch:
         self,
         name: str,
         counters: Counter[str],
-        count: Callable[[], int | None] = open_descriptors,
+        count: Callable[[], int | None] = process_descriptors,
         limit: Callable[[], int] = open_file_limit,
     ) -> None:
         self.name, self.counters = name, counters

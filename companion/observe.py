@@ -72,10 +72,12 @@ class CommandGate:
     from its correction on, nothing is remembered against them.
 
     Across a restart: ``known`` are ids a former process obeyed (``companion.obeyed_log``),
-    each kept a ``LIFETIME`` from this start as if obeyed now, and ``remember`` is told each
-    id obeyed, before it is obeyed (with the ids held, oldest first, should it want them),
-    so a command recorded before a restart is not obeyed again after it. A genuine command
-    the former process had not obeyed yet is obeyed when the operator's tool repeats it."""
+    refused as replays for this process's life and never counted against ``capacity`` (a
+    full file must not make a fresh ``land`` wait as ``too_many``), and ``remember`` is told
+    each id obeyed, before it is obeyed (with the ids held, oldest first, should it want
+    them), so a command recorded before a restart is not obeyed again after it. A genuine
+    command the former process had not obeyed yet is obeyed when the operator's tool
+    repeats it."""
 
     def __init__(
         self,
@@ -84,14 +86,18 @@ class CommandGate:
         clock: Callable[[], float] = time.monotonic,
         known: Iterable[str] = (),
         remember: Callable[[str, Callable[[], list[str]]], None] | None = None,
+        close: Callable[[], None] | None = None,
     ) -> None:
         self.wall, self.clock = wall, clock
         self.capacity = capacity
-        start = clock()
-        self._seen: dict[str, float] = dict.fromkeys(known, start)  # id → when obeyed
-        while len(self._seen) > capacity:
-            del self._seen[next(iter(self._seen))]
+        self._seen: dict[str, float] = {}  # id → when obeyed (monotonic), oldest first
+        self._known = frozenset(known)  # obeyed by a former process
         self.remember = remember
+        self._close = close  # what ``remember`` writes to, closed with the daemon
+
+    def close(self) -> None:
+        if self._close is not None:
+            self._close()
 
     def refusal(self, cmd: OperatorCommand) -> str | None:
         """Why ``cmd`` must not be obeyed (None: obey it, and never again)."""
@@ -101,7 +107,7 @@ class CommandGate:
         if cmd.expires - now > MAX_TTL + CLOCK_SKEW:
             return "expiry_too_far"
         seen = self._seen
-        if cmd.id in seen:
+        if cmd.id in seen or cmd.id in self._known:
             return "replayed"
         if len(seen) >= self.capacity:
             oldest = next(iter(seen))

@@ -30,7 +30,9 @@ def build_companion(
     folder = state_dir(cfg, vehicle)
     with ExitStack() as opened:
         obeyed = ObeyedLog(None if folder is None else folder / OBEYED, CAPACITY)
-        gate = CommandGate(wall_clock, clock=clock, known=obeyed.load(), remember=obeyed.add)
+        gate = CommandGate(
+            wall_clock, clock=clock, known=obeyed.load(), remember=obeyed.add, close=obeyed.close
+        )
         opened.callback(obeyed.close)
         path = (cfg.tick_log or "").replace("{id}", str(vehicle))
         tick_log = TickLog(path or None, cfg.tick_log_every)

@@ -31,12 +31,9 @@ def default_dir(swarm: str, vehicle: int) -> Path:
 
 def state_dir(cfg: CompanionConfig, vehicle: int) -> Path | None:
     """The vehicle's state folder, made if needed; None (logged) when it cannot be used."""
-    folder = (
-        Path(cfg.state_dir.replace("{id}", str(vehicle)))
-        if cfg.state_dir
-        else default_dir(cfg.swarm, vehicle)
-    )
+    folder: Path | str = cfg.state_dir.replace("{id}", str(vehicle)) if cfg.state_dir else "~"
     try:
+        folder = Path(folder) if cfg.state_dir else default_dir(cfg.swarm, vehicle)
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         st = folder.lstat()
         if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
@@ -47,6 +44,8 @@ def state_dir(cfg: CompanionConfig, vehicle: int) -> Path | None:
             return folder
     except OSError as err:
         why = err.strerror or str(err)
+    except RuntimeError as err:  # Path.home(): no HOME and no passwd entry for our uid
+        why = str(err)
     log.warning(
         "vehicle %d: state folder %s cannot be used (%s): obeyed command ids are kept in "
         "memory only (a restart forgets them)", vehicle, folder, why,

@@ -68,6 +68,12 @@ def open_file_limit() -> int:
     return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
 
 
+def hard_file_limit() -> int:
+    """The hard open-file limit (as high as the soft one may be raised; large if none)."""
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    return 1 << 20 if hard == resource.RLIM_INFINITY else int(hard)
+
+
 class Spare:
     """One descriptor held back (``/dev/null``), let go for a moment to shed a client."""
 

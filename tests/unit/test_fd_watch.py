@@ -6,16 +6,16 @@ resumes once they come back."""
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import resource
+import subprocess
+import sys
 from collections import Counter
+from pathlib import Path
 
 import pytest
 
 from companion.bus.interface import Inbox
-from companion.fd_watch import AT_LIMIT, EVERY, REASON, SPARE, FdWatch, open_descriptors
+from companion.fd_watch import AT_LIMIT, EVERY, REASON, SPARE, FdWatch, SharedCount
 from companion.mission.states import SAFETY_HOLD, SAFETY_RESUME, State
 from tests.unit.companion_fakes import companion
 from tests.unit.test_companion_tick import _neighbour, _parts, _tick, _to_form
@@ -52,26 +52,41 @@ def test_unknown_counts_and_no_limit_are_never_short(held: int | None, limit: in
     assert watch.short(0.0) is None
 
 
+_NONE_FREE = """
+import contextlib, os, resource
+from companion.fd_watch import AT_LIMIT, open_descriptors
+held = open_descriptors()
+assert held is not None and 2 < held < AT_LIMIT, held
+soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+resource.setrlimit(resource.RLIMIT_NOFILE, (held + 16, hard))
+taken = []
+with contextlib.suppress(OSError):
+    while len(taken) < 64:  # every descriptor left, taken
+        taken.append(os.open(os.devnull, os.O_RDONLY))
+counted = open_descriptors()
+assert len(taken) < 64, len(taken)
+print(held, counted == AT_LIMIT)
+"""
+
+
 def test_this_process_descriptors_are_counted_and_none_free_is_short() -> None:
     """Listing them needs a descriptor: with none free, that is the shortage itself (a
-    real run: the listing failed and the watch said "back" while the process was short)."""
-    held = open_descriptors()
-    assert held is not None and 3 < held < AT_LIMIT
-    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
-    resource.setrlimit(resource.RLIMIT_NOFILE, (held + 16, hard))
-    taken: list[int] = []
-    try:
-        with contextlib.suppress(OSError):
-            while len(taken) < 64:  # every descriptor left, taken
-                taken.append(os.open(os.devnull, os.O_RDONLY))
-        counted = open_descriptors()
-    finally:
-        for fd in taken:
-            os.close(fd)
-        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
-    assert len(taken) < 64
-    assert counted == AT_LIMIT
+    real run: the listing failed and the watch said "back" while the process was short).
+    In a process of its own: none free in pytest's would fail any other thread's open."""
+    out = subprocess.run(
+        [sys.executable, "-c", _NONE_FREE], capture_output=True, text=True, timeout=60,
+        check=True, cwd=Path(__file__).resolve().parents[2],
+    ).stdout.split()  # fmt: skip
+    assert out[1] == "True"
+    counted, held = AT_LIMIT, int(out[0])
     assert FdWatch("v", Counter(), lambda: counted, lambda: held).short(0.0) == REASON
+
+
+def test_packed_companions_share_one_listing_a_second() -> None:
+    calls: list[int] = []
+    shared = SharedCount(lambda: calls.append(1) or 40)
+    assert [shared() for _ in range(5)] == [40] * 5
+    assert len(calls) == 1
 
 
 def test_a_companion_short_of_descriptors_holds_and_resumes_when_they_come_back() -> None:
