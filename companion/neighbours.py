@@ -124,7 +124,7 @@ class NeighbourTable:
             boots.current[vid] = (boot, now)
         elif boots.heard(vid, boot, now):
             counters["restarted"] += 1
-        received = now if arrived is None else min(arrived, now)
+        received = now if arrived is None else min(_arrival(msg, raw, arrived), now)
         self._raw[vid] = Held(msg, received)
         latest[vid] = Entry(kept, received)
         if msg.flags & IN_RING:
@@ -180,6 +180,19 @@ class NeighbourTable:
             self.ghosts.add(entry.msg, entry.received)
             self.counters["stale_dropped"] += 1
         return list(self._latest.values())
+
+
+def _arrival(msg: StateMsg, raw: Held | None, bound: float) -> float:
+    """When a state of unknown age (drained after a stall of ours) is taken to have arrived:
+    its sender's stamps (one clock within a boot) say how long after the state we held it
+    was sent, which on our clock is that state's receipt plus the difference; never before
+    ``bound`` (the drain before the stall). Without such a state, ``bound``. Too old would
+    be wrong too: neighbours' positions and progress are extrapolated over their age, so a
+    live neighbour's state timed a whole stall early put it that far ahead (a 0.7 s stall on
+    a loaded host: the ring's progress ran 8 m ahead of its vehicles)."""
+    if raw is None or raw.msg.boot != msg.boot:
+        return bound
+    return max(bound, raw.received + (msg.stamp - raw.msg.stamp))
 
 
 def _replay(msg: StateMsg, raw: Held | None) -> str | None:

@@ -115,3 +115,25 @@ def _take_until(bus: SwarmBus, done: Callable[[Inbox], bool], timeout: float = 5
             return inbox
         time.sleep(0.02)
     raise AssertionError("nothing arrived")
+
+
+def test_a_live_neighbours_state_after_a_stall_is_timed_by_its_senders_stamps() -> None:
+    """Timed a whole stall early, a live neighbour's newest state would be extrapolated
+    that far ahead (its position, its progress); its sender's stamps say when it was sent."""
+    clock = Clock()
+    table = NeighbourTable(0, stale_after=1.0, clock=clock)
+    live, dead = _state(1, 1)._replace(stamp=50.0), _state(2, 1)._replace(stamp=70.0)
+    assert table.admit_all([live, dead]) == []
+    before = clock.now
+    clock.now += 0.7  # we were stopped; 1 went on sending, 2 died 0.1 s into the stall
+    newest = live._replace(seq=15, stamp=50.65)  # sent 0.05 s before our drain
+    last = dead._replace(seq=3, stamp=70.1)
+    assert table.admit_all([newest, last], {1: before, 2: before}) == []
+    e1, e2 = table.entry(1), table.entry(2)
+    assert e1 is not None and e2 is not None
+    assert abs(e1.received - (clock.now - 0.05)) < 1e-9  # not 0.7 s old
+    assert abs(e2.received - (before + 0.1)) < 1e-9  # as old as its sender says
+    far = live._replace(seq=30, stamp=1e9)  # a stamp far ahead: never newer than now
+    clock.now += 0.7
+    assert table.admit_all([far], {1: clock.now - 0.7}) == []
+    assert table.entry(1).received == clock.now  # type: ignore[union-attr]
