@@ -365,10 +365,16 @@ class Companion:
         ap = self.autopilot
         t = ap.telemetry
         alt = -float(own.pos[2]) if own is not None else 0.0
+        # Left offboard by itself: once the autopilot showed offboard in this state (the
+        # climb included: a pilot's LAND at 3 m was undone by our next offboard request),
+        # or, in a law state, past the grace for showing it (a resume that never took).
         left_offboard = (
-            self.state in _LAW_STATES
+            self.state in FLYING
             and not t.in_offboard
-            and now - self.entered_at > OFFBOARD_GRACE
+            and (
+                self.offboard_seen
+                or (self.state in _LAW_STATES and now - self.entered_at > OFFBOARD_GRACE)
+            )
         )
         return Inputs(
             link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),

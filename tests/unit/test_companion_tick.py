@@ -219,6 +219,35 @@ def test_autopilot_leaving_offboard_ends_in_hold_after_the_grace() -> None:
     assert ap.requests[n_requests:] == []  # the pilot is never fought: no offboard, no hold
 
 
+@pytest.mark.parametrize("autopilot_type", [12, 3])  # PX4, ArduPilot
+@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.MANUAL, FlightMode.RETURN])
+def test_a_pilot_taking_the_vehicle_mid_climb_is_never_fought(
+    autopilot_type: int, mode: FlightMode
+) -> None:
+    """Found on the simulator: a ground station's AUTO.LAND at 2.7 m of the climb was
+    undone within a second (offboard asked again), and the vehicle flew the mission."""
+    c = companion()
+    ap, bus = _parts(c)
+    ap.autopilot_type = autopilot_type
+    _tick(c)
+    _tick(c)
+    _tick(c, _command(Command.START, bus.alive))
+    for _ in range(5):
+        _tick(c)
+    assert c.state is State.CLIMB and ap.telemetry.in_offboard and ap.telemetry.armed
+    ap.telemetry.landed = LandedState.IN_AIR
+    ap.place(0.0, 0.0, -3.0)
+    _tick(c)
+    ap.telemetry.mode = mode  # a pilot (or a failsafe) took it
+    n_requests, n_setpoints = len(ap.requests), len(ap.setpoints)
+    for _ in range(100):  # 5 s
+        _tick(c)
+    assert c.state is State.HOLD and "left offboard" in c.reason
+    assert ap.requests[n_requests:] == []  # no offboard, no arm, no take-off, no hold
+    assert len(ap.setpoints) == n_setpoints
+    assert ap.telemetry.mode is mode
+
+
 def test_resume_after_hold_asks_for_offboard_again() -> None:
     c = companion()
     ap, bus = _parts(c)
