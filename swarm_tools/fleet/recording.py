@@ -36,6 +36,7 @@ import csv
 import io
 import json
 import logging
+import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -179,8 +180,13 @@ class Recorder:
 
     def _write_meta(self, final: dict[str, Any] | None = None) -> None:
         meta = {**self.meta, **(final or {}), **({"failed": self.failed} if self.failed else {})}
+        # Written beside it, then renamed over it: a launcher killed inside the rewrite at
+        # the end leaves the meta.json of the start whole, never a cut one.
+        target = self.folder / "meta.json"
+        part = self.folder / "meta.json.part"
         try:
-            (self.folder / "meta.json").write_text(json.dumps(meta, indent=2))
+            part.write_text(json.dumps(meta, indent=2))
+            os.replace(part, target)
         except OSError as err:
             if self.failed is None:
                 self._fail(err)
@@ -256,6 +262,8 @@ def load(folder: FsPath) -> Recording:
         meta = checked_meta(json.loads(meta_json.read_text()), meta_json)
     except RecursionError:
         raise ValueError(f"{meta_json}: JSON nested less deeply") from None
+    except json.JSONDecodeError as err:  # cut short (a writer killed), edited
+        raise ValueError(f"{meta_json}: JSON ({err})") from None
     states = _read_csv(folder / "states.csv", _STATE_NUMBERS, _STATE_WHOLE)
     events = _read_csv(folder / "events.csv", ("t",), ("vehicle",))
     if states.size == 0:

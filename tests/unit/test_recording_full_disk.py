@@ -43,7 +43,9 @@ def _heard(seq: int) -> Heard:
 
 @pytest.mark.parametrize("full", ["states.csv", "events.csv", "meta.json"])
 def test_a_full_disk_stops_the_recording_not_the_flight(tmp_path: Path, full: str) -> None:
-    (tmp_path / full).symlink_to("/dev/full")
+    # meta.json is written beside it first (then renamed over it): that write fails
+    written = "meta.json.part" if full == "meta.json" else full
+    (tmp_path / written).symlink_to("/dev/full")
     w = FakeWatcher()
     rec = Recorder(w, tmp_path, {"swarm": "s"})  # type: ignore[arg-type]
     for seq in range(1, 6):

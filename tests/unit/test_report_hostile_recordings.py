@@ -13,13 +13,14 @@ import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from companion.bus.codec import StateMsg
 from companion.bus.vocabulary import Status
 from companion.config import CompanionConfig
-from swarm_tools.fleet.recording import Recorder, meta_for
+from swarm_tools.fleet.recording import Recorder, load, meta_for
 from swarm_tools.fleet.report import main as report
 from swarm_tools.fleet.watcher import Heard
 from swarm_tools.formation_sim.config import Thresholds
@@ -113,3 +114,42 @@ def test_the_recording_unedited_or_its_sensed_file_cut_in_the_header_is_reported
     shutil.copytree(flight, folder)
     _write("sensed.csv", lambda t: t[:3])(folder)
     assert report(str(folder), str(tmp_path / "out2"), False) in (0, 1)
+
+
+def test_a_recorder_killed_while_it_rewrites_meta_json_leaves_the_recording_usable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """meta.json is written at the start and rewritten at the end; a launcher killed inside
+    the rewrite (found 2026-12-17 with a SIGKILLed `swarm fleet`: a cut meta.json made the
+    whole flight "not a usable recording") keeps the meta.json written before."""
+    cfg = CompanionConfig()
+    w = FakeWatcher()
+    rec = Recorder(w, tmp_path, meta_for("s", 4, cfg.law, cfg.mission, Thresholds(), 10.0))  # type: ignore[arg-type]
+    w.statuses = {0: Status(vehicle=0, state="form", s=0.0)}
+    w.latest = {
+        0: Heard(
+            StateMsg(0, 1, 1, 0.0, (20.0, 0.0, -10.0), (1.0, 0.0, 0.0), 0.0, 1.0, 0, 1, 3),
+            time.monotonic(),
+        )
+    }
+    rec.sample()
+    real = Path.write_text
+
+    def killed_halfway(self: Path, data: str, *args: Any, **kwargs: Any) -> int:
+        real(self, data[: len(data) // 2], *args, **kwargs)
+        raise OSError("killed")  # the process died here: the rest is never written
+
+    monkeypatch.setattr(Path, "write_text", killed_halfway)
+    rec.mark_end()
+    rec.close()
+    monkeypatch.undo()
+    recording = load(tmp_path)  # the meta.json of the start, whole
+    assert recording.meta["swarm"] == "s" and "ended_t" not in recording.meta
+
+
+def test_a_cut_meta_json_is_named(tmp_path: Path, flight: Path) -> None:
+    folder = tmp_path / "rec"
+    shutil.copytree(flight, folder)
+    _write("meta.json", lambda t: t[: len(t) // 2])(folder)
+    with pytest.raises(ValueError, match=r"meta\.json"):
+        load(folder)
