@@ -31,9 +31,13 @@ def default_dir(swarm: str, vehicle: int) -> Path:
 
 def state_dir(cfg: CompanionConfig, vehicle: int) -> Path | None:
     """The vehicle's state folder, made if needed; None (logged) when it cannot be used."""
-    folder: Path | str = cfg.state_dir.replace("{id}", str(vehicle)) if cfg.state_dir else "~"
+    folder: Path | None = None
     try:
-        folder = Path(folder) if cfg.state_dir else default_dir(cfg.swarm, vehicle)
+        folder = (
+            Path(cfg.state_dir.replace("{id}", str(vehicle)))
+            if cfg.state_dir
+            else default_dir(cfg.swarm, vehicle)
+        )
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         st = folder.lstat()
         if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
@@ -48,6 +52,6 @@ def state_dir(cfg: CompanionConfig, vehicle: int) -> Path | None:
         why = str(err)
     log.warning(
         "vehicle %d: state folder %s cannot be used (%s): obeyed command ids are kept in "
-        "memory only (a restart forgets them)", vehicle, folder, why,
+        "memory only (a restart forgets them)", vehicle, folder or "(none)", why,
     )  # fmt: skip
     return None
