@@ -4,6 +4,7 @@
         [--baseline-src DIR ... [--rounds 2]] [--mavsdk] [--profile DIR]
         [--topology router [--rounds 2] [--router-port 47701]] [--spread] [--port-base P]
         [--sections DIR] [--position-hz 20 50 [--rounds 2]] [--publish-every 1 4 [--rounds 2]]
+        [--neighbours 0 24 [--rounds 2]] [--rate-hz 20 10 5 [--rounds 2]]
 
 A simulator process runs one PX4 vehicle; a feeder process publishes 24 more vehicles
 (liveliness tokens and 20 Hz states on a ring of 25, one slot left for the real one); the
@@ -38,6 +39,8 @@ early ticks and early publishes (from the tick log).
 for its position (GLOBAL_POSITION_INT) at each rate in turn (``autopilot.position_rate_hz``).
 ``--publish-every 1 4``: the same, the companion and every fake vehicle sending a state every
 N-th period in turn (``publish_every``; the fake vehicles hover, so none is ever urgent).
+``--neighbours 0 24``: the same with that many fake vehicles in turn (0: the daemon's floor,
+flying alone); ``--rate-hz 20 10 5``: the companion's control rate in turn.
 """
 
 from __future__ import annotations
@@ -74,7 +77,7 @@ def _ports(base: int) -> tuple[int, int, int]:
 
 def _feeder(
     endpoint: str, seconds: float, keys: str = "", per_vehicle: bool = False, client: bool = False,
-    spread: bool = False, every: int = 1,
+    spread: bool = False, every: int = 1, n_fake: int = N_FAKE, period_s: float = 0.05,
 ) -> None:  # fmt: skip
     """Publish the fake vehicles: one operator session (ids 100..), or with ``per_vehicle``
     one session per fake vehicle (ids 1..24), with its own certificate when ``keys`` is set;
@@ -82,7 +85,7 @@ def _feeder(
     burst every 50 ms, or with ``spread`` each at its own phase of the period (as a real
     fleet's vehicles, which tick independently, publish); ``every``: each vehicle only every
     ``every``-th period (vehicle k in periods ≡ k mod ``every``), its sequence counting its
-    sends."""
+    sends; ``n_fake`` of them on the ring of ``n_fake`` + 1, one period every ``period_s``."""
     import zenoh
 
     from companion.bus import codec
@@ -96,36 +99,36 @@ def _feeder(
     # formed, armed, offboard and flying the ring: members (without IN_RING, obstacles)
     ring_flags = codec.FORMED | codec.ARMED | codec.OFFBOARD | codec.IN_RING
     if keys:
-        sec = ZenohSecurity(mode="tls", keys=keys, roster=list(range(N_FAKE + 1)))
+        sec = ZenohSecurity(mode="tls", keys=keys, roster=list(range(n_fake + 1)))
     else:
         sec = ZenohSecurity(mode="plain")
     cfg = ZenohConfig(mode="client" if client else "peer", connect=[endpoint], security=sec)
-    ids = [1 + k for k in range(N_FAKE)] if per_vehicle else [100 + k for k in range(N_FAKE)]
+    ids = [1 + k for k in range(n_fake)] if per_vehicle else [100 + k for k in range(n_fake)]
     if per_vehicle:
         sessions = [zenoh.open(zenoh_config(cfg, vehicle_cn(v), SWARM)) for v in ids]
     else:
-        sessions = [zenoh.open(zenoh_config(cfg, "operator", SWARM))] * N_FAKE
+        sessions = [zenoh.open(zenoh_config(cfg, "operator", SWARM))] * n_fake
     pairs = list(zip(sessions, ids, strict=True))
     tokens = [s.liveliness().declare_token(swarm_keys.alive(v)) for s, v in pairs]
     pubs = [s.declare_publisher(swarm_keys.state(v)) for s, v in pairs]
     start = time.monotonic()
     period = 0
-    seqs = [0] * N_FAKE
+    seqs = [0] * n_fake
     while time.monotonic() - start < seconds:
         period += 1
         for k, pub in enumerate(pubs):
             if period % every != k % every:
                 continue
             if spread:  # vehicle k publishes at k/24 of the period
-                time.sleep(max(0.0, start + 0.05 * (period + k / N_FAKE) - time.monotonic()))
-            a = 2 * math.pi * (k + 1) / (N_FAKE + 1)
+                time.sleep(max(0.0, start + period_s * (period + k / n_fake) - time.monotonic()))
+            a = 2 * math.pi * (k + 1) / (n_fake + 1)
             pos = (RADIUS * math.cos(a), RADIUS * math.sin(a), -8.0)
             seqs[k] += 1
             msg = codec.StateMsg(ids[k], 1, seqs[k], time.monotonic(), pos, (0.0, 0.0, 0.0),
                                  0.0, 0.0, 0, 0, ring_flags)  # fmt: skip
             pub.put(codec.encode(msg))
-        if not spread:
-            time.sleep(0.05)
+        if not spread or not pubs:
+            time.sleep(period_s)
     for t in tokens:
         t.undeclare()
     for p in pubs:
@@ -220,6 +223,8 @@ def measure(
     position_hz: float | None = None,
     publish_every: int = 1,
     label: str | None = None,
+    neighbours: int = N_FAKE,
+    rate_hz: float = 20.0,
 ) -> dict[str, Any]:
     """One companion's CPU over ``seconds`` once formed. ``mode``: ``default`` (one feeder
     session, plain: the historical setup), ``plain`` or ``secure`` (a session per fake
@@ -232,8 +237,9 @@ def measure(
     ``sections``: write the CPU of the loop's sections there (:mod:`.sections`);
     ``position_hz``: the companion asks for its position at this rate
     (``autopilot.position_rate_hz``; None: the default, unwritten); ``publish_every``: the
-    companion and the fake vehicles send a state every N-th period; ``label``: the leg's name in
-    the result (default ``mode``)."""
+    companion and the fake vehicles send a state every N-th period; ``neighbours``: how many fake
+    vehicles (0: the companion alone); ``rate_hz``: the companion's control rate (``rate_hz``)
+    and the fake vehicles' period; ``label``: the leg's name in the result (default ``mode``)."""
     mav_port, sim_port, zenoh_port = _ports(port_base)
     tmp = Path(tempfile.mkdtemp())
     secure = mode == "secure"
@@ -258,6 +264,7 @@ def measure(
         "mission: {path: {kind: line, start: [0, 0], end: [1000, 0], spacing: 10},"
         " transit_speed: 0.5}\n"
         "safety: {safety_distance: 1}\n" + zen + autopilot + f"publish_every: {publish_every}\n"
+        f"rate_hz: {rate_hz:g}\n"
     )
     py = sys.executable
     procs = [
@@ -288,7 +295,7 @@ def measure(
         _wait_for_port(router_port, 30.0)
     tick_log = Path(os.environ.get("COMPANION_TICK_LOG", tmp / "tick.jsonl"))
     tick_log.unlink(missing_ok=True)
-    extra = ["--keys", keys, "--vehicles", str(N_FAKE + 1)] if secure else []
+    extra = ["--keys", keys, "--vehicles", str(neighbours + 1)] if secure else []
     env = dict(os.environ)
     if src:
         env["PYTHONPATH"] = src
@@ -315,7 +322,7 @@ def measure(
                 "-c",
                 f"from swarm_tools.bench.companion_cpu import _feeder; _feeder({at!r}, "
                 f"{seconds + 90}, {feeder_keys!r}, {per_vehicle}, {bool(router_port)}, {spread}, "
-                f"{publish_every})",
+                f"{publish_every}, {neighbours}, {1.0 / rate_hz})",
             ]
         )
         procs.append(feeder)
@@ -354,6 +361,8 @@ def measure(
         "src": src or ".",
         "position_hz": position_hz,
         "publish_every": publish_every,
+        "neighbours": neighbours,
+        "control_rate_hz": rate_hz,
         "driver": driver,
         "spread": spread,
         "state": state,
@@ -374,7 +383,10 @@ def measure(
 
 def _print(r: dict[str, Any]) -> None:
     print(f"[{r['mode']}] companion state: {r['state']}", flush=True)
-    print(f"[{r['mode']}] neighbours used per tick: median {r['neighbours_median']} (of {N_FAKE})")
+    print(
+        f"[{r['mode']}] neighbours used per tick: median {r['neighbours_median']} "
+        f"(of {r['neighbours']})"
+    )
     print(f"[{r['mode']}] ticks: {r['ticks']} ({r['rate_hz']:.1f} Hz), tick duration p50 "
           f"{r['tick_ms_p50']:.2f} ms, p90 {r['tick_ms_p90']:.2f} ms")  # fmt: skip
     print(f"[{r['mode']}] early ticks {r['early_ticks']}, early publishes {r['early_publishes']}")
@@ -432,7 +444,8 @@ def _sweep(
             results.append(measure(seconds, f"{setting}={value:g}", port_base=port_base,
                                    spread=spread, **{setting: value}))  # fmt: skip
             _print(results[-1])
-    cpu = {v: [r["cpu_pct_core"] for r in results if r[setting] == v] for v in values}
+    cpu = {v: [r["cpu_pct_core"] for r in results if r["mode"] == f"{setting}={v:g}"]
+           for v in values}  # fmt: skip
     for value, cpus in cpu.items():
         print(f"{setting} {value:g}: CPU {', '.join(f'{c:.2f}' for c in cpus)} % of one core")
     for value in values[1:]:
@@ -504,6 +517,16 @@ def main() -> None:
         help="A/B: the companion and the fake vehicles sending every N-th state, each N in "
         "turn (publish_every), --rounds times",
     )  # fmt: skip
+    ap.add_argument(
+        "--neighbours", type=int, nargs="+", default=[],
+        help="A/B: the companion with this many fake neighbours, each count in turn (0: alone: "
+        "the daemon's floor), --rounds times",
+    )  # fmt: skip
+    ap.add_argument(
+        "--rate-hz", type=float, nargs="+", default=[],
+        help="A/B: the companion's control rate (rate_hz; the fake vehicles' too), each in turn, "
+        "--rounds times",
+    )  # fmt: skip
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
@@ -512,6 +535,10 @@ def main() -> None:
         results = _sweep(args.seconds, args.rounds, "position_hz", args.position_hz, **where)
     elif args.publish_every:
         results = _sweep(args.seconds, args.rounds, "publish_every", args.publish_every, **where)
+    elif args.neighbours:
+        results = _sweep(args.seconds, args.rounds, "neighbours", args.neighbours, **where)
+    elif args.rate_hz:
+        results = _sweep(args.seconds, args.rounds, "rate_hz", args.rate_hz, **where)
     elif args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
