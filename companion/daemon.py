@@ -175,6 +175,7 @@ class Companion:
         self.reason = "starting"
         self.entered_at = clock()
         self.offboard_seen = False  # the autopilot showed offboard since we entered this state
+        self.mode_at_entry = FlightMode.UNKNOWN  # the autopilot's mode when we entered it
         self.climb_from: np.ndarray | None = None  # the horizontal position held while climbing
         self.progress_held: str | None = None  # why the centre does not move on (transit)
         self._held_why: str | None = None
@@ -208,8 +209,11 @@ class Companion:
         self._last_early = early is not None
         if now - self.last_tick_at > STALLED_AFTER and self.state in _LAW_STATES:
             # We were frozen (stopped, swapped out): the autopilot's own failsafe may hold the
-            # vehicle now. Taking it back is a resume, as after an operator's hold.
+            # vehicle now. Taking its hold back is a resume, as after an operator's hold; a
+            # LAND or a return it chose is kept (see _inputs).
             log.warning("%s: loop stalled %.1f s: resuming", self.name, now - self.last_tick_at)
+            if self.offboard_seen:  # we left it in offboard: what else it shows now, it chose
+                self.mode_at_entry = FlightMode.OFFBOARD
             self.entered_at, self.offboard_seen = now, False
             self.counters["stall_resumed"] += 1
         self.last_tick_at = now
@@ -259,7 +263,7 @@ class Companion:
             if new is State.CONNECT or was is State.WAIT_READY:
                 self.flying_when_link_lost = new is State.CONNECT and was in FLYING
             self.first_wait = self.first_wait and was is not State.WAIT_READY
-            self.offboard_seen = False
+            self.offboard_seen, self.mode_at_entry = False, ap.telemetry.mode
             self.climb_from = own.pos[:2].copy() if own is not None else None
             if new in FLYING and was not in FLYING:  # a resume starts the filter afresh
                 self.safety.reset()
@@ -375,13 +379,17 @@ class Companion:
         alt = -float(own.pos[2]) if own is not None else 0.0
         # Left offboard by itself: once the autopilot showed offboard in this state (the
         # climb included: a pilot's LAND at 3 m was undone by our next offboard request),
-        # or, in a law state, past the grace for showing it (a resume that never took).
+        # or, in a law state, past the grace for showing it (a resume that never took), or
+        # within it once the mode changed to one we never ask for there (a pilot's switch
+        # during a resume was met by up to three more offboard requests).
+        law_state = self.state in _LAW_STATES
         left_offboard = (
             self.state in FLYING
             and not t.in_offboard
             and (
                 self.offboard_seen
-                or (self.state in _LAW_STATES and now - self.entered_at > OFFBOARD_GRACE)
+                or (law_state and now - self.entered_at > OFFBOARD_GRACE)
+                or (law_state and t.mode not in _HOLDING_FOR_US and t.mode != self.mode_at_entry)
             )
         )
         return Inputs(

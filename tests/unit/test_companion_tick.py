@@ -260,6 +260,49 @@ def test_resume_after_hold_asks_for_offboard_again() -> None:
     assert ap.requests[-1] is Request.OFFBOARD and ap.telemetry.in_offboard
 
 
+@pytest.mark.parametrize("mode", [FlightMode.MANUAL, FlightMode.LAND, FlightMode.RETURN])
+def test_a_pilot_taking_the_vehicle_during_a_resume_is_never_fought(mode: FlightMode) -> None:
+    """A resume asks for offboard until the autopilot shows it (3 s at most); a pilot's (or a
+    failsafe's) switch in that window, before offboard was shown, was met by up to three
+    more offboard requests. A mode we never ask for in a law state is a take-over at once."""
+    c = companion()
+    ap, bus = _parts(c)
+    _to_form(c)
+    _tick(c, _command(Command.HOLD, bus.alive))
+    assert ap.telemetry.mode is FlightMode.HOLD
+    ap.refuse = {Request.OFFBOARD}  # the resume's request not (yet) taken
+    _tick(c, _command(Command.START, bus.alive, cid="s2"))
+    _tick(c)
+    assert c.state is State.FORM and ap.requests[-1] is Request.OFFBOARD
+    ap.telemetry.mode = mode
+    n_requests = len(ap.requests)
+    _tick(c)
+    assert c.state is State.HOLD and "left offboard" in c.reason
+    for _ in range(80):  # 4 s, past the grace
+        _tick(c)
+    assert ap.requests[n_requests:] == [] and ap.telemetry.mode is mode
+
+
+def test_after_a_stall_the_failsafe_hold_is_resumed_and_its_landing_kept() -> None:
+    """The autopilot's offboard-loss failsafe acted while we were stalled: its hold is ours
+    to resume (as before); its LAND (PX4 ``COM_OBL_RC_ACT``) is not undone."""
+    for failsafe, resumed in ((FlightMode.HOLD, True), (FlightMode.LAND, False)):
+        c = companion()
+        ap, _ = _parts(c)
+        _to_form(c)
+        _tick(c)
+        n_requests = len(ap.requests)
+        ap.telemetry.mode = failsafe  # while we were stalled
+        _tick(c, dt=1.5)
+        assert c.counters["stall_resumed"] == 1
+        _tick(c)
+        if resumed:
+            assert c.state is State.FORM and ap.requests[-1] is Request.OFFBOARD
+        else:
+            assert c.state is State.HOLD and ap.requests[n_requests:] == []
+            assert ap.telemetry.mode is FlightMode.LAND
+
+
 def test_every_tick_publishes_our_state_with_a_rising_sequence() -> None:
     c = companion(CompanionConfig(publish_every=1))  # the default, auto, is every 2nd at 20 Hz
     _, bus = _parts(c)
