@@ -267,7 +267,9 @@ class Flight:
         session."""
         attempt, procs, cfg = self._attempt, self.procs, self.cfg
         if recorder is not None:
-            attempt("marking the recording's end", recorder.mark_end)
+            outcome = {"success": result.success, "reason": result.reason,
+                       "interrupted": result.interrupted}  # fmt: skip
+            attempt("marking the recording's end", lambda: recorder.mark_end(outcome))
         companions = list(cfg.companion_hosts())
         attempt("stopping the companions",
                 lambda: result.exit_codes.update(procs.stop(companions, timeout=15.0)))  # fmt: skip

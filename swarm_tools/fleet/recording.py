@@ -191,9 +191,12 @@ class Recorder:
             if self.failed is None:
                 self._fail(err)
 
-    def mark_end(self) -> None:
-        """The flight is over (before the daemons are stopped): reports end here."""
+    def mark_end(self, outcome: dict[str, Any] | None = None) -> None:
+        """The flight is over (before the daemons are stopped): reports end here, and say
+        the launcher's ``outcome`` (success, reason, interrupted) where given."""
         self.meta["ended_t"] = round(time.monotonic() - self.t0, 3)
+        if outcome is not None:
+            self.meta["outcome"] = outcome
         self.meta["final_status"] = self._final_status()
         self.meta["sensed_obstacles"] = self._sensed_obstacles()
 

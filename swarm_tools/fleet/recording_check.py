@@ -30,6 +30,15 @@ class _Final(BaseModel):
     rejects: dict[str, int] = Field(default_factory=dict)
 
 
+class _Outcome(BaseModel):
+    """How the launcher ended the flight."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    success: bool
+    reason: str = Field(max_length=4000)
+    interrupted: bool = False
+
+
 class _Meta(BaseModel):
     """What the report reads of ``meta.json``, each checked when present (one missing is a
     KeyError where it is needed; the rest is kept as it is)."""
@@ -43,6 +52,7 @@ class _Meta(BaseModel):
     mission: dict[str, Any] = Field(default_factory=dict)
     thresholds: dict[str, Any] = Field(default_factory=dict)
     ended_t: float | None = Field(None, ge=0, le=MAX_RECORDED_S)
+    outcome: _Outcome | None = None
     final_status: dict[str, _Final] = Field(default_factory=dict)
     sensed_obstacles: list[dict[str, Any]] = Field(default_factory=list)
 

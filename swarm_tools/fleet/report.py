@@ -123,6 +123,8 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         vehicles=int(tr.pos.shape[1]),
         forming_started_s=t0,
         recorded_s=float(rec.states["t"].max()),
+        ended_t=rec.meta.get("ended_t"),
+        outcome=rec.meta.get("outcome"),
         vehicles_arrived=sum(1 for st in final.values() if st.get("phase", 0) >= 2),
         loop_overruns=sum(int(st.get("overruns", 0)) for st in final.values()),
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
@@ -315,11 +317,34 @@ def host_warning(m: dict[str, Any]) -> str | None:
     )
 
 
+def cut_warning(m: dict[str, Any]) -> str | None:
+    """A warning when the recording has no end mark (``ended_t``): the launcher never
+    finished the flight (killed, crashed, the machine off), so it ends wherever it was cut."""
+    if m.get("ended_t") is not None:
+        return None
+    return (
+        "The recording has no end mark: the launcher did not finish this flight (killed or "
+        f"crashed), so its figures stop at its last row, {m['recorded_s']:.0f} s, and the "
+        "companions' last statuses are missing"
+    )
+
+
+def outcome_text(m: dict[str, Any]) -> str:
+    """How the launcher ended the flight, for one Markdown table cell."""
+    o = m.get("outcome")
+    if not o:
+        return "not recorded"
+    verdict = "interrupted" if o.get("interrupted") else "succeeded" if o["success"] else "failed"
+    reason = " ".join(str(o["reason"]).split()).replace("|", "\\|")
+    return f"{verdict}: {reason}"
+
+
 def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
     """A short Markdown report of one flight."""
     th = rec.thresholds
     meta = rec.meta
     rows = [
+        ("the launcher's outcome", outcome_text(m)),
         ("vehicles", _fmt(m["vehicles"])),
         ("formed", f"{m['formed']} (gap CV ≤ {th.formed_gap_cv}, radius RMS ≤ "
                    f"{th.formed_radius_rms} R for {th.dwell:g} s)"),
@@ -351,7 +376,7 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         f"at {m['forming_started_s']:.1f} s (times below count from then). "
         "Maps are drawn north up, east to the right, in metres of the swarm frame.",
         "",
-        *([f"**{warning}**", ""] if (warning := host_warning(m)) else []),
+        *(line for w in (cut_warning(m), host_warning(m)) if w for line in (f"**{w}**", "")),
         "| metric | value |",
         "|---|---|",
         *(f"| {k} | {v} |" for k, v in rows),

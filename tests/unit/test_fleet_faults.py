@@ -254,7 +254,7 @@ def test_the_systemd_unit_matches_the_launchers_policy() -> None:
 class _BrokenRecorder:
     """A recording whose disk went away: closing it raises."""
 
-    def mark_end(self) -> None:
+    def mark_end(self, outcome: object = None) -> None:
         pass
 
     def sample(self) -> None:

@@ -89,6 +89,8 @@ EDITS = {
     "a final status phase as text": _meta("final_status", {"1": {"phase": "arrived"}}),
     "v_max_mps text": _meta("v_max_mps", "x"),
     "safety_distance_m a list": _meta("safety_distance_m", []),
+    "an outcome without its verdict": _meta("outcome", {"reason": "x"}),
+    "an outcome's reason a number": _meta("outcome", {"success": True, "reason": 5}),
 }
 
 
@@ -153,3 +155,35 @@ def test_a_cut_meta_json_is_named(tmp_path: Path, flight: Path) -> None:
     _write("meta.json", lambda t: t[: len(t) // 2])(folder)
     with pytest.raises(ValueError, match=r"meta\.json"):
         load(folder)
+
+
+def _without(key: str) -> Callable[[Path], None]:
+    def edit(folder: Path) -> None:
+        meta = json.loads((folder / "meta.json").read_text())
+        meta.pop(key, None)
+        (folder / "meta.json").write_text(json.dumps(meta))
+
+    return edit
+
+
+def test_the_report_says_how_the_flight_ended_and_when_it_was_cut_short(
+    flight: Path, tmp_path: Path
+) -> None:
+    """A recording whose launcher was killed has no end mark: the report said nothing of it
+    (its figures simply stopped). Now it warns, and a finished one says the launcher's
+    outcome (a reason with a table's bar or a line break stays one cell)."""
+    done = tmp_path / "done"
+    shutil.copytree(flight, done)
+    outcome = {"success": False, "reason": "time limit | 150\ns", "interrupted": False}
+    _meta("outcome", outcome)(done)
+    report(str(done), str(tmp_path / "out_done"), False)
+    text = (tmp_path / "out_done" / "report.md").read_text()
+    assert "| the launcher's outcome | failed: time limit \\| 150 s |" in text
+    assert "no end mark" not in text
+    cut = tmp_path / "cut"
+    shutil.copytree(flight, cut)
+    _without("ended_t")(cut)
+    report(str(cut), str(tmp_path / "out_cut"), False)
+    text = (tmp_path / "out_cut" / "report.md").read_text()
+    assert "**The recording has no end mark" in text
+    assert "| the launcher's outcome | not recorded |" in text
