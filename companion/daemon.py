@@ -487,6 +487,8 @@ class Companion:
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
             overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
             zenoh_reopens=self.counters["zenoh_reopens"], states_sent=self.publisher.sent_count,
+            states_heard=self.table.counters["accepted"],
+            states_missed=self.table.counters["missed"],
             progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
             **autopilot_status(self.autopilot, self.clock()),

@@ -177,6 +177,8 @@ class Status:
     early_ticks: int = 0  # extra ticks run on an urgent neighbour state (not in ``ticks``)
     zenoh_reopens: int = 0  # Zenoh sessions re-opened for a silent vehicle (link_watch)
     states_sent: int = 0  # our state messages published since start (``publish_every``)
+    states_heard: int = 0  # neighbours' states taken in since start
+    states_missed: int = 0  # neighbours' states lost on the way (gaps in their sequences)
     progress_held: str | None = None  # why the centre does not move on, while in transit
     obstacles: tuple[int, ...] = ()  # vehicles kept clear of, not ring members
     role: str = ""  # leader mode: "leader" or "follower"; "" in path mode
@@ -241,7 +243,8 @@ class Status:
             last_command_id=d.get("last_command_id"), rejects=dict(rejects),
             overruns=d.get("overruns", 0), ticks=d.get("ticks", 0),
             early_ticks=d.get("early_ticks", 0), zenoh_reopens=d.get("zenoh_reopens", 0),
-            states_sent=d.get("states_sent", 0),
+            states_sent=d.get("states_sent", 0), states_heard=d.get("states_heard", 0),
+            states_missed=d.get("states_missed", 0),
             progress_held=d.get("progress_held"), obstacles=tuple(d.get("obstacles", [])),
             role=d.get("role", ""), leader=d.get("leader"), hop=d.get("hop"),
             mode=d.get("mode", ""), autopilot_link=d.get("autopilot_link", False),
@@ -253,6 +256,7 @@ class Status:
 
 _COUNTS = (
     "phase", "neighbours", "overruns", "ticks", "early_ticks", "zenoh_reopens", "states_sent",
+    "states_heard", "states_missed",
 )  # fmt: skip
 _AUTOPILOT_COUNTS = ("gps_fix", "gps_sats")
 

@@ -27,6 +27,8 @@ class _Final(BaseModel):
     overruns: int = 0
     ticks: int = 0
     zenoh_reopens: int = 0
+    states_heard: int = Field(0, ge=0)
+    states_missed: int = Field(0, ge=0)
     rejects: dict[str, int] = Field(default_factory=dict)
 
 

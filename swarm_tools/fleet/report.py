@@ -100,6 +100,18 @@ def sensed_seen(rec: Recording, ids: np.ndarray, t0: float) -> np.ndarray | None
     return out
 
 
+def states_missed_share(final: dict[str, dict[str, Any]]) -> float:
+    """Of the neighbours' states the companions should have heard (taken in + lost on the
+    way, by the gaps in each sender's sequence), the share lost, from their last statuses;
+    NaN when any status lacks the counts (an older daemon) or none was heard."""
+    keys = ("states_heard", "states_missed")
+    if not final or any(k not in st for st in final.values() for k in keys):
+        return math.nan
+    heard = sum(int(st["states_heard"]) for st in final.values())
+    missed = sum(int(st["states_missed"]) for st in final.values())
+    return missed / (heard + missed) if heard + missed else math.nan
+
+
 def states_per_tick(final: dict[str, dict[str, Any]]) -> float:
     """State messages the companions published per periodic tick (early ones included, so
     it may pass 1; 1/``publish_every`` for a hovering fleet), from their last statuses; NaN
@@ -130,6 +142,7 @@ def build(folder: FsPath, out: FsPath, animate: bool = True) -> dict[str, Any]:
         loop_ticks=sum(int(st.get("ticks", 0)) for st in final.values()),
         rejected_messages=sum(sum(st.get("rejects", {}).values()) for st in final.values()),
         states_per_tick=states_per_tick(final),
+        states_missed_share=states_missed_share(final),
         faults=faults(rec),
         zenoh_reopens=zenoh_reopens(rec),
         sensed_obstacles=sensed_table(rec, tr, t0),
@@ -367,6 +380,8 @@ def summary(m: dict[str, Any], rec: Recording, figures: list[str]) -> str:
         ("loop overruns, rejected messages",
          f"{m['loop_overruns']} of {m['loop_ticks']} ticks, {m['rejected_messages']}"),
         ("states sent per tick", _fmt(m.get("states_per_tick", math.nan))),
+        ("neighbours' states lost on the way",
+         _fmt(m.get("states_missed_share", math.nan) * 100, " %", 2)),
         ("Zenoh session re-opens", _fmt(sum(r["count"] for r in m.get("zenoh_reopens", [])))),
     ]  # fmt: skip
     lines = [

@@ -191,7 +191,7 @@ def test_status_round_trip() -> None:
         _status(),
         _status(last_command=None, last_command_id=None, rejects={}),
         _status(role="follower", leader=3, hop=2),
-        _status(zenoh_reopens=2, states_sent=450),
+        _status(zenoh_reopens=2, states_sent=450, states_heard=9000, states_missed=12),
         _status(
             mode="offboard",
             autopilot_link=True,
@@ -208,6 +208,7 @@ def test_status_round_trip() -> None:
         "last_command_id", "rejects", "overruns", "ticks", "early_ticks", "progress_held",
         "obstacles", "role", "leader", "hop", "mode", "autopilot_link", "autopilot_age",
         "battery_v", "battery_pct", "gps_fix", "gps_sats", "zenoh_reopens", "states_sent",
+        "states_heard", "states_missed",
     }  # fmt: skip
 
 

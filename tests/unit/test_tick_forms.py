@@ -287,7 +287,9 @@ def test_admission_with_the_current_boot_read_once_equals_the_two_calls() -> Non
                 gone = int(rng.integers(1, 6))
                 new.remove(gone)
                 old.remove(gone)
-            assert new.fresh() == old.fresh() and new.counters == old.counters
+            assert new.fresh() == old.fresh()
+            counted = {k: n for k, n in new.counters.items() if k != "missed"}  # counted since
+            assert counted == old.counters
             assert new.boots.current == old.boots.current
             assert [g.msg for g in new.ghosts] == [g.msg for g in old.ghosts]
 
