@@ -9,7 +9,9 @@ of its state messages (the health of its Zenoh link); neighbours; progress (m al
 path / the path's length, and the phase); in leader mode its role (``L`` the leader,
 ``F<hop>`` a follower and its hop index); the vehicles it keeps clear of as obstacles;
 rejected messages, loop overruns and Zenoh session re-opens (``reopens``: its status's
-``zenoh_reopens``, since its daemon started; docs/reliability.md); and, under its row while
+``zenoh_reopens``, since its daemon started; docs/reliability.md); the share of its
+neighbours' states lost on the way (``lost[%]``: gaps in their sequences, since its daemon
+started); and, under its row while
 it lasts, ``progress held: <why>``. For the swarm: spacing (gap CV), radius error and
 minimum separation. Under the table, with ``--config``, the map's obstacles; and every
 sensed obstacle the vehicles shared on ``swarm/<s>/sensed/<id>``: its shape, the vehicle
@@ -93,7 +95,7 @@ COLUMNS = (  # (name, width): a positive width right-aligns (numbers), a negativ
     ("north[m]", 8),
     ("east[m]", 8), ("alt[m]", 6), ("speed[m/s]", 10), ("rate[Hz]", 8), ("age[s]", 6),
     ("nbrs", 4), ("s/path[m]", 13), ("phase", -7), ("role", -6),
-    ("obstacles", -9), ("rej", 4), ("ovr", 4), ("reopens", 7),
+    ("obstacles", -9), ("rej", 4), ("ovr", 4), ("reopens", 7), ("lost[%]", 7),
     ("reason", 0),
 )  # fmt: skip
 NAMES = tuple(name for name, _ in COLUMNS)
@@ -198,10 +200,11 @@ def vehicle_lines(
             str(sum(st.rejects.values())),
             str(st.overruns),
             str(st.zenoh_reopens),
+            dash if (lost := st.missed_share) is None else f"{100 * lost:.1f}",
             _text(st.reason).strip() or dash,
         ]
     else:
-        cells += [dash] * 5
+        cells += [dash] * 6
     lines = [_row(cells)]
     if st is not None and st.progress_held:
         lines.append(f"    {HELD} {_text(st.progress_held)}")

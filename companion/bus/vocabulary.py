@@ -193,6 +193,13 @@ class Status:
     gps_fix: int | None = None  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 2 2D, 3 3D, 4 DGPS, 5/6 RTK
     gps_sats: int | None = None  # satellites visible
 
+    @property
+    def missed_share(self) -> float | None:
+        """Of the neighbours' states this daemon should have heard, the share lost on the
+        way (None: none yet)."""
+        expected = self.states_heard + self.states_missed
+        return self.states_missed / expected if expected else None
+
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["rejects"] = dict(self.rejects)

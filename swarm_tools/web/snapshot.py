@@ -54,6 +54,7 @@ def _vehicle(vid: int, view: SwarmView, alive: bool, rate: float, now: float) ->
             obstacles=list(st.obstacles), held=(st.progress_held or "")[:200],
             rejects=sum(st.rejects.values()), overruns=st.overruns,
             zenoh_reopens=st.zenoh_reopens,
+            lost_pct=None if (lost := st.missed_share) is None else round(100 * lost, 1),
         )  # fmt: skip
         v.update(
             mode=st.mode or None, autopilot_link=st.autopilot_link,

@@ -49,7 +49,8 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
     w.statuses[1] = Status(
         1, "transit", reason="neighbourhood formed", phase=1, s=11.9, neighbours=2,
         rejects={"reject_size": 2, "reject_key": 1}, overruns=4, zenoh_reopens=3,
-        progress_held="successor 2 not formed", obstacles=(2, 5),
+        progress_held="successor 2 not formed", obstacles=(2, 5), states_heard=750,
+        states_missed=250,
     )  # fmt: skip
     w.statuses[3] = Status(
         3, "wait_ready", reason="", phase=0, s=0.0, mode="hold", autopilot_link=False,
@@ -74,7 +75,7 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
     assert (one["rate[Hz]"], one["age[s]"]) == ("10.0", "0.25")
     assert (one["s/path[m]"], one["phase"]) == ("12.0/40.0", "transit")
     assert (one["obstacles"], one["rej"], one["ovr"], one["nbrs"]) == ("2,5", "3", "4", "2")
-    assert one["reopens"] == "3"
+    assert one["reopens"] == "3" and one["lost[%]"] == "25.0"
     assert under[1] == [f"{HELD} successor 2 not formed"]
     assert (one["mode"], one["ap"], one["ap_age[s]"]) == ("offboard", "ok", "0.0")
     assert (one["batt[V]"], one["batt[%]"], one["gps"], one["sats"]) == ("16.0", "71", "3d", "12")
@@ -97,7 +98,7 @@ def test_render_shows_each_vehicles_health_state_and_progress() -> None:
     )  # fmt: skip
     # Heard, without a status: nothing is known of its autopilot.
     assert [two[k] for k in ("mode", "ap", "batt[V]", "gps", "sats", "reopens")] == ["-"] * 6
-    assert rows[3]["reopens"] == "0"
+    assert rows[3]["reopens"] == "0" and rows[3]["lost[%]"] == "-"  # none heard yet
 
 
 def test_render_without_a_path_or_vehicles() -> None:

@@ -77,6 +77,8 @@ def _watcher() -> FakeWatcher:
             gps_fix=3,
             gps_sats=11,
             zenoh_reopens=2,
+            states_heard=99,
+            states_missed=1,
         ),
         1: Status(1, "hold", reason="<script>alert(1)</script>"),
         2: Status(2, "wait_ready"),
@@ -93,6 +95,7 @@ def test_snapshot_has_every_vehicle_the_ring_target_path_and_obstacles() -> None
     assert v0["armed"] and v0["offboard"] and v0["formed"] and v0["fresh"]
     assert (v0["state"], v0["rate_hz"], v0["obstacles"]) == ("transit", 10.0, [1])
     assert v0["zenoh_reopens"] == 2 and v1["zenoh_reopens"] == 0
+    assert v0["lost_pct"] == 1.0 and v1.get("lost_pct") is None
     assert (v0["mode"], v0["autopilot_link"], v0["autopilot_age_s"]) == ("offboard", True, 0.1)
     assert (v0["battery_v"], v0["battery_pct"], v0["gps_fix"], v0["gps_sats"]) == (
         15.2, 43.0, 3, 11,
