@@ -61,6 +61,15 @@ from typing import Any
 N_FAKE = 24
 RADIUS = 15.0
 SWARM = "cpubench"
+SWEEPS: dict[str, tuple[type, str]] = {  # a measure() setting swept by --setting-name
+    "position_hz": (float, "this tree's companion asking for its position at each rate "
+                           "(autopilot.position_rate_hz)"),
+    "publish_every": (int, "the companion and the fake vehicles sending every N-th state "
+                           "(publish_every)"),
+    "neighbours": (int, "the companion with this many fake neighbours (0: alone: the "
+                        "daemon's floor)"),
+    "rate_hz": (float, "the companion's control rate (rate_hz; the fake vehicles' too)"),
+}  # fmt: skip
 PORT_BASE = 36540  # --port-base: the autopilot link, +40 the simulator's, +1 Zenoh (see _ports)
 PROFILE = (
     os.environ.get("COMPANION_PROFILE", "").split() if os.environ.get("COMPANION_PROFILE") else []
@@ -507,38 +516,16 @@ def main() -> None:
     ap.add_argument("--mavsdk", action="store_true", help="one more leg: the MAVSDK driver")
     ap.add_argument("--profile", type=Path, help="one more leg under cProfile, output here")
     ap.add_argument("--sections", type=Path, help="one more leg: CPU by section, output here")
-    ap.add_argument(
-        "--position-hz", type=float, nargs="+", default=[],
-        help="A/B: this tree's companion asking for its position at each rate in turn "
-        "(autopilot.position_rate_hz), --rounds times",
-    )  # fmt: skip
-    ap.add_argument(
-        "--publish-every", type=int, nargs="+", default=[],
-        help="A/B: the companion and the fake vehicles sending every N-th state, each N in "
-        "turn (publish_every), --rounds times",
-    )  # fmt: skip
-    ap.add_argument(
-        "--neighbours", type=int, nargs="+", default=[],
-        help="A/B: the companion with this many fake neighbours, each count in turn (0: alone: "
-        "the daemon's floor), --rounds times",
-    )  # fmt: skip
-    ap.add_argument(
-        "--rate-hz", type=float, nargs="+", default=[],
-        help="A/B: the companion's control rate (rate_hz; the fake vehicles' too), each in turn, "
-        "--rounds times",
-    )  # fmt: skip
+    for name, (kind, what) in SWEEPS.items():
+        ap.add_argument("--" + name.replace("_", "-"), type=kind, nargs="+", default=[],
+                        help=f"A/B: {what}, each in turn, --rounds times")  # fmt: skip
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
     where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
-    if args.position_hz:
-        results = _sweep(args.seconds, args.rounds, "position_hz", args.position_hz, **where)
-    elif args.publish_every:
-        results = _sweep(args.seconds, args.rounds, "publish_every", args.publish_every, **where)
-    elif args.neighbours:
-        results = _sweep(args.seconds, args.rounds, "neighbours", args.neighbours, **where)
-    elif args.rate_hz:
-        results = _sweep(args.seconds, args.rounds, "rate_hz", args.rate_hz, **where)
+    swept = next((name for name in SWEEPS if getattr(args, name)), None)
+    if swept is not None:
+        results = _sweep(args.seconds, args.rounds, swept, getattr(args, swept), **where)
     elif args.topology == "router":
         results = _against_router(args.seconds, args.rounds, args.router_port)
     elif args.baseline_src:
