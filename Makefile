@@ -49,6 +49,7 @@ bench: $(WARM)
 	$(BIN)/python -m swarm_tools.bench.companion_cpu
 	$(BIN)/python -m swarm_tools.bench.latency --out $(OUT)/bench --position-hz 50 20
 	$(BIN)/python -m swarm_tools.bench.zenoh_threads --pattern spread burst --json $(OUT)/bench/zenoh_threads.json
+	$(BIN)/python -m swarm_tools.bench.zenoh_fanout --sizes 10 20 40 --json $(OUT)/bench/zenoh_fanout.json
 	$(BIN)/python -m swarm_tools.bench.fleet_scale --sizes 10 25 50 100 244 --packed 0 50 --out $(OUT)/bench/fleet_scale
 	$(BIN)/python -m swarm_tools.bench.start_time --json $(OUT)/bench/start_time.json
 	$(BIN)/python -m swarm_tools.bench.formation_quality --out $(OUT)/bench
