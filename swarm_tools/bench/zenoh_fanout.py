@@ -143,7 +143,7 @@ def _security(mode: str, n: int, keys: Path | None) -> dict[str, Any]:
 
 def measure(
     n: int, topology: str, workers: int, seconds: float, port_base: int, security: str = "plain",
-    keys: Path | None = None, settle: float = 2.0, hear_timeout: float = 90.0,
+    keys: Path | None = None, settle: float = 2.0, hear_timeout: float = 60.0,
 ) -> dict[str, Any]:  # fmt: skip
     """One leg: ``n`` vehicles over ``workers`` processes; figures over ``seconds``."""
     env = {k: v for k, v in os.environ.items() if k != RUNTIME_ENV}
@@ -212,15 +212,18 @@ def summarise(
     sent = sum(b["published"] - a["published"] for a, b in zip(s0, s1, strict=True))
     late = sum(b["late"] - a["late"] for a, b in zip(s0, s1, strict=True))
     threads: dict[str, float] = {}
-    put_s = drain_s = 0.0
+    put_s = drain_s = put_wall = 0.0
     for a, b in zip(s0, s1, strict=True):
         for k, v in split_threads(a["threads"], b["threads"]).items():
             threads[k] = threads.get(k, 0.0) + v
         put_s += b["put_s"] - a["put_s"]
         drain_s += b["drain_s"] - a["drain_s"]
+        put_wall += b.get("put_wall_s", 0.0) - a.get("put_wall_s", 0.0)
+    links = [k for b in s1 for k in b.get("links", [])]
     main_s = threads.pop("main", 0.0)
     zenoh_s = sum(threads.values())
-    router_s = sum(split_threads(r0, r1).values())
+    router_threads = split_threads(r0, r1)
+    router_s = sum(router_threads.values())
     us = {
         "zenoh_threads": per_delivery_us(zenoh_s, got),
         "router": per_delivery_us(router_s, got),
@@ -237,11 +240,14 @@ def summarise(
         "expected_per_s": expected_per_s(n),
         "received_ratio": round(got / wall / expected_per_s(n), 4),
         "published_per_s": round(sent / wall, 1), "late_events": late,
+        "put_wall_us": round(1e6 * put_wall / sent, 1) if sent else None,
+        "links_min": min(links, default=0), "links_sum": sum(links),
         "cores": {
             "zenoh_threads": round(zenoh_s / wall, 3), "router": round(router_s / wall, 3),
             "python_main": round(main_s / wall, 3),
         },
         "zenoh_threads_cores": {k: round(v / wall, 3) for k, v in threads.items() if v},
+        "router_threads_cores": {k: round(v / wall, 3) for k, v in router_threads.items() if v},
         "us_per_delivery": {k: round(v, 2) for k, v in us.items()},
         "projection_n100_cores": {
             "transport": round(project_cores(transport), 2),

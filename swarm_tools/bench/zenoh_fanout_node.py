@@ -111,6 +111,11 @@ class Vehicle:
                 if learn:
                     self.heard.add(key)
 
+    def links(self) -> int:
+        """The Zenoh sessions this one has a link to (peers and routers)."""
+        info = self.session.info
+        return len(list(info.peers_zid())) + len(list(info.routers_zid()))
+
     def close(self) -> None:
         try:
             self.ring.undeclare()
@@ -124,7 +129,7 @@ def run(spec: Spec) -> None:
     print("ready", flush=True)
     events = schedule(spec)
     counts = {"published": 0, "drains": 0, "late": 0}
-    put_s = drain_s = 0.0
+    put_s = drain_s = put_wall = 0.0
     learning, others = True, spec.n - 1
     stdin, pending = sys.stdin.fileno(), b""
     start, cycle = time.monotonic(), 0
@@ -149,6 +154,8 @@ def run(spec: Spec) -> None:
                                 "t": time.monotonic(), "pid": os.getpid(),
                                 "received": sum(v.received for v in vehicles),
                                 **counts, "put_s": put_s, "drain_s": drain_s,
+                                "put_wall_s": put_wall,
+                                "links": [v.links() for v in vehicles],
                                 "heard_min": others if not learning else heard,
                                 "threads": thread_seconds(os.getpid()),
                             }  # fmt: skip
@@ -157,11 +164,12 @@ def run(spec: Spec) -> None:
                         break
                 if time.monotonic() - due > spec.drain:
                     counts["late"] += 1
-                t0 = time.thread_time()
+                t0, w0 = time.thread_time(), time.monotonic()
                 if kind == "put":
                     vehicles[i].pub.put(PAYLOAD)
                     counts["published"] += 1
                     put_s += time.thread_time() - t0
+                    put_wall += time.monotonic() - w0
                 else:
                     vehicles[i].drain(learning)
                     counts["drains"] += 1
