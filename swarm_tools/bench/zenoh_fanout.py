@@ -30,7 +30,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -70,21 +69,17 @@ def project_cores(us_per_delivery: float, n: int = PROJECT_N, period: float = PE
     return us_per_delivery * expected_per_s(n, period) / 1e6
 
 
-def linear_fit(xs: Sequence[float], ys: Sequence[float]) -> tuple[float, float]:
-    """Least-squares ``(a, b)`` of ``y = a + b x`` (``b`` 0 with a single distinct x)."""
-    if not xs or len(xs) != len(ys):
-        raise ValueError("linear_fit: as many x as y, at least one")
-    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
-    sxx = sum((x - mx) ** 2 for x in xs)
-    if sxx == 0:
-        return my, 0.0
-    b = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx
-    return my - b * mx, b
-
-
 def split_threads(before: dict[str, float], after: dict[str, float]) -> dict[str, float]:
     """CPU seconds per thread kind between two readings of :func:`thread_seconds`."""
     return {k: v - before.get(k, 0.0) for k, v in sorted(after.items())}
+
+
+def host_busy() -> tuple[float, float]:
+    """The host's busy and total CPU seconds so far, all cores (/proc/stat)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle, iowait
+    total = sum(fields[:8]) / os.sysconf("SC_CLK_TCK")
+    return total - idle / os.sysconf("SC_CLK_TCK"), total
 
 
 def _wait_port(port: int, timeout: float) -> None:
@@ -182,9 +177,9 @@ def measure(
         all_heard = time.monotonic() - started
         time.sleep(settle)
         r0 = thread_seconds(router.pid) if router else {}
-        s0 = _snap(procs)
+        h0, s0 = host_busy(), _snap(procs)
         time.sleep(seconds)
-        s1 = _snap(procs)
+        s1, h1 = _snap(procs), host_busy()
         r1 = thread_seconds(router.pid) if router else {}
         if router and router.poll() is not None:
             raise RuntimeError("the router ended early")
@@ -198,7 +193,9 @@ def measure(
             except subprocess.TimeoutExpired:
                 router.kill()
                 router.wait()
-    return summarise(n, topology, workers, security, s0, s1, r0, r1, heard, opened, all_heard)
+    r = summarise(n, topology, workers, security, s0, s1, r0, r1, heard, opened, all_heard)
+    r["host_busy_cores"] = round((h1[0] - h0[0]) / (s1[0]["t"] - s0[0]["t"]), 2)
+    return r
 
 
 def summarise(
@@ -276,20 +273,25 @@ def table(results: list[dict[str, Any]]) -> str:
     return "\n".join(rows)
 
 
-def trend(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per topology, the transport's µs per delivery fitted linearly in N (the legs that
-    delivered ≥ 95 %) and extrapolated to N = 100: the projection if the cost keeps growing."""
+def projection(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per topology, N = 100 at the µs per delivery of the largest N that delivered ≥ 95 %
+    (the cost per delivery fell with N in every run: a flat projection, not a fit), with the
+    most deliveries a second any of its legs reached."""
     out: dict[str, Any] = {}
     for topo in sorted({r["topology"] for r in results}):
-        mine = [r for r in results if r["topology"] == topo and r["received_ratio"] >= 0.95]
-        if not mine:
+        mine = [r for r in results if r["topology"] == topo]
+        held = [r for r in mine if r["received_ratio"] >= 0.95]
+        if not held:
             continue
-        xs = [float(r["n"]) for r in mine]
-        ys = [r["us_per_delivery"]["zenoh_threads"] + r["us_per_delivery"]["router"] for r in mine]
-        a, b = linear_fit(xs, ys)
-        at = a + b * PROJECT_N
-        out[topo] = {"us_at_100": round(at, 2), "cores_at_100": round(project_cores(at), 2),
-                     "fit": [round(a, 3), round(b, 4)]}  # fmt: skip
+        top = max(held, key=lambda r: r["n"])
+        u = top["us_per_delivery"]
+        transport = u["zenoh_threads"] + u["router"]
+        out[topo] = {
+            "from_n": top["n"], "transport_us": round(transport, 2),
+            "transport_cores": round(project_cores(transport), 2),
+            "main_cores": round(project_cores(u["python_main"]), 2),
+            "most_delivered_per_s": max(r["deliveries_per_s"] for r in mine),
+        }  # fmt: skip
     return out
 
 
@@ -316,14 +318,16 @@ def main() -> None:
                 results.append(r)
                 print(table([r]).splitlines()[-1], flush=True)
     print(table(results))
-    fitted = trend(results)
+    fitted = projection(results)
     for topo, f in fitted.items():
-        print(f"{topo}: linear in N, {f['us_at_100']:.1f} µs a delivery at N = 100 → "
-              f"{f['cores_at_100']:.1f} cores (a projection)")  # fmt: skip
+        print(f"{topo}: projected, N = 100 at N = {f['from_n']}'s {f['transport_us']:.1f} µs a "
+              f"delivery: transport {f['transport_cores']:.1f} cores, workers' main "
+              f"{f['main_cores']:.1f} (most delivered: {f['most_delivered_per_s']:.0f}/s)",
+              flush=True)  # fmt: skip
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"argv": sys.argv[1:], "runs": results,
-                                         "trend": fitted}, indent=1))  # fmt: skip
+                                         "projection": fitted}, indent=1))  # fmt: skip
 
 
 if __name__ == "__main__":

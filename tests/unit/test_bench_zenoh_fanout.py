@@ -9,9 +9,9 @@ import pytest
 from swarm_tools.bench.zenoh_fanout import (
     blocks,
     expected_per_s,
-    linear_fit,
     per_delivery_us,
     project_cores,
+    projection,
     summarise,
 )
 from swarm_tools.bench.zenoh_fanout_node import Spec, schedule, zenoh_settings
@@ -35,12 +35,18 @@ def test_per_delivery_is_nan_without_deliveries() -> None:
     assert math.isnan(per_delivery_us(0.5, 0))
 
 
-def test_linear_fit_recovers_a_line_and_a_single_point() -> None:
-    a, b = linear_fit([10, 20, 40], [12, 14, 18])
-    assert (a, b) == (pytest.approx(10.0), pytest.approx(0.2))
-    assert linear_fit([20, 20], [3, 5]) == (pytest.approx(4.0), 0.0)
-    with pytest.raises(ValueError):
-        linear_fit([], [])
+def test_projection_takes_the_largest_size_that_held() -> None:
+    def leg(n: int, ratio: float, us: float) -> dict:
+        u = {"zenoh_threads": us, "router": 1.0, "python_main": 10.0}
+        return {"topology": "router", "n": n, "received_ratio": ratio,
+                "us_per_delivery": u, "deliveries_per_s": n * 100.0}  # fmt: skip
+
+    got = projection([leg(10, 1.0, 80.0), leg(40, 0.96, 40.0), leg(80, 0.5, 20.0)])
+    assert got["router"]["from_n"] == 40
+    assert got["router"]["transport_us"] == 41.0
+    assert got["router"]["transport_cores"] == pytest.approx(41 * 0.099, abs=0.01)
+    assert got["router"]["most_delivered_per_s"] == 8000.0
+    assert projection([leg(80, 0.5, 20.0)]) == {}
 
 
 def test_the_peer_mesh_is_the_fleet_s_and_the_router_one_link() -> None:
