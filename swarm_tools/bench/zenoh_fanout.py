@@ -2,12 +2,14 @@
 14 §3: can Zenoh alone deliver N² states a second on 2 cores?).
 
     python -m swarm_tools.bench.zenoh_fanout [--sizes 10 20 40] [--topology peer router]
-        [--workers 4] [--seconds 15] [--rounds 1] [--port-base 30000] [--security plain]
+        [--workers 4 [P ...]] [--seconds 15] [--rounds 1] [--port-base 30000] [--security plain]
         [--json FILE]
 
 N simulated vehicles, each its own Zenoh session made by the daemon's config builder
 (:func:`companion.bus.zenoh_bus.zenoh_config`; ``zenoh.threads: lean``, the daemon's
-default), spread over ``--workers`` processes (:mod:`swarm_tools.bench.zenoh_fanout_node`):
+default), spread over ``--workers`` processes (:mod:`swarm_tools.bench.zenoh_fanout_node`;
+several: each size with each, in turn, an A/B in one run; N or more: one a vehicle, as
+daemons are):
 each publishes 60 bytes on its state key every 0.1 s at its own phase and drains every state
 from a ``RingChannel`` every 0.05 s. ``peer``: the full mesh the fleet builds (each listens
 and dials every vehicle before it); ``router``: each a client of one ``swarm router
@@ -230,7 +232,7 @@ def summarise(
     }
     transport = us["zenoh_threads"] + (us["router"] if topology == "router" else 0.0)
     return {
-        "n": n, "topology": topology, "workers": workers, "security": security,
+        "n": n, "topology": topology, "workers": len(s0), "security": security,
         "seconds": round(wall, 2), "heard_min": heard,
         "opened_s": round(opened, 1), "all_heard_s": round(all_heard, 1),
         "deliveries_per_s": round(got / wall, 1),
@@ -263,30 +265,31 @@ def table(results: list[dict[str, Any]]) -> str:
     for r in results:
         c, u = r["cores"], r["us_per_delivery"]
         router = f"{c['router']:.2f}, {u['router']:.1f}" if r["topology"] == "router" else "—"
-        rows.append(
-            f"| {r['topology']} {r['security']} | {r['n']} | {r['deliveries_per_s']:.0f} "
-            f"({r['received_ratio']:.3f}) | {c['zenoh_threads']:.2f}, {u['zenoh_threads']:.1f} "
-            f"| {router} | {c['python_main']:.2f}, {u['python_main']:.1f} "
-            f"({u['main_put']:.1f}, {u['main_drain']:.1f}) | "
-            f"{r['projection_n100_cores']['transport']:.1f} |"
-        )
+        leg = f"{r['topology']} {r['security']} ×{r['workers']}"
+        got = f"{r['deliveries_per_s']:.0f} ({r['received_ratio']:.3f})"
+        zen = f"{c['zenoh_threads']:.2f}, {u['zenoh_threads']:.1f}"
+        main = f"{c['python_main']:.2f}, {u['python_main']:.1f}"
+        split = f"({u['main_put']:.1f}, {u['main_drain']:.1f})"
+        cores = r["projection_n100_cores"]["transport"]
+        n = r["n"]
+        rows.append(f"| {leg} | {n} | {got} | {zen} | {router} | {main} {split} | {cores:.1f} |")
     return "\n".join(rows)
 
 
 def projection(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per topology, N = 100 at the µs per delivery of the largest N that delivered ≥ 95 %
-    (the cost per delivery fell with N in every run: a flat projection, not a fit), with the
-    most deliveries a second any of its legs reached."""
+    """Per topology and worker count, N = 100 at the µs per delivery of the largest N that
+    delivered ≥ 95 % (the cost per delivery fell with N in every run: a flat projection, not
+    a fit), with the most deliveries a second any of its legs reached."""
     out: dict[str, Any] = {}
-    for topo in sorted({r["topology"] for r in results}):
-        mine = [r for r in results if r["topology"] == topo]
+    for topo, workers in sorted({(r["topology"], r["workers"]) for r in results}):
+        mine = [r for r in results if (r["topology"], r["workers"]) == (topo, workers)]
         held = [r for r in mine if r["received_ratio"] >= 0.95]
         if not held:
             continue
         top = max(held, key=lambda r: r["n"])
         u = top["us_per_delivery"]
         transport = u["zenoh_threads"] + u["router"]
-        out[topo] = {
+        out[f"{topo}, {workers} workers"] = {
             "from_n": top["n"], "transport_us": round(transport, 2),
             "transport_cores": round(project_cores(transport), 2),
             "main_cores": round(project_cores(u["python_main"]), 2),
@@ -299,7 +302,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--topology", nargs="+", choices=("peer", "router"), default=["peer", "router"])
-    ap.add_argument("--workers", type=int, default=4)
+    ap.add_argument("--workers", type=int, nargs="+", default=[4])
     ap.add_argument("--seconds", type=float, default=15.0)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--port-base", type=int, default=30000)
@@ -312,11 +315,12 @@ def main() -> None:
     for _ in range(args.rounds):
         for topology in args.topology:
             for n in args.sizes:
-                port = args.port_base + 100 * (leg % 19)  # a fresh range a leg
-                leg += 1
-                r = measure(n, topology, args.workers, args.seconds, port, args.security, keys)
-                results.append(r)
-                print(table([r]).splitlines()[-1], flush=True)
+                for workers in args.workers:
+                    port = args.port_base + 100 * (leg % 19)  # a fresh range a leg
+                    leg += 1
+                    r = measure(n, topology, workers, args.seconds, port, args.security, keys)
+                    results.append(r)
+                    print(table([r]).splitlines()[-1], flush=True)
     print(table(results))
     fitted = projection(results)
     for topo, f in fitted.items():
