@@ -2,8 +2,8 @@
 14 §3: can Zenoh alone deliver N² states a second on 2 cores?).
 
     python -m swarm_tools.bench.zenoh_fanout [--sizes 10 20 40] [--topology peer router]
-        [--workers 4 [P ...]] [--seconds 15] [--rounds 1] [--port-base 30000] [--security plain]
-        [--json FILE]
+        [--workers 4 [P ...]] [--seconds 15] [--rounds 1] [--port-base 30000]
+        [--security plain [tls]] [--json FILE]
 
 N simulated vehicles, each its own Zenoh session made by the daemon's config builder
 (:func:`companion.bus.zenoh_bus.zenoh_config`; ``zenoh.threads: lean``, the daemon's
@@ -25,6 +25,7 @@ states a second (every vehicle hearing every other).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import socket
@@ -277,19 +278,19 @@ def table(results: list[dict[str, Any]]) -> str:
 
 
 def projection(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per topology and worker count, N = 100 at the µs per delivery of the largest N that
+    """Per topology, worker count and security, N = 100 at the µs per delivery of the largest N that
     delivered ≥ 95 % (the cost per delivery fell with N in every run: a flat projection, not
     a fit), with the most deliveries a second any of its legs reached."""
     out: dict[str, Any] = {}
-    for topo, workers in sorted({(r["topology"], r["workers"]) for r in results}):
-        mine = [r for r in results if (r["topology"], r["workers"]) == (topo, workers)]
+    for leg in sorted({(r["topology"], r["workers"], r["security"]) for r in results}):
+        mine = [r for r in results if (r["topology"], r["workers"], r["security"]) == leg]
         held = [r for r in mine if r["received_ratio"] >= 0.95]
         if not held:
             continue
         top = max(held, key=lambda r: r["n"])
         u = top["us_per_delivery"]
         transport = u["zenoh_threads"] + u["router"]
-        out[f"{topo}, {workers} workers"] = {
+        out[f"{leg[0]}, {leg[1]} workers, {leg[2]}"] = {
             "from_n": top["n"], "transport_us": round(transport, 2),
             "transport_cores": round(project_cores(transport), 2),
             "main_cores": round(project_cores(u["python_main"]), 2),
@@ -306,19 +307,19 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=15.0)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--port-base", type=int, default=30000)
-    ap.add_argument("--security", choices=("plain", "tls"), default="plain")
+    ap.add_argument("--security", nargs="+", choices=("plain", "tls"), default=["plain"])
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args()
-    keys = Path(tempfile.mkdtemp(prefix="fanout-keys-")) if args.security == "tls" else None
+    keys = Path(tempfile.mkdtemp(prefix="fanout-keys-")) if "tls" in args.security else None
     results: list[dict[str, Any]] = []
     leg = 0
     for _ in range(args.rounds):
         for topology in args.topology:
             for n in args.sizes:
-                for workers in args.workers:
+                for workers, security in itertools.product(args.workers, args.security):
                     port = args.port_base + 100 * (leg % 19)  # a fresh range a leg
                     leg += 1
-                    r = measure(n, topology, workers, args.seconds, port, args.security, keys)
+                    r = measure(n, topology, workers, args.seconds, port, security, keys)
                     results.append(r)
                     print(table([r]).splitlines()[-1], flush=True)
     print(table(results))

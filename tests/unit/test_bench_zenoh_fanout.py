@@ -38,14 +38,15 @@ def test_per_delivery_is_nan_without_deliveries() -> None:
 def test_projection_takes_the_largest_size_that_held() -> None:
     def leg(n: int, ratio: float, us: float) -> dict:
         u = {"zenoh_threads": us, "router": 1.0, "python_main": 10.0}
-        return {"topology": "router", "workers": 4, "n": n, "received_ratio": ratio,
-                "us_per_delivery": u, "deliveries_per_s": n * 100.0}  # fmt: skip
+        return {"topology": "router", "workers": 4, "security": "plain", "n": n,
+                "received_ratio": ratio, "us_per_delivery": u,
+                "deliveries_per_s": n * 100.0}  # fmt: skip
 
     got = projection([leg(10, 1.0, 80.0), leg(40, 0.96, 40.0), leg(80, 0.5, 20.0)])
-    assert got["router, 4 workers"]["from_n"] == 40
-    assert got["router, 4 workers"]["transport_us"] == 41.0
-    assert got["router, 4 workers"]["transport_cores"] == pytest.approx(41 * 0.099, abs=0.01)
-    assert got["router, 4 workers"]["most_delivered_per_s"] == 8000.0
+    assert got["router, 4 workers, plain"]["from_n"] == 40
+    assert got["router, 4 workers, plain"]["transport_us"] == 41.0
+    assert got["router, 4 workers, plain"]["transport_cores"] == pytest.approx(41 * 0.099, abs=0.01)
+    assert got["router, 4 workers, plain"]["most_delivered_per_s"] == 8000.0
     assert projection([leg(80, 0.5, 20.0)]) == {}
 
 
