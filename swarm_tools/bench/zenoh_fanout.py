@@ -28,6 +28,7 @@ import argparse
 import itertools
 import json
 import os
+import select
 import socket
 import subprocess
 import sys
@@ -102,9 +103,12 @@ class _Worker:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, text=True,
         )  # fmt: skip
 
-    def line(self) -> str:
+    def line(self, timeout: float = 90.0) -> str:
+        """The worker's next line (RuntimeError if it ends, or says nothing in ``timeout``)."""
         out: IO[str] | None = self.proc.stdout
-        text = out.readline() if out else ""
+        if out is None or not select.select([out], [], [], timeout)[0]:
+            raise RuntimeError(f"worker {self.proc.pid}: nothing said in {timeout:g} s")
+        text = out.readline()
         if not text:
             raise RuntimeError(f"worker {self.proc.pid} ended (exit {self.proc.poll()})")
         return text.strip()
@@ -312,6 +316,7 @@ def main() -> None:
     args = ap.parse_args()
     keys = Path(tempfile.mkdtemp(prefix="fanout-keys-")) if "tls" in args.security else None
     results: list[dict[str, Any]] = []
+    failed: list[dict[str, Any]] = []
     leg = 0
     for _ in range(args.rounds):
         for topology in args.topology:
@@ -319,7 +324,13 @@ def main() -> None:
                 for workers, security in itertools.product(args.workers, args.security):
                     port = args.port_base + 100 * (leg % 19)  # a fresh range a leg
                     leg += 1
-                    r = measure(n, topology, workers, args.seconds, port, security, keys)
+                    try:
+                        r = measure(n, topology, workers, args.seconds, port, security, keys)
+                    except RuntimeError as err:  # recorded; the next leg is run
+                        failed.append({"n": n, "topology": topology, "workers": workers,
+                                       "security": security, "error": str(err)})  # fmt: skip
+                        print(f"| {topology} {security} ×{workers} | {n} | failed: {err} |")
+                        continue
                     results.append(r)
                     print(table([r]).splitlines()[-1], flush=True)
     print(table(results))
@@ -331,8 +342,8 @@ def main() -> None:
               flush=True)  # fmt: skip
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"argv": sys.argv[1:], "runs": results,
-                                         "projection": fitted}, indent=1))  # fmt: skip
+        doc = {"argv": sys.argv[1:], "runs": results, "failed": failed, "projection": fitted}
+        args.json.write_text(json.dumps(doc, indent=1))
 
 
 if __name__ == "__main__":
