@@ -382,16 +382,18 @@ class Companion:
         # or, in a law state, past the grace for showing it (a resume that never took), or
         # within it once the mode changed to one we never ask for there (a pilot's switch
         # during a resume was met by up to three more offboard requests).
-        law_state = self.state in _LAW_STATES
-        left_offboard = (
+        # After a link loss of ours in flight, a mode we never ask for is the autopilot's
+        # failsafe's or a pilot's (a swarm flying on must not take its LAND back).
+        law_state, foreign = self.state in _LAW_STATES, t.mode not in _HOLDING_FOR_US
+        took_over = (
             self.state in FLYING
             and not t.in_offboard
             and (
                 self.offboard_seen
                 or (law_state and now - self.entered_at > OFFBOARD_GRACE)
-                or (law_state and t.mode not in _HOLDING_FOR_US and t.mode != self.mode_at_entry)
+                or (law_state and foreign and t.mode != self.mode_at_entry)
             )
-        )
+        ) or (self.state is State.WAIT_READY and self.flying_when_link_lost and foreign)
         return Inputs(
             link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
@@ -399,7 +401,7 @@ class Companion:
             arrived=self._phase >= Phase.ARRIVED,
             safety_hold=plan is not None and plan.action is Action.HOLD,
             safety_clear=safety_clear,
-            autopilot_took_over=left_offboard,
+            autopilot_took_over=took_over,
             swarm_flying=any(e.msg.in_ring and e.msg.flags & ARMED for e in self.table.fresh()),
             listening=self.first_wait and self.state is State.WAIT_READY
             and now - self.entered_at < self.cfg.rejoin_listen,

@@ -17,6 +17,7 @@ from enum import Enum
 
 SAFETY_HOLD = "safety: data not trustworthy"
 LINK_RESUME = "in the air after a link loss, held for us: resuming"
+LINK_TAKEN = "in the air after a link loss, taken by its failsafe or a pilot: kept"
 SAFETY_RESUME = "safety: data trustworthy again (resume)"
 
 
@@ -55,7 +56,8 @@ class Inputs:
     arrived: bool  # progress reached the path's end
     safety_hold: bool  # the safety filter asks for the autopilot's hold
     safety_clear: bool = False  # a safety hold's cause has been gone long enough to resume
-    autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe)
+    autopilot_took_over: bool = False  # it left offboard by itself (its own failsafe or a
+    # pilot); in wait_ready, its mode after a link loss of ours in flight is not one we ask for
     swarm_flying: bool = False  # a neighbour flies the formation (a restart may rejoin it)
     listening: bool = False  # a fresh process, in the air: still listening for a flying swarm
     lost_link_in_flight: bool = False  # this process flew it when the link went, and the
@@ -89,6 +91,8 @@ def next_state(state: State, i: Inputs) -> tuple[State, str | None]:
     if state is State.CONNECT:
         return (State.WAIT_READY, "autopilot heartbeat") if i.link_up else (state, None)
     if state is State.WAIT_READY:
+        if i.in_air and i.autopilot_took_over:  # while the link was lost: never fought
+            return State.HOLD, LINK_TAKEN
         if i.in_air and i.armed and i.swarm_flying:
             return State.FORM, "in the air on connect: rejoining the swarm"
         if i.in_air and i.armed and i.lost_link_in_flight:

@@ -13,7 +13,7 @@ from companion.bus.codec import ARMED, IN_RING, StateMsg
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.config import CompanionConfig
 from companion.daemon import Companion
-from companion.mission.states import SAFETY_HOLD, SAFETY_RESUME, Command, State
+from companion.mission.states import LINK_TAKEN, SAFETY_HOLD, SAFETY_RESUME, Command, State
 from tests.unit.companion_fakes import FakeAutopilot, FakeBus, companion
 
 
@@ -201,7 +201,52 @@ def test_a_link_lost_while_held_or_taken_by_a_pilot_does_not_resume() -> None:
         ap.link_up = True
         for _ in range(5):
             _tick(c)
-        assert c.state is State.HOLD and "already in the air" in c.reason, (held_first, c.reason)
+        why = "already in the air" if held_first else LINK_TAKEN
+        assert c.state is State.HOLD and why in c.reason, (held_first, c.reason)
+
+
+@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.MANUAL, FlightMode.RETURN])
+def test_a_link_lost_in_flight_keeps_a_failsafes_or_pilots_mode_while_the_swarm_flies(
+    mode: FlightMode,
+) -> None:
+    """Reviewer's finding (session 15): after a link loss in flight, a neighbour flying the
+    ring made the companion rejoin from whatever mode it found: the autopilot's failsafe
+    LAND (``on_companion_loss: land``) or a pilot's mode was taken back into the formation."""
+    c = companion()
+    ap, _ = _parts(c)
+    _to_form(c)
+    _tick(c)
+    ap.link_up = False
+    _tick(c)
+    assert c.state is State.CONNECT
+    ap.telemetry.mode = mode  # its offboard-loss failsafe, or a pilot, while we were cut off
+    ap.link_up = True
+    n_requests = len(ap.requests)
+    for seq in range(1, 11):  # a neighbour flies the ring throughout
+        _tick(c, Inbox(states=[_neighbour(seq)], alive=frozenset({0, 1})))
+    assert c.state is State.HOLD and c.reason == LINK_TAKEN
+    assert ap.requests[n_requests:] == [] and ap.telemetry.mode is mode
+
+
+def test_after_a_stall_a_failsafe_land_is_kept_when_the_state_was_entered_in_land() -> None:
+    """The stall's resume takes "the mode we left it in" as offboard once offboard was shown
+    (reviewer's case, session 15: a state entered in LAND by the operator's start)."""
+    c = companion()
+    ap, bus = _parts(c)
+    _to_form(c)
+    _tick(c)
+    ap.telemetry.mode = FlightMode.LAND  # a pilot's LAND: taken over
+    _tick(c)
+    assert c.state is State.HOLD
+    _tick(c, _command(Command.START, bus.alive))  # the operator resumes it, from LAND
+    _tick(c)
+    assert c.state is State.FORM and ap.telemetry.in_offboard
+    _tick(c)
+    n_requests = len(ap.requests)
+    ap.telemetry.mode = FlightMode.LAND  # the offboard-loss failsafe, while we were stalled
+    _tick(c, dt=1.5)
+    _tick(c)
+    assert c.state is State.HOLD and ap.requests[n_requests:] == []
 
 
 def test_autopilot_leaving_offboard_ends_in_hold_after_the_grace() -> None:
