@@ -218,7 +218,7 @@ class Status:
         if not isinstance(d, dict) or "vehicle" not in d or "state" not in d:
             raise FormatError("shape")
         rejects = d.get("rejects", {})
-        if not isinstance(rejects, dict) or not all(_is_int(v) for v in rejects.values()):
+        if not isinstance(rejects, dict) or not all(_is_count(v) for v in rejects.values()):
             raise FormatError("shape")
         s = d.get("s", 0.0)
         ok = (
@@ -226,7 +226,7 @@ class Status:
             and 0 <= d["vehicle"] <= MAX_VEHICLE
             and isinstance(d["state"], str)
             and isinstance(d.get("reason", ""), str)
-            and all(_is_int(d.get(k, 0)) for k in _COUNTS)
+            and all(_is_count(d.get(k, 0)) for k in _COUNTS)
             and (isinstance(s, float) or (_is_int(s) and _real(s) is not None))
             and isinstance(d.get("formed", False), bool)
             and all(
@@ -261,6 +261,7 @@ class Status:
         )  # fmt: skip
 
 
+MAX_COUNT = 2**53  # a status's counts: beyond this, not believed (exact as a float still)
 _COUNTS = (
     "phase", "neighbours", "overruns", "ticks", "early_ticks", "zenoh_reopens", "states_sent",
     "states_heard", "states_missed",
@@ -283,6 +284,13 @@ def _real(x: object) -> float | None:
 
 def _is_int(x: object) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_count(x: object) -> bool:
+    """A count a daemon may report: a whole number from 0 to :data:`MAX_COUNT` (a status with
+    a negative or absurd one is malformed: a share of two made-up counts overflowed float and
+    stopped ``swarm monitor``)."""
+    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= MAX_COUNT
 
 
 def _json(payload: bytes) -> Any:

@@ -523,7 +523,10 @@ def main() -> None:
     args = ap.parse_args()
     results: list[dict[str, Any]] = []
     where: dict[str, Any] = {"port_base": args.port_base, "spread": args.spread}
-    swept = next((name for name in SWEEPS if getattr(args, name)), None)
+    swept_all = [name for name in SWEEPS if getattr(args, name)]
+    if len(swept_all) > 1:
+        ap.error("one sweep at a time: " + ", ".join(f"--{n.replace('_', '-')}" for n in swept_all))
+    swept = swept_all[0] if swept_all else None
     if swept is not None:
         results = _sweep(args.seconds, args.rounds, swept, getattr(args, swept), **where)
     elif args.topology == "router":

@@ -331,14 +331,14 @@ def host_warning(m: dict[str, Any]) -> str | None:
 
 
 def cut_warning(m: dict[str, Any]) -> str | None:
-    """A warning when the recording has no end mark (``ended_t``): the launcher never
-    finished the flight (killed, crashed, the machine off), so it ends wherever it was cut."""
+    """A warning when the recording has no end mark (``ended_t``): its recorder never
+    finished it (killed, crashed, the machine off), so it ends wherever it was cut."""
     if m.get("ended_t") is not None:
         return None
     return (
-        "The recording has no end mark: the launcher did not finish this flight (killed or "
-        f"crashed), so its figures stop at its last row, {m['recorded_s']:.0f} s, and the "
-        "companions' last statuses are missing"
+        "The recording has no end mark: whatever recorded it (`swarm fleet`, `swarm record`) "
+        f"did not finish it (killed or crashed), so its figures stop at its last row, "
+        f"{m['recorded_s']:.0f} s, and the companions' last statuses are missing"
     )
 
 

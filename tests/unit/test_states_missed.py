@@ -4,10 +4,14 @@ is, as the companions saw it)."""
 
 from __future__ import annotations
 
+import json
 import math
+from typing import Any
+
+import pytest
 
 from companion.bus.codec import ARMED, IN_RING, StateMsg
-from companion.bus.vocabulary import Status
+from companion.bus.vocabulary import FormatError, Status
 from companion.neighbours import MAX_GAP, NeighbourTable
 from swarm_tools.fleet.report import states_missed_share
 
@@ -52,3 +56,20 @@ def test_the_counts_travel_in_the_status_and_give_the_reports_share() -> None:
     final = {"3": back.to_dict(), "4": Status(vehicle=4, state="transit").to_dict()}
     assert states_missed_share(final) == 0.1
     assert math.isnan(states_missed_share({"3": {"ticks": 5}}))  # an older daemon's status
+
+
+@pytest.mark.parametrize(
+    "counts",
+    [
+        {"states_heard": 1 - 10**400, "states_missed": 10**400},  # their share overflowed float
+        {"states_missed": -5},
+        {"ticks": 2**60},
+        {"rejects": {"reject_size": -1}},
+    ],
+)
+def test_a_status_with_negative_or_absurd_counts_is_malformed(counts: dict[str, Any]) -> None:
+    """Reviewer's finding (session 15): such a status was accepted, and ``swarm monitor``
+    died on its share (OverflowError) or showed -100 %."""
+    payload = json.dumps({"vehicle": 3, "state": "transit", **counts}).encode()
+    with pytest.raises(FormatError, match="shape"):
+        Status.from_json(payload)
