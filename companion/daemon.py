@@ -228,6 +228,8 @@ class Companion:
             return
         self.safety.blind = self.fds.short(now)
         inbox = self.bus.take()
+        self.counters["states_heard"] += inbox.heard
+        self.counters["states_missed"] += inbox.missed
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
         self._watch_link(inbox, now)
@@ -489,8 +491,8 @@ class Companion:
             rejects={k: v for k, v in self.counters.items() if k.startswith("reject")},
             overruns=self.overruns, ticks=self.ticks, early_ticks=self.early_ticks,
             zenoh_reopens=self.counters["zenoh_reopens"], states_sent=self.publisher.sent_count,
-            states_heard=self.table.counters["accepted"],
-            states_missed=self.table.counters["missed"],
+            states_heard=self.counters["states_heard"],
+            states_missed=self.counters["states_missed"],
             progress_held=self.progress_held,
             obstacles=tuple(self.obstacle_ids), **_role(self.memory, self.vehicle),
             **autopilot_status(self.autopilot, self.clock()),

@@ -28,7 +28,6 @@ from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
 
 MAX_REMEMBERED = 1024  # ids remembered past their state (boots, out-of-ring times): bounded
-MAX_GAP = 1000  # states counted missed between two of a sender's at most (50 s at 20 Hz)
 
 
 def trim(table: dict[int, Any], keep: dict[int, Any]) -> None:
@@ -126,8 +125,6 @@ class NeighbourTable:
         elif boots.heard(vid, boot, now):
             counters["restarted"] += 1
         received = now if arrived is None else min(_arrival(msg, raw, arrived), now)
-        if raw is not None and raw.msg.boot == boot:  # the states between never came
-            counters["missed"] += min((msg.seq - raw.msg.seq - 1) & 0xFFFFFFFF, MAX_GAP)
         self._raw[vid] = Held(msg, received)
         latest[vid] = Entry(kept, received)
         if msg.flags & IN_RING:

@@ -65,6 +65,7 @@ KIND_STATE = 1
 _FORMAT = struct.Struct("<BBHIIdffffffffHBB")
 _LEAD = struct.Struct("<ffffHBBf")
 _SLOT = struct.Struct("<f")
+_IDENT = struct.Struct("<II")  # boot, seq: after version, kind and vehicle
 SIZE = _FORMAT.size
 SIZE_LEAD = SIZE + _LEAD.size
 SIZE_SLOT = SIZE + _SLOT.size
@@ -158,6 +159,15 @@ def encode(msg: StateMsg) -> bytes:
         )
     except struct.error as err:  # not a ValueError: an integer out of its field's range
         raise ValueError(str(err)) from None
+
+
+def sender_sequence(payload: bytes) -> tuple[int, int] | None:
+    """A state payload's (boot, sequence), read without decoding it (None: not the size of
+    any version's state)."""
+    if len(payload) not in _VERSION_OF_SIZE:
+        return None
+    boot, seq = _IDENT.unpack_from(payload, 4)
+    return boot, seq
 
 
 def decode(payload: bytes, key_vehicle: int, phases: int = 3) -> StateMsg:

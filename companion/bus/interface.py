@@ -43,6 +43,10 @@ class Inbox:
     # States of unknown age (drained after the daemon stalled): sender → the receiver's
     # monotonic time they are taken to have arrived (``companion.bus.drain_clock``).
     unknown_age: dict[int, float] = field(default_factory=dict)
+    # Neighbours' states drained since the last take, and those lost on the way before and
+    # between them (gaps in each sender's sequence: ``companion.bus.seq_gaps``).
+    heard: int = 0
+    missed: int = 0
 
 
 class Bus(Protocol):

@@ -35,13 +35,14 @@ from typing import Any
 import zenoh
 
 from companion.bus import codec
-from companion.bus.codec import PayloadError, StateMsg
+from companion.bus.codec import PayloadError, StateMsg, sender_sequence
 from companion.bus.drain_clock import arrival_bound, max_drain_gap
 from companion.bus.interface import Inbox, OperatorCommand
 from companion.bus.overtaken import Overtaken
 from companion.bus.security import secure
 from companion.bus.sensed_codec import MAX_SENSED_BYTES, encode_sensed
 from companion.bus.sensed_inbox import SensedInbox
+from companion.bus.seq_gaps import SequenceGaps
 from companion.bus.vocabulary import (
     MAX_COMMAND_BYTES,
     FormatError,
@@ -146,6 +147,8 @@ class SwarmBus:
         self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
         self._own_urgent = self.keys.urgent(vehicle)
         self._overtaken = Overtaken()  # urgent copies taken before their ring copy
+        self._gaps = SequenceGaps()  # neighbours' states heard and lost on the way
+        self._heard = self._missed = 0  # since the last take
         # Sensed obstacles (mission.sensing only): the newest message per sender.
         self._sensed = SensedInbox(self.keys, vehicle)
         self._closing = threading.Event()
@@ -355,7 +358,7 @@ class SwarmBus:
                 samples.append(data)  # it overtook its ring copy: it is the newest
                 twins.took(state_key, data, urgent=True)
         fresh: list[StateMsg] = []
-        pending, rejects, ids = self._pending, self._rejects, self._key_ids
+        pending, rejects, ids, gaps = self._pending, self._rejects, self._key_ids, self._gaps
         unknown = self._unknown_age
         for key, samples in arrived.items():
             vid = ids.get(key, -1)
@@ -371,6 +374,9 @@ class SwarmBus:
             if vid not in pending and len(pending) >= MAX_STATES_PER_TAKE:
                 rejects["reject_excess_states"] += 1
                 continue
+            heard, missed = gaps.count(vid, map(sender_sequence, samples))
+            self._heard += heard
+            self._missed += missed
             # The newest *valid* one, so garbage on a sender's key cannot hide its state;
             # once the budget is spent, only the newest of each key.
             for data in reversed(samples[-max(self._budget, 1) :]):
@@ -424,7 +430,8 @@ class SwarmBus:
             rejects["reject_excess_presence"] += unkept
         sensed, sensed_rejects = self._sensed.drain()
         rejects.update(sensed_rejects)
-        return Inbox(states, commands, alive, left, rejects, sensed, unknown_age)
+        heard, missed, self._heard, self._missed = self._heard, self._missed, 0, 0
+        return Inbox(states, commands, alive, left, rejects, sensed, unknown_age, heard, missed)
 
     def reopen(self) -> bool:
         """Start re-opening the session on a thread of its own (the daemon never waits):
