@@ -86,6 +86,8 @@ log = logging.getLogger("companion")
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
+TWIN_HOLD = 5.0  # s a second daemon under our id keeps us held after it was last heard
+TWIN_REASON = "another companion under our vehicle id"
 MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
 WAKE_MERGE = 1e-3  # s: a look due this soon after a wake-up is taken in it (one wake-up)
 _LAW_STATES = FLYING - {State.CLIMB}
@@ -226,16 +228,17 @@ class Companion:
             # resume, judges afresh.
             self.counters["tick_frozen"] += 1
             return
-        self.safety.blind = self.fds.short(now)
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
+        self.safety.blind = self.fds.short(now) or self._twinned(now)
         self._watch_link(inbox, now)
         if heard.command is not None:
             self.last_command = heard.command
             if heard.command.command is Command.CLEAR:
-                log.info("%s: operator: cleared %d silent vehicles", self.name,
-                         self.table.ghosts.clear())  # fmt: skip
+                log.info("%s: operator: cleared %d silent vehicles and %d second daemons",
+                         self.name, self.table.ghosts.clear(),
+                         self.table.twins.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.frame, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
         if self.sensing is not None:
@@ -282,6 +285,20 @@ class Companion:
         if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
         self._urgent_seen = None
+
+    def _twinned(self, now: float) -> str | None:
+        """Say each second daemon under one vehicle id once (companion.twins); the reason to
+        hold while one under ours was heard within ``TWIN_HOLD`` s."""
+        twins = self.table.twins
+        for msg in twins.new:
+            whose = "our" if msg.vehicle == self.vehicle else f"vehicle {msg.vehicle}'s"
+            log.error("%s: another companion flies under %s id (boot %d, at %.1f %.1f m): two "
+                      "vehicles with one id; kept clear of as an obstacle%s; check the vehicle "
+                      "ids and certificates", self.name, whose, msg.boot, msg.pos[0],
+                      msg.pos[1], ", holding" if msg.vehicle == self.vehicle else "")  # fmt: skip
+        twins.new.clear()
+        last = twins.last_heard(self.vehicle)
+        return None if last is None or now - last > TWIN_HOLD else TWIN_REASON
 
     def _watch_link(self, inbox: Inbox, now: float) -> None:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""

@@ -26,6 +26,7 @@ from companion.bus.codec import FORMED, IN_RING, StateMsg
 from companion.ghosts import Ghosts
 from companion.mission.progress import Phase
 from companion.plausibility import Held, Limits, check, serial_newer
+from companion.twins import Twins
 
 MAX_REMEMBERED = 1024  # ids remembered past their state (boots, out-of-ring times): bounded
 MAX_GAP = 1000  # states counted missed between two of a sender's at most (50 s at 20 Hz)
@@ -64,6 +65,7 @@ class NeighbourTable:
         self.boots = BootOrder()  # outlives staleness: a replaced boot stays refused
         self._out_since: dict[int, float] = {}  # when each out-of-ring vehicle said so first
         self.ghosts = Ghosts()
+        self.twins = Twins()  # second daemons under one id: obstacles (companion.twins)
         self.counters: Counter[str] = Counter()
 
     def admit(self, msg: StateMsg) -> str | None:
@@ -101,6 +103,11 @@ class NeighbourTable:
         if not same_boot:
             old_boot = boots.refusal(vid, boot, now)
             if old_boot is not None:
+                # A refused boot still speaking while the current one is heard: a second
+                # daemon under this id (companion.twins), not a late state of a restart.
+                live = current is not None and now - current[1] <= self.stale_after
+                if live and self.twins.heard(msg, now):
+                    old_boot = "twin"
                 counters[old_boot] += 1
                 return old_boot
         latest = self._latest
@@ -140,6 +147,13 @@ class NeighbourTable:
             counters["ghost_heard_again"] += 1
         counters["accepted"] += 1
         return None
+
+    def admit_twin(self, msg: StateMsg) -> str:
+        """A state on our own key from another session: a second daemon under our id, kept
+        as an obstacle (companion.twins); the refusal's reason."""
+        self.twins.heard(msg, self.clock(), at_once=True)
+        self.counters["twin_own"] += 1
+        return "twin_own"
 
     def remembered(self) -> int:
         """How many ids are remembered past their state (the larger of the two tables)."""

@@ -128,6 +128,8 @@ def take_in(inbox: Inbox, table: NeighbourTable, gate: CommandGate) -> Arrivals:
         table.remove(vehicle)
     for why in table.admit_all(inbox.states, inbox.unknown_age):
         rejects[f"reject_{why}"] += 1
+    if inbox.twin is not None:
+        rejects[f"reject_{table.admit_twin(inbox.twin)}"] += 1
     command = None
     for cmd in inbox.commands:
         refused = gate.refusal(cmd)

@@ -72,6 +72,10 @@ def surroundings(
         n, e, d = ghost.position(now, model)
         points.append((n, e, d, ghost.margin(now, model)))
         ghost_ids.append(ghost.msg.vehicle)
+    for twin in table.twins:  # a second daemon under an id (companion.twins): an obstacle
+        n, e, d = twin.position(now, model)
+        points.append((n, e, d, twin.margin(now, model)))
+        ghost_ids.append(twin.msg.vehicle)
     near = [q for q in points if abs(q[2] - float(own.pos[2])) < cfg.safety.vertical_clearance]
     offsets = np.array([[q[0] - own.pos[0], q[1] - own.pos[1]] for q in near]).reshape(-1, 2)
     margins = np.array([q[3] for q in near], dtype=float)

@@ -43,6 +43,9 @@ class Inbox:
     # States of unknown age (drained after the daemon stalled): sender → the receiver's
     # monotonic time they are taken to have arrived (``companion.bus.drain_clock``).
     unknown_age: dict[int, float] = field(default_factory=dict)
+    # The newest state on our own key from another session: a second daemon under our
+    # vehicle id (companion.twins); our own publications are never it.
+    twin: StateMsg | None = None
 
 
 class Bus(Protocol):

@@ -146,6 +146,7 @@ class SwarmBus:
         self._own_state = self.keys.state(vehicle)  # our publications come back: dropped
         self._own_urgent = self.keys.urgent(vehicle)
         self._overtaken = Overtaken()  # urgent copies taken before their ring copy
+        self._twin: bytes | None = None  # the newest state on our key from another session
         # Sensed obstacles (mission.sensing only): the newest message per sender.
         self._sensed = SensedInbox(self.keys, vehicle)
         self._closing = threading.Event()
@@ -187,6 +188,11 @@ class SwarmBus:
                     keys.every("urgent"), zenoh.handlers.Callback(self._on_urgent, indirect=False)
                 ),
             ]
+            # Our own key, from other sessions only: a second daemon under our vehicle id
+            # (companion.twins). The ring above drops our key: there it is our echo.
+            d.subs.append(s.declare_subscriber(
+                keys.state(vehicle), self._on_twin, allowed_origin=zenoh.Locality.REMOTE
+            ))  # fmt: skip
             if self._sensed_on:
                 d.sensed_pub = s.declare_publisher(keys.sensed(vehicle))
                 d.subs.append(s.declare_subscriber(keys.every("sensed"), self._on_sensed))
@@ -227,6 +233,11 @@ class SwarmBus:
                 self._woken = True
                 with contextlib.suppress(OSError):  # closed: the daemon is leaving
                     os.write(self._wake_w, b"\x01")
+
+    def _on_twin(self, sample: Any) -> None:
+        data = _state_bytes(sample)  # only the newest is kept: bounded
+        with self._lock:
+            self._twin = data
 
     def _on_sensed(self, sample: Any) -> None:
         zbytes = sample.payload
@@ -412,6 +423,7 @@ class SwarmBus:
                 self._unconfirmed = set()
             left, self._left = frozenset(self._left), set()
             alive = frozenset(self._alive)
+            twin_data, self._twin = self._twin, None
         commands: list[OperatorCommand] = []
         for payload in raw:
             try:
@@ -424,7 +436,13 @@ class SwarmBus:
             rejects["reject_excess_presence"] += unkept
         sensed, sensed_rejects = self._sensed.drain()
         rejects.update(sensed_rejects)
-        return Inbox(states, commands, alive, left, rejects, sensed, unknown_age)
+        twin = None
+        if twin_data is not None:
+            try:
+                twin = codec.decode(twin_data, self.vehicle)
+            except PayloadError as err:
+                rejects[f"reject_twin_{err.reason}"] += 1
+        return Inbox(states, commands, alive, left, rejects, sensed, unknown_age, twin)
 
     def reopen(self) -> bool:
         """Start re-opening the session on a thread of its own (the daemon never waits):

@@ -282,13 +282,18 @@ def test_admission_with_the_current_boot_read_once_equals_the_two_calls() -> Non
                 batch.append(StateMsg(v, boot, seq[v] % 2**32, clock.t, pos, vel,
                                       float(rng.uniform(0, 40)), float(rng.uniform(0, 2)), 0,
                                       int(rng.integers(0, 3)), flags))  # fmt: skip
-            assert new.admit_all(batch) == old.admit_all(batch)
+            # A refused boot still speaking is now named a second daemon (companion.twins)
+            # where it was an old boot: the same refusal under another name.
+            got = ["old_boot" if why == "twin" else why for why in new.admit_all(batch)]
+            assert got == old.admit_all(batch)
             if rng.random() < 0.05:
                 gone = int(rng.integers(1, 6))
                 new.remove(gone)
                 old.remove(gone)
             assert new.fresh() == old.fresh()
             counted = {k: n for k, n in new.counters.items() if k != "missed"}  # counted since
+            if "twin" in counted:
+                counted["old_boot"] = counted.get("old_boot", 0) + counted.pop("twin")
             assert counted == old.counters
             assert new.boots.current == old.boots.current
             assert [g.msg for g in new.ghosts] == [g.msg for g in old.ghosts]
