@@ -160,6 +160,7 @@ class Companion:
         )
         self.safety = SafetyFilter(cfg.safety)
         self.fds = FdWatch(self.name, self.counters)  # short of descriptors: blind, held
+        self.twinned: str | None = None  # a second daemon under our id: held, no take-off
         self.link_watch = LinkWatch(vehicle, cfg.zenoh.reopen_after, cfg.stale_after)
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
@@ -231,7 +232,8 @@ class Companion:
         inbox = self.bus.take()
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
-        self.safety.blind = self.fds.short(now) or self._twinned(now)
+        self.twinned = self._twinned(now)
+        self.safety.blind = self.fds.short(now) or self.twinned
         self._watch_link(inbox, now)
         if heard.command is not None:
             self.last_command = heard.command
@@ -299,6 +301,15 @@ class Companion:
         twins.new.clear()
         last = twins.last_heard(self.vehicle)
         return None if last is None or now - last > TWIN_HOLD else TWIN_REASON
+
+    def _grounded(self) -> bool:
+        """No take-off while a second daemon under our id is heard: both would climb into the
+        one slot (the operator's start is refused, counted and said)."""
+        if self.state is not State.READY or self.twinned is None:
+            return False
+        self.counters["start_refused_twin"] += 1
+        log.error("%s: start refused: %s", self.name, self.twinned)
+        return True
 
     def _watch_link(self, inbox: Inbox, now: float) -> None:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
@@ -411,6 +422,8 @@ class Companion:
                 or (law_state and foreign and t.mode != self.mode_at_entry)
             )
         ) or (self.state is State.WAIT_READY and self.flying_when_link_lost and foreign)
+        if command is not None and command.command is Command.START and self._grounded():
+            command = None  # counted and said by _grounded
         return Inputs(
             link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
@@ -427,7 +440,7 @@ class Companion:
             command=command.command if command is not None else None,
             # Once only: an autopilot found on the ground after a flight (rebooted, the
             # simulator restarted) waits for the operator's start, not a lone take-off.
-            auto_start=self.cfg.auto_start and not self.has_flown,
+            auto_start=self.cfg.auto_start and not self.has_flown and self.twinned is None,
             land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip
 

@@ -13,8 +13,10 @@ import pytest
 from companion.bus.codec import ARMED, IN_RING, StateMsg
 from companion.bus.interface import Inbox
 from companion.bus.security import ZenohSecurity
+from companion.bus.vocabulary import Command
 from companion.bus.zenoh_bus import SwarmBus
 from companion.config import CompanionConfig, ZenohConfig
+from companion.daemon import TWIN_HOLD
 from companion.mission.states import SAFETY_HOLD, SAFETY_RESUME, State
 from companion.neighbours import NeighbourTable
 from companion.observe import CommandGate, take_in
@@ -22,7 +24,7 @@ from companion.safety import OwnState
 from companion.surroundings import surroundings
 from companion.twins import TWIN_AFTER
 from tests.unit.companion_fakes import companion
-from tests.unit.test_companion_tick import _neighbour, _parts, _tick, _to_form
+from tests.unit.test_companion_tick import _command, _neighbour, _parts, _tick, _to_form
 
 
 class Clock:
@@ -153,3 +155,20 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def test_no_take_off_while_another_daemon_flies_under_our_id() -> None:
+    """Both would climb into the one slot: the operator's start is refused while a second
+    daemon under our id was heard within TWIN_HOLD, and taken once it is not."""
+    c = companion()
+    _, bus = _parts(c)
+    _tick(c)
+    _tick(c)
+    assert c.state is State.READY
+    _tick(c, Inbox(alive=bus.alive, twin=_state(0, 9, 1, 25.0)))
+    _tick(c, _command(Command.START, bus.alive))
+    assert c.state is State.READY and c.counters["start_refused_twin"] == 1
+    for _ in range(round(TWIN_HOLD / 0.05) + 2):
+        _tick(c)
+    _tick(c, _command(Command.START, bus.alive))
+    assert c.state is State.CLIMB
