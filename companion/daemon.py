@@ -86,6 +86,8 @@ log = logging.getLogger("companion")
 OFFBOARD_GRACE = 3.0  # s for the autopilot to show offboard (1 Hz heartbeat, a retry)
 STATUS_PERIOD = 0.5  # s between status messages
 STALLED_AFTER = 1.0  # s between two ticks that means the daemon itself was frozen
+TWIN_HOLD = 5.0  # s a second daemon under our id keeps us held after it was last heard
+TWIN_REASON = "another companion under our vehicle id"
 MIN_STEP = 1e-3  # s: the shortest elapsed time a tick integrates over
 WAKE_MERGE = 1e-3  # s: a look due this soon after a wake-up is taken in it (one wake-up)
 _LAW_STATES = FLYING - {State.CLIMB}
@@ -158,6 +160,7 @@ class Companion:
         )
         self.safety = SafetyFilter(cfg.safety)
         self.fds = FdWatch(self.name, self.counters)  # short of descriptors: blind, held
+        self.twinned: str | None = None  # a second daemon under our id: held, no take-off
         self.link_watch = LinkWatch(vehicle, cfg.zenoh.reopen_after, cfg.stale_after)
         self.resume = SafetyResume(cfg.safety.resume_after)
         self.actuator = Actuator(autopilot, clock, self.counters, self.name)
@@ -226,18 +229,20 @@ class Companion:
             # resume, judges afresh.
             self.counters["tick_frozen"] += 1
             return
-        self.safety.blind = self.fds.short(now)
         inbox = self.bus.take()
         self.counters["states_heard"] += inbox.heard
         self.counters["states_missed"] += inbox.missed
         heard = take_in(inbox, self.table, self.commands)
         self.counters.update(heard.rejects)
+        self.twinned = self._twinned(now)
+        self.safety.blind = self.fds.short(now) or self.twinned
         self._watch_link(inbox, now)
         if heard.command is not None:
             self.last_command = heard.command
             if heard.command.command is Command.CLEAR:
-                log.info("%s: operator: cleared %d silent vehicles", self.name,
-                         self.table.ghosts.clear())  # fmt: skip
+                log.info("%s: operator: cleared %d silent vehicles and %d second daemons",
+                         self.name, self.table.ghosts.clear(),
+                         self.table.twins.clear())  # fmt: skip
         own = own_state(ap.telemetry, self.frame, now)
         self._own_pos = None if own is None else (own.pos[0], own.pos[1], own.pos[2])
         if self.sensing is not None:
@@ -284,6 +289,29 @@ class Companion:
         if self.tick_log.due(self.state.value, early is not None):
             self.tick_log.write(self._record(now, own, plan, requests, early))
         self._urgent_seen = None
+
+    def _twinned(self, now: float) -> str | None:
+        """Say each second daemon under one vehicle id once (companion.twins); the reason to
+        hold while one under ours was heard within ``TWIN_HOLD`` s."""
+        twins = self.table.twins
+        for msg in twins.new:
+            whose = "our" if msg.vehicle == self.vehicle else f"vehicle {msg.vehicle}'s"
+            log.error("%s: another companion flies under %s id (boot %d, at %.1f %.1f m): two "
+                      "vehicles with one id; kept clear of as an obstacle%s; check the vehicle "
+                      "ids and certificates", self.name, whose, msg.boot, msg.pos[0],
+                      msg.pos[1], ", holding" if msg.vehicle == self.vehicle else "")  # fmt: skip
+        twins.new.clear()
+        last = twins.last_heard(self.vehicle)
+        return None if last is None or now - last > TWIN_HOLD else TWIN_REASON
+
+    def _grounded(self) -> bool:
+        """No take-off while a second daemon under our id is heard: both would climb into the
+        one slot (the operator's start is refused, counted and said)."""
+        if self.state is not State.READY or self.twinned is None:
+            return False
+        self.counters["start_refused_twin"] += 1
+        log.error("%s: start refused: %s", self.name, self.twinned)
+        return True
 
     def _watch_link(self, inbox: Inbox, now: float) -> None:
         """Re-open the bus when a present vehicle went silent to us alone (link_watch)."""
@@ -396,6 +424,8 @@ class Companion:
                 or (law_state and foreign and t.mode != self.mode_at_entry)
             )
         ) or (self.state is State.WAIT_READY and self.flying_when_link_lost and foreign)
+        if command is not None and command.command is Command.START and self._grounded():
+            command = None  # counted and said by _grounded
         return Inputs(
             link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,
@@ -412,7 +442,7 @@ class Companion:
             command=command.command if command is not None else None,
             # Once only: an autopilot found on the ground after a flight (rebooted, the
             # simulator restarted) waits for the operator's start, not a lone take-off.
-            auto_start=self.cfg.auto_start and not self.has_flown,
+            auto_start=self.cfg.auto_start and not self.has_flown and self.twinned is None,
             land_on_arrival=self.cfg.on_arrival == "land",
         )  # fmt: skip
 
