@@ -60,6 +60,14 @@ class BootOrder:
             self._forget_one(keep=vehicle)
         return replaced
 
+    def reinstate(self, vehicle: int, boot: int, now: float) -> None:
+        """``boot`` is a live daemon after all (a second one under this id, the first gone
+        silent: :mod:`companion.twins`): it is the current boot, no longer refused."""
+        retired = self._retired.get(vehicle)
+        if retired is not None and boot in retired:
+            retired.remove(boot)
+        self.heard(vehicle, boot, now)
+
     def __len__(self) -> int:
         return len(self.current)
 

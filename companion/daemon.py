@@ -305,9 +305,9 @@ class Companion:
         return None if last is None or now - last > TWIN_HOLD else TWIN_REASON
 
     def _grounded(self) -> bool:
-        """No take-off while a second daemon under our id is heard: both would climb into the
-        one slot (the operator's start is refused, counted and said)."""
-        if self.state is not State.READY or self.twinned is None:
+        """No take-off nor resume while a second daemon under our id is heard: both would fly
+        into the one slot (the operator's start is refused, counted and said)."""
+        if self.state not in (State.READY, State.HOLD) or self.twinned is None:
             return False
         self.counters["start_refused_twin"] += 1
         log.error("%s: start refused: %s", self.name, self.twinned)

@@ -101,14 +101,21 @@ class NeighbourTable:
         same_boot = current is not None and current[0] == boot  # the usual case: no refusal
         if not same_boot:
             old_boot = boots.refusal(vid, boot, now)
+            live = current is not None and now - current[1] <= self.stale_after
+            if old_boot is not None and not live and self.twins.declared(vid, boot):
+                # A twin outlived the boot believed (the operator stopped that one): it is
+                # the vehicle now, heard again (before: refused for good, flying unseen).
+                boots.reinstate(vid, boot, now)
+                counters["twin_reinstated"] += 1
+                old_boot = None
             if old_boot is not None:
                 # A refused boot still speaking while the current one is heard: a second
                 # daemon under this id (companion.twins), not a late state of a restart.
-                live = current is not None and now - current[1] <= self.stale_after
                 if live and self.twins.heard(msg, now):
                     old_boot = "twin"
                 counters[old_boot] += 1
                 return old_boot
+            self.twins.forget(vid, boot)  # believed now: not an obstacle beside itself
         latest = self._latest
         raw = self._raw.get(vid) if vid in latest else None
         kept = msg
@@ -147,8 +154,14 @@ class NeighbourTable:
 
     def admit_twin(self, msg: StateMsg) -> str:
         """A state on our own key from another session: a second daemon under our id, kept
-        as an obstacle (companion.twins); the refusal's reason."""
-        self.twins.heard(msg, self.clock(), at_once=True)
+        as an obstacle (companion.twins) once ``TWIN_AFTER`` plausible states of its boot
+        came with rising sequence numbers (one stray state on our key is not a vehicle); the
+        refusal's reason."""
+        now = self.clock()
+        if self.limits is not None and check(msg, None, now, self.limits)[0] is not None:
+            self.counters["twin_own_implausible"] += 1
+            return "twin_own_implausible"
+        self.twins.heard(msg, now)
         self.counters["twin_own"] += 1
         return "twin_own"
 

@@ -194,7 +194,8 @@ class SwarmBus:
             # Our own key, from other sessions only: a second daemon under our vehicle id
             # (companion.twins). The ring above drops our key: there it is our echo.
             d.subs.append(s.declare_subscriber(
-                keys.state(vehicle), self._on_twin, allowed_origin=zenoh.Locality.REMOTE
+                keys.state(vehicle), zenoh.handlers.Callback(self._on_twin, indirect=False),
+                allowed_origin=zenoh.Locality.REMOTE,
             ))  # fmt: skip
             if self._sensed_on:
                 d.sensed_pub = s.declare_publisher(keys.sensed(vehicle))

@@ -267,6 +267,8 @@ def test_admission_with_the_current_boot_read_once_equals_the_two_calls() -> Non
                                                    area_margin=50.0)  # fmt: skip
         clock = FakeClock(100.0)
         new = NeighbourTable(0, 1.0, clock, limits)
+        new.twins.declared = lambda vehicle, boot: False  # type: ignore[method-assign]
+        # (a twin outliving the boot believed is reinstated: new behaviour, test_twins.py)
         old = _TableBefore(0, 1.0, clock, limits)
         seq = {v: 0 for v in range(6)}
         for _ in range(150):

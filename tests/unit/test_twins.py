@@ -23,7 +23,7 @@ from companion.observe import CommandGate, take_in
 from companion.safety import OwnState
 from companion.surroundings import surroundings
 from companion.twins import TWIN_AFTER
-from tests.unit.companion_fakes import companion
+from tests.unit.companion_fakes import FakeClock, companion
 from tests.unit.test_companion_tick import _command, _neighbour, _parts, _tick, _to_form
 
 
@@ -165,10 +165,82 @@ def test_no_take_off_while_another_daemon_flies_under_our_id() -> None:
     _tick(c)
     _tick(c)
     assert c.state is State.READY
-    _tick(c, Inbox(alive=bus.alive, twin=_state(0, 9, 1, 25.0)))
+    for seq in (1, 2, 3):  # TWIN_AFTER of its states: a second daemon, not a stray state
+        _tick(c, Inbox(alive=bus.alive, twin=_state(0, 9, seq, 25.0)))
     _tick(c, _command(Command.START, bus.alive))
     assert c.state is State.READY and c.counters["start_refused_twin"] == 1
     for _ in range(round(TWIN_HOLD / 0.05) + 2):
         _tick(c)
     _tick(c, _command(Command.START, bus.alive))
     assert c.state is State.CLIMB
+
+
+# Reviewer's findings (session 15), each a test that failed before its fix.
+
+
+def test_one_stray_state_on_our_key_neither_holds_us_nor_leaves_an_obstacle() -> None:
+    """The flood benchmark's mutated payloads on our key decode: one of them held every
+    vehicle and left an obstacle until ``clear``. A twin under our id takes TWIN_AFTER
+    states of one boot with rising sequence numbers now."""
+    c = companion()
+    _, bus = _parts(c)
+    bus.alive = frozenset({0, 1})
+    _to_form(c)
+    seq = iter(range(1, 10_000))
+    _tick(c, Inbox(states=[_neighbour(next(seq))], alive=bus.alive, twin=_state(0, 7, 1, 5.0)))
+    for _ in range(60):  # 3 s, nothing more on our key
+        _tick(c, Inbox(states=[_neighbour(next(seq))], alive=bus.alive))
+    assert c.state is State.FORM and list(c.table.twins) == []
+
+
+def test_a_twin_that_outlives_the_boot_believed_is_heard_again() -> None:
+    """The operator stops one of two twins (the later boot, believed by the others): the
+    survivor was refused for good as an old boot and flew unseen behind a frozen obstacle.
+    Now it is the vehicle again, where it is."""
+    clock = FakeClock(100.0)
+    table = NeighbourTable(0, stale_after=1.0, clock=clock)
+    for s in range(1, 6):
+        clock.t += 0.1
+        table.admit_all([_state(1, 500, s, 10.0), _state(1, 501, s, 30.0)])
+    assert [g.msg.boot for g in table.twins] == [500]
+    whys: list[str | None] = []
+    for s in range(6, 200):  # 501 stopped; 500 flies on, north 10 → 48.6 m
+        clock.t += 0.05
+        whys.append(table.admit(_state(1, 500, s, 10.0 + 0.2 * (s - 6))))
+    assert whys[-1] is None and table.counters["twin_reinstated"] == 1
+    assert [round(e.msg.pos[0], 1) for e in table.fresh()] == [48.6]
+    assert list(table.twins) == []
+
+
+def test_a_start_in_the_air_while_twinned_is_refused_too() -> None:
+    """In hold, ``start`` resumes: both twins were sent toward the one slot."""
+    c = companion()
+    _, bus = _parts(c)
+    bus.alive = frozenset({0, 1})
+    _to_form(c)
+    seq = iter(range(1, 10_000))
+    for k in range(60):
+        twin = _state(0, 9, k + 1, 25.0)
+        _tick(c, Inbox(states=[_neighbour(next(seq))], alive=bus.alive, twin=twin))
+    assert c.state is State.HOLD
+    start = _command(Command.START, bus.alive)
+    _tick(c, Inbox(states=[_neighbour(next(seq))], commands=start.commands, alive=bus.alive,
+                   twin=_state(0, 9, 100, 25.0)))  # fmt: skip
+    assert c.state is State.HOLD and c.counters["start_refused_twin"] == 1
+
+
+def test_a_restart_with_the_clock_back_is_not_left_an_obstacle_once_believed() -> None:
+    """A daemon restarted within ``stale_after`` on a clock gone back is a twin for 5 s,
+    then believed (companion.boots): it was also kept as an obstacle beside itself."""
+    clock = FakeClock(100.0)
+    table = NeighbourTable(0, stale_after=1.0, clock=clock)
+    for s in range(1, 20):
+        clock.t += 0.05
+        table.admit(_state(1, 1000, s, 10.0))
+    clock.t += 0.3
+    whys: list[str | None] = []
+    for s in range(1, 200):
+        clock.t += 0.05
+        whys.append(table.admit(_state(1, 700, s, 10.0 + 0.1 * s)))
+    assert "twin" in whys and whys[-1] is None
+    assert list(table.twins) == []
