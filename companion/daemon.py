@@ -304,7 +304,7 @@ class Companion:
         last = twins.last_heard(self.vehicle)
         return None if last is None or now - last > TWIN_HOLD else TWIN_REASON
 
-    def _grounded(self) -> bool:
+    def _start_refused(self) -> bool:
         """No take-off nor resume while a second daemon under our id is heard: both would fly
         into the one slot (the operator's start is refused, counted and said)."""
         if self.state not in (State.READY, State.HOLD) or self.twinned is None:
@@ -424,8 +424,8 @@ class Companion:
                 or (law_state and foreign and t.mode != self.mode_at_entry)
             )
         ) or (self.state is State.WAIT_READY and self.flying_when_link_lost and foreign)
-        if command is not None and command.command is Command.START and self._grounded():
-            command = None  # counted and said by _grounded
+        if command is not None and command.command is Command.START and self._start_refused():
+            command = None  # counted and said by _start_refused
         return Inputs(
             link_up=link_up, autopilot_ready=t.ready, armed=t.armed, in_air=in_air(t, own),
             altitude_reached=abs(alt - self.cfg.formation_altitude) < 0.5,

@@ -30,7 +30,8 @@ def test_two_companions_under_one_id_say_so_and_neither_flies_the_ring(
     logs = [tmp_path / f"tick{k}.jsonl" for k in range(3)]
     errs = [tmp_path / f"c{k}.log" for k in range(3)]
     with running(fleet), contextlib.ExitStack() as stack:
-        procs = []
+        procs: list[subprocess.Popen[bytes]] = []
+        stack.callback(lambda: stop_all(procs))  # also those started before a failing one
         for k, vid in enumerate(IDS):
             args = [sys.executable, "-m", "swarm_tools.cli", "companion", "--config",
                     str(cfg_file), "--vehicle-id", str(vid), "--system-id", str(k + 1),
@@ -42,13 +43,10 @@ def test_two_companions_under_one_id_say_so_and_neither_flies_the_ring(
                     args += ["--zenoh-connect", f"tcp/127.0.0.1:{ports.zenoh + j}"]
             err = stack.enter_context(open(errs[k], "wb"))
             procs.append(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err))
-        try:
-            assert wait_for(lambda: _states(logs)[0] in ("form", "transit"), 90.0), _states(logs)
-            said = "another companion flies under our id"
-            assert wait_for(lambda: all(said in errs[k].read_text() for k in (1, 2)), 10.0)
-            assert said not in errs[0].read_text()
-            for log in logs[1:]:  # neither flew the ring (in the one slot): on the ground
-                states = {json.loads(line)["state"] for line in log.read_text().splitlines()[:-1]}
-                assert not states & {"form", "transit", "arrived"}, states
-        finally:
-            stop_all(procs)
+        assert wait_for(lambda: _states(logs)[0] in ("form", "transit"), 90.0), _states(logs)
+        said = "another companion flies under our id"
+        assert wait_for(lambda: all(said in errs[k].read_text() for k in (1, 2)), 10.0)
+        assert said not in errs[0].read_text()
+        for log in logs[1:]:  # neither flew the ring (in the one slot): on the ground
+            states = {json.loads(line)["state"] for line in log.read_text().splitlines()[:-1]}
+            assert not states & {"form", "transit", "arrived"}, states
